@@ -67,7 +67,7 @@ class QuadParams:
     --------
     >>> p = preset("labbadi")
     >>> round(p.hover_omega(), 1)
-    247.4
+    246.6
     """
 
     m: float
@@ -147,8 +147,8 @@ PRESETS: dict[str, QuadParams] = {
         m=0.74, l=0.2, Ix=0.004, Iy=0.004, Iz=0.0084, Jr=2.8385e-5, Kp=2.9842e-5, Cd=3.232e-7,
         Kx=_LABBADI_K, Ky=_LABBADI_K, Kz=_LABBADI_K,
         Kphi=_LABBADI_K, Ktheta=_LABBADI_K, Kpsi=_LABBADI_K,
-        # Rotor limits are not in the source; [0, 2.5 x hover] (hover ~ 247 rad/s), PARAMS.md.
-        omega_min=0.0, omega_max=2.5 * 247.4, tau_m=0.0,
+        # Rotor limits are not in the source; [0, 2.5 x hover] (hover ~ 246.6 rad/s), PARAMS.md.
+        omega_min=0.0, omega_max=2.5 * 246.6, tau_m=0.0,
         name="labbadi",
         source="Labbadi & Cherkaoui, ISA Trans. 2020 / IEEE TAES 2021, as reimplemented publicly "
         "(PARAMS.md); referred to by the paper as [47]",
@@ -156,8 +156,8 @@ PRESETS: dict[str, QuadParams] = {
     "bouabdallah": QuadParams(
         m=0.65, l=0.23, Ix=7.5e-3, Iy=7.5e-3, Iz=1.3e-2, Jr=6e-5, Kp=3.13e-5, Cd=7.5e-7,
         Kx=5.56e-4, Ky=5.56e-4, Kz=6.35e-4, Kphi=5.56e-4, Ktheta=5.56e-4, Kpsi=6.35e-4,
-        # Hover ~ 225 rad/s; limits chosen as [0, 2.5 x hover].
-        omega_min=0.0, omega_max=2.5 * 225.4, tau_m=0.0,
+        # Hover ~ 225.6 rad/s; limits chosen as [0, 2.5 x hover].
+        omega_min=0.0, omega_max=2.5 * 225.6, tau_m=0.0,
         name="bouabdallah",
         source="S. Bouabdallah, Design and control of quadrotors, EPFL thesis 2007 (OS4)",
     ),

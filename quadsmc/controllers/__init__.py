@@ -1,0 +1,28 @@
+"""Controllers: the contract, the cascade, the registry and the built-in laws."""
+
+from .base import (AttitudeController, ControllerState, Gains, PositionController, Track,
+                   VehicleController, channel_gain, wrap_angle)
+from .cascade import Cascade, CascadeConfig, desired_attitude, limit_tilt
+from .pid import PIDAttitude, PIDPosition, pid_gains
+from .registry import ControllerSpecError, make_controller, register, registered
+
+register("pid-pos", "position")(PIDPosition)
+register("pid-att", "attitude")(PIDAttitude)
+
+
+@register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
+def _pid_cascade(params, dt, *, position=None, attitude=None, cascade=None):
+    """Whole-vehicle PID: gains as ``{"position": {...}, "attitude": {...}}``."""
+    ctrl = Cascade(PIDPosition(params, dt, **(position or {})),
+                   PIDAttitude(params, dt, **(attitude or {})), **(cascade or {}))
+    ctrl.name = "pid"
+    return ctrl
+
+
+__all__ = [
+    "Track", "ControllerState", "Gains", "VehicleController", "PositionController",
+    "AttitudeController", "channel_gain", "wrap_angle",
+    "Cascade", "CascadeConfig", "desired_attitude", "limit_tilt",
+    "PIDPosition", "PIDAttitude", "pid_gains",
+    "make_controller", "register", "registered", "ControllerSpecError",
+]

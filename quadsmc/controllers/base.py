@@ -1,0 +1,234 @@
+"""The controller contract: batched, explicit state, three kinds that compose.
+
+A controller is built once from the *nominal* parameters it knows and its control step,
+``Controller(params, dt, **gains)``, and is then stateless: everything that evolves during a
+run (integrators, network weights, fractional memory, filters) lives in the state object that
+``init(batch)`` returns. So a run is reset by calling ``init`` again, copied with
+``copy.deepcopy(state)``, and reproduced exactly from the same inputs.
+
+Three kinds (SPEC §4):
+
+- :class:`VehicleController` — whole vehicle: ``step(t, x, ref, state) -> (u, state)`` with
+  ``u = [u1, u2, u3, u4]``. The simulator only talks to this kind.
+- :class:`PositionController` — the under-actuated subsystem: ``step(t, x, ref, u1, state)
+  -> (u_xy, state)`` with ``u_xy = [u_x, u_y]`` of SPEC §3.
+- :class:`AttitudeController` — the fully-actuated subsystem, in two phases so the cascade can
+  put the position loop between them: ``thrust(t, x, ref_z, state) -> (u1, state)`` then
+  ``moments(t, x, ref_att, state) -> (u234, state)``.
+
+A position and an attitude controller are joined by :class:`quadsmc.controllers.Cascade`
+into a vehicle controller; the pairing is named ``POSITION+ATTITUDE``.
+
+All arrays carry a leading batch axis ``B``. ``step`` advances ``state`` in place and returns
+it (copy it first to keep a snapshot). Internal signals worth logging go into
+``state.signals``, a dict of arrays of shape ``(B,)`` or ``(B, k)``, refreshed every step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import numpy as np
+
+from ..vehicles import QuadParams
+
+__all__ = [
+    "Track",
+    "ControllerState",
+    "Gains",
+    "VehicleController",
+    "PositionController",
+    "AttitudeController",
+    "channel_gain",
+    "wrap_angle",
+]
+
+
+class Track(NamedTuple):
+    """Desired values and their first two time derivatives, each ``(B, n)`` (or broadcastable).
+
+    For a vehicle controller ``n = 4`` in the order ``[x, y, z, ψ]``; for
+    :meth:`AttitudeController.thrust` ``n = 1`` (``[z]``); for
+    :meth:`AttitudeController.moments` ``n = 3`` (``[φ, θ, ψ]``).
+    """
+
+    r: np.ndarray
+    dr: np.ndarray
+    ddr: np.ndarray
+
+    def select(self, idx) -> "Track":
+        """The channels ``idx`` of every field."""
+        return Track(self.r[..., idx], self.dr[..., idx], self.ddr[..., idx])
+
+
+class ControllerState:
+    """Mutable attribute record of one controller's internal state for a batch.
+
+    Attributes are arrays with a leading batch axis (or nested states / operators);
+    ``signals`` maps names to the arrays logged by the simulator.
+    """
+
+    def __init__(self, **fields):
+        self.signals: dict[str, np.ndarray] = {}
+        self.__dict__.update(fields)
+
+    def __repr__(self):
+        keys = ", ".join(k for k in self.__dict__ if k != "signals")
+        return f"ControllerState({keys})"
+
+
+def channel_gain(value, n: int, name: str) -> np.ndarray:
+    """A per-channel gain as an array of shape ``(n,)`` from a scalar or a sequence of ``n``.
+
+    Raises
+    ------
+    ValueError
+        Naming the gain, its value and the expected shape.
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"gain {name} = {value!r}: expected a number or a list of {n} numbers")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"gain {name} = {value!r}: expected finite numbers")
+    return arr
+
+
+def wrap_angle(a):
+    """Wrap an angle to (−π, π] (yaw error, SPEC §7)."""
+    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+
+
+@dataclasses.dataclass(frozen=True)
+class Gains:
+    """Base of every controller's gain record (a frozen dataclass).
+
+    Subclasses list their gains as fields with defaults. Unknown names raise ``TypeError``
+    (the dataclass constructor does), and :meth:`check_positive` gives uniform messages.
+    """
+
+    def check_positive(self, *names, strict=True):
+        for name in names:
+            v = np.asarray(getattr(self, name), dtype=float)
+            bad = ~np.isfinite(v) | ((v <= 0) if strict else (v < 0))
+            if np.any(bad):
+                raise ValueError(
+                    f"gain {name} = {getattr(self, name)!r}: expected "
+                    f"{'> 0' if strict else '>= 0'}")
+
+    def as_dict(self) -> dict:
+        return {k: (np.asarray(v).tolist() if not isinstance(v, str) else v)
+                for k, v in dataclasses.asdict(self).items()}
+
+
+class _Base(ABC):
+    #: Short name used in the registry and in results.
+    name: str = "custom"
+    #: One line shown by ``quadsmc controllers``.
+    summary: str = ""
+    #: The gain record; subclasses override.
+    Gains: type = Gains
+
+    def __init__(self, params: QuadParams, dt: float, **gains):
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt = {dt!r}: expected a control step > 0 s")
+        self.params = params
+        self.dt = float(dt)
+        try:
+            self.gains = self.Gains(**gains)
+        except TypeError as exc:
+            bad = sorted(set(gains) - {f.name for f in dataclasses.fields(self.Gains)})
+            known = ", ".join(f.name for f in dataclasses.fields(self.Gains))
+            raise TypeError(
+                f"controller {self.name!r}: unknown gain {bad[0] if bad else ''!r}; "
+                f"expected some of: {known}") from exc
+        self._setup()
+
+    def _setup(self):
+        """Precompute from ``self.params`` and ``self.gains`` (override)."""
+
+    @abstractmethod
+    def init(self, batch: int) -> ControllerState:
+        """A fresh internal state for ``batch`` vehicles."""
+
+    def config(self) -> dict:
+        """What to record in results: name, kind and gains."""
+        return {"name": self.name, "kind": self.kind, "gains": self.gains.as_dict()}
+
+
+class VehicleController(_Base):
+    """Whole-vehicle controller: reference ``[x, y, z, ψ]`` in, ``[u1, u2, u3, u4]`` out."""
+
+    kind = "vehicle"
+
+    @abstractmethod
+    def step(self, t: float, x: np.ndarray, ref: Track, state: ControllerState):
+        """One control step.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        x : ndarray, shape (B, 12)
+            Measured state (SPEC §1).
+        ref : Track
+            Desired ``[x, y, z, ψ]`` with derivatives, each ``(B, 4)`` or ``(1, 4)``.
+        state : ControllerState
+            Advanced in place by ``dt``.
+
+        Returns
+        -------
+        u : ndarray, shape (B, 4)
+        state : ControllerState
+        """
+
+
+class PositionController(_Base):
+    """Horizontal position controller (SPEC §3, subsystem (8)): returns ``u_xy``."""
+
+    kind = "position"
+
+    @abstractmethod
+    def step(self, t: float, x: np.ndarray, ref: Track, u1: np.ndarray,
+             state: ControllerState):
+        """One control step.
+
+        Parameters
+        ----------
+        t : float
+        x : ndarray, shape (B, 12)
+        ref : Track
+            Desired ``[x, y]`` with derivatives, each ``(B, 2)`` or ``(1, 2)``.
+        u1 : ndarray, shape (B,)
+            This step's thrust, already floored at ``u1_min`` (SPEC §4 step 2), N.
+        state : ControllerState
+
+        Returns
+        -------
+        u_xy : ndarray, shape (B, 2)
+            ``[u_x, u_y]`` of SPEC §3 (dimensionless; the cascade limits its norm).
+        state : ControllerState
+        """
+
+
+class AttitudeController(_Base):
+    """Altitude and attitude controller of the fully-actuated subsystem (SPEC §3, (7))."""
+
+    kind = "attitude"
+
+    @abstractmethod
+    def thrust(self, t: float, x: np.ndarray, ref: Track, state: ControllerState):
+        """Altitude channel (SPEC §4 step 1): ``ref`` is ``[z]`` (each ``(B, 1)``).
+
+        Returns ``(u1 (B,), state)``.
+        """
+
+    @abstractmethod
+    def moments(self, t: float, x: np.ndarray, ref: Track, state: ControllerState):
+        """Attitude channels (SPEC §4 step 6): ``ref`` is ``[φ, θ, ψ]`` (each ``(B, 3)``).
+
+        Returns ``(u234 (B, 3), state)``.
+        """

@@ -1,0 +1,162 @@
+"""The cascade of SPEC §4: altitude → position → tilt limit → desired attitude (9) → filter → attitude."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .base import (AttitudeController, ControllerState, Gains, PositionController, Track,
+                   VehicleController)
+
+__all__ = ["Cascade", "CascadeConfig", "desired_attitude", "limit_tilt"]
+
+
+@dataclasses.dataclass(frozen=True)
+class CascadeConfig(Gains):
+    """Settings of the cascade (SPEC §4), recorded with the results.
+
+    Parameters
+    ----------
+    tilt_max : float
+        Tilt limit, rad: ``‖u_xy‖ ≤ sin(tilt_max)`` (default 45°).
+    u1_min_factor : float
+        The thrust the position loop divides by is floored at ``u1_min_factor · m0 · g``.
+    filter_omega : float
+        Natural frequency ω_n of the command filter on φ_d, θ_d, rad/s.
+    filter_zeta : float
+        Damping ratio ζ of the command filter.
+    """
+
+    tilt_max: float = float(np.deg2rad(45.0))
+    u1_min_factor: float = 0.1
+    filter_omega: float = 50.0
+    filter_zeta: float = 1.0
+
+    def __post_init__(self):
+        if not 0 < self.tilt_max < np.pi / 2:
+            raise ValueError(f"tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
+        self.check_positive("u1_min_factor", "filter_omega", "filter_zeta")
+
+
+def limit_tilt(u_xy, tilt_max):
+    """Scale ``u_xy`` down, direction kept, to norm ``≤ sin(tilt_max)`` (SPEC §4 step 3).
+
+    Returns ``(u_xy_limited (B, 2), limited (B,) bool)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u, lim = limit_tilt(np.array([[3.0, 4.0]]), np.pi / 6)
+    >>> np.round(u, 3).tolist(), bool(lim[0])
+    ([[0.3, 0.4]], True)
+    """
+    smax = np.sin(tilt_max)
+    norm = np.hypot(u_xy[:, 0], u_xy[:, 1])
+    limited = norm > smax
+    scale = np.where(limited, smax / np.where(limited, norm, 1.0), 1.0)
+    return u_xy * scale[:, None], limited
+
+
+def desired_attitude(u_xy, psi):
+    """Desired roll and pitch from SPEC eq. (9), with the measured yaw.
+
+    ``φ_d = asin(u_x sin ψ − u_y cos ψ)``, ``θ_d = asin((u_x cos ψ + u_y sin ψ) / cos φ_d)``.
+    The asin arguments are clipped to [−1, 1]; after :func:`limit_tilt` they already are.
+
+    Returns ``(phi_d (B,), theta_d (B,))``.
+    """
+    ux, uy = u_xy[:, 0], u_xy[:, 1]
+    s, c = np.sin(psi), np.cos(psi)
+    phi_d = np.arcsin(np.clip(ux * s - uy * c, -1.0, 1.0))
+    theta_d = np.arcsin(np.clip((ux * c + uy * s) / np.cos(phi_d), -1.0, 1.0))
+    return phi_d, theta_d
+
+
+class Cascade(VehicleController):
+    """A position controller over an attitude controller, in the order of SPEC §4.
+
+    One step: (1) ``u1`` from the attitude controller's altitude channel; (2) ``u_xy`` from the
+    position controller with ``u1`` floored at ``u1_min``; (3) tilt limit; (4) φ_d, θ_d from (9)
+    with the measured ψ; (5) second-order command filter
+    ``ẍ_f = ω_n²(x_c − x_f) − 2ζω_n ẋ_f``, started at the first command with zero rate and
+    advanced by forward Euler — the attitude loop uses its state at ``t_k``; (6) ``u2, u3, u4``.
+
+    Parameters
+    ----------
+    position : PositionController
+    attitude : AttitudeController
+        Built with the same nominal parameters and control step.
+    **config
+        Fields of :class:`CascadeConfig`.
+
+    Notes
+    -----
+    Logged signals: ``att_ref`` (filtered ``[φ_d, θ_d, ψ_d]``, what the inner loop tracks),
+    ``att_ref_raw`` (unfiltered), ``tilt_limited``, ``u1_div`` (the floored thrust the position
+    loop divides by), ``u_xy``, and the two parts' signals prefixed ``pos.`` and ``att.``.
+    """
+
+    Gains = CascadeConfig
+
+    def __init__(self, position: PositionController, attitude: AttitudeController, **config):
+        if not isinstance(position, PositionController):
+            raise TypeError(f"position controller {position!r}: expected a PositionController")
+        if not isinstance(attitude, AttitudeController):
+            raise TypeError(f"attitude controller {attitude!r}: expected an AttitudeController")
+        if position.dt != attitude.dt:
+            raise ValueError(f"position dt = {position.dt} and attitude dt = {attitude.dt}: "
+                             "expected the same control step")
+        self.position, self.attitude = position, attitude
+        self.name = f"{position.name}+{attitude.name}"
+        super().__init__(attitude.params, attitude.dt, **config)
+
+    def _setup(self):
+        p = self.params
+        self.u1_min = self.gains.u1_min_factor * p.m * p.g
+
+    def init(self, batch: int) -> ControllerState:
+        return ControllerState(pos=self.position.init(batch), att=self.attitude.init(batch),
+                               cmd_f=None, cmd_df=np.zeros((batch, 2)))
+
+    def config(self) -> dict:
+        return {"name": self.name, "kind": self.kind, "cascade": self.gains.as_dict(),
+                "position": self.position.config(), "attitude": self.attitude.config()}
+
+    def step(self, t, x, ref: Track, state: ControllerState):
+        cfg = self.gains
+        batch = x.shape[0]
+        u1, _ = self.attitude.thrust(t, x, ref.select([2]), state.att)
+        u1_div = np.maximum(u1, self.u1_min)
+        u_xy, _ = self.position.step(t, x, ref.select([0, 1]), u1_div, state.pos)
+        u_xy, limited = limit_tilt(u_xy, cfg.tilt_max)
+        phi_d, theta_d = desired_attitude(u_xy, x[:, 5])
+        cmd = np.stack([phi_d, theta_d], axis=1)
+        if state.cmd_f is None:
+            state.cmd_f = cmd.copy()
+        wn, zeta = cfg.filter_omega, cfg.filter_zeta
+        r_f, dr_f = state.cmd_f, state.cmd_df
+        ddr_f = wn * wn * (cmd - r_f) - 2.0 * zeta * wn * dr_f
+        psi_ref = ref.select([3])
+        shape = (batch, 1)
+        att_ref = Track(
+            np.concatenate([r_f, np.broadcast_to(psi_ref.r, shape)], axis=1),
+            np.concatenate([dr_f, np.broadcast_to(psi_ref.dr, shape)], axis=1),
+            np.concatenate([ddr_f, np.broadcast_to(psi_ref.ddr, shape)], axis=1),
+        )
+        u234, _ = self.attitude.moments(t, x, att_ref, state.att)
+        sig = state.signals
+        sig["att_ref"] = att_ref.r
+        sig["att_ref_raw"] = np.concatenate([cmd, att_ref.r[:, 2:]], axis=1)
+        sig["tilt_limited"] = limited
+        sig["u1_div"] = u1_div
+        sig["u_xy"] = u_xy
+        for prefix, sub in (("pos.", state.pos), ("att.", state.att)):
+            for k, v in sub.signals.items():
+                sig[prefix + k] = v
+        state.cmd_f = r_f + self.dt * dr_f
+        state.cmd_df = dr_f + self.dt * ddr_f
+        u = np.empty((batch, 4))
+        u[:, 0] = u1
+        u[:, 1:] = u234
+        return u, state

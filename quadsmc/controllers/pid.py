@@ -1,0 +1,122 @@
+"""PID cascade: what practitioners fly (SPEC §9), as position and attitude halves.
+
+Each loop inverts the nominal model and closes a PID on the error of a double integrator,
+``ë = −k_d ė − k_p e − k_i ∫e``. The gains are set by pole placement from one bandwidth ω
+per channel: a triple closed-loop pole at ``−ω`` gives ``k_d = 3ω, k_p = 3ω², k_i = ω³``
+(characteristic polynomial ``(s + ω)³``). Inner loops are several times faster than the
+outer one, as cascade design asks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..plant import subsystem_terms
+from .base import (AttitudeController, ControllerState, Gains, PositionController, Track,
+                   channel_gain, wrap_angle)
+
+__all__ = ["PIDPosition", "PIDAttitude", "pid_gains"]
+
+
+def pid_gains(omega):
+    """``(k_p, k_i, k_d)`` that place the closed-loop poles of a PID on ``ë = v`` at ``−ω`` (triple).
+
+    Examples
+    --------
+    >>> kp, ki, kd = pid_gains(2.0)
+    >>> float(kp), float(ki), float(kd)
+    (12.0, 8.0, 6.0)
+    """
+    omega = np.asarray(omega, dtype=float)
+    return 3.0 * omega**2, omega**3, 3.0 * omega
+
+
+def _pid(e, de, state, kp, ki, kd, dt):
+    """PID acceleration command; the integral is advanced by forward Euler after use."""
+    v = -kd * de - kp * e - ki * state.ie
+    state.ie = state.ie + dt * e
+    return v
+
+
+@dataclasses.dataclass(frozen=True)
+class PIDPositionGains(Gains):
+    """``omega``: closed-loop bandwidth of the x and y loops, rad/s (scalar or ``[ω_x, ω_y]``)."""
+
+    omega: float | tuple = 1.5
+
+    def __post_init__(self):
+        self.check_positive("omega")
+
+
+@dataclasses.dataclass(frozen=True)
+class PIDAttitudeGains(Gains):
+    """``omega``: bandwidths of ``[z, φ, θ, ψ]``, rad/s; ``q_factor``: floor of the z input gain."""
+
+    omega: float | tuple = (4.0, 15.0, 15.0, 8.0)
+    q_factor: float = 0.1
+
+    def __post_init__(self):
+        self.check_positive("omega", "q_factor")
+
+
+class PIDPosition(PositionController):
+    """PID on x, y with nominal drag compensation: ``u_xy = (m0/u1)(M̈_d − f2,0 + v)``."""
+
+    name = "pid-pos"
+    summary = "PID position loop, poles placed at -omega (triple), nominal drag compensated"
+    Gains = PIDPositionGains
+
+    def _setup(self):
+        self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 2, "omega"))
+
+    def init(self, batch):
+        return ControllerState(ie=np.zeros((batch, 2)))
+
+    def step(self, t, x, ref, u1, state):
+        rho = x[:, 0:2] - ref.r
+        drho = x[:, 6:8] - ref.dr
+        _, _, f2 = subsystem_terms(x, self.params)
+        v = _pid(rho, drho, state, self.kp, self.ki, self.kd, self.dt)
+        u_xy = (self.params.m / u1)[:, None] * (ref.ddr - f2 + v)
+        state.signals["e"] = rho
+        return u_xy, state
+
+
+class PIDAttitude(AttitudeController):
+    """PID on ``[z, φ, θ, ψ]`` over the nominal model: ``u = (ÿ_d − F0 + v) / g0``."""
+
+    name = "pid-att"
+    summary = "PID altitude and attitude loops over the nominal model (gravity, Coriolis, drag)"
+    Gains = PIDAttitudeGains
+
+    def _setup(self):
+        self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 4, "omega"))
+        self.q = self.gains.q_factor / self.params.m
+
+    def init(self, batch):
+        return ControllerState(z=ControllerState(ie=np.zeros((batch, 1))),
+                               att=ControllerState(ie=np.zeros((batch, 3))))
+
+    def _law(self, x, ref, sub, idx, state_key, state):
+        F0, g0, _ = subsystem_terms(x, self.params)
+        y = x[:, 2:6][:, idx]
+        dy = x[:, 8:12][:, idx]
+        e = y - ref.r
+        if 3 in idx:  # yaw error wraps, so a reference crossing ±π does not command a full turn
+            e[:, idx.index(3)] = wrap_angle(e[:, idx.index(3)])
+        v = _pid(e, dy - ref.dr, sub, self.kp[idx], self.ki[idx], self.kd[idx], self.dt)
+        g = g0[:, idx]
+        if 0 in idx:
+            g = np.maximum(g, self.q)
+        u = (ref.ddr - F0[:, idx] + v) / g
+        state.signals[f"e_{state_key}"] = e
+        return u
+
+    def thrust(self, t, x, ref, state):
+        u = self._law(x, ref, state.z, [0], "z", state)
+        return u[:, 0], state
+
+    def moments(self, t, x, ref, state):
+        return self._law(x, ref, state.att, [1, 2, 3], "att", state), state

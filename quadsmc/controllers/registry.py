@@ -1,0 +1,145 @@
+"""Controller names: the registry and :func:`make_controller`.
+
+Names (SPEC §9, §10): a whole-vehicle controller has one name (``pid``); a pairing is written
+``POSITION+ATTITUDE`` (``nn-bftsmc+nn-fismc``). Any part may also be a user class given as
+``module:Class`` (importable from Python's path), a subclass of one of the three kinds of
+:mod:`quadsmc.controllers.base`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Callable
+
+from ..vehicles import QuadParams
+from .base import AttitudeController, PositionController, VehicleController
+from .cascade import Cascade
+
+__all__ = ["register", "registered", "make_controller", "ControllerSpecError"]
+
+
+class ControllerSpecError(ValueError):
+    """A controller name or gain that cannot be resolved; the message says which and why."""
+
+
+@dataclass(frozen=True)
+class _Entry:
+    name: str
+    kind: str
+    summary: str
+    factory: Callable
+
+
+_REGISTRY: dict[str, _Entry] = {}
+
+
+def register(name: str, kind: str, summary: str = ""):
+    """Class or factory decorator: make a controller available under ``name``.
+
+    ``kind`` is ``"vehicle"``, ``"position"`` or ``"attitude"``. A factory is called as
+    ``factory(params, dt, **gains)``.
+    """
+    if kind not in ("vehicle", "position", "attitude"):
+        raise ValueError(f"kind = {kind!r}: expected 'vehicle', 'position' or 'attitude'")
+
+    def deco(obj):
+        _REGISTRY[name] = _Entry(name, kind, summary or getattr(obj, "summary", ""), obj)
+        return obj
+
+    return deco
+
+
+def registered(kind: str | None = None) -> list[tuple[str, str, str]]:
+    """``(name, kind, summary)`` of the registered controllers, sorted by kind then name."""
+    return sorted(((e.name, e.kind, e.summary) for e in _REGISTRY.values()
+                   if kind is None or e.kind == kind), key=lambda r: (r[1], r[0]))
+
+
+def _kind_of(obj) -> str | None:
+    for cls, kind in ((VehicleController, "vehicle"), (PositionController, "position"),
+                      (AttitudeController, "attitude")):
+        if isinstance(obj, type) and issubclass(obj, cls):
+            return kind
+    return None
+
+
+def _resolve(name: str, want: str, field: str) -> Callable:
+    if ":" in name:
+        mod, _, attr = name.partition(":")
+        try:
+            obj = getattr(importlib.import_module(mod), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ControllerSpecError(
+                f"{field} = {name!r}: cannot import ({exc}); expected 'module:Class'") from None
+        kind = _kind_of(obj)
+        if kind != want:
+            raise ControllerSpecError(
+                f"{field} = {name!r}: is a {kind or 'non-controller'} class; expected a "
+                f"{want} controller (subclass of quadsmc.controllers.{want.title()}Controller)")
+        return obj
+    entry = _REGISTRY.get(name)
+    if entry is None or entry.kind != want:
+        names = ", ".join(n for n, k, _ in registered(want))
+        raise ControllerSpecError(f"{field} = {name!r}: expected a {want} controller, one of "
+                                  f"{names} (or module:Class)")
+    return entry.factory
+
+
+def _build(factory, params, dt, gains, field):
+    try:
+        return factory(params, dt, **(gains or {}))
+    except TypeError as exc:
+        raise ControllerSpecError(f"{field}: {exc}") from None
+
+
+def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | None = None,
+                    position_gains: dict | None = None, attitude_gains: dict | None = None,
+                    cascade: dict | None = None) -> VehicleController:
+    """Build a whole-vehicle controller from its name.
+
+    Parameters
+    ----------
+    name : str
+        ``"pid"``, ``"POSITION+ATTITUDE"`` or ``"module:Class"``.
+    params : QuadParams
+        The nominal parameters the controller knows (not the perturbed plant's).
+    dt : float
+        Control step, s.
+    gains : dict, optional
+        Gains of a whole-vehicle controller.
+    position_gains, attitude_gains : dict, optional
+        Gains of the two parts of a pairing.
+    cascade : dict, optional
+        :class:`~quadsmc.controllers.cascade.CascadeConfig` fields of a pairing.
+
+    Raises
+    ------
+    ControllerSpecError
+        Unknown names, a part of the wrong kind, unknown gain names.
+
+    Examples
+    --------
+    >>> from quadsmc import preset
+    >>> make_controller("pid-pos+pid-att", preset("labbadi"), 1e-3).name
+    'pid-pos+pid-att'
+    """
+    if "+" in name:
+        pos_name, _, att_name = name.partition("+")
+        pos = _build(_resolve(pos_name.strip(), "position", "controller.position"),
+                     params, dt, position_gains, "controller.position")
+        att = _build(_resolve(att_name.strip(), "attitude", "controller.attitude"),
+                     params, dt, attitude_gains, "controller.attitude")
+        try:
+            return Cascade(pos, att, **(cascade or {}))
+        except TypeError as exc:
+            raise ControllerSpecError(f"controller.cascade: {exc}") from None
+    if position_gains or attitude_gains:
+        raise ControllerSpecError(
+            f"controller.name = {name!r}: position/attitude gains given for a whole-vehicle "
+            "controller; expected [controller.gains]")
+    factory = _resolve(name.strip(), "vehicle", "controller.name")
+    kwargs = dict(gains or {})
+    if cascade:
+        kwargs["cascade"] = cascade
+    return _build(factory, params, dt, kwargs, "controller.gains")
