@@ -42,6 +42,11 @@ class Tableau:
     def n_stages(self) -> int:
         return len(self.b)
 
+    def arrays(self):
+        """``(A, b, c)`` as float arrays, for compiled kernels."""
+        return (np.array(self.A, dtype=float), np.array(self.b, dtype=float),
+                np.array(self.c, dtype=float))
+
 
 RK4 = Tableau(
     A=((0, 0, 0, 0), (0.5, 0, 0, 0), (0, 0.5, 0, 0), (0, 0, 1, 0)),

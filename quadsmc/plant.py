@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .vehicles import QuadParams
 
@@ -21,6 +22,8 @@ __all__ = [
     "STATE_NAMES",
     "DISTURBANCE_CHANNELS",
     "quad_rhs",
+    "rk_quad_step",
+    "pack_params",
     "subsystem_terms",
     "mix",
     "unmix",
@@ -34,7 +37,75 @@ STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi",
 DISTURBANCE_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 
 
-def quad_rhs(t, x, u, omega_r, delta, p: QuadParams):
+def pack_params(p: QuadParams, batch: int | None = None) -> np.ndarray:
+    """:attr:`QuadParams.packed`, checked against the batch size (1 or ``batch`` members)."""
+    P = p.packed
+    if batch is not None and P.shape[0] not in (1, batch):
+        raise ValueError(f"vehicle parameters have {P.shape[0]} members; expected 1 or batch = {batch}")
+    return P
+
+
+@njit(cache=True, nogil=True)
+def _rhs_row(out, x, u, omega_r, d, P):
+    """SPEC eq. (1)–(6), corrected (SPEC §13), for one vehicle: ``out = ẋ``."""
+    m, l, Ix, Iy, Iz, Jr, Kx, Ky, Kz, Kphi, Ktheta, Kpsi, g = (
+        P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8], P[9], P[10], P[11], P[12])
+    phi, theta, psi = x[3], x[4], x[5]
+    vx, vy, vz, dphi, dtheta, dpsi = x[6], x[7], x[8], x[9], x[10], x[11]
+    cphi, sphi = np.cos(phi), np.sin(phi)
+    cth, sth = np.cos(theta), np.sin(theta)
+    cpsi, spsi = np.cos(psi), np.sin(psi)
+    for i in range(6):
+        out[i] = x[i + 6]
+    a = u[0] / m
+    out[6] = -(Kx / m) * vx + (cphi * sth * cpsi + sphi * spsi) * a + d[0]  # (6)
+    out[7] = -(Ky / m) * vy + (cphi * sth * spsi - sphi * cpsi) * a + d[1]  # (5)
+    out[8] = -(Kz / m) * vz - g + cphi * cth * a + d[2]  # (4)
+    out[9] = (((Iy - Iz) * dtheta * dpsi - Jr * omega_r * dtheta - Kphi * dphi * abs(dphi)) / Ix
+              + (l / Ix) * u[1] + d[3])  # (1)
+    out[10] = (((Iz - Ix) * dphi * dpsi + Jr * omega_r * dphi - Ktheta * dtheta * abs(dtheta)) / Iy
+               + (l / Iy) * u[2] + d[4])  # (2)
+    out[11] = (((Ix - Iy) * dphi * dtheta - Kpsi * dpsi * abs(dpsi)) / Iz
+               + u[3] / Iz + d[5])  # (3)
+
+
+@njit(cache=True, nogil=True)
+def _rhs_batch(x, u, omega_r, d, P):
+    B = x.shape[0]
+    out = np.empty_like(x)
+    for b in range(B):
+        _rhs_row(out[b], x[b], u[b], omega_r[b], d[b if d.shape[0] > 1 else 0],
+                 P[b if P.shape[0] > 1 else 0])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _rk_batch(x, u, omega_r, d_stages, P, h, A, bw, c):
+    """One explicit Runge–Kutta step of the quadrotor for every member (fused fast path)."""
+    B, n = x.shape
+    s = bw.shape[0]
+    out = np.empty_like(x)
+    k = np.empty((s, n))
+    yi = np.empty(n)
+    for b in range(B):
+        Pb = P[b if P.shape[0] > 1 else 0]
+        for i in range(s):
+            for q in range(n):
+                acc = x[b, q]
+                for j in range(i):
+                    acc += h * A[i, j] * k[j, q]
+                yi[q] = acc
+            di = d_stages[i]
+            _rhs_row(k[i], yi, u[b], omega_r[b], di[b if di.shape[0] > 1 else 0], Pb)
+        for q in range(n):
+            acc = x[b, q]
+            for i in range(s):
+                acc += h * bw[i] * k[i, q]
+            out[b, q] = acc
+    return out
+
+
+def quad_rhs(t, x, u, omega_r, delta, p):
     """Time derivative of the state, SPEC eq. (1)–(6) with the corrections of SPEC §13.
 
     Parameters
@@ -47,10 +118,10 @@ def quad_rhs(t, x, u, omega_r, delta, p: QuadParams):
         Applied inputs ``[u1, u2, u3, u4]`` (N, N, N, N·m).
     omega_r : ndarray, shape (B,)
         Net rotor spin Ω_r = ω1 + ω3 − ω2 − ω4, rad/s.
-    delta : ndarray, shape (B, 6)
+    delta : ndarray, shape (B, 6) or (1, 6)
         Additive accelerations on ``[x, y, z, φ, θ, ψ]`` (m/s², rad/s²).
-    p : QuadParams
-        True vehicle parameters (floats or ``(B,)`` arrays).
+    p : QuadParams or ndarray
+        True vehicle parameters (floats or ``(B,)`` arrays), or :func:`pack_params` of them.
 
     Returns
     -------
@@ -65,27 +136,34 @@ def quad_rhs(t, x, u, omega_r, delta, p: QuadParams):
     >>> float(np.abs(quad_rhs(0.0, x, u, np.zeros(1), np.zeros((1, 6)), p)).max())
     0.0
     """
-    phi, theta, psi = x[:, 3], x[:, 4], x[:, 5]
-    vx, vy, vz, dphi, dtheta, dpsi = (x[:, i] for i in range(6, 12))
-    u1, u2, u3, u4 = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    cth, sth = np.cos(theta), np.sin(theta)
-    cpsi, spsi = np.cos(psi), np.sin(psi)
+    P = p if isinstance(p, np.ndarray) else p.packed
+    f = np.ascontiguousarray
+    return _rhs_batch(f(x, dtype=float), f(u, dtype=float), f(omega_r, dtype=float),
+                      f(delta, dtype=float), P)
 
-    out = np.empty_like(x)
-    out[:, 0:6] = x[:, 6:12]
-    a = u1 / p.m
-    out[:, 6] = -(p.Kx / p.m) * vx + (cphi * sth * cpsi + sphi * spsi) * a + delta[:, 0]  # (6)
-    out[:, 7] = -(p.Ky / p.m) * vy + (cphi * sth * spsi - sphi * cpsi) * a + delta[:, 1]  # (5)
-    out[:, 8] = -(p.Kz / p.m) * vz - p.g + cphi * cth * a + delta[:, 2]  # (4)
-    out[:, 9] = (((p.Iy - p.Iz) * dtheta * dpsi - p.Jr * omega_r * dtheta
-                  - p.Kphi * dphi * np.abs(dphi)) / p.Ix + (p.l / p.Ix) * u2 + delta[:, 3])  # (1)
-    out[:, 10] = (((p.Iz - p.Ix) * dphi * dpsi + p.Jr * omega_r * dphi
-                   - p.Ktheta * dtheta * np.abs(dtheta)) / p.Iy + (p.l / p.Iy) * u3
-                  + delta[:, 4])  # (2)
-    out[:, 11] = (((p.Ix - p.Iy) * dphi * dtheta - p.Kpsi * dpsi * np.abs(dpsi)) / p.Iz
-                  + u4 / p.Iz + delta[:, 5])  # (3)
-    return out
+
+def rk_quad_step(x, u, omega_r, d_stages, P, h, tableau):
+    """Advance the quadrotor by one step of ``tableau`` holding ``u`` (SPEC §12), all members.
+
+    The fused fast path of :func:`quadsmc.integrators.rk_step` applied to :func:`quad_rhs`
+    (the tests check that both agree).
+
+    Parameters
+    ----------
+    x : ndarray, shape (B, 12)
+    u : ndarray, shape (B, 4)
+    omega_r : ndarray, shape (B,)
+    d_stages : ndarray, shape (s, B or 1, 6)
+        Disturbances at the stage times ``t + c_i h``.
+    P : ndarray, shape (B or 1, 13)
+        :func:`pack_params` of the true parameters.
+    h : float
+    tableau : Tableau
+    """
+    A, bw, c = tableau.arrays()
+    f = np.ascontiguousarray
+    return _rk_batch(f(x, dtype=float), f(u, dtype=float), f(omega_r, dtype=float),
+                     f(d_stages, dtype=float), P, float(h), A, bw, c)
 
 
 def subsystem_terms(x, p: QuadParams, omega_r=None):

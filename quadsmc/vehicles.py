@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 
 import numpy as np
 
@@ -24,6 +25,9 @@ __all__ = [
 
 G = 9.81
 """Gravitational acceleration, m/s² (PARAMS.md)."""
+
+#: Column order of :attr:`QuadParams.packed`.
+PACKED_COLUMNS = ("m", "l", "Ix", "Iy", "Iz", "Jr", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi", "g")
 
 #: Parameters scaled by the parametric uncertainty Δ of SPEC §10: mass, inertias, rotor
 #: inertia and the six drag coefficients. Geometry (l) and the rotor coefficients are known.
@@ -118,6 +122,19 @@ class QuadParams:
     def has_rotors(self) -> bool:
         """True when the rotor coefficients Kp, Cd are known (needed for Ω_r and ``rotors``)."""
         return bool(np.all(np.asarray(self.Kp) > 0) and np.all(np.asarray(self.Cd) > 0))
+
+    @cached_property
+    def packed(self) -> np.ndarray:
+        """The model's parameters as a float array ``(1, 13)`` or ``(B, 13)``, columns
+        :data:`PACKED_COLUMNS` (what the compiled plant kernels read; computed once)."""
+        cols = [np.asarray(getattr(self, k), dtype=float) for k in PACKED_COLUMNS]
+        n = max(c.size for c in cols)
+        return np.ascontiguousarray(np.stack([np.broadcast_to(c, (n,)) for c in cols], axis=1))
+
+    @property
+    def batch_size(self) -> int:
+        """1 for one vehicle, B when any field is an array of B members."""
+        return int(self.packed.shape[0])
 
     def hover_thrust(self):
         """Total thrust that balances gravity, N."""

@@ -222,3 +222,20 @@ def test_unknown_preset_lists_known():
 def test_hover_speed_matches_params_md():
     assert P.hover_omega() == pytest.approx(246.6, abs=0.1)
     assert isinstance(P, QuadParams)
+
+
+def test_fused_rk_kernel_equals_generic_rk_step():
+    from quadsmc.plant import rk_quad_step
+
+    rng = np.random.default_rng(4)
+    B = 7
+    x = rng.normal(scale=0.5, size=(B, 12))
+    u = rng.normal(size=(B, 4))
+    om = rng.normal(scale=100, size=B)
+    d = rng.normal(size=(4, B, 6))
+    p = apply_uncertainty(P, {"m": rng.uniform(0.7, 1.3, B)})
+    for tab in METHODS.values():
+        stages = [(u, om, d[i]) for i in range(tab.n_stages)]
+        ref = rk_step(lambda t, y, uu, oo, dd: quad_rhs(t, y, uu, oo, dd, p), 0.0, x, 1e-2, tab, stages)
+        fast = rk_quad_step(x, u, om, d[:tab.n_stages], p.packed, 1e-2, tab)
+        assert np.allclose(fast, ref, rtol=1e-13, atol=1e-13)

@@ -1,0 +1,142 @@
+"""The ``quadsmc`` command line.
+
+A user's mistake (bad file, unknown name, invalid value) prints one message naming the field,
+the value and what was expected, and exits with status 2 — never a traceback.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+
+__all__ = ["main", "cli"]
+
+USER_ERRORS = (ValueError, TypeError, KeyError)
+
+
+class UsageFailure(click.ClickException):
+    """A user's mistake: printed as ``error: …`` and exit status 2."""
+
+    exit_code = 2
+
+    def show(self, file=None):
+        click.echo(f"error: {self.message}", err=True)
+
+
+@contextlib.contextmanager
+def user_input(what: str = ""):
+    """Turn a validation error raised while reading the user's input into :class:`UsageFailure`."""
+    try:
+        yield
+    except USER_ERRORS as exc:
+        msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+        raise UsageFailure(f"{what}{msg}") from None
+
+
+def _progress(description: str):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("{task.description}"), BarColumn(),
+                    TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn(),
+                    transient=True, disable=not sys.stderr.isatty(),
+                    console=None)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="quadsmc")
+def cli():
+    """Robust adaptive sliding-mode control of quadrotors (NN-FISMC, NN-BFTSMC and baselines)."""
+
+
+@cli.command()
+@click.argument("scenario")
+@click.option("--controller", "controller_name", default=None,
+              help="Controller name (see `quadsmc controllers`); default: the scenario's.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output folder (default runs/SCENARIO/CONTROLLER).")
+@click.option("--batch", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Number of vehicles (uncertainty draws when the scenario's mode is uniform).")
+def simulate(scenario, controller_name, out_dir, batch):
+    """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
+    from rich.console import Console
+
+    from .scenario import load_scenario
+    from .simulate import build_controller
+    from .simulate import simulate as run
+
+    with user_input():
+        sc = load_scenario(scenario)
+        ctrl = build_controller(sc, controller_name)
+        params = sc.true_params(batch)
+    out_dir = out_dir or Path("runs") / sc.name / ctrl.name.replace("+", "_").replace(":", "_")
+    with _progress("simulate") as bar:
+        task = bar.add_task(f"{sc.name} / {ctrl.name}", total=sc.simulation.n_steps)
+        res = run(sc, ctrl, batch=batch, params=params,
+                  progress=lambda k, n: bar.update(task, completed=k))
+    res.save(out_dir / "results.h5")
+    table = res.metrics()
+    from .results import atomic_write
+
+    atomic_write(out_dir / "metrics.csv", lambda p: table.to_csv(p, index=False))
+    res.plot(out_dir / "run", member=0)
+    console = Console()
+    console.print(f"[bold]{sc.name}[/] / {ctrl.name}: {res.message}")
+    _print_summary(console, table)
+    console.print(f"wrote {out_dir}/results.h5, metrics.csv, run.png")
+    if not res.success:
+        sys.exit(1)
+
+
+def _print_summary(console, table):
+    from rich.table import Table
+
+    keep = table[table["metric"].isin(["rmse", "sse", "rise_time", "settling_time", "overshoot"])]
+    if "member" in keep:
+        keep = keep.groupby(["channel", "metric"], as_index=False)["value"].mean()
+    pivot = keep.pivot_table(index="channel", columns="metric", values="value", sort=False)
+    t = Table(title="metrics (SPEC §11; rise/settling in s, overshoot in %)")
+    t.add_column("channel")
+    for c in pivot.columns:
+        t.add_column(c, justify="right")
+    for ch, row in pivot.iterrows():
+        t.add_row(ch, *(f"{v:.4g}" for v in row.values))
+    console.print(t)
+
+
+@cli.command()
+def controllers():
+    """List the registered controllers, one line each."""
+    from .controllers import registered
+
+    for name, kind, summary in registered():
+        click.echo(f"{name:<12} {kind:<9} {summary}")
+    click.echo("Pair a position and an attitude controller as POSITION+ATTITUDE, "
+               "e.g. pid-pos+pid-att; user classes as module:Class.")
+
+
+@cli.command()
+def scenarios():
+    """List the built-in scenarios."""
+    from .scenario import builtin_scenarios, load_scenario
+
+    for name in builtin_scenarios():
+        first = (load_scenario(name).description.strip().splitlines() or [""])[0]
+        click.echo(f"{name:<18} {first}")
+
+
+def main(argv=None):
+    """Entry point of the ``quadsmc`` script."""
+    try:
+        cli.main(args=argv, prog_name="quadsmc", standalone_mode=True)
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,1 @@
+"""Figures and reports drawn from results (never from inside the simulator)."""

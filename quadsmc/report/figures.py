@@ -1,0 +1,82 @@
+"""Figures of runs: states against references and inputs. Simulation code never draws."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_run", "save_figure"]
+
+_LABELS = {
+    "x": "x [m]", "y": "y [m]", "z": "z [m]",
+    "phi": "φ [rad]", "theta": "θ [rad]", "psi": "ψ [rad]",
+    "u1": "u1 [N]", "u2": "u2 [N]", "u3": "u3 [N]", "u4": "u4 [N·m]",
+}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path, formats=("png",)) -> list[Path]:
+    """Save ``fig`` atomically next to ``path`` in each format; returns the written paths."""
+    from ..results import atomic_write
+
+    written = []
+    for fmt in formats:
+        target = Path(path).with_suffix(f".{fmt}")
+        atomic_write(target, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=120,
+                                                               bbox_inches="tight"))
+        written.append(target)
+    return written
+
+
+def plot_run(result, path=None, member: int = 0, formats=("png",)):
+    """States against references (left) and inputs (right) of one batch member.
+
+    Returns the matplotlib figure; with ``path``, also saves it (atomically).
+    """
+    plt = _pyplot()
+    t = result.t
+    x = result.x[member]
+    fig, axes = plt.subplots(4, 3, figsize=(13, 9), sharex=True)
+    att_ref = result.signals.get("att_ref")
+    for i, ch in enumerate(("x", "y", "z", "phi", "theta", "psi")):
+        ax = axes[i % 3, i // 3] if i < 3 else axes[i - 3, 1]
+        ax.plot(t, x[:, i], label="actual")
+        if ch in ("x", "y", "z"):
+            ax.plot(t, result.ref.r[:, i], "--", label="desired")
+        elif ch == "psi":
+            ax.plot(t, result.ref.r[:, 3], "--", label="desired")
+        elif att_ref is not None:
+            j = 0 if ch == "phi" else 1
+            ax.plot(t[:-1], att_ref[member, :, j], "--", label="commanded (filtered)")
+        ax.set_ylabel(_LABELS[ch])
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    for i in range(4):
+        ax = axes[i, 2]
+        ax.plot(t[:-1], result.u[member, :, i], lw=0.8)
+        ax.set_ylabel(_LABELS[f"u{i + 1}"])
+        ax.grid(alpha=0.3)
+    speed = np.linalg.norm(x[:, 6:9], axis=1)
+    axes[3, 0].plot(t, speed)
+    axes[3, 0].set_ylabel("speed [m/s]")
+    axes[3, 0].grid(alpha=0.3)
+    axes[3, 1].axis("off")
+    axes[3, 1].text(0.0, 0.5, f"controller: {result.controller}\nstatus: {result.message}",
+                    fontsize=9, va="center")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{result.meta.get('scenario', {}).get('name', '')} — {result.controller}")
+    fig.tight_layout()
+    if path is not None:
+        save_figure(fig, path, formats)
+        plt.close(fig)
+    return fig

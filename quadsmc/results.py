@@ -1,0 +1,276 @@
+"""Simulation results: :class:`SimResult`, its HDF5 file format and its metrics table.
+
+A results file is plain HDF5 (readable by h5py, h5dump, MATLAB, HDFView, …): datasets
+``t, x, u, u_cmd, ref/r, ref/dr, ref/ddr, infeasible, saturated, diverged, diverged_at,
+signals/<name>`` and attributes ``controller, status, message`` plus ``meta`` (JSON: the
+scenario, seed, quadsmc version, git commit, controller configuration, parameters). Files
+are written to a temporary name and renamed, so a crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics as _m
+from .controllers.base import Track
+
+__all__ = ["SimResult", "load_results", "run_metadata", "atomic_write", "git_commit"]
+
+_REF_INDEX = {"x": 0, "y": 1, "z": 2, "psi": 3}
+
+
+def git_commit() -> str | None:
+    """The commit of the quadsmc source tree, when it is a git checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+                             capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def run_metadata(scenario, controller, params, *, seed, batch) -> dict:
+    """What a result carries about how it was made."""
+    from . import __version__
+
+    return {
+        "scenario": scenario.to_dict(),
+        "seed": seed,
+        "batch": batch,
+        "quadsmc_version": __version__,
+        "git_commit": git_commit(),
+        "controller": controller.config(),
+        "nominal_params": scenario.nominal_params().as_dict(),
+        "true_params": params.as_dict(),
+    }
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(tmp_path)`` then rename onto ``path`` (same folder, so the rename is atomic)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+@dataclass
+class SimResult:
+    """The logged run of a batch of ``B`` vehicles over ``N`` control steps (SPEC §12).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+        Control times, s.
+    x : ndarray, shape (B, N+1, 12)
+        States at the control times (a diverged member stays frozen at its last state).
+    u, u_cmd : ndarray, shape (B, N, 4)
+        Applied and commanded inputs held over each control step.
+    ref : Track
+        References ``[x, y, z, ψ]`` with derivatives, arrays of shape ``(N+1, 4)``.
+    signals : dict of str to ndarray
+        The controller's internal signals, ``(B, N, …)``.
+    infeasible, saturated : ndarray of bool, shape (B, N)
+        A step needed a negative ω² (SPEC §2) / hit a rotor limit.
+    diverged : ndarray of bool, shape (B,)
+    diverged_at : ndarray, shape (B,)
+        Time of divergence, s (NaN when it did not).
+    diverged_reason : list of str
+    status : str
+        ``"finished"``, ``"partial"`` (some members diverged) or ``"failed"`` (all did).
+    message : str
+    controller : str
+    meta : dict
+        Scenario, seed, versions, controller configuration, parameters.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    ref: Track
+    signals: dict
+    infeasible: np.ndarray
+    saturated: np.ndarray
+    diverged: np.ndarray
+    diverged_at: np.ndarray
+    diverged_reason: list
+    status: str
+    message: str
+    controller: str
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """True when no member diverged."""
+        return self.status == "finished"
+
+    @property
+    def batch(self) -> int:
+        return self.x.shape[0]
+
+    # -- errors --------------------------------------------------------------------------
+    def errors(self, raw: bool = False) -> dict[str, np.ndarray]:
+        """Tracking errors per channel ``x, y, z, phi, theta, psi``, each ``(B, N+1)``.
+
+        Position, altitude and yaw against the reference; roll and pitch against the filtered
+        commands the inner loop tracks (``raw=True``: the unfiltered commands; SPEC §11). The
+        command of step k is known after step k, so the last sample repeats the previous one.
+        A controller that exposes no ``att_ref`` signal gets NaN roll and pitch errors.
+        """
+        from .controllers.base import wrap_angle
+
+        out = {}
+        for ch, i in (("x", 0), ("y", 1), ("z", 2)):
+            out[ch] = self.x[:, :, i] - self.ref.r[None, :, i]
+        out["psi"] = wrap_angle(self.x[:, :, 5] - self.ref.r[None, :, 3])
+        key = "att_ref_raw" if raw else "att_ref"
+        att = self.signals.get(key)
+        if att is None:
+            out["phi"] = out["theta"] = np.full_like(out["x"], np.nan)
+        else:
+            att = np.concatenate([att, att[:, -1:]], axis=1)
+            out["phi"] = self.x[:, :, 3] - att[:, :, 0]
+            out["theta"] = self.x[:, :, 4] - att[:, :, 1]
+        return {c: out[c] for c in _m.ERROR_CHANNELS}
+
+    def step_channels(self) -> dict[str, float]:
+        """Channels whose reference is a constant step (x, y in the paper), with the target."""
+        sc = self.meta.get("scenario", {}).get("reference", {})
+        steps = {}
+        for ch in ("x", "y"):
+            v = sc.get(ch, 0.0)
+            try:
+                target = float(v)
+            except (TypeError, ValueError):
+                continue
+            x0 = self.x[0, 0, _REF_INDEX[ch]]
+            if target != x0:
+                steps[ch] = target
+        return steps
+
+    def metrics(self, member: int | None = None):
+        """The SPEC §11 metrics as a long table (see :mod:`quadsmc.metrics`).
+
+        Columns ``controller, channel, metric, value`` (plus ``member`` when the batch has
+        more than one). Performance metrics of a diverged member are NaN; its ``diverged``
+        is 1 and ``diverged_at`` the time.
+        """
+        t = self.t
+        errs = self.errors()
+        members = range(self.batch) if member is None else [member]
+        bad = self.diverged
+        per: dict[tuple[str, str], np.ndarray] = {}
+        for ch, e in errs.items():
+            for k, v in _m.error_metrics(t, e).items():
+                per[(ch, k)] = v
+        for ch, target in self.step_channels().items():
+            y = self.x[:, :, _REF_INDEX[ch]]
+            for k, v in _m.step_metrics(t, y, target=target).items():
+                per[(ch, k)] = v
+        tu = t[:-1]
+        for i, ch in enumerate(_m.INPUT_CHANNELS):
+            for k, v in _m.input_metrics(tu, self.u[:, :, i]).items():
+                per[(ch, k)] = v
+        for key in per:
+            per[key] = np.where(bad, np.nan, per[key])
+        per[("all", "infeasible_fraction")] = _m.fraction(self.infeasible)
+        tl = self.signals.get("tilt_limited")
+        per[("all", "tilt_limited_fraction")] = (_m.fraction(tl.astype(bool)) if tl is not None
+                                                 else np.zeros(self.batch))
+        per[("all", "diverged")] = bad.astype(float)
+        per[("all", "diverged_at")] = self.diverged_at
+        rows = []
+        for b in members:
+            for (ch, metric), v in per.items():
+                row = {"controller": self.controller, "channel": ch, "metric": metric}
+                if self.batch > 1:
+                    row["member"] = b
+                row["value"] = float(v[b])
+                rows.append(row)
+        return _m.to_long(rows)
+
+    # -- conversions ----------------------------------------------------------------------
+    def to_pandas(self, member: int = 0):
+        """One member's time series as a DataFrame indexed by time (states, inputs, references)."""
+        import pandas as pd
+
+        from .plant import STATE_NAMES
+
+        data = {name: self.x[member, :, i] for i, name in enumerate(STATE_NAMES)}
+        for i in range(4):
+            data[f"u{i + 1}"] = np.append(self.u[member, :, i], np.nan)
+        for i, ch in enumerate(("x", "y", "z", "psi")):
+            data[f"{ch}_ref"] = self.ref.r[:, i]
+        return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
+
+    def plot(self, path=None, member: int = 0):
+        """Figure of states and inputs (drawn by :mod:`quadsmc.report.figures`)."""
+        from .report.figures import plot_run
+
+        return plot_run(self, path=path, member=member)
+
+    # -- files ----------------------------------------------------------------------------
+    def save(self, path) -> Path:
+        """Write the HDF5 results file atomically; returns its path."""
+        import h5py
+
+        def write(tmp):
+            with h5py.File(tmp, "w") as f:
+                opts = dict(compression="gzip", compression_opts=4, shuffle=True)
+                for name in ("t", "x", "u", "u_cmd", "infeasible", "saturated", "diverged",
+                             "diverged_at"):
+                    arr = np.asarray(getattr(self, name))
+                    f.create_dataset(name, data=arr, **(opts if arr.ndim > 1 else {}))
+                g = f.create_group("ref")
+                for name, arr in zip(("r", "dr", "ddr"), self.ref):
+                    g.create_dataset(name, data=arr)
+                s = f.create_group("signals")
+                for name, arr in self.signals.items():
+                    s.create_dataset(name, data=np.asarray(arr), **opts)
+                f.attrs["controller"] = self.controller
+                f.attrs["status"] = self.status
+                f.attrs["message"] = self.message
+                f.attrs["diverged_reason"] = json.dumps(self.diverged_reason)
+                f.attrs["meta"] = json.dumps(self.meta, default=str)
+                f.attrs["format"] = "quadsmc-results-1"
+
+        return atomic_write(Path(path), write)
+
+
+def load_results(path) -> SimResult:
+    """Read a results file written by :meth:`SimResult.save`.
+
+    Raises
+    ------
+    ValueError
+        If the file is not a quadsmc results file.
+    """
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != "quadsmc-results-1":
+            raise ValueError(f"results file {str(path)!r}: expected format 'quadsmc-results-1'")
+        arrays = {name: f[name][()] for name in ("t", "x", "u", "u_cmd", "infeasible",
+                                                  "saturated", "diverged", "diverged_at")}
+        ref = Track(*(f["ref"][n][()] for n in ("r", "dr", "ddr")))
+        signals = {name: f["signals"][name][()] for name in f["signals"]}
+        attrs = dict(f.attrs)
+    return SimResult(ref=ref, signals=signals, controller=str(attrs["controller"]),
+                     status=str(attrs["status"]), message=str(attrs["message"]),
+                     diverged_reason=json.loads(attrs["diverged_reason"]),
+                     meta=json.loads(attrs["meta"]), **arrays)

@@ -1,0 +1,336 @@
+"""Scenario files: TOML validated with pydantic into a :class:`Scenario`.
+
+A scenario says everything a run needs: simulation grid and seed, vehicle and its
+uncertainty, actuators, initial state, references, disturbances, sensors and the controller.
+Unknown keys are errors. A file may ``include`` other TOML files (paths relative to it) whose
+tables are merged under its own, e.g. a file of tuned gains.
+
+Built-in scenarios ship inside the package (``quadsmc/scenarios``) and can be named without
+a path: ``load_scenario("paper-shaped")``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .disturbances import Disturbance
+from .expressions import ExpressionError
+from .plant import Actuators, DISTURBANCE_CHANNELS
+from .references import Reference
+from .vehicles import UNCERTAIN_FIELDS, QuadParams, apply_uncertainty, preset, sample_uncertainty
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "builtin_scenarios", "scenario_from_dict"]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message names the field, the value and what was expected."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SimulationConfig(_Strict):
+    """``[simulation]``: time grid, seed, divergence bound (SPEC §10–§12)."""
+
+    duration: float = Field(gt=0, description="run length, s")
+    dt: float = Field(gt=0, description="plant step, s")
+    control_every: int = Field(1, ge=1, description="plant steps per control step")
+    seed: int = Field(0, ge=0)
+    divergence_bound: float = Field(50.0, gt=0, description="position error that counts as diverged, m")
+    method: Literal["rk4", "heun", "euler"] = "rk4"
+
+    @model_validator(mode="after")
+    def _whole_steps(self):
+        n = self.duration / (self.dt * self.control_every)
+        if abs(n - round(n)) > 1e-9 * max(1.0, n):
+            raise ValueError(
+                f"simulation.duration = {self.duration}: expected a whole number of control "
+                f"steps of {self.dt * self.control_every} s")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control steps."""
+        return int(round(self.duration / (self.dt * self.control_every)))
+
+
+class VehicleConfig(_Strict):
+    """``[vehicle]``: a preset of PARAMS.md, optionally with fields overridden."""
+
+    preset: str | None = "labbadi"
+    m: float | None = None
+    l: float | None = None
+    Ix: float | None = None
+    Iy: float | None = None
+    Iz: float | None = None
+    Jr: float | None = None
+    Kp: float | None = None
+    Cd: float | None = None
+    Kx: float | None = None
+    Ky: float | None = None
+    Kz: float | None = None
+    Kphi: float | None = None
+    Ktheta: float | None = None
+    Kpsi: float | None = None
+    omega_min: float | None = None
+    omega_max: float | None = None
+    tau_m: float | None = None
+
+    def params(self) -> QuadParams:
+        overrides = {k: v for k, v in self.model_dump().items() if k != "preset" and v is not None}
+        if self.preset is None:
+            missing = [k for k in ("m", "l", "Ix", "Iy", "Iz") if k not in overrides]
+            if missing:
+                raise ValueError(f"vehicle.{missing[0]}: missing; expected a value when no preset is named")
+            return QuadParams(**overrides, name="custom")
+        base = preset(self.preset)
+        return base.replace(**overrides) if overrides else base
+
+
+class UncertaintyConfig(_Strict):
+    """``[uncertainty]``: the true plant relative to the nominal one (SPEC §10).
+
+    ``mode = "fixed"`` scales every uncertain parameter by ``1 + delta``; ``"uniform"`` draws
+    each factor in ``[1 − delta, 1 + delta]`` from the scenario seed; ``factors`` names
+    factors per parameter explicitly (taking precedence).
+    """
+
+    delta: float = Field(0.0, ge=0, lt=1)
+    mode: Literal["fixed", "uniform"] = "fixed"
+    factors: dict[str, float] = Field(default_factory=dict)
+
+    @field_validator("factors")
+    @classmethod
+    def _known(cls, v):
+        for k, f in v.items():
+            if k not in UNCERTAIN_FIELDS:
+                raise ValueError(f"uncertainty.factors.{k}: expected one of {', '.join(UNCERTAIN_FIELDS)}")
+            if not f > 0:
+                raise ValueError(f"uncertainty.factors.{k} = {f}: expected a factor > 0")
+        return v
+
+
+class ActuatorConfig(_Strict):
+    """``[actuators]``: actuator mode (SPEC §2) and the tilt limit (SPEC §4)."""
+
+    mode: Literal["ideal", "rotors"] = "ideal"
+    tilt_max_deg: float = Field(45.0, gt=0, lt=90)
+    omega_min: float | None = Field(None, ge=0)
+    omega_max: float | None = Field(None, gt=0)
+    tau_m: float | None = Field(None, ge=0)
+
+    def actuators(self) -> Actuators:
+        return Actuators(self.mode, self.omega_min, self.omega_max, self.tau_m)
+
+
+class InitialConfig(_Strict):
+    """``[initial]``: the initial state ``[x, y, z, φ, θ, ψ, ẋ, ẏ, ż, φ̇, θ̇, ψ̇]`` (SPEC §1)."""
+
+    state: list[float] = Field(default_factory=lambda: [0.0] * 12)
+
+    @field_validator("state")
+    @classmethod
+    def _twelve(cls, v):
+        if len(v) != 12 or not all(math.isfinite(s) for s in v):
+            raise ValueError(f"initial.state = {v}: expected 12 finite numbers")
+        if abs(v[3]) >= math.pi / 2 or abs(v[4]) >= math.pi / 2:
+            raise ValueError(f"initial.state: roll/pitch {v[3]}, {v[4]}: expected |angle| < π/2")
+        return v
+
+
+class ReferenceConfig(_Strict):
+    """``[reference]``: expressions in ``t`` for x, y, z (m) and ψ (rad); optional prefilter."""
+
+    x: str | float = 0.0
+    y: str | float = 0.0
+    z: str | float = 0.0
+    psi: str | float = 0.0
+    prefilter_omega: float | None = Field(None, gt=0, description="SPEC §4 prefilter bandwidth, rad/s")
+
+
+class DisturbanceConfig(_Strict):
+    """``[disturbance]``: additive accelerations per channel and the reading of the paper."""
+
+    reading: str = ""
+    x: str | float | None = None
+    y: str | float | None = None
+    z: str | float | None = None
+    phi: str | float | None = None
+    theta: str | float | None = None
+    psi: str | float | None = None
+
+    def disturbance(self) -> Disturbance:
+        ch = {c: getattr(self, c) for c in DISTURBANCE_CHANNELS if getattr(self, c) is not None}
+        return Disturbance(ch, reading=self.reading)
+
+
+class SensorConfig(_Strict):
+    """``[sensors]``: white measurement noise, one standard deviation per state entry."""
+
+    noise_std: list[float] = Field(default_factory=lambda: [0.0] * 12)
+
+    @field_validator("noise_std")
+    @classmethod
+    def _twelve(cls, v):
+        if len(v) != 12 or any(not (math.isfinite(s) and s >= 0) for s in v):
+            raise ValueError(f"sensors.noise_std = {v}: expected 12 finite numbers >= 0")
+        return v
+
+
+class ControllerConfig(_Strict):
+    """``[controller]``: a registered name (or ``module:Class``) and gain overrides.
+
+    ``gains`` for a whole-vehicle controller; ``position`` and ``attitude`` for the two parts
+    of a ``POSITION+ATTITUDE`` pairing; ``cascade`` for the SPEC §4 settings (the tilt limit
+    comes from ``[actuators]``).
+    """
+
+    name: str = "pid"
+    gains: dict[str, Any] = Field(default_factory=dict)
+    position: dict[str, Any] = Field(default_factory=dict)
+    attitude: dict[str, Any] = Field(default_factory=dict)
+    cascade: dict[str, Any] = Field(default_factory=dict)
+
+
+class Scenario(_Strict):
+    """A validated scenario. Build with :func:`load_scenario` or :func:`scenario_from_dict`.
+
+    Examples
+    --------
+    >>> sc = load_scenario("hover")
+    >>> sc.simulation.n_steps > 0
+    True
+    """
+
+    name: str
+    description: str = ""
+    include: list[str] = Field(default_factory=list)
+    simulation: SimulationConfig
+    vehicle: VehicleConfig = VehicleConfig()
+    uncertainty: UncertaintyConfig = UncertaintyConfig()
+    actuators: ActuatorConfig = ActuatorConfig()
+    initial: InitialConfig = InitialConfig()
+    reference: ReferenceConfig = ReferenceConfig()
+    disturbance: DisturbanceConfig = DisturbanceConfig()
+    sensors: SensorConfig = SensorConfig()
+    controller: ControllerConfig = ControllerConfig()
+    montecarlo: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _build_parts(self):
+        # Parse expressions and parameters now, so a bad file fails at load time, not mid-run.
+        self.nominal_params()
+        self.reference_model()
+        self.disturbance.disturbance()
+        return self
+
+    # -- the parts a simulation needs -------------------------------------------------------
+    def nominal_params(self) -> QuadParams:
+        """The parameters the controllers know."""
+        return self.vehicle.params()
+
+    def true_params(self, batch: int = 1, rng: np.random.Generator | None = None) -> QuadParams:
+        """The plant's parameters after uncertainty (SPEC §10); ``(B,)`` arrays for ``uniform``."""
+        u = self.uncertainty
+        nominal = self.nominal_params()
+        if u.mode == "uniform" and u.delta > 0:
+            rng = rng if rng is not None else np.random.default_rng(self.simulation.seed)
+            factors = sample_uncertainty(u.delta, batch, rng)
+        else:
+            factors = {k: 1.0 + u.delta for k in UNCERTAIN_FIELDS}
+        factors.update(u.factors)
+        if all(np.all(np.asarray(f) == 1.0) for f in factors.values()):
+            return nominal
+        return apply_uncertainty(nominal, factors)
+
+    def reference_model(self) -> Reference:
+        r = self.reference
+        return Reference(r.x, r.y, r.z, r.psi, prefilter_omega=r.prefilter_omega)
+
+    def to_dict(self) -> dict:
+        return self.model_dump(mode="json")
+
+
+def _format_validation(exc: ValidationError, source: str) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"] if not str(p).startswith("function-"))
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key; check its spelling against docs/scenarios.md"
+        elif err["type"] == "missing":
+            msg = "missing; expected a value"
+        val = err.get("input")
+        shown = "" if err["type"] == "missing" or isinstance(val, dict) else f" = {val!r}"
+        lines.append(f"{loc}{shown}: {msg}" if loc else msg)
+    return f"{source}: " + "; ".join(lines)
+
+
+def _merge(base: dict, top: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def scenario_from_dict(data: dict, source: str = "scenario", base_dir: Path | None = None) -> Scenario:
+    """Validate a scenario given as a dict (the parsed TOML).
+
+    Raises
+    ------
+    ScenarioError
+        With one message naming each bad field, its value and what was expected.
+    """
+    data = dict(data)
+    for inc in data.get("include", []):
+        path = (base_dir or Path.cwd()) / inc
+        try:
+            included = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ScenarioError(f"{source}: include = {inc!r}: cannot read ({exc})") from None
+        data = _merge(included, data)
+    try:
+        return Scenario(**data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_validation(exc, source)) from None
+    except (ExpressionError, ValueError, TypeError) as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.name[:-5] for p in resources.files("quadsmc").joinpath("scenarios").iterdir()
+                  if p.name.endswith(".toml"))
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file, or a built-in scenario by name.
+
+    Raises
+    ------
+    ScenarioError
+        File missing or unreadable, TOML syntax, or invalid content.
+    """
+    path = Path(path_or_name)
+    if not path.exists() and path.suffix == "" and str(path_or_name) in builtin_scenarios():
+        path = Path(str(resources.files("quadsmc").joinpath("scenarios", f"{path_or_name}.toml")))
+    if not path.exists():
+        raise ScenarioError(
+            f"scenario = {str(path_or_name)!r}: no such file; expected a TOML file or one of "
+            f"{', '.join(builtin_scenarios())}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML ({exc})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc})") from None
+    return scenario_from_dict(data, source=str(path), base_dir=path.parent)

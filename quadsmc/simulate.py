@@ -1,0 +1,220 @@
+"""The discrete-time loop of SPEC §12: measure, control (zero-order hold), integrate by RK4.
+
+For ``k = 0 … N−1`` at ``t_k = k·dt_c``: measure ``x_k`` (optional noise), the controller
+computes ``u_k`` and advances its state by ``dt_c``; the plant integrates ``control_every``
+steps of ``dt`` holding ``u_k``, disturbances evaluated at the stage times. Each batch member
+is checked for divergence (SPEC §11) after every plant step; a diverged member is frozen at
+its last state and flagged with the time, the others go on.
+"""
+
+from __future__ import annotations
+
+import enum
+import warnings
+
+import numpy as np
+
+from .controllers.base import Track, VehicleController
+from .controllers.registry import make_controller
+from .disturbances import Disturbance
+from .integrators import METHODS
+from .plant import pack_params, rk_quad_step
+from .results import SimResult, run_metadata
+from .scenario import Scenario
+from .vehicles import QuadParams
+
+__all__ = ["simulate", "build_controller", "Divergence", "DISTURBANCE_BLOCK"]
+
+#: Control steps whose stage-time disturbances are evaluated in one vectorized call.
+DISTURBANCE_BLOCK = 512
+
+
+class Divergence(enum.IntEnum):
+    """Why a batch member was stopped (SPEC §11)."""
+
+    NONE = 0
+    NONFINITE = 1
+    TILT = 2
+    POSITION = 3
+
+    @property
+    def message(self) -> str:
+        return {0: "ran to the end", 1: "non-finite state or input",
+                2: "|roll| or |pitch| beyond pi/2",
+                3: "position error beyond the divergence bound"}[int(self)]
+
+
+def build_controller(scenario: Scenario, name: str | None = None) -> VehicleController:
+    """The scenario's controller (or ``name`` with the scenario's gains), on nominal parameters.
+
+    The tilt limit of ``[actuators]`` goes into the cascade settings.
+    """
+    c = scenario.controller
+    dt_c = scenario.simulation.dt * scenario.simulation.control_every
+    cascade = {"tilt_max": float(np.deg2rad(scenario.actuators.tilt_max_deg)), **c.cascade}
+    chosen = name or c.name
+    same = chosen == c.name
+    kwargs = dict(gains=c.gains if same else None,
+                  position_gains=c.position if same else None,
+                  attitude_gains=c.attitude if same else None)
+    if "+" in chosen or chosen == "pid":
+        kwargs["cascade"] = cascade
+    return make_controller(chosen, scenario.nominal_params(), dt_c, **kwargs)
+
+
+def _divergence(x, u, pos_ref, bound):
+    """Divergence code per member (SPEC §11), shape ``(B,)``."""
+    code = np.zeros(x.shape[0], dtype=np.int8)
+    err = np.linalg.norm(x[:, 0:3] - pos_ref, axis=1)
+    code[err > bound] = Divergence.POSITION
+    code[(np.abs(x[:, 3]) > np.pi / 2) | (np.abs(x[:, 4]) > np.pi / 2)] = Divergence.TILT
+    bad = ~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1) | ~np.isfinite(err)
+    code[bad] = Divergence.NONFINITE
+    return code
+
+
+def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
+             batch: int = 1, params: QuadParams | None = None,
+             disturbance: Disturbance | None = None, x0=None,
+             rng: np.random.Generator | None = None, progress=None,
+             log_signals: bool = True) -> SimResult:
+    """Simulate a scenario for a batch of vehicles.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Grid, vehicle, actuators, references, disturbances, sensors and default controller.
+    controller : VehicleController or str, optional
+        A controller instance, a registered name, or ``None`` for the scenario's own.
+    batch : int
+        Number of vehicles ``B``.
+    params : QuadParams, optional
+        True plant parameters (floats or ``(B,)`` arrays); default: the scenario's
+        uncertainty applied to its nominal vehicle.
+    disturbance : Disturbance, optional
+        Overrides the scenario's (e.g. with per-member amplitude and phase draws).
+    x0 : array_like, shape (12,) or (B, 12), optional
+        Initial states; default the scenario's.
+    rng : numpy.random.Generator, optional
+        Source of uncertainty draws and sensor noise; default seeded from the scenario.
+    progress : callable, optional
+        ``progress(k, n)`` called every few hundred steps.
+    log_signals : bool
+        Log the controller's internal signals.
+
+    Returns
+    -------
+    SimResult
+
+    Examples
+    --------
+    >>> from quadsmc import load_scenario
+    >>> sc = load_scenario("hover")
+    >>> res = simulate(sc.model_copy(update={"simulation": sc.simulation.model_copy(
+    ...     update={"duration": 0.1})}))
+    >>> res.x.shape
+    (1, 101, 12)
+    """
+    if batch < 1:
+        raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
+    sim = scenario.simulation
+    dt, n_sub = sim.dt, sim.control_every
+    dt_c = dt * n_sub
+    N = sim.n_steps
+    tableau = METHODS[sim.method]
+    if rng is None:
+        rng = np.random.default_rng(sim.seed)
+    if params is None:
+        params = scenario.true_params(batch, rng)
+    if isinstance(controller, VehicleController):
+        ctrl = controller
+        if abs(ctrl.dt - dt_c) > 1e-12:
+            raise ValueError(f"controller dt = {ctrl.dt}: expected the scenario's control step {dt_c}")
+    else:
+        ctrl = build_controller(scenario, controller)
+    dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
+    act = scenario.actuators.actuators()
+    noise_std = np.asarray(scenario.sensors.noise_std)
+    noisy = bool(np.any(noise_std > 0))
+
+    x = np.empty((batch, 12))
+    x[:] = scenario.initial.state if x0 is None else np.asarray(x0, dtype=float)
+    t = np.arange(N + 1) * dt_c
+    ref = scenario.reference_model().sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+
+    # Logged time-major, so each step writes one contiguous block; returned batch-major.
+    X = np.empty((N + 1, batch, 12))
+    U = np.full((N, batch, 4), np.nan)
+    Ucmd = np.full((N, batch, 4), np.nan)
+    infeasible = np.zeros((N, batch), bool)
+    saturated = np.zeros((N, batch), bool)
+    signals: dict[str, np.ndarray] = {}
+    code = np.zeros(batch, dtype=np.int8)
+    diverged_at = np.full(batch, np.nan)
+    frozen = np.zeros(batch, bool)
+
+    cstate = ctrl.init(batch)
+    astate = act.init(params, batch)
+    c_nodes = np.unique(tableau.c)
+    stage_idx = [int(np.searchsorted(c_nodes, c)) for c in tableau.c]
+    P = pack_params(params, batch)
+
+    X[0] = x
+    status, message = "finished", "ran to the end"
+    block = None
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for k in range(N):
+            if k % DISTURBANCE_BLOCK == 0:
+                kb = np.arange(k, min(k + DISTURBANCE_BLOCK, N))
+                plant_t = (kb[:, None] * n_sub + np.arange(n_sub)[None, :]).ravel() * dt
+                times = (plant_t[:, None] + c_nodes[None, :] * dt).ravel()
+                block = dist.evaluate(times, batch).reshape(kb.size * n_sub, c_nodes.size, -1, 6)
+                block = np.ascontiguousarray(block[:, stage_idx])
+                block_start = k
+            tk = t[k]
+            xm = x + rng.standard_normal(x.shape) * noise_std if noisy else x
+            r_k = Track(ref.r[k][None], ref.dr[k][None], ref.ddr[k][None])
+            u_cmd, cstate = ctrl.step(tk, xm, r_k, cstate)
+            Ucmd[k] = u_cmd
+            for j in range(n_sub):
+                u_app, info = act.apply(u_cmd, astate, params, dt)
+                x_new = rk_quad_step(x, u_app, info["omega_r"], block[(k - block_start) * n_sub + j],
+                                     P, dt, tableau)
+                infeasible[k] |= info["infeasible"]
+                saturated[k] |= info["saturated"]
+                new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), :3], sim.divergence_bound)
+                newly = (new_code > 0) & ~frozen
+                if newly.any():
+                    code[newly] = new_code[newly]
+                    diverged_at[newly] = tk + (j + 1) * dt
+                    frozen |= newly
+                x = np.where(frozen[:, None], x, x_new)
+            U[k] = u_app
+            X[k + 1] = x
+            if log_signals:
+                for name, val in cstate.signals.items():
+                    arr = signals.get(name)
+                    if arr is None:
+                        val = np.asarray(val)
+                        arr = signals[name] = np.full((N, batch) + val.shape[1:], np.nan,
+                                                      dtype=float if val.dtype != bool else bool)
+                    arr[k] = val
+            if progress is not None and k % 500 == 0:
+                progress(k, N)
+            if frozen.all():
+                status, message = "failed", "every member diverged"
+                X[k + 2:] = X[k + 1]
+                break
+    if progress is not None:
+        progress(N, N)
+    if frozen.any() and status != "failed":
+        status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
+    reasons = [Divergence(c).message for c in code]
+    meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
+    bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
+    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
+                     signals={k: bm(v) for k, v in signals.items()},
+                     infeasible=bm(infeasible), saturated=bm(saturated),
+                     diverged=frozen.copy(), diverged_at=diverged_at, diverged_reason=reasons,
+                     status=status, message=message, controller=ctrl.name, meta=meta)
