@@ -1,4 +1,18 @@
-"""quadsmc: robust adaptive sliding-mode control of quadrotors."""
+"""quadsmc: robust adaptive sliding-mode control of quadrotors.
+
+The data flow reads top-down: a :class:`Scenario` (``load_scenario``) names a vehicle
+(:class:`QuadParams`), references, disturbances and a controller (``make_controller``);
+:func:`simulate` runs plant and controller and returns a :class:`SimResult`, whose
+``metrics()`` table and ``plot()`` figure are what the reports are built from.
+
+Examples
+--------
+>>> import quadsmc
+>>> sc = quadsmc.load_scenario("hover")
+>>> ctrl = quadsmc.make_controller("pid", sc.nominal_params(), sc.simulation.dt)
+>>> ctrl.name
+'pid'
+"""
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
@@ -8,3 +22,26 @@ except PackageNotFoundError:  # running from a source tree without installing
     __version__ = "0+unknown"
 
 from .vehicles import *  # noqa: F401,F403
+from .vehicles import __all__ as _vehicles_all
+from .plant import Actuators, mix, quad_rhs, subsystem_terms, unmix
+from .expressions import Expression, ExpressionError
+from .references import Reference, prefilter
+from .disturbances import Disturbance
+from .fractional import FractionalOperator, gl_weights
+from .controllers import (AttitudeController, Cascade, ControllerState, PositionController,
+                          Track, VehicleController, make_controller, register, registered)
+from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_dict
+from .simulate import simulate
+from .results import SimResult, load_results
+from . import metrics
+
+__all__ = [
+    *_vehicles_all,
+    "Actuators", "mix", "unmix", "quad_rhs", "subsystem_terms",
+    "Expression", "ExpressionError", "Reference", "prefilter", "Disturbance",
+    "FractionalOperator", "gl_weights",
+    "AttitudeController", "PositionController", "VehicleController", "Cascade",
+    "ControllerState", "Track", "make_controller", "register", "registered",
+    "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
+    "simulate", "SimResult", "load_results", "metrics",
+]

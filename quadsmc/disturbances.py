@@ -34,8 +34,8 @@ class Disturbance:
     Examples
     --------
     >>> d = Disturbance({"z": "5*cos(4*t)"})
-    >>> d.evaluate(np.array([0.0]), 2).shape
-    (1, 2, 6)
+    >>> d.evaluate(np.array([0.0]), 2).shape  # no per-member draws: broadcasts over the batch
+    (1, 1, 6)
     """
 
     channels: dict = field(default_factory=dict)

@@ -70,7 +70,7 @@ class QuadParams:
     Examples
     --------
     >>> p = preset("labbadi")
-    >>> round(p.hover_omega(), 1)
+    >>> round(float(p.hover_omega()), 1)
     246.6
     """
 
@@ -218,7 +218,7 @@ def apply_uncertainty(nominal: QuadParams, factors) -> QuadParams:
     Examples
     --------
     >>> p = apply_uncertainty(preset("labbadi"), 1.4)
-    >>> round(p.m, 3)
+    >>> round(float(p.m), 3)
     1.036
     """
     if not isinstance(factors, dict):
