@@ -293,10 +293,10 @@ def test_sinusoid_steady_state(memory, alpha):
     y = run(FractionalOperator(alpha, h, (), memory=memory), np.sin(omega * t))
     tail = t >= t[-1] - 2.0
     a, b = fit_sinusoid(t[tail], y[tail], omega)
-    expected = omega**alpha * np.exp(1j * alpha * np.pi / 2)  # sin ωt + απ/2 = Im(e^{j..})
-    # y ≈ Re(expected) sin ωt + Im(expected) cos ωt; GL adds its O(α ω h) error.
+    # ω^α sin(ωt + απ/2) = Re(E) sin ωt + Im(E) cos ωt with E = ω^α e^(jαπ/2).
+    expected = omega**alpha * np.exp(1j * alpha * np.pi / 2)
     err = abs(complex(a, b) - expected) / abs(expected)
-    assert err < abs(alpha) * omega * h + 2e-3, err
+    assert err < abs(alpha) * omega * h + 2e-3, err  # GL's own O(α ω h) error
 
 
 @pytest.mark.parametrize("alpha", [0.2, 0.5, 1.4])
@@ -349,7 +349,8 @@ def test_copy_and_reset(memory):
 def test_nbytes_full_grows_while_others_stay_bounded():
     sizes = {}
     for memory in MEMORY_MODES:
-        op = FractionalOperator(-0.8, 1e-3, (10, 4), memory=memory, **({"window": 64} if memory == "window" else {}))
+        options = {"window": 64} if memory == "window" else {}
+        op = FractionalOperator(-0.8, 1e-3, (10, 4), memory=memory, **options)
         before = op.nbytes
         run(op, np.zeros((300, 10, 4)))
         sizes[memory] = (before, op.nbytes)
