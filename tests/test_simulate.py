@@ -1,0 +1,160 @@
+"""The simulation loop: PID flies, divergence is caught per member, runs are reproducible."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from quadsmc import (Disturbance, apply_uncertainty, load_results, load_scenario, make_controller,
+                     scenario_from_dict, simulate)
+from quadsmc.references import prefilter
+
+HOVER = load_scenario("hover")
+
+
+def short(sc, duration, **sim):
+    return sc.model_copy(update={"simulation": sc.simulation.model_copy(
+        update={"duration": duration, **sim})})
+
+
+def test_pid_holds_hover_within_1cm():
+    res = simulate(HOVER)
+    assert res.success
+    late = res.t >= 5.0
+    err = np.linalg.norm(res.x[0, late, 0:3] - res.ref.r[late, 0:3], axis=1)
+    assert err.max() < 0.01
+
+
+def test_pid_rejects_constant_disturbance_without_steady_error():
+    sc = scenario_from_dict({"name": "d", "simulation": {"duration": 12.0, "dt": 0.002},
+                             "initial": {"state": [0, 0, 1] + [0] * 9},
+                             "reference": {"z": 1}, "disturbance": {"x": 0.5, "z": -1.0}})
+    res = simulate(sc)
+    late = res.t >= 10.0
+    assert np.abs(res.x[0, late, 0]).max() < 5e-3  # the integral removes the offset
+    assert np.abs(res.x[0, late, 2] - 1).max() < 5e-3
+
+
+def test_results_round_trip(tmp_path):
+    res = simulate(short(HOVER, 0.2))
+    path = res.save(tmp_path / "r.h5")
+    back = load_results(path)
+    for name in ("t", "x", "u", "u_cmd", "infeasible", "diverged"):
+        assert np.array_equal(getattr(back, name), getattr(res, name))
+    assert back.meta["scenario"]["name"] == "hover"
+    assert back.meta["quadsmc_version"]
+    assert set(back.signals) == set(res.signals)
+    assert back.metrics().equals(res.metrics())
+
+
+def test_same_seed_is_bit_identical_and_noise_depends_on_seed():
+    sc = short(HOVER, 0.5)
+    sc = sc.model_copy(update={"sensors": sc.sensors.model_copy(update={"noise_std": [1e-3] * 12})})
+    a, b = simulate(sc), simulate(sc)
+    assert np.array_equal(a.x, b.x)
+    c = simulate(sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"seed": 1})}))
+    assert not np.array_equal(a.x, c.x)
+
+
+def test_batch_members_are_independent():
+    sc = short(HOVER, 0.5)
+    rng = np.random.default_rng(0)
+    B = 20
+    factors = {"m": rng.uniform(0.8, 1.2, B), "Ix": rng.uniform(0.8, 1.2, B)}
+    params = apply_uncertainty(sc.nominal_params(), factors)
+    x0 = np.tile(sc.initial.state, (B, 1)) + rng.normal(scale=0.05, size=(B, 12))
+    batch = simulate(sc, batch=B, params=params, x0=x0)
+    for k in (0, 7, 19):
+        pk = apply_uncertainty(sc.nominal_params(), {n: float(v[k]) for n, v in factors.items()})
+        alone = simulate(sc, params=pk, x0=x0[k])
+        assert np.array_equal(alone.x[0], batch.x[k])
+
+
+def test_divergence_freezes_only_the_bad_member():
+    sc = short(HOVER, 1.0)
+    d = Disturbance({"phi": "1"}, scale=np.array([[0, 0, 0, 0, 0, 0], [0, 0, 0, 5e4, 0, 0.0]]))
+    res = simulate(sc, batch=2, disturbance=d)
+    assert res.diverged.tolist() == [False, True]
+    assert res.status == "partial"
+    assert 0 < res.diverged_at[1] < 1.0 and np.isnan(res.diverged_at[0])
+    assert "pi/2" in res.diverged_reason[1]
+    k = int(np.searchsorted(res.t, res.diverged_at[1]))
+    assert np.all(res.x[1, k + 1:] == res.x[1, -1])  # frozen
+    m = res.metrics()
+    dv = m[(m.metric == "diverged")].set_index("member")["value"]
+    assert dv.tolist() == [0.0, 1.0]
+    rm = m[(m.metric == "rmse") & (m.channel == "x")].set_index("member")["value"]
+    assert np.isfinite(rm[0]) and np.isnan(rm[1])
+
+
+def test_position_bound_divergence():
+    sc = scenario_from_dict({"name": "p", "simulation": {"duration": 2.0, "dt": 0.001,
+                                                         "divergence_bound": 0.5},
+                             "initial": {"state": [0, 0, 1] + [0] * 9}, "reference": {"z": 1},
+                             "disturbance": {"x": "20"}})
+    res = simulate(sc)
+    assert res.diverged[0] and "bound" in res.diverged_reason[0]
+    assert res.status == "failed"
+
+
+def test_ideal_actuators_report_infeasible_commands():
+    sc = scenario_from_dict({"name": "i", "simulation": {"duration": 1.0, "dt": 0.001},
+                             "initial": {"state": [0, 0, 1] + [0] * 9},
+                             "reference": {"z": 1, "psi": "3*sin(20*t)"}})
+    res = simulate(sc)
+    frac = res.metrics().query("metric == 'infeasible_fraction'")["value"].iloc[0]
+    assert 0 < frac <= 1
+
+
+def test_rotors_mode_saturates_and_still_flies():
+    sc = HOVER.model_copy(update={"actuators": HOVER.actuators.model_copy(
+        update={"mode": "rotors", "tau_m": 0.02})})
+    res = simulate(short(sc, 5.0))
+    assert res.saturated.any()
+    assert res.success
+    assert np.abs(res.x[0, -1, 0:3] - res.ref.r[-1, 0:3]).max() < 0.05
+
+
+def test_controller_state_copy_reproduces_the_rest_of_a_run():
+    sc = short(HOVER, 0.3)
+    ctrl = make_controller("pid", sc.nominal_params(), sc.simulation.dt)
+    state = ctrl.init(1)
+    x = np.array([sc.initial.state])
+    ref = sc.reference_model().sample(np.array([0.0]))
+    for k in range(10):
+        ctrl.step(k * 1e-3, x, ref, state)
+    snap = copy.deepcopy(state)
+    u1, _ = ctrl.step(0.01, x, ref, state)
+    u2, _ = ctrl.step(0.01, x, ref, snap)
+    assert np.array_equal(u1, u2)
+
+
+def test_prefilter_matches_closed_form_step_response():
+    t = np.arange(0, 5, 1e-3)
+    y, dy, ddy = prefilter(t, np.full((t.size, 1), 2.0), 3.0, y0=np.zeros(1))
+    w = 3.0
+    assert np.allclose(y[:, 0], 2 * (1 - (1 + w * t) * np.exp(-w * t)), atol=1e-12)
+    assert np.allclose(dy[:, 0], 2 * w**2 * t * np.exp(-w * t), atol=1e-10)
+    assert np.allclose(ddy[:, 0], 2 * w**2 * (1 - w * t) * np.exp(-w * t), atol=1e-9)
+
+
+def test_reference_derivatives_are_symbolic():
+    sc = load_scenario("paper-literal")
+    t = np.linspace(0, 20, 101)
+    tr = sc.reference_model().sample(t)
+    assert np.allclose(tr.dr[:, 2], 0.8 * np.cos(0.8 * t))
+    assert np.allclose(tr.ddr[:, 3], -0.125 * np.sin(0.5 * t))
+    assert np.all(tr.dr[:, 0] == 0)
+
+
+def test_control_every_runs_controller_slower():
+    sc = short(HOVER, 2.0, dt=0.001, control_every=4)
+    res = simulate(sc)
+    assert res.x.shape[1] == 501
+    assert res.success
+
+
+@pytest.mark.parametrize("bad", [0, -3])
+def test_bad_batch(bad):
+    with pytest.raises(ValueError, match="batch"):
+        simulate(HOVER, batch=bad)
