@@ -1,0 +1,50 @@
+"""Plant + PID throughput (the foundation's benchmark, issue 2).
+
+Prints vehicle-steps per second of the whole loop (plant RK4 at 1 kHz, PID cascade, logging)
+for B = 1, 100, 1000 on a shortened hover, and the wall time of the full 20 s hover at 1 kHz
+(B = 1). Numba compiles the plant kernel on first use (cached afterwards); a warm-up run keeps
+that out of the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+from quadsmc import load_scenario, simulate
+
+
+def _scenario(duration):
+    sc = load_scenario("hover")
+    return sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": duration})})
+
+
+def _best(fn, repeat):
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=1.0, help="simulated s per throughput run")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    print(f"cores: {os.cpu_count()} (one process, NumPy and Numba single-threaded per call)")
+    simulate(_scenario(0.01))  # compile and warm up
+    sc = _scenario(args.duration)
+    steps = sc.simulation.n_steps
+    for batch in (1, 100, 1000):
+        wall = _best(lambda: simulate(sc, batch=batch), args.repeat)
+        print(f"plant+pid.B{batch}: {steps * batch / wall:.3g} vehicle-steps/s")
+    full = _scenario(20.0)
+    wall = _best(lambda: simulate(full), 1)
+    print(f"hover_20s_1kHz.B1: {wall:.2f} s wall ({full.simulation.n_steps / wall:.3g} steps/s)")
+
+
+if __name__ == "__main__":
+    main()
