@@ -5,9 +5,14 @@ from .base import (AttitudeController, ControllerState, Gains, PositionControlle
 from .cascade import Cascade, CascadeConfig, desired_attitude, limit_tilt
 from .pid import PIDAttitude, PIDPosition, pid_gains
 from .registry import ControllerSpecError, make_controller, register, registered
+from .rbf import RBFNetwork
+from .nn_fismc import NNFISMC, NNFISMCGains
+from .nn_bftsmc import NNBFTSMC, NNBFTSMCGains, fast_terminal_phi
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
+register("nn-fismc", "attitude")(NNFISMC)
+register("nn-bftsmc", "position")(NNBFTSMC)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -25,4 +30,5 @@ __all__ = [
     "Cascade", "CascadeConfig", "desired_attitude", "limit_tilt",
     "PIDPosition", "PIDAttitude", "pid_gains",
     "make_controller", "register", "registered", "ControllerSpecError",
+    "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
 ]
