@@ -13,7 +13,7 @@ import numpy as np
 from .expressions import parse_channels
 from .plant import DISTURBANCE_CHANNELS
 
-__all__ = ["Disturbance"]
+__all__ = ["Disturbance", "DisturbanceSet"]
 
 
 @dataclass(frozen=True)
@@ -78,3 +78,26 @@ class Disturbance:
                 val = val * self.scale[None, :, i]
             out[:, :, i] = val
         return out
+
+
+@dataclass(frozen=True)
+class DisturbanceSet:
+    """One :class:`Disturbance` per batch member (members of different scenarios in one batch).
+
+    Examples
+    --------
+    >>> ds = DisturbanceSet((Disturbance({"z": "1"}), Disturbance({"x": "2"})))
+    >>> ds.evaluate(np.array([0.0]), 2)[0, :, :3].tolist()
+    [[0.0, 0.0, 1.0], [2.0, 0.0, 0.0]]
+    """
+
+    members: tuple
+
+    @property
+    def reading(self) -> str:
+        return " | ".join(m.reading for m in self.members)
+
+    def evaluate(self, times, batch: int):
+        if batch != len(self.members):
+            raise ValueError(f"DisturbanceSet has {len(self.members)} members; expected batch = {batch}")
+        return np.concatenate([m.evaluate(times, 1) for m in self.members], axis=1)

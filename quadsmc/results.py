@@ -134,10 +134,12 @@ class SimResult:
         """
         from .controllers.base import wrap_angle
 
+        r = self.ref.r
+        ref = (lambda i: r[:, :, i].T) if r.ndim == 3 else (lambda i: r[None, :, i])  # noqa: E731
         out = {}
         for ch, i in (("x", 0), ("y", 1), ("z", 2)):
-            out[ch] = self.x[:, :, i] - self.ref.r[None, :, i]
-        out["psi"] = wrap_angle(self.x[:, :, 5] - self.ref.r[None, :, 3])
+            out[ch] = self.x[:, :, i] - ref(i)
+        out["psi"] = wrap_angle(self.x[:, :, 5] - ref(3))
         key = "att_ref_raw" if raw else "att_ref"
         att = self.signals.get(key)
         if att is None:
@@ -203,6 +205,28 @@ class SimResult:
                 row["value"] = float(v[b])
                 rows.append(row)
         return _m.to_long(rows)
+
+    def member(self, i: int, meta_scenario=None) -> "SimResult":
+        """Batch member ``i`` as a single-member result (with its own scenario, if given)."""
+        pick = lambda a: a[i:i + 1]  # noqa: E731
+        ref = Track(*(a[:, i] if a.ndim == 3 else a for a in self.ref))
+        meta = dict(self.meta)
+        if meta_scenario is not None:
+            meta["scenario"] = meta_scenario.to_dict()
+            meta["seed"] = meta_scenario.simulation.seed
+        for key in ("true_params",):
+            if key in meta:
+                meta[key] = {k: (v[i] if isinstance(v, list) and len(v) == self.batch else v)
+                             for k, v in meta[key].items()}
+        meta["batch"] = 1
+        diverged = self.diverged[i:i + 1]
+        return SimResult(t=self.t, x=pick(self.x), u=pick(self.u), u_cmd=pick(self.u_cmd), ref=ref,
+                         signals={k: pick(v) for k, v in self.signals.items()},
+                         infeasible=pick(self.infeasible), saturated=pick(self.saturated),
+                         diverged=diverged, diverged_at=self.diverged_at[i:i + 1],
+                         diverged_reason=self.diverged_reason[i:i + 1],
+                         status="failed" if diverged[0] else "finished",
+                         message=self.diverged_reason[i], controller=self.controller, meta=meta)
 
     # -- conversions ----------------------------------------------------------------------
     def to_pandas(self, member: int = 0):

@@ -16,14 +16,14 @@ import numpy as np
 
 from .controllers.base import Track, VehicleController
 from .controllers.registry import make_controller
-from .disturbances import Disturbance
+from .disturbances import Disturbance, DisturbanceSet
 from .integrators import METHODS
 from .plant import pack_params, rk_quad_step
 from .results import SimResult, run_metadata
 from .scenario import Scenario
 from .vehicles import QuadParams
 
-__all__ = ["simulate", "build_controller", "Divergence", "DISTURBANCE_BLOCK"]
+__all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence", "DISTURBANCE_BLOCK"]
 
 #: Control steps whose stage-time disturbances are evaluated in one vectorized call.
 DISTURBANCE_BLOCK = 512
@@ -75,9 +75,9 @@ def _divergence(x, u, pos_ref, bound):
 
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
-             disturbance: Disturbance | None = None, x0=None,
+             disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
              rng: np.random.Generator | None = None, progress=None,
-             log_signals: bool = True) -> SimResult:
+             log_signals: bool | tuple[str, ...] = True) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
     Parameters
@@ -95,12 +95,17 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         Overrides the scenario's (e.g. with per-member amplitude and phase draws).
     x0 : array_like, shape (12,) or (B, 12), optional
         Initial states; default the scenario's.
+    reference : Track, optional
+        Sampled references on the control grid, arrays ``(N+1, 4)`` or per member
+        ``(N+1, B, 4)``; default the scenario's.
     rng : numpy.random.Generator, optional
         Source of uncertainty draws and sensor noise; default seeded from the scenario.
     progress : callable, optional
         ``progress(k, n)`` called every few hundred steps.
-    log_signals : bool
-        Log the controller's internal signals.
+    log_signals : bool or tuple of str
+        Log the controller's internal signals: all (True), none (False) or only those named
+        (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
+        bounds memory for large batches.
 
     Returns
     -------
@@ -140,7 +145,13 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     x = np.empty((batch, 12))
     x[:] = scenario.initial.state if x0 is None else np.asarray(x0, dtype=float)
     t = np.arange(N + 1) * dt_c
-    ref = scenario.reference_model().sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+    if reference is None:
+        ref = scenario.reference_model().sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+    else:
+        ref = Track(*(np.asarray(a, dtype=float) for a in reference))
+        if ref.r.shape[0] != N + 1 or ref.r.shape[-1] != 4 or ref.r.ndim not in (2, 3):
+            raise ValueError(f"reference: shape {ref.r.shape}; expected ({N + 1}, 4) or ({N + 1}, B, 4)")
+    per_member_ref = ref.r.ndim == 3
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
     X = np.empty((N + 1, batch, 12))
@@ -174,7 +185,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 block_start = k
             tk = t[k]
             xm = x + rng.standard_normal(x.shape) * noise_std if noisy else x
-            r_k = Track(ref.r[k][None], ref.dr[k][None], ref.ddr[k][None])
+            r_k = (Track(ref.r[k], ref.dr[k], ref.ddr[k]) if per_member_ref
+                   else Track(ref.r[k][None], ref.dr[k][None], ref.ddr[k][None]))
             u_cmd, cstate = ctrl.step(tk, xm, r_k, cstate)
             Ucmd[k] = u_cmd
             for j in range(n_sub):
@@ -183,7 +195,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                                      P, dt, tableau)
                 infeasible[k] |= info["infeasible"]
                 saturated[k] |= info["saturated"]
-                new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), :3], sim.divergence_bound)
+                new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
+                                       sim.divergence_bound)
                 newly = (new_code > 0) & ~frozen
                 if newly.any():
                     code[newly] = new_code[newly]
@@ -194,6 +207,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             X[k + 1] = x
             if log_signals:
                 for name, val in cstate.signals.items():
+                    if log_signals is not True and name not in log_signals:
+                        continue
                     arr = signals.get(name)
                     if arr is None:
                         val = np.asarray(val)
@@ -218,3 +233,44 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                      infeasible=bm(infeasible), saturated=bm(saturated),
                      diverged=frozen.copy(), diverged_at=diverged_at, diverged_reason=reasons,
                      status=status, message=message, controller=ctrl.name, meta=meta)
+
+
+def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> list[SimResult]:
+    """Run several scenarios that share a time grid and vehicle as one batch, one member each.
+
+    The members differ in references, disturbances, initial states and uncertainty; the
+    controller is built once from the first scenario's nominal vehicle and the given name (or
+    its own). Returns one single-member :class:`SimResult` per scenario, as if each had been
+    simulated alone (batch members are independent).
+
+    Raises
+    ------
+    ValueError
+        If the scenarios' grids, nominal vehicles or actuators differ.
+    """
+    from .vehicles import apply_uncertainty
+
+    first = scenarios[0]
+    for sc in scenarios[1:]:
+        for part in ("simulation", "vehicle", "actuators", "sensors"):
+            a, b = getattr(first, part), getattr(sc, part)
+            if part == "simulation":
+                a, b = a.model_copy(update={"seed": 0}), b.model_copy(update={"seed": 0})
+            if a != b:
+                raise ValueError(f"scenario {sc.name!r}: [{part}] differs from {first.name!r}; "
+                                 "expected the same for every scenario of one batch")
+    t = np.arange(first.simulation.n_steps + 1) * first.simulation.dt * first.simulation.control_every
+    tracks = [sc.reference_model().sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
+              for sc in scenarios]
+    ref = Track(*(np.stack([tr[i] for tr in tracks], axis=1) for i in range(3)))
+    nominal = first.nominal_params()
+    members = [sc.true_params(1, np.random.default_rng(sc.simulation.seed)) for sc in scenarios]
+    factors = {k: np.array([float(np.asarray(getattr(p, k)).ravel()[0]) / getattr(nominal, k)
+                            if getattr(nominal, k) else 1.0 for p in members])
+               for k in ("m", "Ix", "Iy", "Iz", "Jr", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi")}
+    params = apply_uncertainty(nominal, factors)
+    dist = DisturbanceSet(tuple(sc.disturbance.disturbance() for sc in scenarios))
+    x0 = np.array([sc.initial.state for sc in scenarios])
+    res = simulate(first, controller, batch=len(scenarios), params=params, disturbance=dist,
+                   x0=x0, reference=ref, **kwargs)
+    return [res.member(i, meta_scenario=sc) for i, sc in enumerate(scenarios)]

@@ -158,3 +158,22 @@ def test_control_every_runs_controller_slower():
 def test_bad_batch(bad):
     with pytest.raises(ValueError, match="batch"):
         simulate(HOVER, batch=bad)
+
+
+def test_scenarios_in_one_batch_equal_separate_runs():
+    from quadsmc.simulate import simulate_scenarios
+
+    base = short(HOVER, 0.5)
+    other = base.model_copy(update={
+        "name": "other",
+        "reference": base.reference.model_copy(update={"x": "0.3*sin(t)", "prefilter_omega": 3.0}),
+        "disturbance": base.disturbance.model_copy(update={"z": "cos(3*t)"}),
+        "uncertainty": base.uncertainty.model_copy(update={"delta": 0.2}),
+    })
+    together = simulate_scenarios([base, other])
+    for sc, res in zip((base, other), together):
+        alone = simulate(sc)
+        assert np.array_equal(alone.x, res.x)
+        assert np.array_equal(alone.u, res.u)
+        assert res.meta["scenario"]["name"] == sc.name
+        assert res.metrics().equals(alone.metrics())
