@@ -1,0 +1,649 @@
+"""Fly quadsmc controllers on RotorPy (spencerfolk/rotorpy), an independent simulator.
+
+RotorPy integrates a quaternion rigid body with true body-rate dynamics, first-order motor
+lag and speed limits, rotor drag, induced inflow, parasitic drag and wind. This module joins
+it to quadsmc in three pieces (see ``docs/rotorpy.md``):
+
+- **Conversions.** RotorPy's state (world position and velocity, scalar-last body-to-world
+  quaternion ``q``, body rates ``w``) to our 12-state (ZYX Euler angles and Euler-angle rates,
+  SPEC §1) and back; our ``u = [u1, u2, u3, u4]`` to RotorPy's collective thrust and body
+  moments (``cmd_ctbm``): ``thrust = u1``, ``moment = [l·u2, l·u3, u4]``. Both simulators are
+  z-up with body x forward, so no sign changes are needed (``tests/test_rotorpy.py`` checks it).
+- **Adapters.** :class:`RotorPyController` makes any quadsmc :class:`VehicleController` a
+  RotorPy controller (``update(t, state, flat_output)``), reading its references from
+  RotorPy's flat outputs; :class:`ScenarioTrajectory` is a RotorPy trajectory that returns a
+  scenario's sampled references as flat outputs. Together they run in RotorPy's own
+  ``simulate()``.
+- **A quadsmc run on RotorPy's plant.** :func:`simulate_rotorpy` mirrors
+  :func:`quadsmc.simulate`: the scenario's references, initial state, grid, sensor noise and
+  controller, on a RotorPy vehicle with a RotorPy wind, returning a :class:`SimResult`.
+
+The controller's nominal parameters come from the RotorPy vehicle
+(:func:`quad_params_from_rotorpy`). The scenario's additive disturbances δ are *not* applied:
+on RotorPy the disturbance is its wind (:func:`make_wind`).
+
+RotorPy is imported inside functions only, so this module imports without the extra.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import warnings
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .controllers.base import Track, VehicleController, wrap_angle
+from .results import SimResult, run_metadata
+from .scenario import Scenario, scenario_from_dict
+from .vehicles import QuadParams
+
+__all__ = [
+    "ROTORPY_VEHICLES",
+    "rotorpy_vehicle",
+    "quad_params_from_rotorpy",
+    "rotorpy_scenario",
+    "euler_from_quat",
+    "quat_from_euler",
+    "body_rates_from_euler_rates",
+    "euler_rates_from_body_rates",
+    "state_from_rotorpy",
+    "rotorpy_state",
+    "ctbm_from_u",
+    "u_from_ctbm",
+    "allocation_matrix",
+    "make_wind",
+    "DrydenGust",
+    "RotorPyController",
+    "ScenarioTrajectory",
+    "simulate_rotorpy",
+]
+
+#: RotorPy vehicles by name (``rotorpy.vehicles.<name>_params``).
+ROTORPY_VEHICLES = ("hummingbird", "crazyflie")
+
+
+def _require_rotorpy():
+    try:
+        import rotorpy  # noqa: F401
+    except ImportError:
+        raise ImportError("the RotorPy plant needs RotorPy: pip install 'quadsmc[rotorpy]'") from None
+
+
+def rotorpy_vehicle(name: str) -> dict:
+    """A copy of RotorPy's parameter dict ``quad_params`` of vehicle ``name``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not one of :data:`ROTORPY_VEHICLES`.
+    """
+    if name not in ROTORPY_VEHICLES:
+        raise ValueError(f"vehicle = {name!r}: expected one of {', '.join(ROTORPY_VEHICLES)}")
+    _require_rotorpy()
+    return copy.deepcopy(importlib.import_module(f"rotorpy.vehicles.{name}_params").quad_params)
+
+
+def _hover_speed(qp: dict) -> float:
+    return float(np.sqrt(qp["mass"] * 9.81 / (qp["num_rotors"] * qp["k_eta"])))
+
+
+def quad_params_from_rotorpy(qp: dict, name: str = "rotorpy") -> QuadParams:
+    """The :class:`QuadParams` a quadsmc controller knows for a RotorPy vehicle.
+
+    Mapping: ``m = mass``, ``I_x, I_y, I_z = Ixx, Iyy, Izz`` (products of inertia dropped),
+    ``l`` = mean rotor distance from the centre, ``K_p = k_eta``, ``C_d = k_m``, ``J_r = 0``
+    (RotorPy has no rotor gyroscopic term). RotorPy's rotor drag ``H = −ω k_d v`` per rotor is
+    linear in airspeed; linearized at hover (``ω_h = sqrt(m g / (n k_eta))``, n rotors) it is
+    our translational drag ``K_x = K_y = n k_d ω_h``, ``K_z = n k_z ω_h`` (induced inflow).
+    The quadratic parasitic drag ``c_D`` has no counterpart and is left to the controller's
+    robustness, as are the rotational drags (``K_φ = K_θ = K_ψ = 0``). Rotor limits and the
+    motor time constant are copied.
+
+    Examples
+    --------
+    >>> qp = {"mass": 0.5, "Ixx": 3.65e-3, "Iyy": 3.68e-3, "Izz": 7.03e-3, "num_rotors": 4,
+    ...       "rotor_pos": {"r1": np.array([0.12, 0.12, 0.0])}, "k_eta": 5.57e-6,
+    ...       "k_m": 1.36e-7, "k_d": 1.19e-4, "k_z": 2.32e-4, "rotor_speed_min": 0,
+    ...       "rotor_speed_max": 1500, "tau_m": 0.005}
+    >>> p = quad_params_from_rotorpy(qp, "hummingbird")
+    >>> round(p.l, 4), round(float(p.hover_omega()), 1)
+    (0.1697, 469.2)
+    """
+    n = qp["num_rotors"]
+    w_h = _hover_speed(qp)
+    arm = float(np.mean([np.linalg.norm(r) for r in qp["rotor_pos"].values()]))
+    kxy = n * qp.get("k_d", 0.0) * w_h
+    return QuadParams(
+        m=qp["mass"], l=arm, Ix=qp["Ixx"], Iy=qp["Iyy"], Iz=qp["Izz"], Jr=0.0,
+        Kp=qp["k_eta"], Cd=qp["k_m"], Kx=kxy, Ky=kxy, Kz=n * qp.get("k_z", 0.0) * w_h,
+        g=9.81, omega_min=float(qp["rotor_speed_min"]), omega_max=float(qp["rotor_speed_max"]),
+        tau_m=qp["tau_m"], name=f"rotorpy-{name}",
+        source=f"rotorpy.vehicles.{name}_params, mapped by quadsmc.rotorpy_plant")
+
+
+def _scaled_vehicle(qp: dict, true: QuadParams, nominal: QuadParams, member: int) -> dict:
+    """RotorPy parameters of batch member ``member`` of the true plant (scenario uncertainty)."""
+    def ratio(field):
+        t = np.broadcast_to(np.asarray(getattr(true, field), float), (true.batch_size,))[member]
+        n = float(getattr(nominal, field))
+        return t / n if n else 1.0
+
+    out = copy.deepcopy(qp)
+    out["mass"] *= ratio("m")
+    for k, f in (("Ixx", "Ix"), ("Iyy", "Iy"), ("Izz", "Iz"), ("k_d", "Kx"), ("k_z", "Kz"),
+                 ("c_Dx", "Kx"), ("c_Dy", "Ky"), ("c_Dz", "Kz")):
+        if k in out:
+            out[k] *= ratio(f)
+    return out
+
+
+def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenario:
+    """``scenario`` as flown on RotorPy: its vehicle replaced by the RotorPy ``vehicle``
+    (:func:`quad_params_from_rotorpy`) and its additive disturbances removed (RotorPy's wind
+    takes their place). Everything else, uncertainty included, is kept.
+
+    Build controllers for RotorPy from this scenario, so that they know RotorPy's vehicle.
+    """
+    p = quad_params_from_rotorpy(rotorpy_vehicle(vehicle), vehicle)
+    data = scenario.to_dict()
+    data["include"] = []
+    data["vehicle"] = {"preset": None, **{k: float(getattr(p, k)) for k in (
+        "m", "l", "Ix", "Iy", "Iz", "Jr", "Kp", "Cd", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi",
+        "omega_min", "omega_max", "tau_m")}}
+    data["disturbance"] = {"reading": "none: RotorPy wind replaces the additive disturbances"}
+    return scenario_from_dict(data, source=f"{scenario.name} on rotorpy-{vehicle}")
+
+
+# -- conversions ------------------------------------------------------------------------------
+def euler_from_quat(q) -> np.ndarray:
+    """ZYX Euler angles ``[φ, θ, ψ]`` (SPEC §1) of scalar-last body-to-world quaternions.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        ``[i, j, k, w]`` (RotorPy's and SciPy's order).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Roll, pitch in [−π/2, π/2], yaw in (−π, π], rad.
+
+    Examples
+    --------
+    >>> e = euler_from_quat(quat_from_euler([0.1, -0.2, 0.3]))
+    >>> np.round(e, 12).tolist()
+    [0.1, -0.2, 0.3]
+    """
+    q = np.asarray(q, float)
+    zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
+    return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
+
+
+def quat_from_euler(euler) -> np.ndarray:
+    """Scalar-last quaternions of ``R = Rz(ψ) Ry(θ) Rx(φ)`` from ``[φ, θ, ψ]``, shape (..., 4)."""
+    e = np.asarray(euler, float)
+    q = Rotation.from_euler("ZYX", e.reshape(-1, 3)[:, ::-1]).as_quat()
+    return q.reshape(e.shape[:-1] + (4,))
+
+
+def body_rates_from_euler_rates(euler, deuler) -> np.ndarray:
+    """Body rates ``ω = [p, q, r]`` from ZYX Euler angles and their rates, shape (..., 3).
+
+    ``p = φ̇ − sin θ ψ̇``, ``q = cos φ θ̇ + sin φ cos θ ψ̇``, ``r = −sin φ θ̇ + cos φ cos θ ψ̇``.
+    """
+    e, d = np.asarray(euler, float), np.asarray(deuler, float)
+    sf, cf, st, ct = np.sin(e[..., 0]), np.cos(e[..., 0]), np.sin(e[..., 1]), np.cos(e[..., 1])
+    return np.stack([d[..., 0] - st * d[..., 2],
+                     cf * d[..., 1] + sf * ct * d[..., 2],
+                     -sf * d[..., 1] + cf * ct * d[..., 2]], axis=-1)
+
+
+def euler_rates_from_body_rates(euler, w) -> np.ndarray:
+    """ZYX Euler-angle rates ``[φ̇, θ̇, ψ̇]`` from body rates (the inverse kinematics), (..., 3).
+
+    Singular at ``|θ| = π/2`` (SPEC §11 counts that as diverged).
+
+    Examples
+    --------
+    >>> e, de = np.array([0.3, -0.4, 1.0]), np.array([0.5, 0.2, -0.7])
+    >>> bool(np.allclose(euler_rates_from_body_rates(e, body_rates_from_euler_rates(e, de)), de))
+    True
+    """
+    e, w = np.asarray(euler, float), np.asarray(w, float)
+    sf, cf, ct = np.sin(e[..., 0]), np.cos(e[..., 0]), np.cos(e[..., 1])
+    a = sf * w[..., 1] + cf * w[..., 2]
+    return np.stack([w[..., 0] + np.tan(e[..., 1]) * a,
+                     cf * w[..., 1] - sf * w[..., 2],
+                     a / ct], axis=-1)
+
+
+def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray:
+    """Our 12-state ``[x, y, z, φ, θ, ψ, ẋ, ẏ, ż, φ̇, θ̇, ψ̇]`` from a RotorPy state dict.
+
+    ``psi_prev`` (the previous yaw) unwraps ψ so that it stays continuous, as on our plant.
+    """
+    e = euler_from_quat(state["q"])
+    if psi_prev is not None:
+        e[2] = psi_prev + wrap_angle(e[2] - psi_prev)
+    return np.concatenate([state["x"], e, state["v"], euler_rates_from_body_rates(e, state["w"])])
+
+
+def rotorpy_state(x, rotor_speeds, wind=(0.0, 0.0, 0.0)) -> dict:
+    """A RotorPy state dict from our 12-state ``x`` and the rotor speeds (rad/s)."""
+    x = np.asarray(x, float)
+    return {"x": x[0:3].copy(), "v": x[6:9].copy(), "q": quat_from_euler(x[3:6]),
+            "w": body_rates_from_euler_rates(x[3:6], x[9:12]),
+            "wind": np.asarray(wind, float).copy(),
+            "rotor_speeds": np.asarray(rotor_speeds, float).copy()}
+
+
+def ctbm_from_u(u, l):
+    """RotorPy's ``cmd_ctbm`` from our inputs: ``thrust = u1`` (N), ``moment = [l u2, l u3, u4]``
+    (N·m, body axes), ``u`` of shape (..., 4). Returns ``(thrust (...), moment (..., 3))``."""
+    u = np.asarray(u, float)
+    return u[..., 0], np.stack([l * u[..., 1], l * u[..., 2], u[..., 3]], axis=-1)
+
+
+def u_from_ctbm(thrust, moment, l) -> np.ndarray:
+    """Our inputs ``[u1, u2, u3, u4]`` from a collective thrust and body moments, (..., 4)."""
+    m = np.asarray(moment, float)
+    return np.stack([np.asarray(thrust, float) * np.ones(m.shape[:-1]),
+                     m[..., 0] / l, m[..., 1] / l, m[..., 2]], axis=-1)
+
+
+def allocation_matrix(qp: dict) -> np.ndarray:
+    """RotorPy's rotor-force to thrust-and-moment map ``f_to_TM`` (4 × n), as its
+    ``Multirotor`` builds it: rows thrust, ``(r_i × e_z)`` x and y, ``(k_m/k_eta)·dir_i``."""
+    arms = np.stack([np.cross(r, [0.0, 0.0, 1.0])[:2] for r in qp["rotor_pos"].values()], 1)
+    return np.vstack([np.ones(qp["num_rotors"]), arms,
+                      qp["k_m"] / qp["k_eta"] * np.asarray(qp["rotor_directions"], float)])
+
+
+# -- wind -------------------------------------------------------------------------------------
+class DrydenGust:
+    """Dryden turbulence around a mean wind, RotorPy's discrete filter with a seeded generator.
+
+    The equations are those of ``rotorpy.wind.dryden_utils`` (Tustin-discretized Dryden
+    filters, length scales from the altitude, one filter step per ``update``), which cannot be
+    imported without torch and draws from the global ``np.random``; this port takes a
+    :class:`numpy.random.Generator` instead.
+
+    Parameters
+    ----------
+    dt : float
+        Time between calls (the plant step), s.
+    mean, sigma : array_like, shape (3,)
+        Mean wind and turbulence intensity per world axis, m/s.
+    altitude : float
+        Operating altitude that sets the length scales, m.
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, dt, mean, sigma, altitude, rng):
+        self.dt, self.rng = float(dt), rng
+        self.mean = np.asarray(mean, float)
+        lz = 3.281 * altitude
+        lx = lz / (0.177 + 0.000823 * lz) ** 1.2
+        lengths = np.array([lx, lx, lz]) / 3.281
+        V = 1.0
+        b, c = 2 * np.sqrt(3) * lengths / V, 2 * lengths / V
+        alpha = np.asarray(sigma, float) * np.sqrt(2 * lengths / np.pi / V)
+        beta, delta, gamma = alpha * b, 2 * c, c * c
+        h = self.dt
+        self._c = (1 + 2 * delta / h + 4 * gamma / h**2, 2 - 8 * gamma / h**2,
+                   1 - 2 * delta / h + 4 * gamma / h**2, alpha + 2 * beta / h, 2 * alpha,
+                   alpha - 2 * beta / h)
+        self._u = np.zeros((2, 3))
+        self._y = np.zeros((2, 3))
+
+    def update(self, t, position):
+        """Wind velocity in world axes, m/s (one filter step; ``t``, ``position`` unused)."""
+        C1, C2, C3, C4, C5, C6 = self._c
+        u = self.rng.uniform(-1.0, 1.0, 3)
+        y = (C4 * u + C5 * self._u[0] + C6 * self._u[1] - C2 * self._y[0] - C3 * self._y[1]) / C1
+        self._u = np.stack([u, self._u[0]])
+        self._y = np.stack([y, self._y[0]])
+        return self.mean + y
+
+
+def _numbers(spec, body, n_allowed, what):
+    try:
+        vals = [float(s) for s in body.split(",")]
+    except ValueError:
+        vals = None
+    if vals is None or len(vals) not in n_allowed or not all(np.isfinite(vals)):
+        raise ValueError(f"wind = {spec!r}: expected {what}")
+    return vals
+
+
+def make_wind(spec: str | None, dt: float, rng: np.random.Generator | None = None):
+    """A RotorPy wind object (``update(t, position) -> (3,)`` m/s, world axes) from a spec.
+
+    Specs (numbers comma-separated, m/s, Hz, s, m):
+
+    - ``none``: no wind (also ``None`` or ``""``);
+    - ``constant:VX,VY,VZ``: RotorPy's ``ConstantWind``;
+    - ``sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ]``: RotorPy's ``SinusoidWind``,
+      ``w_i = A_i sin(2π F_i (t + P_i))`` (amplitudes m/s, frequencies Hz ≥ 0, phases s);
+    - ``dryden:MX,MY,MZ,SX,SY,SZ[,ALT]``: :class:`DrydenGust`, mean wind M and intensity
+      S ≥ 0 per axis, altitude ALT > 0 (default 2 m), drawn from ``rng``.
+
+    Raises
+    ------
+    ValueError
+        Naming the spec and the expected form.
+
+    Examples
+    --------
+    >>> make_wind("constant:1,0,0", 0.01).update(0.0, None).tolist()  # doctest: +SKIP
+    [1.0, 0.0, 0.0]
+    >>> make_wind("gale:3", 0.01)
+    Traceback (most recent call last):
+    ...
+    ValueError: wind = 'gale:3': expected none, constant:VX,VY,VZ, sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ] or dryden:MX,MY,MZ,SX,SY,SZ[,ALT]
+    """
+    forms = ("none, constant:VX,VY,VZ, sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ] or "
+             "dryden:MX,MY,MZ,SX,SY,SZ[,ALT]")
+    kind, _, body = (spec or "none").strip().partition(":")
+    kind = kind.strip().lower()
+    if kind == "none" and not body:
+        _require_rotorpy()
+        from rotorpy.wind.default_winds import NoWind
+        return NoWind()
+    if kind == "constant":
+        v = _numbers(spec, body, (3,), "constant:VX,VY,VZ (three numbers, m/s)")
+        _require_rotorpy()
+        from rotorpy.wind.default_winds import ConstantWind
+        return ConstantWind(*v)
+    if kind == "sinusoid":
+        v = _numbers(spec, body, (6, 9), "sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ] "
+                     "(amplitudes m/s, frequencies Hz, phases s)")
+        if min(v[3:6]) < 0:
+            raise ValueError(f"wind = {spec!r}: expected frequencies FX,FY,FZ >= 0 Hz")
+        _require_rotorpy()
+        from rotorpy.wind.default_winds import SinusoidWind
+        return SinusoidWind(np.array(v[0:3]), np.array(v[3:6]), np.array(v[6:9] or [0.0] * 3))
+    if kind == "dryden":
+        v = _numbers(spec, body, (6, 7), "dryden:MX,MY,MZ,SX,SY,SZ[,ALT] (mean and intensity "
+                     "m/s, altitude m)")
+        alt = v[6] if len(v) == 7 else 2.0
+        if min(v[3:6]) < 0 or alt <= 0:
+            raise ValueError(f"wind = {spec!r}: expected intensities SX,SY,SZ >= 0 and ALT > 0")
+        return DrydenGust(dt, v[0:3], v[3:6], alt, rng if rng is not None else np.random.default_rng())
+    raise ValueError(f"wind = {spec!r}: expected {forms}")
+
+
+# -- adapters ---------------------------------------------------------------------------------
+def track_from_flat(flat: dict) -> Track:
+    """Our reference ``[x, y, z, ψ]`` with two derivatives, each ``(1, 4)``, from RotorPy flat outputs."""
+    def row(pos, yaw):
+        return np.append(np.asarray(pos, float), float(yaw))[None]
+
+    return Track(row(flat["x"], flat["yaw"]), row(flat["x_dot"], flat["yaw_dot"]),
+                 row(flat["x_ddot"], flat.get("yaw_ddot", 0.0)))
+
+
+class ScenarioTrajectory:
+    """A RotorPy trajectory (``update(t) -> flat outputs``) that replays sampled references.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N+1,)
+        The grid the references were sampled on, s.
+    ref : Track
+        ``[x, y, z, ψ]`` and two derivatives, arrays ``(N+1, 4)`` (``Reference.sample``).
+
+    Between grid points the values are interpolated linearly; jerk and snap are zero.
+    """
+
+    def __init__(self, t, ref: Track):
+        self.t, self.ref = np.asarray(t, float), ref
+
+    def update(self, t):
+        tt = min(float(t), self.t[-1])
+        r, dr, ddr = (np.array([np.interp(tt, self.t, a[:, i]) for i in range(4)])
+                      for a in self.ref)
+        zero = np.zeros(3)
+        return {"x": r[:3], "x_dot": dr[:3], "x_ddot": ddr[:3], "x_dddot": zero,
+                "x_ddddot": zero, "yaw": r[3], "yaw_dot": dr[3], "yaw_ddot": ddr[3]}
+
+
+class RotorPyController:
+    """A quadsmc :class:`VehicleController` as a RotorPy controller, for one vehicle.
+
+    Each ``update(t, state, flat_output)`` converts RotorPy's state to our 12-state, takes the
+    reference from the flat outputs (:func:`track_from_flat`), steps the controller (which
+    advances its own state by its ``dt``, so call once per control step) and returns the
+    command as RotorPy control keys: ``cmd_thrust``, ``cmd_moment`` (for the ``cmd_ctbm``
+    abstraction) and ``cmd_motor_speeds``, ``cmd_motor_thrusts`` through the vehicle's own
+    allocation (for ``cmd_motor_speeds``).
+
+    Parameters
+    ----------
+    controller : VehicleController
+        Built on the RotorPy vehicle's nominal parameters (:func:`rotorpy_scenario`).
+    quad_params : dict
+        The RotorPy vehicle's parameters (:func:`rotorpy_vehicle`).
+
+    Attributes
+    ----------
+    state : ControllerState
+        The controller's state; ``state.signals`` holds the last step's signals.
+    """
+
+    def __init__(self, controller: VehicleController, quad_params: dict):
+        self.controller = controller
+        self.l = float(controller.params.l)
+        self.k_eta = quad_params["k_eta"]
+        self.TM_to_f = np.linalg.inv(allocation_matrix(quad_params))
+        self.state = controller.init(1)
+        self._psi = None
+
+    def update(self, t, state, flat_output):
+        x = state_from_rotorpy(state, self._psi)
+        self._psi = x[5]
+        u, self.state = self.controller.step(t, x[None], track_from_flat(flat_output), self.state)
+        thrust, moment = ctbm_from_u(u[0], self.l)
+        f = self.TM_to_f @ np.concatenate([[thrust], moment])
+        return {"cmd_thrust": float(thrust), "cmd_moment": moment, "cmd_motor_thrusts": f,
+                "cmd_motor_speeds": np.sign(f) * np.sqrt(np.abs(f) / self.k_eta)}
+
+
+# -- simulation -------------------------------------------------------------------------------
+def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | None = None, *,
+                     vehicle: str = "hummingbird", wind=None, batch: int = 1, x0=None,
+                     rng: np.random.Generator | None = None, progress=None,
+                     log_signals: bool = True) -> SimResult:
+    """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
+
+    The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_ctbm``
+    abstraction, aerodynamics on, ground off, its RK45 integrator) as the plant: at each
+    control step the measured state is converted to our 12-state (plus the scenario's sensor
+    noise), the controller computes ``u``, and each of the ``control_every`` plant steps sets
+    the wind from ``wind.update(t, position)`` and advances RotorPy by ``dt`` holding the
+    command, as RotorPy's own ``simulate()`` does. Divergence follows SPEC §11 (a diverged
+    member is frozen); an exception inside RotorPy's integrator counts as non-finite.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Grid, initial state, references, uncertainty, sensors and default controller. Its
+        vehicle and disturbances are replaced (:func:`rotorpy_scenario`).
+    controller : VehicleController or str, optional
+        An instance (built on :func:`rotorpy_scenario`'s nominal parameters), a name, or
+        ``None`` for the scenario's own, built on the RotorPy vehicle.
+    vehicle : {"hummingbird", "crazyflie"}
+    wind : str or object, optional
+        A :func:`make_wind` spec, or a RotorPy wind object (``batch = 1`` only). Default none.
+    batch : int
+        Vehicles flown side by side (each its own RotorPy ``Multirotor``; they differ by the
+        scenario's uniform uncertainty draws and by Dryden gusts, each member seeded apart).
+    x0 : array_like, shape (12,) or (B, 12), optional
+    rng : numpy.random.Generator, optional
+        Uncertainty draws and sensor noise; default seeded from the scenario.
+    progress : callable, optional
+        ``progress(k, n)`` every few hundred control steps.
+    log_signals : bool
+
+    Returns
+    -------
+    SimResult
+        ``x`` from RotorPy's state; ``u_cmd`` the commands; ``u`` the thrust and moments of
+        the rotors' actual (lagged, limited) speeds at the end of each step, in our inputs;
+        ``infeasible`` a negative rotor force was commanded; ``saturated`` a commanded rotor
+        speed was outside the limits; signals also ``rotorpy.wind`` (B, N, 3) and
+        ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle and wind.
+
+    Examples
+    --------
+    >>> from quadsmc import load_scenario
+    >>> sc = load_scenario("hover")
+    >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
+    ...     update={"duration": 0.05, "dt": 0.01})})
+    >>> simulate_rotorpy(sc, "pid", wind="constant:1,0,0").x.shape  # doctest: +SKIP
+    (1, 6, 12)
+    """
+    from .simulate import Divergence, _divergence, build_controller
+
+    if batch < 1:
+        raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
+    _require_rotorpy()
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    qp = rotorpy_vehicle(vehicle)
+    sc = rotorpy_scenario(scenario, vehicle)
+    sim = sc.simulation
+    dt, n_sub = sim.dt, sim.control_every
+    dt_c, N = dt * n_sub, sim.n_steps
+    if rng is None:
+        rng = np.random.default_rng(sim.seed)
+    nominal = sc.nominal_params()
+    true = sc.true_params(batch, rng)
+    if isinstance(controller, VehicleController):
+        ctrl = controller
+        if abs(ctrl.dt - dt_c) > 1e-12:
+            raise ValueError(f"controller dt = {ctrl.dt}: expected the scenario's control step {dt_c}")
+    else:
+        ctrl = build_controller(sc, controller)
+    if isinstance(wind, str) or wind is None:
+        seeds = np.random.SeedSequence(sim.seed).spawn(batch)
+        winds = [make_wind(wind, dt, np.random.default_rng(s)) for s in seeds]
+    elif batch == 1:
+        winds = [wind]
+    else:
+        raise ValueError("wind: a wind object flies one vehicle; expected a spec string for batch > 1")
+    noise_std = np.asarray(sc.sensors.noise_std)
+    noisy = bool(np.any(noise_std > 0))
+
+    params = [_scaled_vehicle(qp, true, nominal, b) for b in range(batch)]
+    vehicles = [Multirotor(p, control_abstraction="cmd_ctbm", aero=True) for p in params]
+    f_to_TM = allocation_matrix(qp)
+    TM_to_f = np.linalg.inv(f_to_TM)
+    lo, hi, k_eta, l = qp["rotor_speed_min"], qp["rotor_speed_max"], qp["k_eta"], nominal.l
+    n_rot = qp["num_rotors"]
+
+    x = np.empty((batch, 12))
+    x[:] = sc.initial.state if x0 is None else np.asarray(x0, dtype=float)
+    states = [rotorpy_state(x[b], np.full(n_rot, _hover_speed(params[b]))) for b in range(batch)]
+    t = np.arange(N + 1) * dt_c
+    ref = sc.reference_model().sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
+
+    X = np.empty((N + 1, batch, 12))
+    U = np.full((N, batch, 4), np.nan)
+    Ucmd = np.full((N, batch, 4), np.nan)
+    infeasible = np.zeros((N, batch), bool)
+    saturated = np.zeros((N, batch), bool)
+    signals: dict[str, np.ndarray] = {}
+    if log_signals:
+        signals["rotorpy.wind"] = np.full((N, batch, 3), np.nan)
+        signals["rotorpy.rotor_speeds"] = np.full((N, batch, n_rot), np.nan)
+    code = np.zeros(batch, dtype=np.int8)
+    diverged_at = np.full(batch, np.nan)
+    frozen = np.zeros(batch, bool)
+    cstate = ctrl.init(batch)
+
+    X[0] = x
+    status, message = "finished", "ran to the end"
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for k in range(N):
+            tk = t[k]
+            xm = x + rng.standard_normal(x.shape) * noise_std if noisy else x
+            r_k = Track(ref.r[k][None], ref.dr[k][None], ref.ddr[k][None])
+            u_cmd, cstate = ctrl.step(tk, xm, r_k, cstate)
+            Ucmd[k] = u_cmd
+            thrust, moment = ctbm_from_u(u_cmd, l)
+            f = np.concatenate([thrust[:, None], moment], axis=1) @ TM_to_f.T
+            w_cmd = np.sign(f) * np.sqrt(np.abs(f) / k_eta)
+            infeasible[k] = np.any(f < 0, axis=1)
+            saturated[k] = np.any((w_cmd < lo) | (w_cmd > hi), axis=1)
+            for j in range(n_sub):
+                tj = tk + j * dt
+                x_new = x.copy()
+                for b in np.flatnonzero(~frozen):
+                    st = states[b]
+                    try:
+                        st["wind"] = np.asarray(winds[b].update(tj, st["x"]), float)
+                        st = vehicles[b].step(st, {"cmd_thrust": thrust[b],
+                                                   "cmd_moment": moment[b]}, dt)
+                        x_new[b] = state_from_rotorpy(st, x[b, 5])
+                    except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                        x_new[b] = np.nan
+                    states[b] = st
+                w_rot = np.stack([s["rotor_speeds"] for s in states])
+                TM = (k_eta * w_rot**2) @ f_to_TM.T
+                u_app = u_from_ctbm(TM[:, 0], TM[:, 1:], l)
+                new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), :3], sim.divergence_bound)
+                newly = (new_code > 0) & ~frozen
+                if newly.any():
+                    code[newly] = new_code[newly]
+                    diverged_at[newly] = tj + dt
+                    frozen |= newly
+                x = np.where(frozen[:, None], x, x_new)
+            U[k] = u_app
+            X[k + 1] = x
+            if log_signals:
+                signals["rotorpy.wind"][k] = np.stack([s["wind"] for s in states])
+                signals["rotorpy.rotor_speeds"][k] = w_rot
+                for name, val in cstate.signals.items():
+                    arr = signals.get(name)
+                    if arr is None:
+                        val = np.asarray(val)
+                        arr = signals[name] = np.full((N, batch) + val.shape[1:], np.nan,
+                                                      dtype=float if val.dtype != bool else bool)
+                    arr[k] = val
+            if progress is not None and k % 200 == 0:
+                progress(k, N)
+            if frozen.all():
+                status, message = "failed", "every member diverged"
+                X[k + 2:] = X[k + 1]
+                break
+    if progress is not None:
+        progress(N, N)
+    if frozen.any() and status != "failed":
+        status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
+    meta = run_metadata(sc, ctrl, true, seed=sim.seed, batch=batch)
+    meta["plant"] = {"name": "rotorpy", "vehicle": vehicle, "wind": wind if isinstance(wind, str)
+                     or wind is None else type(wind).__name__,
+                     "rotorpy_version": _version("rotorpy"),
+                     "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
+                                     {r: np.asarray(p).tolist() for r, p in v.items()}
+                                     for k, v in qp.items()}}
+    bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
+    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
+                     signals={k: bm(v) for k, v in signals.items()},
+                     infeasible=bm(infeasible), saturated=bm(saturated),
+                     diverged=frozen.copy(), diverged_at=diverged_at,
+                     diverged_reason=[Divergence(c).message for c in code],
+                     status=status, message=message, controller=ctrl.name, meta=meta)
+
+
+def _version(dist: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return None
