@@ -192,10 +192,12 @@ def subsystem_terms(x, p: QuadParams, omega_r=None):
     batch = x.shape[0]
     if omega_r is None:
         omega_r = np.zeros(batch)
-    d = quad_rhs(0.0, x, np.zeros((batch, 4)), omega_r, np.zeros((batch, 6)), p)
-    ones = np.ones(batch)
-    g = np.stack([np.cos(x[:, 3]) * np.cos(x[:, 4]) / p.m, ones * (p.l / p.Ix),
-                  ones * (p.l / p.Iy), ones / p.Iz], axis=1)
+    d = quad_rhs(0.0, x, np.zeros((batch, 4)), omega_r, np.zeros((1, 6)), p)
+    g = np.empty((batch, 4))
+    g[:, 0] = np.cos(x[:, 3]) * np.cos(x[:, 4]) / p.m
+    g[:, 1] = p.l / p.Ix
+    g[:, 2] = p.l / p.Iy
+    g[:, 3] = 1.0 / p.Iz
     return d[:, 8:12], g, d[:, 6:8]
 
 

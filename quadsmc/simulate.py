@@ -63,12 +63,16 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
 
 
 def _divergence(x, u, pos_ref, bound):
-    """Divergence code per member (SPEC §11), shape ``(B,)``."""
+    """Divergence code per member (SPEC §11), shape ``(B,)``; ``None`` when no member diverged."""
+    d = x[:, 0:3] - pos_ref
+    far = np.einsum("ij,ij->i", d, d) > bound * bound
+    tilt = np.maximum(np.abs(x[:, 3]), np.abs(x[:, 4])) > np.pi / 2
+    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1))
+    if not (far.any() or tilt.any() or bad.any()):
+        return None
     code = np.zeros(x.shape[0], dtype=np.int8)
-    err = np.linalg.norm(x[:, 0:3] - pos_ref, axis=1)
-    code[err > bound] = Divergence.POSITION
-    code[(np.abs(x[:, 3]) > np.pi / 2) | (np.abs(x[:, 4]) > np.pi / 2)] = Divergence.TILT
-    bad = ~np.isfinite(x).all(axis=1) | ~np.isfinite(u).all(axis=1) | ~np.isfinite(err)
+    code[far] = Divergence.POSITION
+    code[tilt] = Divergence.TILT
     code[bad] = Divergence.NONFINITE
     return code
 
@@ -163,6 +167,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     code = np.zeros(batch, dtype=np.int8)
     diverged_at = np.full(batch, np.nan)
     frozen = np.zeros(batch, bool)
+    any_frozen = False
 
     cstate = ctrl.init(batch)
     astate = act.init(params, batch)
@@ -197,12 +202,15 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 saturated[k] |= info["saturated"]
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
                                        sim.divergence_bound)
-                newly = (new_code > 0) & ~frozen
-                if newly.any():
+                newly = None if new_code is None else (new_code > 0) & ~frozen
+                if newly is not None and newly.any():
                     code[newly] = new_code[newly]
                     diverged_at[newly] = tk + (j + 1) * dt
                     frozen |= newly
-                x = np.where(frozen[:, None], x, x_new)
+                    any_frozen = True
+                if any_frozen:
+                    x_new[frozen] = x[frozen]
+                x = x_new
             U[k] = u_app
             X[k + 1] = x
             if log_signals:

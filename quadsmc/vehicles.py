@@ -118,7 +118,7 @@ class QuadParams:
                 f"vehicle.omega_min = {self.omega_min!r}: expected less than omega_max = {self.omega_max!r}"
             )
 
-    @property
+    @cached_property
     def has_rotors(self) -> bool:
         """True when the rotor coefficients Kp, Cd are known (needed for Ω_r and ``rotors``)."""
         return bool(np.all(np.asarray(self.Kp) > 0) and np.all(np.asarray(self.Cd) > 0))

@@ -126,9 +126,9 @@ class Cascade(VehicleController):
     def step(self, t, x, ref: Track, state: ControllerState):
         cfg = self.gains
         batch = x.shape[0]
-        u1, _ = self.attitude.thrust(t, x, ref.select([2]), state.att)
+        u1, _ = self.attitude.thrust(t, x, ref.select(slice(2, 3)), state.att)
         u1_div = np.maximum(u1, self.u1_min)
-        u_xy, _ = self.position.step(t, x, ref.select([0, 1]), u1_div, state.pos)
+        u_xy, _ = self.position.step(t, x, ref.select(slice(0, 2)), u1_div, state.pos)
         u_xy, limited = limit_tilt(u_xy, cfg.tilt_max)
         phi_d, theta_d = desired_attitude(u_xy, x[:, 5])
         cmd = np.stack([phi_d, theta_d], axis=1)
@@ -137,7 +137,7 @@ class Cascade(VehicleController):
         wn, zeta = cfg.filter_omega, cfg.filter_zeta
         r_f, dr_f = state.cmd_f, state.cmd_df
         ddr_f = wn * wn * (cmd - r_f) - 2.0 * zeta * wn * dr_f
-        psi_ref = ref.select([3])
+        psi_ref = ref.select(slice(3, 4))
         shape = (batch, 1)
         att_ref = Track(
             np.concatenate([r_f, np.broadcast_to(psi_ref.r, shape)], axis=1),
