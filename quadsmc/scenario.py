@@ -285,6 +285,21 @@ def _merge(base: dict, top: dict) -> dict:
 def scenario_from_dict(data: dict, source: str = "scenario", base_dir: Path | None = None) -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML).
 
+    Parameters
+    ----------
+    data : dict
+        The scenario's tables, as TOML would give them.
+    source : str
+        What to call it in messages (a file name).
+    base_dir : Path, optional
+        Folder that ``include`` paths are relative to (default: the working directory).
+
+    Examples
+    --------
+    >>> sc = scenario_from_dict({"name": "s", "simulation": {"duration": 1.0, "dt": 0.01}})
+    >>> sc.simulation.n_steps
+    100
+
     Raises
     ------
     ScenarioError

@@ -236,8 +236,28 @@ def sample_uncertainty(delta: float, batch: int, rng: np.random.Generator,
                        fields_: tuple[str, ...] = UNCERTAIN_FIELDS) -> dict[str, np.ndarray]:
     """Per-parameter factors drawn uniformly in ``[1 − Δ, 1 + Δ]`` (SPEC §10).
 
-    Returns a dict mapping each field to an array of shape ``(batch,)``. The draw order is
-    fixed (fields in order, then batch), so a seed determines the result.
+    Parameters
+    ----------
+    delta : float
+        Δ, in [0, 1).
+    batch : int
+        Number of vehicles.
+    rng : numpy.random.Generator
+        The source of the draws (pass a seeded one).
+    fields_ : tuple of str
+        Parameters to draw (default: :data:`UNCERTAIN_FIELDS`).
+
+    Returns
+    -------
+    dict of str to ndarray
+        Each field's factors, shape ``(batch,)``. The draw order is fixed (fields in order,
+        then batch), so a seed determines the result.
+
+    Examples
+    --------
+    >>> f = sample_uncertainty(0.4, 3, np.random.default_rng(0))
+    >>> bool(np.all((f["m"] >= 0.6) & (f["m"] <= 1.4)))
+    True
     """
     if not 0 <= delta < 1:
         raise ValueError(f"uncertainty.delta = {delta!r}: expected a number in [0, 1)")

@@ -37,8 +37,24 @@ _REGISTRY: dict[str, _Entry] = {}
 def register(name: str, kind: str, summary: str = ""):
     """Class or factory decorator: make a controller available under ``name``.
 
-    ``kind`` is ``"vehicle"``, ``"position"`` or ``"attitude"``. A factory is called as
-    ``factory(params, dt, **gains)``.
+    Parameters
+    ----------
+    name : str
+        Registry name (what scenarios and the CLI use).
+    kind : {"vehicle", "position", "attitude"}
+        Which contract it implements (:mod:`quadsmc.controllers.base`).
+    summary : str
+        One line for ``quadsmc controllers`` (default: the class's ``summary``).
+
+    Examples
+    --------
+    >>> from quadsmc.controllers import PIDAttitude
+    >>> _ = register("my-att", "attitude")(PIDAttitude)
+    >>> ("my-att", "attitude") in [(n, k) for n, k, _ in registered()]
+    True
+    >>> del _REGISTRY["my-att"]
+
+    A factory is called as ``factory(params, dt, **gains)``.
     """
     if kind not in ("vehicle", "position", "attitude"):
         raise ValueError(f"kind = {kind!r}: expected 'vehicle', 'position' or 'attitude'")
