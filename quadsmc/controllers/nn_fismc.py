@@ -273,7 +273,7 @@ class NNFISMC(AttitudeController):
         if sl.start == 0 or "S" not in sig:
             batch = x.shape[0]
             for name in _SIGNALS:
-                sig[name] = np.full((batch, 4), np.nan)
+                sig[name] = np.empty((batch, 4))
         for name, val in zip(_SIGNALS, (e, de, S, F_hat, g_hat, integral, derivative)):
             sig[name][:, sl] = val
         return u

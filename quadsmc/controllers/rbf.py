@@ -82,7 +82,7 @@ class RBFNetwork:
         self.n_nodes = m
         # Precomputed for activations(): ‖X − c_j‖²/γ_j = Σ_d (X_d − c_dj)² / γ_j.
         self._c = c.T[None, None, :, :]            # (1, 1, m, d)
-        self._inv_w = 1.0 / w                      # (m,)
+        self._neg_inv_w = -1.0 / w                 # (m,)
 
     def activations(self, X):
         """ζ(X) of eq. (13).
@@ -101,15 +101,16 @@ class RBFNetwork:
         if X.ndim != 3 or X.shape[-1] != self.n_inputs:
             raise ValueError(f"X has shape {X.shape}: expected (B, n_ch, {self.n_inputs})")
         if self.n_inputs == 2:
-            # The common case, written without the (B, n_ch, m, d) temporary.
-            d0 = X[:, :, 0:1] - self.centers[0]
+            # The common case, in place: two (B, n_ch, m) temporaries in all.
+            r2 = X[:, :, 0:1] - self.centers[0]
+            np.square(r2, out=r2)
             d1 = X[:, :, 1:2] - self.centers[1]
-            r2 = d0 * d0
-            r2 += d1 * d1
+            np.square(d1, out=d1)
+            r2 += d1
         else:
             diff = X[:, :, None, :] - self._c
             r2 = np.einsum("bcmd,bcmd->bcm", diff, diff)
-        r2 *= -self._inv_w
+        r2 *= self._neg_inv_w
         return np.exp(r2, out=r2)
 
     def zeros(self, batch: int, n_channels: int):
@@ -182,8 +183,20 @@ class RBFNetwork:
         return gain * (signal[:, :, None] * zeta - mu * weights)
 
     def adapt(self, weights, signal, zeta, gain, mu, dt):
-        """``W ← W + dt · ξ (s ζ − μ W)`` in place: :meth:`sigma_rate` then :meth:`update`."""
-        return self.update(weights, self.sigma_rate(weights, signal, zeta, gain, mu), dt)
+        """``W ← W + dt · ξ (s ζ − μ W)`` in place (forward Euler of :meth:`sigma_rate`).
+
+        Same result as ``update(weights, sigma_rate(...), dt)`` up to rounding, computed as
+        ``W ← (1 − dt ξ μ) W + (dt ξ s) ζ`` with one temporary.
+        """
+        gain = np.asarray(gain, dtype=float)
+        mu = np.asarray(mu, dtype=float)
+        keep = 1.0 - dt * gain * mu
+        step = (dt * gain) * signal
+        if keep.ndim:
+            keep = keep[:, None]
+        weights *= keep
+        weights += step[:, :, None] * zeta
+        return weights
 
     def config(self) -> dict:
         """Centres and widths, for recording with results."""
