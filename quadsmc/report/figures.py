@@ -72,8 +72,9 @@ def plot_run(result, path=None, member: int = 0, formats=("png",)):
     axes[3, 1].axis("off")
     axes[3, 1].text(0.0, 0.5, f"controller: {result.controller}\nstatus: {result.message}",
                     fontsize=9, va="center")
-    for ax in axes[-1]:
+    for ax in (axes[3, 0], axes[2, 1], axes[3, 2]):
         ax.set_xlabel("t [s]")
+        ax.tick_params(labelbottom=True)
     fig.suptitle(f"{result.meta.get('scenario', {}).get('name', '')} — {result.controller}")
     fig.tight_layout()
     if path is not None:
