@@ -61,7 +61,15 @@ def cli():
               help="Output folder (default runs/SCENARIO/CONTROLLER).")
 @click.option("--batch", type=click.IntRange(min=1), default=1, show_default=True,
               help="Number of vehicles (uncertainty draws when the scenario's mode is uniform).")
-def simulate(scenario, controller_name, out_dir, batch):
+@click.option("--plant", type=click.Choice(["quadsmc", "rotorpy"]), default="quadsmc",
+              show_default=True, help="Plant: quadsmc's model (SPEC §2) or RotorPy's "
+              "(docs/rotorpy.md; needs the rotorpy extra).")
+@click.option("--vehicle", type=click.Choice(["hummingbird", "crazyflie"]), default=None,
+              help="RotorPy vehicle, with --plant rotorpy (default hummingbird).")
+@click.option("--wind", default=None, help="RotorPy wind, with --plant rotorpy: none, "
+              "constant:VX,VY,VZ, sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ] or "
+              "dryden:MX,MY,MZ,SX,SY,SZ[,ALT] (m/s, Hz, s, m).")
+def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
@@ -69,15 +77,31 @@ def simulate(scenario, controller_name, out_dir, batch):
     from .simulate import build_controller
     from .simulate import simulate as run
 
+    rotorpy = plant == "rotorpy"
+    if not rotorpy and (vehicle or wind):
+        raise UsageFailure("--vehicle and --wind: expected --plant rotorpy")
+    vehicle = vehicle or "hummingbird"
     with user_input():
         sc = load_scenario(scenario)
+        if rotorpy:
+            from .rotorpy_plant import make_wind, rotorpy_scenario, simulate_rotorpy
+            try:
+                make_wind(wind, sc.simulation.dt)
+                sc = rotorpy_scenario(sc, vehicle)
+            except ImportError as exc:
+                raise UsageFailure(str(exc)) from None
         ctrl = build_controller(sc, controller_name)
         params = sc.true_params(batch)
-    out_dir = out_dir or Path("runs") / sc.name / ctrl.name.replace("+", "_").replace(":", "_")
+    out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
+                          / ctrl.name.replace("+", "_").replace(":", "_"))
     with _progress("simulate") as bar:
         task = bar.add_task(f"{sc.name} / {ctrl.name}", total=sc.simulation.n_steps)
-        res = run(sc, ctrl, batch=batch, params=params,
-                  progress=lambda k, n: bar.update(task, completed=k))
+        report = lambda k, n: bar.update(task, completed=k)  # noqa: E731
+        if rotorpy:
+            res = simulate_rotorpy(sc, ctrl, vehicle=vehicle, wind=wind, batch=batch,
+                                   progress=report)
+        else:
+            res = run(sc, ctrl, batch=batch, params=params, progress=report)
     res.save(out_dir / "results.h5")
     table = res.metrics()
     from .results import atomic_write

@@ -596,8 +596,8 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
                 TM = (k_eta * w_rot**2) @ f_to_TM.T
                 u_app = u_from_ctbm(TM[:, 0], TM[:, 1:], l)
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), :3], sim.divergence_bound)
-                newly = (new_code > 0) & ~frozen
-                if newly.any():
+                newly = ~frozen & (new_code > 0) if new_code is not None else None
+                if newly is not None and newly.any():
                     code[newly] = new_code[newly]
                     diverged_at[newly] = tj + dt
                     frozen |= newly
