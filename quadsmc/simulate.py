@@ -168,6 +168,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     diverged_at = np.full(batch, np.nan)
     frozen = np.zeros(batch, bool)
     any_frozen = False
+    wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
 
     cstate = ctrl.init(batch)
     astate = act.init(params, batch)
@@ -215,6 +216,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             X[k + 1] = x
             if log_signals:
                 for name, val in cstate.signals.items():
+                    if wanted is not None and name not in wanted:
+                        continue
                     if log_signals is not True and name not in log_signals:
                         continue
                     arr = signals.get(name)

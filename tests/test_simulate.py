@@ -177,3 +177,9 @@ def test_scenarios_in_one_batch_equal_separate_runs():
         assert np.array_equal(alone.u, res.u)
         assert res.meta["scenario"]["name"] == sc.name
         assert res.metrics().equals(alone.metrics())
+
+
+def test_log_signals_subset():
+    res = simulate(short(HOVER, 0.05), log_signals=("att_ref", "tilt_limited"))
+    assert set(res.signals) == {"att_ref", "tilt_limited"}
+    assert not simulate(short(HOVER, 0.05), log_signals=False).signals
