@@ -1,0 +1,488 @@
+"""The paper's simulation study (its §IV, SPEC §10): runs, batching, outputs.
+
+Five pairings — the attitude/altitude comparison NN-FISMC vs FSMC vs RISE under the NN-BFTSMC
+outer loop, and the position comparison NN-BFTSMC vs NN-PD-SMC vs ABFTSMC over the NN-FISMC
+inner loop (:data:`PAIRINGS`, the proposed pair shared by both) — each run on the three variants
+:data:`VARIANTS` as *one* batch (:func:`quadsmc.simulate.simulate_scenarios`, one member per
+variant), the pairings spread over a process pool. :func:`run_study` writes, per variant,
+``DIR/<variant>/``: ``fig2`` … ``fig6`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
+``metrics.md`` and one results file per pairing (``<pairing>.h5``); at the top, ``claims.md``
+(:mod:`quadsmc.report.claims`), ``metrics.csv`` (all variants) and ``report.html``
+(:mod:`quadsmc.report.html`). ``docs/paper.md`` describes the study.
+
+A pairing whose controllers are not registered is reported as "not available" (never
+replaced by another controller); the claims that need it are "not decidable".
+
+Examples
+--------
+>>> [sc.name for sc in study_scenarios(duration=0.5)]
+['paper-literal', 'paper-shaped', 'paper-xy-strong']
+>>> study_scenarios(duration=0.5)[0].simulation.duration
+0.5
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+
+from .report.claims import (ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, ClaimResult,
+                            ClaimRules, claims_markdown, evaluate_claims)
+
+__all__ = ["VARIANTS", "PROPOSED", "PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
+           "study_scenarios", "pairing_parts", "unavailable_pairings", "gain_sources",
+           "tuned_gains", "run_study", "headline_tables", "tables_markdown"]
+
+#: The scenario variants of SPEC §10, in report order.
+VARIANTS = ("paper-literal", "paper-shaped", "paper-xy-strong")
+#: The paper's pairing (position + attitude).
+PROPOSED = "nn-bftsmc+nn-fismc"
+#: The five distinct pairings of the two comparisons, proposed first.
+PAIRINGS = tuple(dict.fromkeys([*ATTITUDE_PAIRINGS.values(), *POSITION_PAIRINGS.values()]))
+#: Run length of ``--quick``, s.
+QUICK_DURATION = 4.0
+#: ``--gains``: the controllers' defaults (paper gains for the paper's laws) or the tuned files.
+GAIN_MODES = ("paper", "tuned")
+#: The controller signals kept in memory for the figures and metrics (results files keep all).
+_KEEP_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited")
+
+
+def pairing_parts(pairing: str) -> tuple[str, str]:
+    """``(position, attitude)`` names of a pairing ``POSITION+ATTITUDE``."""
+    pos, _, att = pairing.partition("+")
+    return pos, att
+
+
+def label(pairing: str) -> str:
+    """Display name of a pairing, e.g. ``NN-BFTSMC + FSMC``."""
+    pos, att = pairing_parts(pairing)
+    return f"{DISPLAY.get(pos, pos)} + {DISPLAY.get(att, att)}"
+
+
+def study_scenarios(duration: float | None = None):
+    """The three variants as :class:`~quadsmc.Scenario` objects, optionally shortened."""
+    from .scenario import load_scenario
+
+    out = []
+    for name in VARIANTS:
+        sc = load_scenario(name)
+        if duration is not None:
+            sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
+                update={"duration": float(duration)})})
+        out.append(sc)
+    return out
+
+
+def unavailable_pairings(pairings: Sequence[str] = PAIRINGS) -> dict[str, str]:
+    """Pairings that cannot run, with the reason (a part not registered)."""
+    from .controllers import registered
+
+    known = {(n, k) for n, k, _ in registered()}
+    out = {}
+    for p in pairings:
+        pos, att = pairing_parts(p)
+        missing = [n for n, k in ((pos, "position"), (att, "attitude")) if (n, k) not in known]
+        if missing:
+            out[p] = f"not available ({', '.join(missing)} not registered)"
+    return out
+
+
+def _gains_dir() -> Path:
+    return Path(str(resources.files("quadsmc").joinpath("gains")))
+
+
+def tuned_gains(part: str, kind: str, gains_dir: Path | None = None) -> tuple[dict, Path]:
+    """The tuned gains of one controller from ``quadsmc/gains/<part>.toml``.
+
+    The file may hold the gains as a scenario fragment (``[controller.position]`` or
+    ``[controller.attitude]``, for the scenario ``include`` mechanism), under ``[gains]``,
+    or as top-level keys.
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or unreadable (the CLI exits with status 2).
+    """
+    path = (gains_dir or _gains_dir()) / f"{part}.toml"
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"--gains tuned: {path} is missing; expected the tuned gains of "
+                         f"{part!r} (run the tuner first, or use --gains paper)") from None
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"--gains tuned: {path}: cannot read ({exc})") from None
+    ctrl = data.get("controller")
+    if isinstance(ctrl, dict):
+        sub = ctrl.get(kind) or ctrl.get("gains")
+        if isinstance(sub, dict):
+            return dict(sub), path
+    if isinstance(data.get("gains"), dict):
+        return dict(data["gains"]), path
+    return {k: v for k, v in data.items() if not isinstance(v, dict)}, path
+
+
+def gain_sources(mode: str, pairings: Sequence[str] = PAIRINGS,
+                 gains_dir: Path | None = None) -> tuple[dict[str, dict], dict[str, str]]:
+    """Gains per pairing (``{"position": …, "attitude": …}``) and a description per controller.
+
+    ``mode = "paper"``: every controller's defaults (the paper's gains for NN-FISMC and
+    NN-BFTSMC, the documented defaults for the baselines). ``"tuned"``: every controller's
+    file in ``quadsmc/gains``.
+
+    Raises
+    ------
+    ValueError
+        Unknown mode, or (tuned) a missing gains file.
+    """
+    if mode not in GAIN_MODES:
+        raise ValueError(f"--gains = {mode!r}: expected one of {', '.join(GAIN_MODES)}")
+    per_pairing: dict[str, dict] = {}
+    source: dict[str, str] = {}
+    for p in pairings:
+        pos, att = pairing_parts(p)
+        g = {"position": {}, "attitude": {}}
+        for part, kind in ((pos, "position"), (att, "attitude")):
+            if mode == "paper":
+                source[part] = ("paper gains (controller defaults)" if part in ("nn-fismc", "nn-bftsmc")
+                                else "documented defaults (no paper gains)")
+            else:
+                g[kind], path = tuned_gains(part, kind, gains_dir)
+                source[part] = f"tuned: quadsmc/gains/{path.name}"
+        per_pairing[p] = g
+    return per_pairing, source
+
+
+def _with_controller(sc, pairing: str, gains: Mapping[str, dict]):
+    ctrl = sc.controller.model_copy(update={"name": pairing, "gains": {},
+                                            "position": dict(gains.get("position", {})),
+                                            "attitude": dict(gains.get("attitude", {}))})
+    return sc.model_copy(update={"controller": ctrl})
+
+
+def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
+    """Worker: the variants of one pairing as one batch; saves results, returns slim copies."""
+    from .simulate import simulate_scenarios
+
+    def progress(k, n):
+        if queue is not None:
+            queue.put((pairing, k, n))
+
+    t0 = time.perf_counter()
+    results = simulate_scenarios(scenarios, progress=progress)
+    for sc, res in zip(scenarios, results):
+        res.save(Path(out_dir) / sc.name / f"{pairing}.h5")
+    slim = [dataclasses.replace(r, signals={k: v for k, v in r.signals.items()
+                                            if k in _KEEP_SIGNALS}) for r in results]
+    return slim, time.perf_counter() - t0
+
+
+@dataclasses.dataclass
+class StudyResult:
+    """What :func:`run_study` produced.
+
+    Attributes
+    ----------
+    out_dir : Path
+    variants : tuple of str
+    results : dict
+        ``(variant, pairing) → SimResult`` (signals reduced to those the figures need).
+    unavailable : dict
+        ``pairing → reason`` for the pairings that could not run.
+    metrics : pandas.DataFrame
+        Long table of every run, with a ``variant`` column.
+    claims : list of ClaimResult
+    gains : str
+        ``"paper"`` or ``"tuned"``.
+    gain_source : dict
+        Controller → where its gains came from.
+    duration : float
+        Simulated run length, s.
+    wall_time : float
+        Wall time of the whole study, s (``sim_times``: per pairing, inside its worker).
+    files : list of Path
+    """
+
+    out_dir: Path
+    variants: tuple
+    results: dict
+    unavailable: dict
+    metrics: object
+    claims: list
+    gains: str
+    gain_source: dict
+    duration: float
+    wall_time: float = math.nan
+    sim_times: dict = dataclasses.field(default_factory=dict)
+    files: list = dataclasses.field(default_factory=list)
+
+
+def _render(kind: str, variant: str, runs: dict, out_dir: Path, unavailable: dict) -> list[Path]:
+    from .report import paper_figures as pf
+
+    vdir = out_dir / variant
+    if kind == "attitude":
+        return pf.attitude_figures(runs, variant, vdir, unavailable=unavailable)
+    return pf.position_figures(runs, variant, vdir, unavailable=unavailable)
+
+
+def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
+              gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
+              progress: Callable[[str, float, float], None] | None = None,
+              gains_dir: Path | None = None) -> StudyResult:
+    """Run the study of SPEC §10 and write every output.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created).
+    quick : bool
+        Shorten each run to :data:`QUICK_DURATION` (for CI).
+    duration : float, optional
+        Explicit run length, s (overrides ``quick``).
+    gains : {"paper", "tuned"}
+        See :func:`gain_sources`.
+    workers : int
+        Processes running the pairings in parallel (1: in this process).
+    rules : ClaimRules, optional
+        Claim thresholds.
+    progress : callable, optional
+        ``progress(task, done, total)``; tasks are the pairing names and ``"figures"``.
+    gains_dir : Path, optional
+        Folder of the tuned gains (default ``quadsmc/gains``).
+
+    Returns
+    -------
+    StudyResult
+
+    Raises
+    ------
+    ValueError
+        Unknown gains mode, missing tuned gains file, bad duration.
+    """
+    import pandas as pd
+
+    from .results import atomic_write
+
+    t_start = time.perf_counter()
+    if duration is None and quick:
+        duration = QUICK_DURATION
+    if duration is not None and not (duration > 0 and math.isfinite(duration)):
+        raise ValueError(f"duration = {duration!r}: expected a positive number of seconds")
+    unavailable = unavailable_pairings()
+    runnable = [p for p in PAIRINGS if p not in unavailable]
+    per_pairing, source = gain_sources(gains, runnable, gains_dir)
+    base = study_scenarios(duration)
+    out_dir = Path(out_dir)
+    for sc in base:
+        (out_dir / sc.name).mkdir(parents=True, exist_ok=True)
+    jobs = {p: [_with_controller(sc, p, per_pairing[p]) for sc in base] for p in runnable}
+    n_steps = base[0].simulation.n_steps
+    say = progress or (lambda task, done, total: None)
+
+    results: dict[tuple[str, str], object] = {}
+    sim_times: dict[str, float] = {}
+    files: list[Path] = []
+    # Figs. 2-3 need the attitude comparison; Figs. 4-6 and the 3-D figure (every pairing) all.
+    groups = {"attitude": set(ATTITUDE_PAIRINGS.values()), "position": set(PAIRINGS)}
+    rendered: set[str] = set()
+    n_fig_jobs = 2 * len(base)
+    fig_done = 0
+
+    def collect(pairing, payload):
+        slim, secs = payload
+        sim_times[pairing] = secs
+        for sc, res in zip(base, slim):
+            results[(sc.name, pairing)] = res
+            files.append(out_dir / sc.name / f"{pairing}.h5")
+        say(pairing, n_steps, n_steps)
+
+    def render_ready(final=False):
+        nonlocal fig_done
+        done = {p for (_, p) in results}
+        for kind, members in groups.items():
+            if kind in rendered or not (final or members - set(unavailable) <= done):
+                continue
+            rendered.add(kind)
+            for sc in base:
+                runs = {p: results.get((sc.name, p)) for p in members}
+                files.extend(_render(kind, sc.name, runs, out_dir, unavailable))
+                fig_done += 1
+                say("figures", fig_done, n_fig_jobs)
+
+    for p in runnable:
+        say(p, 0, n_steps)
+    say("figures", 0, n_fig_jobs)
+    if workers <= 1 or len(runnable) <= 1:
+        for p in runnable:
+            class _Q:
+                @staticmethod
+                def put(item):
+                    say(item[0], item[1], item[2])
+            collect(p, _run_pairing(p, jobs[p], out_dir, _Q))
+            render_ready()
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from queue import Empty
+
+        ctx = mp.get_context("fork")
+        with ctx.Manager() as manager, ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            queue = manager.Queue()
+            futures = {pool.submit(_run_pairing, p, jobs[p], out_dir, queue): p for p in runnable}
+            pending = set(futures)
+            while pending:
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                while True:
+                    try:
+                        p, k, n = queue.get_nowait()
+                    except Empty:
+                        break
+                    say(p, k, n)
+                for fut in finished:
+                    collect(futures[fut], fut.result())
+                if finished:
+                    render_ready()
+    render_ready(final=True)
+
+    # metrics, claims, tables
+    frames = []
+    for sc in base:
+        for p in runnable:
+            m = results[(sc.name, p)].metrics()
+            m.insert(0, "variant", sc.name)
+            frames.append(m)
+    cols = ["variant", "controller", "channel", "metric", "value"]
+    metrics = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=cols)
+    claims: list[ClaimResult] = []
+    for sc in base:
+        mv = metrics[metrics["variant"] == sc.name]
+        files.append(atomic_write(out_dir / sc.name / "metrics.csv",
+                                  lambda path, mv=mv: mv.to_csv(path, index=False)))
+        tables = headline_tables(mv, unavailable)
+        md = f"# Headline metrics — {sc.name}\n\n" + tables_markdown(tables)
+        files.append(atomic_write(out_dir / sc.name / "metrics.md",
+                                  lambda path, md=md: Path(path).write_text(md)))
+        claims.extend(evaluate_claims(mv, sc.name, rules))
+    files.append(atomic_write(out_dir / "metrics.csv",
+                              lambda path: metrics.to_csv(path, index=False)))
+    study = StudyResult(out_dir=out_dir, variants=tuple(sc.name for sc in base), results=results,
+                        unavailable=unavailable, metrics=metrics, claims=claims, gains=gains,
+                        gain_source=source, duration=base[0].simulation.duration,
+                        sim_times=sim_times, files=files)
+    header = _claims_header(study)
+    text = claims_markdown(claims, study.variants, header=header)
+    files.append(atomic_write(out_dir / "claims.md", lambda path: Path(path).write_text(text)))
+    study.wall_time = time.perf_counter() - t_start
+    from .report.html import write_report
+
+    files.append(write_report(study, out_dir / "report.html"))
+    study.wall_time = time.perf_counter() - t_start
+    return study
+
+
+def provenance(study: StudyResult) -> dict[str, str]:
+    """Version, commit, gains and run settings of a study, for the reports."""
+    from . import __version__
+    from .results import git_commit
+
+    return {
+        "quadsmc version": __version__,
+        "git commit": git_commit() or "unknown",
+        "gains": study.gains,
+        "run length": f"{study.duration:g} s at 1 kHz"
+                      + (" (--quick)" if study.duration == QUICK_DURATION else ""),
+        "not available": ", ".join(f"{p} ({r})" for p, r in study.unavailable.items()) or "none",
+    }
+
+
+def _claims_header(study: StudyResult) -> str:
+    prov = provenance(study)
+    lines = [f"- {k}: {v}" for k, v in prov.items()]
+    lines += [f"- gains of {c}: {s}" for c, s in study.gain_source.items()]
+    return "\n".join(lines)
+
+
+# -- headline tables ---------------------------------------------------------------------------
+
+def _cell(v: float, fmt: str = ".3g", scale: float = 1.0) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    if math.isinf(v):
+        return "never"
+    return format(v * scale, fmt)
+
+
+def headline_tables(metrics, unavailable: Mapping[str, str] | None = None):
+    """Headline metrics of one variant as tables ``(title, header, rows)`` of strings.
+
+    Tables: the attitude/altitude comparison, the position comparison, inputs and
+    feasibility of all pairings. A pairing that did not run has one "not available" row.
+    """
+    unavailable = dict(unavailable or {})
+    val: dict[tuple[str, str, str], float] = {}
+    for c, ch, m, v in zip(metrics["controller"], metrics["channel"], metrics["metric"],
+                           metrics["value"]):
+        val[(c, ch, m)] = float(v)
+
+    def row(name, pairing, cells):
+        if pairing in unavailable or not any(k[0] == pairing for k in val):
+            why = unavailable.get(pairing, "not available")
+            return [name, why] + [""] * (len(cells) - 1)
+        return [name] + [_cell(val.get((pairing, ch, m), math.nan), *rest)
+                         for ch, m, *rest in cells]
+
+    att_cells = ([(ch, "rmse") for ch in ("z", "phi", "theta", "psi")]
+                 + [(ch, "sse") for ch in ("z", "phi", "theta", "psi")]
+                 + [(ch, "peak_after_2s") for ch in ("phi", "theta")])
+    att_header = ["attitude law", "RMSE z [m]", "RMSE φ [rad]", "RMSE θ [rad]", "RMSE ψ [rad]",
+                  "SSE z [m]", "SSE φ [rad]", "SSE θ [rad]", "SSE ψ [rad]",
+                  "peak φ after 2 s [rad]", "peak θ after 2 s [rad]"]
+    att_rows = [row(DISPLAY[law], p, att_cells) for law, p in ATTITUDE_PAIRINGS.items()]
+
+    pos_cells = [(ch, m) for m in ("rise_time", "settling_time", "overshoot") for ch in ("x", "y")]
+    pos_cells += [(ch, m) for m in ("rmse", "sse", "itae") for ch in ("x", "y")]
+    pos_header = ["position law", "rise x [s]", "rise y [s]", "settling x [s]", "settling y [s]",
+                  "overshoot x [%]", "overshoot y [%]", "RMSE x [m]", "RMSE y [m]",
+                  "SSE x [m]", "SSE y [m]", "ITAE x [m·s²]", "ITAE y [m·s²]"]
+    pos_rows = [row(DISPLAY[law], p, pos_cells) for law, p in POSITION_PAIRINGS.items()]
+
+    in_cells = [(u, "effort") for u in ("u1", "u2", "u3", "u4")]
+    in_cells += [(u, "chattering") for u in ("u1", "u2", "u3", "u4")]
+    in_cells += [("u1", "peak_u"), ("all", "infeasible_fraction", ".1f", 100.0),
+                 ("all", "tilt_limited_fraction", ".1f", 100.0)]
+    in_header = ["pairing", "effort u1 [N²s]", "effort u2 [N²s]", "effort u3 [N²s]",
+                 "effort u4 [N²m²s]", "chattering u1 [N]", "chattering u2 [N]",
+                 "chattering u3 [N]", "chattering u4 [N·m]", "peak u1 [N]", "infeasible [%]",
+                 "tilt-limited [%]", "diverged"]
+    in_rows = []
+    for p in PAIRINGS:
+        r = row(label(p), p, in_cells + [("all", "diverged")])
+        if len(r) > 2 and r[1] != unavailable.get(p, "not available"):
+            d = val.get((p, "all", "diverged"), 0.0)
+            r[-1] = f"yes, at {val.get((p, 'all', 'diverged_at'), math.nan):.3g} s" if d > 0 else "no"
+        in_rows.append(r)
+    return [
+        ("Attitude/altitude comparison (each under the NN-BFTSMC outer loop)", att_header, att_rows),
+        ("Position comparison (each over the NN-FISMC inner loop)", pos_header, pos_rows),
+        ("Inputs and feasibility (all pairings, position + attitude)", in_header, in_rows),
+    ]
+
+
+def tables_markdown(tables) -> str:
+    """Markdown of :func:`headline_tables`."""
+    out = []
+    for title, header, rows in tables:
+        out += [f"## {title}", "", "| " + " | ".join(header) + " |",
+                "|" + "---|" * len(header)]
+        out += ["| " + " | ".join(r) + " |" for r in rows]
+        out.append("")
+    out.append("RMSE, SSE (mean |e| over the last 2 s), peak |e| after 2 s, ITAE = ∫t|e|dt; rise "
+               "10→90 % and settling (2 % band) of the x, y steps; roll/pitch errors against the "
+               "filtered commands (SPEC §11). \"never\": the 90 % level or the band is never "
+               "reached; \"—\": no value (diverged run).")
+    return "\n".join(out) + "\n"
