@@ -126,7 +126,8 @@ def quad_params_from_rotorpy(qp: dict, name: str = "rotorpy") -> QuadParams:
 def _scaled_vehicle(qp: dict, true: QuadParams, nominal: QuadParams, member: int) -> dict:
     """RotorPy parameters of batch member ``member`` of the true plant (scenario uncertainty)."""
     def ratio(field):
-        t = np.broadcast_to(np.asarray(getattr(true, field), float), (true.batch_size,))[member]
+        t = np.asarray(getattr(true, field), float)
+        t = t[member] if t.ndim else float(t)
         n = float(getattr(nominal, field))
         return t / n if n else 1.0
 
