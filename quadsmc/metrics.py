@@ -7,7 +7,7 @@ result calls them and stacks the numbers into the long table of :func:`to_long`.
 
 Conventions (SPEC §11):
 
-- Integrals use the trapezoid rule on the samples (:func:`scipy.integrate.trapezoid`), and
+- Integrals use the trapezoid rule on the samples (:func:`numpy.trapezoid`), and
   time inside ITAE is measured from ``t[0]``.
 - Non-finite samples never raise. A member whose signal holds NaN (a diverged run frozen with
   NaN) gets NaN for every metric whose samples include it; step metrics are NaN for the whole
@@ -27,8 +27,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
-import pandas as pd
-from scipy.integrate import trapezoid
+from numpy import trapezoid
 
 __all__ = [
     "METRIC_NAMES",
@@ -348,7 +347,7 @@ def fraction(flags) -> np.ndarray:
     return np.mean(flags, axis=1)
 
 
-def to_long(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
+def to_long(rows: Iterable[Mapping[str, Any]]) -> "pd.DataFrame":
     """Build the long metrics table (one row per controller, channel and metric).
 
     Parameters
@@ -378,6 +377,8 @@ def to_long(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     >>> list(df.columns)
     ['controller', 'channel', 'metric', 'member', 'value']
     """
+    import pandas as pd  # imported here: pandas costs half a second at start-up
+
     rows = [dict(row) for row in rows]
     if not rows:
         return pd.DataFrame(

@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import expm
 
 from .controllers.base import Track
 from .expressions import Expression, parse_channels
@@ -58,6 +57,8 @@ def prefilter(t, r, omega, y0=None):
     B = np.array([0.0, omega**2])
     M = np.zeros((3, 3))
     M[:2, :2], M[:2, 2] = A, B
+    from scipy.linalg import expm  # here: scipy.linalg is slow to import
+
     E = expm(M * h)
     Ad, Bd = E[:2, :2], E[:2, 2]
     n = r.shape[1]
