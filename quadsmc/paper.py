@@ -221,13 +221,11 @@ class StudyResult:
     files: list = dataclasses.field(default_factory=list)
 
 
-def _render(kind: str, variant: str, runs: dict, out_dir: Path, unavailable: dict) -> list[Path]:
-    from .report import paper_figures as pf
+def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path]:
+    """Worker: draw one figure of one variant."""
+    from .report.paper_figures import draw
 
-    vdir = out_dir / variant
-    if kind == "attitude":
-        return pf.attitude_figures(runs, variant, vdir, unavailable=unavailable)
-    return pf.position_figures(runs, variant, vdir, unavailable=unavailable)
+    return draw(name, runs, variant, Path(out_dir) / variant)
 
 
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
@@ -284,13 +282,13 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     n_steps = base[0].simulation.n_steps
     say = progress or (lambda task, done, total: None)
 
+    from .report.paper_figures import FIGURES
+
     results: dict[tuple[str, str], object] = {}
     sim_times: dict[str, float] = {}
     files: list[Path] = []
-    # Figs. 2-3 need the attitude comparison; Figs. 4-6 and the 3-D figure (every pairing) all.
-    groups = {"attitude": set(ATTITUDE_PAIRINGS.values()), "position": set(PAIRINGS)}
-    rendered: set[str] = set()
-    n_fig_jobs = 2 * len(base)
+    submitted: set[str] = set()
+    n_fig = len(FIGURES) * len(base)
     fig_done = 0
 
     def collect(pairing, payload):
@@ -301,53 +299,71 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
             files.append(out_dir / sc.name / f"{pairing}.h5")
         say(pairing, n_steps, n_steps)
 
-    def render_ready(final=False):
+    def ready_figures():
+        """Figure jobs whose pairings have all run (or cannot), not yet started."""
+        done = {p for (_, p) in results} | set(unavailable)
+        out = []
+        for name, (_, needs) in FIGURES.items():
+            if name not in submitted and set(needs) <= done:
+                submitted.add(name)
+                for sc in base:
+                    runs = {p: results.get((sc.name, p)) for p in needs}
+                    out.append((name, sc.name, runs))
+        return out
+
+    def figure_done(paths):
         nonlocal fig_done
-        done = {p for (_, p) in results}
-        for kind, members in groups.items():
-            if kind in rendered or not (final or members - set(unavailable) <= done):
-                continue
-            rendered.add(kind)
-            for sc in base:
-                runs = {p: results.get((sc.name, p)) for p in members}
-                files.extend(_render(kind, sc.name, runs, out_dir, unavailable))
-                fig_done += 1
-                say("figures", fig_done, n_fig_jobs)
+        files.extend(paths)
+        fig_done += 1
+        say("figures", fig_done, n_fig)
 
     for p in runnable:
         say(p, 0, n_steps)
-    say("figures", 0, n_fig_jobs)
+    say("figures", 0, n_fig)
     if workers <= 1 or len(runnable) <= 1:
+        class _Q:
+            @staticmethod
+            def put(item):
+                say(*item)
         for p in runnable:
-            class _Q:
-                @staticmethod
-                def put(item):
-                    say(item[0], item[1], item[2])
             collect(p, _run_pairing(p, jobs[p], out_dir, _Q))
-            render_ready()
+            for job in ready_figures():
+                figure_done(_figure_job(*job, out_dir))
+        for job in ready_figures():
+            figure_done(_figure_job(*job, out_dir))
     else:
         import multiprocessing as mp
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         from queue import Empty
 
+        # fork: the workers inherit the imported package (and numba's compiled kernels).
         ctx = mp.get_context("fork")
         with ctx.Manager() as manager, ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             queue = manager.Queue()
-            futures = {pool.submit(_run_pairing, p, jobs[p], out_dir, queue): p for p in runnable}
-            pending = set(futures)
+            kinds = {pool.submit(_run_pairing, p, jobs[p], out_dir, queue): ("sim", p)
+                     for p in runnable}
+            for job in ready_figures():  # figures whose pairings are all unavailable
+                kinds[pool.submit(_figure_job, *job, out_dir)] = ("fig", job[0])
+            pending = set(kinds)
             while pending:
                 finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                 while True:
                     try:
-                        p, k, n = queue.get_nowait()
+                        item = queue.get_nowait()
                     except Empty:
                         break
-                    say(p, k, n)
+                    say(*item)
                 for fut in finished:
-                    collect(futures[fut], fut.result())
+                    kind, key = kinds[fut]
+                    if kind == "sim":
+                        collect(key, fut.result())
+                    else:
+                        figure_done(fut.result())
                 if finished:
-                    render_ready()
-    render_ready(final=True)
+                    for job in ready_figures():
+                        f = pool.submit(_figure_job, *job, out_dir)
+                        kinds[f] = ("fig", job[0])
+                        pending.add(f)
 
     # metrics, claims, tables
     frames = []

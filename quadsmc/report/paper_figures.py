@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from .claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS
-from .figures import _pyplot, save_figure
+from .figures import _pyplot
 
-__all__ = ["attitude_figures", "position_figures", "FORMATS", "COLORS"]
+__all__ = ["fig2", "fig3", "fig4", "fig5", "fig6", "trajectory3d", "draw", "FIGURES",
+           "attitude_figures", "position_figures", "FORMATS", "COLORS"]
 
 #: Formats every figure is written in.
 FORMATS = ("png", "svg")
@@ -73,10 +74,38 @@ def _missing_note(ax, names):
                 ha="right", va="bottom", fontsize=8, color="0.35")
 
 
-def _finish(fig, path):
+def _shared_legend(fig, axes, extra=()):
+    """One legend for the whole figure, under the title (unique labels of every axes)."""
+    seen = {}
+    for ax in np.ravel(axes):
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    for h in extra:
+        seen.setdefault(h.get_label(), h)
+    if seen:
+        h = fig.get_figheight()
+        top = 1.0 - 0.42 / h
+        rows = (len(seen) + 3) // 4
+        fig.legend(list(seen.values()), list(seen.keys()), loc="upper center", ncol=min(4, len(seen)),
+                   fontsize=8.5, frameon=False, bbox_to_anchor=(0.5, top))
+        fig._quadsmc_top = top - (0.19 * rows + 0.12) / h
+
+
+def _finish(fig, path, tight=False):
+    """Lay out, save in :data:`FORMATS` atomically, close. ``tight=False`` skips the second
+    layout pass of ``bbox_inches="tight"`` (tight_layout already fits the labels)."""
+    from ..results import atomic_write
+
     plt = _pyplot()
-    fig.tight_layout()
-    written = save_figure(fig, path, FORMATS)
+    if not tight:
+        fig.tight_layout()
+        fig.subplots_adjust(top=getattr(fig, "_quadsmc_top", 1.0 - 0.5 / fig.get_figheight()))
+    written = []
+    for fmt in FORMATS:
+        target = Path(path).with_suffix(f".{fmt}")
+        atomic_write(target, lambda tmp, fmt=fmt: fig.savefig(
+            tmp, format=fmt, dpi=110, bbox_inches="tight" if tight else None))
+        written.append(target)
     plt.close(fig)
     return written
 
@@ -97,29 +126,39 @@ def _robust_limits(ax, t, y, t_skip=0.2, unit=""):
     ax.set_ylim(lo, hi)
 
 
-def attitude_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[Path]:
-    """Figs. 2 and 3 of one variant.
+_ATT_CHANNELS = [("z", 2, "z [m]"), ("phi", 3, "φ [rad]"), ("theta", 4, "θ [rad]"),
+                 ("psi", 5, "ψ [rad]")]
+
+
+def _att_present(runs):
+    present = [(law, p, runs.get(p)) for law, p in ATTITUDE_PAIRINGS.items()
+               if runs.get(p) is not None]
+    missing = [DISPLAY[law] for law, p in ATTITUDE_PAIRINGS.items() if runs.get(p) is None]
+    return present, missing
+
+
+def _pos_present(runs):
+    present = [(law, p, runs.get(p)) for law, p in POSITION_PAIRINGS.items()
+               if runs.get(p) is not None]
+    missing = [DISPLAY[law] for law, p in POSITION_PAIRINGS.items() if runs.get(p) is None]
+    return present, missing
+
+
+def fig2(runs, variant: str, out_dir) -> list[Path]:
+    """Fig. 2 of one variant: z, φ, θ, ψ of the attitude comparison against desired.
 
     Parameters
     ----------
     runs : dict
         Pairing name → :class:`~quadsmc.SimResult` (single member) or None if not available.
     variant : str
-        Scenario name, for the titles.
+        Scenario name, for the title.
     out_dir : path
-        Folder of ``fig2.*`` and ``fig3.*``.
-    unavailable : dict, optional
-        Pairing → reason, noted on the figures.
+        Folder of ``fig2.png`` and ``fig2.svg``.
     """
     plt = _pyplot()
-    out_dir = Path(out_dir)
-    present = [(law, p, runs.get(p)) for law, p in ATTITUDE_PAIRINGS.items()
-               if runs.get(p) is not None]
-    missing = [DISPLAY[law] for law, p in ATTITUDE_PAIRINGS.items() if runs.get(p) is None]
-    chans = [("z", 2, "z [m]"), ("phi", 3, "φ [rad]"), ("theta", 4, "θ [rad]"),
-             ("psi", 5, "ψ [rad]")]
-    written = []
-
+    present, missing = _att_present(runs)
+    chans = _ATT_CHANNELS
     fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
     ref_done = False
     for law, p, res in present:
@@ -128,22 +167,31 @@ def attitude_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[P
         for ax, (ch, i, lab) in zip(axes, chans):
             ax.plot(*_thin(t, res.x[0, :, i]), color=COLORS[law], lw=1.2, label=DISPLAY[law])
             if ch in ("phi", "theta") and att is not None:
-                ax.plot(*_thin(t[:-1], att[0, :, i - 3]), color=COLORS[law], lw=0.9, ls=":",
-                        label=f"{DISPLAY[law]} desired (filtered command)")
+                ax.plot(*_thin(t[:-1], att[0, :, i - 3]), color=COLORS[law], lw=0.9, ls=":")
             ax.set_ylabel(lab)
         if not ref_done:
             axes[0].plot(*_thin(t, res.ref.r[:, 2]), "k--", lw=1.0, label="desired $z_d$")
             axes[3].plot(*_thin(t, res.ref.r[:, 3]), "k--", lw=1.0, label="desired $ψ_d$")
             ref_done = True
+    from matplotlib.lines import Line2D
+
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right", ncol=2)
+    extra = [Line2D([], [], color="0.3", ls=":", lw=1.0,
+                    label="desired φ_d, θ_d: each law's filtered command, dotted in its colour")]
+    _shared_legend(fig, axes, extra)
     axes[-1].set_xlabel("t [s]")
     _missing_note(axes[0], missing)
     _title(fig, "Fig. 2 — altitude and attitude: NN-FISMC vs FSMC vs RISE (under NN-BFTSMC)",
            variant)
-    written += _finish(fig, out_dir / "fig2")
+    return _finish(fig, Path(out_dir) / "fig2")
 
+
+def fig3(runs, variant: str, out_dir) -> list[Path]:
+    """Fig. 3 of one variant: the errors of Fig. 2 (arguments as :func:`fig2`)."""
+    plt = _pyplot()
+    present, missing = _att_present(runs)
+    chans = _ATT_CHANNELS
     fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
     units = {"z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
     sym = {"z": "z", "phi": "φ", "theta": "θ", "psi": "ψ"}
@@ -155,26 +203,17 @@ def attitude_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[P
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_ylabel(f"$e_{{{sym[ch]}}}$ [{units[ch]}]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right", ncol=3)
+    _shared_legend(fig, axes)
     axes[-1].set_xlabel("t [s]")
     _missing_note(axes[0], missing)
     _title(fig, "Fig. 3 — altitude and attitude errors (φ, θ against the filtered commands)", variant)
-    written += _finish(fig, out_dir / "fig3")
-    return written
+    return _finish(fig, Path(out_dir) / "fig3")
 
 
-def position_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[Path]:
-    """Figs. 4, 5, 6 and the 3-D trajectory of one variant (see the module docstring).
-
-    ``runs`` maps pairing names to results; the 3-D figure draws every pairing given, so pass
-    all five to get them all (missing ones are noted).
-    """
+def fig4(runs, variant: str, out_dir) -> list[Path]:
+    """Fig. 4 of one variant: x, y of the position comparison against desired."""
     plt = _pyplot()
-    out_dir = Path(out_dir)
-    present = [(law, p, runs.get(p)) for law, p in POSITION_PAIRINGS.items()
-               if runs.get(p) is not None]
-    missing = [DISPLAY[law] for law, p in POSITION_PAIRINGS.items() if runs.get(p) is None]
-    written = []
+    present, missing = _pos_present(runs)
     any_res = next((r for r in runs.values() if r is not None), None)
     step_targets = any_res.step_channels() if any_res is not None else {}
     shaped = bool((any_res.meta.get("scenario", {}).get("reference", {}) or {})
@@ -194,13 +233,18 @@ def position_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[P
     for ax, lab in zip(axes, ("x [m]", "y [m]")):
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right", ncol=2)
+    _shared_legend(fig, axes)
     axes[-1].set_xlabel("t [s]")
     _missing_note(axes[0], missing)
     _title(fig, "Fig. 4 — horizontal position: NN-BFTSMC vs NN-PD-SMC vs ABFTSMC (over NN-FISMC)",
            variant)
-    written += _finish(fig, out_dir / "fig4")
+    return _finish(fig, Path(out_dir) / "fig4")
 
+
+def fig5(runs, variant: str, out_dir) -> list[Path]:
+    """Fig. 5 of one variant: the errors of Fig. 4."""
+    plt = _pyplot()
+    present, missing = _pos_present(runs)
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     for law, p, res in present:
         errs = res.errors()
@@ -210,14 +254,18 @@ def position_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[P
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_ylabel(f"$e_{ch}$ [m]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right", ncol=3)
+    _shared_legend(fig, axes)
     axes[-1].set_xlabel("t [s]")
     _missing_note(axes[0], missing)
     _title(fig, "Fig. 5 — horizontal position errors", variant)
-    written += _finish(fig, out_dir / "fig5")
+    return _finish(fig, Path(out_dir) / "fig5")
 
+
+def fig6(runs, variant: str, out_dir) -> list[Path]:
+    """Fig. 6 of one variant: the inputs of the proposed pair (see the module docstring)."""
     from ..paper import PROPOSED
 
+    plt = _pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
     res = runs.get(PROPOSED)
     labels = ("$u_1$ [N]", "$u_2$ [N]", "$u_3$ [N]", "$u_4$ [N·m]")
@@ -234,13 +282,16 @@ def position_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[P
     for ax, lab in zip(axes, labels):
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
-        if res is not None:
-            ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("t [s]")
     _title(fig, "Fig. 6 — control inputs of the proposed pair (NN-BFTSMC + NN-FISMC)", variant,
            "other pairings' effort and chattering: see metrics.md")
-    written += _finish(fig, out_dir / "fig6")
+    fig._quadsmc_top = 1.0 - 0.75 / fig.get_figheight()
+    return _finish(fig, Path(out_dir) / "fig6")
 
+
+def trajectory3d(runs, variant: str, out_dir) -> list[Path]:
+    """The 3-D paths of every pairing in ``runs`` with the reference."""
+    plt = _pyplot()
     fig = plt.figure(figsize=(9, 7.5))
     ax = fig.add_subplot(projection="3d")
     ref_drawn = False
@@ -252,17 +303,46 @@ def position_figures(runs, variant: str, out_dir, *, unavailable=None) -> list[P
         name = f"{DISPLAY.get(pos, pos)} + {DISPLAY.get(att, att)}"
         t, xs = _thin(r.t, r.x[0])
         ax.plot(xs[:, 0], xs[:, 1], xs[:, 2], color=_PAIR_COLORS.get(p), lw=1.2, label=name)
+        ax.scatter(*xs[-1, :3], color=_PAIR_COLORS.get(p), s=18, marker="s")
         if not ref_drawn:
             _, rr = _thin(r.t, r.ref.r)
             ax.plot(rr[:, 0], rr[:, 1], rr[:, 2], "k--", lw=1.2, label="reference")
+            ax.scatter(*r.x[0, 0, :3], color="k", s=25, marker="o", label="start")
             ref_drawn = True
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="upper left", title="■ end of run", title_fontsize=7)
     absent = [p for p, r in runs.items() if r is None]
     if absent:
         fig.text(0.99, 0.01, "not available: " + ", ".join(absent), ha="right", fontsize=8)
     _title(fig, "3-D trajectory — all pairings", variant)
-    written += _finish(fig, out_dir / "trajectory3d")
-    return written
+    return _finish(fig, Path(out_dir) / "trajectory3d", tight=True)
+
+
+#: The figures of one variant: name → (drawing function, pairings it needs).
+FIGURES = {
+    "fig2": (fig2, tuple(ATTITUDE_PAIRINGS.values())),
+    "fig3": (fig3, tuple(ATTITUDE_PAIRINGS.values())),
+    "fig4": (fig4, tuple(POSITION_PAIRINGS.values())),
+    "fig5": (fig5, tuple(POSITION_PAIRINGS.values())),
+    "fig6": (fig6, (POSITION_PAIRINGS["nn-bftsmc"],)),
+    "trajectory3d": (trajectory3d, tuple(dict.fromkeys([*ATTITUDE_PAIRINGS.values(),
+                                                        *POSITION_PAIRINGS.values()]))),
+}
+
+
+def draw(name: str, runs, variant: str, out_dir) -> list[Path]:
+    """Draw figure ``name`` of :data:`FIGURES` from ``runs`` (pairing → result or None)."""
+    fn, needs = FIGURES[name]
+    return fn({p: runs.get(p) for p in needs}, variant, out_dir)
+
+
+def attitude_figures(runs, variant: str, out_dir) -> list[Path]:
+    """Figs. 2 and 3 of one variant."""
+    return draw("fig2", runs, variant, out_dir) + draw("fig3", runs, variant, out_dir)
+
+
+def position_figures(runs, variant: str, out_dir) -> list[Path]:
+    """Figs. 4, 5, 6 and the 3-D trajectory of one variant."""
+    return [p for n in ("fig4", "fig5", "fig6", "trajectory3d") for p in draw(n, runs, variant, out_dir)]
