@@ -8,11 +8,21 @@ from .registry import ControllerSpecError, make_controller, register, registered
 from .rbf import RBFNetwork
 from .nn_fismc import NNFISMC, NNFISMCGains
 from .nn_bftsmc import NNBFTSMC, NNBFTSMCGains, fast_terminal_phi
+from .fsmc import FSMC, FSMCGains
+from .rise import RISE, RISEGains
+from .nn_pd_smc import NNPDSMC, NNPDSMCGains
+from .abftsmc import ABFTSMC, ABFTSMCGains
+from .se3 import SE3, SE3Gains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
 register("nn-fismc", "attitude")(NNFISMC)
 register("nn-bftsmc", "position")(NNBFTSMC)
+register("fsmc", "attitude")(FSMC)
+register("rise", "attitude")(RISE)
+register("nn-pd-smc", "position")(NNPDSMC)
+register("abftsmc", "position")(ABFTSMC)
+register("se3", "vehicle")(SE3)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -31,4 +41,6 @@ __all__ = [
     "PIDPosition", "PIDAttitude", "pid_gains",
     "make_controller", "register", "registered", "ControllerSpecError",
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
+    "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
+    "ABFTSMCGains", "SE3", "SE3Gains",
 ]

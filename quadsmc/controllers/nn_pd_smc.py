@@ -1,0 +1,132 @@
+"""NN-PD-SMC baseline: PD sliding surface with an RBF disturbance estimate (SPEC §9, ref. [37]).
+
+Channels ``[x, y]`` of the under-actuated subsystem (SPEC §3, (8)), ρ = M − M_d::
+
+    s     = ρ̇ + c ρ
+    u_xy  = (m0/u1) [ −f2,0 − Ŵᵀβ(X) + M̈_d − c ρ̇ − K s ]
+    dŴ/dt = ξ (β(X) s − μ Ŵ)
+
+with X_i = [ρ_i, ρ̇_i] and β the shared RBF layer of SPEC §5
+(:class:`~quadsmc.controllers.rbf.RBFNetwork`), updated as in SPEC §8. With an exact estimate
+ṡ = −K s: the NN-BFTSMC of SPEC §8 without the fast-terminal term and the backstepping −ρ.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..plant import subsystem_terms
+from ._member import check_members, member_gain
+from .base import ControllerState, Gains, PositionController, Track
+from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
+
+__all__ = ["NNPDSMC", "NNPDSMCGains", "adapt_weights"]
+
+
+def adapt_weights(net: RBFNetwork, W, s, zeta, xi, mu, dt):
+    """``W ← W + dt · ξ (s ζ − μ W)`` in place, with ξ, μ of shape ``(G, n_ch)`` (per member).
+
+    :meth:`RBFNetwork.adapt` takes one gain per channel; this is the same σ-modified law with
+    gains that may differ per batch member.
+    """
+    rate = xi[:, :, None] * (s[:, :, None] * zeta - mu[:, :, None] * W)
+    return net.update(W, rate, dt)
+
+
+@dataclasses.dataclass(frozen=True)
+class NNPDSMCGains(Gains):
+    """Gains of :class:`NNPDSMC` (SPEC §9). Not in the paper: defaults are starting values (the
+    centres of the tuning boxes), c and K as for ABFTSMC, ξ and μ NN-BFTSMC's (SPEC §8).
+    Shipped tuned values are in ``quadsmc/gains/nn-pd-smc.toml``.
+
+    Each numeric gain is a number, ``[g_x, g_y]``, or one row per batch member ``(B, 2)``.
+
+    Parameters
+    ----------
+    c : surface gain, 1/s.
+    K : reaching gain on s, 1/s.
+    xi : adaptation gain ξ ≥ 0 of the network.
+    mu : σ-modification μ ≥ 0.
+    centers, widths : RBF centres and widths (paper defaults, SPEC §5).
+    """
+
+    c: float | tuple = 3.0
+    K: float | tuple = 4.0
+    xi: float | tuple = 0.15
+    mu: float | tuple = 1e-3
+    centers: tuple = PAPER_CENTERS
+    widths: float | tuple = PAPER_WIDTH
+
+    def __post_init__(self):
+        self.check_positive("c", "K")
+        self.check_positive("xi", "mu", strict=False)
+
+
+class NNPDSMC(PositionController):
+    """PD sliding-mode position controller with an RBF disturbance estimator, SPEC §9 ([37]).
+
+    Parameters
+    ----------
+    params : QuadParams
+        Nominal parameters (m0, f2,0).
+    dt : float
+        Control step, s.
+    **gains
+        Fields of :class:`NNPDSMCGains`.
+
+    Notes
+    -----
+    Logged signals, each ``(B, 2)`` over ``[x, y]``: ``e`` (ρ), ``de`` (ρ̇), ``S`` (s),
+    ``d_hat`` (Ŵᵀβ, m/s²).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.controllers import Track
+    >>> p = preset("labbadi")
+    >>> ctrl = NNPDSMC(p, 1e-3)
+    >>> st = ctrl.init(1)
+    >>> ref = Track(np.array([[0.1, 0.0]]), np.zeros((1, 2)), np.zeros((1, 2)))
+    >>> u_xy, st = ctrl.step(0.0, np.zeros((1, 12)), ref, np.array([p.m * p.g]), st)
+    >>> bool(u_xy[0, 0] > 0)
+    True
+    """
+
+    name = "nn-pd-smc"
+    summary = "NN-PD-SMC baseline [37]: PD sliding surface, RBF disturbance estimate"
+    Gains = NNPDSMCGains
+    member_gains = True
+
+    def _setup(self):
+        gn = self.gains
+        self.g_arr = {n: member_gain(getattr(gn, n), 2, n) for n in ("c", "K", "xi", "mu")}
+        self.net = RBFNetwork(gn.centers, gn.widths, n_inputs=2)
+
+    def init(self, batch: int) -> ControllerState:
+        """Zero network weights."""
+        check_members(batch, self.g_arr, self.name)
+        return ControllerState(W=self.net.zeros(batch, 2))
+
+    def config(self) -> dict:
+        out = super().config()
+        out["network"] = self.net.config()
+        return out
+
+    def step(self, t, x, ref: Track, u1, state: ControllerState):
+        """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
+        G = self.g_arr
+        rho = x[:, 0:2] - ref.r
+        drho = x[:, 6:8] - ref.dr
+        _, _, f2 = subsystem_terms(x, self.params)
+        s = drho + G["c"] * rho
+        zeta = self.net.activations(np.stack((rho, drho), axis=-1))
+        d_hat = self.net.output(state.W, zeta)
+        v = ref.ddr - f2 - d_hat - G["c"] * drho - G["K"] * s
+        u_xy = (self.params.m / np.asarray(u1))[:, None] * v
+        adapt_weights(self.net, state.W, s, zeta, G["xi"], G["mu"], self.dt)
+        sig = state.signals
+        sig["e"], sig["de"], sig["S"], sig["d_hat"] = rho, drho, s, d_hat
+        return u_xy, state

@@ -1,0 +1,141 @@
+"""RISE baseline: robust integral of the sign of the error (SPEC §9, paper ref. [37]).
+
+Source: B. Xian, D. M. Dawson, M. S. de Queiroz, J. Chen, "A continuous asymptotic tracking
+control strategy for uncertain nonlinear systems", IEEE Trans. Automatic Control 49(7),
+2004, pp. 1206–1211 (the control law μ(t)), as SPEC §9 restates it: for a channel
+ÿ = F + g u with nominal F0, g0 and
+``e1 = y_d − y`` (ψ wrapped), ``e2 = ė1 + α1 e1``::
+
+    μ(t) = (k_s + 1) e2(t) − (k_s + 1) e2(0) + ∫₀ᵗ [ (k_s + 1) α2 e2(τ) + β sgn(e2(τ)) ] dτ
+    u    = ( μ + ÿ_d − F0 ) / g0
+
+so that ë1 = −μ + (F0 − F) + (g0 − g)u: μ is a continuous control whose derivative contains
+β sgn(e2), which rejects a disturbance with bounded derivatives asymptotically. The integral is
+advanced by forward Euler after use (SPEC §12): μ_k uses ∫₀^{t_k}. Ω_r = 0 in F0 as in the PID
+baseline.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..plant import subsystem_terms
+from ._member import check_members, member_gain
+from .base import AttitudeController, ControllerState, Gains, Track, wrap_angle
+
+__all__ = ["RISE", "RISEGains"]
+
+_SIGNALS = ("e1", "e2", "mu", "integral")
+
+
+@dataclasses.dataclass(frozen=True)
+class RISEGains(Gains):
+    """Gains of :class:`RISE` (SPEC §9). Not in the paper: defaults are starting values (the
+    centres of the tuning boxes); shipped tuned values are in ``quadsmc/gains/rise.toml``.
+
+    Each is a number, one per channel ``[z, φ, θ, ψ]``, or one row per batch member ``(B, 4)``.
+
+    Parameters
+    ----------
+    alpha1 : α1 > 0, weight of e1 in e2, 1/s.
+    alpha2 : α2 > 0, integral gain on e2, 1/s.
+    ks : k_s > 0, the linear gain (k_s + 1) on e2, 1/s.
+    beta : β ≥ 0, gain of the integrated sign, m/s³ (z) or rad/s³ (attitude).
+    q_factor : floor of the z input gain, g0 ≥ q_factor / m0.
+    """
+
+    alpha1: float | tuple = (2.0, 8.0, 8.0, 4.0)
+    alpha2: float | tuple = (1.0, 4.0, 4.0, 2.0)
+    ks: float | tuple = (8.0, 30.0, 30.0, 16.0)
+    beta: float | tuple = (1.0, 5.0, 5.0, 2.0)
+    q_factor: float = 0.1
+
+    def __post_init__(self):
+        self.check_positive("alpha1", "alpha2", "ks", "q_factor")
+        self.check_positive("beta", strict=False)
+
+
+class RISE(AttitudeController):
+    """Robust integral of the sign of the error on ``[z, φ, θ, ψ]`` (Xian et al. 2004), SPEC §9.
+
+    Parameters
+    ----------
+    params : QuadParams
+        Nominal parameters (F0, g0).
+    dt : float
+        Control step, s.
+    **gains
+        Fields of :class:`RISEGains`.
+
+    Notes
+    -----
+    Logged signals, each ``(B, 4)`` over ``[z, φ, θ, ψ]``: ``e1`` (y_d − y), ``e2``, ``mu``
+    and ``integral`` (the ∫₀^{t_k} term of μ).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.controllers import Track
+    >>> p = preset("labbadi")
+    >>> ctrl = RISE(p, 1e-3)
+    >>> st = ctrl.init(1)
+    >>> zero = np.zeros((1, 1))
+    >>> u1, st = ctrl.thrust(0.0, np.zeros((1, 12)), Track(zero, zero, zero), st)
+    >>> round(float(u1[0] / (p.m * p.g)), 6)
+    1.0
+    """
+
+    name = "rise"
+    summary = "RISE baseline [37] (Xian et al. 2004): robust integral of the sign of the error"
+    Gains = RISEGains
+    member_gains = True
+
+    def _setup(self):
+        gn = self.gains
+        self.g_arr = {n: member_gain(getattr(gn, n), 4, n)
+                      for n in ("alpha1", "alpha2", "ks", "beta")}
+        self.q = gn.q_factor / self.params.m
+
+    def init(self, batch: int) -> ControllerState:
+        """Zero integral; e2(0) is taken at the first step."""
+        check_members(batch, self.g_arr, self.name)
+        return ControllerState(
+            z=ControllerState(e2_0=None, integral=np.zeros((batch, 1))),
+            att=ControllerState(e2_0=None, integral=np.zeros((batch, 3))))
+
+    def _law(self, x, ref: Track, sl: slice, sub, state):
+        e1 = ref.r - x[:, 2 + sl.start:2 + sl.stop]
+        if sl.stop == 4:  # yaw error wraps (SPEC §7)
+            e1[:, -1] = wrap_angle(e1[:, -1])
+        de1 = ref.dr - x[:, 8 + sl.start:8 + sl.stop]
+        G = {n: a[:, sl] for n, a in self.g_arr.items()}
+        e2 = de1 + G["alpha1"] * e1
+        if sub.e2_0 is None:
+            sub.e2_0 = e2.copy()
+        k1 = G["ks"] + 1.0
+        integral = sub.integral
+        mu = k1 * (e2 - sub.e2_0) + integral
+        F0, g0, _ = subsystem_terms(x, self.params)
+        g = g0[:, sl]
+        if sl.start == 0:
+            g = np.maximum(g, self.q)
+        u = (mu + ref.ddr - F0[:, sl]) / g
+        sub.integral = integral + self.dt * (k1 * G["alpha2"] * e2 + G["beta"] * np.sign(e2))
+        sig = state.signals
+        if sl.start == 0 or "mu" not in sig:
+            for name in _SIGNALS:
+                sig[name] = np.full((x.shape[0], 4), np.nan)
+        for name, val in zip(_SIGNALS, (e1, e2, mu, integral)):
+            sig[name][:, sl] = val
+        return u
+
+    def thrust(self, t, x, ref: Track, state: ControllerState):
+        """Altitude channel: u1, shape ``(B,)``, N."""
+        return self._law(x, ref, slice(0, 1), state.z, state)[:, 0], state
+
+    def moments(self, t, x, ref: Track, state: ControllerState):
+        """Attitude channels: ``[u2, u3, u4]``, shape ``(B, 3)``."""
+        return self._law(x, ref, slice(1, 4), state.att, state), state

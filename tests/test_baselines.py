@@ -1,0 +1,222 @@
+"""Baselines of SPEC §9 (FSMC, RISE, NN-PD-SMC, ABFTSMC, SE(3)) and the PID cascade."""
+
+import numpy as np
+import pytest
+
+from quadsmc.controllers import (ABFTSMC, RISE, SE3, PIDAttitude, Track, make_controller,
+                                 pid_gains, registered)
+from quadsmc.controllers.se3 import euler_rate_matrix, euler_to_rotation, rotation_to_euler
+from quadsmc.integrators import METHODS
+from quadsmc.plant import quad_rhs, rk_quad_step, subsystem_terms
+from quadsmc.scenario import load_scenario, scenario_from_dict
+from quadsmc.simulate import simulate
+from quadsmc.vehicles import preset
+
+P = preset("labbadi")
+DT = 1e-3
+
+
+def hover_scenario(duration, state):
+    data = load_scenario("hover").to_dict()
+    data["simulation"]["duration"] = duration
+    data["initial"]["state"] = list(state)
+    return scenario_from_dict(data)
+
+
+OFFSET = [0.5, -0.5, 0.5, np.deg2rad(10), -np.deg2rad(10), np.deg2rad(10)] + [0.0] * 6
+
+
+@pytest.mark.parametrize("name", ["pid", "se3", "pid-pos+fsmc", "pid-pos+rise",
+                                  "nn-pd-smc+pid-att", "abftsmc+pid-att"])
+def test_hover_from_offset(name):
+    """0.5 m and 10° off the hover point on the nominal plant: back within 2 cm and 0.5°."""
+    res = simulate(hover_scenario(6.0, OFFSET), name, log_signals=("att_ref",))
+    assert res.success
+    err = res.errors()
+    for ch in ("x", "y", "z"):
+        assert abs(err[ch][0, -1]) < 0.02, (ch, err[ch][0, -1])
+    for i in (3, 4, 5):
+        assert abs(res.x[0, -1, i]) < np.deg2rad(0.5)
+
+
+PAIRINGS = [f"{p}+{a}" for p in ("pid-pos", "nn-bftsmc", "nn-pd-smc", "abftsmc")
+            for a in ("pid-att", "nn-fismc", "fsmc", "rise")]
+
+
+def test_pairings_cover_every_half():
+    halves = {n for n, k, _ in registered() if k in ("position", "attitude")}
+    assert halves == {h for p in PAIRINGS for h in p.split("+")}
+
+
+@pytest.mark.parametrize("name", PAIRINGS)
+def test_every_pairing_hovers(name):
+    res = simulate(hover_scenario(0.5, OFFSET), name, log_signals=False)
+    assert res.success
+    assert np.all(np.isfinite(res.u))
+
+
+def test_rise_integral_closed_form():
+    """μ(t) − (k_s+1)(e2(t) − e2(0)) equals ∫₀ᵗ[(k_s+1)α2 e2 + β sgn e2] for e1 = a sin ωt."""
+    a, w, a1, a2, ks, beta = 0.3, 2.0, 3.0, 1.5, 5.0, 0.7
+    ctrl = RISE(P, DT, alpha1=a1, alpha2=a2, ks=ks, beta=beta)
+    st = ctrl.init(1)
+    zero = np.zeros((1, 1))
+    T = 2.0
+    n = int(round(T / DT))
+    mus = np.empty(n)
+    for k in range(n):
+        t = k * DT
+        x = np.zeros((1, 12))
+        x[0, 2], x[0, 8] = -a * np.sin(w * t), -a * w * np.cos(w * t)  # y_d = 0: e1 = a sin ωt
+        ctrl.thrust(t, x, Track(zero, zero, zero), st)
+        mus[k] = st.signals["mu"][0, 0]
+    t = np.arange(n) * DT
+    e2 = a * w * np.cos(w * t) + a1 * a * np.sin(w * t)
+    # ∫ e2 = a sin ωt + a1 a (1 − cos ωt)/ω; ∫ sgn(e2) from the zero crossings of e2.
+    int_e2 = a * np.sin(w * t) + a1 * a * (1 - np.cos(w * t)) / w
+    t0 = (np.pi - np.arctan2(w, a1)) / w  # first zero of e2 = A sin(ωt + atan2(ω, α1))
+    int_sgn = np.where(t < t0, t, 2 * t0 - t)
+    assert t[-1] < t0 + np.pi / w  # one sign change only over [0, T]
+    closed = (ks + 1) * (e2 - e2[0]) + (ks + 1) * a2 * int_e2 + beta * int_sgn
+    assert np.max(np.abs(mus - closed)) < 5e-3 * np.max(np.abs(closed))
+
+
+def test_abftsmc_bound_non_decreasing_without_leakage():
+    ctrl = ABFTSMC(P, DT, mu=0.0, gamma_D=3.0)
+    st = ctrl.init(8)
+    rng = np.random.default_rng(1)
+    ref = Track(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+    prev = st.D_hat.copy()
+    for k in range(300):
+        x = rng.normal(scale=0.5, size=(8, 12))
+        ctrl.step(k * DT, x, ref, np.full(8, P.m * P.g), st)
+        assert np.all(st.D_hat >= prev)
+        prev = st.D_hat.copy()
+    assert np.all(prev > 0)
+
+
+def test_abftsmc_leakage_lets_the_bound_decay():
+    ctrl = ABFTSMC(P, DT, mu=5.0, gamma_D=1.0, D0=2.0)
+    st = ctrl.init(1)
+    ref = Track(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+    ctrl.step(0.0, np.zeros((1, 12)), ref, np.array([P.m * P.g]), st)
+    assert np.all(st.D_hat < 2.0)
+
+
+def test_se3_recovers_from_60_degree_tilt():
+    state = [0.0, 0.0, 1.0, np.deg2rad(60), 0.0, 0.0] + [0.0] * 6
+    res = simulate(hover_scenario(4.0, state), "se3", log_signals=("att_ref", "tilt_limited"))
+    assert res.success
+    assert res.signals["att_ref"].shape == (1, 4000, 3)
+    assert res.signals["tilt_limited"].dtype == bool
+    assert np.abs(res.x[0, -1, 3:6]).max() < np.deg2rad(0.5)
+    assert np.linalg.norm(res.x[0, -1, 0:3] - [0, 0, 1]) < 0.05
+
+
+def test_rotation_convention_matches_the_plant():
+    """R e3 of R = Rz Ry Rx is the thrust direction of SPEC (4)–(6); Euler round trip."""
+    rng = np.random.default_rng(0)
+    eta = rng.uniform(-1.2, 1.2, size=(20, 3))
+    R = euler_to_rotation(eta[:, 0], eta[:, 1], eta[:, 2])
+    x = np.zeros((20, 12))
+    x[:, 3:6] = eta
+    u = np.zeros((20, 4))
+    u[:, 0] = P.m  # unit acceleration along the thrust axis
+    acc = quad_rhs(0.0, x, u, np.zeros(20), np.zeros((20, 6)), P.replace(g=1e-12))[:, 6:9]
+    np.testing.assert_allclose(acc, R[:, :, 2], atol=1e-9)
+    np.testing.assert_allclose(rotation_to_euler(R), eta, atol=1e-12)
+
+
+def test_se3_mapping_gives_lee_angular_acceleration():
+    """On the nominal plant, the body angular acceleration Wη̈ + Ẇη̇ equals the law's α_d."""
+    rng = np.random.default_rng(2)
+    ctrl = SE3(P, DT)
+    st = ctrl.init(10)
+    x = np.zeros((10, 12))
+    x[:, 0:3] = rng.normal(scale=0.5, size=(10, 3))
+    x[:, 3:6] = rng.uniform(-0.6, 0.6, size=(10, 3))
+    x[:, 6:12] = rng.normal(scale=0.5, size=(10, 6))
+    ref = Track(np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 4)))
+    u, st = ctrl.step(0.0, x, ref, st)
+    ddeta = quad_rhs(0.0, x, u, np.zeros(10), np.zeros((10, 6)), P)[:, 9:12]
+    W = euler_rate_matrix(x[:, 3], x[:, 4])
+    omega_dot = np.einsum("bij,bj->bi", W, ddeta) + SE3._wdot_etadot(x)
+    np.testing.assert_allclose(omega_dot, st.signals["alpha_d"], rtol=1e-9, atol=1e-9)
+
+
+def test_se3_hover_command_is_hover_thrust():
+    ctrl = SE3(P, DT)
+    u, st = ctrl.step(0.0, np.zeros((1, 12)), Track(np.zeros((1, 4)), np.zeros((1, 4)),
+                                                   np.zeros((1, 4))), ctrl.init(1))
+    np.testing.assert_allclose(u[0], [P.m * P.g, 0, 0, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("channel", [0, 1, 2, 3])
+def test_pid_linearization_has_designed_poles(channel):
+    """Closed loop of one attitude channel (y, ẏ, ∫e) linearized around hover by finite
+    differences of the one-step map: the poles are the design triple −ω."""
+    dt = 1e-4
+    ctrl = PIDAttitude(P, dt)
+    omega = np.asarray(ctrl.gains.omega)[channel]
+    tab = METHODS["rk4"]
+    zero1, zero3 = np.zeros((1, 1)), np.zeros((1, 3))
+    ref_z = Track(np.ones((1, 1)), zero1, zero1)
+    ref_att = Track(zero3, zero3, zero3)
+    idx, ie_slot = 2 + channel, (0 if channel == 0 else channel - 1)
+
+    def step_map(v):
+        x = np.zeros((1, 12))
+        x[0, 2] = 1.0
+        x[0, idx] += v[0]
+        x[0, idx + 6] = v[1]
+        st = ctrl.init(1)
+        sub = st.z if channel == 0 else st.att
+        sub.ie[0, ie_slot] = v[2]
+        u = np.empty((1, 4))
+        u[:, 0], _ = ctrl.thrust(0.0, x, ref_z, st)
+        u[:, 1:], _ = ctrl.moments(0.0, x, ref_att, st)
+        d = np.zeros((len(tab.c), 1, 6))
+        xn = rk_quad_step(x, u, np.zeros(1), d, P.packed, dt, tab)
+        return np.array([xn[0, idx] - (1.0 if channel == 0 else 0.0), xn[0, idx + 6],
+                         sub.ie[0, ie_slot]])
+
+    h = 1e-6
+    base = step_map(np.zeros(3))
+    A = np.column_stack([(step_map(h * np.eye(3)[j]) - base) / h for j in range(3)])
+    poles = np.log(np.linalg.eigvals(A).astype(complex)) / dt
+    # A triple pole moves like (perturbation)^(1/3): compare the characteristic polynomial,
+    # up to the O(ω·dt) of the discrete loop (Euler integral, zero-order hold).
+    np.testing.assert_allclose(np.real(np.poly(poles)), np.poly([-omega] * 3),
+                               rtol=4 * omega * dt)
+    assert np.all(np.abs(poles + omega) < 0.15 * omega)
+    kp, ki, kd = pid_gains(omega)
+    assert (kp, ki, kd) == (3 * omega**2, omega**3, 3 * omega)
+
+
+def test_per_member_gains_equal_separate_controllers():
+    rng = np.random.default_rng(3)
+    x = rng.normal(scale=0.3, size=(2, 12))
+    ref = Track(np.full((1, 1), 0.2), np.zeros((1, 1)), np.zeros((1, 1)))
+    both = make_controller("pid-pos+fsmc", P, DT, attitude_gains={"lam": [[3.0], [9.0]]})
+    st = both.attitude.init(2)
+    u_both, _ = both.attitude.thrust(0.0, x, ref, st)
+    for b, lam in enumerate((3.0, 9.0)):
+        one = make_controller("pid-pos+fsmc", P, DT, attitude_gains={"lam": lam}).attitude
+        u_one, _ = one.thrust(0.0, x[b:b + 1], ref, one.init(1))
+        np.testing.assert_allclose(u_both[b], u_one[0], rtol=1e-12)
+
+
+def test_member_gain_rows_must_match_batch():
+    ctrl = make_controller("pid-pos+rise", P, DT, attitude_gains={"beta": [[1.0], [2.0]]})
+    with pytest.raises(ValueError, match="rows"):
+        ctrl.init(3)
+
+
+def test_nominal_terms_come_from_the_plant():
+    """FSMC at zero error and rest commands exactly the nominal hover input."""
+    x = np.zeros((1, 12))
+    F0, g0, _ = subsystem_terms(x, P)
+    ctrl = make_controller("pid-pos+fsmc", P, DT)
+    u, _ = ctrl.step(0.0, x, Track(np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 4))),
+                     ctrl.init(1))
+    np.testing.assert_allclose(u[0], np.r_[-F0[0, 0] / g0[0, 0], 0, 0, 0], atol=1e-12)
