@@ -153,6 +153,36 @@ def scenarios():
         click.echo(f"{name:<18} {first}")
 
 
+@cli.command()
+@click.argument("scenario")
+@click.option("--controller", "controller_name", required=True,
+              help="Controller to tune: an attitude, position or vehicle name (see docs/tuning.md).")
+@click.option("--budget", type=click.IntRange(min=1), default=96, show_default=True,
+              help="Closed-loop simulations (population x generations).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--out", "out_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Gains file to write (default gains/CONTROLLER.toml).")
+def tune(scenario, controller_name, budget, seed, out_file):
+    """Tune a controller's gains on SCENARIO with the fair procedure of quadsmc.tuning."""
+    from .scenario import load_scenario
+    from .tuning import tune as run_tune
+    from .tuning import tuning_problem, write_gains
+
+    with user_input():
+        sc = load_scenario(scenario)
+        tuning_problem(controller_name)
+    out_file = out_file or Path("gains") / f"{controller_name}.toml"
+    command = (f"quadsmc tune {scenario} --controller {controller_name} --budget {budget} "
+               f"--seed {seed} --out {out_file}")
+    with _progress("tune") as bar:
+        task = bar.add_task(f"{sc.name} / {controller_name}", total=budget)
+        res = run_tune(sc, controller_name, budget=budget, seed=seed,
+                       progress=lambda k, n, best: bar.update(task, completed=k))
+    write_gains(res, out_file, command)
+    click.echo(f"{controller_name}: cost {res.start_cost:.4g} (defaults) -> {res.cost:.4g} "
+               f"in {res.evaluations} runs, {res.wall_time:.0f} s; wrote {out_file}")
+
+
 def main(argv=None):
     """Entry point of the ``quadsmc`` script."""
     try:
