@@ -11,11 +11,13 @@ differences (N, acting on the arm length l) and yaw moment (N·m). Disturbances 
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from .integrators import RK4
 from .vehicles import QuadParams
 
 __all__ = [
@@ -30,6 +32,8 @@ __all__ = [
     "rotor_spin",
     "Actuators",
     "ActuatorState",
+    "Plant",
+    "NativePlant",
 ]
 
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi",
@@ -347,3 +351,117 @@ class Actuators:
         w = state.omega
         return mix(w * w, p), {"omega_r": rotor_spin(w), "infeasible": infeasible,
                                "saturated": saturated}
+
+
+class Plant(ABC):
+    """What the simulation loop integrates between control steps (SPEC §12).
+
+    :func:`quadsmc.simulate` owns the loop (measurement, control, divergence, logging) and
+    asks a plant for one step of ``dt`` at a time. :class:`NativePlant` is the SPEC §2
+    model; :class:`quadsmc.rotorpy_plant.RotorPyPlant` flies RotorPy's vehicle instead.
+    """
+
+    name = "plant"
+
+    def __init__(self):
+        #: Extra per-step signals to log, refreshed by :meth:`step` (name → ``(B, …)``).
+        self.signals: dict[str, np.ndarray] = {}
+
+    @abstractmethod
+    def start(self, x0: np.ndarray) -> None:
+        """Reset to the initial states ``x0`` of shape ``(B, 12)``."""
+
+    @abstractmethod
+    def step(self, t: float, i: int, x: np.ndarray, u_cmd: np.ndarray, active: np.ndarray):
+        """Advance from ``t`` (plant step ``i``) by one step, holding ``u_cmd``.
+
+        Parameters
+        ----------
+        t : float
+            Time at the start of the step, s.
+        i : int
+            Index of the plant step (``t = i · dt``).
+        x : ndarray, shape (B, 12)
+            States at ``t`` (SPEC §1 layout).
+        u_cmd : ndarray, shape (B, 4)
+            Commanded inputs.
+        active : ndarray of bool, shape (B,)
+            Members still flying (the loop freezes the others; a plant may skip them).
+
+        Returns
+        -------
+        x_new : ndarray, shape (B, 12)
+        u_applied : ndarray, shape (B, 4)
+            What the vehicle actually received, in the same units as ``u_cmd``.
+        infeasible, saturated : ndarray of bool, shape (B,)
+            The command needed a negative rotor thrust / hit a rotor limit.
+        """
+
+    def metadata(self) -> dict:
+        """What to record about the plant in the results."""
+        return {"name": self.name}
+
+
+class NativePlant(Plant):
+    """The SPEC §2 model: actuators, then one Runge–Kutta step with stage-time disturbances.
+
+    Parameters
+    ----------
+    params : QuadParams
+        True parameters (floats or ``(B,)`` arrays).
+    actuators : Actuators
+    disturbance : object with ``evaluate(times, batch) -> (T, B or 1, 6)``
+        E.g. :class:`quadsmc.disturbances.Disturbance`.
+    dt : float
+        Plant step, s.
+    tableau : Tableau
+        Integration method (RK4 by default, SPEC §12).
+    block : int
+        Plant steps whose stage-time disturbances are evaluated in one vectorized call.
+
+    Examples
+    --------
+    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.disturbances import Disturbance
+    >>> p = preset("labbadi")
+    >>> plant = NativePlant(p, Actuators(), Disturbance(), 1e-3)
+    >>> x = np.zeros((1, 12)); plant.start(x)
+    >>> x1, u, inf, sat = plant.step(0.0, 0, x, np.array([[p.m * p.g, 0, 0, 0]]), np.ones(1, bool))
+    >>> float(np.abs(x1).max())
+    0.0
+    """
+
+    name = "quadsmc"
+
+    def __init__(self, params: QuadParams, actuators: Actuators, disturbance, dt: float,
+                 tableau=RK4, block: int = 512):
+        super().__init__()
+        self.params, self.actuators, self.disturbance = params, actuators, disturbance
+        self.dt, self.tableau, self.block = float(dt), tableau, int(block)
+        self._nodes = np.unique(tableau.c)
+        self._stage = [int(np.searchsorted(self._nodes, c)) for c in tableau.c]
+
+    def start(self, x0):
+        self.batch = x0.shape[0]
+        self._P = pack_params(self.params, self.batch)
+        self._act = self.actuators.init(self.params, self.batch)
+        self._d, self._d0 = None, 0
+
+    def _disturbances(self, i):
+        """Stage-time disturbances of plant step ``i``, ``(s, B or 1, 6)``."""
+        if self._d is None or not self._d0 <= i < self._d0 + self._d.shape[0]:
+            steps = np.arange(i, i + self.block)
+            times = ((steps[:, None] + self._nodes[None, :]) * self.dt).ravel()
+            d = self.disturbance.evaluate(times, self.batch)
+            d = d.reshape(self.block, self._nodes.size, -1, 6)
+            self._d, self._d0 = np.ascontiguousarray(d[:, self._stage]), i
+        return self._d[i - self._d0]
+
+    def step(self, t, i, x, u_cmd, active):
+        u_app, info = self.actuators.apply(u_cmd, self._act, self.params, self.dt)
+        x_new = rk_quad_step(x, u_app, info["omega_r"], self._disturbances(i), self._P, self.dt,
+                             self.tableau)
+        return x_new, u_app, info["infeasible"], info["saturated"]
+
+    def metadata(self) -> dict:
+        return {"name": self.name, "actuators": self.actuators.mode, "method": self.tableau.name}

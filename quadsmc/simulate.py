@@ -18,15 +18,12 @@ from .controllers.base import Track, VehicleController
 from .controllers.registry import make_controller
 from .disturbances import Disturbance, DisturbanceSet
 from .integrators import METHODS
-from .plant import pack_params, rk_quad_step
+from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
 from .vehicles import QuadParams
 
-__all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence", "DISTURBANCE_BLOCK"]
-
-#: Control steps whose stage-time disturbances are evaluated in one vectorized call.
-DISTURBANCE_BLOCK = 512
+__all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
 
 
 class Divergence(enum.IntEnum):
@@ -81,7 +78,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
              rng: np.random.Generator | None = None, progress=None,
-             log_signals: bool | tuple[str, ...] = True) -> SimResult:
+             log_signals: bool | tuple[str, ...] = True, plant: Plant | None = None) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
     Parameters
@@ -110,6 +107,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         Log the controller's internal signals: all (True), none (False) or only those named
         (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
         bounds memory for large batches.
+    plant : Plant, optional
+        What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
+        scenario's actuators, ``params`` and ``disturbance``.
 
     Returns
     -------
@@ -141,8 +141,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             raise ValueError(f"controller dt = {ctrl.dt}: expected the scenario's control step {dt_c}")
     else:
         ctrl = build_controller(scenario, controller)
-    dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
-    act = scenario.actuators.actuators()
+    if plant is None:
+        dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
+        plant = NativePlant(params, scenario.actuators.actuators(), dist, dt, tableau)
     noise_std = np.asarray(scenario.sensors.noise_std)
     noisy = bool(np.any(noise_std > 0))
 
@@ -170,25 +171,24 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
 
-    cstate = ctrl.init(batch)
-    astate = act.init(params, batch)
-    c_nodes = np.unique(tableau.c)
-    stage_idx = [int(np.searchsorted(c_nodes, c)) for c in tableau.c]
-    P = pack_params(params, batch)
+    def log(k, sig):
+        for name, val in sig.items():
+            if wanted is not None and name not in wanted:
+                continue
+            arr = signals.get(name)
+            if arr is None:
+                val = np.asarray(val)
+                arr = signals[name] = np.full((N, batch) + val.shape[1:], np.nan,
+                                              dtype=float if val.dtype != bool else bool)
+            arr[k] = val
 
+    cstate = ctrl.init(batch)
+    plant.start(x)
     X[0] = x
     status, message = "finished", "ran to the end"
-    block = None
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for k in range(N):
-            if k % DISTURBANCE_BLOCK == 0:
-                kb = np.arange(k, min(k + DISTURBANCE_BLOCK, N))
-                plant_t = (kb[:, None] * n_sub + np.arange(n_sub)[None, :]).ravel() * dt
-                times = (plant_t[:, None] + c_nodes[None, :] * dt).ravel()
-                block = dist.evaluate(times, batch).reshape(kb.size * n_sub, c_nodes.size, -1, 6)
-                block = np.ascontiguousarray(block[:, stage_idx])
-                block_start = k
             tk = t[k]
             xm = x + rng.standard_normal(x.shape) * noise_std if noisy else x
             r_k = (Track(ref.r[k], ref.dr[k], ref.ddr[k]) if per_member_ref
@@ -196,11 +196,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             u_cmd, cstate = ctrl.step(tk, xm, r_k, cstate)
             Ucmd[k] = u_cmd
             for j in range(n_sub):
-                u_app, info = act.apply(u_cmd, astate, params, dt)
-                x_new = rk_quad_step(x, u_app, info["omega_r"], block[(k - block_start) * n_sub + j],
-                                     P, dt, tableau)
-                infeasible[k] |= info["infeasible"]
-                saturated[k] |= info["saturated"]
+                x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
+                infeasible[k] |= inf
+                saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
                                        sim.divergence_bound)
                 newly = None if new_code is None else (new_code > 0) & ~frozen
@@ -215,17 +213,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             U[k] = u_app
             X[k + 1] = x
             if log_signals:
-                for name, val in cstate.signals.items():
-                    if wanted is not None and name not in wanted:
-                        continue
-                    if log_signals is not True and name not in log_signals:
-                        continue
-                    arr = signals.get(name)
-                    if arr is None:
-                        val = np.asarray(val)
-                        arr = signals[name] = np.full((N, batch) + val.shape[1:], np.nan,
-                                                      dtype=float if val.dtype != bool else bool)
-                    arr[k] = val
+                log(k, cstate.signals)
+                log(k, plant.signals)
             if progress is not None and k % 500 == 0:
                 progress(k, N)
             if frozen.all():
@@ -238,6 +227,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]
     meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
+    meta["plant"] = plant.metadata()
     bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
     return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
                      signals={k: bm(v) for k, v in signals.items()},
