@@ -29,17 +29,18 @@ from __future__ import annotations
 
 import copy
 import importlib
-import warnings
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .controllers.base import Track, VehicleController, wrap_angle
-from .results import SimResult, run_metadata
+from .plant import Plant
+from .results import SimResult
 from .scenario import Scenario, scenario_from_dict
 from .vehicles import QuadParams
 
 __all__ = [
+    "RotorPyPlant",
     "ROTORPY_VEHICLES",
     "rotorpy_vehicle",
     "quad_params_from_rotorpy",
@@ -506,139 +507,96 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     >>> simulate_rotorpy(sc, "pid", wind="constant:1,0,0").x.shape  # doctest: +SKIP
     (1, 6, 12)
     """
-    from .simulate import Divergence, _divergence, build_controller
+    from .simulate import build_controller, simulate
 
     if batch < 1:
         raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
     _require_rotorpy()
-    from rotorpy.vehicles.multirotor import Multirotor
-
     qp = rotorpy_vehicle(vehicle)
     sc = rotorpy_scenario(scenario, vehicle)
     sim = sc.simulation
-    dt, n_sub = sim.dt, sim.control_every
-    dt_c, N = dt * n_sub, sim.n_steps
     if rng is None:
         rng = np.random.default_rng(sim.seed)
-    nominal = sc.nominal_params()
     true = sc.true_params(batch, rng)
-    if isinstance(controller, VehicleController):
-        ctrl = controller
-        if abs(ctrl.dt - dt_c) > 1e-12:
-            raise ValueError(f"controller dt = {ctrl.dt}: expected the scenario's control step {dt_c}")
-    else:
-        ctrl = build_controller(sc, controller)
+    if not isinstance(controller, VehicleController):
+        controller = build_controller(sc, controller)
     if isinstance(wind, str) or wind is None:
         seeds = np.random.SeedSequence(sim.seed).spawn(batch)
-        winds = [make_wind(wind, dt, np.random.default_rng(s)) for s in seeds]
+        winds = [make_wind(wind, sim.dt, np.random.default_rng(s)) for s in seeds]
     elif batch == 1:
         winds = [wind]
     else:
         raise ValueError("wind: a wind object flies one vehicle; expected a spec string for batch > 1")
-    noise_std = np.asarray(sc.sensors.noise_std)
-    noisy = bool(np.any(noise_std > 0))
+    plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
+                                       for b in range(batch)], winds, sc.nominal_params().l,
+                         sim.dt)
+    plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
+    return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
+                    log_signals=log_signals, plant=plant)
 
-    params = [_scaled_vehicle(qp, true, nominal, b) for b in range(batch)]
-    vehicles = [Multirotor(p, control_abstraction="cmd_ctbm", aero=True) for p in params]
-    f_to_TM = allocation_matrix(qp)
-    TM_to_f = np.linalg.inv(f_to_TM)
-    lo, hi, k_eta, l = qp["rotor_speed_min"], qp["rotor_speed_max"], qp["k_eta"], nominal.l
-    n_rot = qp["num_rotors"]
 
-    x = np.empty((batch, 12))
-    x[:] = sc.initial.state if x0 is None else np.asarray(x0, dtype=float)
-    states = [rotorpy_state(x[b], np.full(n_rot, _hover_speed(params[b]))) for b in range(batch)]
-    t = np.arange(N + 1) * dt_c
-    ref = sc.reference_model().sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
+class RotorPyPlant(Plant):
+    """RotorPy's ``Multirotor`` (``cmd_ctbm``, aerodynamics on) as a :class:`~quadsmc.plant.Plant`.
 
-    X = np.empty((N + 1, batch, 12))
-    U = np.full((N, batch, 4), np.nan)
-    Ucmd = np.full((N, batch, 4), np.nan)
-    infeasible = np.zeros((N, batch), bool)
-    saturated = np.zeros((N, batch), bool)
-    signals: dict[str, np.ndarray] = {}
-    if log_signals:
-        signals["rotorpy.wind"] = np.full((N, batch, 3), np.nan)
-        signals["rotorpy.rotor_speeds"] = np.full((N, batch, n_rot), np.nan)
-    code = np.zeros(batch, dtype=np.int8)
-    diverged_at = np.full(batch, np.nan)
-    frozen = np.zeros(batch, bool)
-    cstate = ctrl.init(batch)
+    Each member is its own ``Multirotor`` with its own wind. Commands are converted to
+    collective thrust and body moments (:func:`ctbm_from_u`); the applied ``u`` is what the
+    rotors' actual (lagged, limited) speeds produce, in our inputs. ``infeasible``: a negative
+    rotor force was commanded; ``saturated``: a commanded rotor speed was outside the limits.
+    Logged signals: ``rotorpy.wind`` (B, 3) and ``rotorpy.rotor_speeds`` (B, n).
+    An exception inside RotorPy's integrator makes the member's state non-finite, which the
+    loop reports as diverged.
+    """
 
-    X[0] = x
-    status, message = "finished", "ran to the end"
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        for k in range(N):
-            tk = t[k]
-            xm = x + rng.standard_normal(x.shape) * noise_std if noisy else x
-            r_k = Track(ref.r[k][None], ref.dr[k][None], ref.ddr[k][None])
-            u_cmd, cstate = ctrl.step(tk, xm, r_k, cstate)
-            Ucmd[k] = u_cmd
-            thrust, moment = ctbm_from_u(u_cmd, l)
-            f = np.concatenate([thrust[:, None], moment], axis=1) @ TM_to_f.T
-            w_cmd = np.sign(f) * np.sqrt(np.abs(f) / k_eta)
-            infeasible[k] = np.any(f < 0, axis=1)
-            saturated[k] = np.any((w_cmd < lo) | (w_cmd > hi), axis=1)
-            for j in range(n_sub):
-                tj = tk + j * dt
-                x_new = x.copy()
-                for b in np.flatnonzero(~frozen):
-                    st = states[b]
-                    try:
-                        st["wind"] = np.asarray(winds[b].update(tj, st["x"]), float)
-                        st = vehicles[b].step(st, {"cmd_thrust": thrust[b],
-                                                   "cmd_moment": moment[b]}, dt)
-                        x_new[b] = state_from_rotorpy(st, x[b, 5])
-                    except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-                        x_new[b] = np.nan
-                    states[b] = st
-                w_rot = np.stack([s["rotor_speeds"] for s in states])
-                TM = (k_eta * w_rot**2) @ f_to_TM.T
-                u_app = u_from_ctbm(TM[:, 0], TM[:, 1:], l)
-                new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), :3], sim.divergence_bound)
-                newly = ~frozen & (new_code > 0) if new_code is not None else None
-                if newly is not None and newly.any():
-                    code[newly] = new_code[newly]
-                    diverged_at[newly] = tj + dt
-                    frozen |= newly
-                x = np.where(frozen[:, None], x, x_new)
-            U[k] = u_app
-            X[k + 1] = x
-            if log_signals:
-                signals["rotorpy.wind"][k] = np.stack([s["wind"] for s in states])
-                signals["rotorpy.rotor_speeds"][k] = w_rot
-                for name, val in cstate.signals.items():
-                    arr = signals.get(name)
-                    if arr is None:
-                        val = np.asarray(val)
-                        arr = signals[name] = np.full((N, batch) + val.shape[1:], np.nan,
-                                                      dtype=float if val.dtype != bool else bool)
-                    arr[k] = val
-            if progress is not None and k % 200 == 0:
-                progress(k, N)
-            if frozen.all():
-                status, message = "failed", "every member diverged"
-                X[k + 2:] = X[k + 1]
-                break
-    if progress is not None:
-        progress(N, N)
-    if frozen.any() and status != "failed":
-        status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
-    meta = run_metadata(sc, ctrl, true, seed=sim.seed, batch=batch)
-    meta["plant"] = {"name": "rotorpy", "vehicle": vehicle, "wind": wind if isinstance(wind, str)
-                     or wind is None else type(wind).__name__,
-                     "rotorpy_version": _version("rotorpy"),
-                     "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
-                                     {r: np.asarray(p).tolist() for r, p in v.items()}
-                                     for k, v in qp.items()}}
-    bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
-    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
-                     signals={k: bm(v) for k, v in signals.items()},
-                     infeasible=bm(infeasible), saturated=bm(saturated),
-                     diverged=frozen.copy(), diverged_at=diverged_at,
-                     diverged_reason=[Divergence(c).message for c in code],
-                     status=status, message=message, controller=ctrl.name, meta=meta)
+    name = "rotorpy"
+
+    def __init__(self, qp: dict, vehicle: str, member_params: list, winds: list, l: float,
+                 dt: float):
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        super().__init__()
+        self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
+        self.member_params = member_params
+        self.vehicles = [Multirotor(p, control_abstraction="cmd_ctbm", aero=True)
+                         for p in member_params]
+        self.f_to_TM = allocation_matrix(qp)
+        self.TM_to_f = np.linalg.inv(self.f_to_TM)
+        self.wind_spec = None
+
+    def start(self, x0):
+        n_rot = self.qp["num_rotors"]
+        self.states = [rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b])))
+                       for b in range(x0.shape[0])]
+
+    def step(self, t, i, x, u_cmd, active):
+        qp = self.qp
+        thrust, moment = ctbm_from_u(u_cmd, self.l)
+        f = np.concatenate([thrust[:, None], moment], axis=1) @ self.TM_to_f.T
+        w_cmd = np.sign(f) * np.sqrt(np.abs(f) / qp["k_eta"])
+        infeasible = np.any(f < 0, axis=1)
+        saturated = np.any((w_cmd < qp["rotor_speed_min"]) | (w_cmd > qp["rotor_speed_max"]), axis=1)
+        x_new = x.copy()
+        for b in np.flatnonzero(active):
+            st = self.states[b]
+            try:
+                st["wind"] = np.asarray(self.winds[b].update(t, st["x"]), float)
+                st = self.vehicles[b].step(st, {"cmd_thrust": thrust[b], "cmd_moment": moment[b]},
+                                           self.dt)
+                x_new[b] = state_from_rotorpy(st, x[b, 5])
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                x_new[b] = np.nan
+            self.states[b] = st
+        w_rot = np.stack([s["rotor_speeds"] for s in self.states])
+        TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
+        self.signals = {"rotorpy.wind": np.stack([s["wind"] for s in self.states]),
+                        "rotorpy.rotor_speeds": w_rot}
+        return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
+
+    def metadata(self) -> dict:
+        return {"name": "rotorpy", "vehicle": self.vehicle, "wind": self.wind_spec,
+                "rotorpy_version": _version("rotorpy"),
+                "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
+                                {r: np.asarray(p).tolist() for r, p in v.items()}
+                                for k, v in self.qp.items()}}
 
 
 def _version(dist: str) -> str | None:
