@@ -36,6 +36,7 @@ import json
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Literal
@@ -467,9 +468,12 @@ def _write_csv(path: Path, df: pd.DataFrame) -> Path:
     return atomic_write(path, lambda p: df.to_csv(p, index=False, float_format=_FLOAT))
 
 
+# pandas >= 3 parses floats exactly by default (and deprecates the option); older needs it.
+_EXACT_FLOATS = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+
+
 def _read_csv(path: Path) -> pd.DataFrame:
-    return pd.read_csv(path, float_precision="round_trip", keep_default_na=False,
-                       na_values=[""])
+    return pd.read_csv(path, keep_default_na=False, na_values=[""], **_EXACT_FLOATS)
 
 
 def _failures(table: pd.DataFrame) -> int:
@@ -578,8 +582,12 @@ def _dask_client(scheduler: str | None, workers: int | None):
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    with warnings.catch_warnings():
+        # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    with cluster, Client(cluster) as client:
         yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
                        "dask_version": dask.__version__}
 

@@ -183,6 +183,66 @@ def tune(scenario, controller_name, budget, seed, out_file):
                f"in {res.evaluations} runs, {res.wall_time:.0f} s; wrote {out_file}")
 
 
+@cli.command()
+@click.argument("scenario")
+@click.option("--controller", "controller_names", default=None,
+              help="Controller name(s), comma-separated (NAME[,NAME...]); default: the scenario's.")
+@click.option("--runs", type=int, default=None,
+              help="Number of Monte Carlo runs; default montecarlo.runs of the scenario.")
+@click.option("--seed", type=int, default=None,
+              help="Campaign seed; default montecarlo.seed, else simulation.seed.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Campaign folder (runs.csv, summary.csv, draws.csv, plots/, chunks/, manifest.json).")
+@click.option("--scheduler", default=None,
+              help="Address of a running Dask scheduler (tcp://host:port); default an embedded "
+                   "LocalCluster.")
+@click.option("--workers", type=int, default=None,
+              help="Worker processes of the embedded cluster (1 thread each); default one per CPU.")
+@click.option("--chunk", type=int, default=None,
+              help="Runs per task, simulated as one batch; default montecarlo.chunk, else 250.")
+@click.option("--resume", is_flag=True,
+              help="Continue the campaign in --out, skipping its finished chunks.")
+def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, workers, chunk, resume):
+    """Monte Carlo robustness campaign of SCENARIO on Dask (see docs/montecarlo.md)."""
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.table import Table
+
+    from .campaign import CampaignError, plan_campaign
+    from .scenario import load_scenario
+
+    with user_input():
+        sc = load_scenario(scenario)
+        names = [n.strip() for n in (controller_names or sc.controller.name).split(",")]
+        plan = plan_campaign(sc, names, runs=runs, out=out_dir, seed=seed, chunk=chunk,
+                             scheduler=scheduler, workers=workers, resume=resume)
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("runs · {task.fields[failures]} diverged"), TimeElapsedColumn(),
+                   TimeRemainingColumn(), transient=True, disable=not sys.stderr.isatty())
+    with bar:
+        task = bar.add_task(f"{sc.name} / {','.join(names)}", total=None, failures=0)
+        try:
+            res = plan.run(progress=lambda done, total, failures: bar.update(
+                task, completed=done, total=total, failures=failures))
+        except CampaignError as exc:  # no dask.distributed, or the scheduler is unreachable
+            raise UsageFailure(str(exc)) from None
+    console = Console()
+    m = res.manifest
+    console.print(f"[bold]{sc.name}[/]: {res.message}; seed {m['seed']}, chunk {m['chunk']}, "
+                  f"{m['wall_time_s']:.1f} s on {m['scheduler'] or 'no cluster (all resumed)'}")
+    t = Table(title="headline metrics over the runs (summary.csv has them all)")
+    for c in ("controller", "metric", "mean", "p50", "p95", "cvar95", "failure_rate"):
+        t.add_column(c, justify="left" if c in ("controller", "metric") else "right")
+    s = res.summary
+    s = s[(s["channel"] + "." + s["metric"]).isin(m["headline"])]
+    for _, r in s.iterrows():
+        t.add_row(r["controller"], f"{r['channel']}.{r['metric']}",
+                  *(f"{r[c]:.4g}" for c in ("mean", "p50", "p95", "cvar95", "failure_rate")))
+    console.print(t)
+    console.print(f"wrote {out_dir}/runs.csv, summary.csv, draws.csv, plots/, manifest.json")
+
+
 def main(argv=None):
     """Entry point of the ``quadsmc`` script."""
     try:
