@@ -184,6 +184,51 @@ def tune(scenario, controller_name, budget, seed, out_file):
 
 
 @cli.command()
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("paper-out"), show_default=True, help="Output folder.")
+@click.option("--quick", is_flag=True, help="4 s runs instead of the paper's 20 s (for CI).")
+@click.option("--gains", type=click.Choice(["paper", "tuned"]), default="paper", show_default=True,
+              help="paper: the controllers' defaults (the paper's gains for NN-FISMC and "
+                   "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Processes running the pairings in parallel.")
+def paper(out_dir, quick, gains, workers):
+    """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
+    import time
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from .paper import PAIRINGS, gain_sources, run_study, unavailable_pairings
+    from .report.claims import summary_rows
+
+    t0 = time.perf_counter()
+    with user_input():
+        unavailable = unavailable_pairings()
+        gain_sources(gains, [p for p in PAIRINGS if p not in unavailable])
+    with _progress("paper") as bar:
+        tasks = {}
+
+        def progress(task, done, total):
+            if task not in tasks:
+                tasks[task] = bar.add_task(task, total=total)
+            bar.update(tasks[task], completed=done, total=total)
+
+        study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress)
+    console = Console()
+    for p, why in study.unavailable.items():
+        console.print(f"[yellow]{p}: {why}[/]")
+    t = Table(title=f"claims (SPEC §10), gains: {gains}")
+    for c in ("claim", *study.variants, "summary"):
+        t.add_column(c)
+    for row in summary_rows(study.claims, study.variants):
+        t.add_row(*row)
+    console.print(t)
+    console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
+                  f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
+                  f"in {time.perf_counter() - t0:.1f} s")
+
+@cli.command()
 @click.argument("scenario")
 @click.option("--controller", "controller_names", default=None,
               help="Controller name(s), comma-separated (NAME[,NAME...]); default: the scenario's.")

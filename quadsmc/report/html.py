@@ -104,20 +104,13 @@ def render_report(study) -> str:
 
     parts.append('<section id="claims"><h2>Claims (SPEC §10)</h2><ul>')
     parts += [f"<li>({k}) {_e(v)}</li>" for k, v in CLAIMS.items()]
-    parts.append("</ul><h3>Summary across variants</h3>")
+    parts.append("</ul><h3>Summary across variants</h3><p>The measured numbers and the rule "
+                 "behind each verdict are in each variant's section below.</p>")
     srows = summary_rows(study.claims, study.variants)
     head = "".join(f"<th>{_e(h)}</th>" for h in ["claim", *study.variants, "summary"])
     body = "".join("<tr><td>" + _e(r[0]) + "</td>" + "".join(_verdict_cell(v) for v in r[1:-1])
                    + f"<td>{_e(r[-1])}</td></tr>" for r in srows)
     parts.append(f'<table class="claims"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>')
-    for v in study.variants:
-        parts.append(f"<h3>{_e(v)}</h3>")
-        rows = "".join(f"<tr><td>({_e(c.claim)})</td>{_verdict_cell(c.verdict)}"
-                       f"<td>{_e(c.numbers) or '—'}</td><td>{_e(c.reason)}</td>"
-                       f"<td>{_e(c.rule)}</td></tr>" for c in study.claims if c.variant == v)
-        parts.append('<table class="claims"><thead><tr><th>claim</th><th>verdict</th>'
-                     "<th>measured</th><th>why</th><th>rule</th></tr></thead>"
-                     f"<tbody>{rows}</tbody></table>")
     parts.append("</section>")
 
     for v in study.variants:
@@ -125,10 +118,6 @@ def render_report(study) -> str:
         parts.append(f'<section class="variant" id="{_e(v)}"><h2>Variant {_e(v)}</h2>')
         parts.append(f"<h3>Scenario</h3><pre>{_e(sc.description.strip())}</pre>")
         parts.append(f"<h3>Disturbance reading</h3><pre>{_e(sc.disturbance.reading.strip())}</pre>")
-        parts.append("<h3>Headline metrics</h3>")
-        mv = study.metrics[study.metrics["variant"] == v]
-        for title, header, rows in headline_tables(mv, study.unavailable):
-            parts.append(f"<h4>{_e(title)}</h4>" + _table(header, rows))
         parts.append("<h3>Figures</h3>")
         for name, caption in FIGURES:
             png = study.out_dir / v / f"{name}.png"
@@ -137,6 +126,17 @@ def render_report(study) -> str:
                              f"({_e(v)})</figcaption></figure>")
             else:
                 parts.append(f"<p>{_e(caption)}: not drawn.</p>")
+        parts.append("<h3>Headline metrics</h3>")
+        mv = study.metrics[study.metrics["variant"] == v]
+        for title, header, rows in headline_tables(mv, study.unavailable):
+            parts.append(f"<h4>{_e(title)}</h4>" + _table(header, rows))
+        parts.append(f"<h3>Claims in {_e(v)}</h3>")
+        rows = "".join(f"<tr><td>({_e(c.claim)})</td>{_verdict_cell(c.verdict)}"
+                       f"<td>{_e(c.numbers) or '—'}</td><td>{_e(c.reason)}</td>"
+                       f"<td>{_e(c.rule)}</td></tr>" for c in study.claims if c.variant == v)
+        parts.append('<table class="claims"><thead><tr><th>claim</th><th>verdict</th>'
+                     "<th>measured</th><th>why</th><th>rule</th></tr></thead>"
+                     f"<tbody>{rows}</tbody></table>")
         parts.append("</section>")
     parts.append(f"<script>{_SCRIPT}</script></body></html>")
     return "\n".join(parts)
