@@ -152,7 +152,8 @@ def gain_sources(mode: str, pairings: Sequence[str] = PAIRINGS,
                                 else "documented defaults (no paper gains)")
             else:
                 g[kind], path = tuned_gains(part, kind, gains_dir)
-                source[part] = f"tuned: quadsmc/gains/{path.name}"
+                where = (f"quadsmc/gains/{path.name}" if path.parent == _gains_dir() else str(path))
+                source[part] = f"tuned: {where}"
         per_pairing[p] = g
     return per_pairing, source
 
@@ -231,7 +232,7 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
-              gains_dir: Path | None = None) -> StudyResult:
+              gains_dir: Path | None = None, figures: Sequence[str] | None = None) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
 
     Parameters
@@ -252,6 +253,8 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         ``progress(task, done, total)``; tasks are the pairing names and ``"figures"``.
     gains_dir : Path, optional
         Folder of the tuned gains (default ``quadsmc/gains``).
+    figures : sequence of str, optional
+        Names of :data:`quadsmc.report.paper_figures.FIGURES` to draw (default all).
 
     Returns
     -------
@@ -287,8 +290,12 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     results: dict[tuple[str, str], object] = {}
     sim_times: dict[str, float] = {}
     files: list[Path] = []
-    submitted: set[str] = set()
-    n_fig = len(FIGURES) * len(base)
+    wanted = list(FIGURES) if figures is None else list(figures)
+    for name in wanted:
+        if name not in FIGURES:
+            raise ValueError(f"figures: {name!r}: expected some of {', '.join(FIGURES)}")
+    submitted: set[str] = set(FIGURES) - set(wanted)
+    n_fig = len(wanted) * len(base)
     fig_done = 0
 
     def collect(pairing, payload):

@@ -159,7 +159,7 @@ def test_missing_baseline_is_reported_not_substituted(tmp_path, monkeypatch):
     gone = "nn-bftsmc+rise"
     monkeypatch.setattr(paper, "unavailable_pairings",
                         lambda pairings=paper.PAIRINGS: {gone: "not available (test)"})
-    study = paper.run_study(tmp_path, duration=0.3, workers=2)
+    study = paper.run_study(tmp_path, duration=0.3, workers=2, figures=("fig2", "trajectory3d"))
     assert gone not in set(study.metrics["controller"])
     assert not (tmp_path / "paper-shaped" / f"{gone}.h5").exists()
     a = [c for c in study.claims if c.claim == "a"]
@@ -167,6 +167,7 @@ def test_missing_baseline_is_reported_not_substituted(tmp_path, monkeypatch):
     assert any("not available" in c.reason for c in a) or all(c.verdict == "does not hold" for c in a)
     assert "not available (test)" in (tmp_path / "paper-shaped" / "metrics.md").read_text()
     assert (tmp_path / "paper-shaped" / "fig2.png").exists()
+    assert not (tmp_path / "paper-shaped" / "fig4.png").exists()
     assert "not available" in (tmp_path / "report.html").read_text(encoding="utf-8")
 
 
