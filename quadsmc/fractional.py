@@ -517,30 +517,23 @@ class _OustaloupKernel:
             ratio_c = 1.0 - c[None, :] / c[:, None]
             np.fill_diagonal(ratio_c, 1.0)
             self.rho = g * np.prod(ratio_a, axis=1) / np.prod(ratio_c, axis=1)
-            self.direct = g * np.prod(a / c)
-            self.c = c[:, None]
+            self.direct = float(g * np.prod(a / c))
+            self.c = c
 
     def reset(self):
-        self.s = np.zeros((self.c.shape[0], self.size)) if self.has_filter else np.zeros((0, 0))
+        # Branch states, one contiguous row of 2N + 1 per sample (what the kernel walks).
+        self.s = np.zeros((self.size, self.c.size)) if self.has_filter else np.zeros((0, 0))
         # Row i: previous input of difference stage i (m > 0) or accumulator i (m < 0).
         self.integer_state = np.zeros((abs(self.m), self.size))
 
     def step(self, x, k):
+        y = np.empty(self.size)
         if self.has_filter:
-            self.s *= self.c
-            self.s += x
-            y = _branch_sum(self.rho, self.s)
-            y += self.direct * x
+            _oustaloup_filter(self.s, self.c, self.rho, self.direct, x, y)
         else:
-            y = x.copy()
-        for row in self.integer_state:
-            if self.m > 0:
-                difference = (y - row) / self.dt
-                row[:] = y
-                y = difference
-            else:
-                row += self.dt * y
-                y = row.copy()
+            y[:] = x
+        if self.m:
+            _integer_stages(self.integer_state, self.m > 0, self.dt, y)
         return y
 
     @property
@@ -549,6 +542,40 @@ class _OustaloupKernel:
         if self.has_filter:
             total += self.c.nbytes + self.rho.nbytes
         return total
+
+
+@njit(cache=True, nogil=True)
+def _oustaloup_filter(s, c, rho, direct, x, y):
+    """Parallel-form Oustaloup filter, one step for every sample (compiled).
+
+    Per sample i and branch k: ``s_ik ← c_k s_ik + x_i``, then
+    ``y_i = Σ_k ρ_k s_ik + D x_i``, the branches summed in index order, so a sample's output
+    does not depend on how many samples are filtered together.
+    """
+    size, nb = s.shape
+    for i in range(size):
+        xi = x[i]
+        acc = 0.0
+        for k in range(nb):
+            v = s[i, k] * c[k] + xi
+            s[i, k] = v
+            acc += rho[k] * v
+        y[i] = acc + direct * xi
+
+
+@njit(cache=True, nogil=True)
+def _integer_stages(state, difference, dt, y):
+    """Exact integer-order stages in place on ``y``: backward differences (1 − z⁻¹)/dt when
+    ``difference``, else running sums dt/(1 − z⁻¹); ``state`` (stages, size)."""
+    for r in range(state.shape[0]):
+        for i in range(y.shape[0]):
+            if difference:
+                d = (y[i] - state[r, i]) / dt
+                state[r, i] = y[i]
+                y[i] = d
+            else:
+                state[r, i] += dt * y[i]
+                y[i] = state[r, i]
 
 
 # --- validation helpers -------------------------------------------------------------------

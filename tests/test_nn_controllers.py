@@ -65,7 +65,7 @@ class OracleFISMC(NNFISMC):
         self.true_params, self.disturbance = true_params, disturbance
         super().__init__(params, dt, **gains)
 
-    def _estimates(self, t, x, sl, zeta, state):
+    def _estimates(self, t, x, sl, state):
         w = np.sqrt(np.maximum(unmix(state.u_prev, self.true_params), 0.0))
         F, g, _ = subsystem_terms(x, self.true_params, rotor_spin(w))
         d = self.disturbance.evaluate(np.array([t + 0.5 * self.dt]), x.shape[0])[0]
@@ -79,7 +79,7 @@ class OracleBFTSMC(NNBFTSMC):
         self.lumped = lumped
         super().__init__(params, dt, **gains)
 
-    def _estimate(self, t, x, zeta, state):
+    def _estimate(self, t, x, state):
         return self.lumped(t, x)
 
 
@@ -223,7 +223,7 @@ def test_oracle_fismc_sliding_variable_decays_at_eta():
     r = simulate(sc, Cascade(NNBFTSMC(nominal, DT), att, tilt_max=TILT))
     S = r.signals["att.S"][0]
     k = np.arange(S.shape[0])[:, None]
-    pred = S[0] * (1 - att.eta * DT) ** k
+    pred = S[0] * (1 - att.g_arr["eta"][0] * DT) ** k
     dev = np.abs(S - pred).max(axis=0)
     # measured: z 0.5 %, psi 0.6 % of |S_0|; phi/theta 3 %, from the Euler-advanced command
     # filter (its position lags its rate by dt²/2·φ̈_f) and the attitude transient.
@@ -407,3 +407,76 @@ def test_state_is_deep_copyable_and_resumes_identically():
     u_a = [ctrl.step((10 + k) * DT, x, ref, st_)[0] for k in range(5)]
     u_b = [ctrl.step((10 + k) * DT, x, ref, snap)[0] for k in range(5)]
     assert all(np.array_equal(a, b) for a, b in zip(u_a, u_b))
+
+
+# --- per-member gains ---------------------------------------------------------------------
+
+MEMBER_ATT = {"lam": [[15.0], [20.0], [26.0]], "Lam": [[24.0], [18.0], [30.0]],
+              "eta": [[20.0, 22.0, 22.0, 18.0], [12.0, 25.0, 25.0, 20.0], [28.0, 15.0, 18.0, 24.0]],
+              "xi1": [[1.5e-3], [0.0], [4e-3]], "xi2": [[2e-3], [5e-3], [0.0]],
+              "mu": [[1e-3], [1e-2], [0.0]], "q_factor": [[0.1], [0.3], [0.05]]}
+MEMBER_POS = {"c": [[20.0], [12.0], [30.0]], "h": [[2e-3], [0.1], [0.0]],
+              "K": [[24.0, 20.0], [16.0, 16.0], [30.0, 35.0]], "xi3": [[0.15], [0.5], [0.0]],
+              "mu": [[1e-3], [0.0], [1e-2]], "tau": [[0.01], [0.05], [0.002]]}
+
+
+def _row(gains, b):
+    return {k: v[b] if len(v[b]) > 1 else v[b][0] for k, v in gains.items()}
+
+
+def test_member_gains_equal_single_runs():
+    """A batch of 3 members with different gains equals three single runs with those gains."""
+    sc = scenario(duration=1.0)
+    nominal, true = sc.nominal_params(), sc.true_params()
+    both = make_controller("nn-bftsmc+nn-fismc", nominal, DT, attitude_gains=MEMBER_ATT,
+                           position_gains=MEMBER_POS, cascade={"tilt_max": TILT})
+    assert both.attitude.member_gains and both.position.member_gains
+    rb = simulate(sc, both, batch=3, params=true)
+    assert rb.success
+    for b in range(3):
+        one = make_controller("nn-bftsmc+nn-fismc", nominal, DT,
+                              attitude_gains=_row(MEMBER_ATT, b),
+                              position_gains=_row(MEMBER_POS, b), cascade={"tilt_max": TILT})
+        rs = simulate(sc, one, batch=1, params=true)
+        np.testing.assert_allclose(rb.x[b], rs.x[0], rtol=1e-9, atol=1e-9)
+        for k in ("att.S", "att.g_hat", "att.F_hat", "pos.S", "pos.d_hat"):
+            np.testing.assert_allclose(rb.signals[k][b], rs.signals[k][0], rtol=1e-9,
+                                       atol=1e-9, err_msg=k)
+    # the members really differ
+    assert np.abs(rb.x[0] - rb.x[1]).max() > 1e-3
+
+
+def test_member_gain_rows_must_match_batch():
+    ctrl = NNFISMC(preset("labbadi"), DT, eta=[[1.0], [2.0]])
+    ctrl.init(2)
+    with pytest.raises(ValueError, match="rows"):
+        ctrl.init(3)
+    with pytest.raises(ValueError, match="rows"):
+        NNBFTSMC(preset("labbadi"), DT, K=[[1.0, 2.0]] * 4).init(2)
+    with pytest.raises(ValueError):
+        NNBFTSMC(preset("labbadi"), DT, tau=[[0.01], [0.0]])
+
+
+def test_nominal_terms_come_from_the_plant():
+    """Zero weights: ĝ is the nominal g of subsystem_terms (floored at q) and, with
+    feedforward="nominal", F̂ is its drift F0; the position loop uses its f2."""
+    p = preset("labbadi")
+    x = np.random.default_rng(5).normal(scale=0.4, size=(4, 12))
+    ctrl = NNFISMC(p, DT, feedforward="nominal")
+    st_ = ctrl.init(4)
+    zero1 = Track(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+    zero3 = Track(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+    ctrl.thrust(0.0, x, zero1, st_)
+    ctrl.moments(0.0, x, zero3, st_)
+    F0, g0, f2 = subsystem_terms(x, p)   # u_prev = 0 at the first step, so Ω_r = 0
+    np.testing.assert_allclose(st_.signals["F_hat"], F0, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(st_.signals["g_hat"], np.maximum(g0, ctrl.q), rtol=1e-14)
+    pos = NNBFTSMC(p, DT, c=1.0, h=0.0, K=1.0)
+    st_ = pos.init(4)
+    u1 = np.full(4, p.m * p.g)
+    zero2 = Track(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)))
+    u_xy, _ = pos.step(0.0, x, zero2, u1, st_)
+    rho, drho = x[:, 0:2], x[:, 6:8]
+    S = drho + rho
+    expected = (p.m / u1)[:, None] * (-f2 - drho - rho - S)
+    np.testing.assert_allclose(u_xy, expected, rtol=1e-12, atol=1e-14)

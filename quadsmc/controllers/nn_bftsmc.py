@@ -16,12 +16,37 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import njit
 
-from ..plant import subsystem_terms
-from .base import ControllerState, Gains, PositionController, Track, channel_gain
-from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
+from ..plant import _rhs_row
+from ._member import check_members, member_gain
+from .base import ControllerState, Gains, PositionController, Track
+from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
+    rbf_output_row
 
 __all__ = ["NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi"]
+
+#: Per-member gains of :class:`NNBFTSMC`, in the row order of its packed gain array.
+MEMBER_GAINS = ("c", "h", "K", "xi3", "mu", "tau")
+_SIGNALS = ("e", "de", "S", "Phi", "d_hat")
+
+
+@njit(cache=True, nogil=True)
+def _phi(rho, a, tau):
+    """Φ(ρ) and Φ'(ρ) of SPEC §8 (C¹ Remark 2) for one number; see :func:`fast_terminal_phi`."""
+    mag = abs(rho)
+    if mag > tau:
+        pow_a1 = mag ** (a - 1.0)
+        return np.sign(rho) * mag * pow_a1, a * pow_a1
+    r1 = (2.0 - a) * tau ** (a - 1.0)
+    r2 = (a - 1.0) * tau ** (a - 2.0)
+    return r1 * rho + r2 * rho * mag, r1 + 2.0 * r2 * mag
+
+
+@njit(cache=True, nogil=True)
+def _phi_batch(rho, a, tau, phi, dphi):
+    for i in range(rho.shape[0]):
+        phi[i], dphi[i] = _phi(rho[i], a, tau)
 
 
 def fast_terminal_phi(rho, a, tau):
@@ -29,7 +54,8 @@ def fast_terminal_phi(rho, a, tau):
 
     ``Φ = sig(ρ)^a`` for |ρ| > τ, ``r1 ρ + r2 sig(ρ)²`` otherwise, with
     ``r1 = (2 − a) τ^(a−1)``, ``r2 = (a − 1) τ^(a−2)`` and ``sig(ρ)^a = |ρ|^a sign(ρ)``, so
-    that Φ and Φ' are continuous at |ρ| = τ and Φ' stays finite at ρ = 0.
+    that Φ and Φ' are continuous at |ρ| = τ and Φ' stays finite at ρ = 0. The equations are
+    written once, in the compiled scalar kernel the NN-BFTSMC law also uses.
 
     Parameters
     ----------
@@ -58,20 +84,76 @@ def fast_terminal_phi(rho, a, tau):
         raise ValueError(f"a = {a!r}: expected p/q in (0, 1)")
     if not tau > 0.0:
         raise ValueError(f"tau = {tau!r}: expected a threshold > 0")
-    mag = np.abs(rho)
-    r1 = (2.0 - a) * tau ** (a - 1.0)
-    r2 = (a - 1.0) * tau ** (a - 2.0)
-    big = mag > tau
-    m_big = np.maximum(mag, tau)          # keeps the unused branch finite (no 0**negative)
-    pow_a1 = m_big ** (a - 1.0)
-    phi = np.where(big, np.sign(rho) * m_big * pow_a1, r1 * rho + r2 * rho * mag)
-    dphi = np.where(big, a * pow_a1, r1 + 2.0 * r2 * mag)
-    return phi, dphi
+    flat = np.ascontiguousarray(rho).reshape(-1)
+    phi, dphi = np.empty_like(flat), np.empty_like(flat)
+    _phi_batch(flat, float(a), float(tau), phi, dphi)
+    return phi.reshape(rho.shape), dphi.reshape(rho.shape)
+
+
+@njit(cache=True, nogil=True)
+def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, use_ext,
+                u_xy, sig):
+    """The NN-BFTSMC law of SPEC §8 for every member and channel ``[x, y]`` (compiled).
+
+    Per member b and channel i, with ρ = M − M_d, ρ̇ = N − Ṁ_d and X = [ρ, ρ̇]:
+
+    - drift f2,0 of (8) from the nominal plant (:func:`quadsmc.plant._rhs_row` with zero input
+      and disturbance, as :func:`quadsmc.plant.subsystem_terms` does);
+    - Φ, Φ' of (35) with Remark 2 (:func:`_phi`), S = ρ̇ + cρ + hΦ(ρ) (35);
+    - disturbance estimate Ŵᵀβ(X) (33), or ``d_ext`` when ``use_ext`` (an oracle);
+    - u = (m0/u1) [−f2,0 − Ŵᵀβ + M̈_d − cρ̇ − hΦ'(ρ)ρ̇ − ρ − KS], (43) with the terms (45)
+      implies;
+    - Ŵ ← Ŵ + dt ξ3 (β S − μ Ŵ), (44) by forward Euler, in place.
+
+    Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, 2); ``u1`` (B,); ``G`` (B or 1, 6, 2)
+    gains in the order :data:`MEMBER_GAINS`; ``P`` (1, 13) packed nominal parameters;
+    ``W`` (B, 2, m), updated in place; ``d_ext`` (B, 2); outputs ``u_xy`` (B, 2) and
+    ``sig`` (5, B, 2) in the order of ``_SIGNALS``.
+    """
+    B = x.shape[0]
+    m = centers.shape[1]
+    zeta = np.empty(m)
+    X = np.empty(2)
+    drift = np.empty(12)
+    u0 = np.zeros(4)
+    d0 = np.zeros(6)
+    m0 = P[0, 0]
+    for b in range(B):
+        gb = G[b if G.shape[0] > 1 else 0]
+        rb = b if r.shape[0] > 1 else 0
+        _rhs_row(drift, x[b], u0, 0.0, d0, P[0])
+        scale = m0 / u1[b]
+        for i in range(2):
+            c, h, K, xi3, mu, tau = gb[0, i], gb[1, i], gb[2, i], gb[3, i], gb[4, i], gb[5, i]
+            rho = x[b, i] - r[rb, i]
+            drho = x[b, 6 + i] - dr[b if dr.shape[0] > 1 else 0, i]
+            phi, dphi = _phi(rho, a, tau)
+            S = drho + c * rho + h * phi
+            X[0] = rho
+            X[1] = drho
+            rbf_activations_row(X, centers, neg_inv_w, zeta)
+            if use_ext:
+                d_hat = d_ext[b, i]
+            else:
+                d_hat = rbf_output_row(W[b, i], zeta)
+            v = (ddr[b if ddr.shape[0] > 1 else 0, i] - drift[6 + i] - d_hat - c * drho
+                 - h * dphi * drho - rho - K * S)
+            u_xy[b, i] = scale * v
+            rbf_adapt_row(W[b, i], zeta, S, xi3, mu, dt)
+            sig[0, b, i] = rho
+            sig[1, b, i] = drho
+            sig[2, b, i] = S
+            sig[3, b, i] = phi
+            sig[4, b, i] = d_hat
 
 
 @dataclasses.dataclass(frozen=True)
 class NNBFTSMCGains(Gains):
     """Gains of :class:`NNBFTSMC` (SPEC §8); defaults are the paper's (§IV) and SPEC's p, q, τ.
+
+    Every numeric gain but p and q is a number, ``[g_x, g_y]``, or one row per batch member,
+    shape ``(B, 2)`` or ``(B, 1)`` (see :mod:`quadsmc.controllers._member`): member b then runs
+    with row b. p and q (the exponent a = p/q) are shared by all members.
 
     Parameters
     ----------
@@ -87,8 +169,8 @@ class NNBFTSMCGains(Gains):
         σ-modification μ ≥ 0 (paper 0.001).
     p, q : float
         Exponent a = p/q of Φ, 0 < p < q (the paper gives none; default 3/5).
-    tau : float
-        Switching threshold τ of Remark 2, m (default 0.01).
+    tau : float or [τ_x, τ_y]
+        Switching threshold τ > 0 of Remark 2, m (default 0.01).
     centers, widths
         RBF centres and widths (paper defaults).
     W0 : float or array_like
@@ -102,7 +184,7 @@ class NNBFTSMCGains(Gains):
     mu: float | tuple = 1e-3
     p: float = 3.0
     q: float = 5.0
-    tau: float = 0.01
+    tau: float | tuple = 0.01
     centers: tuple = PAPER_CENTERS
     widths: float | tuple = PAPER_WIDTH
     W0: float | tuple = 0.0
@@ -131,8 +213,11 @@ class NNBFTSMC(PositionController):
 
     Notes
     -----
-    Estimate hook: :meth:`_estimate` returns the disturbance estimate Ŵᵀβ(X), shape (B, 2);
-    override it to plug in another (an oracle in the tests).
+    The law is one compiled kernel, :func:`_bftsmc_law`, looping over members and channels;
+    every numeric gain but p, q may carry one row per member (``member_gains = True``).
+
+    Estimate hook: :meth:`_estimate` returns ``None`` (use the network's Ŵᵀβ(X)) or another
+    disturbance estimate, shape (B, 2); override it to plug one in (an oracle in the tests).
 
     Logged signals (each ``(B, 2)`` over ``[x, y]``): ``e`` (ρ), ``de`` (ρ̇), ``S``,
     ``Phi``, ``d_hat`` (Ŵᵀβ, the disturbance estimate, m/s²).
@@ -154,22 +239,25 @@ class NNBFTSMC(PositionController):
     name = "nn-bftsmc"
     summary = "NN-BFTSMC (paper): backstepping fast-terminal SMC, RBF disturbance estimate"
     Gains = NNBFTSMCGains
+    member_gains = True
 
     def _setup(self):
         gn = self.gains
-        self.c = channel_gain(gn.c, 2, "c")
-        self.h = channel_gain(gn.h, 2, "h")
-        self.K = channel_gain(gn.K, 2, "K")
-        self.xi3 = channel_gain(gn.xi3, 2, "xi3")
-        self.mu = channel_gain(gn.mu, 2, "mu")
+        self.g_arr = {n: member_gain(getattr(gn, n), 2, n) for n in MEMBER_GAINS}
+        rows = max(v.shape[0] for v in self.g_arr.values())
+        # Packed for the kernel: (1 or B, 6, 2), C order.
+        self._G = np.ascontiguousarray(np.stack(
+            [np.broadcast_to(self.g_arr[n], (rows, 2)) for n in MEMBER_GAINS], axis=1))
         self.a = float(gn.p) / float(gn.q)
-        self.tau = float(gn.tau)
         self.net = RBFNetwork(gn.centers, gn.widths, n_inputs=2)
         self.net.initial_weights(gn.W0, 1, 2, "W0")
         self.m0 = self.params.m
+        self._P = np.ascontiguousarray(self.params.packed[:1])
+        self._no_ext = np.zeros((1, 2))
 
     def init(self, batch: int) -> ControllerState:
         """Zero (or configured) network weights."""
+        check_members(batch, self.g_arr, self.name)
         return ControllerState(W=self.net.initial_weights(self.gains.W0, batch, 2, "W0"))
 
     def config(self) -> dict:
@@ -177,23 +265,30 @@ class NNBFTSMC(PositionController):
         out["network"] = self.net.config()
         return out
 
-    def _estimate(self, t, x, zeta, state):
-        """Disturbance estimate Ŵᵀβ(X), shape ``(B, 2)``, m/s² (eq. (33)). Override for an oracle."""
-        return self.net.output(state.W, zeta)
+    def _estimate(self, t, x, state):
+        """Estimate hook: ``None`` (the default) uses the network's Ŵᵀβ(X) of eq. (33).
+
+        Override to return another disturbance estimate, shape ``(B, 2)``, m/s² (an oracle in
+        the tests); the weights still adapt.
+        """
+        return None
 
     def step(self, t, x, ref: Track, u1, state: ControllerState):
-        """One control step of SPEC §8: ``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
-        rho = x[:, 0:2] - ref.r
-        drho = x[:, 6:8] - ref.dr
-        _, _, f2 = subsystem_terms(x, self.params)
-        phi, dphi = fast_terminal_phi(rho, self.a, self.tau)
-        c, h = self.c, self.h
-        S = drho + c * rho + h * phi
-        zeta = self.net.activations(np.stack((rho, drho), axis=-1))
-        d_hat = self._estimate(t, x, zeta, state)
-        v = ref.ddr - f2 - d_hat - c * drho - h * dphi * drho - rho - self.K * S
-        u_xy = (self.m0 / np.asarray(u1))[:, None] * v
-        self.net.adapt(state.W, S, zeta, self.xi3, self.mu, self.dt)
+        """One control step of SPEC §8: ``u_xy`` (B, 2) from the floored thrust ``u1`` (B,).
+
+        The law is :func:`_bftsmc_law` (compiled), which also updates the weights in place.
+        """
+        batch = x.shape[0]
+        ext = self._estimate(t, x, state)
+        u_xy = np.empty((batch, 2))
+        buf = np.empty((len(_SIGNALS), batch, 2))
+        f = np.ascontiguousarray
+        _bftsmc_law(f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                    f(ref.ddr, dtype=float), f(u1, dtype=float), self._G, self.a, self._P,
+                    state.W, self.net.centers, self.net._neg_inv_w, self.dt,
+                    self._no_ext if ext is None else f(ext, dtype=float), ext is not None,
+                    u_xy, buf)
         sig = state.signals
-        sig["e"], sig["de"], sig["S"], sig["Phi"], sig["d_hat"] = rho, drho, S, phi, d_hat
+        for k, name in enumerate(_SIGNALS):
+            sig[name] = buf[k]
         return u_xy, state

@@ -20,11 +20,14 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import njit
 
 from ..fractional import MEMORY_MODES, FractionalPair
-from ..plant import rotor_spin, subsystem_terms, unmix
-from .base import AttitudeController, ControllerState, Gains, Track, channel_gain, wrap_angle
-from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
+from ..plant import _rhs_row, rotor_spin, subsystem_terms, unmix
+from ._member import check_members, member_gain
+from .base import AttitudeController, ControllerState, Gains, Track, wrap_angle
+from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
+    rbf_output_row
 
 __all__ = ["NNFISMC", "NNFISMCGains", "FEEDFORWARD_MODES", "DEFAULT_MEMORY",
            "PAPER_UNUSED_GAINS"]
@@ -44,11 +47,92 @@ _CHANNELS = ("z", "phi", "theta", "psi")
 _Z = slice(0, 1)
 _ATT = slice(1, 4)
 _SIGNALS = ("e", "de", "S", "F_hat", "g_hat", "frac_int", "frac_der")
+#: Per-member gains of :class:`NNFISMC`, in the row order of its packed gain array
+#: (q_factor enters as the floor q = q_factor · ĝ0 per channel).
+MEMBER_GAINS = ("lam", "Lam", "eta", "xi1", "xi2", "mu", "q_factor")
+
+
+@njit(cache=True, nogil=True)
+def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r, feedforward,
+               V, W, centers, neg_inv_w, dt, F_ext, g_ext, use_ext, u, u_now, sig):
+    """The NN-FISMC law of SPEC §7 for every member and the channels ``ch0 …`` (compiled).
+
+    Per member b and channel i of ``[z, φ, θ, ψ]`` (i = ch0 + column), with e, ė and the
+    fractional pair ``integral`` = D^(σ−1) e, ``derivative`` = D^σ e given, X = [e, ė]:
+
+    - S = ė + λ e + Λ D^(σ−1) e                                        (16), §13.6
+    - F̂ = V̂ᵀ ζ(X), plus the nominal drift F0 when ``feedforward``      (21)
+      (F0 from :func:`quadsmc.plant._rhs_row` with zero input and disturbance, as
+      :func:`quadsmc.plant.subsystem_terms` does, Ω_r = ``omega_r``)
+    - ĝ = max(ĝ0 + Ŵᵀ ζ(X), q), ĝ0 the nominal input gain of SPEC §3
+      (cos φ cos θ / m0 for z, the constants ``g_level`` otherwise)   (22), Remark 1
+    - or F̂, ĝ = ``F_ext``, ``g_ext`` when ``use_ext`` (an oracle: no floor)
+    - u = [−F̂ + ÿ_d − λ ė − Λ D^σ e − η S] / ĝ                          (19)
+    - V̂ ← V̂ + dt ξ1 (S ζ − μ V̂),  Ŵ ← Ŵ + dt ξ2 (S ζ u − μ Ŵ)           (26), forward Euler,
+      in place; the Ŵ law uses this step's u.
+
+    Shapes: ``x`` (B, 12); ``e, de, integral, derivative`` (B, n); ``ddr`` (B or 1, n);
+    ``G`` (B or 1, 7, 4) gains in the order :data:`MEMBER_GAINS` (q_factor row already
+    multiplied by ``g_level``, i.e. q); ``P`` (1, 13) packed nominal parameters;
+    ``omega_r`` (B or 1,); ``V, W`` (B, 4, m), updated in place; ``F_ext, g_ext`` (B, n).
+    Outputs: ``u`` (B, n), ``u_now`` (B, 4) columns ch0 … written, ``sig`` (7, B, 4) in the
+    order of ``_SIGNALS``, columns ch0 … written.
+    """
+    B, n = e.shape
+    m = centers.shape[1]
+    zeta = np.empty(m)
+    X = np.empty(2)
+    drift = np.empty(12)
+    u0 = np.zeros(4)
+    d0 = np.zeros(6)
+    m0 = P[0, 0]
+    for b in range(B):
+        gb = G[b if G.shape[0] > 1 else 0]
+        rb = b if ddr.shape[0] > 1 else 0
+        if feedforward:
+            _rhs_row(drift, x[b], u0, omega_r[b if omega_r.shape[0] > 1 else 0], d0, P[0])
+        for col in range(n):
+            i = ch0 + col
+            lam, Lam, eta = gb[0, i], gb[1, i], gb[2, i]
+            xi1, xi2, mu, q = gb[3, i], gb[4, i], gb[5, i], gb[6, i]
+            ei, dei = e[b, col], de[b, col]
+            S = dei + lam * ei + Lam * integral[b, col]
+            X[0] = ei
+            X[1] = dei
+            rbf_activations_row(X, centers, neg_inv_w, zeta)
+            if use_ext:
+                F_hat = F_ext[b, col]
+                g_hat = g_ext[b, col]
+            else:
+                F_hat = rbf_output_row(V[b, i], zeta)
+                if feedforward:
+                    F_hat += drift[8 + i]
+                g0 = np.cos(x[b, 3]) * np.cos(x[b, 4]) / m0 if i == 0 else g_level[i]
+                g_hat = g0 + rbf_output_row(W[b, i], zeta)
+                if g_hat < q:   # (not max(): a NaN estimate stays NaN, as np.maximum)
+                    g_hat = q
+            ui = (ddr[rb, col] - F_hat - lam * dei - Lam * derivative[b, col] - eta * S) / g_hat
+            u[b, col] = ui
+            u_now[b, i] = ui
+            rbf_adapt_row(V[b, i], zeta, S, xi1, mu, dt)
+            rbf_adapt_row(W[b, i], zeta, S * ui, xi2, mu, dt)
+            sig[0, b, i] = ei
+            sig[1, b, i] = dei
+            sig[2, b, i] = S
+            sig[3, b, i] = F_hat
+            sig[4, b, i] = g_hat
+            sig[5, b, i] = integral[b, col]
+            sig[6, b, i] = derivative[b, col]
 
 
 @dataclasses.dataclass(frozen=True)
 class NNFISMCGains(Gains):
     """Gains and options of :class:`NNFISMC` (SPEC §7); defaults are the paper's (§IV).
+
+    The numeric gains λ, Λ, η, ξ1, ξ2, μ and q_factor are each a number, one number per
+    channel ``[z, φ, θ, ψ]``, or one row per batch member, shape ``(B, 4)`` or ``(B, 1)``
+    (see :mod:`quadsmc.controllers._member`): member b then runs with row b. σ and the
+    memory options are shared by all members (one fractional operator serves the batch).
 
     Parameters
     ----------
@@ -64,7 +148,7 @@ class NNFISMCGains(Gains):
         Adaptation gains ξ1 (F̂ network) and ξ2 (ĝ network), ≥ 0 (paper 1.5e-3, 2e-3).
     mu : float or sequence of 4
         σ-modification (leakage) μ ≥ 0 of both laws (paper 0.001).
-    q_factor : float
+    q_factor : float or sequence of 4
         Remark 1 floor: ĝ ≥ q = q_factor · ĝ0 (default 0.1). For z the level value
         ĝ0 = 1/m0 is used, so q is a constant on every channel.
     feedforward : {"none", "nominal"}
@@ -91,7 +175,7 @@ class NNFISMCGains(Gains):
     xi1: float | tuple = 1.5e-3
     xi2: float | tuple = 2e-3
     mu: float | tuple = 1e-3
-    q_factor: float = 0.1
+    q_factor: float | tuple = 0.1
     feedforward: str = "none"
     caputo: bool = False
     memory: str = DEFAULT_MEMORY
@@ -137,8 +221,13 @@ class NNFISMC(AttitudeController):
 
     Notes
     -----
-    Estimate hook: :meth:`_estimates` returns ``(F̂, ĝ)`` for a channel subset; a subclass
-    can override it (e.g. with the true plant's F and g, an oracle) without touching the law.
+    The law is one compiled kernel, :func:`_fismc_law`, looping over members and channels
+    (activations, estimates, guarded ĝ, control, weight updates); every numeric gain may carry
+    one row per member (``member_gains = True``), so a population of gain sets is one batch.
+
+    Estimate hook: :meth:`_estimates` returns ``None`` (use the networks) or ``(F̂, ĝ)`` for a
+    channel subset; a subclass can override it (e.g. with the true plant's F and g, an oracle)
+    without touching the law.
 
     Logged signals (each ``(B, 4)`` over ``[z, φ, θ, ψ]``): ``e``, ``de``, ``S``, ``F_hat``,
     ``g_hat`` (after the floor), ``frac_int`` = D^(σ−1) e, ``frac_der`` = D^σ e.
@@ -164,22 +253,26 @@ class NNFISMC(AttitudeController):
     name = "nn-fismc"
     summary = "NN-FISMC (paper): RBF-estimated F and g, fractional integral sliding surface"
     Gains = NNFISMCGains
+    member_gains = True
 
     def _setup(self):
         gn = self.gains
-        self.lam = channel_gain(gn.lam, 4, "lam")
-        self.Lam = channel_gain(gn.Lam, 4, "Lam")
-        self.eta = channel_gain(gn.eta, 4, "eta")
-        self.xi1 = channel_gain(gn.xi1, 4, "xi1")
-        self.xi2 = channel_gain(gn.xi2, 4, "xi2")
-        self.mu = channel_gain(gn.mu, 4, "mu")
+        self.g_arr = {n: member_gain(getattr(gn, n), 4, n) for n in MEMBER_GAINS}
         self.net = RBFNetwork(gn.centers, gn.widths, n_inputs=2)
         # Level input gains [1/m0, l/Ix, l/Iy, 1/Iz] from the nominal model; q = q_factor·ĝ0.
         _, g_level, _ = subsystem_terms(np.zeros((1, 12)), self.params)
         self.g_level = g_level[0]
-        self.q = gn.q_factor * self.g_level
+        self.q = self.g_arr["q_factor"] * self.g_level            # (1 or B, 4)
+        rows = max(v.shape[0] for v in self.g_arr.values())
+        packed = {**self.g_arr, "q_factor": self.q}
+        # Packed for the kernel: (1 or B, 7, 4), C order.
+        self._G = np.ascontiguousarray(np.stack(
+            [np.broadcast_to(packed[n], (rows, 4)) for n in MEMBER_GAINS], axis=1))
         self.feedforward = gn.feedforward == "nominal"
         self._has_rotors = self.params.has_rotors
+        self._P = np.ascontiguousarray(self.params.packed[:1])
+        self._zero1 = np.zeros(1)
+        self._no_ext = np.zeros((1, 4))
         # Fail at construction, not mid-run, on bad memory options (TypeError names them).
         self._make_pair(1)
         self.net.initial_weights(gn.V0, 1, 4, "V0")
@@ -192,6 +285,7 @@ class NNFISMC(AttitudeController):
 
     def init(self, batch: int) -> ControllerState:
         """Zero (or configured) weights, empty fractional memory, zero previous command."""
+        check_members(batch, self.g_arr, self.name)
         gn = self.gains
         return ControllerState(
             V=self.net.initial_weights(gn.V0, batch, 4, "V0"),
@@ -200,36 +294,27 @@ class NNFISMC(AttitudeController):
             frac_att=self._make_pair(batch, 3),
             u_prev=np.zeros((batch, 4)),
             u_now=np.zeros((batch, 4)),
-            terms=None,
+            sig_buf=None,
         )
 
     def config(self) -> dict:
         out = super().config()
         out["network"] = self.net.config()
         out["unused_paper_gains"] = {k: list(v) for k, v in PAPER_UNUSED_GAINS.items()}
-        out["q"] = self.q.tolist()
+        q = self.q[0] if self.q.shape[0] == 1 else self.q
+        out["q"] = q.tolist()
         return out
 
-    # -- nominal model and estimates -----------------------------------------------------
+    # -- estimates -------------------------------------------------------------------------
     def _omega_r(self, state):
-        """Ω_r of the previous step's command through the nominal mixer (SPEC §7)."""
+        """Ω_r of the previous step's command through the nominal mixer (SPEC §7), (B,)."""
         if not self._has_rotors:
-            return None
+            return self._zero1
         w = np.sqrt(np.maximum(unmix(state.u_prev, self.params), 0.0))
         return rotor_spin(w)
 
-    def _nominal(self, t, x, state):
-        """Nominal ``(F0, ĝ0)``, each ``(B, 4)``, from :func:`subsystem_terms`; cached per step."""
-        cached = state.terms
-        if cached is not None and cached[0] == t and cached[1] is x:
-            return cached[2], cached[3]
-        omega_r = self._omega_r(state) if self.feedforward else None
-        F0, g0, _ = subsystem_terms(x, self.params, omega_r)
-        state.terms = (t, x, F0, g0)
-        return F0, g0
-
-    def _estimates(self, t, x, sl, zeta, state):
-        """``(F̂, ĝ)`` of eq. (21), (22) for the channels ``sl``, each ``(B, n)``.
+    def _estimates(self, t, x, sl, state):
+        """Estimate hook: ``None`` (the default) uses the networks, eq. (21), (22).
 
         Parameters
         ----------
@@ -237,57 +322,49 @@ class NNFISMC(AttitudeController):
         x : ndarray, shape (B, 12)
         sl : slice
             Channels of ``[z, φ, θ, ψ]`` (``slice(0, 1)`` or ``slice(1, 4)``).
-        zeta : ndarray, shape (B, n, m)
-            ζ(X) of these channels.
         state : ControllerState
 
-        Override to plug in other estimates (an oracle in the tests).
+        Override to return other estimates ``(F̂, ĝ)``, each ``(B, n)`` for the channels ``sl``
+        (an oracle in the tests); they are used as given (no floor) and the weights still adapt.
         """
-        F0, g0 = self._nominal(t, x, state)
-        F_hat = self.net.output(state.V[:, sl], zeta)
-        if self.feedforward:
-            F_hat += F0[:, sl]
-        g_hat = g0[:, sl] + self.net.output(state.W[:, sl], zeta)
-        np.maximum(g_hat, self.q[sl], out=g_hat)
-        return F_hat, g_hat
+        return None
 
     # -- the law ---------------------------------------------------------------------------
     def _law(self, t, x, ref: Track, sl: slice, frac: FractionalPair, state):
-        """Eq. (16), (19), (26) on the channels ``sl``; returns u, shape ``(B, n)``."""
+        """Eq. (16), (19), (21), (22), (26) on the channels ``sl`` (:func:`_fismc_law`);
+        returns u, shape ``(B, n)``."""
         i0, i1 = sl.start, sl.stop
+        batch = x.shape[0]
         e = x[:, 2 + i0:2 + i1] - ref.r
         if i1 == 4:  # yaw error wraps (SPEC §7)
             e[:, -1] = wrap_angle(e[:, -1])
         de = x[:, 8 + i0:8 + i1] - ref.dr
         integral, derivative = frac.step(e)
-        lam, Lam = self.lam[sl], self.Lam[sl]
-        S = de + lam * e + Lam * integral
-        X = np.stack((e, de), axis=-1)
-        zeta = self.net.activations(X)
-        F_hat, g_hat = self._estimates(t, x, sl, zeta, state)
-        u = (ref.ddr - F_hat - lam * de - Lam * derivative - self.eta[sl] * S) / g_hat
-        # (26), forward Euler; the Ŵ law uses this step's u. V, W slices are views.
-        self.net.adapt(state.V[:, sl], S, zeta, self.xi1[sl], self.mu[sl], self.dt)
-        self.net.adapt(state.W[:, sl], S * u, zeta, self.xi2[sl], self.mu[sl], self.dt)
+        ext = self._estimates(t, x, sl, state)
+        F_ext, g_ext = (self._no_ext, self._no_ext) if ext is None else ext
+        omega_r = self._omega_r(state) if self.feedforward else self._zero1
         sig = state.signals
-        if sl.start == 0 or "S" not in sig:
-            batch = x.shape[0]
-            for name in _SIGNALS:
-                sig[name] = np.empty((batch, 4))
-        for name, val in zip(_SIGNALS, (e, de, S, F_hat, g_hat, integral, derivative)):
-            sig[name][:, sl] = val
+        if i0 == 0 or "S" not in sig:
+            buf = np.empty((len(_SIGNALS), batch, 4))
+            for k, name in enumerate(_SIGNALS):
+                sig[name] = buf[k]
+            state.sig_buf = buf
+        u = np.empty((batch, i1 - i0))
+        f = np.ascontiguousarray
+        _fismc_law(i0, f(x, dtype=float), e, de, integral, derivative, f(ref.ddr, dtype=float),
+                   self._G, self.g_level, self._P, f(omega_r, dtype=float), self.feedforward,
+                   state.V, state.W, self.net.centers, self.net._neg_inv_w, self.dt,
+                   f(F_ext, dtype=float), f(g_ext, dtype=float), ext is not None,
+                   u, state.u_now, state.sig_buf)
         return u
 
     def thrust(self, t, x, ref: Track, state: ControllerState):
         """Altitude channel (SPEC §4 step 1, §7): u1, shape ``(B,)``, N."""
         u = self._law(t, x, ref, _Z, state.frac_z, state)[:, 0]
-        state.u_now[:, 0] = u
         return u, state
 
     def moments(self, t, x, ref: Track, state: ControllerState):
         """Attitude channels (SPEC §4 step 6, §7): ``[u2, u3, u4]``, shape ``(B, 3)``."""
         u = self._law(t, x, ref, _ATT, state.frac_att, state)
-        state.u_now[:, 1:] = u
         state.u_prev, state.u_now = state.u_now, state.u_prev
-        state.terms = None
         return u, state

@@ -12,6 +12,7 @@ channel), activations ``ζ`` of shape ``(B, n_ch, m)``, outputs ``V̂ᵀζ`` of 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = ["RBFNetwork", "PAPER_CENTERS", "PAPER_WIDTH"]
 
@@ -19,6 +20,75 @@ __all__ = ["RBFNetwork", "PAPER_CENTERS", "PAPER_WIDTH"]
 PAPER_CENTERS = (-0.5, -0.25, 0.0, 0.25, 0.5)
 #: The paper's width γ_j (§IV).
 PAPER_WIDTH = 1.0
+
+
+# --- compiled row kernels: the only implementation of eq. (13), (14) and the §5 update -----
+# The controllers' kernels (NN-FISMC, NN-BFTSMC) call these per vehicle and channel; the
+# RBFNetwork methods below loop them over a batch.
+
+
+@njit(cache=True, nogil=True)
+def rbf_activations_row(X, centers, neg_inv_w, out):
+    """ζ_j(X) = exp(−‖X − c_j‖² / γ_j), SPEC §5 eq. (13), for one input vector.
+
+    ``X`` (d,), ``centers`` (d, m), ``neg_inv_w`` (m,) = −1/γ_j; writes ``out`` (m,).
+    """
+    d, m = centers.shape
+    for j in range(m):
+        r2 = 0.0
+        for k in range(d):
+            diff = X[k] - centers[k, j]
+            r2 += diff * diff
+        out[j] = np.exp(r2 * neg_inv_w[j])
+
+
+@njit(cache=True, nogil=True)
+def rbf_output_row(weights, zeta):
+    """P̂ = V̂ᵀζ, SPEC §5 eq. (14), for one channel: ``weights``, ``zeta`` (m,)."""
+    acc = 0.0
+    for j in range(zeta.shape[0]):
+        acc += weights[j] * zeta[j]
+    return acc
+
+
+@njit(cache=True, nogil=True)
+def rbf_adapt_row(weights, zeta, signal, gain, mu, dt):
+    """σ-modified gradient law ``dŴ/dt = ξ (s ζ − μ Ŵ)`` by forward Euler, in place (SPEC §5).
+
+    Written ``Ŵ ← (1 − dt ξ μ) Ŵ + (dt ξ s) ζ`` for one channel: ``weights``, ``zeta`` (m,);
+    ``signal`` s (S for V̂ of (26) and Ŵ of (44), S·u for Ŵ of (26)), ``gain`` ξ, ``mu`` μ.
+    """
+    keep = 1.0 - dt * gain * mu
+    step = (dt * gain) * signal
+    for j in range(zeta.shape[0]):
+        weights[j] = weights[j] * keep + step * zeta[j]
+
+
+@njit(cache=True, nogil=True)
+def _activations_batch(X, centers, neg_inv_w, out):
+    B, n, _ = X.shape
+    for b in range(B):
+        for i in range(n):
+            rbf_activations_row(X[b, i], centers, neg_inv_w, out[b, i])
+
+
+@njit(cache=True, nogil=True)
+def _output_batch(weights, zeta, out):
+    B, n, _ = zeta.shape
+    Bw = weights.shape[0]
+    for b in range(B):
+        for i in range(n):
+            out[b, i] = rbf_output_row(weights[b if Bw > 1 else 0, i], zeta[b, i])
+
+
+@njit(cache=True, nogil=True)
+def _adapt_batch(weights, signal, zeta, gain, mu, dt):
+    B, n, _ = weights.shape
+    Gg, Gm = gain.shape[0], mu.shape[0]
+    for b in range(B):
+        for i in range(n):
+            rbf_adapt_row(weights[b, i], zeta[b, i], signal[b, i],
+                          gain[b if Gg > 1 else 0, i], mu[b if Gm > 1 else 0, i], dt)
 
 
 class RBFNetwork:
@@ -80,8 +150,7 @@ class RBFNetwork:
         self.widths = w
         self.n_inputs = int(n_inputs)
         self.n_nodes = m
-        # Precomputed for activations(): ‖X − c_j‖²/γ_j = Σ_d (X_d − c_dj)² / γ_j.
-        self._c = c.T[None, None, :, :]            # (1, 1, m, d)
+        # Precomputed for eq. (13): ‖X − c_j‖²/γ_j = Σ_d (X_d − c_dj)² · (1/γ_j).
         self._neg_inv_w = -1.0 / w                 # (m,)
 
     def activations(self, X):
@@ -97,21 +166,12 @@ class RBFNetwork:
         ndarray, shape (B, n_ch, m)
             Activations in (0, 1].
         """
-        X = np.asarray(X, dtype=float)
+        X = np.ascontiguousarray(X, dtype=float)
         if X.ndim != 3 or X.shape[-1] != self.n_inputs:
             raise ValueError(f"X has shape {X.shape}: expected (B, n_ch, {self.n_inputs})")
-        if self.n_inputs == 2:
-            # The common case, in place: two (B, n_ch, m) temporaries in all.
-            r2 = X[:, :, 0:1] - self.centers[0]
-            np.square(r2, out=r2)
-            d1 = X[:, :, 1:2] - self.centers[1]
-            np.square(d1, out=d1)
-            r2 += d1
-        else:
-            diff = X[:, :, None, :] - self._c
-            r2 = np.einsum("bcmd,bcmd->bcm", diff, diff)
-        r2 *= self._neg_inv_w
-        return np.exp(r2, out=r2)
+        out = np.empty(X.shape[:2] + (self.n_nodes,))
+        _activations_batch(X, self.centers, self._neg_inv_w, out)
+        return out
 
     def zeros(self, batch: int, n_channels: int):
         """Zero weights of shape ``(batch, n_channels, m)`` (the default initial weights, §5)."""
@@ -135,8 +195,14 @@ class RBFNetwork:
 
     @staticmethod
     def output(weights, zeta):
-        """Network output ``V̂ᵀζ`` per vehicle and channel, eq. (14): shape ``(B, n_ch)``."""
-        return np.einsum("bcm,bcm->bc", weights, zeta)
+        """Network output ``V̂ᵀζ`` per vehicle and channel, eq. (14): shape ``(B, n_ch)``.
+
+        ``weights`` may have one row (shared) or B rows.
+        """
+        zeta = np.asarray(zeta, dtype=float)
+        out = np.empty(zeta.shape[:2])
+        _output_batch(np.asarray(weights, dtype=float), zeta, out)
+        return out
 
     @staticmethod
     def update(weights, rate, dt):
@@ -186,16 +252,16 @@ class RBFNetwork:
         """``W ← W + dt · ξ (s ζ − μ W)`` in place (forward Euler of :meth:`sigma_rate`).
 
         Same result as ``update(weights, sigma_rate(...), dt)`` up to rounding, computed as
-        ``W ← (1 − dt ξ μ) W + (dt ξ s) ζ`` with one temporary.
+        ``W ← (1 − dt ξ μ) W + (dt ξ s) ζ`` by :func:`rbf_adapt_row`. ``gain`` and ``mu`` are a
+        number, one per channel ``(n_ch,)`` or one row per member ``(B, n_ch)``.
         """
-        gain = np.asarray(gain, dtype=float)
-        mu = np.asarray(mu, dtype=float)
-        keep = 1.0 - dt * gain * mu
-        step = (dt * gain) * signal
-        if keep.ndim:
-            keep = keep[:, None]
-        weights *= keep
-        weights += step[:, :, None] * zeta
+        n = weights.shape[1]
+        gain = np.broadcast_to(np.asarray(gain, dtype=float), (1, n) if np.ndim(gain) < 2
+                               else (len(gain), n))
+        mu = np.broadcast_to(np.asarray(mu, dtype=float), (1, n) if np.ndim(mu) < 2
+                             else (len(mu), n))
+        _adapt_batch(weights, np.asarray(signal, dtype=float), np.asarray(zeta, dtype=float),
+                     gain, mu, float(dt))
         return weights
 
     def config(self) -> dict:
