@@ -286,8 +286,25 @@ class RunDraws:
 def sample_runs(scenario: Scenario, runs, *, seed: int,
                 config: MonteCarloConfig | None = None) -> RunDraws:
     """Draw the uncertainty factors, disturbance amplitudes and shifts and initial states of
-    ``runs`` (run indices), each from its own :func:`run_generator` streams.
+    some runs, each run from its own :func:`run_generator` streams.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        Supplies ``[montecarlo]``, ``[uncertainty].delta`` and ``[initial].state``.
+    runs : array_like of int
+        Run indices (any order, any subset): row ``b`` holds the draws of run ``runs[b]``.
+    seed : int
+        Campaign seed.
+    config : MonteCarloConfig, optional
+        The validated ``[montecarlo]`` table (default: validated from ``scenario``).
+
+    Returns
+    -------
+    RunDraws
+
+    Notes
+    -----
     Every run draws all 11 factors, 12 disturbance numbers and 12 initial-state numbers even
     when their ranges are degenerate, so the draws of one kind never depend on another.
     """
@@ -344,10 +361,24 @@ class _RunNoise:
 
 def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
                   config: MonteCarloConfig | None = None) -> pd.DataFrame:
-    """Simulate ``runs`` (run indices) of a campaign as one batch; per-run metrics.
+    """Simulate some runs of a campaign as one batch and reduce them to per-run metrics.
 
     This is the body of one campaign task. Only the signals the metrics read are logged
     (:data:`METRIC_SIGNALS`): memory is about ``B·N·40`` bytes for ``B`` runs of ``N`` steps.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The campaign's scenario (grid, vehicle, references, disturbances, sensors).
+    controller : str
+        Controller name, built with the scenario's gains (:func:`~quadsmc.simulate.build_controller`).
+    runs : array_like of int
+        Run indices; their draws come from :func:`sample_runs`, sensor noise from each run's
+        ``sensors`` stream.
+    seed : int
+        Campaign seed.
+    config : MonteCarloConfig, optional
+        The validated ``[montecarlo]`` table (default: validated from ``scenario``).
 
     Returns
     -------
@@ -763,6 +794,9 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
             stored = json.loads(mpath.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise CampaignError(f"{mpath}: unreadable ({exc})") from None
+    elif any((out / "chunks").glob("*/chunk-*.csv")):
+        raise CampaignError(f"--out {out}: holds chunk files but no manifest.json, so they "
+                            "cannot be checked; remove them or choose another folder")
     if chunk is None:
         chunk = cfg.chunk or (stored or {}).get("chunk") or DEFAULT_CHUNK
     if chunk < 1:

@@ -173,6 +173,15 @@ def test_bad_options_exit_2(scenario_file, tmp_path):
         assert res.exit_code == 2 and expect in res.output, (args, res.output)
 
 
+def test_stale_chunks_without_manifest_are_refused(scenario_file, tmp_path):
+    stale = tmp_path / "o" / "chunks" / "pid" / "chunk-00000.csv"
+    stale.parent.mkdir(parents=True)
+    stale.write_text("run,controller,channel,metric,value\n")
+    res = CliRunner().invoke(cli, ["montecarlo", str(scenario_file), "--controller", "pid",
+                                   "--runs", "2", "--out", str(tmp_path / "o"), "--resume"])
+    assert res.exit_code == 2 and "no manifest.json" in res.output
+
+
 def test_config_errors_name_the_scenario(scenario):
     bad = scenario.model_copy(update={"montecarlo": {"initial": {"std": [0.0] * 12,
                                                                  "half_width": [0.0] * 12}}})
