@@ -207,11 +207,14 @@ def paper(out_dir, quick, gains, workers):
         unavailable = unavailable_pairings()
         gain_sources(gains, [p for p in PAIRINGS if p not in unavailable])
     with _progress("paper") as bar:
-        tasks = {}
+        tasks, finished = {}, set()
 
         def progress(task, done, total):
             if task not in tasks:
                 tasks[task] = bar.add_task(task, total=total)
+            elif bar.disable and done >= total > 0 and task not in finished:
+                finished.add(task)  # no live display: one line per finished task
+                click.echo(f"{task}: done ({time.perf_counter() - t0:.1f} s)", err=True)
             bar.update(tasks[task], completed=done, total=total)
 
         study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress)
