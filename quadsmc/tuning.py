@@ -20,10 +20,10 @@ procedure for all controllers").
 - **Scenario**: ``quadsmc/scenarios/tuning.toml``, not an evaluation scenario.
 
 A population is one call of the batched simulator when the candidate controller accepts
-per-member gains (``member_gains = True``: the baselines, see
-:mod:`quadsmc.controllers._member`); otherwise (``pid-pos``, ``pid-att``, ``pid``,
-``nn-fismc``, ``nn-bftsmc``) each candidate is its own batch of one. Both give the same costs
-(tests/test_tuning.py); only the wall time differs.
+per-member gains (``member_gains = True``: the baselines, NN-FISMC and NN-BFTSMC, see
+:mod:`quadsmc.controllers._member`); otherwise (the PID halves and ``pid``) each candidate is
+its own batch of one. Both give the same costs (tests/test_tuning.py); only the wall time
+differs.
 """
 
 from __future__ import annotations
