@@ -1,6 +1,6 @@
 """Benchmark of the paper cascade ``nn-bftsmc+nn-fismc`` (SPEC §7, §8) in the simulator.
 
-Run ``python benchmarks/bench_controllers.py`` (about 40 s; ``--quick`` for a shorter run).
+Run ``python benchmarks/bench_controllers.py`` (about 1 min; ``--quick`` for a shorter run).
 Output lines are ``name: value unit``.
 
 - ``batch``: paper-shaped at B = 1000 with the default fractional memory, over a shortened
@@ -12,12 +12,18 @@ Output lines are ``name: value unit``.
 - ``single``: one 20 s / 1 kHz run of paper-shaped, B = 1, wall time (target ≤ 1 s).
 - ``step``: one control step of the cascade for one vehicle, median over timeit repeats, µs;
   and the same at B = 1000.
+- ``first call``: building the cascade and its first control step in a fresh interpreter,
+  s: with numba's on-disk cache (``cache=True``, the usual case) and with an empty cache
+  directory (a cold compile of the controllers', RBF and fractional kernels).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
+import tempfile
 import time
 import timeit
 
@@ -83,6 +89,31 @@ def bench_step(batch, number=200, repeat=15):
     print(f"step B={batch} control step (median of {repeat}x{number}): {us:.1f} us")
 
 
+_FIRST_CALL = """
+import time, numpy as np
+from quadsmc.controllers import Track, make_controller
+from quadsmc.vehicles import preset
+start = time.perf_counter()
+ctrl = make_controller("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3)
+ctrl.step(0.0, np.zeros((1, 12)), Track(np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 4))),
+          ctrl.init(1))
+print(time.perf_counter() - start)
+"""
+
+
+def bench_first_call():
+    """Build + first step in a fresh interpreter, warm numba cache and cold (empty) cache."""
+    env = dict(os.environ)
+    run = lambda e: float(subprocess.run(  # noqa: E731
+        [sys.executable, "-c", _FIRST_CALL], env=e, check=True, capture_output=True,
+        text=True).stdout.split()[-1])
+    warm = run(env)
+    with tempfile.TemporaryDirectory() as cache:
+        cold = run({**env, "NUMBA_CACHE_DIR": cache})
+    print(f"first call build + first step, numba cache warm: {warm:.2f} s")
+    print(f"first call build + first step, numba cache cold (compile): {cold:.2f} s")
+
+
 def main(argv=None):
     """Print the benchmark figures (``name: value unit`` lines)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -92,6 +123,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     print(f"# {CONTROLLER} on {SCENARIO}, default fractional memory; "
           f"cpu count {os.cpu_count()}, OMP/MKL threads as set by the environment")
+    bench_first_call()
     bench_step(1)
     bench_step(args.batch, number=20, repeat=5)
     bench_single(2.0 if args.quick else 20.0)
