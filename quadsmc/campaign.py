@@ -58,9 +58,10 @@ __all__ = [
     "load_campaign",
 ]
 
-#: Runs per chunk when neither ``--chunk`` nor ``montecarlo.chunk`` is given. Throughput per
-#: vehicle-step levels off near a few hundred members per batch (docs/montecarlo.md); a chunk
-#: of 250 keeps a 20 s, 1 kHz batch near 1.5 GB and splits 1000 runs evenly over 2 or 4 workers.
+#: Runs per chunk when neither ``--chunk`` nor ``montecarlo.chunk`` is given. CPU per
+#: vehicle-step levels off by 125–250 members per batch (500 is no faster and needs 2.2 GB);
+#: 250 keeps a 20 s, 1 kHz batch of the paper cascade at 1.3 GB peak RSS per worker and
+#: splits 1000 runs evenly over 2 or 4 workers (docs/montecarlo.md, benchmarks/bench_campaign.py).
 DEFAULT_CHUNK = 250
 
 #: Independent random streams of a run, in the order of the last SeedSequence entry.
