@@ -477,23 +477,6 @@ class _WindowKernel:
         return self.buf.nbytes + self.rw.nbytes
 
 
-@njit(cache=True, nogil=True)
-def _branch_sum(rho, s):
-    """``rho @ s`` summed in branch order for every column.
-
-    A BLAS gemv rounds a column differently depending on the number of columns, so a batch
-    member's output would depend on the batch size; this sum does not.
-    """
-    n, m = s.shape
-    y = np.empty(m)
-    for j in range(m):
-        acc = rho[0] * s[0, j]
-        for k in range(1, n):
-            acc += rho[k] * s[k, j]
-        y[j] = acc
-    return y
-
-
 class _OustaloupKernel:
     """Oustaloup s^β in parallel form, then exact integer-order differences or sums.
 
