@@ -8,6 +8,7 @@ the stage times) are passed per stage, so the right-hand side never evaluates ex
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -43,7 +44,11 @@ class Tableau:
         return len(self.b)
 
     def arrays(self):
-        """``(A, b, c)`` as float arrays, for compiled kernels."""
+        """``(A, b, c)`` as float arrays, for compiled kernels (built once)."""
+        return self._arrays
+
+    @cached_property
+    def _arrays(self):
         return (np.array(self.A, dtype=float), np.array(self.b, dtype=float),
                 np.array(self.c, dtype=float))
 

@@ -141,9 +141,7 @@ def quad_rhs(t, x, u, omega_r, delta, p):
     0.0
     """
     P = p if isinstance(p, np.ndarray) else p.packed
-    f = np.ascontiguousarray
-    return _rhs_batch(f(x, dtype=float), f(u, dtype=float), f(omega_r, dtype=float),
-                      f(delta, dtype=float), P)
+    return _rhs_batch(_c(x), _c(u), _c(omega_r), _c(delta), P)
 
 
 def rk_quad_step(x, u, omega_r, d_stages, P, h, tableau):
@@ -165,9 +163,14 @@ def rk_quad_step(x, u, omega_r, d_stages, P, h, tableau):
     tableau : Tableau
     """
     A, bw, c = tableau.arrays()
-    f = np.ascontiguousarray
-    return _rk_batch(f(x, dtype=float), f(u, dtype=float), f(omega_r, dtype=float),
-                     f(d_stages, dtype=float), P, float(h), A, bw, c)
+    return _rk_batch(_c(x), _c(u), _c(omega_r), _c(d_stages), P, float(h), A, bw, c)
+
+
+def _c(a):
+    """``a`` as a C-contiguous float array (no copy when it already is one)."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=float)
 
 
 def subsystem_terms(x, p: QuadParams, omega_r=None):
@@ -205,6 +208,45 @@ def subsystem_terms(x, p: QuadParams, omega_r=None):
     return d[:, 8:12], g, d[:, 6:8]
 
 
+@njit(cache=True, nogil=True)
+def _mix_row(out, w2, Kp, Cd):
+    """``u = M ω²`` for one vehicle (SPEC §2 plus configuration)."""
+    out[0] = Kp * (w2[0] + w2[1] + w2[2] + w2[3])
+    out[1] = Kp * (w2[1] - w2[3])
+    out[2] = Kp * (w2[2] - w2[0])
+    out[3] = Cd * (w2[1] + w2[3] - w2[0] - w2[2])
+
+
+@njit(cache=True, nogil=True)
+def _unmix_row(out, u, Kp, Cd):
+    """``ω² = M⁻¹ u`` for one vehicle, unclipped."""
+    a = u[0] / (4.0 * Kp)
+    b2 = u[1] / (2.0 * Kp)
+    b3 = u[2] / (2.0 * Kp)
+    d = u[3] / (4.0 * Cd)
+    out[0] = a - b3 - d
+    out[1] = a + b2 + d
+    out[2] = a + b3 - d
+    out[3] = a - b2 + d
+
+
+@njit(cache=True, nogil=True)
+def _rows(kernel_mix, v, KC):
+    out = np.empty_like(v)
+    for b in range(v.shape[0]):
+        k = KC[b if KC.shape[0] > 1 else 0]
+        if kernel_mix:
+            _mix_row(out[b], v[b], k[0], k[1])
+        else:
+            _unmix_row(out[b], v[b], k[0], k[1])
+    return out
+
+
+def _rotor_coeffs(p: QuadParams) -> np.ndarray:
+    return np.ascontiguousarray(np.stack(np.broadcast_arrays(
+        np.asarray(p.Kp, float), np.asarray(p.Cd, float)), axis=-1).reshape(-1, 2))
+
+
 def mix(w2, p: QuadParams):
     """Inputs from squared rotor speeds, SPEC §2 plus configuration: ``u = M ω²``.
 
@@ -220,10 +262,7 @@ def mix(w2, p: QuadParams):
     -------
     ndarray, shape (B, 4)
     """
-    w1, w2_, w3, w4 = w2[:, 0], w2[:, 1], w2[:, 2], w2[:, 3]
-    Kp, Cd = p.Kp, p.Cd
-    return np.stack([Kp * (w1 + w2_ + w3 + w4), Kp * (w2_ - w4), Kp * (w3 - w1),
-                     Cd * (w2_ + w4 - w1 - w3)], axis=1)
+    return _rows(True, np.ascontiguousarray(w2, dtype=float), _rotor_coeffs(p))
 
 
 def unmix(u, p: QuadParams):
@@ -231,12 +270,35 @@ def unmix(u, p: QuadParams):
 
     Negative entries mean the command is physically infeasible.
     """
-    Kp, Cd = p.Kp, p.Cd
-    a = u[:, 0] / (4.0 * Kp)
-    b2 = u[:, 1] / (2.0 * Kp)
-    b3 = u[:, 2] / (2.0 * Kp)
-    d = u[:, 3] / (4.0 * Cd)
-    return np.stack([a - b3 - d, a + b2 + d, a + b3 - d, a - b2 + d], axis=1)
+    return _rows(False, np.ascontiguousarray(u, dtype=float), _rotor_coeffs(p))
+
+
+@njit(cache=True, nogil=True)
+def _actuate(u_cmd, KC, lim, ideal, omega, u_out, omega_r, infeasible, saturated):
+    """Actuator modes of SPEC §2 for every member; ``lim`` rows are (ω_min², ω_max², decay)."""
+    w2 = np.empty(4)
+    for b in range(u_cmd.shape[0]):
+        k = KC[b if KC.shape[0] > 1 else 0]
+        _unmix_row(w2, u_cmd[b], k[0], k[1])
+        big = max(abs(w2[0]), abs(w2[1]), abs(w2[2]), abs(w2[3]))
+        # Relative tolerance: a hover command evaluates to tiny negative ω² by rounding only.
+        infeasible[b] = min(w2[0], w2[1], w2[2], w2[3]) < -1e-9 * big
+        saturated[b] = False
+        if ideal:
+            for i in range(4):
+                omega[b, i] = np.sqrt(max(w2[i], 0.0))
+            u_out[b] = u_cmd[b]
+        else:
+            lm = lim[b if lim.shape[0] > 1 else 0]
+            for i in range(4):
+                c = min(max(w2[i], lm[0]), lm[1])
+                if c != w2[i]:
+                    saturated[b] = True
+                wc = np.sqrt(c)
+                omega[b, i] = wc + (omega[b, i] - wc) * lm[2]
+                w2[i] = omega[b, i] * omega[b, i]
+            _mix_row(u_out[b], w2, k[0], k[1])
+        omega_r[b] = omega[b, 0] + omega[b, 2] - omega[b, 1] - omega[b, 3]
 
 
 def rotor_spin(w):
@@ -323,34 +385,28 @@ class Actuators:
                     "expected mode 'ideal'")
             false = np.zeros(batch, bool)
             return u_cmd, {"omega_r": np.zeros(batch), "infeasible": false, "saturated": false}
-        w2 = unmix(u_cmd, p)
-        # Relative tolerance: a hover command evaluates to tiny negative ω² by rounding only.
-        infeasible = np.any(w2 < -1e-9 * np.abs(w2).max(axis=1, keepdims=True), axis=1)
-        if self.mode == "ideal":
-            w = np.sqrt(np.maximum(w2, 0.0))
-            state.omega = w
-            return u_cmd, {"omega_r": rotor_spin(w), "infeasible": infeasible,
-                           "saturated": np.zeros(batch, bool)}
-        lo, hi, tau = self.limits(p)
-        lo2 = np.asarray(lo, float) ** 2
-        hi2 = np.asarray(hi, float) ** 2
-        if np.ndim(lo2):
-            lo2 = lo2[:, None]
-        if np.ndim(hi2):
-            hi2 = hi2[:, None]
-        w2c = np.clip(w2, lo2, hi2)
-        saturated = np.any(w2c != w2, axis=1)
-        wc = np.sqrt(w2c)
-        if np.any(np.asarray(tau) > 0):
-            decay = np.exp(-dt / np.maximum(np.asarray(tau, float), 1e-300))
-            if np.ndim(decay):
-                decay = decay[:, None]
-            state.omega = wc + (state.omega - wc) * decay
-        else:
-            state.omega = wc
-        w = state.omega
-        return mix(w * w, p), {"omega_r": rotor_spin(w), "infeasible": infeasible,
-                               "saturated": saturated}
+        KC, lim = self._coefficients(p, dt)
+        u_out = np.empty((batch, 4))
+        omega_r = np.empty(batch)
+        infeasible = np.empty(batch, bool)
+        saturated = np.empty(batch, bool)
+        _actuate(np.ascontiguousarray(u_cmd, dtype=float), KC, lim, self.mode == "ideal",
+                 state.omega, u_out, omega_r, infeasible, saturated)
+        return u_out, {"omega_r": omega_r, "infeasible": infeasible, "saturated": saturated}
+
+    def _coefficients(self, p: QuadParams, dt: float):
+        """Rotor coefficients (B|1, 2) and limits (B|1, 3), computed once per (params, dt)."""
+        key = (id(p), dt)
+        cache = self.__dict__.get("_cache")
+        if cache is None or cache[0] != key:
+            lo, hi, tau = self.limits(p)
+            tau = np.asarray(tau, float)
+            decay = np.where(tau > 0, np.exp(-dt / np.maximum(tau, 1e-300)), 0.0)
+            lim = np.stack(np.broadcast_arrays(np.asarray(lo, float) ** 2,
+                                               np.asarray(hi, float) ** 2, decay), axis=-1)
+            cache = (key, _rotor_coeffs(p), np.ascontiguousarray(lim.reshape(-1, 3)), p)
+            object.__setattr__(self, "_cache", cache)  # frozen dataclass: a private memo only
+        return cache[1], cache[2]
 
 
 class Plant(ABC):

@@ -13,6 +13,7 @@ import enum
 import warnings
 
 import numpy as np
+from numba import njit
 
 from .controllers.base import Track, VehicleController
 from .controllers.registry import make_controller
@@ -59,19 +60,39 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
     return make_controller(chosen, scenario.nominal_params(), dt_c, **kwargs)
 
 
+@njit(cache=True, nogil=True)
+def _divergence_codes(x, u, pos_ref, bound, code):
+    """Fill ``code`` (B,) with the SPEC §11 divergence code of each member; True if any."""
+    found = False
+    half_pi = np.pi / 2
+    for b in range(x.shape[0]):
+        c = 0
+        r = pos_ref[b if pos_ref.shape[0] > 1 else 0]
+        err2 = 0.0
+        for i in range(3):
+            d = x[b, i] - r[i]
+            err2 += d * d
+        if err2 > bound * bound:
+            c = 3
+        if abs(x[b, 3]) > half_pi or abs(x[b, 4]) > half_pi:
+            c = 2
+        finite = np.isfinite(err2)
+        for i in range(x.shape[1]):
+            finite = finite and np.isfinite(x[b, i])
+        for i in range(u.shape[1]):
+            finite = finite and np.isfinite(u[b, i])
+        if not finite:
+            c = 1
+        code[b] = c
+        found = found or c > 0
+    return found
+
+
 def _divergence(x, u, pos_ref, bound):
     """Divergence code per member (SPEC §11), shape ``(B,)``; ``None`` when no member diverged."""
-    d = x[:, 0:3] - pos_ref
-    far = np.einsum("ij,ij->i", d, d) > bound * bound
-    tilt = np.maximum(np.abs(x[:, 3]), np.abs(x[:, 4])) > np.pi / 2
-    bad = ~(np.isfinite(x).all(axis=1) & np.isfinite(u).all(axis=1))
-    if not (far.any() or tilt.any() or bad.any()):
-        return None
-    code = np.zeros(x.shape[0], dtype=np.int8)
-    code[far] = Divergence.POSITION
-    code[tilt] = Divergence.TILT
-    code[bad] = Divergence.NONFINITE
-    return code
+    code = np.empty(x.shape[0], dtype=np.int8)
+    pos_ref = np.ascontiguousarray(np.atleast_2d(pos_ref), dtype=float)
+    return code if _divergence_codes(x, u, pos_ref, float(bound), code) else None
 
 
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,

@@ -137,17 +137,15 @@ class Cascade(VehicleController):
         wn, zeta = cfg.filter_omega, cfg.filter_zeta
         r_f, dr_f = state.cmd_f, state.cmd_df
         ddr_f = wn * wn * (cmd - r_f) - 2.0 * zeta * wn * dr_f
-        psi_ref = ref.select(slice(3, 4))
-        shape = (batch, 1)
-        att_ref = Track(
-            np.concatenate([r_f, np.broadcast_to(psi_ref.r, shape)], axis=1),
-            np.concatenate([dr_f, np.broadcast_to(psi_ref.dr, shape)], axis=1),
-            np.concatenate([ddr_f, np.broadcast_to(psi_ref.ddr, shape)], axis=1),
-        )
+        att_ref = Track(np.empty((batch, 3)), np.empty((batch, 3)), np.empty((batch, 3)))
+        for out, f, psi in zip(att_ref, (r_f, dr_f, ddr_f), ref):
+            out[:, :2] = f
+            out[:, 2] = psi[:, 3]
         u234, _ = self.attitude.moments(t, x, att_ref, state.att)
         sig = state.signals
         sig["att_ref"] = att_ref.r
-        sig["att_ref_raw"] = np.concatenate([cmd, att_ref.r[:, 2:]], axis=1)
+        raw = sig["att_ref_raw"] = att_ref.r.copy()
+        raw[:, :2] = cmd
         sig["tilt_limited"] = limited
         sig["u1_div"] = u1_div
         sig["u_xy"] = u_xy
