@@ -158,16 +158,19 @@ def error_metrics(t, e, *, t_ss: float = 2.0, t_peak: float = 2.0) -> dict[str, 
     duration = t[-1] - t[0]
     slack = _TIME_RTOL * duration
     abs_e = np.abs(e)
-    late = t >= t[0] + t_peak - slack
-    if late.any():
-        peak = np.max(abs_e[:, late], axis=1)
+    # t is increasing, so both windows are suffixes: slices keep each row contiguous, and a
+    # member's sums then do not depend on how many other members share the array.
+    late = int(np.searchsorted(t, t[0] + t_peak - slack, side="left"))
+    final = int(np.searchsorted(t, t[-1] - t_ss - slack, side="left"))
+    if late < t.size:
+        peak = np.max(abs_e[:, late:], axis=1)
     else:
         peak = np.full(e.shape[0], np.nan)
     return {
         "rmse": np.sqrt(trapezoid(e**2, t, axis=1) / duration),
         "iae": trapezoid(abs_e, t, axis=1),
         "itae": trapezoid((t - t[0]) * abs_e, t, axis=1),
-        "sse": np.mean(abs_e[:, t >= t[-1] - t_ss - slack], axis=1),
+        "sse": np.mean(abs_e[:, final:], axis=1),
         "peak_after_2s": peak,
     }
 

@@ -151,18 +151,18 @@ class SimResult:
         return {c: out[c] for c in _m.ERROR_CHANNELS}
 
     def step_channels(self) -> dict[str, float]:
-        """Channels whose reference is a constant step (x, y in the paper), with the target."""
+        """Channels whose reference is a constant (x, y in the paper: steps), with the target.
+
+        Step metrics are computed for every member from its own initial value; a member that
+        starts on the target gets NaN (no step).
+        """
         sc = self.meta.get("scenario", {}).get("reference", {})
         steps = {}
         for ch in ("x", "y"):
-            v = sc.get(ch, 0.0)
             try:
-                target = float(v)
+                steps[ch] = float(sc.get(ch, 0.0))
             except (TypeError, ValueError):
                 continue
-            x0 = self.x[0, 0, _REF_INDEX[ch]]
-            if target != x0:
-                steps[ch] = target
         return steps
 
     def metrics(self, member: int | None = None):
@@ -177,16 +177,19 @@ class SimResult:
         members = range(self.batch) if member is None else [member]
         bad = self.diverged
         per: dict[tuple[str, str], np.ndarray] = {}
+        # Rows made contiguous: NumPy's summation order follows the memory layout, and a
+        # member's metrics must not depend on the batch it was simulated in.
+        row = np.ascontiguousarray
         for ch, e in errs.items():
-            for k, v in _m.error_metrics(t, e).items():
+            for k, v in _m.error_metrics(t, row(e)).items():
                 per[(ch, k)] = v
         for ch, target in self.step_channels().items():
-            y = self.x[:, :, _REF_INDEX[ch]]
+            y = row(self.x[:, :, _REF_INDEX[ch]])
             for k, v in _m.step_metrics(t, y, target=target).items():
                 per[(ch, k)] = v
         tu = t[:-1]
         for i, ch in enumerate(_m.INPUT_CHANNELS):
-            for k, v in _m.input_metrics(tu, self.u[:, :, i]).items():
+            for k, v in _m.input_metrics(tu, row(self.u[:, :, i])).items():
                 per[(ch, k)] = v
         for key in per:
             per[key] = np.where(bad, np.nan, per[key])

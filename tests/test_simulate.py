@@ -183,3 +183,14 @@ def test_log_signals_subset():
     res = simulate(short(HOVER, 0.05), log_signals=("att_ref", "tilt_limited"))
     assert set(res.signals) == {"att_ref", "tilt_limited"}
     assert not simulate(short(HOVER, 0.05), log_signals=False).signals
+
+
+def test_metrics_of_a_member_do_not_depend_on_the_batch():
+    sc = short(HOVER, 1.0)
+    rng = np.random.default_rng(5)
+    B = 9
+    x0 = np.tile(sc.initial.state, (B, 1)) + rng.normal(scale=0.05, size=(B, 12))
+    batch = simulate(sc, batch=B, x0=x0).metrics()
+    alone = simulate(sc, x0=x0[4]).metrics()
+    mine = batch[batch.member == 4].drop(columns="member").reset_index(drop=True)
+    assert np.array_equal(mine["value"].to_numpy(), alone["value"].to_numpy(), equal_nan=True)
