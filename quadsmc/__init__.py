@@ -23,25 +23,30 @@ except PackageNotFoundError:  # running from a source tree without installing
 
 from .vehicles import *  # noqa: F401,F403
 from .vehicles import __all__ as _vehicles_all
-from .plant import Actuators, mix, quad_rhs, subsystem_terms, unmix
+from .plant import Actuators, NativePlant, Plant, mix, quad_rhs, subsystem_terms, unmix
 from .expressions import Expression, ExpressionError
 from .references import Reference, prefilter
 from .disturbances import Disturbance
-from .fractional import FractionalOperator, gl_weights
+from .fractional import FractionalOperator, FractionalPair, gl_weights
 from .controllers import (AttitudeController, Cascade, ControllerState, PositionController,
                           Track, VehicleController, make_controller, register, registered)
 from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_dict
-from .simulate import simulate
+from .simulate import simulate, simulate_scenarios
 from .results import SimResult, load_results
+from .campaign import CampaignResult, load_campaign, run_campaign
+from .paper import run_study
+from .tuning import tune
+from .rotorpy_plant import simulate_rotorpy
 from . import metrics
 
 __all__ = [
     *_vehicles_all,
-    "Actuators", "mix", "unmix", "quad_rhs", "subsystem_terms",
+    "Actuators", "Plant", "NativePlant", "mix", "unmix", "quad_rhs", "subsystem_terms",
     "Expression", "ExpressionError", "Reference", "prefilter", "Disturbance",
-    "FractionalOperator", "gl_weights",
+    "FractionalOperator", "FractionalPair", "gl_weights",
     "AttitudeController", "PositionController", "VehicleController", "Cascade",
     "ControllerState", "Track", "make_controller", "register", "registered",
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
-    "simulate", "SimResult", "load_results", "metrics",
+    "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
+    "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
 ]

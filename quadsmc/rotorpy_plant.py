@@ -31,7 +31,6 @@ import copy
 import importlib
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .controllers.base import Track, VehicleController, wrap_angle
 from .plant import Plant
@@ -179,6 +178,8 @@ def euler_from_quat(q) -> np.ndarray:
     [0.1, -0.2, 0.3]
     """
     q = np.asarray(q, float)
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial is slow to import
+
     zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
     return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
 
@@ -186,6 +187,8 @@ def euler_from_quat(q) -> np.ndarray:
 def quat_from_euler(euler) -> np.ndarray:
     """Scalar-last quaternions of ``R = Rz(ψ) Ry(θ) Rx(φ)`` from ``[φ, θ, ψ]``, shape (..., 4)."""
     e = np.asarray(euler, float)
+    from scipy.spatial.transform import Rotation
+
     q = Rotation.from_euler("ZYX", e.reshape(-1, 3)[:, ::-1]).as_quat()
     return q.reshape(e.shape[:-1] + (4,))
 

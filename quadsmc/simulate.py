@@ -265,6 +265,24 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
     its own). Returns one single-member :class:`SimResult` per scenario, as if each had been
     simulated alone (batch members are independent).
 
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        Same ``[simulation]`` (but the seed), ``[vehicle]``, ``[actuators]`` and ``[sensors]``.
+    controller : str, optional
+        Controller name; default the first scenario's.
+    **kwargs
+        Passed to :func:`simulate` (``progress``, ``log_signals``, …).
+
+    Examples
+    --------
+    >>> from quadsmc import load_scenario
+    >>> a = load_scenario("hover")
+    >>> a = a.model_copy(update={"simulation": a.simulation.model_copy(update={"duration": 0.01})})
+    >>> b = a.model_copy(update={"name": "b", "reference": a.reference.model_copy(update={"x": "1"})})
+    >>> [r.meta["scenario"]["name"] for r in simulate_scenarios([a, b])]
+    ['hover', 'b']
+
     Raises
     ------
     ValueError
