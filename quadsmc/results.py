@@ -52,6 +52,12 @@ def run_metadata(scenario, controller, params, *, seed, batch) -> dict:
     }
 
 
+# mkstemp creates files readable by the owner only; results get the permissions a plain
+# open() would give them. The umask can only be read by setting it, so it is read once here.
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
 def atomic_write(path: Path, write) -> Path:
     """Call ``write(tmp_path)`` then rename onto ``path`` (same folder, so the rename is atomic)."""
     path = Path(path)
@@ -60,6 +66,7 @@ def atomic_write(path: Path, write) -> Path:
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -194,3 +194,13 @@ def test_metrics_of_a_member_do_not_depend_on_the_batch():
     alone = simulate(sc, x0=x0[4]).metrics()
     mine = batch[batch.member == 4].drop(columns="member").reset_index(drop=True)
     assert np.array_equal(mine["value"].to_numpy(), alone["value"].to_numpy(), equal_nan=True)
+
+
+def test_written_files_get_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    path = simulate(short(HOVER, 0.01)).save(tmp_path / "r.h5")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
