@@ -41,6 +41,7 @@ __all__ = [
     "VehicleController",
     "PositionController",
     "AttitudeController",
+    "ChannelAttitudeController",
     "channel_gain",
     "wrap_angle",
 ]
@@ -232,3 +233,43 @@ class AttitudeController(_Base):
 
         Returns ``(u234 (B, 3), state)``.
         """
+
+
+class ChannelAttitudeController(AttitudeController):
+    """An attitude controller written once as a law over a slice of ``[z, φ, θ, ψ]``.
+
+    :meth:`thrust` runs it on ``[z]`` and :meth:`moments` on ``[φ, θ, ψ]`` (the two phases of
+    SPEC §4), each with its own sub-state ``state.z`` / ``state.att``. Subclasses implement
+    ``_law(t, x, ref, sl, sub, state) -> u`` of shape ``(B, len(sl))`` and may use
+    :meth:`_errors` and :meth:`_log`.
+    """
+
+    Z, ATT = slice(0, 1), slice(1, 4)
+
+    def _law(self, t, x, ref: Track, sl: slice, sub: ControllerState, state: ControllerState):
+        raise NotImplementedError
+
+    @staticmethod
+    def _errors(x, ref: Track, sl: slice):
+        """``e = y − y_d`` (yaw wrapped to (−π, π], SPEC §7) and ``ė``, each ``(B, len(sl))``."""
+        e = x[:, 2 + sl.start:2 + sl.stop] - ref.r
+        if sl.stop == 4:
+            e[:, -1] = wrap_angle(e[:, -1])
+        return e, x[:, 8 + sl.start:8 + sl.stop] - ref.dr
+
+    @staticmethod
+    def _log(state: ControllerState, sl: slice, batch: int, **signals):
+        """Write per-channel signals into ``(B, 4)`` arrays over ``[z, φ, θ, ψ]``."""
+        sig = state.signals
+        for name, val in signals.items():
+            if sl.start == 0 or name not in sig:
+                sig[name] = np.full((batch, 4), np.nan)
+            sig[name][:, sl] = val
+
+    def thrust(self, t, x, ref: Track, state: ControllerState):
+        """Altitude channel: ``u1``, shape ``(B,)``, N."""
+        return self._law(t, x, ref, self.Z, state.z, state)[:, 0], state
+
+    def moments(self, t, x, ref: Track, state: ControllerState):
+        """Attitude channels: ``[u2, u3, u4]``, shape ``(B, 3)``."""
+        return self._law(t, x, ref, self.ATT, state.att, state), state

@@ -25,7 +25,7 @@ import numpy as np
 from ..fractional import MEMORY_MODES, FractionalOperator
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
-from .base import AttitudeController, ControllerState, Gains, Track, wrap_angle
+from .base import ChannelAttitudeController, ControllerState, Gains, Track
 from .nn_fismc import DEFAULT_MEMORY
 
 __all__ = ["FSMC", "FSMCGains", "sat"]
@@ -86,7 +86,7 @@ class FSMCGains(Gains):
             raise ValueError(f"gain caputo = {self.caputo!r}: expected true or false")
 
 
-class FSMC(AttitudeController):
+class FSMC(ChannelAttitudeController):
     """Fractional-order PD sliding-mode controller on the nominal model, SPEC §9 ([9]).
 
     :meth:`thrust` runs the law on ``[z]``, :meth:`moments` on ``[φ, θ, ψ]``.
@@ -143,11 +143,8 @@ class FSMC(AttitudeController):
         return ControllerState(z=ControllerState(frac=self._operator(batch, 1), prev=None),
                                att=ControllerState(frac=self._operator(batch, 3), prev=None))
 
-    def _law(self, x, ref: Track, sl: slice, sub, state):
-        e = x[:, 2 + sl.start:2 + sl.stop] - ref.r
-        if sl.stop == 4:  # yaw error wraps (SPEC §7)
-            e[:, -1] = wrap_angle(e[:, -1])
-        de = x[:, 8 + sl.start:8 + sl.stop] - ref.dr
+    def _law(self, t, x, ref: Track, sl: slice, sub, state):
+        e, de = self._errors(x, ref, sl)
         G = {n: a[:, sl] for n, a in self.g_arr.items()}
         frac = sub.frac.step(e)
         # D^(1+σ) e, so that Ṡ is exact in discrete time. At t_0 it is 0, not D^σ e_0 / dt:
@@ -162,18 +159,5 @@ class FSMC(AttitudeController):
             g = np.maximum(g, self.q)
         u = (-F0[:, sl] + ref.ddr - G["lam"] * de - G["Lam"] * frac_dot - G["eta"] * S
              - G["k"] * sat(S / G["phi"])) / g
-        sig = state.signals
-        if sl.start == 0 or "S" not in sig:
-            for name in _SIGNALS:
-                sig[name] = np.full((x.shape[0], 4), np.nan)
-        for name, val in zip(_SIGNALS, (e, de, S, frac)):
-            sig[name][:, sl] = val
+        self._log(state, sl, x.shape[0], **dict(zip(_SIGNALS, (e, de, S, frac))))
         return u
-
-    def thrust(self, t, x, ref: Track, state: ControllerState):
-        """Altitude channel: u1, shape ``(B,)``, N."""
-        return self._law(x, ref, slice(0, 1), state.z, state)[:, 0], state
-
-    def moments(self, t, x, ref: Track, state: ControllerState):
-        """Attitude channels: ``[u2, u3, u4]``, shape ``(B, 3)``."""
-        return self._law(x, ref, slice(1, 4), state.att, state), state

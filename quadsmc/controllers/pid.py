@@ -14,8 +14,8 @@ import dataclasses
 import numpy as np
 
 from ..plant import subsystem_terms
-from .base import (AttitudeController, ControllerState, Gains, PositionController, Track,
-                   channel_gain, wrap_angle)
+from .base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
+                   channel_gain)
 
 __all__ = ["PIDPosition", "PIDAttitude", "pid_gains"]
 
@@ -84,7 +84,7 @@ class PIDPosition(PositionController):
         return u_xy, state
 
 
-class PIDAttitude(AttitudeController):
+class PIDAttitude(ChannelAttitudeController):
     """PID on ``[z, φ, θ, ψ]`` over the nominal model: ``u = (ÿ_d − F0 + v) / g0``."""
 
     name = "pid-att"
@@ -99,24 +99,12 @@ class PIDAttitude(AttitudeController):
         return ControllerState(z=ControllerState(ie=np.zeros((batch, 1))),
                                att=ControllerState(ie=np.zeros((batch, 3))))
 
-    def _law(self, x, ref, sub, idx, state_key, state):
+    def _law(self, t, x, ref, sl, sub, state):
         F0, g0, _ = subsystem_terms(x, self.params)
-        y = x[:, 2:6][:, idx]
-        dy = x[:, 8:12][:, idx]
-        e = y - ref.r
-        if 3 in idx:  # yaw error wraps, so a reference crossing ±π does not command a full turn
-            e[:, idx.index(3)] = wrap_angle(e[:, idx.index(3)])
-        v = _pid(e, dy - ref.dr, sub, self.kp[idx], self.ki[idx], self.kd[idx], self.dt)
-        g = g0[:, idx]
-        if 0 in idx:
+        e, de = self._errors(x, ref, sl)
+        v = _pid(e, de, sub, self.kp[sl], self.ki[sl], self.kd[sl], self.dt)
+        g = g0[:, sl]
+        if sl.start == 0:
             g = np.maximum(g, self.q)
-        u = (ref.ddr - F0[:, idx] + v) / g
-        state.signals[f"e_{state_key}"] = e
-        return u
-
-    def thrust(self, t, x, ref, state):
-        u = self._law(x, ref, state.z, [0], "z", state)
-        return u[:, 0], state
-
-    def moments(self, t, x, ref, state):
-        return self._law(x, ref, state.att, [1, 2, 3], "att", state), state
+        self._log(state, sl, x.shape[0], e=e)
+        return (ref.ddr - F0[:, sl] + v) / g

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
-from .base import AttitudeController, ControllerState, Gains, Track, wrap_angle
+from .base import ChannelAttitudeController, ControllerState, Gains, Track
 
 __all__ = ["RISE", "RISEGains"]
 
@@ -57,7 +57,7 @@ class RISEGains(Gains):
         self.check_positive("beta", strict=False)
 
 
-class RISE(AttitudeController):
+class RISE(ChannelAttitudeController):
     """Robust integral of the sign of the error on ``[z, φ, θ, ψ]`` (Xian et al. 2004), SPEC §9.
 
     Parameters
@@ -106,11 +106,9 @@ class RISE(AttitudeController):
             z=ControllerState(e2_0=None, integral=np.zeros((batch, 1))),
             att=ControllerState(e2_0=None, integral=np.zeros((batch, 3))))
 
-    def _law(self, x, ref: Track, sl: slice, sub, state):
-        e1 = ref.r - x[:, 2 + sl.start:2 + sl.stop]
-        if sl.stop == 4:  # yaw error wraps (SPEC §7)
-            e1[:, -1] = wrap_angle(e1[:, -1])
-        de1 = ref.dr - x[:, 8 + sl.start:8 + sl.stop]
+    def _law(self, t, x, ref: Track, sl: slice, sub, state):
+        e, de = self._errors(x, ref, sl)
+        e1, de1 = -e, -de  # RISE's convention: e1 = y_d − y
         G = {n: a[:, sl] for n, a in self.g_arr.items()}
         e2 = de1 + G["alpha1"] * e1
         if sub.e2_0 is None:
@@ -124,18 +122,5 @@ class RISE(AttitudeController):
             g = np.maximum(g, self.q)
         u = (mu + ref.ddr - F0[:, sl]) / g
         sub.integral = integral + self.dt * (k1 * G["alpha2"] * e2 + G["beta"] * np.sign(e2))
-        sig = state.signals
-        if sl.start == 0 or "mu" not in sig:
-            for name in _SIGNALS:
-                sig[name] = np.full((x.shape[0], 4), np.nan)
-        for name, val in zip(_SIGNALS, (e1, e2, mu, integral)):
-            sig[name][:, sl] = val
+        self._log(state, sl, x.shape[0], **dict(zip(_SIGNALS, (e1, e2, mu, integral))))
         return u
-
-    def thrust(self, t, x, ref: Track, state: ControllerState):
-        """Altitude channel: u1, shape ``(B,)``, N."""
-        return self._law(x, ref, slice(0, 1), state.z, state)[:, 0], state
-
-    def moments(self, t, x, ref: Track, state: ControllerState):
-        """Attitude channels: ``[u2, u3, u4]``, shape ``(B, 3)``."""
-        return self._law(x, ref, slice(1, 4), state.att, state), state
