@@ -245,12 +245,14 @@ def step_metrics(t, y, *, target, initial=None, band: float = 0.02) -> dict[str,
 
     step = target - initial
     valid = (step != 0) & np.isfinite(step) & np.all(np.isfinite(y), axis=1)
-    # Invalid members are computed on a harmless stand-in and masked to NaN at the end.
-    r = np.where(
-        valid[:, None],
-        (y - initial[:, None]) / np.where(valid, step, 1.0)[:, None],
-        0.0,
-    )
+    # Invalid members are computed on a harmless stand-in and masked to NaN at the end; a
+    # tiny step may overflow the normalized response to ±inf, which the crossings handle.
+    with np.errstate(over="ignore"):
+        r = np.where(
+            valid[:, None],
+            (y - initial[:, None]) / np.where(valid, step, 1.0)[:, None],
+            0.0,
+        )
 
     t90 = _first_crossing(t, r, 0.9)
     rise = np.full(batch, np.inf)
