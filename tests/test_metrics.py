@@ -289,7 +289,9 @@ def test_step_metrics_affine_invariance(data, offset, gain):
     # Mapping y -> offset + gain*y (gain < 0 flips the step direction) together with its
     # target and initial value leaves all three step metrics unchanged.
     t, y = data
-    y = np.cumsum(y, axis=1) / 100.0
+    # The shift keeps samples off the exact thresholds (0.1, 0.9, 0.98, 1.02), where the
+    # rounding of offset + gain*y could legitimately flip a crossing.
+    y = np.cumsum(y, axis=1) / 100.0 + np.sqrt(2.0) * 1e-7
     y[:, 0] = 0.0
     m = step_metrics(t, y, target=1.0, initial=0.0)
     ma = step_metrics(t, offset + gain * y, target=offset + gain, initial=offset)
