@@ -220,3 +220,42 @@ def test_nominal_terms_come_from_the_plant():
     u, _ = ctrl.step(0.0, x, Track(np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 4))),
                      ctrl.init(1))
     np.testing.assert_allclose(u[0], np.r_[-F0[0, 0] / g0[0, 0], 0, 0, 0], atol=1e-12)
+
+
+def test_se3_per_member_gains_equal_separate_controllers():
+    """A batch with one gain row per member flies each member as its own controller would."""
+    rng = np.random.default_rng(4)
+    x0 = np.zeros((3, 12))
+    x0[:, 0:3] = rng.normal(scale=0.5, size=(3, 3)) + [0, 0, 1]
+    x0[:, 3:6] = rng.uniform(-0.5, 0.5, size=(3, 3))
+    x0[:, 6:12] = rng.normal(scale=0.3, size=(3, 6))
+    rows = {"kx": [[4, 4, 16], [2, 3, 9], [6, 6, 20]], "kR": [[225, 225, 64], [100, 150, 40],
+                                                          [300, 300, 90]]}
+    sc = hover_scenario(0.3, OFFSET)
+    both = simulate(sc, make_controller("se3", P, DT, gains=rows), batch=3, x0=x0)
+    for b in range(3):
+        one = simulate(sc, make_controller("se3", P, DT, gains={k: v[b] for k, v in rows.items()}),
+                       x0=x0[b])
+        np.testing.assert_allclose(both.u[b], one.u[0], rtol=1e-12, atol=1e-12)
+        for name in ("att_ref", "e_R", "e_Omega", "f", "alpha_d", "tilt_limited"):
+            np.testing.assert_array_equal(both.signals[name][b], one.signals[name][0])
+
+
+def test_se3_feedforward_rate_from_yaw_reference():
+    """At R = R_d with zero rates and a yaw reference ψ_d = ω t, Ω_d = sin(ω dt)/dt about z
+    from the second step on (0 on the first): e_Ω = −Ω_d. Signals of earlier steps stay."""
+    w, dt = 0.8, 1e-2
+    ctrl = SE3(P, dt)
+    st = ctrl.init(1)
+    zero = np.zeros((1, 4))
+    logged = []
+    for k in range(4):
+        x = np.zeros((1, 12))
+        x[0, 5] = w * k * dt
+        ref = Track(np.array([[0.0, 0.0, 0.0, w * k * dt]]), zero, zero)
+        u, st = ctrl.step(k * dt, x, ref, st)
+        logged.append(st.signals["e_Omega"])
+    np.testing.assert_allclose(logged[0], 0.0, atol=1e-12)
+    for e_W in logged[1:]:
+        np.testing.assert_allclose(e_W[0], [0.0, 0.0, -np.sin(w * dt) / dt], atol=1e-9)
+    assert len({id(a) for a in logged}) == 4

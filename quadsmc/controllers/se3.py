@@ -27,6 +27,11 @@ thrust direction of (4)–(6).
 
 Feedforward Ω_d, Ω̇_d (optional) are backward differences of R_d and Ω_d over the control
 step (the jerk of the reference is not available to the controller).
+
+The law is one compiled kernel, :func:`_se3_law`, looping over members; the kinematics
+(R, W, Ẇη̇, the ZYX angles of R_d) are compiled row functions that the public helpers
+:func:`euler_to_rotation`, :func:`rotation_to_euler` and :func:`euler_rate_matrix` wrap.
+Divisions follow NumPy (inf/NaN, no exception), as the NumPy law this replaced did.
 """
 
 from __future__ import annotations
@@ -34,16 +39,153 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import njit
 
-from ..plant import subsystem_terms
+from ..plant import _rhs_row, pack_params, subsystem_terms
 from ._member import check_members, member_gain
 from .base import ControllerState, Gains, Track, VehicleController
 
 __all__ = ["SE3", "SE3Gains", "euler_to_rotation", "rotation_to_euler", "euler_rate_matrix"]
 
+#: Per-member gains of :class:`SE3`, in the row order of its packed gain array.
+MEMBER_GAINS = ("kx", "kv", "kR", "kOmega")
+#: Float signals of :class:`SE3`, each ``(B, 3)``, in the order of the kernel's buffer.
+_SIGNALS = ("att_ref", "e", "e_R", "e_Omega", "alpha_d")
+
+
+# -- row functions (compiled): the kinematics, written once --------------------------------
+@njit(cache=True, nogil=True)
+def _rotation_row(R, phi, theta, psi):
+    """``R = Rz(ψ)Ry(θ)Rx(φ)`` (SPEC §1), body → inertial, into the 3×3 ``R``."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    cp, sp = np.cos(psi), np.sin(psi)
+    R[0, 0] = cp * ct
+    R[0, 1] = cp * st * sf - sp * cf
+    R[0, 2] = cp * st * cf + sp * sf
+    R[1, 0] = sp * ct
+    R[1, 1] = sp * st * sf + cp * cf
+    R[1, 2] = sp * st * cf - cp * sf
+    R[2, 0] = -st
+    R[2, 1] = ct * sf
+    R[2, 2] = ct * cf
+
+
+@njit(cache=True, nogil=True)
+def _euler_row(out, R):
+    """ZYX angles ``[φ, θ, ψ]`` of the 3×3 rotation ``R`` into ``out`` (3,)."""
+    out[0] = np.arctan2(R[2, 1], R[2, 2])
+    out[1] = -np.arcsin(min(max(R[2, 0], -1.0), 1.0))
+    out[2] = np.arctan2(R[1, 0], R[0, 0])
+
+
+@njit(cache=True, nogil=True)
+def _rate_matrix_row(W, phi, theta):
+    """``W(η)`` with body rates Ω = W η̇ for ZYX angles, into the 3×3 ``W``."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    W[0, 0] = 1.0
+    W[0, 1] = 0.0
+    W[0, 2] = -st
+    W[1, 0] = 0.0
+    W[1, 1] = cf
+    W[1, 2] = sf * ct
+    W[2, 0] = 0.0
+    W[2, 1] = -sf
+    W[2, 2] = cf * ct
+
+
+@njit(cache=True, nogil=True)
+def _wdot_etadot_row(out, x):
+    """``Ẇ(η, η̇) η̇``, the velocity part of Ω̇ = Wη̈ + Ẇη̇, of the state row ``x`` (12,)."""
+    phi, theta = x[3], x[4]
+    dphi, dtheta, dpsi = x[9], x[10], x[11]
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    out[0] = -ct * dtheta * dpsi
+    out[1] = -sf * dphi * dtheta + (cf * ct * dphi - sf * st * dtheta) * dpsi
+    out[2] = -cf * dphi * dtheta + (-sf * ct * dphi - cf * st * dtheta) * dpsi
+
+
+@njit(cache=True, nogil=True)
+def _cross_row(out, a, b):
+    """``out = a × b`` for 3-vectors."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _normalize_row(v):
+    """``v ← v / ‖v‖`` in place."""
+    n = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    for i in range(3):
+        v[i] /= n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _solve3_row(out, A, rhs, LU):
+    """``out = A⁻¹ rhs`` for a 3×3 ``A`` by Gaussian elimination with partial pivoting
+    (``LU`` a 3×3 scratch array)."""
+    for i in range(3):
+        out[i] = rhs[i]
+        for j in range(3):
+            LU[i, j] = A[i, j]
+    for k in range(3):
+        p = k
+        for i in range(k + 1, 3):
+            if abs(LU[i, k]) > abs(LU[p, k]):
+                p = i
+        if p != k:
+            for j in range(3):
+                LU[k, j], LU[p, j] = LU[p, j], LU[k, j]
+            out[k], out[p] = out[p], out[k]
+        for i in range(k + 1, 3):
+            f = LU[i, k] / LU[k, k]
+            for j in range(k + 1, 3):
+                LU[i, j] -= f * LU[k, j]
+            out[i] -= f * out[k]
+    for k in range(2, -1, -1):
+        s = out[k]
+        for j in range(k + 1, 3):
+            s -= LU[k, j] * out[j]
+        out[k] = s / LU[k, k]
+
+
+@njit(cache=True, nogil=True)
+def _rotation_batch(phi, theta, psi, out):
+    for b in range(phi.shape[0]):
+        _rotation_row(out[b], phi[b], theta[b], psi[b])
+
+
+@njit(cache=True, nogil=True)
+def _euler_batch(R, out):
+    for b in range(R.shape[0]):
+        _euler_row(out[b], R[b])
+
+
+@njit(cache=True, nogil=True)
+def _rate_matrix_batch(phi, theta, out):
+    for b in range(phi.shape[0]):
+        _rate_matrix_row(out[b], phi[b], theta[b])
+
+
+@njit(cache=True, nogil=True)
+def _wdot_etadot_batch(x, out):
+    for b in range(x.shape[0]):
+        _wdot_etadot_row(out[b], x[b])
+
+
+def _angles(*arrays):
+    """Broadcast angle arrays and flatten them to C-contiguous 1-D float arrays."""
+    arrs = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
+    return arrs[0].shape, [np.ascontiguousarray(a).reshape(-1) for a in arrs]
+
 
 def euler_to_rotation(phi, theta, psi):
     """R = Rz(ψ)Ry(θ)Rx(φ) (SPEC §1), shape ``(B, 3, 3)``, body → inertial.
+
+    Any common shape of the angles works: the result has that shape plus ``(3, 3)``.
 
     Examples
     --------
@@ -52,49 +194,166 @@ def euler_to_rotation(phi, theta, psi):
     >>> np.allclose(R[0] @ R[0].T, np.eye(3)), np.round(rotation_to_euler(R), 6).tolist()
     (True, [[0.1, -0.2, 0.3]])
     """
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    cp, sp = np.cos(psi), np.sin(psi)
-    R = np.empty(np.shape(phi) + (3, 3))
-    R[..., 0, 0] = cp * ct
-    R[..., 0, 1] = cp * st * sf - sp * cf
-    R[..., 0, 2] = cp * st * cf + sp * sf
-    R[..., 1, 0] = sp * ct
-    R[..., 1, 1] = sp * st * sf + cp * cf
-    R[..., 1, 2] = sp * st * cf - cp * sf
-    R[..., 2, 0] = -st
-    R[..., 2, 1] = ct * sf
-    R[..., 2, 2] = ct * cf
-    return R
+    shape, (f, t, p) = _angles(phi, theta, psi)
+    out = np.empty((f.size, 3, 3))
+    _rotation_batch(f, t, p, out)
+    return out.reshape(shape + (3, 3))
 
 
 def rotation_to_euler(R):
     """ZYX angles ``[φ, θ, ψ]``, shape ``(B, 3)``, of rotation matrices ``(B, 3, 3)``."""
-    return np.stack([np.arctan2(R[:, 2, 1], R[:, 2, 2]),
-                     -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0)),
-                     np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)
+    R = np.asarray(R, dtype=float)
+    Rc = np.ascontiguousarray(R).reshape(-1, 3, 3)
+    out = np.empty((Rc.shape[0], 3))
+    _euler_batch(Rc, out)
+    return out.reshape(R.shape[:-2] + (3,))
 
 
 def euler_rate_matrix(phi, theta):
     """W(η) with body rates Ω = W η̇ for ZYX angles, shape ``(B, 3, 3)``."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    W = np.zeros(np.shape(phi) + (3, 3))
-    W[..., 0, 0] = 1.0
-    W[..., 0, 2] = -st
-    W[..., 1, 1] = cf
-    W[..., 1, 2] = sf * ct
-    W[..., 2, 1] = -sf
-    W[..., 2, 2] = cf * ct
-    return W
+    shape, (f, t) = _angles(phi, theta)
+    out = np.empty((f.size, 3, 3))
+    _rate_matrix_batch(f, t, out)
+    return out.reshape(shape + (3, 3))
 
 
-def _vee(S):
-    return np.stack([S[:, 2, 1], S[:, 0, 2], S[:, 1, 0]], axis=1)
+# -- the law (compiled) ---------------------------------------------------------------------
+@njit(cache=True, nogil=True, error_model="numpy")
+def _se3_law(x, r, dr, ddr, G, P, g_in, u1_min, tan_tilt, dt, feedforward, history,
+             Rd_prev, Wd_prev, u, sig, f_out, limited):
+    """The SE(3) law of the module docstring for every member (compiled).
 
+    Per member b (gain row, parameter row and reference row b, or 0 when shared):
 
-def _mv(M, v):
-    return np.einsum("bij,bj->bi", M, v)
+    - drift from :func:`quadsmc.plant._rhs_row` with zero input, disturbance and rotor spin,
+      as :func:`quadsmc.plant.subsystem_terms` does: a0 = ẍ, ÿ, z̈ drift, F0 = η̈ drift
+    - F_d = m0 (−k_x e_x − k_v e_v + p̈_d − a0), vertical part floored at ``u1_min``,
+      horizontal part scaled to ≤ tan(tilt_max) F_z (``limited``)
+    - b3d, b1d ∝ b2c × b3d, b2d = b3d × b1d, R_d = [b1d b2d b3d]; f = max(F_d · R e3, 0)
+    - feedforward (``history`` previous R_d / Ω_d available: 0, 1 or 2):
+      Ω_d = (½(A − Aᵀ))^∨/dt with A = R_d,prevᵀ R_d, Ω̇_d = (Ω_d − Ω_d,prev)/dt
+    - e_R = ½(R_dᵀR − RᵀR_d)^∨, e_Ω = Ω − RᵀR_d Ω_d, Ω = W η̇
+    - α_d = −k_R e_R − k_Ω e_Ω − Ω × RᵀR_d Ω_d + RᵀR_d Ω̇_d
+    - η̈_d = W⁻¹(α_d − Ẇη̇), u_{2..4} = (η̈_d − F0) / g0
+
+    Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, 4); ``G`` (B or 1, 4, 3) gains in the
+    order :data:`MEMBER_GAINS`; ``P`` (B or 1, 13) packed nominal parameters; ``g_in``
+    (B or 1, 4) nominal input gains; ``u1_min`` (B or 1,); ``Rd_prev`` (B, 3, 3) and
+    ``Wd_prev`` (B, 3), updated in place. Outputs: ``u`` (B, 4), ``sig`` (5, B, 3) in the
+    order of ``_SIGNALS``, ``f_out`` (B,), ``limited`` (B,) bool.
+    """
+    B = x.shape[0]
+    drift = np.empty(12)
+    u0 = np.zeros(4)
+    d0 = np.zeros(6)
+    F = np.empty(3)
+    b1 = np.empty(3)
+    b2 = np.empty(3)
+    b3 = np.empty(3)
+    b2c = np.empty(3)
+    R = np.empty((3, 3))
+    Rd = np.empty((3, 3))
+    M = np.empty((3, 3))
+    W = np.empty((3, 3))
+    LU = np.empty((3, 3))
+    Wd = np.zeros(3)
+    dWd = np.zeros(3)
+    Om = np.empty(3)
+    Wdb = np.empty(3)
+    cr = np.empty(3)
+    rhs = np.empty(3)
+    wde = np.empty(3)
+    dde = np.empty(3)
+    for b in range(B):
+        gb = G[b if G.shape[0] > 1 else 0]
+        Pb = P[b if P.shape[0] > 1 else 0]
+        gi = g_in[b if g_in.shape[0] > 1 else 0]
+        rb = b if r.shape[0] > 1 else 0
+        drb = b if dr.shape[0] > 1 else 0
+        ddrb = b if ddr.shape[0] > 1 else 0
+        xb = x[b]
+        _rhs_row(drift, xb, u0, 0.0, d0, Pb)
+        m0 = Pb[0]
+        for i in range(3):
+            ex = xb[i] - r[rb, i]
+            sig[1, b, i] = ex
+            ev = xb[6 + i] - dr[drb, i]
+            F[i] = m0 * (-gb[0, i] * ex - gb[1, i] * ev + ddr[ddrb, i] - drift[6 + i])
+        # Tilt limit: vertical part floored, horizontal part scaled to ≤ tan(tilt_max)·F_z.
+        fmin = u1_min[b if u1_min.shape[0] > 1 else 0]
+        if F[2] < fmin:  # (not max(): a NaN stays NaN, as np.maximum)
+            F[2] = fmin
+        h = np.hypot(F[0], F[1])
+        h_max = tan_tilt * F[2]
+        lim = h > h_max
+        limited[b] = lim
+        if lim:
+            s = h_max / h
+            F[0] *= s
+            F[1] *= s
+
+        n = np.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
+        for i in range(3):
+            b3[i] = F[i] / n
+        psi_d = r[rb, 3]
+        b2c[0] = -np.sin(psi_d)
+        b2c[1] = np.cos(psi_d)
+        b2c[2] = 0.0
+        _cross_row(b1, b2c, b3)
+        _normalize_row(b1)
+        _cross_row(b2, b3, b1)
+        for i in range(3):
+            Rd[i, 0] = b1[i]
+            Rd[i, 1] = b2[i]
+            Rd[i, 2] = b3[i]
+
+        _rotation_row(R, xb[3], xb[4], xb[5])
+        f = F[0] * R[0, 2] + F[1] * R[1, 2] + F[2] * R[2, 2]
+        if f < 0.0:
+            f = 0.0
+
+        if feedforward and history >= 1:
+            A = Rd_prev[b]
+            for i in range(3):
+                for k in range(3):
+                    M[i, k] = A[0, i] * Rd[0, k] + A[1, i] * Rd[1, k] + A[2, i] * Rd[2, k]
+            Wd[0] = 0.5 * (M[2, 1] - M[1, 2]) / dt
+            Wd[1] = 0.5 * (M[0, 2] - M[2, 0]) / dt
+            Wd[2] = 0.5 * (M[1, 0] - M[0, 1]) / dt
+            for i in range(3):
+                dWd[i] = (Wd[i] - Wd_prev[b, i]) / dt if history >= 2 else 0.0
+                Wd_prev[b, i] = Wd[i]
+        for i in range(3):
+            for k in range(3):
+                Rd_prev[b, i, k] = Rd[i, k]
+
+        # M = RᵀR_d
+        for i in range(3):
+            for k in range(3):
+                M[i, k] = R[0, i] * Rd[0, k] + R[1, i] * Rd[1, k] + R[2, i] * Rd[2, k]
+        _rate_matrix_row(W, xb[3], xb[4])
+        for i in range(3):
+            Om[i] = W[i, 0] * xb[9] + W[i, 1] * xb[10] + W[i, 2] * xb[11]
+            Wdb[i] = M[i, 0] * Wd[0] + M[i, 1] * Wd[1] + M[i, 2] * Wd[2]
+        _cross_row(cr, Om, Wdb)
+        _wdot_etadot_row(wde, xb)
+        for i in range(3):
+            j, k = (i + 1) % 3, (i + 2) % 3
+            e_R = 0.5 * (M[j, k] - M[k, j])  # ½(R_dᵀR − RᵀR_d)^∨
+            e_W = Om[i] - Wdb[i]
+            alpha = (-gb[2, i] * e_R - gb[3, i] * e_W - cr[i]
+                     + (M[i, 0] * dWd[0] + M[i, 1] * dWd[1] + M[i, 2] * dWd[2]))
+            rhs[i] = alpha - wde[i]
+            sig[2, b, i] = e_R
+            sig[3, b, i] = e_W
+            sig[4, b, i] = alpha
+        _solve3_row(dde, W, rhs, LU)
+
+        u[b, 0] = f
+        for i in range(3):
+            u[b, 1 + i] = (dde[i] - drift[9 + i]) / gi[1 + i]
+        f_out[b] = f
+        _euler_row(sig[0, b], Rd)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,6 +406,10 @@ class SE3(VehicleController):
 
     Notes
     -----
+    The law runs in the compiled kernel :func:`_se3_law`; the state holds the previous R_d
+    ``(B, 3, 3)`` and Ω_d ``(B, 3)`` (updated in place) and ``history``, how many of them
+    are set (0, 1 or 2).
+
     Logged signals: ``att_ref`` (B, 3) the ZYX angles [φ_d, θ_d, ψ_d] of R_d (what the
     attitude loop tracks, for the attitude metrics), ``tilt_limited`` (B,) bool, ``e`` (B, 3)
     position error, ``e_R`` (B, 3), ``e_Omega`` (B, 3), ``f`` (B,) thrust, N, ``alpha_d``
@@ -173,81 +436,54 @@ class SE3(VehicleController):
 
     def _setup(self):
         gn = self.gains
-        self.g_arr = {n: member_gain(getattr(gn, n), 3, n) for n in ("kx", "kv", "kR", "kOmega")}
-        self.u1_min = gn.u1_min_factor * self.params.m * self.params.g
+        p = self.params
+        self.g_arr = {n: member_gain(getattr(gn, n), 3, n) for n in MEMBER_GAINS}
+        self.u1_min = gn.u1_min_factor * p.m * p.g
         self.tan_tilt = np.tan(gn.tilt_max)
+        rows = max(v.shape[0] for v in self.g_arr.values())
+        # Packed for the kernel: (1 or B, 4, 3), C order.
+        self._G = np.ascontiguousarray(np.stack(
+            [np.broadcast_to(self.g_arr[n], (rows, 3)) for n in MEMBER_GAINS], axis=1))
+        self._P = p.packed
+        # Nominal input gains [cos φ cos θ / m0, l/Ix, l/Iy, 1/Iz] (only the constant three
+        # are used), one row per parameter row.
+        _, g_in, _ = subsystem_terms(np.zeros((self._P.shape[0], 12)), p)
+        self._g_in = np.ascontiguousarray(g_in)
+        self._u1_min = np.ascontiguousarray(np.atleast_1d(np.asarray(self.u1_min, float)))
 
     def init(self, batch: int) -> ControllerState:
-        """No previous R_d, Ω_d (the feedforward starts at zero)."""
+        """No previous R_d, Ω_d (the feedforward starts at zero): ``history`` = 0 of them."""
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(Rd_prev=None, Wd_prev=None)
+        pack_params(self.params, batch)
+        return ControllerState(Rd_prev=np.zeros((batch, 3, 3)), Wd_prev=np.zeros((batch, 3)),
+                               history=0)
 
     def step(self, t, x, ref: Track, state: ControllerState):
-        G = self.g_arr
-        p = self.params
+        """One control step of the law (:func:`_se3_law`); returns u, shape ``(B, 4)``."""
         batch = x.shape[0]
-        F0, g0, f2 = subsystem_terms(x, p)
-        a0 = np.concatenate([f2, F0[:, :1]], axis=1)
-        e_x = x[:, 0:3] - ref.r[:, 0:3]
-        e_v = x[:, 6:9] - ref.dr[:, 0:3]
-        F_d = p.m * (-G["kx"] * e_x - G["kv"] * e_v + ref.ddr[:, 0:3] - a0)
-        # Tilt limit: vertical part floored, horizontal part scaled to ≤ tan(tilt_max)·F_z.
-        F_d[:, 2] = np.maximum(F_d[:, 2], self.u1_min)
-        h = np.hypot(F_d[:, 0], F_d[:, 1])
-        h_max = self.tan_tilt * F_d[:, 2]
-        limited = h > h_max
-        F_d[:, :2] *= np.where(limited, h_max / np.where(limited, h, 1.0), 1.0)[:, None]
-
-        b3d = F_d / np.linalg.norm(F_d, axis=1, keepdims=True)
-        psi_d = np.broadcast_to(ref.r[:, 3], (batch,))
-        b2c = np.stack([-np.sin(psi_d), np.cos(psi_d), np.zeros(batch)], axis=1)
-        b1d = np.cross(b2c, b3d)
-        b1d /= np.linalg.norm(b1d, axis=1, keepdims=True)
-        Rd = np.stack([b1d, np.cross(b3d, b1d), b3d], axis=2)
-
-        R = euler_to_rotation(x[:, 3], x[:, 4], x[:, 5])
-        f = np.maximum(np.einsum("bi,bi->b", F_d, R[:, :, 2]), 0.0)
-
-        if self.gains.feedforward and state.Rd_prev is not None:
-            A = np.einsum("bji,bjk->bik", state.Rd_prev, Rd)
-            Wd = _vee(0.5 * (A - np.swapaxes(A, 1, 2))) / self.dt
-            dWd = (Wd - state.Wd_prev) if state.Wd_prev is not None else np.zeros_like(Wd)
-            dWd /= self.dt
-            state.Wd_prev = Wd
-        else:
-            Wd = dWd = np.zeros((batch, 3))
-        state.Rd_prev = Rd
-
-        RtRd = np.einsum("bji,bjk->bik", R, Rd)
-        e_R = 0.5 * _vee(np.swapaxes(RtRd, 1, 2) - RtRd)  # ½(R_dᵀR − RᵀR_d)^∨
-        deta = x[:, 9:12]
-        Wm = euler_rate_matrix(x[:, 3], x[:, 4])
-        Omega = _mv(Wm, deta)
-        Wd_body = _mv(RtRd, Wd)
-        e_W = Omega - Wd_body
-        alpha = (-G["kR"] * e_R - G["kOmega"] * e_W - np.cross(Omega, Wd_body)
-                 + _mv(RtRd, dWd))
-        ddeta = np.linalg.solve(Wm, (alpha - self._wdot_etadot(x))[:, :, None])[:, :, 0]
-
+        f = np.ascontiguousarray
         u = np.empty((batch, 4))
-        u[:, 0] = f
-        u[:, 1:] = (ddeta - F0[:, 1:]) / g0[:, 1:]
+        buf = np.empty((len(_SIGNALS), batch, 3))
+        thrust = np.empty(batch)
+        limited = np.empty(batch, dtype=np.bool_)
+        ff = bool(self.gains.feedforward)
+        _se3_law(f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                 f(ref.ddr, dtype=float), self._G, self._P, self._g_in, self._u1_min,
+                 self.tan_tilt, self.dt, ff, state.history, state.Rd_prev, state.Wd_prev,
+                 u, buf, thrust, limited)
+        if ff:
+            state.history = min(state.history + 1, 2)
         sig = state.signals
-        sig["att_ref"] = rotation_to_euler(Rd)
+        for k, name in enumerate(_SIGNALS):
+            sig[name] = buf[k]
         sig["tilt_limited"] = limited
-        sig["e"], sig["e_R"], sig["e_Omega"], sig["f"] = e_x, e_R, e_W, f
-        sig["alpha_d"] = alpha
+        sig["f"] = thrust
         return u, state
 
     @staticmethod
     def _wdot_etadot(x):
         """Ẇ(η, η̇) η̇: the velocity part of Ω̇ = Wη̈ + Ẇη̇, shape ``(B, 3)``."""
-        phi, theta = x[:, 3], x[:, 4]
-        dphi, dtheta, dpsi = x[:, 9], x[:, 10], x[:, 11]
-        cf, sf = np.cos(phi), np.sin(phi)
-        ct, st = np.cos(theta), np.sin(theta)
-        return np.stack([
-            -ct * dtheta * dpsi,
-            -sf * dphi * dtheta + (cf * ct * dphi - sf * st * dtheta) * dpsi,
-            -cf * dphi * dtheta + (-sf * ct * dphi - cf * st * dtheta) * dpsi,
-        ], axis=1)
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.empty((x.shape[0], 3))
+        _wdot_etadot_batch(x, out)
+        return out
