@@ -1,7 +1,8 @@
 """Plant + PID throughput (the foundation's benchmark, issue 2).
 
 Prints vehicle-steps per second of the whole loop (plant RK4 at 1 kHz, PID cascade, logging)
-for B = 1, 100, 1000 on a shortened hover, and the wall time of the full 20 s hover at 1 kHz
+for B = 1, 100, 1000 on a shortened hover (all signals logged, and at B = 1000 also only the
+signals the metrics need), and the wall time of the full 20 s hover at 1 kHz
 (B = 1). Numba compiles the plant kernel on first use (cached afterwards); a warm-up run keeps
 that out of the figures.
 """
@@ -40,7 +41,11 @@ def main(argv=None):
     steps = sc.simulation.n_steps
     for batch in (1, 100, 1000):
         wall = _best(lambda: simulate(sc, batch=batch), args.repeat)
-        print(f"plant+pid.B{batch}: {steps * batch / wall:.3g} vehicle-steps/s")
+        print(f"plant+pid.B{batch}: {steps * batch / wall:.3g} vehicle-steps/s (all signals logged)")
+    # What a large batch logs when only its metrics are wanted (campaigns, tuning).
+    lean = ("att_ref", "tilt_limited")
+    wall = _best(lambda: simulate(sc, batch=1000, log_signals=lean), args.repeat)
+    print(f"plant+pid.B1000.metrics_signals: {steps * 1000 / wall:.3g} vehicle-steps/s")
     full = _scenario(20.0)
     wall = _best(lambda: simulate(full), 1)
     print(f"hover_20s_1kHz.B1: {wall:.2f} s wall ({full.simulation.n_steps / wall:.3g} steps/s)")

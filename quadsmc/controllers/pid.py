@@ -97,10 +97,15 @@ class PIDAttitude(ChannelAttitudeController):
 
     def init(self, batch):
         return ControllerState(z=ControllerState(ie=np.zeros((batch, 1))),
-                               att=ControllerState(ie=np.zeros((batch, 3))))
+                               att=ControllerState(ie=np.zeros((batch, 3))),
+                               nominal=None, nominal_x=None)
 
     def _law(self, t, x, ref, sl, sub, state):
-        F0, g0, _ = subsystem_terms(x, self.params)
+        # thrust and moments of one cascade step see the same x: evaluate the nominal model
+        # once per step (always afresh in the first phase, so an x updated in place is safe).
+        if sl.start == 0 or state.nominal_x is not x:
+            state.nominal, state.nominal_x = subsystem_terms(x, self.params), x
+        F0, g0, _ = state.nominal
         e, de = self._errors(x, ref, sl)
         v = _pid(e, de, sub, self.kp[sl], self.ki[sl], self.kd[sl], self.dt)
         g = g0[:, sl]
