@@ -187,27 +187,33 @@ def fig2(runs, variant: str, out_dir) -> list[Path]:
     return _finish(fig, Path(out_dir) / "fig2")
 
 
-def fig3(runs, variant: str, out_dir) -> list[Path]:
-    """Fig. 3 of one variant: the errors of Fig. 2 (arguments as :func:`fig2`)."""
+def _error_figure(present, missing, channels, title, variant, path, height):
+    """Errors of each law over ``channels`` (``(name, y-label)``), one panel each."""
     plt = _pyplot()
-    present, missing = _att_present(runs)
-    chans = _ATT_CHANNELS
-    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
-    units = {"z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
-    sym = {"z": "z", "phi": "φ", "theta": "θ", "psi": "ψ"}
+    fig, axes = plt.subplots(len(channels), 1, figsize=(10, height), sharex=True)
     for law, p, res in present:
         errs = res.errors()
-        for ax, (ch, _, _) in zip(axes, chans):
+        for ax, (ch, _) in zip(axes, channels):
             ax.plot(*_thin(res.t, errs[ch][0]), color=COLORS[law], lw=1.1, label=DISPLAY[law])
-    for ax, (ch, _, _) in zip(axes, chans):
+    for ax, (_, label) in zip(axes, channels):
         ax.axhline(0.0, color="k", lw=0.6)
-        ax.set_ylabel(f"$e_{{{sym[ch]}}}$ [{units[ch]}]")
+        ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     _shared_legend(fig, axes)
     axes[-1].set_xlabel("t [s]")
     _missing_note(axes[0], missing)
-    _title(fig, "Fig. 3 — altitude and attitude errors (φ, θ against the filtered commands)", variant)
-    return _finish(fig, Path(out_dir) / "fig3")
+    _title(fig, title, variant)
+    return _finish(fig, path)
+
+
+def fig3(runs, variant: str, out_dir) -> list[Path]:
+    """Fig. 3 of one variant: the errors of Fig. 2 (arguments as :func:`fig2`)."""
+    present, missing = _att_present(runs)
+    channels = [("z", "$e_{z}$ [m]"), ("phi", "$e_{φ}$ [rad]"), ("theta", "$e_{θ}$ [rad]"),
+                ("psi", "$e_{ψ}$ [rad]")]
+    return _error_figure(present, missing, channels,
+                         "Fig. 3 — altitude and attitude errors (φ, θ against the filtered commands)",
+                         variant, Path(out_dir) / "fig3", 10)
 
 
 def fig4(runs, variant: str, out_dir) -> list[Path]:
@@ -243,22 +249,9 @@ def fig4(runs, variant: str, out_dir) -> list[Path]:
 
 def fig5(runs, variant: str, out_dir) -> list[Path]:
     """Fig. 5 of one variant: the errors of Fig. 4."""
-    plt = _pyplot()
     present, missing = _pos_present(runs)
-    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    for law, p, res in present:
-        errs = res.errors()
-        for ax, ch in zip(axes, ("x", "y")):
-            ax.plot(*_thin(res.t, errs[ch][0]), color=COLORS[law], lw=1.2, label=DISPLAY[law])
-    for ax, ch in zip(axes, ("x", "y")):
-        ax.axhline(0.0, color="k", lw=0.6)
-        ax.set_ylabel(f"$e_{ch}$ [m]")
-        ax.grid(alpha=0.3)
-    _shared_legend(fig, axes)
-    axes[-1].set_xlabel("t [s]")
-    _missing_note(axes[0], missing)
-    _title(fig, "Fig. 5 — horizontal position errors", variant)
-    return _finish(fig, Path(out_dir) / "fig5")
+    return _error_figure(present, missing, [("x", "$e_x$ [m]"), ("y", "$e_y$ [m]")],
+                         "Fig. 5 — horizontal position errors", variant, Path(out_dir) / "fig5", 7)
 
 
 def fig6(runs, variant: str, out_dir) -> list[Path]:
