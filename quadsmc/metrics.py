@@ -271,7 +271,8 @@ def step_metrics(t, y, *, target, initial=None, band: float = 0.02) -> dict[str,
     settle = np.where(outside[:, -1], np.inf, settle)
     settle = np.where(outside.any(axis=1), settle, 0.0)
 
-    overshoot = 100.0 * np.maximum(0.0, np.max(r, axis=1) - 1.0)
+    with np.errstate(over="ignore"):  # a huge normalized response overshoots to inf
+        overshoot = 100.0 * np.maximum(0.0, np.max(r, axis=1) - 1.0)
 
     return {
         "rise_time": np.where(valid, rise, np.nan),
