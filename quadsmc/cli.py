@@ -65,8 +65,10 @@ def cli():
               show_default=True, help="Plant: quadsmc's model (SPEC §2) or RotorPy's "
               "(docs/rotorpy.md; needs the rotorpy extra).")
 @click.option("--vehicle", type=click.Choice(["hummingbird", "crazyflie"]), default=None,
-              help="RotorPy vehicle, with --plant rotorpy (default hummingbird).")
-@click.option("--wind", default=None, help="RotorPy wind, with --plant rotorpy: none, "
+              help="RotorPy vehicle, with --plant rotorpy (default: the scenario's [rotorpy] "
+              "vehicle, hummingbird).")
+@click.option("--wind", default=None, help="RotorPy wind, with --plant rotorpy (default: the "
+              "scenario's [rotorpy] wind): none, "
               "constant:VX,VY,VZ, sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ] or "
               "dryden:MX,MY,MZ,SX,SY,SZ[,ALT] (m/s, Hz, s, m).")
 def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
@@ -80,9 +82,10 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
     rotorpy = plant == "rotorpy"
     if not rotorpy and (vehicle or wind):
         raise UsageFailure("--vehicle and --wind: expected --plant rotorpy")
-    vehicle = vehicle or "hummingbird"
     with user_input():
         sc = load_scenario(scenario)
+        vehicle = vehicle or sc.rotorpy.vehicle
+        wind = wind if wind is not None else sc.rotorpy.wind
         if rotorpy:
             from .rotorpy_plant import make_wind, rotorpy_scenario, simulate_rotorpy
             try:

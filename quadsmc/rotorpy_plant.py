@@ -458,7 +458,7 @@ class RotorPyController:
 
 # -- simulation -------------------------------------------------------------------------------
 def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | None = None, *,
-                     vehicle: str = "hummingbird", wind=None, batch: int = 1, x0=None,
+                     vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
                      rng: np.random.Generator | None = None, progress=None,
                      log_signals: bool = True) -> SimResult:
     """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
@@ -479,9 +479,11 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     controller : VehicleController or str, optional
         An instance (built on :func:`rotorpy_scenario`'s nominal parameters), a name, or
         ``None`` for the scenario's own, built on the RotorPy vehicle.
-    vehicle : {"hummingbird", "crazyflie"}
+    vehicle : {"hummingbird", "crazyflie"}, optional
+        Default: the scenario's ``[rotorpy].vehicle`` (hummingbird).
     wind : str or object, optional
-        A :func:`make_wind` spec, or a RotorPy wind object (``batch = 1`` only). Default none.
+        A :func:`make_wind` spec, or a RotorPy wind object (``batch = 1`` only). Default: the
+        scenario's ``[rotorpy].wind`` (still air when it has none; ``"none"`` forces still air).
     batch : int
         Vehicles flown side by side (each its own RotorPy ``Multirotor``; they differ by the
         scenario's uniform uncertainty draws and by Dryden gusts, each member seeded apart).
@@ -515,6 +517,8 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     if batch < 1:
         raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
     _require_rotorpy()
+    vehicle = vehicle or scenario.rotorpy.vehicle
+    wind = scenario.rotorpy.wind if wind is None else wind
     qp = rotorpy_vehicle(vehicle)
     sc = rotorpy_scenario(scenario, vehicle)
     sim = sc.simulation

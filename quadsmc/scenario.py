@@ -186,6 +186,18 @@ class SensorConfig(_Strict):
         return v
 
 
+class RotorPyConfig(_Strict):
+    """``[rotorpy]``: the vehicle and wind used when the scenario flies RotorPy's plant.
+
+    Only read with ``quadsmc simulate --plant rotorpy`` or
+    :func:`quadsmc.rotorpy_plant.simulate_rotorpy` (docs/rotorpy.md); command-line options
+    take precedence.
+    """
+
+    vehicle: Literal["hummingbird", "crazyflie"] = "hummingbird"
+    wind: str | None = Field(None, description="make_wind spec, e.g. constant:1,0,0")
+
+
 class ControllerConfig(_Strict):
     """``[controller]``: a registered name (or ``module:Class``) and gain overrides.
 
@@ -223,6 +235,7 @@ class Scenario(_Strict):
     disturbance: DisturbanceConfig = DisturbanceConfig()
     sensors: SensorConfig = SensorConfig()
     controller: ControllerConfig = ControllerConfig()
+    rotorpy: RotorPyConfig = RotorPyConfig()
     montecarlo: dict[str, Any] = Field(default_factory=dict)
 
     @model_validator(mode="after")

@@ -226,3 +226,22 @@ def test_cli_bad_wind_exits_2(tmp_path):
                         "rotorpy", "--wind", "dryden:1", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "wind = 'dryden:1'" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_scenario_rotorpy_table_sets_vehicle_and_wind(tmp_path):
+    pytest.importorskip("rotorpy")
+    from quadsmc import scenario_from_dict
+    from quadsmc.rotorpy_plant import simulate_rotorpy
+
+    sc = scenario_from_dict({"name": "rp", "simulation": {"duration": 0.2, "dt": 0.01},
+                             "initial": {"state": [0, 0, 1] + [0] * 9}, "reference": {"z": 1},
+                             "rotorpy": {"vehicle": "crazyflie", "wind": "constant:2,0,0"}})
+    res = simulate_rotorpy(sc, "pid")
+    assert res.meta["plant"]["vehicle"] == "crazyflie"
+    assert res.meta["plant"]["wind"] == "constant:2,0,0"
+    assert np.allclose(res.signals["rotorpy.wind"][0, -1], [2, 0, 0])
+    still = simulate_rotorpy(sc, "pid", wind="none")
+    assert np.allclose(still.signals["rotorpy.wind"][0, -1], 0)
+    with pytest.raises(Exception, match="rotorpy.vehicle"):
+        scenario_from_dict({"name": "rp", "simulation": {"duration": 0.2, "dt": 0.01},
+                            "rotorpy": {"vehicle": "blimp"}})
