@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import njit
 
 from .base import (AttitudeController, ControllerState, Gains, PositionController, Track,
                    VehicleController)
@@ -39,6 +40,52 @@ class CascadeConfig(Gains):
         self.check_positive("u1_min_factor", "filter_omega", "filter_zeta")
 
 
+@njit(cache=True, nogil=True)
+def _limit_tilt_row(u_xy, smax):
+    """SPEC §4 step 3 for one vehicle, in place; True when the limit was active."""
+    norm = np.hypot(u_xy[0], u_xy[1])
+    if norm > smax:
+        u_xy[0] *= smax / norm
+        u_xy[1] *= smax / norm
+        return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _desired_attitude_row(ux, uy, psi):
+    """SPEC eq. (9) for one vehicle, asin arguments clipped to [−1, 1]."""
+    s, c = np.sin(psi), np.cos(psi)
+    phi_d = np.arcsin(min(max(ux * s - uy * c, -1.0), 1.0))
+    theta_d = np.arcsin(min(max((ux * c + uy * s) / np.cos(phi_d), -1.0), 1.0))
+    return phi_d, theta_d
+
+
+@njit(cache=True, nogil=True)
+def _shape_commands(u_xy, psi, smax, started, cmd_f, cmd_df, wn, zeta, dt, psi_track,
+                    att_r, att_dr, att_ddr, raw, limited):
+    """SPEC §4 steps 3–5 for every member: tilt limit, desired attitude (9), command filter.
+
+    Writes the inner loop's track at t_k (``att_*``, ``raw``) and then advances the filter
+    state ``cmd_f, cmd_df`` by forward Euler; ``started`` False starts it at this command.
+    """
+    for b in range(u_xy.shape[0]):
+        limited[b] = _limit_tilt_row(u_xy[b], smax)
+        cmd = _desired_attitude_row(u_xy[b, 0], u_xy[b, 1], psi[b])
+        pb = b if psi_track.shape[1] > 1 else 0
+        for i in range(2):
+            if not started:
+                cmd_f[b, i] = cmd[i]
+            r, dr = cmd_f[b, i], cmd_df[b, i]
+            ddr = wn * wn * (cmd[i] - r) - 2.0 * zeta * wn * dr
+            att_r[b, i], att_dr[b, i], att_ddr[b, i] = r, dr, ddr
+            raw[b, i] = cmd[i]
+            cmd_f[b, i] = r + dt * dr
+            cmd_df[b, i] = dr + dt * ddr
+        att_r[b, 2], att_dr[b, 2], att_ddr[b, 2] = (psi_track[0, pb], psi_track[1, pb],
+                                                    psi_track[2, pb])
+        raw[b, 2] = psi_track[0, pb]
+
+
 def limit_tilt(u_xy, tilt_max):
     """Scale ``u_xy`` down, direction kept, to norm ``≤ sin(tilt_max)`` (SPEC §4 step 3).
 
@@ -51,11 +98,10 @@ def limit_tilt(u_xy, tilt_max):
     >>> np.round(u, 3).tolist(), bool(lim[0])
     ([[0.3, 0.4]], True)
     """
-    smax = np.sin(tilt_max)
-    norm = np.hypot(u_xy[:, 0], u_xy[:, 1])
-    limited = norm > smax
-    scale = np.where(limited, smax / np.where(limited, norm, 1.0), 1.0)
-    return u_xy * scale[:, None], limited
+    out = np.array(u_xy, dtype=float)
+    smax = float(np.sin(tilt_max))
+    limited = np.array([_limit_tilt_row(row, smax) for row in out], dtype=bool)
+    return out, limited
 
 
 def desired_attitude(u_xy, psi):
@@ -65,12 +111,19 @@ def desired_attitude(u_xy, psi):
     The asin arguments are clipped to [−1, 1]; after :func:`limit_tilt` they already are.
 
     Returns ``(phi_d (B,), theta_d (B,))``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> phi, theta = desired_attitude(np.array([[0.5, 0.0]]), np.array([0.0]))
+    >>> float(phi[0]), round(float(theta[0]), 6)  # thrust tilted toward +x: pitch only
+    (0.0, 0.523599)
     """
-    ux, uy = u_xy[:, 0], u_xy[:, 1]
-    s, c = np.sin(psi), np.cos(psi)
-    phi_d = np.arcsin(np.clip(ux * s - uy * c, -1.0, 1.0))
-    theta_d = np.arcsin(np.clip((ux * c + uy * s) / np.cos(phi_d), -1.0, 1.0))
-    return phi_d, theta_d
+    u_xy = np.asarray(u_xy, dtype=float)
+    psi = np.broadcast_to(np.asarray(psi, dtype=float), (u_xy.shape[0],))
+    pairs = [_desired_attitude_row(u[0], u[1], p) for u, p in zip(u_xy, psi)]
+    return (np.array([p[0] for p in pairs], dtype=float).reshape(-1),
+            np.array([p[1] for p in pairs], dtype=float).reshape(-1))
 
 
 class Cascade(VehicleController):
@@ -114,6 +167,7 @@ class Cascade(VehicleController):
     def _setup(self):
         p = self.params
         self.u1_min = self.gains.u1_min_factor * p.m * p.g
+        self.smax = float(np.sin(self.gains.tilt_max))
 
     def init(self, batch: int) -> ControllerState:
         return ControllerState(pos=self.position.init(batch), att=self.attitude.init(batch),
@@ -129,31 +183,29 @@ class Cascade(VehicleController):
         u1, _ = self.attitude.thrust(t, x, ref.select(slice(2, 3)), state.att)
         u1_div = np.maximum(u1, self.u1_min)
         u_xy, _ = self.position.step(t, x, ref.select(slice(0, 2)), u1_div, state.pos)
-        u_xy, limited = limit_tilt(u_xy, cfg.tilt_max)
-        phi_d, theta_d = desired_attitude(u_xy, x[:, 5])
-        cmd = np.stack([phi_d, theta_d], axis=1)
+        u_xy = np.array(u_xy, dtype=float)  # limited in place below
         if state.cmd_f is None:
-            state.cmd_f = cmd.copy()
-        wn, zeta = cfg.filter_omega, cfg.filter_zeta
-        r_f, dr_f = state.cmd_f, state.cmd_df
-        ddr_f = wn * wn * (cmd - r_f) - 2.0 * zeta * wn * dr_f
+            state.cmd_f = np.zeros((batch, 2))
+            started = False
+        else:
+            started = True
         att_ref = Track(np.empty((batch, 3)), np.empty((batch, 3)), np.empty((batch, 3)))
-        for out, f, psi in zip(att_ref, (r_f, dr_f, ddr_f), ref):
-            out[:, :2] = f
-            out[:, 2] = psi[:, 3]
+        raw = np.empty((batch, 3))
+        limited = np.empty(batch, dtype=bool)
+        psi_track = np.ascontiguousarray(np.stack([ref.r[:, 3], ref.dr[:, 3], ref.ddr[:, 3]]))
+        _shape_commands(u_xy, np.ascontiguousarray(x[:, 5]), self.smax, started, state.cmd_f,
+                        state.cmd_df, cfg.filter_omega, cfg.filter_zeta, self.dt, psi_track,
+                        *att_ref, raw, limited)
         u234, _ = self.attitude.moments(t, x, att_ref, state.att)
         sig = state.signals
         sig["att_ref"] = att_ref.r
-        raw = sig["att_ref_raw"] = att_ref.r.copy()
-        raw[:, :2] = cmd
+        sig["att_ref_raw"] = raw
         sig["tilt_limited"] = limited
         sig["u1_div"] = u1_div
         sig["u_xy"] = u_xy
         for prefix, sub in (("pos.", state.pos), ("att.", state.att)):
             for k, v in sub.signals.items():
                 sig[prefix + k] = v
-        state.cmd_f = r_f + self.dt * dr_f
-        state.cmd_df = dr_f + self.dt * ddr_f
         u = np.empty((batch, 4))
         u[:, 0] = u1
         u[:, 1:] = u234
