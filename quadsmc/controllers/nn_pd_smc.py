@@ -22,17 +22,7 @@ from ._member import check_members, member_gain
 from .base import ControllerState, Gains, PositionController, Track
 from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
 
-__all__ = ["NNPDSMC", "NNPDSMCGains", "adapt_weights"]
-
-
-def adapt_weights(net: RBFNetwork, W, s, zeta, xi, mu, dt):
-    """``W ← W + dt · ξ (s ζ − μ W)`` in place, with ξ, μ of shape ``(G, n_ch)`` (per member).
-
-    :meth:`RBFNetwork.adapt` takes one gain per channel; this is the same σ-modified law with
-    gains that may differ per batch member.
-    """
-    rate = xi[:, :, None] * (s[:, :, None] * zeta - mu[:, :, None] * W)
-    return net.update(W, rate, dt)
+__all__ = ["NNPDSMC", "NNPDSMCGains"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,7 +116,7 @@ class NNPDSMC(PositionController):
         d_hat = self.net.output(state.W, zeta)
         v = ref.ddr - f2 - d_hat - G["c"] * drho - G["K"] * s
         u_xy = (self.params.m / np.asarray(u1))[:, None] * v
-        adapt_weights(self.net, state.W, s, zeta, G["xi"], G["mu"], self.dt)
+        self.net.adapt(state.W, s, zeta, G["xi"], G["mu"], self.dt)
         sig = state.signals
         sig["e"], sig["de"], sig["S"], sig["d_hat"] = rho, drho, s, d_hat
         return u_xy, state

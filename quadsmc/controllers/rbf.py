@@ -204,54 +204,12 @@ class RBFNetwork:
         _output_batch(np.asarray(weights, dtype=float), zeta, out)
         return out
 
-    @staticmethod
-    def update(weights, rate, dt):
-        """Forward-Euler step of the weights, in place: ``W ← W + dt · rate`` (SPEC §5).
-
-        Parameters
-        ----------
-        weights : ndarray, shape (B, n_ch, m)
-            Modified in place (and returned).
-        rate : ndarray, shape (B, n_ch, m)
-            dŴ/dt from the controller's adaptation law.
-        dt : float
-            Control step, s.
-        """
-        weights += dt * rate
-        return weights
-
-    @staticmethod
-    def sigma_rate(weights, signal, zeta, gain, mu):
-        """The σ-modified gradient rate ``ξ (s ζ − μ W)`` used by every law of §7, §8.
-
-        Parameters
-        ----------
-        weights : ndarray, shape (B, n_ch, m)
-        signal : ndarray, shape (B, n_ch)
-            The scalar that multiplies ζ per channel: S for V̂ and the NN-BFTSMC weights,
-            S·u for Ŵ of NN-FISMC.
-        zeta : ndarray, shape (B, n_ch, m)
-        gain : float or ndarray, shape (n_ch,)
-            ξ per channel.
-        mu : float or ndarray, shape (n_ch,)
-            σ-modification (leakage) constant μ per channel.
-
-        Returns
-        -------
-        ndarray, shape (B, n_ch, m)
-        """
-        gain = np.asarray(gain, dtype=float)
-        mu = np.asarray(mu, dtype=float)
-        if gain.ndim:
-            gain = gain[:, None]
-        if mu.ndim:
-            mu = mu[:, None]
-        return gain * (signal[:, :, None] * zeta - mu * weights)
-
     def adapt(self, weights, signal, zeta, gain, mu, dt):
-        """``W ← W + dt · ξ (s ζ − μ W)`` in place (forward Euler of :meth:`sigma_rate`).
+        """The σ-modified gradient law ``dŴ/dt = ξ (s ζ − μ Ŵ)`` of SPEC §5, §7, §8, one forward
+        Euler step in place.
 
-        Same result as ``update(weights, sigma_rate(...), dt)`` up to rounding, computed as
+        ``s`` is the scalar that multiplies ζ per channel (S for V̂ and the NN-BFTSMC and
+        NN-PD-SMC weights, S·u for Ŵ of NN-FISMC). Computed as
         ``W ← (1 − dt ξ μ) W + (dt ξ s) ζ`` by :func:`rbf_adapt_row`. ``gain`` and ``mu`` are a
         number, one per channel ``(n_ch,)`` or one row per member ``(B, n_ch)``.
         """
