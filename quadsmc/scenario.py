@@ -41,8 +41,8 @@ class _Strict(BaseModel):
 class SimulationConfig(_Strict):
     """``[simulation]``: time grid, seed, divergence bound (SPEC §10–§12)."""
 
-    duration: float = Field(gt=0, description="run length, s")
-    dt: float = Field(gt=0, description="plant step, s")
+    duration: float = Field(gt=0, allow_inf_nan=False, description="run length, s")
+    dt: float = Field(gt=0, allow_inf_nan=False, description="plant step, s")
     control_every: int = Field(1, ge=1, description="plant steps per control step")
     seed: int = Field(0, ge=0)
     divergence_bound: float = Field(50.0, gt=0, description="position error that counts as diverged, m")
@@ -51,6 +51,13 @@ class SimulationConfig(_Strict):
     @model_validator(mode="after")
     def _whole_steps(self):
         n = self.duration / (self.dt * self.control_every)
+        if not math.isfinite(n):
+            raise ValueError(f"simulation.duration = {self.duration}, dt = {self.dt}: "
+                             f"{n} control steps; expected a finite number")
+        if round(n) < 1:
+            raise ValueError(
+                f"simulation.duration = {self.duration}: shorter than one control step of "
+                f"{self.dt * self.control_every} s; expected at least one step")
         if abs(n - round(n)) > 1e-9 * max(1.0, n):
             raise ValueError(
                 f"simulation.duration = {self.duration}: expected a whole number of control "
@@ -273,19 +280,33 @@ class Scenario(_Strict):
         return self.model_dump(mode="json")
 
 
-def _format_validation(exc: ValidationError, source: str) -> str:
+def _format_validation(exc: ValidationError, source: str, included: dict | None = None) -> str:
+    """One message per error: field, value (not for values from an included file), expectation."""
     lines = []
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"] if not str(p).startswith("function-"))
+        parts = tuple(str(p) for p in err["loc"] if not str(p).startswith("function-"))
+        loc = ".".join(parts)
         msg = err["msg"].removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             msg = "unknown key; check its spelling against docs/scenarios.md"
         elif err["type"] == "missing":
             msg = "missing; expected a value"
         val = err.get("input")
-        shown = "" if err["type"] == "missing" or isinstance(val, dict) else f" = {val!r}"
+        origin = _origin(parts, included or {})
+        if origin is not None:  # never echo what another file holds: it may not be a scenario
+            shown = f" (from include {origin!r})"
+        else:
+            shown = "" if err["type"] == "missing" or isinstance(val, dict) else f" = {val!r}"
         lines.append(f"{loc}{shown}: {msg}" if loc else msg)
     return f"{source}: " + "; ".join(lines)
+
+
+def _origin(parts: tuple, included: dict) -> str | None:
+    """The included file that set the key at ``parts`` (or a table above it), if any."""
+    for n in range(len(parts), 0, -1):
+        if parts[:n] in included:
+            return included[parts[:n]]
+    return None
 
 
 def _merge(base: dict, top: dict) -> dict:
@@ -293,6 +314,85 @@ def _merge(base: dict, top: dict) -> dict:
     for k, v in top.items():
         out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
+
+
+#: Deepest nesting of tables and arrays in a scenario (the shipped ones use 3).
+MAX_DEPTH = 16
+#: Deepest chain of includes (a file including a file including ...).
+MAX_INCLUDE_DEPTH = 8
+
+
+def _depth(obj) -> int:
+    """Nesting depth of dicts and lists, computed without recursion."""
+    deepest, stack = 0, [(obj, 0)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, dict | list):
+            deepest = max(deepest, d + 1)
+            stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
+def _parse_toml(path: Path, what: str) -> dict:
+    """Parse a TOML file read by :func:`quadsmc.limits.read_input_file`, nesting bounded."""
+    from .limits import InputFileError, read_input_file
+
+    try:
+        text = read_input_file(path, what)
+    except InputFileError as exc:
+        raise ScenarioError(str(exc)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{what} {str(path)!r}: invalid TOML ({exc})") from None
+    except RecursionError:
+        raise ScenarioError(f"{what} {str(path)!r}: nested too deeply; expected at most "
+                            f"{MAX_DEPTH} levels of tables and arrays") from None
+    if _depth(data) > MAX_DEPTH:
+        raise ScenarioError(f"{what} {str(path)!r}: nested {_depth(data)} levels deep; expected "
+                            f"at most {MAX_DEPTH} levels of tables and arrays")
+    return data
+
+
+def _leaf_paths(data: dict, prefix: tuple = ()) -> list[tuple]:
+    out = []
+    for k, v in data.items():
+        out.extend(_leaf_paths(v, prefix + (k,)) if isinstance(v, dict) and v else [prefix + (k,)])
+    return out
+
+
+def _include_list(data: dict, source: str) -> list[str]:
+    inc = data.get("include", [])
+    if not (isinstance(inc, list) and all(isinstance(i, str) for i in inc)):
+        raise ScenarioError(f"{source}: include = {inc!r}: expected a list of file names, "
+                            'e.g. include = ["gains/tuned.toml"]')
+    return inc
+
+
+def _resolve_includes(data: dict, source: str, base_dir: Path, chain: tuple,
+                      included: dict) -> dict:
+    """``data`` with its includes (and theirs) merged under it, each include once per chain.
+
+    ``included`` collects, for each key path an include supplied, the include's name.
+    """
+    for inc in _include_list(data, source):
+        path = (base_dir / inc).resolve()
+        if path in chain:
+            raise ScenarioError(f"{source}: include = {inc!r}: includes itself (through "
+                                f"{' -> '.join(p.name for p in chain)}); expected no cycle")
+        if len(chain) > MAX_INCLUDE_DEPTH:
+            raise ScenarioError(f"{source}: include = {inc!r}: includes nested more than "
+                                f"{MAX_INCLUDE_DEPTH} deep")
+        sub = _parse_toml(path, f"{source}: include")
+        sub = _resolve_includes(sub, f"{source}: include {inc!r}", path.parent, chain + (path,),
+                                included)
+        sub.pop("include", None)
+        own = set(_leaf_paths(data))
+        for leaf in _leaf_paths(sub):
+            if leaf not in own:
+                included.setdefault(leaf, inc)
+        data = _merge(sub, data)
+    return data
 
 
 def scenario_from_dict(data: dict, source: str = "scenario", base_dir: Path | None = None) -> Scenario:
@@ -306,6 +406,7 @@ def scenario_from_dict(data: dict, source: str = "scenario", base_dir: Path | No
         What to call it in messages (a file name).
     base_dir : Path, optional
         Folder that ``include`` paths are relative to (default: the working directory).
+        Included files may include others (relative to themselves); a cycle is an error.
 
     Examples
     --------
@@ -316,20 +417,19 @@ def scenario_from_dict(data: dict, source: str = "scenario", base_dir: Path | No
     Raises
     ------
     ScenarioError
-        With one message naming each bad field, its value and what was expected.
+        With one message naming each bad field, its value and what was expected (values
+        that come from an included file are not repeated, only the file is named).
     """
-    data = dict(data)
-    for inc in data.get("include", []):
-        path = (base_dir or Path.cwd()) / inc
-        try:
-            included = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ScenarioError(f"{source}: include = {inc!r}: cannot read ({exc})") from None
-        data = _merge(included, data)
+    if _depth(data) > MAX_DEPTH:
+        raise ScenarioError(f"{source}: nested {_depth(data)} levels deep; expected at most "
+                            f"{MAX_DEPTH} levels of tables and arrays")
+    included: dict[tuple, str] = {}
+    base = Path(base_dir or Path.cwd()).resolve()
+    data = _resolve_includes(dict(data), source, base, (), included)
     try:
         return Scenario(**data)
     except ValidationError as exc:
-        raise ScenarioError(_format_validation(exc, source)) from None
+        raise ScenarioError(_format_validation(exc, source, included)) from None
     except (ExpressionError, ValueError, TypeError) as exc:
         raise ScenarioError(f"{source}: {exc}") from None
 
@@ -346,7 +446,8 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     Raises
     ------
     ScenarioError
-        File missing or unreadable, TOML syntax, or invalid content.
+        File missing, unreadable, not a regular file or larger than
+        :data:`quadsmc.limits.MAX_INPUT_BYTES`; TOML syntax or nesting; invalid content.
     """
     path = Path(path_or_name)
     if not path.exists() and path.suffix == "" and str(path_or_name) in builtin_scenarios():
@@ -355,10 +456,5 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         raise ScenarioError(
             f"scenario = {str(path_or_name)!r}: no such file; expected a TOML file or one of "
             f"{', '.join(builtin_scenarios())}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: invalid TOML ({exc})") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc})") from None
+    data = _parse_toml(path, "scenario")
     return scenario_from_dict(data, source=str(path), base_dir=path.parent)
