@@ -7,6 +7,7 @@ the value and what was expected, and exits with status 2 — never a traceback.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from pathlib import Path
 
@@ -47,8 +48,31 @@ def _progress(description: str):
                     console=None)
 
 
+class RunFailure(click.ClickException):
+    """Not the user's mistake (a lost cluster): ``error: …`` and exit status 3, resumable."""
+
+    exit_code = 3
+
+    def show(self, file=None):
+        click.echo(f"error: {self.message}", err=True)
+
+
+def _set_budget(ctx, param, value):
+    if value is not None:
+        from .limits import ENV_BUDGET, parse_size
+
+        with user_input():
+            parse_size(value)
+        os.environ[ENV_BUDGET] = value  # read by every process of the run, Dask workers too
+    return value
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="quadsmc")
+@click.option("--memory-budget", default=None, metavar="SIZE", expose_value=False,
+              callback=_set_budget, is_eager=True,
+              help="Largest allocation a run may make, e.g. 8GB (default: half the machine's "
+                   "memory, or $QUADSMC_MEMORY_BUDGET); see docs/reliability.md.")
 def cli():
     """Robust adaptive sliding-mode control of quadrotors (NN-FISMC, NN-BFTSMC and baselines)."""
 
@@ -75,6 +99,8 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
+    from .integrity import OutputFolder
+    from .limits import check_simulation
     from .scenario import load_scenario
     from .simulate import build_controller
     from .simulate import simulate as run
@@ -94,10 +120,14 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
             except ImportError as exc:
                 raise UsageFailure(str(exc)) from None
         ctrl = build_controller(sc, controller_name)
+        check_simulation(sc.simulation.n_steps, batch)
         params = sc.true_params(batch)
     out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
                           / ctrl.name.replace("+", "_").replace(":", "_"))
-    with _progress("simulate") as bar:
+    folder = OutputFolder(out_dir)
+    with user_input():
+        stage = folder.open()
+    with folder, _progress("simulate") as bar:
         task = bar.add_task(f"{sc.name} / {ctrl.name}", total=sc.simulation.n_steps)
         report = lambda k, n: bar.update(task, completed=k)  # noqa: E731
         if rotorpy:
@@ -105,16 +135,16 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
                                    progress=report)
         else:
             res = run(sc, ctrl, batch=batch, params=params, progress=report)
-    res.save(out_dir / "results.h5")
-    table = res.metrics()
-    from .results import atomic_write
+        res.save(stage / "results.h5")
+        table = res.metrics()
+        from .results import atomic_write
 
-    atomic_write(out_dir / "metrics.csv", lambda p: table.to_csv(p, index=False))
-    res.plot(out_dir / "run", member=0)
+        atomic_write(stage / "metrics.csv", lambda p: table.to_csv(p, index=False))
+        res.plot(stage / "run", member=0)
     console = Console()
     console.print(f"[bold]{sc.name}[/] / {ctrl.name}: {res.message}")
     _print_summary(console, table)
-    console.print(f"wrote {out_dir}/results.h5, metrics.csv, run.png")
+    console.print(f"wrote {out_dir}/results.h5, metrics.csv, run.png, run.json (run {folder.run})")
     if not res.success:
         sys.exit(1)
 
@@ -205,8 +235,11 @@ def paper(out_dir, quick, gains, workers):
     from .paper import PAIRINGS, gain_sources, run_study, unavailable_pairings
     from .report.claims import summary_rows
 
+    from .integrity import check_writable
+
     t0 = time.perf_counter()
     with user_input():
+        check_writable(out_dir)
         unavailable = unavailable_pairings()
         gain_sources(gains, [p for p in PAIRINGS if p not in unavailable])
     with _progress("paper") as bar:
@@ -260,7 +293,7 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
                                TimeElapsedColumn, TimeRemainingColumn)
     from rich.table import Table
 
-    from .campaign import CampaignError, plan_campaign
+    from .campaign import CampaignError, CampaignInterrupted, plan_campaign
     from .scenario import load_scenario
 
     with user_input():
@@ -276,6 +309,8 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
         try:
             res = plan.run(progress=lambda done, total, failures: bar.update(
                 task, completed=done, total=total, failures=failures))
+        except CampaignInterrupted as exc:  # lost scheduler or workers: resumable
+            raise RunFailure(str(exc)) from None
         except CampaignError as exc:  # no dask.distributed, or the scheduler is unreachable
             raise UsageFailure(str(exc)) from None
     console = Console()
@@ -295,12 +330,39 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
 
 
 def main(argv=None):
-    """Entry point of the ``quadsmc`` script."""
+    """Entry point of the ``quadsmc`` script.
+
+    Exit status: 0 done, 1 a simulation diverged, 2 a user's mistake, 3 the cluster was lost
+    (resumable), 130 interrupted (Ctrl-C; no partial output is left).
+    """
     try:
-        cli.main(args=argv, prog_name="quadsmc", standalone_mode=True)
+        try:
+            rc = cli.main(args=argv, prog_name="quadsmc", standalone_mode=False)
+        except click.exceptions.Abort as exc:  # click turns Ctrl-C into Abort
+            if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+                raise KeyboardInterrupt from None
+            click.echo("aborted", err=True)
+            sys.exit(1)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.exceptions.Exit as exc:
+            sys.exit(exc.exit_code)
     except KeyboardInterrupt:
-        click.echo("interrupted", err=True)
-        sys.exit(130)
+        _interrupted()
+    if isinstance(rc, int) and rc:  # --help or a missing command
+        sys.exit(rc)
+
+
+def _interrupted():
+    """Ctrl-C: say so, exit 130, and stop a second Ctrl-C from printing a traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    click.echo("interrupted", err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)  # skip interpreter teardown: worker pools and threads are already stopped
 
 
 if __name__ == "__main__":  # pragma: no cover

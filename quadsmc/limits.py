@@ -192,8 +192,12 @@ def check_simulation(n_steps: int, batch: int, *, signal_bytes: int = 0,
         raise ValueError(f"{what}: {n_steps} control steps x {batch} vehicles; expected at "
                          "least one of each")
     nbytes = simulation_bytes(n_steps, batch, signal_bytes, per_member_reference)
-    check_memory(nbytes, f"{what} ({n_steps} control steps x {batch} vehicle(s))",
-                 _reduce_simulation())
+    check_memory(nbytes, f"{what} ({_count(n_steps)} control steps x {_count(batch)} "
+                         "vehicle(s))", _reduce_simulation())
+
+
+def _count(n: int) -> str:
+    return f"{n:,}" if n < 10**15 else f"{float(n):.3g}"
 
 
 def campaign_bytes(runs: int, controllers: int, rows_per_run: int) -> int:

@@ -31,6 +31,7 @@ from collections.abc import Callable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 
+from .integrity import current_run, writes_folder
 from .report.claims import (ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, ClaimResult,
                             ClaimRules, claims_markdown, evaluate_claims)
 
@@ -229,11 +230,16 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
     return draw(name, runs, variant, Path(out_dir) / variant)
 
 
+@writes_folder
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
               gains_dir: Path | None = None, figures: Sequence[str] | None = None) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
+
+    ``out_dir`` is written as one unit (:class:`quadsmc.integrity.OutputFolder`): the study
+    runs in a hidden sibling folder and its files replace the previous run's only when all
+    are written; ``run.json`` records the run and every file's SHA-256.
 
     Parameters
     ----------
@@ -416,6 +422,7 @@ def provenance(study: StudyResult) -> dict[str, str]:
     return {
         "quadsmc version": __version__,
         "git commit": git_commit() or "unknown",
+        "run": current_run() or "not recorded",
         "gains": study.gains,
         "run length": f"{study.duration:g} s at 1 kHz"
                       + (" (--quick)" if study.duration == QUICK_DURATION else ""),

@@ -260,7 +260,8 @@ class SimResult:
 
     # -- files ----------------------------------------------------------------------------
     def save(self, path) -> Path:
-        """Write the HDF5 results file atomically; returns its path."""
+        """Write the HDF5 results file atomically, and its SHA-256 sidecar
+        (:func:`quadsmc.integrity.write_checksum`); returns its path."""
         import h5py
 
         def write(tmp):
@@ -283,17 +284,44 @@ class SimResult:
                 f.attrs["meta"] = json.dumps(self.meta, default=str)
                 f.attrs["format"] = "quadsmc-results-1"
 
-        return atomic_write(Path(path), write)
+        from .integrity import write_checksum
+
+        path = atomic_write(Path(path), write)
+        write_checksum(path)
+        return path
 
 
 def load_results(path) -> SimResult:
     """Read a results file written by :meth:`SimResult.save`.
 
+    The file is first checked against its recorded SHA-256 (its sidecar or its folder's
+    ``run.json``, :func:`quadsmc.integrity.verify_file`); a file with no recorded checksum
+    is read unchecked.
+
     Raises
     ------
+    quadsmc.integrity.IntegrityError
+        The file does not match its checksum (damaged or changed); the message names it.
     ValueError
-        If the file is not a quadsmc results file.
+        The file is missing, unreadable or not a quadsmc results file; the message names
+        the path and the cause.
     """
+    from .integrity import verify_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"results file {str(path)!r}: no such file")
+    verify_file(path)
+    try:
+        return _read_results(path)
+    except (OSError, KeyError, ValueError, TypeError, json.JSONDecodeError) as exc:
+        if isinstance(exc, ValueError) and str(exc).startswith("results file"):
+            raise
+        raise ValueError(f"results file {str(path)!r}: unreadable ({type(exc).__name__}: "
+                         f"{exc}); expected a file written by SimResult.save") from None
+
+
+def _read_results(path: Path) -> SimResult:
     import h5py
 
     with h5py.File(path, "r") as f:

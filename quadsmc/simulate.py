@@ -19,6 +19,7 @@ from .controllers.base import Track, VehicleController
 from .controllers.registry import make_controller
 from .disturbances import Disturbance, DisturbanceSet
 from .integrators import METHODS
+from .limits import check_simulation
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
@@ -95,6 +96,12 @@ def _divergence(x, u, pos_ref, bound):
     return code if _divergence_codes(x, u, pos_ref, float(bound), code) else None
 
 
+def _signal_bytes(wanted, *groups) -> int:
+    """Bytes one member's logged signals take per step."""
+    return sum(np.asarray(v)[0].nbytes if np.ndim(v) else np.asarray(v).nbytes
+               for g in groups for name, v in g.items() if wanted is None or name in wanted)
+
+
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
@@ -136,6 +143,12 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     -------
     SimResult
 
+    Raises
+    ------
+    quadsmc.limits.ResourceLimitError
+        Before anything is allocated, when the run's logs (steps × batch × signals) exceed
+        the memory budget (:func:`quadsmc.limits.memory_budget`).
+
     Examples
     --------
     >>> from quadsmc import load_scenario
@@ -151,6 +164,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     dt, n_sub = sim.dt, sim.control_every
     dt_c = dt * n_sub
     N = sim.n_steps
+    per_member_ref = reference is not None and np.ndim(reference[0]) == 3
+    check_simulation(N, batch, per_member_reference=per_member_ref)
     tableau = METHODS[sim.method]
     if rng is None:
         rng = np.random.default_rng(sim.seed)
@@ -177,7 +192,6 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         ref = Track(*(np.asarray(a, dtype=float) for a in reference))
         if ref.r.shape[0] != N + 1 or ref.r.shape[-1] != 4 or ref.r.ndim not in (2, 3):
             raise ValueError(f"reference: shape {ref.r.shape}; expected ({N + 1}, 4) or ({N + 1}, B, 4)")
-    per_member_ref = ref.r.ndim == 3
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
     X = np.empty((N + 1, batch, 12))
@@ -234,6 +248,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             U[k] = u_app
             X[k + 1] = x
             if log_signals:
+                if k == 0:  # the signals' sizes are known now, before their logs exist
+                    check_simulation(N, batch, per_member_reference=per_member_ref,
+                                     signal_bytes=_signal_bytes(wanted, cstate.signals,
+                                                                plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
             if progress is not None and k % 500 == 0:

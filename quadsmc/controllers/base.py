@@ -125,6 +125,20 @@ class Gains:
                 for k, v in dataclasses.asdict(self).items()}
 
 
+def _has_text(value) -> bool:
+    if isinstance(value, str):
+        return True
+    return isinstance(value, list | tuple) and any(_has_text(v) for v in value)
+
+
+def _check_gain_types(controller: str, record: type, gains: dict):
+    """A string where a gain takes numbers is named here, not deep in a float() call."""
+    for f in dataclasses.fields(record):
+        if f.name in gains and "str" not in str(f.type) and _has_text(gains[f.name]):
+            raise ValueError(f"controller {controller!r}: gain {f.name} = {gains[f.name]!r}: "
+                             "expected a number or a list of numbers")
+
+
 class _Base(ABC):
     #: Short name used in the registry and in results.
     name: str = "custom"
@@ -138,6 +152,7 @@ class _Base(ABC):
             raise ValueError(f"dt = {dt!r}: expected a control step > 0 s")
         self.params = params
         self.dt = float(dt)
+        _check_gain_types(self.name, self.Gains, gains)
         try:
             self.gains = self.Gains(**gains)
         except TypeError as exc:

@@ -105,8 +105,9 @@ def _resolve(name: str, want: str, field: str) -> Callable:
 def _build(factory, params, dt, gains, field):
     try:
         return factory(params, dt, **(gains or {}))
-    except TypeError as exc:
-        raise ControllerSpecError(f"{field}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        msg = str(exc)
+        raise ControllerSpecError(msg if msg.startswith(field) else f"{field}: {msg}") from None
 
 
 def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | None = None,
@@ -132,7 +133,8 @@ def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | N
     Raises
     ------
     ControllerSpecError
-        Unknown names, a part of the wrong kind, unknown gain names.
+        Unknown names, a part of the wrong kind, unknown gain names, a gain of the wrong
+        type (e.g. a string for a number), ``gains`` given for a pairing.
 
     Examples
     --------
@@ -141,6 +143,11 @@ def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | N
     'pid-pos+pid-att'
     """
     if "+" in name:
+        if gains:
+            raise ControllerSpecError(
+                f"controller.gains = {dict(gains)!r}: given for the pairing {name!r}, whose "
+                "parts take [controller.position] and [controller.attitude]; expected the "
+                "gains under those tables")
         pos_name, _, att_name = name.partition("+")
         pos = _build(_resolve(pos_name.strip(), "position", "controller.position"),
                      params, dt, position_gains, "controller.position")

@@ -1,0 +1,328 @@
+"""Checksums and output folders written as one unit.
+
+Every file quadsmc writes for later use carries a SHA-256 of its bytes, whatever its format:
+
+- a results file (:meth:`quadsmc.SimResult.save`) gets a sidecar ``<file>.sha256`` in the
+  format of ``sha256sum`` (so ``sha256sum -c results.h5.sha256`` checks it by hand);
+- an output folder (``quadsmc simulate --out``, ``quadsmc paper --out``) gets ``run.json``:
+  the run that made it (an id, the command, the times, the version) and every file with its
+  size, SHA-256 and the run that wrote it;
+- a Monte Carlo campaign records each chunk in an append-only ledger and every file in
+  ``manifest.json`` (:mod:`quadsmc.campaign`).
+
+:class:`OutputFolder` makes a folder one unit: the run writes into a hidden sibling
+``.NAME.partial-RUN``; only when it is whole are its files moved into ``NAME`` (the files of
+the previous run that the new one does not replace are removed first, files quadsmc did not
+write are left alone), ``run.json`` written last. Ctrl-C is held back during that move, and
+``.quadsmc-incomplete`` marks the folder while it happens, so an interrupt leaves either
+the old run or the new one, never a mix. docs/reliability.md describes the promises.
+
+Examples
+--------
+>>> import tempfile
+>>> root = Path(tempfile.mkdtemp())
+>>> with OutputFolder(root / "out") as stage:
+...     _ = (stage / "a.txt").write_text("hello")
+>>> sorted(p.name for p in (root / "out").iterdir())
+['a.txt', 'run.json']
+>>> verify_file(root / "out" / "a.txt")
+True
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import json
+import os
+import re
+import secrets
+import shutil
+import signal
+import sys
+import threading
+from pathlib import Path
+
+__all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha256_file",
+           "write_checksum", "read_checksum", "verify_file", "new_run_id", "current_run",
+           "OutputFolder", "folder_record", "deferred_interrupts", "check_writable",
+           "writes_folder"]
+
+#: The record of an output folder: which run made it and every file's checksum.
+RECORD = "run.json"
+#: Present while an output folder's files are being moved into place.
+INCOMPLETE = ".quadsmc-incomplete"
+_FORMAT = "quadsmc-output-1"
+_SIDECAR = ".sha256"
+_current_run: list[str] = []
+
+
+class IntegrityError(ValueError):
+    """A file whose bytes do not match its recorded checksum (or a folder left incomplete)."""
+
+
+class OutputFolderError(ValueError):
+    """An output folder that cannot be written (not a folder, read-only, ...); names it."""
+
+
+def sha256_file(path) -> str:
+    """Hex SHA-256 of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def new_run_id() -> str:
+    """An id for one invocation: UTC time and 6 random hex digits, e.g. ``20260101T120000Z-3fa2c1``."""
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return f"{stamp}-{secrets.token_hex(3)}"
+
+
+def current_run() -> str | None:
+    """Id of the :class:`OutputFolder` being written in this process, if any."""
+    return _current_run[-1] if _current_run else None
+
+
+def write_checksum(path) -> Path:
+    """Write ``<path>.sha256`` (``sha256sum`` format) next to ``path``; returns the sidecar."""
+    from .results import atomic_write
+
+    path = Path(path)
+    line = f"{sha256_file(path)}  {path.name}\n"
+    return atomic_write(path.with_name(path.name + _SIDECAR), lambda p: p.write_text(line))
+
+
+def read_checksum(path) -> str | None:
+    """The SHA-256 recorded for ``path``: its sidecar, else its folder's ``run.json``; or None."""
+    path = Path(path)
+    side = path.with_name(path.name + _SIDECAR)
+    if side.is_file():
+        m = re.match(r"\s*([0-9a-f]{64})\b", side.read_text(errors="replace"))
+        if m is None:
+            raise IntegrityError(f"{side}: not a SHA-256 line; expected '<64 hex digits>  "
+                                 f"{path.name}'")
+        return m.group(1)
+    for folder in path.parents:
+        record = folder / RECORD
+        if record.is_file():
+            entry = folder_record(folder).get("files", {}).get(path.relative_to(folder).as_posix())
+            return entry["sha256"] if entry else None
+    return None
+
+
+def verify_file(path) -> bool:
+    """Check a file against its recorded SHA-256.
+
+    Returns
+    -------
+    bool
+        True when a checksum was recorded and matches; False when none was recorded.
+
+    Raises
+    ------
+    IntegrityError
+        The bytes differ from the checksum, or the folder holding the file is marked
+        incomplete (an interrupted move); the message names the path.
+    """
+    path = Path(path)
+    for folder in path.parents:
+        if (folder / INCOMPLETE).exists():
+            raise IntegrityError(f"{path}: its folder {folder} is marked incomplete (a run was "
+                                 "interrupted while writing it); run it again")
+        if (folder / RECORD).exists():
+            break
+    expected = read_checksum(path)
+    if expected is None:
+        return False
+    actual = sha256_file(path)
+    if actual != expected:
+        raise IntegrityError(f"{path}: checksum mismatch (recorded sha256 {expected[:12]}…, "
+                             f"file has {actual[:12]}…): the file was changed or damaged "
+                             "after it was written; refusing to use it")
+    return True
+
+
+def folder_record(folder) -> dict:
+    """The ``run.json`` of an output folder ({} when it has none).
+
+    Raises
+    ------
+    IntegrityError
+        ``run.json`` exists but is not a quadsmc record.
+    """
+    path = Path(folder) / RECORD
+    if not path.exists():
+        return {}
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise IntegrityError(f"{path}: unreadable ({exc})") from None
+    if not isinstance(rec, dict) or rec.get("format") != _FORMAT:
+        raise IntegrityError(f"{path}: not a quadsmc output record; expected format {_FORMAT!r}")
+    return rec
+
+
+@contextlib.contextmanager
+def deferred_interrupts():
+    """Hold back SIGINT (Ctrl-C) inside the block; one that arrived is raised at its end."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda *a: caught.append(a))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if caught:
+            raise KeyboardInterrupt
+
+
+def _files(root: Path) -> list[str]:
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+
+
+class OutputFolder:
+    """An output folder written as one unit (see the module docstring).
+
+    Parameters
+    ----------
+    final : path
+        The folder the user named (created if missing).
+    command : str, optional
+        What made it, for ``run.json`` (default: the process's command line).
+
+    Attributes
+    ----------
+    run : str
+        This run's id (:func:`new_run_id`), recorded in ``run.json`` for every file.
+    stage : Path
+        The hidden sibling the run writes into; valid between :meth:`open` and
+        :meth:`commit`.
+
+    Raises
+    ------
+    OutputFolderError
+        From :meth:`open`, before any work: ``final`` is a file, is under a file, or is not
+        writable.
+    """
+
+    def __init__(self, final, command: str | None = None):
+        self.final = Path(os.path.abspath(final))
+        self.command = command if command is not None else " ".join(
+            [Path(sys.argv[0]).name, *sys.argv[1:]])
+        self.run = new_run_id()
+        self.stage: Path | None = None
+        self.started = None
+
+    def open(self) -> Path:
+        """Create the staging folder and check that ``final`` can be written; returns the stage."""
+        final = self.final
+        where = f"--out {final}"
+        if final.exists() and not final.is_dir():
+            raise OutputFolderError(f"{where}: is a file; expected a folder")
+        try:
+            final.parent.mkdir(parents=True, exist_ok=True)
+            self.stage = final.parent / f".{final.name}.partial-{self.run}"
+            self.stage.mkdir()
+        except OSError as exc:
+            raise OutputFolderError(f"{where}: cannot create it ({exc.strerror}); expected a "
+                                    "writable folder") from None
+        if final.exists() and not os.access(final, os.W_OK | os.X_OK):
+            self.abort()
+            raise OutputFolderError(f"{where}: not writable; expected a writable folder")
+        self.started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        _current_run.append(self.run)
+        return self.stage
+
+    def commit(self) -> Path:
+        """Move the staged files into ``final`` and write ``run.json``; returns ``final``."""
+        from . import __version__
+        from .results import atomic_write, git_commit
+
+        stage, final = self.stage, self.final
+        new = [f for f in _files(stage)]
+        files = {f: {"sha256": sha256_file(stage / f), "size": (stage / f).stat().st_size,
+                     "run": self.run} for f in new}
+        record = {"format": _FORMAT, "run": self.run, "command": self.command,
+                  "started": self.started,
+                  "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                  "quadsmc_version": __version__, "git_commit": git_commit(), "files": files}
+        with deferred_interrupts():
+            final.mkdir(parents=True, exist_ok=True)
+            (final / INCOMPLETE).write_text(self.run + "\n")
+            try:
+                old = set(folder_record(final).get("files", {}))
+            except IntegrityError:
+                old = set()
+            (final / RECORD).unlink(missing_ok=True)
+            for f in old - set(new):
+                (final / f).unlink(missing_ok=True)
+            for f in new:
+                (final / f).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(stage / f, final / f)
+            atomic_write(final / RECORD,
+                         lambda p: p.write_text(json.dumps(record, indent=2) + "\n"))
+            (final / INCOMPLETE).unlink()
+            shutil.rmtree(stage, ignore_errors=True)
+            self._close()
+        return final
+
+    def abort(self):
+        """Remove the staging folder; ``final`` is left as it was."""
+        if self.stage is not None:
+            shutil.rmtree(self.stage, ignore_errors=True)
+        self._close()
+
+    def _close(self):
+        if self.run in _current_run:
+            _current_run.remove(self.run)
+
+    def __enter__(self) -> Path:
+        return self.open() if self.stage is None else self.stage
+
+    def __exit__(self, kind, exc, tb):
+        if kind is None:
+            self.commit()
+        else:
+            self.abort()
+        return False
+
+
+def check_writable(final) -> None:
+    """Raise :class:`OutputFolderError` now if ``final`` could not be written as an output folder.
+
+    Creates and removes the staging sibling, so a read-only ``--out`` or one under a file is
+    reported before a long run instead of after it.
+    """
+    folder = OutputFolder(final)
+    folder.open()
+    folder.abort()
+
+
+def writes_folder(fn):
+    """Decorator: ``fn(out_dir, ...)`` writes into an :class:`OutputFolder` staging sibling.
+
+    The result's ``out_dir`` and ``files`` attributes are mapped back onto the final folder.
+    """
+    import functools
+    import inspect
+
+    sig = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        bound = sig.bind(*args, **kwargs)
+        bound.apply_defaults()
+        folder = OutputFolder(bound.arguments["out_dir"])
+        with folder as stage:
+            bound.arguments["out_dir"] = stage
+            result = fn(*bound.args, **bound.kwargs)
+        result.out_dir = folder.final
+        result.files = [folder.final / Path(p).relative_to(stage) for p in result.files]
+        return result
+
+    return wrapper
