@@ -14,6 +14,10 @@ Examples
 'pid'
 """
 
+from .integrity import quiet_startup_interrupts as _quiet_startup
+
+_quiet_startup()  # first: Ctrl-C while the `quadsmc` command imports exits 130, no traceback
+
 from importlib.metadata import PackageNotFoundError, version as _version
 
 try:

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import os
 import time
@@ -47,12 +48,15 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
 from .plant import DISTURBANCE_CHANNELS
+from .integrity import IntegrityError, Ledger, new_run_id, sha256_file
+from .limits import (MAX_RUNS, MAX_TASKS, campaign_bytes, check_memory, format_size,
+                     simulation_bytes)
 from .results import atomic_write, git_commit
 from .scenario import Scenario, ScenarioError, _format_validation, load_scenario
 from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty
 
 __all__ = [
-    "MonteCarloConfig", "CampaignError", "CampaignResult", "RunDraws", "DEFAULT_CHUNK",
+    "MonteCarloConfig", "CampaignError", "CampaignInterrupted", "CampaignResult", "RunDraws", "DEFAULT_CHUNK",
     "montecarlo_config", "run_generator", "sample_runs", "simulate_runs", "chunk_ranges",
     "quantile", "cvar", "summarize", "CampaignPlan", "plan_campaign", "run_campaign",
     "load_campaign",
@@ -79,10 +83,18 @@ _KEYS = ("run", "controller", "channel", "metric", "value")
 _FLOAT = "%.17g"  # round-trips every float64
 _FORMAT = "quadsmc-montecarlo-1"
 _IDENTITY = ("scenario", "seed", "runs", "chunk", "controllers")
+#: Rows of :meth:`SimResult.metrics` per run, rounded up (52 today), for the memory check.
+_ROWS_PER_RUN = 64
+_log = logging.getLogger("quadsmc.campaign")
 
 
 class CampaignError(ValueError):
     """A campaign that cannot run as asked (bad options, a manifest that does not match)."""
+
+
+class CampaignInterrupted(CampaignError):
+    """The cluster was lost mid-campaign; the finished chunks are saved and ``--resume``
+    continues (the CLI exits with status 3)."""
 
 
 # -- the [montecarlo] table -------------------------------------------------------------------
@@ -577,10 +589,14 @@ class CampaignResult:
 def load_campaign(out) -> CampaignResult:
     """Read a finished campaign folder written by :func:`run_campaign`.
 
+    Every file the manifest lists is checked against its SHA-256 first.
+
     Raises
     ------
     CampaignError
         If the folder holds no finished campaign.
+    quadsmc.integrity.IntegrityError
+        If a file differs from its checksum in ``manifest.json`` (the message names it).
     """
     out = Path(out)
     try:
@@ -589,6 +605,12 @@ def load_campaign(out) -> CampaignResult:
         raise CampaignError(f"{out}: no readable manifest.json ({exc})") from None
     if manifest.get("format") != _FORMAT or manifest.get("status") != "complete":
         raise CampaignError(f"{out}: not a finished campaign (status {manifest.get('status')!r})")
+    for name, entry in manifest.get("checksums", {}).items():
+        path = out / name
+        if not path.is_file() or sha256_file(path) != entry["sha256"]:
+            raise IntegrityError(f"{path}: {'missing' if not path.is_file() else 'checksum mismatch'}"
+                                 f" (manifest.json records sha256 {entry['sha256'][:12]}…); the "
+                                 "campaign folder was changed after it was written")
     return CampaignResult(out=out, runs=_read_csv(out / "runs.csv"),
                           summary=_read_csv(out / "summary.csv"),
                           draws=_read_csv(out / "draws.csv"), manifest=manifest)
@@ -614,14 +636,43 @@ def _dask_client(scheduler: str | None, workers: int | None):
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _workers_ignore_ctrl_c():
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-    with cluster, Client(cluster) as client:
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
+    with _quiet_shutdown(), cluster, Client(cluster) as client:
         yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
                        "dask_version": dask.__version__}
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c():
+    """Start worker processes with Ctrl-C ignored: the client stops them itself, quietly
+    (a terminal sends SIGINT to the whole process group, and each worker would print its
+    traceback)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def _quiet_shutdown():
+    """Silence distributed's log while a cluster is torn down after an error or Ctrl-C."""
+    try:
+        yield
+    except BaseException:
+        for name in ("distributed", "tornado", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+        raise
 
 
 def _check_manifest(stored: dict, current: dict, path: Path):
@@ -697,9 +748,21 @@ class CampaignPlan:
         """
         out, ranges, controllers = self.out, self.ranges, list(self.controllers)
         manifest = self.manifest()
+        run_id = new_run_id()
+        ledger = Ledger(out / "chunks" / "ledger.jsonl")
         t0 = time.perf_counter()
         tasks = [(c, k) for c in controllers for k in range(len(ranges))]
-        finished = [ck for ck in tasks if _chunk_path(out, *ck).exists()]
+        finished, recomputed = [], []
+        for ck in tasks:
+            path = _chunk_path(out, *ck)
+            if not path.exists():
+                continue
+            why = ledger.check(path) or _chunk_problem(path, ck[0], ranges[ck[1]])
+            if why is None:
+                finished.append(ck)
+            else:
+                recomputed.append(path.relative_to(out).as_posix())
+                _log.warning("%s: %s; recomputing it", path, why)
         todo = [ck for ck in tasks if ck not in finished]
         total = self.runs * len(controllers)
         done = sum(len(ranges[k]) for _, k in finished)
@@ -710,16 +773,12 @@ class CampaignPlan:
             with _dask_client(self.scheduler, self.workers) as (client, cluster_info):
                 manifest.update(cluster_info)
                 _write_json(out / "manifest.json", manifest)
-                from dask.distributed import as_completed
-
                 futures = {client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
                                          seed=self.seed, config=self.config, pure=False,
                                          key=f"quadsmc-mc-{_slug(c)}-{k}"): (c, k)
                            for c, k in todo}
-                for fut in as_completed(futures):
-                    c, k = futures.pop(fut)
-                    table = fut.result()
-                    _write_csv(_chunk_path(out, c, k), table)
+                for c, k, table in self._collect(client, futures, len(tasks)):
+                    ledger.append(_write_csv(_chunk_path(out, c, k), table), run=run_id)
                     done += len(ranges[k])
                     failures += _failures(table)
                     if progress is not None:
@@ -740,11 +799,91 @@ class CampaignPlan:
                                 summary=_read_csv(out / "summary.csv"), draws=draws,
                                 manifest=manifest)
         result.plot()
-        manifest.update(status="complete", resumed_chunks=len(finished),
+        made = {"/".join(p.relative_to(out).parts): run_id
+                for p in [out / "runs.csv", out / "summary.csv", out / "draws.csv",
+                          *sorted((out / "plots").glob("*.png"))]}
+        made.update({f"chunks/{k}": e["run"] for k, e in ledger.entries().items()
+                     if (out / "chunks" / k).exists() and
+                     k in {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix()
+                           for ck in tasks}})
+        manifest.update(status="complete", run=run_id, resumed_chunks=len(finished),
+                        recomputed_chunks=recomputed,
                         wall_time_s=round(time.perf_counter() - t0, 3), failures=result.failures,
-                        files=["runs.csv", "summary.csv", "draws.csv", "plots/", "chunks/"])
+                        files=["runs.csv", "summary.csv", "draws.csv", "plots/", "chunks/"],
+                        checksums={name: {"sha256": sha256_file(out / name), "run": made[name]}
+                                   for name in sorted(made)})
         _write_json(out / "manifest.json", manifest)
         return result
+
+    def _collect(self, client, futures: dict, n_tasks: int):
+        """Yield ``(controller, chunk, table)`` as tasks finish; a lost cluster or a task that
+        killed its workers becomes :class:`CampaignInterrupted`, with how to resume."""
+        from distributed import KilledWorker
+
+        from .supervise import ClusterLost, lost_cluster_errors, supervised
+
+        lost = lost_cluster_errors()
+        saved = n_tasks - len(futures)
+
+        def stop(why):
+            return CampaignInterrupted(
+                f"{why}; {saved} of {n_tasks} chunks are saved in {self.out / 'chunks'}; run the "
+                "same command with --resume to finish the rest")
+
+        try:
+            for fut in supervised(client, list(futures)):
+                c, k = futures.pop(fut)
+                try:
+                    table = fut.result()
+                except KilledWorker:
+                    raise stop(f"chunk {k} of {c} killed its worker "
+                               "process repeatedly (out of memory? try a smaller --chunk)") from None
+                except lost as exc:
+                    raise stop(f"lost the Dask cluster ({type(exc).__name__})") from None
+                yield c, k, table
+                saved += 1
+        except ClusterLost as exc:
+            raise stop(f"lost the Dask cluster: {exc}") from None
+
+
+def _chunk_problem(path: Path, controller: str, runs: range) -> str | None:
+    """Why a chunk file that matches its checksum still cannot be used, or None."""
+    try:
+        t = _read_csv(path)
+    except (OSError, ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        return f"unreadable ({type(exc).__name__})"
+    if list(t.columns) != list(_KEYS):
+        return f"columns {list(t.columns)}; expected {list(_KEYS)}"
+    if set(t["controller"].astype(str)) != {controller} or set(t["run"].tolist()) != set(runs):
+        return f"holds other runs or controllers than runs {runs.start}-{runs.stop - 1} of {controller}"
+    return None
+
+
+def _check_size(scenario: Scenario, runs: int, chunk: int, n_ctrl: int, workers: int | None):
+    """Bounds of a campaign, before anything runs: tasks, client memory, worker memory."""
+    chunk = min(chunk, runs)
+    tasks = math.ceil(runs / chunk) * n_ctrl
+    if tasks > MAX_TASKS:
+        raise CampaignError(f"--runs {runs} / --chunk {chunk} x {n_ctrl} controller(s) = "
+                            f"{tasks:,} tasks; expected at most {MAX_TASKS:,}: use a larger --chunk")
+    check_memory(campaign_bytes(runs, n_ctrl, _ROWS_PER_RUN),
+                 f"collecting the metrics of {runs:,} runs x {n_ctrl} controller(s)",
+                 "use fewer --runs or controllers")
+    one = simulation_bytes(scenario.simulation.n_steps, chunk, signal_bytes=4 * 8)
+    procs = workers or 1
+    check_memory(one * procs, f"{procs} worker(s) each simulating a chunk of {chunk} runs x "
+                 f"{scenario.simulation.n_steps:,} steps ({format_size(one)} each)",
+                 "use a smaller --chunk (or fewer --workers)")
+
+
+def _check_folder(out: Path):
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CampaignError(f"--out {out}: cannot create it ({exc.strerror}); expected a "
+                            "writable folder") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise CampaignError(f"--out {out}: not writable; expected a writable folder")
 
 
 def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, out,
@@ -772,8 +911,9 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
     runs = runs if runs is not None else cfg.runs
     if seed is None:
         seed = cfg.seed if cfg.seed is not None else scenario.simulation.seed
-    if runs is None or runs < 1:
-        raise CampaignError(f"--runs = {runs!r}: expected an integer >= 1 (or montecarlo.runs)")
+    if runs is None or runs < 1 or runs > MAX_RUNS:
+        raise CampaignError(f"--runs = {runs!r}: expected an integer from 1 to {MAX_RUNS:,} "
+                            "(or montecarlo.runs)")
     if seed < 0:
         raise CampaignError(f"--seed = {seed!r}: expected an integer >= 0")
     if workers is not None and (workers < 1 or scheduler):
@@ -802,6 +942,8 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
         chunk = cfg.chunk or (stored or {}).get("chunk") or DEFAULT_CHUNK
     if chunk < 1:
         raise CampaignError(f"--chunk = {chunk!r}: expected an integer >= 1")
+    _check_size(scenario, runs, chunk, len(controllers), None if scheduler else (workers or os.cpu_count() or 1))
+    _check_folder(out)
     plan = CampaignPlan(scenario=scenario, config=cfg, controllers=controllers, runs=runs,
                         seed=seed, chunk=chunk, out=out, scheduler=scheduler, workers=workers,
                         stored=stored)

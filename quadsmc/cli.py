@@ -335,6 +335,10 @@ def main(argv=None):
     Exit status: 0 done, 1 a simulation diverged, 2 a user's mistake, 3 the cluster was lost
     (resumable), 130 interrupted (Ctrl-C; no partial output is left).
     """
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # end of the start-up handler
     try:
         try:
             rc = cli.main(args=argv, prog_name="quadsmc", standalone_mode=False)
@@ -350,6 +354,8 @@ def main(argv=None):
             sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         _interrupted()
+    finally:  # the outputs are complete: a late Ctrl-C during teardown changes nothing
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     if isinstance(rc, int) and rc:  # --help or a missing command
         sys.exit(rc)
 

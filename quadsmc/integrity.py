@@ -47,7 +47,7 @@ from pathlib import Path
 __all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha256_file",
            "write_checksum", "read_checksum", "verify_file", "new_run_id", "current_run",
            "OutputFolder", "folder_record", "deferred_interrupts", "check_writable",
-           "writes_folder"]
+           "writes_folder", "Ledger", "quiet_startup_interrupts"]
 
 #: The record of an output folder: which run made it and every file's checksum.
 RECORD = "run.json"
@@ -326,3 +326,91 @@ def writes_folder(fn):
         return result
 
     return wrapper
+
+
+def _exit_interrupted(*_):
+    os.write(2, b"interrupted\n")
+    os._exit(130)
+
+
+def quiet_startup_interrupts() -> None:
+    """When this process is the ``quadsmc`` command, make Ctrl-C during its imports exit
+    130 with "interrupted" instead of a traceback; :func:`quadsmc.cli.main` restores the
+    usual handling once it runs. A no-op for any other program importing quadsmc."""
+    if (Path(sys.argv[0]).name in ("quadsmc", "quadsmc.exe")
+            and threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+        signal.signal(signal.SIGINT, _exit_interrupted)
+
+
+class Ledger:
+    """An append-only record of finished files: one JSON line each, ``{"file", "sha256",
+    "size", "run"}`` (paths relative to the ledger's folder).
+
+    Appending a line is one ``write`` of a complete line followed by ``fsync``; a line cut
+    by a crash is ignored when read, so its file counts as unrecorded (and is redone).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> root = Path(tempfile.mkdtemp())
+    >>> _ = (root / "c.csv").write_text("a,b\\n1,2\\n")
+    >>> led = Ledger(root / "ledger.jsonl")
+    >>> led.append(root / "c.csv", run="r1")
+    >>> led.check(root / "c.csv") is None
+    True
+    >>> _ = (root / "c.csv").write_text("a,b\\n1,")
+    >>> led.check(root / "c.csv")[:17]
+    'checksum mismatch'
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self._entries: dict[str, dict] | None = None
+
+    def entries(self) -> dict[str, dict]:
+        """The last entry recorded per file (read once, then kept up to date)."""
+        if self._entries is None:
+            self._entries = {}
+            try:
+                lines = self.path.read_text(errors="replace").splitlines()
+            except FileNotFoundError:
+                lines = []
+            for line in lines:
+                try:
+                    e = json.loads(line)
+                    self._entries[str(e["file"])] = e
+                except (json.JSONDecodeError, KeyError, TypeError):
+                    continue  # a line cut by an interrupt: its file is simply unrecorded
+        return self._entries
+
+    def _key(self, file) -> str:
+        return Path(file).resolve().relative_to(self.path.parent.resolve()).as_posix()
+
+    def append(self, file, run: str) -> dict:
+        """Record ``file``'s checksum (computed now) as written by ``run``."""
+        entry = {"file": self._key(file), "sha256": sha256_file(file),
+                 "size": Path(file).stat().st_size, "run": run}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        try:
+            os.write(fd, (json.dumps(entry) + "\n").encode())
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        self.entries()[entry["file"]] = entry
+        return entry
+
+    def check(self, file) -> str | None:
+        """None when ``file`` matches its recorded checksum, else why not."""
+        entry = self.entries().get(self._key(file))
+        if entry is None:
+            return "no checksum recorded (interrupted before it was recorded)"
+        try:
+            actual = sha256_file(file)
+        except OSError as exc:
+            return f"unreadable ({exc.strerror})"
+        if actual != entry.get("sha256"):
+            return (f"checksum mismatch (recorded {str(entry.get('sha256'))[:12]}…, file has "
+                    f"{actual[:12]}…)")
+        return None
