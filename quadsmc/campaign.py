@@ -636,32 +636,40 @@ def _dask_client(scheduler: str | None, workers: int | None):
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
-    with warnings.catch_warnings(), _workers_ignore_ctrl_c():
+    with warnings.catch_warnings(), _ctrl_c_ignored():
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
+        # Workers ignore Ctrl-C from birth (and quadsmc.supervise.dask_setup in one the
+        # nanny restarts later): the client stops them itself.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+                               dashboard_address=None, silence_logs=logging.CRITICAL,
+                               preload=["quadsmc.supervise"])
     with _quiet_shutdown(), cluster, Client(cluster) as client:
         yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
                        "dask_version": dask.__version__}
 
 
 @contextlib.contextmanager
-def _workers_ignore_ctrl_c():
-    """Start worker processes with Ctrl-C ignored: the client stops them itself, quietly
-    (a terminal sends SIGINT to the whole process group, and each worker would print its
-    traceback)."""
+def _ctrl_c_ignored():
+    """Ignore Ctrl-C while worker processes start, so they inherit it ignored.
+
+    A terminal sends Ctrl-C to the whole process group, and each Dask worker would print its
+    tracebacks; processes started while SIGINT is ignored keep ignoring it, and the client
+    stops them itself. The price: a Ctrl-C during the cluster's start-up (2–8 s measured)
+    is not seen (blocking SIGINT instead does not help: native threads such as BLAS's take
+    it). docs/reliability.md.
+    """
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGINT, handler)
 
 
 @contextlib.contextmanager

@@ -366,9 +366,7 @@ def _interrupted():
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     click.echo("interrupted", err=True)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(130)  # skip interpreter teardown: worker pools and threads are already stopped
+    sys.exit(130)
 
 
 if __name__ == "__main__":  # pragma: no cover

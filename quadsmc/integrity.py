@@ -337,7 +337,8 @@ def quiet_startup_interrupts() -> None:
     """When this process is the ``quadsmc`` command, make Ctrl-C during its imports exit
     130 with "interrupted" instead of a traceback; :func:`quadsmc.cli.main` restores the
     usual handling once it runs. A no-op for any other program importing quadsmc."""
-    if (Path(sys.argv[0]).name in ("quadsmc", "quadsmc.exe")
+    main = getattr(sys.modules.get("__main__"), "__file__", None) or ""
+    if (Path(main).name in ("quadsmc", "quadsmc.exe")
             and threading.current_thread() is threading.main_thread()
             and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
         signal.signal(signal.SIGINT, _exit_interrupted)

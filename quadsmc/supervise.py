@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 import time
 
-__all__ = ["ClusterLost", "POLL_S", "ENV_PATIENCE", "DEFAULT_PATIENCE_S", "patience",
+__all__ = ["dask_setup", "ClusterLost", "POLL_S", "ENV_PATIENCE", "DEFAULT_PATIENCE_S", "patience",
            "supervised", "lost_cluster_errors"]
 
 #: Seconds between checks of the cluster while no task finishes.
@@ -106,3 +106,16 @@ def supervised(client, futures, *, wait_s: float | None = None):
         elif time.monotonic() - seen_worker > wait_s:
             raise ClusterLost(f"no Dask worker connected for {wait_s:g} s "
                               f"({ENV_PATIENCE} sets how long to wait)")
+
+
+def dask_setup(worker) -> None:
+    """Dask preload hook (``preload=["quadsmc.supervise"]``): the worker ignores Ctrl-C.
+
+    A terminal sends Ctrl-C to the whole process group; a worker of an embedded cluster
+    would print its tracebacks, while the client already stops it (and the cluster) itself.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
