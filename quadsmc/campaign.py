@@ -629,10 +629,11 @@ def _dask_client(scheduler: str | None, workers: int | None):
                             "installed; install it with: pip install 'quadsmc[dask]'") from None
     if scheduler:
         try:
-            client = Client(scheduler, timeout="20s")
+            with _quiet_shutdown():
+                client = Client(scheduler, timeout="20s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise CampaignError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        with client:
+        with _quiet_shutdown(), client:
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
@@ -674,13 +675,18 @@ def _ctrl_c_ignored():
 
 @contextlib.contextmanager
 def _quiet_shutdown():
-    """Silence distributed's log while a cluster is torn down after an error or Ctrl-C."""
+    """Silence distributed's own log while the campaign holds a client: a lost scheduler or
+    worker is reported once, by :class:`CampaignInterrupted`, not as logged tracebacks."""
+    loggers = [logging.getLogger(n) for n in ["distributed", "tornado", "asyncio", *(
+        n for n in logging.root.manager.loggerDict if n.startswith("distributed."))]]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
     try:
         yield
-    except BaseException:
-        for name in ("distributed", "tornado", "asyncio"):
-            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
-        raise
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
 
 
 def _check_manifest(stored: dict, current: dict, path: Path):
