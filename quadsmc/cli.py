@@ -337,8 +337,10 @@ def main(argv=None):
     """
     import signal
 
+    from .integrity import interrupted, remember_interrupts
+
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.default_int_handler)  # end of the start-up handler
+        remember_interrupts()  # replaces the start-up handler
     try:
         try:
             rc = cli.main(args=argv, prog_name="quadsmc", standalone_mode=False)
@@ -356,6 +358,8 @@ def main(argv=None):
         _interrupted()
     finally:  # the outputs are complete: a late Ctrl-C during teardown changes nothing
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if interrupted():  # a Ctrl-C that a library swallowed still ends as one
+        _interrupted()
     if isinstance(rc, int) and rc:  # --help or a missing command
         sys.exit(rc)
 
@@ -366,7 +370,14 @@ def _interrupted():
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     click.echo("interrupted", err=True)
-    sys.exit(130)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # Exit now: outputs are already cleaned up, and a normal teardown can take a late
+    # signal (Python restores SIGINT's default while finalizing) and die of it instead.
+    from multiprocessing import util
+
+    util._exit_function()  # multiprocessing's own atexit: releases what pools registered
+    os._exit(130)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -47,7 +47,8 @@ from pathlib import Path
 __all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha256_file",
            "write_checksum", "read_checksum", "verify_file", "new_run_id", "current_run",
            "OutputFolder", "folder_record", "deferred_interrupts", "check_writable",
-           "writes_folder", "Ledger", "quiet_startup_interrupts"]
+           "writes_folder", "Ledger", "quiet_startup_interrupts", "remember_interrupts",
+           "interrupted"]
 
 #: The record of an output folder: which run made it and every file's checksum.
 RECORD = "run.json"
@@ -244,7 +245,10 @@ class OutputFolder:
         from .results import atomic_write, git_commit
 
         stage, final = self.stage, self.final
-        new = [f for f in _files(stage)]
+        if interrupted():  # a Ctrl-C some library swallowed: never publish that run
+            self.abort()
+            raise KeyboardInterrupt
+        new = _files(stage)
         files = {f: {"sha256": sha256_file(stage / f), "size": (stage / f).stat().st_size,
                      "run": self.run} for f in new}
         record = {"format": _FORMAT, "run": self.run, "command": self.command,
@@ -326,6 +330,38 @@ def writes_folder(fn):
         return result
 
     return wrapper
+
+
+_seen_interrupts: list[int] = []
+
+
+def _remembering_handler(signum, frame):
+    _seen_interrupts.append(signum)
+    raise KeyboardInterrupt
+
+
+def remember_interrupts() -> None:
+    """Make Ctrl-C raise KeyboardInterrupt *and* remember that it happened.
+
+    Some libraries swallow a KeyboardInterrupt raised inside their callbacks (llvmlite's
+    ctypes callbacks while numba compiles print "Exception ignored" and carry on). With this
+    handler the interrupt is not lost: :meth:`OutputFolder.commit` refuses to publish a run
+    that was interrupted, and :func:`interrupted` tells the CLI to exit 130.
+    """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _remembering_handler)
+        default = sys.unraisablehook
+
+        def hook(unraisable):  # remembered above: no "Exception ignored" traceback for it
+            if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+                default(unraisable)
+
+        sys.unraisablehook = hook
+
+
+def interrupted() -> bool:
+    """True once a Ctrl-C was seen by the :func:`remember_interrupts` handler."""
+    return bool(_seen_interrupts)
 
 
 def _exit_interrupted(*_):
