@@ -310,6 +310,21 @@ def test_ctrl_c_on_simulate_exits_130_and_leaves_nothing(tmp_path):
     assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
 
 
+def test_a_swallowed_ctrl_c_still_stops_publication(tmp_path, monkeypatch):
+    """What llvmlite does to a KeyboardInterrupt raised in its callback while numba compiles."""
+    from quadsmc import integrity
+
+    monkeypatch.setattr(integrity, "_seen_interrupts", [])
+    try:
+        integrity._remembering_handler(signal.SIGINT, None)
+    except KeyboardInterrupt:
+        pass  # swallowed, "Exception ignored"
+    with pytest.raises(KeyboardInterrupt):
+        with OutputFolder(tmp_path / "o") as stage:
+            (stage / "results.h5").write_text("made after the interrupt")
+    assert not (tmp_path / "o").exists() and not list(tmp_path.iterdir())
+
+
 # -- 2 + 4 + 7. campaigns: damaged chunks, lost workers --------------------------------------
 MC = ('name = "mc"\n[simulation]\nduration = 0.05\ndt = 0.001\n'
       "[montecarlo.uncertainty]\ndelta = 0.2\n")
