@@ -41,6 +41,8 @@ from .campaign import CampaignResult, load_campaign, run_campaign
 from .paper import run_study
 from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
+from .limits import ResourceLimitError, memory_budget
+from .integrity import IntegrityError, OutputFolder
 from . import metrics
 
 __all__ = [
@@ -53,4 +55,5 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
+    "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
 ]

@@ -393,7 +393,8 @@ class Ledger:
     >>> root = Path(tempfile.mkdtemp())
     >>> _ = (root / "c.csv").write_text("a,b\\n1,2\\n")
     >>> led = Ledger(root / "ledger.jsonl")
-    >>> led.append(root / "c.csv", run="r1")
+    >>> led.append(root / "c.csv", run="r1")["size"]
+    8
     >>> led.check(root / "c.csv") is None
     True
     >>> _ = (root / "c.csv").write_text("a,b\\n1,")

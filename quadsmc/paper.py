@@ -109,13 +109,15 @@ def tuned_gains(part: str, kind: str, gains_dir: Path | None = None) -> tuple[di
     ValueError
         If the file is missing or unreadable (the CLI exits with status 2).
     """
+    from .limits import read_input_file
+
     path = (gains_dir or _gains_dir()) / f"{part}.toml"
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
+    if not path.exists():
         raise ValueError(f"--gains tuned: {path} is missing; expected the tuned gains of "
-                         f"{part!r} (run the tuner first, or use --gains paper)") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+                         f"{part!r} (run the tuner first, or use --gains paper)")
+    try:
+        data = tomllib.loads(read_input_file(path, "--gains tuned: gains file"))
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ValueError(f"--gains tuned: {path}: cannot read ({exc})") from None
     ctrl = data.get("controller")
     if isinstance(ctrl, dict):
