@@ -586,6 +586,19 @@ class CampaignResult:
                                   controllers=self.manifest["controllers"])
 
 
+def _read_manifest(path: Path) -> dict:
+    """A campaign's manifest.json as a dict, or CampaignError naming the file and the cause."""
+    from .limits import InputFileError, read_input_file
+
+    try:
+        manifest = json.loads(read_input_file(path, "manifest", limit=64 << 20))
+    except (InputFileError, ValueError, RecursionError) as exc:
+        raise CampaignError(f"{path}: unreadable ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise CampaignError(f"{path}: not a quadsmc Monte Carlo manifest; expected a JSON object")
+    return manifest
+
+
 def load_campaign(out) -> CampaignResult:
     """Read a finished campaign folder written by :func:`run_campaign`.
 
@@ -599,10 +612,7 @@ def load_campaign(out) -> CampaignResult:
         If a file differs from its checksum in ``manifest.json`` (the message names it).
     """
     out = Path(out)
-    try:
-        manifest = json.loads((out / "manifest.json").read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CampaignError(f"{out}: no readable manifest.json ({exc})") from None
+    manifest = _read_manifest(out / "manifest.json")
     if manifest.get("format") != _FORMAT or manifest.get("status") != "complete":
         raise CampaignError(f"{out}: not a finished campaign (status {manifest.get('status')!r})")
     for name, entry in manifest.get("checksums", {}).items():
@@ -945,10 +955,7 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
         if not resume:
             raise CampaignError(f"--out {out}: already holds a campaign (manifest.json); pass "
                                 "--resume to continue it, or choose another folder")
-        try:
-            stored = json.loads(mpath.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise CampaignError(f"{mpath}: unreadable ({exc})") from None
+        stored = _read_manifest(mpath)
     elif any((out / "chunks").glob("*/chunk-*.csv")):
         raise CampaignError(f"--out {out}: holds chunk files but no manifest.json, so they "
                             "cannot be checked; remove them or choose another folder")

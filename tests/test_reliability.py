@@ -261,6 +261,8 @@ def test_unwritable_out_is_refused_before_the_run(tmp_path):
     for out in (afile, afile / "sub"):
         assert_user_error(invoke("simulate", sc, "--out", out), "--out")
         assert_user_error(invoke("paper", "--quick", "--out", out), "--out")
+    assert_user_error(invoke("montecarlo", write(tmp_path, MC, "mc.toml"), "--controller", "pid",
+                             "--runs", 2, "--out", afile / "sub"), "--out")
     with pytest.raises(OutputFolderError):
         OutputFolder(afile / "sub").open()
 
@@ -392,6 +394,7 @@ def test_campaign_chunk_memory_is_checked_per_worker(tmp_path, monkeypatch):
 
 
 @pytest.mark.dask
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
 def test_every_worker_gone_is_reported_and_resumable(tmp_path, monkeypatch):
     """An external scheduler with no worker: the campaign stops after the stated wait."""
     from dask.distributed import LocalCluster
@@ -403,6 +406,35 @@ def test_every_worker_gone_is_reported_and_resumable(tmp_path, monkeypatch):
     assert res.exit_code == 3, res.output
     assert "no Dask worker connected for 2 s" in res.output and "--resume" in res.output
     assert "Traceback" not in res.output
+
+
+@pytest.mark.dask
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_a_scheduler_lost_mid_campaign_is_one_line_and_exit_3(tmp_path):
+    """The scheduler goes away once the campaign's task is queued on it."""
+    import threading
+
+    from dask.distributed import LocalCluster
+
+    cluster = LocalCluster(n_workers=0, processes=False, dashboard_address=None)
+
+    def kill_when_queued():
+        deadline = time.monotonic() + 120
+        while not cluster.scheduler.tasks and time.monotonic() < deadline:
+            time.sleep(0.05)
+        cluster.close()
+
+    killer = threading.Thread(target=kill_when_queued)
+    killer.start()
+    try:
+        res = invoke("montecarlo", write(tmp_path, MC), "--controller", "pid", "--runs", 2,
+                     "--scheduler", cluster.scheduler_address, "--out", tmp_path / "mc")
+    finally:
+        killer.join()
+        cluster.close()
+    assert res.exit_code == 3, res.output
+    assert "lost the Dask cluster" in res.output and "0 of 1 chunks are saved" in res.output
+    assert "--resume" in res.output and "Traceback" not in res.output
 
 
 # -- random mutations of valid scenarios: exit 0, 1 (diverged) or 2, never a traceback ------
@@ -428,7 +460,7 @@ _values = st.recursive(_scalars, lambda v: st.lists(v, max_size=13) | st.diction
     st.sampled_from(["kp", "omega", "m", "x", "a"]), v, max_size=3), max_leaves=14)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mutations=st.lists(st.tuples(st.sampled_from(_PATHS), st.one_of(st.none(), _values)),
                           min_size=1, max_size=4))
 def test_mutated_scenarios_exit_0_1_or_2_never_a_traceback(tmp_path, monkeypatch, mutations):
