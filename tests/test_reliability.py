@@ -332,13 +332,23 @@ MC = ('name = "mc"\n[simulation]\nduration = 0.05\ndt = 0.001\n'
       "[montecarlo.uncertainty]\ndelta = 0.2\n")
 
 
-def _mc(sc, out, *extra):
-    return invoke("montecarlo", sc, "--controller", "pid", "--runs", 6, "--chunk", 2,
-                  "--workers", 1, "--out", out, *extra)
+@pytest.fixture
+def threaded_cluster():
+    """One in-process worker thread: cheaper to start than worker processes."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        yield cluster.scheduler_address
 
 
 @pytest.mark.dask
-def test_resume_recomputes_damaged_chunks_and_says_so(tmp_path, caplog):
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_resume_recomputes_damaged_chunks_and_says_so(tmp_path, caplog, threaded_cluster):
+    def _mc(sc, out, *extra):
+        return invoke("montecarlo", sc, "--controller", "pid", "--runs", 6, "--chunk", 2,
+                      "--scheduler", threaded_cluster, "--out", out, *extra)
+
     sc = write(tmp_path, MC)
     out = tmp_path / "mc"
     assert _mc(sc, out).exit_code == 0
