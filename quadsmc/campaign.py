@@ -48,7 +48,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
 from .plant import DISTURBANCE_CHANNELS
-from .integrity import IntegrityError, Ledger, new_run_id, sha256_file
+from .integrity import IntegrityError, Ledger, interrupted, new_run_id, sha256_file
 from .limits import (MAX_RUNS, MAX_TASKS, campaign_bytes, check_memory, format_size,
                      simulation_bytes)
 from .results import atomic_write, git_commit
@@ -647,40 +647,54 @@ def _dask_client(scheduler: str | None, workers: int | None):
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
-    with warnings.catch_warnings(), _ctrl_c_ignored():
+    with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_shutdown():
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
-        # Workers ignore Ctrl-C from birth (and quadsmc.supervise.dask_setup in one the
-        # nanny restarts later): the client stops them itself.
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL,
-                               preload=["quadsmc.supervise"])
+        # Workers ignore Ctrl-C from birth: the client stops them itself.
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.CRITICAL,
+                                   preload=["quadsmc.supervise"])
+        except Exception:
+            if interrupted():  # distributed turns a Ctrl-C during start-up into RuntimeError
+                raise KeyboardInterrupt from None
+            raise
     with _quiet_shutdown(), cluster, Client(cluster) as client:
         yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
                        "dask_version": dask.__version__}
 
 
 @contextlib.contextmanager
-def _ctrl_c_ignored():
-    """Ignore Ctrl-C while worker processes start, so they inherit it ignored.
+def _workers_ignore_ctrl_c():
+    """Spawn worker processes that ignore Ctrl-C from their first instruction.
 
     A terminal sends Ctrl-C to the whole process group, and each Dask worker would print its
-    tracebacks; processes started while SIGINT is ignored keep ignoring it, and the client
-    stops them itself. The price: a Ctrl-C during the cluster's start-up (2–8 s measured)
-    is not seen (blocking SIGINT instead does not help: native threads such as BLAS's take
-    it). docs/reliability.md.
+    tracebacks; the client stops them itself. A process started with SIGINT ignored keeps
+    ignoring it (Python installs its handler only over the default), so the workers are
+    spawned through ``/bin/sh -c "trap '' INT; exec python …"``; this process keeps its own
+    handler, so no Ctrl-C meant for it is lost. A worker the nanny restarts later is covered
+    by :func:`quadsmc.supervise.dask_setup`. docs/reliability.md.
     """
-    import signal
-    import threading
+    import multiprocessing
+    import shlex
+    import stat
+    import tempfile
+    from multiprocessing import spawn
 
-    if threading.current_thread() is not threading.main_thread():
+    if not os.path.exists("/bin/sh"):
         yield
         return
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, handler)
+    previous = spawn.get_executable()
+    with tempfile.TemporaryDirectory(prefix="quadsmc-") as tmp:
+        launcher = Path(tmp) / "python"
+        python = shlex.quote(os.fsdecode(previous))
+        launcher.write_text(f"#!/bin/sh\ntrap '' INT\nexec {python} \"$@\"\n")
+        launcher.chmod(stat.S_IRWXU)
+        multiprocessing.set_executable(str(launcher))
+        try:
+            yield
+        finally:
+            multiprocessing.set_executable(previous)
 
 
 @contextlib.contextmanager

@@ -368,7 +368,10 @@ def _interrupted():
     """Ctrl-C: say so, exit 130, and stop a second Ctrl-C from printing a traceback."""
     import signal
 
+    import logging
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.disable(logging.CRITICAL)  # e.g. asyncio's "Task exception was never retrieved"
     click.echo("interrupted", err=True)
     sys.stdout.flush()
     sys.stderr.flush()

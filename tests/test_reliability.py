@@ -312,6 +312,17 @@ def test_ctrl_c_on_simulate_exits_130_and_leaves_nothing(tmp_path):
     assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
 
 
+@pytest.mark.dask
+def test_ctrl_c_on_montecarlo_is_one_line_and_stops_the_workers(tmp_path):
+    """Once the embedded cluster runs (its manifest is written), Ctrl-C to the process group."""
+    write(tmp_path, MC.replace("0.05", "5"), "mc.toml")
+    rc, err = _interrupt_when(["montecarlo", "mc.toml", "--controller", "pid", "--runs", "4",
+                               "--chunk", "1", "--workers", "2", "--out", "mc"],
+                              lambda: (tmp_path / "mc" / "manifest.json").exists(), tmp_path)
+    assert rc == 130 and err.strip() == "interrupted", err  # no worker tracebacks
+    assert not (tmp_path / "mc" / "runs.csv").exists()
+
+
 def test_a_swallowed_ctrl_c_still_stops_publication(tmp_path, monkeypatch):
     """What llvmlite does to a KeyboardInterrupt raised in its callback while numba compiles."""
     from quadsmc import integrity
