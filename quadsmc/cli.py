@@ -201,10 +201,13 @@ def tune(scenario, controller_name, budget, seed, out_file):
     from .tuning import tune as run_tune
     from .tuning import tuning_problem, write_gains
 
+    from .integrity import check_writable
+
+    out_file = out_file or Path("gains") / f"{controller_name}.toml"
     with user_input():
         sc = load_scenario(scenario)
         tuning_problem(controller_name)
-    out_file = out_file or Path("gains") / f"{controller_name}.toml"
+        check_writable(out_file.parent)  # before the tuning runs, not after
     command = (f"quadsmc tune {scenario} --controller {controller_name} --budget {budget} "
                f"--seed {seed} --out {out_file}")
     with _progress("tune") as bar:
@@ -327,6 +330,22 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
                   *(f"{r[c]:.4g}" for c in ("mean", "p50", "p95", "cvar95", "failure_rate")))
     console.print(t)
     console.print(f"wrote {out_dir}/runs.csv, summary.csv, draws.csv, plots/, manifest.json")
+
+
+@cli.command()
+@click.argument("folder", type=click.Path(path_type=Path))
+def verify(folder):
+    """Check every file of an output FOLDER (run.json) or campaign (manifest.json) against its
+    recorded SHA-256; exit 2 and name each file that differs."""
+    from .integrity import verify_folder
+
+    with user_input():
+        checked, problems = verify_folder(folder)
+    for line in problems:
+        click.echo(f"{folder}: {line}", err=True)
+    if problems:
+        raise UsageFailure(f"{folder}: {len(problems)} of {checked} files fail their checksum")
+    click.echo(f"{folder}: {checked} files match their recorded SHA-256")
 
 
 def main(argv=None):

@@ -48,7 +48,7 @@ __all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha25
            "write_checksum", "read_checksum", "verify_file", "new_run_id", "current_run",
            "OutputFolder", "folder_record", "deferred_interrupts", "check_writable",
            "writes_folder", "Ledger", "quiet_startup_interrupts", "remember_interrupts",
-           "interrupted"]
+           "interrupted", "verify_folder"]
 
 #: The record of an output folder: which run made it and every file's checksum.
 RECORD = "run.json"
@@ -225,6 +225,11 @@ class OutputFolder:
         where = f"--out {final}"
         if final.exists() and not final.is_dir():
             raise OutputFolderError(f"{where}: is a file; expected a folder")
+        for up in final.parents:
+            if up.exists():
+                if not up.is_dir():
+                    raise OutputFolderError(f"{where}: {up} is a file; expected a folder path")
+                break
         try:
             final.parent.mkdir(parents=True, exist_ok=True)
             self.stage = final.parent / f".{final.name}.partial-{self.run}"
@@ -452,3 +457,42 @@ class Ledger:
             return (f"checksum mismatch (recorded {str(entry.get('sha256'))[:12]}…, file has "
                     f"{actual[:12]}…)")
         return None
+
+
+def verify_folder(folder) -> tuple[int, list[str]]:
+    """Check the files an output folder (``run.json``) or a campaign (``manifest.json``) lists.
+
+    Returns
+    -------
+    checked : int
+        Number of files listed.
+    problems : list of str
+        One line per file that is missing or differs (empty when all match).
+
+    Raises
+    ------
+    IntegrityError
+        The folder has neither record, or it is marked incomplete.
+    """
+    folder = Path(folder)
+    if (folder / INCOMPLETE).exists():
+        raise IntegrityError(f"{folder}: marked incomplete (a run was interrupted while "
+                             "writing it); run it again")
+    if (folder / RECORD).exists():
+        files = folder_record(folder).get("files", {})
+    elif (folder / "manifest.json").is_file():
+        try:
+            files = json.loads((folder / "manifest.json").read_text()).get("checksums", {})
+        except (OSError, ValueError, AttributeError) as exc:
+            raise IntegrityError(f"{folder}/manifest.json: unreadable ({exc})") from None
+    else:
+        raise IntegrityError(f"{folder}: no {RECORD} or manifest.json; expected a folder "
+                             "written by quadsmc")
+    problems = []
+    for name, entry in sorted(files.items()):
+        path = folder / name
+        if not path.is_file():
+            problems.append(f"{name}: missing")
+        elif sha256_file(path) != entry.get("sha256"):
+            problems.append(f"{name}: checksum mismatch (changed or damaged)")
+    return len(files), problems

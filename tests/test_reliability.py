@@ -263,6 +263,8 @@ def test_unwritable_out_is_refused_before_the_run(tmp_path):
         assert_user_error(invoke("paper", "--quick", "--out", out), "--out")
     assert_user_error(invoke("montecarlo", write(tmp_path, MC, "mc.toml"), "--controller", "pid",
                              "--runs", 2, "--out", afile / "sub"), "--out")
+    assert_user_error(invoke("tune", sc, "--controller", "pid-att", "--out", afile / "g.toml"),
+                      f"{afile}: is a file")
     with pytest.raises(OutputFolderError):
         OutputFolder(afile / "sub").open()
 
@@ -286,6 +288,11 @@ def test_simulate_output_records_its_run(tmp_path):
     assert set(rec["files"]) == {"results.h5", "results.h5.sha256", "metrics.csv", "run.png"}
     assert rec["run"] in res.output
     assert verify_file(out / "results.h5")
+    res = invoke("verify", out)
+    assert res.exit_code == 0 and "4 files match" in res.output, res.output
+    with open(out / "metrics.csv", "a") as f:
+        f.write("1")
+    assert_user_error(invoke("verify", out), "1 of 4 files fail their checksum")
 
 
 # -- 5. Ctrl-C -------------------------------------------------------------------------------
