@@ -3,7 +3,8 @@
 The data flow reads top-down: a :class:`Scenario` (``load_scenario``) names a vehicle
 (:class:`QuadParams`), references, disturbances and a controller (``make_controller``);
 :func:`simulate` runs plant and controller and returns a :class:`SimResult`, whose
-``metrics()`` table and ``plot()`` figure are what the reports are built from.
+``metrics()`` table and files are what the reports (``quadsmc.report``, e.g.
+``plot_run``) are built from.
 
 Examples
 --------
@@ -14,12 +15,7 @@ Examples
 'pid'
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
-
-try:
-    __version__ = _version("quadsmc")
-except PackageNotFoundError:  # running from a source tree without installing
-    __version__ = "0+unknown"
+from ._version import __version__ as __version__
 
 from .vehicles import *  # noqa: F401,F403
 from .vehicles import __all__ as _vehicles_all

@@ -674,7 +674,7 @@ class CampaignPlan:
 
     def manifest(self) -> dict:
         """The manifest's identity and provenance (before the run adds cluster and timing)."""
-        from . import __version__
+        from ._version import __version__
 
         return _jsonable({
             "format": _FORMAT, "status": "running", "scenario": self.scenario.to_dict(),

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from . import __version__
+from ._version import __version__
 
 __all__ = ["main", "cli"]
 
@@ -107,10 +107,11 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
             res = run(sc, ctrl, batch=batch, params=params, progress=report)
     res.save(out_dir / "results.h5")
     table = res.metrics()
+    from .report.figures import plot_run
     from .results import atomic_write
 
     atomic_write(out_dir / "metrics.csv", lambda p: table.to_csv(p, index=False))
-    res.plot(out_dir / "run", member=0)
+    plot_run(res, out_dir / "run", member=0)
     console = Console()
     console.print(f"[bold]{sc.name}[/] / {ctrl.name}: {res.message}")
     _print_summary(console, table)
@@ -202,7 +203,8 @@ def paper(out_dir, quick, gains, workers):
     from rich.console import Console
     from rich.table import Table
 
-    from .paper import PAIRINGS, gain_sources, run_study, unavailable_pairings
+    from .paper import gain_sources, run_study, unavailable_pairings
+    from .report.claims import PAIRINGS
     from .report.claims import summary_rows
 
     t0 = time.perf_counter()

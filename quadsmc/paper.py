@@ -31,37 +31,21 @@ from collections.abc import Callable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 
-from .report.claims import (ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, ClaimResult,
-                            ClaimRules, claims_markdown, evaluate_claims)
+from .report.claims import (PAIRINGS, ClaimResult, ClaimRules, claims_markdown, evaluate_claims,
+                            pairing_parts)
+from .report.tables import headline_tables, tables_markdown
 
-__all__ = ["VARIANTS", "PROPOSED", "PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
-           "study_scenarios", "pairing_parts", "unavailable_pairings", "gain_sources",
-           "tuned_gains", "run_study", "headline_tables", "tables_markdown"]
+__all__ = ["VARIANTS", "QUICK_DURATION", "GAIN_MODES", "StudyResult", "study_scenarios",
+           "unavailable_pairings", "gain_sources", "tuned_gains", "run_study", "provenance"]
 
 #: The scenario variants of SPEC §10, in report order.
 VARIANTS = ("paper-literal", "paper-shaped", "paper-xy-strong")
-#: The paper's pairing (position + attitude).
-PROPOSED = "nn-bftsmc+nn-fismc"
-#: The five distinct pairings of the two comparisons, proposed first.
-PAIRINGS = tuple(dict.fromkeys([*ATTITUDE_PAIRINGS.values(), *POSITION_PAIRINGS.values()]))
 #: Run length of ``--quick``, s.
 QUICK_DURATION = 4.0
 #: ``--gains``: the controllers' defaults (paper gains for the paper's laws) or the tuned files.
 GAIN_MODES = ("paper", "tuned")
 #: The controller signals kept in memory for the figures and metrics (results files keep all).
 _KEEP_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited")
-
-
-def pairing_parts(pairing: str) -> tuple[str, str]:
-    """``(position, attitude)`` names of a pairing ``POSITION+ATTITUDE``."""
-    pos, _, att = pairing.partition("+")
-    return pos, att
-
-
-def label(pairing: str) -> str:
-    """Display name of a pairing, e.g. ``NN-BFTSMC + FSMC``."""
-    pos, att = pairing_parts(pairing)
-    return f"{DISPLAY.get(pos, pos)} + {DISPLAY.get(att, att)}"
 
 
 def study_scenarios(duration: float | None = None):
@@ -206,6 +190,8 @@ class StudyResult:
     wall_time : float
         Wall time of the whole study, s (``sim_times``: per pairing, inside its worker).
     files : list of Path
+    provenance : dict
+        Version, commit, gains and run settings (:func:`provenance`), what the reports show.
     """
 
     out_dir: Path
@@ -220,6 +206,7 @@ class StudyResult:
     wall_time: float = math.nan
     sim_times: dict = dataclasses.field(default_factory=dict)
     files: list = dataclasses.field(default_factory=list)
+    provenance: dict = dataclasses.field(default_factory=dict)
 
 
 def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path]:
@@ -397,6 +384,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
                         unavailable=unavailable, metrics=metrics, claims=claims, gains=gains,
                         gain_source=source, duration=base[0].simulation.duration,
                         sim_times=sim_times, files=files)
+    study.provenance = provenance(study)
     header = _claims_header(study)
     text = claims_markdown(claims, study.variants, header=header)
     files.append(atomic_write(out_dir / "claims.md", lambda path: Path(path).write_text(text)))
@@ -410,7 +398,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
 
 def provenance(study: StudyResult) -> dict[str, str]:
     """Version, commit, gains and run settings of a study, for the reports."""
-    from . import __version__
+    from ._version import __version__
     from .results import git_commit
 
     return {
@@ -424,88 +412,6 @@ def provenance(study: StudyResult) -> dict[str, str]:
 
 
 def _claims_header(study: StudyResult) -> str:
-    prov = provenance(study)
-    lines = [f"- {k}: {v}" for k, v in prov.items()]
+    lines = [f"- {k}: {v}" for k, v in study.provenance.items()]
     lines += [f"- gains of {c}: {s}" for c, s in study.gain_source.items()]
     return "\n".join(lines)
-
-
-# -- headline tables ---------------------------------------------------------------------------
-
-def _cell(v: float, fmt: str = ".3g", scale: float = 1.0) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "—"
-    if math.isinf(v):
-        return "never"
-    return format(v * scale, fmt)
-
-
-def headline_tables(metrics, unavailable: Mapping[str, str] | None = None):
-    """Headline metrics of one variant as tables ``(title, header, rows)`` of strings.
-
-    Tables: the attitude/altitude comparison, the position comparison, inputs and
-    feasibility of all pairings. A pairing that did not run has one "not available" row.
-    """
-    unavailable = dict(unavailable or {})
-    val: dict[tuple[str, str, str], float] = {}
-    for c, ch, m, v in zip(metrics["controller"], metrics["channel"], metrics["metric"],
-                           metrics["value"]):
-        val[(c, ch, m)] = float(v)
-
-    def row(name, pairing, cells):
-        if pairing in unavailable or not any(k[0] == pairing for k in val):
-            why = unavailable.get(pairing, "not available")
-            return [name, why] + [""] * (len(cells) - 1)
-        return [name] + [_cell(val.get((pairing, ch, m), math.nan), *rest)
-                         for ch, m, *rest in cells]
-
-    att_cells = ([(ch, "rmse") for ch in ("z", "phi", "theta", "psi")]
-                 + [(ch, "sse") for ch in ("z", "phi", "theta", "psi")]
-                 + [(ch, "peak_after_2s") for ch in ("phi", "theta")])
-    att_header = ["attitude law", "RMSE z [m]", "RMSE φ [rad]", "RMSE θ [rad]", "RMSE ψ [rad]",
-                  "SSE z [m]", "SSE φ [rad]", "SSE θ [rad]", "SSE ψ [rad]",
-                  "peak φ after 2 s [rad]", "peak θ after 2 s [rad]"]
-    att_rows = [row(DISPLAY[law], p, att_cells) for law, p in ATTITUDE_PAIRINGS.items()]
-
-    pos_cells = [(ch, m) for m in ("rise_time", "settling_time", "overshoot") for ch in ("x", "y")]
-    pos_cells += [(ch, m) for m in ("rmse", "sse", "itae") for ch in ("x", "y")]
-    pos_header = ["position law", "rise x [s]", "rise y [s]", "settling x [s]", "settling y [s]",
-                  "overshoot x [%]", "overshoot y [%]", "RMSE x [m]", "RMSE y [m]",
-                  "SSE x [m]", "SSE y [m]", "ITAE x [m·s²]", "ITAE y [m·s²]"]
-    pos_rows = [row(DISPLAY[law], p, pos_cells) for law, p in POSITION_PAIRINGS.items()]
-
-    in_cells = [(u, "effort") for u in ("u1", "u2", "u3", "u4")]
-    in_cells += [(u, "chattering") for u in ("u1", "u2", "u3", "u4")]
-    in_cells += [("u1", "peak_u"), ("all", "infeasible_fraction", ".1f", 100.0),
-                 ("all", "tilt_limited_fraction", ".1f", 100.0)]
-    in_header = ["pairing", "effort u1 [N²s]", "effort u2 [N²s]", "effort u3 [N²s]",
-                 "effort u4 [N²m²s]", "chattering u1 [N]", "chattering u2 [N]",
-                 "chattering u3 [N]", "chattering u4 [N·m]", "peak u1 [N]", "infeasible [%]",
-                 "tilt-limited [%]", "diverged"]
-    in_rows = []
-    for p in PAIRINGS:
-        r = row(label(p), p, in_cells + [("all", "diverged")])
-        if len(r) > 2 and r[1] != unavailable.get(p, "not available"):
-            d = val.get((p, "all", "diverged"), 0.0)
-            r[-1] = f"yes, at {val.get((p, 'all', 'diverged_at'), math.nan):.3g} s" if d > 0 else "no"
-        in_rows.append(r)
-    return [
-        ("Attitude/altitude comparison (each under the NN-BFTSMC outer loop)", att_header, att_rows),
-        ("Position comparison (each over the NN-FISMC inner loop)", pos_header, pos_rows),
-        ("Inputs and feasibility (all pairings, position + attitude)", in_header, in_rows),
-    ]
-
-
-def tables_markdown(tables) -> str:
-    """Markdown of :func:`headline_tables`."""
-    out = []
-    for title, header, rows in tables:
-        out += [f"## {title}", "", "| " + " | ".join(header) + " |",
-                "|" + "---|" * len(header)]
-        out += ["| " + " | ".join(r) + " |" for r in rows]
-        out.append("")
-    out.append("RMSE, SSE (mean |e| over the last 2 s), peak |e| after 2 s, ITAE = ∫t|e|dt; rise "
-               "10→90 % and settling (2 % band) of the x, y steps; roll/pitch errors against the "
-               "filtered commands (SPEC §11). \"never\": the 90 % level or the band is never "
-               "reached; \"—\": no value (diverged run).")
-    return "\n".join(out) + "\n"

@@ -8,15 +8,32 @@ control grid before a run, so the control loop only indexes arrays.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from .controllers.base import Track
 from .expressions import Expression, parse_channels
 
-__all__ = ["REF_CHANNELS", "Reference", "prefilter"]
+__all__ = ["REF_CHANNELS", "Track", "Reference", "prefilter"]
 
 REF_CHANNELS = ("x", "y", "z", "psi")
+
+
+class Track(NamedTuple):
+    """Desired values and their first two time derivatives, each ``(B, n)`` (or broadcastable).
+
+    For a vehicle controller ``n = 4`` in the order ``[x, y, z, ψ]``; for
+    :meth:`AttitudeController.thrust` ``n = 1`` (``[z]``); for
+    :meth:`AttitudeController.moments` ``n = 3`` (``[φ, θ, ψ]``).
+    """
+
+    r: np.ndarray
+    dr: np.ndarray
+    ddr: np.ndarray
+
+    def select(self, idx) -> "Track":
+        """The channels ``idx`` of every field."""
+        return Track(self.r[..., idx], self.dr[..., idx], self.ddr[..., idx])
 
 
 def prefilter(t, r, omega, y0=None):

@@ -38,7 +38,7 @@ def git_commit() -> str | None:
 
 def run_metadata(scenario, controller, params, *, seed, batch) -> dict:
     """What a result carries about how it was made."""
-    from . import __version__
+    from ._version import __version__
 
     return {
         "scenario": scenario.to_dict(),
@@ -251,12 +251,6 @@ class SimResult:
         for i, ch in enumerate(("x", "y", "z", "psi")):
             data[f"{ch}_ref"] = self.ref.r[:, i]
         return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
-
-    def plot(self, path=None, member: int = 0):
-        """Figure of states and inputs (drawn by :mod:`quadsmc.report.figures`)."""
-        from .report.figures import plot_run
-
-        return plot_run(self, path=path, member=member)
 
     # -- files ----------------------------------------------------------------------------
     def save(self, path) -> Path:

@@ -357,7 +357,7 @@ def write_gains(result: TuneResult, path, command: str) -> Path:
     """
     import tomli_w
 
-    from . import __version__
+    from ._version import __version__
     from .results import atomic_write
 
     p = result.problem

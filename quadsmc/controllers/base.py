@@ -28,10 +28,9 @@ from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
-from typing import NamedTuple
-
 import numpy as np
 
+from ..references import Track
 from ..vehicles import QuadParams
 
 __all__ = [
@@ -45,23 +44,6 @@ __all__ = [
     "channel_gain",
     "wrap_angle",
 ]
-
-
-class Track(NamedTuple):
-    """Desired values and their first two time derivatives, each ``(B, n)`` (or broadcastable).
-
-    For a vehicle controller ``n = 4`` in the order ``[x, y, z, ψ]``; for
-    :meth:`AttitudeController.thrust` ``n = 1`` (``[z]``); for
-    :meth:`AttitudeController.moments` ``n = 3`` (``[φ, θ, ψ]``).
-    """
-
-    r: np.ndarray
-    dr: np.ndarray
-    ddr: np.ndarray
-
-    def select(self, idx) -> "Track":
-        """The channels ``idx`` of every field."""
-        return Track(self.r[..., idx], self.dr[..., idx], self.ddr[..., idx])
 
 
 class ControllerState:

@@ -27,7 +27,8 @@ import math
 from collections.abc import Mapping, Sequence
 
 __all__ = ["VERDICTS", "CLAIMS", "ATTITUDE_PAIRINGS", "POSITION_PAIRINGS", "DISPLAY",
-           "ClaimRules", "ClaimResult", "evaluate_claims", "claims_markdown", "summary_rows"]
+           "ClaimRules", "ClaimResult", "evaluate_claims", "claims_markdown", "summary_rows",
+           "PROPOSED", "PAIRINGS", "pairing_parts", "label"]
 
 HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "not decidable"
 #: The three verdicts.
@@ -309,3 +310,21 @@ def claims_markdown(results: Sequence[ClaimResult], variants: Sequence[str], *,
                 lines.append(f"| ({c.claim}) | **{c.verdict}** | {_md_cell(c.numbers) or '—'} | "
                              f"{_md_cell(c.reason)} | {_md_cell(c.rule)} |")
     return "\n".join(lines) + "\n"
+
+
+#: The paper's pairing (position + attitude).
+PROPOSED = "nn-bftsmc+nn-fismc"
+#: The five distinct pairings of the two comparisons, proposed first.
+PAIRINGS = tuple(dict.fromkeys([*ATTITUDE_PAIRINGS.values(), *POSITION_PAIRINGS.values()]))
+
+
+def pairing_parts(pairing: str) -> tuple[str, str]:
+    """``(position, attitude)`` names of a pairing ``POSITION+ATTITUDE``."""
+    pos, _, att = pairing.partition("+")
+    return pos, att
+
+
+def label(pairing: str) -> str:
+    """Display name of a pairing, e.g. ``NN-BFTSMC + FSMC``."""
+    pos, att = pairing_parts(pairing)
+    return f"{DISPLAY.get(pos, pos)} + {DISPLAY.get(att, att)}"

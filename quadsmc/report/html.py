@@ -80,11 +80,11 @@ def _img(path: Path, alt: str) -> str:
 
 def render_report(study) -> str:
     """The HTML text of the report of a :class:`~quadsmc.paper.StudyResult`."""
-    from ..paper import headline_tables, provenance
     from ..scenario import load_scenario
     from .claims import CLAIMS, summary_rows
+    from .tables import headline_tables
 
-    prov = provenance(study)
+    prov = dict(study.provenance)
     prov["wall time of the study"] = (f"{study.wall_time:.1f} s" if study.wall_time == study.wall_time
                                       else "—")
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS
+from .claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, PROPOSED
 from .figures import _pyplot
 
 __all__ = ["fig2", "fig3", "fig4", "fig5", "fig6", "trajectory3d", "draw", "FIGURES",
@@ -256,8 +256,6 @@ def fig5(runs, variant: str, out_dir) -> list[Path]:
 
 def fig6(runs, variant: str, out_dir) -> list[Path]:
     """Fig. 6 of one variant: the inputs of the proposed pair (see the module docstring)."""
-    from ..paper import PROPOSED
-
     plt = _pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
     res = runs.get(PROPOSED)
