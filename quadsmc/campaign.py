@@ -49,7 +49,7 @@ from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
 from .plant import DISTURBANCE_CHANNELS
 from .results import atomic_write, git_commit
 from .scenario import Scenario, ScenarioError, _format_validation, load_scenario
-from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty
+from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty, sample_uncertainty
 
 __all__ = [
     "MonteCarloConfig", "CampaignError", "CampaignResult", "RunDraws", "DEFAULT_CHUNK",
@@ -312,15 +312,16 @@ def sample_runs(scenario: Scenario, runs, *, seed: int,
     cfg = config if config is not None else montecarlo_config(scenario)
     runs = np.asarray(runs, dtype=np.int64).reshape(-1)
     delta0 = cfg.uncertainty.delta if cfg.uncertainty.delta is not None else scenario.uncertainty.delta
-    delta = np.array([cfg.uncertainty.deltas.get(k, delta0) for k in UNCERTAIN_FIELDS])
+    delta = {k: cfg.uncertainty.deltas.get(k, delta0) for k in UNCERTAIN_FIELDS}
     s_lo, s_hi = cfg.disturbance.bounds("scale")
     h_lo, h_hi = cfg.disturbance.bounds("shift")
     base = np.asarray(scenario.initial.state, dtype=float)
     ini = cfg.initial
-    factors = np.empty((runs.size, len(UNCERTAIN_FIELDS)))
+    factors = {k: np.empty(runs.size) for k in UNCERTAIN_FIELDS}
     scale, shift, x0 = np.empty((runs.size, 6)), np.empty((runs.size, 6)), np.empty((runs.size, 12))
     for b, i in enumerate(runs):
-        factors[b] = 1.0 - delta + 2.0 * delta * run_generator(seed, i, "uncertainty").random(delta.size)
+        for k, f in sample_uncertainty(delta, 1, run_generator(seed, i, "uncertainty")).items():
+            factors[k][b] = f[0]
         u = run_generator(seed, i, "disturbance").random(12)
         scale[b] = s_lo + (s_hi - s_lo) * u[:6]
         shift[b] = h_lo + (h_hi - h_lo) * u[6:]
@@ -330,7 +331,7 @@ def sample_runs(scenario: Scenario, runs, *, seed: int,
         else:
             hw = np.zeros(12) if ini.half_width is None else np.asarray(ini.half_width)
             x0[b] = base + hw * (2.0 * g.random(12) - 1.0)
-    return RunDraws(runs=runs, factors={k: factors[:, j] for j, k in enumerate(UNCERTAIN_FIELDS)},
+    return RunDraws(runs=runs, factors=factors,
                     scale=scale, shift=shift, x0=x0)
 
 

@@ -166,10 +166,9 @@ def oustaloup_sos(order, dt, band=None, n=DEFAULT_OUSTALOUP_N):
     dt = _check_dt(dt)
     band = _check_band(band, dt)
     n = _check_int("n", n, minimum=1)
-    zeros, poles, gain = _oustaloup_zpk(alpha, band, n)
-    den = 1.0 + poles * dt
-    sos = np.zeros((zeros.size, 6))
-    sos[:, 0] = (1.0 + zeros * dt) / den
+    num, den, gain = _oustaloup_sections(alpha, band, n, dt)
+    sos = np.zeros((num.size, 6))
+    sos[:, 0] = num / den
     sos[:, 1] = -1.0 / den
     sos[:, 3] = 1.0
     sos[:, 4] = -1.0 / den
@@ -492,10 +491,10 @@ class _OustaloupKernel:
         beta = order - self.m
         self.has_filter = beta > 0.0
         if self.has_filter:
-            zeros, poles, gain = _oustaloup_zpk(beta, band, n)
-            a = 1.0 / (1.0 + zeros * dt)
-            c = 1.0 / (1.0 + poles * dt)
-            g = gain * np.prod((1.0 + zeros * dt) / (1.0 + poles * dt))
+            num, den, gain = _oustaloup_sections(beta, band, n, dt)
+            a = 1.0 / num
+            c = 1.0 / den
+            g = gain * np.prod(num / den)
             ratio_a = 1.0 - a[None, :] / c[:, None]
             ratio_c = 1.0 - c[None, :] / c[:, None]
             np.fill_diagonal(ratio_c, 1.0)
@@ -572,6 +571,16 @@ def _oustaloup_zpk(alpha, band, n):
     zeros = omega_b * ratio ** ((k + n + (1.0 - alpha) / 2.0) / (2 * n + 1))
     poles = omega_b * ratio ** ((k + n + (1.0 + alpha) / 2.0) / (2 * n + 1))
     return zeros, poles, omega_h**alpha
+
+
+def _oustaloup_sections(alpha, band, n, dt):
+    """Oustaloup's sections (s + ω'_k)/(s + ω_k) by backward Euler, s = (1 − q⁻¹)/dt (SPEC §6).
+
+    Section k becomes ``(num_k − q⁻¹)/(den_k − q⁻¹)`` with ``num_k = 1 + ω'_k dt`` and
+    ``den_k = 1 + ω_k dt``; returns ``(num, den, gain)``, the gain of the continuous filter.
+    """
+    zeros, poles, gain = _oustaloup_zpk(alpha, band, n)
+    return 1.0 + zeros * dt, 1.0 + poles * dt, gain
 
 
 def _check_real(name, value):

@@ -288,7 +288,7 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
     ValueError
         If the scenarios' grids, nominal vehicles or actuators differ.
     """
-    from .vehicles import apply_uncertainty
+    from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty
 
     first = scenarios[0]
     for sc in scenarios[1:]:
@@ -307,7 +307,7 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
     members = [sc.true_params(1, np.random.default_rng(sc.simulation.seed)) for sc in scenarios]
     factors = {k: np.array([float(np.asarray(getattr(p, k)).ravel()[0]) / getattr(nominal, k)
                             if getattr(nominal, k) else 1.0 for p in members])
-               for k in ("m", "Ix", "Iy", "Iz", "Jr", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi")}
+               for k in UNCERTAIN_FIELDS}
     params = apply_uncertainty(nominal, factors)
     dist = DisturbanceSet(tuple(sc.disturbance.disturbance() for sc in scenarios))
     x0 = np.array([sc.initial.state for sc in scenarios])

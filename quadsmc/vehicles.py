@@ -232,14 +232,14 @@ def apply_uncertainty(nominal: QuadParams, factors) -> QuadParams:
     return nominal.replace(**changes, name=f"{nominal.name} (perturbed)")
 
 
-def sample_uncertainty(delta: float, batch: int, rng: np.random.Generator,
+def sample_uncertainty(delta, batch: int, rng: np.random.Generator,
                        fields_: tuple[str, ...] = UNCERTAIN_FIELDS) -> dict[str, np.ndarray]:
     """Per-parameter factors drawn uniformly in ``[1 − Δ, 1 + Δ]`` (SPEC §10).
 
     Parameters
     ----------
-    delta : float
-        Δ, in [0, 1).
+    delta : float or dict of str to float
+        Δ, in [0, 1): one for every field, or one per field (fields not named: 0).
     batch : int
         Number of vehicles.
     rng : numpy.random.Generator
@@ -259,6 +259,10 @@ def sample_uncertainty(delta: float, batch: int, rng: np.random.Generator,
     >>> bool(np.all((f["m"] >= 0.6) & (f["m"] <= 1.4)))
     True
     """
-    if not 0 <= delta < 1:
-        raise ValueError(f"uncertainty.delta = {delta!r}: expected a number in [0, 1)")
-    return {k: rng.uniform(1 - delta, 1 + delta, size=batch) for k in fields_}
+    deltas = dict(delta) if isinstance(delta, dict) else dict.fromkeys(fields_, delta)
+    for k in fields_:
+        d = deltas.setdefault(k, 0.0)
+        if not 0 <= d < 1:
+            name = "uncertainty.delta" if not isinstance(delta, dict) else f"uncertainty.deltas.{k}"
+            raise ValueError(f"{name} = {d!r}: expected a number in [0, 1)")
+    return {k: rng.uniform(1 - deltas[k], 1 + deltas[k], size=batch) for k in fields_}
