@@ -246,7 +246,7 @@ class OutputFolder:
 
     def commit(self) -> Path:
         """Move the staged files into ``final`` and write ``run.json``; returns ``final``."""
-        from . import __version__
+        from ._version import __version__
         from .results import atomic_write, git_commit
 
         stage, final = self.stage, self.final
