@@ -391,7 +391,10 @@ def _interrupted():
 
     import logging
 
+    from .integrity import abort_open_folders
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    abort_open_folders()  # also one interrupted between creating its stage and using it
     logging.disable(logging.CRITICAL)  # e.g. asyncio's "Task exception was never retrieved"
     click.echo("interrupted", err=True)
     sys.stdout.flush()

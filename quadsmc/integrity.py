@@ -48,7 +48,7 @@ __all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha25
            "write_checksum", "read_checksum", "verify_file", "new_run_id", "current_run",
            "OutputFolder", "folder_record", "deferred_interrupts", "check_writable",
            "writes_folder", "Ledger", "quiet_startup_interrupts", "remember_interrupts",
-           "interrupted", "verify_folder"]
+           "interrupted", "verify_folder", "abort_open_folders"]
 
 #: The record of an output folder: which run made it and every file's checksum.
 RECORD = "run.json"
@@ -56,7 +56,7 @@ RECORD = "run.json"
 INCOMPLETE = ".quadsmc-incomplete"
 _FORMAT = "quadsmc-output-1"
 _SIDECAR = ".sha256"
-_current_run: list[str] = []
+_open_folders: list["OutputFolder"] = []
 
 
 class IntegrityError(ValueError):
@@ -84,7 +84,14 @@ def new_run_id() -> str:
 
 def current_run() -> str | None:
     """Id of the :class:`OutputFolder` being written in this process, if any."""
-    return _current_run[-1] if _current_run else None
+    return _open_folders[-1].run if _open_folders else None
+
+
+def abort_open_folders() -> None:
+    """Remove the staging folder of every :class:`OutputFolder` still open in this process
+    (what the CLI does on Ctrl-C, whichever line it interrupted)."""
+    for folder in list(_open_folders):
+        folder.abort()
 
 
 def write_checksum(path) -> Path:
@@ -233,15 +240,16 @@ class OutputFolder:
         try:
             final.parent.mkdir(parents=True, exist_ok=True)
             self.stage = final.parent / f".{final.name}.partial-{self.run}"
+            _open_folders.append(self)  # first: abort_open_folders() can always find it
             self.stage.mkdir()
         except OSError as exc:
+            self._close()
             raise OutputFolderError(f"{where}: cannot create it ({exc.strerror}); expected a "
                                     "writable folder") from None
         if final.exists() and not os.access(final, os.W_OK | os.X_OK):
             self.abort()
             raise OutputFolderError(f"{where}: not writable; expected a writable folder")
         self.started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-        _current_run.append(self.run)
         return self.stage
 
     def commit(self) -> Path:
@@ -287,8 +295,8 @@ class OutputFolder:
         self._close()
 
     def _close(self):
-        if self.run in _current_run:
-            _current_run.remove(self.run)
+        if self in _open_folders:
+            _open_folders.remove(self)
 
     def __enter__(self) -> Path:
         return self.open() if self.stage is None else self.stage
