@@ -99,7 +99,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
-    from .integrity import OutputFolder
+    from .integrity import OutputFolder, interrupted
     from .limits import check_simulation
     from .scenario import load_scenario
     from .simulate import build_controller
@@ -129,7 +129,12 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
         stage = folder.open()
     with folder, _progress("simulate") as bar:
         task = bar.add_task(f"{sc.name} / {ctrl.name}", total=sc.simulation.n_steps)
-        report = lambda k, n: bar.update(task, completed=k)  # noqa: E731
+
+        def report(k, n):
+            if interrupted():  # a Ctrl-C some library swallowed: stop now, not at the end
+                raise KeyboardInterrupt
+            bar.update(task, completed=k)
+
         if rotorpy:
             res = simulate_rotorpy(sc, ctrl, vehicle=vehicle, wind=wind, batch=batch,
                                    progress=report)
