@@ -11,7 +11,7 @@ Every file quadsmc writes for later use carries a SHA-256 of its bytes, whatever
   ``manifest.json`` (:mod:`quadsmc.campaign`).
 
 :class:`OutputFolder` makes a folder one unit: the run writes into a hidden sibling
-``.NAME.partial-RUN``; only when it is whole are its files moved into ``NAME`` (the files of
+``.NAME.partial-RUN-PID``; only when it is whole are its files moved into ``NAME`` (the files of
 the previous run that the new one does not replace are removed first, files quadsmc did not
 write are left alone), ``run.json`` written last. Ctrl-C is held back during that move, and
 ``.quadsmc-incomplete`` marks the folder while it happens, so an interrupt leaves either
@@ -189,6 +189,22 @@ def deferred_interrupts():
             raise KeyboardInterrupt
 
 
+def _remove_stale_stages(final: Path) -> None:
+    """Remove staging siblings of ``final`` left by a process that no longer exists (killed
+    with SIGKILL, or the machine died); a live process's stage is left alone."""
+    pattern = re.compile(rf"\.{re.escape(final.name)}\.partial-.+-(\d+)")
+    for p in final.parent.glob(f".{final.name}.partial-*"):
+        m = pattern.fullmatch(p.name)
+        if m is None or not p.is_dir():
+            continue
+        try:
+            os.kill(int(m.group(1)), 0)
+        except ProcessLookupError:
+            shutil.rmtree(p, ignore_errors=True)
+        except (PermissionError, OverflowError):  # another user's live process, or nonsense
+            continue
+
+
 def _files(root: Path) -> list[str]:
     return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
 
@@ -239,7 +255,8 @@ class OutputFolder:
                 break
         try:
             final.parent.mkdir(parents=True, exist_ok=True)
-            self.stage = final.parent / f".{final.name}.partial-{self.run}"
+            _remove_stale_stages(final)
+            self.stage = final.parent / f".{final.name}.partial-{self.run}-{os.getpid()}"
             _open_folders.append(self)  # first: abort_open_folders() can always find it
             self.stage.mkdir()
         except OSError as exc:

@@ -255,6 +255,19 @@ def test_interrupted_run_leaves_the_previous_folder_whole(tmp_path):
         verify_file(out / "metrics.csv")
 
 
+def test_a_killed_runs_stage_is_removed_by_the_next_run(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()  # a pid now free
+    stale = tmp_path / f".out.partial-20260101T000000Z-abcdef-{dead}"
+    live = tmp_path / f".out.partial-20260101T000000Z-abcdef-{os.getpid()}"
+    for d in (stale, live):
+        d.mkdir()
+        (d / "results.h5").write_text("half")
+    with OutputFolder(tmp_path / "out") as stage:
+        (stage / "a").write_text("x")
+    assert not stale.exists() and live.exists()
+
+
 def test_unwritable_out_is_refused_before_the_run(tmp_path):
     afile = write(tmp_path, "x", "afile")
     sc = write(tmp_path, BASE)
