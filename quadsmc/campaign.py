@@ -46,17 +46,18 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
-from .plant import DISTURBANCE_CHANNELS
 from .integrity import IntegrityError, Ledger, interrupted, new_run_id, sha256_file
 from .limits import (MAX_RUNS, MAX_TASKS, campaign_bytes, check_memory, format_size,
                      simulation_bytes)
+from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
+from .plant import DISTURBANCE_CHANNELS
 from .results import atomic_write, git_commit
 from .scenario import Scenario, ScenarioError, _format_validation, load_scenario
 from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty, sample_uncertainty
 
 __all__ = [
-    "MonteCarloConfig", "CampaignError", "CampaignInterrupted", "CampaignResult", "RunDraws", "DEFAULT_CHUNK",
+    "MonteCarloConfig", "CampaignError", "CampaignInterrupted", "CampaignResult", "RunDraws",
+    "DEFAULT_CHUNK",
     "montecarlo_config", "run_generator", "sample_runs", "simulate_runs", "chunk_ranges",
     "quantile", "cvar", "summarize", "CampaignPlan", "plan_campaign", "run_campaign",
     "load_campaign",
@@ -640,15 +641,15 @@ def _dask_client(scheduler: str | None, workers: int | None):
                             "installed; install it with: pip install 'quadsmc[dask]'") from None
     if scheduler:
         try:
-            with _quiet_shutdown():
+            with _quiet_distributed_logs():
                 client = Client(scheduler, timeout="20s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise CampaignError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        with _quiet_shutdown(), client:
+        with _quiet_distributed_logs(), client:
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
-    with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_shutdown():
+    with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_distributed_logs():
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         # Workers ignore Ctrl-C from birth: the client stops them itself.
@@ -660,7 +661,7 @@ def _dask_client(scheduler: str | None, workers: int | None):
             if interrupted():  # distributed turns a Ctrl-C during start-up into RuntimeError
                 raise KeyboardInterrupt from None
             raise
-    with _quiet_shutdown(), cluster, Client(cluster) as client:
+    with _quiet_distributed_logs(), cluster, Client(cluster) as client:
         yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
                        "dask_version": dask.__version__}
 
@@ -699,7 +700,7 @@ def _workers_ignore_ctrl_c():
 
 
 @contextlib.contextmanager
-def _quiet_shutdown():
+def _quiet_distributed_logs():
     """Silence distributed's own log while the campaign holds a client: a lost scheduler or
     worker is reported once, by :class:`CampaignInterrupted`, not as logged tracebacks."""
     loggers = [logging.getLogger(n) for n in ["distributed", "tornado", "asyncio", *(
@@ -841,10 +842,8 @@ class CampaignPlan:
         made = {"/".join(p.relative_to(out).parts): run_id
                 for p in [out / "runs.csv", out / "summary.csv", out / "draws.csv",
                           *sorted((out / "plots").glob("*.png"))]}
-        made.update({f"chunks/{k}": e["run"] for k, e in ledger.entries().items()
-                     if (out / "chunks" / k).exists() and
-                     k in {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix()
-                           for ck in tasks}})
+        ours = {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix() for ck in tasks}
+        made.update({f"chunks/{k}": e["run"] for k, e in ledger.entries().items() if k in ours})
         manifest.update(status="complete", run=run_id, resumed_chunks=len(finished),
                         recomputed_chunks=recomputed,
                         wall_time_s=round(time.perf_counter() - t0, 3), failures=result.failures,
