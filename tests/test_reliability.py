@@ -436,7 +436,7 @@ def test_campaign_chunk_memory_is_checked_per_worker(tmp_path, monkeypatch):
 
 @pytest.mark.dask
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")
-def test_every_worker_gone_is_reported_and_resumable(tmp_path, monkeypatch):
+def test_every_worker_gone_is_reported_after_the_stated_wait(tmp_path, monkeypatch):
     """An external scheduler with no worker: the campaign stops after the stated wait."""
     from dask.distributed import LocalCluster
 
