@@ -457,6 +457,16 @@ class Plant(ABC):
         """What to record about the plant in the results."""
         return {"name": self.name}
 
+    def truth_inputs(self):
+        """What the estimator truth (SPEC §14.3) needs from the last :meth:`step`, or ``None``.
+
+        ``(P, omega_r, delta)``: packed true parameters (B or 1, 13), Ω_r of the applied rotor
+        speeds (B,) and the disturbance at the step's start (B or 1, 6), for
+        :func:`quadsmc.truth.estimator_truth`. ``None`` (the default) means this plant is not
+        the SPEC §2 model, and the truth is logged as NaN.
+        """
+        return None
+
 
 class NativePlant(Plant):
     """The SPEC §2 model: actuators, then one Runge–Kutta step with stage-time disturbances.
@@ -515,9 +525,14 @@ class NativePlant(Plant):
 
     def step(self, t, i, x, u_cmd, active):
         u_app, info = self.actuators.apply(u_cmd, self._act, self.params, self.dt)
-        x_new = rk_quad_step(x, u_app, info["omega_r"], self._disturbances(i), self._P, self.dt,
-                             self.tableau)
+        d = self._disturbances(i)
+        x_new = rk_quad_step(x, u_app, info["omega_r"], d, self._P, self.dt, self.tableau)
+        self._last = (info["omega_r"], d)
         return x_new, u_app, info["infeasible"], info["saturated"]
+
+    def truth_inputs(self):
+        omega_r, d = self._last
+        return self._P, omega_r, d[0]  # tableau stage 0 is the step's start (c_1 = 0)
 
     def metadata(self) -> dict:
         return {"name": self.name, "actuators": self.actuators.mode, "method": self.tableau.name}

@@ -177,7 +177,8 @@ class SimResult:
 
         Columns ``controller, channel, metric, value`` (plus ``member`` when the batch has
         more than one). Performance metrics of a diverged member are NaN; its ``diverged``
-        is 1 and ``diverged_at`` the time.
+        is 1 and ``diverged_at`` the time. Last come the estimation metrics ``est_*`` of
+        every estimate the controller declared (:mod:`quadsmc.estimation`, SPEC §14.3).
         """
         t = self.t
         errs = self.errors()
@@ -206,6 +207,11 @@ class SimResult:
                                                  else np.zeros(self.batch))
         per[("all", "diverged")] = bad.astype(float)
         per[("all", "diverged_at")] = self.diverged_at
+        from .estimation import estimation_rows
+
+        # After the SPEC §11 rows, so that those keep their order (SPEC §14.3).
+        for key, v in estimation_rows(self).items():
+            per[key] = np.where(bad, np.nan, v)
         rows = []
         for b in members:
             for (ch, metric), v in per.items():

@@ -22,6 +22,7 @@ from .integrators import METHODS
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
+from .truth import TRUTH_SIGNALS, estimator_truth, nan_truth
 from .vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -191,6 +192,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     frozen = np.zeros(batch, bool)
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
+    # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
+    log_truth = (log_signals is True) or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+    P0 = np.ascontiguousarray(ctrl.params.packed[:1])
 
     def log(k, sig):
         for name, val in sig.items():
@@ -218,6 +222,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             Ucmd[k] = u_cmd
             for j in range(n_sub):
                 x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
+                if log_truth and j == 0:
+                    inputs = plant.truth_inputs()
+                    log(k, nan_truth(batch) if inputs is None
+                        else estimator_truth(x, u_app, inputs[1], inputs[2], inputs[0], P0))
                 infeasible[k] |= inf
                 saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
@@ -249,6 +257,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     reasons = [Divergence(c).message for c in code]
     meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
     meta["plant"] = plant.metadata()
+    meta["estimates"] = dict(ctrl.estimates())
     bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
     return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
                      signals={k: bm(v) for k, v in signals.items()},

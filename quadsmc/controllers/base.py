@@ -159,6 +159,18 @@ class _Base(ABC):
         """What to record in results: name, kind and gains."""
         return {"name": self.name, "kind": self.kind, "gains": self.gains.as_dict()}
 
+    def estimates(self) -> dict[str, str]:
+        """The estimates this controller logs, as ``{truth name: signal name}`` (SPEC §14.3).
+
+        A truth name is one of :data:`quadsmc.truth.TRUTH_SIGNALS` (``"truth.F"``,
+        ``"truth.g"``, ``"truth.D"``, ``"truth.adrc"``, ``"truth.adrc_xy"``); the signal is
+        one of this controller's ``state.signals`` with the same channels, e.g.
+        ``{"truth.F": "F_hat"}``. The simulator records the mapping and
+        :meth:`quadsmc.SimResult.metrics` scores each estimate against its truth
+        (``est_rmse``, ``est_nrmse``, ``est_r2``, ``est_lag``). Default: no estimates.
+        """
+        return {}
+
 
 class VehicleController(_Base):
     """Whole-vehicle controller: reference ``[x, y, z, ψ]`` in, ``[u1, u2, u3, u4]`` out."""

@@ -177,6 +177,12 @@ class Cascade(VehicleController):
         return {"name": self.name, "kind": self.kind, "cascade": self.gains.as_dict(),
                 "position": self.position.config(), "attitude": self.attitude.config()}
 
+    def estimates(self) -> dict[str, str]:
+        """The parts' estimates, their signal names prefixed ``pos.`` and ``att.``."""
+        out = {k: "pos." + v for k, v in self.position.estimates().items()}
+        out.update({k: "att." + v for k, v in self.attitude.estimates().items()})
+        return out
+
     def step(self, t, x, ref: Track, state: ControllerState):
         cfg = self.gains
         batch = x.shape[0]

@@ -265,6 +265,10 @@ class NNBFTSMC(PositionController):
         out["network"] = self.net.config()
         return out
 
+    def estimates(self) -> dict[str, str]:
+        """Ŵᵀβ targets the lumped disturbance D of SPEC §14.3."""
+        return {"truth.D": "d_hat"}
+
     def _estimate(self, t, x, state):
         """Estimate hook: ``None`` (the default) uses the network's Ŵᵀβ(X) of eq. (33).
 

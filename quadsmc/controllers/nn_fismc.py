@@ -306,6 +306,10 @@ class NNFISMC(AttitudeController):
         return out
 
     # -- estimates -------------------------------------------------------------------------
+    def estimates(self) -> dict[str, str]:
+        """F̂ targets the true drift F, ĝ the true input gain g (SPEC §14.3)."""
+        return {"truth.F": "F_hat", "truth.g": "g_hat"}
+
     def _omega_r(self, state):
         """Ω_r of the previous step's command through the nominal mixer (SPEC §7), (B,)."""
         if not self._has_rotors:

@@ -105,6 +105,10 @@ class NNPDSMC(PositionController):
         out["network"] = self.net.config()
         return out
 
+    def estimates(self) -> dict[str, str]:
+        """Ŵᵀβ targets the lumped disturbance D of SPEC §14.3."""
+        return {"truth.D": "d_hat"}
+
     def step(self, t, x, ref: Track, u1, state: ControllerState):
         """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
         G = self.g_arr
