@@ -56,6 +56,8 @@ SEARCH = {
     "abftsmc": ("position", ("c", "h", "K", "gamma_D")),
     "se3": ("vehicle", ("kx", "kv", "kR", "kOmega")),
     "pid": ("vehicle", ("position.omega", "attitude.omega")),
+    "adrc": ("attitude", ("omega_c", "omega_o")),
+    "adrc-pos": ("position", ("omega_c", "omega_o")),
 }
 
 #: The fixed loop a half is tuned with, at its default (the paper's) gains.

@@ -13,6 +13,7 @@ from .rise import RISE, RISEGains
 from .nn_pd_smc import NNPDSMC, NNPDSMCGains
 from .abftsmc import ABFTSMC, ABFTSMCGains
 from .se3 import SE3, SE3Gains
+from .adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -23,6 +24,8 @@ register("rise", "attitude")(RISE)
 register("nn-pd-smc", "position")(NNPDSMC)
 register("abftsmc", "position")(ABFTSMC)
 register("se3", "vehicle")(SE3)
+register("adrc", "attitude")(ADRC)
+register("adrc-pos", "position")(ADRCPosition)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -42,5 +45,5 @@ __all__ = [
     "make_controller", "register", "registered", "ControllerSpecError",
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
-    "ABFTSMCGains", "SE3", "SE3Gains",
+    "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
 ]

@@ -1,0 +1,338 @@
+"""Linear ADRC (Gao 2003) with Han's extended state observer, SPEC §14.4.
+
+Per channel, the plant is taken as ÿ = f + b0 u with b0 the nominal input gain (g_i,0 of
+SPEC §3 on ``[z, φ, θ, ψ]``; u1/m0 on ``[x, y]``) and f the *total disturbance*, everything
+else. An extended state observer (bandwidth ω_o, triple pole at −ω_o) estimates
+z = [y, ẏ, f] from the measured output y alone, and the control cancels z3 and closes a PD
+with a double pole at −ω_c::
+
+    ż1 = z2 + 3ω_o (y − z1)
+    ż2 = z3 + b0 u + 3ω_o² (y − z1)
+    ż3 = ω_o³ (y − z1)
+    u  = [ ω_c² (r − z1) + 2ω_c (ṙ − z2) + r̈ − z3 ] / b0
+
+**Discretization: exact zero-order hold.** Between control steps the observer is the linear
+system ż = Ā z + B̄ [b0 u, y] with Ā = A − L C; with b0 u and y held over the step,
+``z_{k+1} = Φ z_k + Γ [b0 u_k, y_k]``, ``Φ = e^{Ā dt}``, ``Γ = ∫₀^dt e^{Ā s} ds B̄``, computed
+once per gain set (:func:`eso_matrices`). So the observer's own poles are exactly e^{−ω_o dt}
+at any ω_o dt (forward Euler would leave the unit circle at ω_o dt ≥ 2). u_k is computed from
+z_k (the estimate before y_k is used), then the observer advances with u_k and y_k.
+
+Choices SPEC leaves open (``docs/baselines.md``): the observer starts at z = [y0, ẏ0, 0]
+(the measured rate is available; f starts unknown); the yaw innovation and error are wrapped
+to (−π, π]; the z channel's b0 = cos φ cos θ / m0 is floored at q_factor/m0 as the other
+laws do; the position half's observer sees its command after the cascade's tilt limit
+(its own ``tilt_max``, default the cascade's 45°), since that is what can act.
+
+The ``adrc`` and ``pyadrc`` packages on PyPI were considered: both are one Python object per
+single-input loop stepped from Python (``adrc`` also pulls in python-control), with no batch
+axis and no compiled path; the law here is one compiled kernel over members and channels like
+the other laws, with per-member gains for the batched tuner.
+
+Examples
+--------
+>>> import numpy as np
+>>> Phi, Gam = eso_matrices(np.array([[10.0]]), 1e-3)
+>>> Phi.shape, Gam.shape
+((1, 1, 3, 3), (1, 1, 3, 2))
+>>> bool(np.allclose(np.linalg.eigvals(Phi[0, 0]), np.exp(-10.0 * 1e-3), atol=1e-4))
+True
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from ._member import check_members, member_gain
+from .base import ChannelAttitudeController, ControllerState, Gains, PositionController, Track
+from .cascade import _limit_tilt_row
+
+__all__ = ["ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains", "eso_matrices"]
+
+
+def eso_matrices(omega_o, dt: float):
+    """Exact ZOH discretization of the SPEC §14.4 observer for each (row, channel) of ω_o.
+
+    Parameters
+    ----------
+    omega_o : ndarray, shape (G, n)
+        Observer bandwidths, rad/s.
+    dt : float
+        Control step, s.
+
+    Returns
+    -------
+    Phi : ndarray, shape (G, n, 3, 3)
+    Gam : ndarray, shape (G, n, 3, 2)
+        ``z_{k+1} = Phi z_k + Gam [b0 u_k, y_k]``.
+    """
+    from scipy.linalg import expm
+
+    omega_o = np.asarray(omega_o, dtype=float)
+    G, n = omega_o.shape
+    Phi = np.empty((G, n, 3, 3))
+    Gam = np.empty((G, n, 3, 2))
+    for g in range(G):
+        for i in range(n):
+            w = omega_o[g, i]
+            L = np.array([3 * w, 3 * w * w, w ** 3])
+            M = np.zeros((5, 5))
+            M[0, 1] = M[1, 2] = 1.0
+            M[:3, 0] -= L                 # Ā = A − L C, C = [1, 0, 0]
+            M[1, 3] = 1.0                 # input b0 u enters ż2
+            M[:3, 4] = L                  # input y through L
+            E = expm(M * dt)
+            Phi[g, i], Gam[g, i] = E[:3, :3], E[:3, 3:]
+    return np.ascontiguousarray(Phi), np.ascontiguousarray(Gam)
+
+
+@njit(cache=True, nogil=True)
+def _wrap(a):
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+@njit(cache=True, nogil=True)
+def _adrc_law(ch0, y, dy, r, dr, ddr, b0, wc, Phi, Gam, z, started, wrap_last, smax, u, sig):
+    """SPEC §14.4 for every member and channel ``ch0 …`` (compiled); z advanced in place.
+
+    Per member b and channel i (column col = i − ch0):
+
+    - start (``started`` False): z = [y, ẏ, 0];
+    - u = [ω_c² (r − z1) + 2ω_c (ṙ − z2) + r̈ − z3] / b0 (yaw: r − z1 wrapped when
+      ``wrap_last`` and i is the last channel);
+    - the observer sees v = b0 u, after the tilt limit ‖u_xy‖ ≤ ``smax`` when ``smax > 0``;
+    - z ← Φ z + Γ [v, z1 + (y − z1)] (the innovation y − z1 wrapped like the error).
+
+    Shapes: ``y, dy`` (B, n) measured output and rate; ``r, dr, ddr`` (B or 1, n); ``b0``
+    (B, n); ``wc`` (G, 4|2) gains over all channels; ``Phi`` (G, 4|2, 3, 3), ``Gam``
+    (G, 4|2, 3, 2); ``z`` (B, 4|2, 3); outputs ``u`` (B, n) and ``sig`` (4, B, 4|2): the
+    columns ch0 … of e = y − r, z1, z2, z3 (z at t_k, before the update).
+    """
+    B, n = y.shape
+    last = wc.shape[1] - 1
+    v = np.empty(n)
+    for b in range(B):
+        g = b if wc.shape[0] > 1 else 0
+        rb = b if r.shape[0] > 1 else 0
+        for col in range(n):
+            i = ch0 + col
+            if not started:
+                z[b, i, 0] = y[b, col]
+                z[b, i, 1] = dy[b, col]
+                z[b, i, 2] = 0.0
+            w = wc[g, i]
+            err = r[rb, col] - z[b, i, 0]
+            e_y = y[b, col] - r[rb, col]
+            if wrap_last and i == last:
+                err = _wrap(err)
+                e_y = _wrap(e_y)
+            ui = (w * w * err + 2.0 * w * (dr[rb, col] - z[b, i, 1]) + ddr[rb, col]
+                  - z[b, i, 2]) / b0[b, col]
+            u[b, col] = ui
+            v[col] = ui
+            sig[0, b, i] = e_y
+            sig[1, b, i] = z[b, i, 0]
+            sig[2, b, i] = z[b, i, 1]
+            sig[3, b, i] = z[b, i, 2]
+        if smax > 0.0:
+            _limit_tilt_row(v, smax)
+        for col in range(n):
+            i = ch0 + col
+            z0, z1, z2 = z[b, i, 0], z[b, i, 1], z[b, i, 2]
+            innov = y[b, col] - z0
+            if wrap_last and i == last:
+                innov = _wrap(innov)
+            yk = z0 + innov
+            bu = b0[b, col] * v[col]
+            P, Gm = Phi[g, i], Gam[g, i]
+            for q in range(3):
+                z[b, i, q] = (P[q, 0] * z0 + P[q, 1] * z1 + P[q, 2] * z2
+                              + Gm[q, 0] * bu + Gm[q, 1] * yk)
+
+
+_SIGNALS = ("e", "z1", "z2", "z3")
+
+
+class _ADRCMixin:
+    """Gains, observer matrices and the kernel call shared by both halves."""
+
+    member_gains = True
+    n_ch = 4
+
+    def _setup_adrc(self):
+        gn = self.gains
+        n = self.n_ch
+        self.g_arr = {k: member_gain(getattr(gn, k), n, k) for k in ("omega_c", "omega_o")}
+        self.wc = np.ascontiguousarray(self.g_arr["omega_c"])
+        self.Phi, self.Gam = eso_matrices(self.g_arr["omega_o"], self.dt)
+        rows = max(self.wc.shape[0], self.Phi.shape[0])
+        if self.wc.shape[0] != rows:
+            self.wc = np.ascontiguousarray(np.broadcast_to(self.wc, (rows, n)))
+        if self.Phi.shape[0] != rows:
+            self.Phi = np.ascontiguousarray(np.broadcast_to(self.Phi, (rows, n, 3, 3)))
+            self.Gam = np.ascontiguousarray(np.broadcast_to(self.Gam, (rows, n, 3, 2)))
+
+    def _run(self, ch0, y, dy, ref, b0, z_state, started, wrap_last, smax, sig_buf):
+        f = np.ascontiguousarray
+        batch, n = y.shape
+        u = np.empty((batch, n))
+        _adrc_law(ch0, f(y, dtype=float), f(dy, dtype=float), f(ref.r, dtype=float),
+                  f(ref.dr, dtype=float), f(ref.ddr, dtype=float), f(b0, dtype=float),
+                  self.wc, self.Phi, self.Gam, z_state, started, wrap_last, smax, u, sig_buf)
+        return u
+
+
+@dataclasses.dataclass(frozen=True)
+class ADRCGains(Gains):
+    """Gains of :class:`ADRC` on ``[z, φ, θ, ψ]`` (SPEC §14.4).
+
+    Defaults from the bandwidth rule: ω_c the PID cascade's bandwidths (``docs/baselines.md``)
+    and ω_o = 4 ω_c (SPEC §14.4). Each is a number, one per channel, or one row per member.
+
+    Parameters
+    ----------
+    omega_c : controller bandwidth, rad/s (double closed-loop pole at −ω_c).
+    omega_o : observer bandwidth, rad/s (triple observer pole at −ω_o).
+    q_factor : floor of the z input gain, b0_z ≥ q_factor / m0.
+    """
+
+    omega_c: float | tuple = (4.0, 15.0, 15.0, 8.0)
+    omega_o: float | tuple = (16.0, 60.0, 60.0, 32.0)
+    q_factor: float = 0.1
+
+    def __post_init__(self):
+        self.check_positive("omega_c", "omega_o", "q_factor")
+
+
+class ADRC(_ADRCMixin, ChannelAttitudeController):
+    """Linear ADRC on the fully-actuated subsystem ``[z, φ, θ, ψ]``, SPEC §14.4.
+
+    The law and observer are the compiled kernel :func:`_adrc_law` (see the module docstring
+    for the equations and the exact ZOH discretization). b0 = g_i,0 of SPEC §3 from the
+    nominal parameters: cos φ cos θ / m0 (floored at q_factor/m0), l/I_x, l/I_y, 1/I_z.
+
+    Logged signals (each ``(B, 4)`` over ``[z, φ, θ, ψ]``): ``e`` (y − r), ``z1``, ``z2``,
+    ``z3`` (the total-disturbance estimate, declared against ``truth.adrc``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.controllers import Track
+    >>> p = preset("labbadi")
+    >>> ctrl = ADRC(p, 1e-3)
+    >>> st = ctrl.init(1)
+    >>> ref = Track(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+    >>> u1, st = ctrl.thrust(0.0, np.zeros((1, 12)), ref, st)
+    >>> float(u1[0])   # z3 starts at 0: no gravity compensation yet
+    0.0
+    """
+
+    name = "adrc"
+    summary = "linear ADRC (Gao 2003): extended state observer cancels the total disturbance"
+    Gains = ADRCGains
+
+    def _setup(self):
+        self._setup_adrc()
+        p = self.params
+        self.g_level = np.array([1.0 / p.m, p.l / p.Ix, p.l / p.Iy, 1.0 / p.Iz])
+        self.q = self.gains.q_factor / p.m
+
+    def init(self, batch: int) -> ControllerState:
+        check_members(batch, self.g_arr, self.name)
+        return ControllerState(z=ControllerState(), att=ControllerState(),
+                               eso=np.zeros((batch, 4, 3)), started=np.zeros(4, bool),
+                               sig_buf=None)
+
+    def estimates(self) -> dict[str, str]:
+        """z3 targets the total disturbance ÿ − b0 u (SPEC §14.3)."""
+        return {"truth.adrc": "z3"}
+
+    def _law(self, t, x, ref: Track, sl: slice, sub, state):
+        batch = x.shape[0]
+        y = x[:, 2 + sl.start:2 + sl.stop]
+        dy = x[:, 8 + sl.start:8 + sl.stop]
+        b0 = np.broadcast_to(self.g_level[sl], (batch, sl.stop - sl.start)).copy()
+        if sl.start == 0:
+            b0[:, 0] = np.maximum(np.cos(x[:, 3]) * np.cos(x[:, 4]) / self.params.m, self.q)
+            state.sig_buf = np.full((len(_SIGNALS), batch, 4), np.nan)
+            for k, name in enumerate(_SIGNALS):
+                state.signals[name] = state.sig_buf[k]
+        started = bool(state.started[sl.start])
+        u = self._run(sl.start, y, dy, ref, b0, state.eso, started, True, 0.0, state.sig_buf)
+        state.started[sl] = True
+        return u
+
+
+@dataclasses.dataclass(frozen=True)
+class ADRCPositionGains(Gains):
+    """Gains of :class:`ADRCPosition` on ``[x, y]`` (SPEC §14.4).
+
+    Parameters
+    ----------
+    omega_c : controller bandwidth, rad/s (default 1.5, the PID position loop's).
+    omega_o : observer bandwidth, rad/s (default 4 ω_c).
+    tilt_max : tilt limit the observer applies to its command, rad (the cascade's default).
+    """
+
+    omega_c: float | tuple = 1.5
+    omega_o: float | tuple = 6.0
+    tilt_max: float = float(np.deg2rad(45.0))
+
+    def __post_init__(self):
+        self.check_positive("omega_c", "omega_o")
+        if not 0 < self.tilt_max < np.pi / 2:
+            raise ValueError(f"gain tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
+
+
+class ADRCPosition(_ADRCMixin, PositionController):
+    """Linear ADRC on the horizontal position ``[x, y]``, SPEC §14.4, b0 = u1/m0.
+
+    Logged signals (each ``(B, 2)``): ``e``, ``z1``, ``z2``, ``z3`` (declared against
+    ``truth.adrc_xy``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.controllers import Track
+    >>> p = preset("labbadi")
+    >>> ctrl = ADRCPosition(p, 1e-3)
+    >>> st = ctrl.init(1)
+    >>> ref = Track(np.array([[1.0, 0.0]]), np.zeros((1, 2)), np.zeros((1, 2)))
+    >>> u, st = ctrl.step(0.0, np.zeros((1, 12)), ref, np.array([p.m * p.g]), st)
+    >>> round(float(u[0, 0]), 4)   # ω_c² · 1 m / g
+    0.2294
+    """
+
+    name = "adrc-pos"
+    summary = "linear ADRC (Gao 2003) on x, y: extended state observer, b0 = u1/m0"
+    Gains = ADRCPositionGains
+    n_ch = 2
+
+    def _setup(self):
+        self._setup_adrc()
+        self.smax = float(np.sin(self.gains.tilt_max))
+
+    def init(self, batch: int) -> ControllerState:
+        check_members(batch, self.g_arr, self.name)
+        return ControllerState(eso=np.zeros((batch, 2, 3)), started=False)
+
+    def estimates(self) -> dict[str, str]:
+        """z3 targets the total disturbance ÿ − (u1/m0) u_xy (SPEC §14.3)."""
+        return {"truth.adrc_xy": "z3"}
+
+    def step(self, t, x, ref: Track, u1, state: ControllerState):
+        """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
+        batch = x.shape[0]
+        b0 = np.repeat((np.asarray(u1, dtype=float) / self.params.m)[:, None], 2, axis=1)
+        buf = np.empty((len(_SIGNALS), batch, 2))
+        u = self._run(0, x[:, 0:2], x[:, 6:8], ref, b0, state.eso, state.started, False,
+                      self.smax, buf)
+        state.started = True
+        for k, name in enumerate(_SIGNALS):
+            state.signals[name] = buf[k]
+        return u, state
