@@ -195,7 +195,10 @@ def tune(scenario, controller_name, budget, seed, out_file):
                    "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
-def paper(out_dir, quick, gains, workers):
+@click.option("--ablation", is_flag=True,
+              help="Also fly each NN controller published / networks frozen / nominal "
+                   "feed-forward / oracle truth: ablation.md, ablation.csv (docs/estimation.md).")
+def paper(out_dir, quick, gains, workers, ablation):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -233,6 +236,21 @@ def paper(out_dir, quick, gains, workers):
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
                   f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
                   f"in {time.perf_counter() - t0:.1f} s")
+    if ablation:
+        from .ablation import run_ablation, write_ablation
+
+        with _progress("ablation") as bar:
+            task = bar.add_task("ablation", total=None)
+            res = run_ablation(duration=study.duration, gains=gains,
+                               progress=lambda k, n: bar.update(task, completed=k, total=n))
+        write_ablation(res, out_dir)
+        t = Table(title="claim: the neural estimator improves tracking")
+        for c in ("law", "scenario", "verdict", "reason"):
+            t.add_column(c)
+        for c in res.claims:
+            t.add_row(c.claim.split("(")[-1].rstrip(")"), c.variant, c.verdict, c.reason)
+        console.print(t)
+        console.print(f"wrote {out_dir}/ablation.md, ablation.csv")
 
 @cli.command()
 @click.argument("scenario")

@@ -109,6 +109,11 @@ class NNPDSMC(PositionController):
         """Ŵᵀβ targets the lumped disturbance D of SPEC §14.3."""
         return {"truth.D": "d_hat"}
 
+    def _estimate(self, t, x, state):
+        """Estimate hook: ``None`` (the default) uses the network's Ŵᵀβ(X); override to
+        return another disturbance estimate, shape ``(B, 2)``, m/s² (the weights still adapt)."""
+        return None
+
     def step(self, t, x, ref: Track, u1, state: ControllerState):
         """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
         G = self.g_arr
@@ -117,7 +122,8 @@ class NNPDSMC(PositionController):
         _, _, f2 = subsystem_terms(x, self.params)
         s = drho + G["c"] * rho
         zeta = self.net.activations(np.stack((rho, drho), axis=-1))
-        d_hat = self.net.output(state.W, zeta)
+        ext = self._estimate(t, x, state)
+        d_hat = self.net.output(state.W, zeta) if ext is None else np.asarray(ext, dtype=float)
         v = ref.ddr - f2 - d_hat - G["c"] * drho - G["K"] * s
         u_xy = (self.params.m / np.asarray(u1))[:, None] * v
         self.net.adapt(state.W, s, zeta, G["xi"], G["mu"], self.dt)
