@@ -42,7 +42,8 @@ from .truth import estimator_truth
 
 __all__ = ["ABLATED", "ABLATION_VARIANTS", "IMPROVES_RATIO", "OracleNNFISMC", "OracleNNBFTSMC",
            "OracleNNPDSMC", "AblationResult", "ablation_controller", "run_ablation",
-           "estimator_claim", "ablation_tables", "ablation_markdown", "write_ablation"]
+           "estimator_claim", "ablation_tables", "ablation_markdown", "write_ablation",
+           "adaptation_sweep"]
 
 #: Ablated law → (its kind, the pairing it flies in).
 ABLATED = {"nn-fismc": ("attitude", "nn-bftsmc+nn-fismc"),
@@ -384,3 +385,61 @@ def write_ablation(res: AblationResult, out_dir) -> list:
     return [atomic_write(out_dir / "ablation.md", lambda path: Path(path).write_text(text)),
             atomic_write(out_dir / "ablation.csv",
                          lambda path: res.metrics.to_csv(path, index=False))]
+
+
+def adaptation_sweep(scenario="paper-shaped", rates=None, *, gain: str = "xi1",
+                     attitude: dict | None = None, position: dict | None = None,
+                     duration: float | None = None):
+    """est_r2 and tracking of NN-FISMC against one adaptation rate, as one batched run.
+
+    Member b flies ``nn-bftsmc+nn-fismc`` with NN-FISMC's ``gain`` (``"xi1"`` or ``"xi2"``)
+    set to ``rates[b]`` on every channel, the other gains from ``attitude``/``position``
+    (default the paper's). The curve of ``docs/estimation.md`` (issue 12, item 5).
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+    rates : sequence of float
+        Default ``10**arange(-3, 4.5, 0.5)``.
+    gain : {"xi1", "xi2"}
+    attitude, position : dict, optional
+        Other gains of the two halves (e.g. centres and widths).
+    duration : float, optional
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per rate: ``rate``, ``diverged``, ``est_r2`` and ``rmse`` per channel
+        (columns ``r2_F.z`` …, ``r2_g.z``, ``rmse_z`` …).
+    """
+    import pandas as pd
+
+    from .controllers import make_controller
+    from .scenario import load_scenario
+    from .simulate import simulate
+
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if duration is not None:
+        sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
+            update={"duration": float(duration)})})
+    if gain not in ("xi1", "xi2"):
+        raise ValueError(f"gain = {gain!r}: expected 'xi1' or 'xi2'")
+    rates = np.asarray(10.0 ** np.arange(-3, 4.5, 0.5) if rates is None else rates, dtype=float)
+    att = {**(attitude or {}), gain: rates[:, None]}
+    dt = sc.simulation.dt * sc.simulation.control_every
+    ctrl = make_controller("nn-bftsmc+nn-fismc", sc.nominal_params(), dt, attitude_gains=att,
+                           position_gains=position,
+                           cascade={"tilt_max": float(np.deg2rad(sc.actuators.tilt_max_deg))})
+    res = simulate(sc, ctrl, batch=rates.size)
+    m = res.metrics()
+    rows = []
+    for b, r in enumerate(rates):
+        mb = m[m["member"] == b].set_index(["channel", "metric"])["value"]
+        row = {"rate": float(r), "diverged": bool(mb[("all", "diverged")] > 0)}
+        for ch in ("z", "phi", "theta", "psi"):
+            row[f"r2_F.{ch}"] = float(mb.get((f"F.{ch}", "est_r2"), np.nan))
+        row["r2_g.z"] = float(mb.get(("g.z", "est_r2"), np.nan))
+        for ch in ("z", "phi", "theta", "psi"):
+            row[f"rmse_{ch}"] = float(mb[(ch, "rmse")])
+        rows.append(row)
+    return pd.DataFrame(rows)

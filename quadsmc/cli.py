@@ -190,9 +190,11 @@ def tune(scenario, controller_name, budget, seed, out_file):
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("paper-out"), show_default=True, help="Output folder.")
 @click.option("--quick", is_flag=True, help="4 s runs instead of the paper's 20 s (for CI).")
-@click.option("--gains", type=click.Choice(["paper", "tuned"]), default="paper", show_default=True,
+@click.option("--gains", type=click.Choice(["paper", "tuned", "learning"]), default="paper",
+              show_default=True,
               help="paper: the controllers' defaults (the paper's gains for NN-FISMC and "
-                   "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
+                   "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml; learning: "
+                   "paper, with NN-FISMC's adaptation rates of quadsmc/gains/learning.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
 @click.option("--ablation", is_flag=True,

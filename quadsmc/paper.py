@@ -4,8 +4,10 @@ Five pairings — the attitude/altitude comparison NN-FISMC vs FSMC vs RISE unde
 outer loop, and the position comparison NN-BFTSMC vs NN-PD-SMC vs ABFTSMC over the NN-FISMC
 inner loop (:data:`PAIRINGS`, the proposed pair shared by both) — each run on the three variants
 :data:`VARIANTS` as *one* batch (:func:`quadsmc.simulate.simulate_scenarios`, one member per
-variant), the pairings spread over a process pool. :func:`run_study` writes, per variant,
-``DIR/<variant>/``: ``fig2`` … ``fig6`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
+variant), the pairings spread over a process pool; the ESO baseline ``adrc-pos+adrc``
+(:data:`ESTIMATION_PAIRINGS`) runs beside them for Fig. 7 and its est_* metrics, outside the
+claims and headline tables. :func:`run_study` writes, per variant,
+``DIR/<variant>/``: ``fig2`` … ``fig7`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
 ``metrics.md`` and one results file per pairing (``<pairing>.h5``); at the top, ``claims.md``
 (:mod:`quadsmc.report.claims`), ``metrics.csv`` (all variants) and ``report.html``
 (:mod:`quadsmc.report.html`). ``docs/paper.md`` describes the study.
@@ -34,7 +36,7 @@ from pathlib import Path
 from .report.claims import (ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, ClaimResult,
                             ClaimRules, claims_markdown, evaluate_claims)
 
-__all__ = ["VARIANTS", "PROPOSED", "PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
+__all__ = ["VARIANTS", "PROPOSED", "PAIRINGS", "ESTIMATION_PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
            "study_scenarios", "pairing_parts", "unavailable_pairings", "gain_sources",
            "tuned_gains", "run_study", "headline_tables", "tables_markdown"]
 
@@ -44,11 +46,17 @@ VARIANTS = ("paper-literal", "paper-shaped", "paper-xy-strong")
 PROPOSED = "nn-bftsmc+nn-fismc"
 #: The five distinct pairings of the two comparisons, proposed first.
 PAIRINGS = tuple(dict.fromkeys([*ATTITUDE_PAIRINGS.values(), *POSITION_PAIRINGS.values()]))
+#: Pairings run beside the study for Fig. 7 and the est_* metrics only (not in the claims or
+#: the headline tables): the ESO baseline of SPEC §14.4.
+ESTIMATION_PAIRINGS = ("adrc-pos+adrc",)
 #: Run length of ``--quick``, s.
 QUICK_DURATION = 4.0
-#: ``--gains``: the controllers' defaults (paper gains for the paper's laws) or the tuned files.
-GAIN_MODES = ("paper", "tuned")
-#: The controller signals kept in memory for the figures and metrics (results files keep all).
+#: ``--gains``: the controllers' defaults (paper gains for the paper's laws), the tuned files,
+#: or ``learning``: the paper's gains but NN-FISMC's adaptation rates for which its estimates
+#: follow the truth (``quadsmc/gains/learning/``, ``docs/estimation.md``).
+GAIN_MODES = ("paper", "tuned", "learning")
+#: The controller signals kept in memory for the figures and metrics (results files keep all),
+#: besides the estimator truths and the declared estimates (SPEC §14.3, Fig. 7).
 _KEEP_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited")
 
 
@@ -132,7 +140,8 @@ def gain_sources(mode: str, pairings: Sequence[str] = PAIRINGS,
 
     ``mode = "paper"``: every controller's defaults (the paper's gains for NN-FISMC and
     NN-BFTSMC, the documented defaults for the baselines). ``"tuned"``: every controller's
-    file in ``quadsmc/gains``.
+    file in ``quadsmc/gains``. ``"learning"``: as ``paper``, but a controller with a file in
+    ``quadsmc/gains/learning`` (NN-FISMC) takes it.
 
     Raises
     ------
@@ -147,7 +156,11 @@ def gain_sources(mode: str, pairings: Sequence[str] = PAIRINGS,
         pos, att = pairing_parts(p)
         g = {"position": {}, "attitude": {}}
         for part, kind in ((pos, "position"), (att, "attitude")):
-            if mode == "paper":
+            learning = _gains_dir() / "learning" / f"{part}.toml"
+            if mode == "learning" and learning.exists():
+                g[kind], _ = tuned_gains(part, kind, learning.parent)
+                source[part] = f"learning set: quadsmc/gains/learning/{learning.name}"
+            elif mode in ("paper", "learning"):
                 source[part] = ("paper gains (controller defaults)" if part in ("nn-fismc", "nn-bftsmc")
                                 else "documented defaults (no paper gains)")
             else:
@@ -177,8 +190,10 @@ def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
     results = simulate_scenarios(scenarios, progress=progress)
     for sc, res in zip(scenarios, results):
         res.save(Path(out_dir) / sc.name / f"{pairing}.h5")
-    slim = [dataclasses.replace(r, signals={k: v for k, v in r.signals.items()
-                                            if k in _KEEP_SIGNALS}) for r in results]
+    slim = [dataclasses.replace(r, signals={
+        k: v for k, v in r.signals.items()
+        if k in _KEEP_SIGNALS or k.startswith("truth.") or k in r.meta["estimates"].values()})
+        for r in results]
     return slim, time.perf_counter() - t0
 
 
@@ -275,7 +290,9 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     if duration is not None and not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration = {duration!r}: expected a positive number of seconds")
     unavailable = unavailable_pairings()
-    runnable = [p for p in PAIRINGS if p not in unavailable]
+    extra_unavailable = unavailable_pairings(ESTIMATION_PAIRINGS)
+    runnable = [p for p in (*PAIRINGS, *ESTIMATION_PAIRINGS)
+                if p not in unavailable and p not in extra_unavailable]
     per_pairing, source = gain_sources(gains, runnable, gains_dir)
     base = study_scenarios(duration)
     out_dir = Path(out_dir)
@@ -308,7 +325,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
 
     def ready_figures():
         """Figure jobs whose pairings have all run (or cannot), not yet started."""
-        done = {p for (_, p) in results} | set(unavailable)
+        done = {p for (_, p) in results} | set(unavailable) | set(extra_unavailable)
         out = []
         for name, (_, needs) in FIGURES.items():
             if name not in submitted and set(needs) <= done:

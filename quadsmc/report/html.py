@@ -23,6 +23,8 @@ FIGURES = (
     ("fig4", "Fig. 4 — x and y of NN-BFTSMC, NN-PD-SMC and ABFTSMC (each over NN-FISMC)"),
     ("fig5", "Fig. 5 — their errors"),
     ("fig6", "Fig. 6 — inputs u1…u4 of the proposed pair"),
+    ("fig7", "Fig. 7 (beyond the paper) — estimates against the truth: NN-FISMC F̂, NN-BFTSMC D̂, "
+             "ADRC z3, R² in the legends"),
     ("trajectory3d", "3-D trajectory of every pairing with the reference"),
 )
 

@@ -12,6 +12,9 @@
   in the metrics tables. Axis limits follow the bulk of each signal (0.5–99.5 % quantiles after
   the first 0.2 s); a larger initial peak is written on the axis rather than squashing it.
 - ``trajectory3d``: the paths of all pairings with the reference.
+- Fig. 7 (beyond the paper, SPEC §14.3): each estimate against its truth over time, per
+  channel — F̂ of NN-FISMC and D̂ of NN-BFTSMC (the paper's pair), z3 of ADRC
+  (``adrc-pos+adrc``) — with est_r2 after the 2 s warm-up in the legend.
 
 Lines are decimated for drawing (at most ~2500 points per line; the inputs keep each bucket's
 minimum and maximum so chattering stays visible). Every function returns the written paths.
@@ -26,7 +29,7 @@ import numpy as np
 from .claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS
 from .figures import _pyplot
 
-__all__ = ["fig2", "fig3", "fig4", "fig5", "fig6", "trajectory3d", "draw", "FIGURES",
+__all__ = ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "trajectory3d", "draw", "FIGURES",
            "attitude_figures", "position_figures", "FORMATS", "COLORS"]
 
 #: Formats every figure is written in.
@@ -313,6 +316,51 @@ def trajectory3d(runs, variant: str, out_dir) -> list[Path]:
     return _finish(fig, Path(out_dir) / "trajectory3d", tight=True)
 
 
+#: Fig. 7's pairings and panels: pairing → [(truth, estimate signal, channel index, label)].
+_FIG7 = {
+    "nn-bftsmc+nn-fismc": [("truth.F", "att.F_hat", i, f"F_{c}") for i, c in enumerate("zφθψ")]
+    + [("truth.D", "pos.d_hat", i, f"D_{c}") for i, c in enumerate("xy")],
+    "adrc-pos+adrc": [("truth.adrc", "att.z3", i, f"f_{c}") for i, c in enumerate("zφθψ")]
+    + [("truth.adrc_xy", "pos.z3", i, f"f_{c}") for i, c in enumerate("xy")],
+}
+_FIG7_UNITS = ["m/s²", "rad/s²", "rad/s²", "rad/s²", "m/s²", "m/s²"]
+
+
+def fig7(runs, variant: str, out_dir) -> list[Path]:
+    """Fig. 7 of one variant: each estimate against its truth (see the module docstring)."""
+    from ..estimation import WARMUP, estimation_metrics
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(6, 2, figsize=(12, 13), sharex=True)
+    names = {"nn-bftsmc+nn-fismc": "NN-FISMC F̂ / NN-BFTSMC D̂", "adrc-pos+adrc": "ADRC z3"}
+    for col, (pairing, panels) in enumerate(_FIG7.items()):
+        res = runs.get(pairing)
+        axes[0, col].set_title(names[pairing], fontsize=10)
+        for row, (truth, est, i, label) in enumerate(panels):
+            ax = axes[row, col]
+            ax.set_ylabel(f"{label} [{_FIG7_UNITS[row]}]")
+            ax.grid(alpha=0.3)
+            if res is None or truth not in res.signals or est not in res.signals:
+                ax.text(0.5, 0.5, "not available", transform=ax.transAxes, ha="center")
+                continue
+            t = res.t[:-1]
+            y, yh = res.signals[truth][0, :, i], res.signals[est][0, :, i]
+            r2 = (estimation_metrics(t, yh[None], y[None])["est_r2"][0]
+                  if t[-1] - t[0] > WARMUP else np.nan)
+            ax.plot(*_thin(t, y), color="k", lw=0.9, label="truth")
+            ax.plot(*_thin(t, yh), color=COLORS.get(pairing.partition("+")[2], "#1f77b4")
+                    if col == 0 else "#17becf", lw=1.0, label=f"estimate, R² = {r2:.3g}")
+            ax.axvline(WARMUP, color="0.6", lw=0.6, ls=":")
+            ax.legend(fontsize=7.5, loc="upper right")
+            _robust_limits(ax, t, np.concatenate([y, yh]).reshape(2, -1))
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    _title(fig, "Fig. 7 — estimates against the truth (SPEC §14.3)", variant,
+           "R² after the 2 s warm-up (dotted line); truth from the true plant")
+    fig._quadsmc_top = 1.0 - 0.8 / fig.get_figheight()
+    return _finish(fig, Path(out_dir) / "fig7")
+
+
 #: The figures of one variant: name → (drawing function, pairings it needs).
 FIGURES = {
     "fig2": (fig2, tuple(ATTITUDE_PAIRINGS.values())),
@@ -322,6 +370,7 @@ FIGURES = {
     "fig6": (fig6, (POSITION_PAIRINGS["nn-bftsmc"],)),
     "trajectory3d": (trajectory3d, tuple(dict.fromkeys([*ATTITUDE_PAIRINGS.values(),
                                                         *POSITION_PAIRINGS.values()]))),
+    "fig7": (fig7, tuple(_FIG7)),
 }
 
 
