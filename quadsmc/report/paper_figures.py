@@ -352,12 +352,16 @@ def fig7(runs, variant: str, out_dir) -> list[Path]:
                     if col == 0 else "#17becf", lw=1.0, label=f"estimate, R² = {r2:.3g}")
             ax.axvline(WARMUP, color="0.6", lw=0.6, ls=":")
             ax.legend(fontsize=7.5, loc="upper right")
-            _robust_limits(ax, t, np.concatenate([y, yh]).reshape(2, -1))
+            both = np.concatenate([y, yh])
+            both = both[np.isfinite(both)]
+            if both.size:    # the bulk of both traces (0.5–99.5 %), as the other figures
+                lo, hi = np.quantile(both, [0.005, 0.995])
+                ax.set_ylim(lo - 0.1 * max(hi - lo, 1e-9), hi + 0.1 * max(hi - lo, 1e-9))
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     _title(fig, "Fig. 7 — estimates against the truth (SPEC §14.3)", variant,
            "R² after the 2 s warm-up (dotted line); truth from the true plant")
-    fig._quadsmc_top = 1.0 - 0.8 / fig.get_figheight()
+    fig._quadsmc_top = 1.0 - 1.0 / fig.get_figheight()
     return _finish(fig, Path(out_dir) / "fig7")
 
 
