@@ -14,15 +14,26 @@ from quadsmc.cli import cli
 from quadsmc.report.claims import (ATTITUDE_PAIRINGS, POSITION_PAIRINGS, VERDICTS, ClaimRules,
                                    evaluate_claims)
 
-FIGS = ("fig2", "fig3", "fig4", "fig5", "fig6", "trajectory3d")
+FIGS = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "trajectory3d")
 
 
 # -- the whole command ------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def quick_out(tmp_path_factory):
+    import quadsmc.ablation as ablation
+
     out = tmp_path_factory.mktemp("paper") / "paper-out"
-    r = CliRunner().invoke(cli, ["paper", "--quick", "--out", str(out)])
+    real = ablation.run_ablation
+
+    def small(**kw):  # the CLI's ablation, on one law, two variants and a short run
+        kw.update(scenarios=["paper-shaped"], laws=("nn-pd-smc",), variants=("published", "frozen"),
+                  duration=2.5)
+        return real(**kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ablation, "run_ablation", small)
+        r = CliRunner().invoke(cli, ["paper", "--quick", "--ablation", "--out", str(out)])
     assert r.exit_code == 0, r.output
     return out, r.output
 
@@ -42,6 +53,15 @@ def test_quick_run_writes_every_file(quick_out):
             assert (d / f"{p}.h5").stat().st_size > 0
 
 
+def test_ablation_flag_writes_its_files(quick_out):
+    out, output = quick_out
+    md = (out / "ablation.md").read_text()
+    assert "the neural estimator improves tracking (NN-PD-SMC)" in md
+    abl = pd.read_csv(out / "ablation.csv")
+    assert set(abl["variant"]) == {"published", "frozen"}
+    assert "improves tracking" in output
+
+
 def test_results_files_reload_with_their_variant(quick_out):
     from quadsmc import load_results
 
@@ -58,7 +78,10 @@ def test_metrics_tables(quick_out):
     m = pd.read_csv(out / "paper-literal" / "metrics.csv")
     assert list(m.columns[:5]) == ["variant", "controller", "channel", "metric", "value"]
     assert set(m["variant"]) == {"paper-literal"}
-    assert set(m["controller"]) == set(paper.PAIRINGS)
+    assert set(m["controller"]) == set(paper.PAIRINGS) | set(paper.ESTIMATION_PAIRINGS)
+    est = m[m["metric"].str.startswith("est_")]
+    assert set(est["metric"]) == {"est_rmse", "est_nrmse", "est_r2", "est_lag"}
+    assert {"F.z", "D.x", "adrc.psi", "adrc_xy.y"} <= set(est["channel"])
     allm = pd.read_csv(out / "metrics.csv")
     assert set(allm["variant"]) == set(paper.VARIANTS)
     md = (out / "paper-shaped" / "metrics.md").read_text()
