@@ -37,7 +37,9 @@ from .campaign import CampaignResult, load_campaign, run_campaign
 from .paper import run_study
 from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
-from . import metrics
+from .truth import estimator_truth
+from .ablation import run_ablation
+from . import estimation, metrics
 
 __all__ = [
     *_vehicles_all,
@@ -49,4 +51,5 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
+    "estimator_truth", "run_ablation", "estimation",
 ]
