@@ -28,21 +28,26 @@ def short(duration, name="paper-shaped"):
 
 
 def test_oracle_reproduces_the_sliding_decay_of_spec_7():
+    """The ablation's oracle (truth.py) gives Ṡ = −ηS: S decays at η on z and ψ, and its S is
+    that of the independent oracle of tests/test_nn_controllers.py (subsystem_terms)."""
+    from test_nn_controllers import OracleFISMC
+
+    from quadsmc.controllers import NNBFTSMC, Cascade
+
     sc = short(0.4)
     ctrl = ablation_controller("nn-fismc", "oracle", sc)
-    r = simulate(sc, ctrl)
-    S = r.signals["att.S"][0]
-    eta = ctrl.attitude.g_arr["eta"][0]
-    pred = S[0] * (1 - eta * DT) ** np.arange(S.shape[0])[:, None]
-    dev = np.abs(S - pred).max(axis=0)
-    assert abs(S[0, 0]) > 0.5 and abs(S[0, 3]) > 0.2
-    assert dev[0] < 0.02 * abs(S[0, 0]) and dev[3] < 0.02 * abs(S[0, 3])
-    assert max(dev[1], dev[2]) < 0.06 * np.abs(S[0, 1:3]).max()
-    t = r.t[:-1]
+    S = simulate(sc, ctrl).signals["att.S"][0]
+    t = np.arange(S.shape[0]) * DT
     m = t < 0.25
     for c in (0, 3):
         rate = -np.polyfit(t[m], np.log(np.abs(S[m, c])), 1)[0]
-        assert rate == pytest.approx(eta[c], rel=0.02)
+        assert rate == pytest.approx(ctrl.attitude.g_arr["eta"][0, c], rel=0.02)
+    nominal = sc.nominal_params()
+    other = OracleFISMC(nominal, DT, true_params=sc.true_params(),
+                        disturbance=sc.disturbance.disturbance())
+    S2 = simulate(sc, Cascade(NNBFTSMC(nominal, DT), other, tilt_max=ctrl.gains.tilt_max)
+                  ).signals["att.S"][0]
+    np.testing.assert_allclose(S, S2, rtol=1e-9, atol=1e-9 * np.abs(S).max())
 
 
 def test_frozen_and_oracle_estimates():

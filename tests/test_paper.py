@@ -145,6 +145,14 @@ def test_report_html_is_self_contained(quick_out):
 
 # -- gains --------------------------------------------------------------------------------------
 
+def test_learning_gains_change_only_nn_fismc():
+    gains, source = paper.gain_sources("learning")
+    att = gains[paper.PROPOSED]["attitude"]
+    assert att["xi1"] == [1000.0, 1000.0, 1000.0, 3000.0] and att["xi2"] == [0.1, 10.0, 10.0, 0.1]
+    assert gains["nn-bftsmc+fsmc"] == {"position": {}, "attitude": {}}
+    assert source["nn-fismc"].startswith("learning set") and source["fsmc"].startswith("documented")
+
+
 def test_tuned_gains_missing_file_exits_2(tmp_path, monkeypatch):
     monkeypatch.setattr(paper, "_gains_dir", lambda: tmp_path)
     r = CliRunner().invoke(cli, ["paper", "--quick", "--gains", "tuned", "--out",

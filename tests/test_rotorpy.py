@@ -164,6 +164,10 @@ def test_paper_cascade_step_is_bounded_but_saturates():
     assert res.success
     assert np.abs(res.x[0, :, :3] - res.ref.r[:, :3]).max() < 0.6
     assert res.saturated.mean() > 0.05
+    # RotorPy is not the SPEC §2 model: no estimator truth (docs/estimation.md)
+    assert np.all(np.isnan(res.signals["truth.F"])) and np.all(np.isnan(res.signals["truth.D"]))
+    est = res.metrics().query("metric == 'est_r2'")
+    assert len(est) and est["value"].isna().all()
 
 
 def test_result_is_a_quadsmc_result(tmp_path):
