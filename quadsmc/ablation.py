@@ -258,7 +258,8 @@ def run_ablation(scenarios=None, *, laws: Sequence[str] = tuple(ABLATED),
                 m.insert(0, "variant", variant)
                 m.insert(0, "law", law)
                 frames.append(m)
-                keep = set(res.meta.get("estimates", {}).values()) | set(res.meta.get("estimates", {}))
+                declared = res.meta.get("estimates", {})
+                keep = set(declared.values()) | set(declared)
                 results[(law, variant, sc.name)] = dataclasses.replace(
                     res, signals={k: v for k, v in res.signals.items() if k in keep})
                 done += 1
@@ -338,7 +339,8 @@ def ablation_tables(res: AblationResult):
                 base = [_value(m, law, "published", sc, c, "rmse") for c in chans]
                 r2 = [_value(m, law, v, sc, c, "est_r2") for c in est_ch]
                 diverged = _value(m, law, v, sc, "all", "diverged") > 0
-                label = v + (" (= frozen: the law has f2,0)" if v == "nominal" and kind == "position" else "")
+                same = v == "nominal" and kind == "position"
+                label = v + (" (= frozen: the law has f2,0)" if same else "")
                 label += " — diverged" if diverged else ""
                 rows.append([label] + [_num(x) for x in rm]
                             + [_num(100 * (a / b - 1), ".1f") if b > 0 else "—"

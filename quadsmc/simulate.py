@@ -193,7 +193,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
     # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
-    log_truth = (log_signals is True) or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+    log_truth = log_signals is True or (wanted is not None
+                                        and not wanted.isdisjoint(TRUTH_SIGNALS))
     P0 = np.ascontiguousarray(ctrl.params.packed[:1])
 
     def log(k, sig):

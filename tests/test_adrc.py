@@ -75,7 +75,7 @@ def test_eso_converges_at_the_rate_of_its_poles(wo):
 
 
 def test_closed_loop_follows_the_controller_poles():
-    """Once z3 = f the channel is ë = −ω_c² e − 2ω_c ė: a step settles as (1 + ω_c t) e^{−ω_c t}."""
+    """Once z3 = f the channel is ë = −ω_c² e − 2ω_c ė: a step decays as (1 + ω_c t) e^{−ω_c t}."""
     wc = 5.0
     ctrl = ADRC(P, DT, omega_c=[wc, 10, 10, 10], omega_o=[40 * wc, 40, 40, 40])
     steps = 3000
@@ -92,7 +92,8 @@ def test_yaw_wraps_and_batches_match_separate_runs():
     x0[1, 5] = 2 * np.pi             # the same attitude, one turn apart
     both = simulate(sc, make_controller("adrc-pos+adrc", sc.nominal_params(), DT), batch=2, x0=x0)
     np.testing.assert_allclose(both.u[0], both.u[1], atol=1e-6)
-    gains = {"omega_c": [[4, 15, 15, 8], [6, 20, 20, 10]], "omega_o": [[16, 60, 60, 32], [30, 90, 90, 40]]}
+    gains = {"omega_c": [[4, 15, 15, 8], [6, 20, 20, 10]],
+             "omega_o": [[16, 60, 60, 32], [30, 90, 90, 40]]}
     batch = simulate(sc, make_controller("adrc-pos+adrc", sc.nominal_params(), DT,
                                          attitude_gains=gains), batch=2)
     for b in range(2):
