@@ -128,7 +128,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     log_signals : bool or tuple of str
         Log the controller's internal signals: all (True), none (False) or only those named
         (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
-        bounds memory for large batches.
+        bounds memory for large batches. With the signals come the estimator truths of
+        SPEC §14.3 (``truth.F``, ``truth.g``, ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``,
+        :mod:`quadsmc.truth`; NaN on a plant that is not the SPEC §2 model), logged when
+        ``True`` or when the tuple names one of them.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params`` and ``disturbance``.

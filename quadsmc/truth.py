@@ -46,7 +46,7 @@ from numba import njit
 
 from .plant import _rhs_row
 
-__all__ = ["TRUTH_SIGNALS", "TRUTH_CHANNELS", "estimator_truth"]
+__all__ = ["TRUTH_SIGNALS", "TRUTH_CHANNELS", "estimator_truth", "nan_truth"]
 
 #: Truth signal names, in the order :func:`estimator_truth` returns them.
 TRUTH_SIGNALS = ("truth.F", "truth.g", "truth.D", "truth.adrc", "truth.adrc_xy")

@@ -22,6 +22,8 @@ into a vehicle controller; the pairing is named ``POSITION+ATTITUDE``.
 All arrays carry a leading batch axis ``B``. ``step`` advances ``state`` in place and returns
 it (copy it first to keep a snapshot). Internal signals worth logging go into
 ``state.signals``, a dict of arrays of shape ``(B,)`` or ``(B, k)``, refreshed every step.
+A controller that estimates a quantity of the plant declares which signal holds it with
+``estimates()`` (SPEC §14.3), and every run then scores it (``est_*`` metrics).
 """
 
 from __future__ import annotations
