@@ -22,7 +22,7 @@ from .integrators import METHODS
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
-from .truth import TRUTH_SIGNALS, estimator_truth, nan_truth
+from .truth import TRUTH_SIGNALS, TruthLog
 from .vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -196,9 +196,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
     # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
-    log_truth = log_signals is True or (wanted is not None
-                                        and not wanted.isdisjoint(TRUTH_SIGNALS))
-    P0 = np.ascontiguousarray(ctrl.params.packed[:1])
+    truth = (TruthLog(N, batch, ctrl.params.packed)
+             if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+             else None)
 
     def log(k, sig):
         for name, val in sig.items():
@@ -226,10 +226,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             Ucmd[k] = u_cmd
             for j in range(n_sub):
                 x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
-                if log_truth and j == 0:
-                    inputs = plant.truth_inputs()
-                    log(k, nan_truth(batch) if inputs is None
-                        else estimator_truth(x, u_app, inputs[1], inputs[2], inputs[0], P0))
+                if truth is not None and j == 0:
+                    truth.record(k, x, u_app, plant.truth_inputs())
                 infeasible[k] |= inf
                 saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
@@ -256,6 +254,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 break
     if progress is not None:
         progress(N, N)
+    if truth is not None:
+        signals.update({k: v for k, v in truth.signals.items() if wanted is None or k in wanted})
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]

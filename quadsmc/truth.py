@@ -46,7 +46,7 @@ from numba import njit
 
 from .plant import _rhs_row
 
-__all__ = ["TRUTH_SIGNALS", "TRUTH_CHANNELS", "estimator_truth", "nan_truth"]
+__all__ = ["TRUTH_SIGNALS", "TRUTH_CHANNELS", "estimator_truth", "TruthLog"]
 
 #: Truth signal names, in the order :func:`estimator_truth` returns them.
 TRUTH_SIGNALS = ("truth.F", "truth.g", "truth.D", "truth.adrc", "truth.adrc_xy")
@@ -65,8 +65,10 @@ TRUTH_CHANNELS = {
 def _truth_rows(x, u, omega_r, d, P, P0, F, g, D, f, fxy):
     """SPEC §14.3 for every member (compiled); outputs written in place.
 
-    Every term is a difference of :func:`quadsmc.plant._rhs_row` evaluations, which is exact
-    because (1)–(6) are affine in u: the input gains are the response to a unit input.
+    Four :func:`quadsmc.plant._rhs_row` evaluations per member, true and nominal model, each
+    with no input and with a unit input. (1)–(6) are affine in u, and each acceleration sees
+    one input (z, φ, θ, ψ: u1…u4; x, y: u1), so the difference of the two is that input's
+    gain and ÿ with the applied input is drift + gain · u.
 
     Shapes: ``x`` (B, 12); ``u`` (B, 4) applied; ``omega_r`` (B,); ``d`` (B or 1, 6);
     ``P`` (B or 1, 13) true and ``P0`` (1, 13) nominal packed parameters.
@@ -75,28 +77,29 @@ def _truth_rows(x, u, omega_r, d, P, P0, F, g, D, f, fxy):
     zero_u = np.zeros(4)
     unit_u = np.ones(4)
     zero_d = np.zeros(6)
-    drift = np.empty(12)     # true model, no input: F_i on [z, φ, θ, ψ] (§3)
-    full = np.empty(12)      # true model, applied input: the plant's ÿ
-    unit = np.empty(12)      # true model, unit input: F_i + g_i
-    nom = np.empty(12)       # nominal model, applied input, no disturbance: f2,0 + g2,0 u_xy
-    nom0 = np.empty(12)      # nominal model, no input: f2,0
-    nom1 = np.empty(12)      # nominal model, unit input: the nominal gains g_i,0 = b0
+    drift = np.empty(12)     # true, no input: F_i on [z, φ, θ, ψ] (§3), f2 + δ2 on [x, y]
+    unit = np.empty(12)      # true, unit input
+    nom0 = np.empty(12)      # nominal, no input, no disturbance: f2,0
+    nom1 = np.empty(12)      # nominal, unit input: f2,0 + g2,0 u_xy / u1, and g_i,0 = b0
     for b in range(B):
         Pb = P[b if P.shape[0] > 1 else 0]
         db = d[b if d.shape[0] > 1 else 0]
         _rhs_row(drift, x[b], zero_u, omega_r[b], db, Pb)
-        _rhs_row(full, x[b], u[b], omega_r[b], db, Pb)
         _rhs_row(unit, x[b], unit_u, omega_r[b], db, Pb)
-        _rhs_row(nom, x[b], u[b], 0.0, zero_d, P0[0])
         _rhs_row(nom0, x[b], zero_u, 0.0, zero_d, P0[0])
         _rhs_row(nom1, x[b], unit_u, 0.0, zero_d, P0[0])
         for i in range(4):
+            gi = unit[8 + i] - drift[8 + i]
             F[b, i] = drift[8 + i]
-            g[b, i] = unit[8 + i] - drift[8 + i]
-            f[b, i] = full[8 + i] - (nom1[8 + i] - nom0[8 + i]) * u[b, i]
+            g[b, i] = gi
+            # ÿ − b0 u = F + g u − g0 u
+            f[b, i] = drift[8 + i] + (gi - (nom1[8 + i] - nom0[8 + i])) * u[b, i]
+        u1 = u[b, 0]
         for i in range(2):
-            D[b, i] = full[6 + i] - nom[6 + i]
-            fxy[b, i] = full[6 + i] - (nom[6 + i] - nom0[6 + i])
+            accel = drift[6 + i] + (unit[6 + i] - drift[6 + i]) * u1     # the plant's Ṅ
+            nominal_input = (nom1[6 + i] - nom0[6 + i]) * u1              # g2,0 u_xy
+            D[b, i] = accel - nom0[6 + i] - nominal_input
+            fxy[b, i] = accel - nominal_input
 
 
 def estimator_truth(x, u, omega_r, delta, P, P0) -> dict[str, np.ndarray]:
@@ -133,6 +136,29 @@ def estimator_truth(x, u, omega_r, delta, P, P0) -> dict[str, np.ndarray]:
     return dict(zip(TRUTH_SIGNALS, out))
 
 
-def nan_truth(batch: int) -> dict[str, np.ndarray]:
-    """NaN truth for a plant that cannot state it (same names and shapes)."""
-    return {name: np.full((batch, len(TRUTH_CHANNELS[name])), np.nan) for name in TRUTH_SIGNALS}
+class TruthLog:
+    """The truth of every control step, written by the kernel straight into its log arrays.
+
+    What :func:`quadsmc.simulate` keeps: arrays ``(N, B, k)`` (time-major, as the other
+    signals), NaN where a step's truth is unknown (a plant that is not the SPEC §2 model).
+
+    Parameters
+    ----------
+    n_steps, batch : int
+    P0 : ndarray, shape (1, 13)
+        Packed nominal parameters of the controller.
+    """
+
+    def __init__(self, n_steps: int, batch: int, P0):
+        self.signals = {name: np.full((n_steps, batch, len(TRUTH_CHANNELS[name])), np.nan)
+                        for name in TRUTH_SIGNALS}
+        self._out = list(self.signals.values())
+        self._P0 = np.ascontiguousarray(np.atleast_2d(P0)[:1], dtype=float)
+
+    def record(self, k: int, x, u, inputs) -> None:
+        """Step k's truth from the true state ``x``, the applied ``u`` and
+        ``inputs = plant.truth_inputs()`` (``None``: left NaN)."""
+        if inputs is None:
+            return
+        P, omega_r, delta = inputs
+        _truth_rows(x, u, omega_r, delta, P, self._P0, *(a[k] for a in self._out))
