@@ -238,7 +238,7 @@ def paper(out_dir, quick, gains, workers, ablation):
         t.add_row(*row)
     console.print(t)
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
-                  f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
+                  f"fig2-fig7, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
                   f"in {time.perf_counter() - t0:.1f} s")
     if ablation:
         from .ablation import run_ablation, write_ablation
