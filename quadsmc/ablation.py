@@ -222,7 +222,7 @@ def run_ablation(scenarios=None, *, laws: Sequence[str] = tuple(ABLATED),
         Some of :data:`ABLATION_VARIANTS` (the claim needs ``published`` and ``frozen``).
     duration : float, optional
         Shorten every run, s.
-    gains : {"paper", "tuned"}
+    gains : {"paper", "tuned", "learning"}
         As :func:`quadsmc.paper.gain_sources`.
     progress : callable, optional
         ``progress(done, total)`` after each run.

@@ -39,8 +39,8 @@ def test_hover_from_offset(name):
         assert abs(res.x[0, -1, i]) < np.deg2rad(0.5)
 
 
-PAIRINGS = [f"{p}+{a}" for p in ("pid-pos", "nn-bftsmc", "nn-pd-smc", "abftsmc")
-            for a in ("pid-att", "nn-fismc", "fsmc", "rise")]
+PAIRINGS = [f"{p}+{a}" for p in ("pid-pos", "nn-bftsmc", "nn-pd-smc", "abftsmc", "adrc-pos")
+            for a in ("pid-att", "nn-fismc", "fsmc", "rise", "adrc")]
 
 
 def test_pairings_cover_every_half():
