@@ -23,6 +23,7 @@ from .limits import check_simulation
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
+from .truth import TRUTH_SIGNALS, TruthLog
 from .vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -134,7 +135,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     log_signals : bool or tuple of str
         Log the controller's internal signals: all (True), none (False) or only those named
         (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
-        bounds memory for large batches.
+        bounds memory for large batches. With the signals come the estimator truths of
+        SPEC §14.3 (``truth.F``, ``truth.g``, ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``,
+        :mod:`quadsmc.truth`; NaN on a plant that is not the SPEC §2 model), logged when
+        ``True`` or when the tuple names one of them.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params`` and ``disturbance``.
@@ -205,6 +209,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     frozen = np.zeros(batch, bool)
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
+    # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
+    truth = (TruthLog(N, batch, ctrl.params.packed)
+             if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+             else None)
 
     def log(k, sig):
         for name, val in sig.items():
@@ -232,6 +240,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             Ucmd[k] = u_cmd
             for j in range(n_sub):
                 x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
+                if truth is not None and j == 0:
+                    truth.record(k, x, u_app, plant.truth_inputs())
                 infeasible[k] |= inf
                 saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
@@ -262,11 +272,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 break
     if progress is not None:
         progress(N, N)
+    if truth is not None:
+        signals.update({k: v for k, v in truth.signals.items() if wanted is None or k in wanted})
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]
     meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
     meta["plant"] = plant.metadata()
+    meta["estimates"] = dict(ctrl.estimates())
     bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
     return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
                      signals={k: bm(v) for k, v in signals.items()},

@@ -22,6 +22,8 @@ into a vehicle controller; the pairing is named ``POSITION+ATTITUDE``.
 All arrays carry a leading batch axis ``B``. ``step`` advances ``state`` in place and returns
 it (copy it first to keep a snapshot). Internal signals worth logging go into
 ``state.signals``, a dict of arrays of shape ``(B,)`` or ``(B, k)``, refreshed every step.
+A controller that estimates a quantity of the plant declares which signal holds it with
+``estimates()`` (SPEC §14.3), and every run then scores it (``est_*`` metrics).
 """
 
 from __future__ import annotations
@@ -155,6 +157,18 @@ class _Base(ABC):
     def config(self) -> dict:
         """What to record in results: name, kind and gains."""
         return {"name": self.name, "kind": self.kind, "gains": self.gains.as_dict()}
+
+    def estimates(self) -> dict[str, str]:
+        """The estimates this controller logs, as ``{truth name: signal name}`` (SPEC §14.3).
+
+        A truth name is one of :data:`quadsmc.truth.TRUTH_SIGNALS` (``"truth.F"``,
+        ``"truth.g"``, ``"truth.D"``, ``"truth.adrc"``, ``"truth.adrc_xy"``); the signal is
+        one of this controller's ``state.signals`` with the same channels, e.g.
+        ``{"truth.F": "F_hat"}``. The simulator records the mapping and
+        :meth:`quadsmc.SimResult.metrics` scores each estimate against its truth
+        (``est_rmse``, ``est_nrmse``, ``est_r2``, ``est_lag``). Default: no estimates.
+        """
+        return {}
 
 
 class VehicleController(_Base):
