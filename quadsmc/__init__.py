@@ -39,7 +39,9 @@ from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
 from .limits import ResourceLimitError, memory_budget
 from .integrity import IntegrityError, OutputFolder
-from . import metrics
+from .truth import estimator_truth
+from .ablation import run_ablation
+from . import estimation, metrics
 
 __all__ = [
     *_vehicles_all,
@@ -52,4 +54,5 @@ __all__ = [
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
+    "estimator_truth", "run_ablation", "estimation",
 ]
