@@ -23,7 +23,7 @@ from .limits import check_simulation
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
-from .truth import TRUTH_SIGNALS, TruthLog
+from .truth import TRUTH_CHANNELS, TRUTH_SIGNALS, TruthLog
 from .vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -210,9 +210,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
     # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
-    truth = (TruthLog(N, batch, ctrl.params.packed)
-             if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
-             else None)
+    with_truth = log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+    truth_bytes = 8 * sum(len(TRUTH_CHANNELS[n]) for n in TRUTH_SIGNALS) if with_truth else 0
+    check_simulation(N, batch, per_member_reference=per_member_ref, signal_bytes=truth_bytes)
+    truth = TruthLog(N, batch, ctrl.params.packed) if with_truth else None
 
     def log(k, sig):
         for name, val in sig.items():
@@ -260,8 +261,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             if log_signals:
                 if k == 0:  # the signals' sizes are known now, before their logs exist
                     check_simulation(N, batch, per_member_reference=per_member_ref,
-                                     signal_bytes=_signal_bytes(wanted, cstate.signals,
-                                                                plant.signals))
+                                     signal_bytes=truth_bytes + _signal_bytes(
+                                         wanted, cstate.signals, plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
             if progress is not None and k % 500 == 0:
