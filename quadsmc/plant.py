@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .allocation import ALLOCATION_MODES, _allocate_row, plus_matrices
 from .integrators import RK4
 from .vehicles import QuadParams
 
@@ -274,8 +275,13 @@ def unmix(u, p: QuadParams):
 
 
 @njit(cache=True, nogil=True)
-def _actuate(u_cmd, KC, lim, ideal, omega, u_out, omega_r, infeasible, saturated):
-    """Actuator modes of SPEC §2 for every member; ``lim`` rows are (ω_min², ω_max², decay)."""
+def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infeasible, saturated,
+             u_alloc, rotor_sat):
+    """Actuator modes of SPEC §2 / §14.1 for every member; ``lim`` rows are (ω_min², ω_max², decay).
+
+    ``rotors``: the allocation of :mod:`quadsmc.allocation` (``u_alloc``, per-rotor
+    ``rotor_sat``), then the motor lag on ω; ``ideal`` is SPEC §2's exact application.
+    """
     w2 = np.empty(4)
     for b in range(u_cmd.shape[0]):
         k = KC[b if KC.shape[0] > 1 else 0]
@@ -287,14 +293,16 @@ def _actuate(u_cmd, KC, lim, ideal, omega, u_out, omega_r, infeasible, saturated
         if ideal:
             for i in range(4):
                 omega[b, i] = np.sqrt(max(w2[i], 0.0))
+                rotor_sat[b, i] = False
             u_out[b] = u_cmd[b]
+            u_alloc[b] = u_cmd[b]
         else:
             lm = lim[b if lim.shape[0] > 1 else 0]
+            _allocate_row(u_cmd[b], G[b if G.shape[0] > 1 else 0], M[b if M.shape[0] > 1 else 0],
+                          lm[0], lm[1], priority, w2, u_alloc[b], rotor_sat[b])
             for i in range(4):
-                c = min(max(w2[i], lm[0]), lm[1])
-                if c != w2[i]:
-                    saturated[b] = True
-                wc = np.sqrt(c)
+                saturated[b] = saturated[b] or rotor_sat[b, i]
+                wc = np.sqrt(w2[i])
                 omega[b, i] = wc + (omega[b, i] - wc) * lm[2]
                 w2[i] = omega[b, i] * omega[b, i]
             _mix_row(u_out[b], w2, k[0], k[1])
@@ -315,20 +323,24 @@ class ActuatorState:
 
 @dataclass(frozen=True)
 class Actuators:
-    """Map commanded inputs to applied inputs (SPEC §2 actuator modes).
+    """Map commanded inputs to applied inputs (SPEC §2 actuator modes, §14.1 allocation).
 
     Parameters
     ----------
     mode : {"ideal", "rotors"}
         ``ideal`` applies the command exactly (the paper's assumption) and flags steps that
-        need a negative ω²; ``rotors`` clips ω² to ``[ω_min², ω_max²]``, applies ``M ω²``
-        and, with ``tau_m > 0``, a first-order motor lag on ω.
+        need a negative ω²; ``rotors`` allocates the command to rotor speeds within
+        ``[ω_min, ω_max]`` (``allocation``), applies ``M ω²`` and, with ``tau_m > 0``, a
+        first-order motor lag on ω.
     omega_min, omega_max : float, optional
         Rotor speed limits, rad/s (default: the vehicle's).
     tau_m : float, optional
         Motor time constant, s (default: the vehicle's). The lag is integrated exactly over
         each plant step with the command held: ω ← ω_c + (ω − ω_c) e^(−dt/τ_m); the updated ω
-        is applied during that step.
+        is applied during that step. The limits apply to the commanded speeds ω_c.
+    allocation : {"priority", "clip"}
+        ``rotors`` only: SPEC §14.1's priority allocation (roll/pitch, then thrust, then yaw;
+        :mod:`quadsmc.allocation`) or each rotor clipped on its own.
 
     Examples
     --------
@@ -346,19 +358,29 @@ class Actuators:
     omega_min: float | None = None
     omega_max: float | None = None
     tau_m: float | None = None
+    allocation: str = "priority"
 
     def __post_init__(self):
         if self.mode not in ("ideal", "rotors"):
             raise ValueError(f"actuators.mode = {self.mode!r}: expected 'ideal' or 'rotors'")
+        if self.allocation not in ALLOCATION_MODES:
+            raise ValueError(f"actuators.allocation = {self.allocation!r}: expected one of "
+                             f"{', '.join(ALLOCATION_MODES)}")
         for name in ("omega_min", "omega_max", "tau_m"):
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"actuators.{name} = {v!r}: expected a finite number >= 0")
+        if (self.omega_min is not None and self.omega_max is not None
+                and self.omega_min >= self.omega_max):
+            raise ValueError(f"actuators.omega_min = {self.omega_min!r}: expected less than "
+                             f"omega_max = {self.omega_max!r}")
 
     def limits(self, p: QuadParams):
         lo = p.omega_min if self.omega_min is None else self.omega_min
         hi = p.omega_max if self.omega_max is None else self.omega_max
         tau = p.tau_m if self.tau_m is None else self.tau_m
+        if np.any(np.asarray(lo) >= np.asarray(hi)):
+            raise ValueError(f"actuators.omega_min = {lo!r}: expected less than omega_max = {hi!r}")
         return lo, hi, tau
 
     def init(self, p: QuadParams, batch: int) -> ActuatorState:
@@ -375,7 +397,9 @@ class Actuators:
             Applied inputs.
         info : dict
             ``omega_r`` (B,), ``infeasible`` (B,) bool (a negative ω² was needed),
-            ``saturated`` (B,) bool (``rotors``: a rotor limit was active).
+            ``saturated`` (B,) bool (``rotors``: a rotor limit was active), ``rotor_saturated``
+            (B, 4) bool per rotor, ``u_alloc`` (B, 4) the allocated (limit-respecting)
+            command before the motor lag, ``omega`` (B, 4) the rotor speeds applied, rad/s.
         """
         batch = u_cmd.shape[0]
         if not p.has_rotors:
@@ -384,18 +408,25 @@ class Actuators:
                     f"actuators.mode = 'rotors': vehicle {p.name!r} has no rotor data (Kp, Cd); "
                     "expected mode 'ideal'")
             false = np.zeros(batch, bool)
-            return u_cmd, {"omega_r": np.zeros(batch), "infeasible": false, "saturated": false}
-        KC, lim = self._coefficients(p, dt)
+            return u_cmd, {"omega_r": np.zeros(batch), "infeasible": false, "saturated": false,
+                           "rotor_saturated": np.zeros((batch, 4), bool), "u_alloc": u_cmd,
+                           "omega": state.omega}
+        KC, G, M, lim = self._coefficients(p, dt)
         u_out = np.empty((batch, 4))
+        u_alloc = np.empty((batch, 4))
         omega_r = np.empty(batch)
         infeasible = np.empty(batch, bool)
         saturated = np.empty(batch, bool)
-        _actuate(np.ascontiguousarray(u_cmd, dtype=float), KC, lim, self.mode == "ideal",
-                 state.omega, u_out, omega_r, infeasible, saturated)
-        return u_out, {"omega_r": omega_r, "infeasible": infeasible, "saturated": saturated}
+        rotor_sat = np.empty((batch, 4), bool)
+        _actuate(np.ascontiguousarray(u_cmd, dtype=float), KC, G, M, lim, self.mode == "ideal",
+                 self.allocation == "priority", state.omega, u_out, omega_r, infeasible,
+                 saturated, u_alloc, rotor_sat)
+        return u_out, {"omega_r": omega_r, "infeasible": infeasible, "saturated": saturated,
+                       "rotor_saturated": rotor_sat, "u_alloc": u_alloc, "omega": state.omega}
 
     def _coefficients(self, p: QuadParams, dt: float):
-        """Rotor coefficients (B|1, 2) and limits (B|1, 3), computed once per (params, dt)."""
+        """Rotor coefficients (B|1, 2), allocation matrices G, M (B|1, 4, 4) and limits
+        (B|1, 3), computed once per (params, dt)."""
         key = (id(p), dt)
         cache = self.__dict__.get("_cache")
         if cache is None or cache[0] != key:
@@ -404,9 +435,11 @@ class Actuators:
             decay = np.where(tau > 0, np.exp(-dt / np.maximum(tau, 1e-300)), 0.0)
             lim = np.stack(np.broadcast_arrays(np.asarray(lo, float) ** 2,
                                                np.asarray(hi, float) ** 2, decay), axis=-1)
-            cache = (key, _rotor_coeffs(p), np.ascontiguousarray(lim.reshape(-1, 3)), p)
+            KC = _rotor_coeffs(p)
+            G, M = plus_matrices(KC[:, 0], KC[:, 1])
+            cache = (key, KC, G, M, np.ascontiguousarray(lim.reshape(-1, 3)), p)
             object.__setattr__(self, "_cache", cache)  # frozen dataclass: a private memo only
-        return cache[1], cache[2]
+        return cache[1], cache[2], cache[3], cache[4]
 
 
 class Plant(ABC):
@@ -422,6 +455,10 @@ class Plant(ABC):
     def __init__(self):
         #: Extra per-step signals to log, refreshed by :meth:`step` (name → ``(B, …)``).
         self.signals: dict[str, np.ndarray] = {}
+        #: The last step's allocated command ``(B, 4)``: what the rotor limits let through,
+        #: before any motor lag (SPEC §14.1); the loop hands it to the controller's
+        #: anti-windup (SPEC §14.2). ``None``: the command passed unchanged.
+        self.u_allocated: np.ndarray | None = None
 
     @abstractmethod
     def start(self, x0: np.ndarray) -> None:
@@ -515,9 +552,16 @@ class NativePlant(Plant):
 
     def step(self, t, i, x, u_cmd, active):
         u_app, info = self.actuators.apply(u_cmd, self._act, self.params, self.dt)
+        self.u_allocated = info["u_alloc"]
+        if self.actuators.mode == "rotors":
+            self.signals = {"rotor_speed": info["omega"].copy(),
+                            "rotor_saturated": info["rotor_saturated"]}
         x_new = rk_quad_step(x, u_app, info["omega_r"], self._disturbances(i), self._P, self.dt,
                              self.tableau)
         return x_new, u_app, info["infeasible"], info["saturated"]
 
     def metadata(self) -> dict:
-        return {"name": self.name, "actuators": self.actuators.mode, "method": self.tableau.name}
+        out = {"name": self.name, "actuators": self.actuators.mode, "method": self.tableau.name}
+        if self.actuators.mode == "rotors":
+            out["allocation"] = self.actuators.allocation
+        return out

@@ -120,16 +120,26 @@ class UncertaintyConfig(_Strict):
 
 
 class ActuatorConfig(_Strict):
-    """``[actuators]``: actuator mode (SPEC §2) and the tilt limit (SPEC §4)."""
+    """``[actuators]``: actuator mode (SPEC §2), rotor allocation (SPEC §14.1) and the tilt
+    limit (SPEC §4)."""
 
     mode: Literal["ideal", "rotors"] = "ideal"
     tilt_max_deg: float = Field(45.0, gt=0, lt=90)
     omega_min: float | None = Field(None, ge=0)
     omega_max: float | None = Field(None, gt=0)
     tau_m: float | None = Field(None, ge=0)
+    allocation: Literal["priority", "clip"] = "priority"
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if (self.omega_min is not None and self.omega_max is not None
+                and self.omega_min >= self.omega_max):
+            raise ValueError(f"actuators.omega_min = {self.omega_min!r}: expected less than "
+                             f"actuators.omega_max = {self.omega_max!r}")
+        return self
 
     def actuators(self) -> Actuators:
-        return Actuators(self.mode, self.omega_min, self.omega_max, self.tau_m)
+        return Actuators(self.mode, self.omega_min, self.omega_max, self.tau_m, self.allocation)
 
 
 class InitialConfig(_Strict):
@@ -241,7 +251,9 @@ class Scenario(_Strict):
     @model_validator(mode="after")
     def _build_parts(self):
         # Parse expressions and parameters now, so a bad file fails at load time, not mid-run.
-        self.nominal_params()
+        p = self.nominal_params()
+        if self.actuators.mode == "rotors" and p.has_rotors:
+            self.actuators.actuators().limits(p)
         self.reference_model()
         self.disturbance.disturbance()
         return self

@@ -231,6 +231,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 if any_frozen:
                     x_new[frozen] = x[frozen]
                 x = x_new
+            # SPEC §14.2: the controller learns what the rotor limits let through.
+            ctrl.applied(u_cmd, u_cmd if plant.u_allocated is None else plant.u_allocated,
+                         cstate)
             U[k] = u_app
             X[k + 1] = x
             if log_signals:

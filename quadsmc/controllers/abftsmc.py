@@ -22,6 +22,7 @@ import numpy as np
 
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
+from .antiwindup import check_anti_windup, deepens, saturation_direction
 from .base import ControllerState, Gains, PositionController, Track
 from .fsmc import sat
 from .nn_bftsmc import fast_terminal_phi
@@ -49,6 +50,8 @@ class ABFTSMCGains(Gains):
     phi : ϕ > 0, boundary layer of sat(S/ϕ), m/s.
     D0 : initial bound estimate D̂(0) ≥ 0, m/s².
     p, q, tau : exponent a = p/q and threshold τ of Φ (SPEC §8 defaults 3, 5, 0.01 m).
+    anti_windup : ``off`` or ``conditional`` (SPEC §14.2): D̂ stops growing where its growth
+        would deepen the last step's saturation of ``[u_x, u_y]``.
     """
 
     c: float | tuple = 3.0
@@ -61,8 +64,10 @@ class ABFTSMCGains(Gains):
     p: float = 3.0
     q: float = 5.0
     tau: float = 0.01
+    anti_windup: str = "off"
 
     def __post_init__(self):
+        check_anti_windup(self.anti_windup, ("off", "conditional"), "abftsmc")
         self.check_positive("c", "K", "phi", "p", "q", "tau")
         self.check_positive("h", "gamma_D", "mu", "D0", strict=False)
         if not self.p < self.q:
@@ -104,6 +109,7 @@ class ABFTSMC(PositionController):
     summary = "ABFTSMC baseline [48]: backstepping fast-terminal SMC, adaptive bound estimate"
     Gains = ABFTSMCGains
     member_gains = True
+    anti_windup_scheme = "conditional"
 
     def _setup(self):
         gn = self.gains
@@ -115,7 +121,13 @@ class ABFTSMC(PositionController):
     def init(self, batch: int) -> ControllerState:
         """D̂ = D0."""
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(D_hat=np.broadcast_to(self.g_arr["D0"], (batch, 2)).copy())
+        return ControllerState(D_hat=np.broadcast_to(self.g_arr["D0"], (batch, 2)).copy(),
+                               sat_dir=np.zeros((batch, 2)))
+
+    def applied(self, u_cmd, u_applied, state):
+        """SPEC §14.2: keep the saturation direction of ``[u_x, u_y]`` for the next step."""
+        if self.gains.anti_windup != "off":
+            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def step(self, t, x, ref: Track, u1, state: ControllerState):
         """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
@@ -129,7 +141,11 @@ class ABFTSMC(PositionController):
         v = (ref.ddr - f2 - G["c"] * drho - G["h"] * dphi * drho - rho - G["K"] * S
              - D * sat(S / G["phi"]))
         u_xy = (self.params.m / np.asarray(u1))[:, None] * v
-        state.D_hat = np.maximum(D + self.dt * G["gamma_D"] * (np.abs(S) - G["mu"] * D), 0.0)
+        absS = np.abs(S)
+        if self.gains.anti_windup != "off":
+            # D̂ growing moves u along −sat(S/ϕ): stop the growth where that deepens saturation.
+            absS = np.where(deepens(state.sat_dir, -S), 0.0, absS)
+        state.D_hat = np.maximum(D + self.dt * G["gamma_D"] * (absS - G["mu"] * D), 0.0)
         sig = state.signals
         sig["e"], sig["de"], sig["S"], sig["Phi"], sig["D_hat"] = rho, drho, S, phi, D
         return u_xy, state

@@ -20,7 +20,12 @@ A position and an attitude controller are joined by :class:`quadsmc.controllers.
 into a vehicle controller; the pairing is named ``POSITION+ATTITUDE``.
 
 All arrays carry a leading batch axis ``B``. ``step`` advances ``state`` in place and returns
-it (copy it first to keep a snapshot). Internal signals worth logging go into
+it (copy it first to keep a snapshot).
+
+Applied input (SPEC §14.2): after the plant has flown a step, the loop calls
+``applied(u_cmd, u_applied, state)`` with the command and what the rotor limits let through
+(before motor lag). Anti-windup reads it; the default does nothing, so a user's controller
+needs no change. The cascade forwards it to both halves (:meth:`Cascade.applied`). Internal signals worth logging go into
 ``state.signals``, a dict of arrays of shape ``(B,)`` or ``(B, k)``, refreshed every step.
 """
 
@@ -154,6 +159,20 @@ class _Base(ABC):
     @abstractmethod
     def init(self, batch: int) -> ControllerState:
         """A fresh internal state for ``batch`` vehicles."""
+
+    def applied(self, u_cmd: np.ndarray, u_applied: np.ndarray, state: ControllerState) -> None:
+        """Learn what the actuators made of the last command (SPEC §14.2); default: nothing.
+
+        Parameters
+        ----------
+        u_cmd, u_applied : ndarray, shape (B, 4), or (B, 2) for a position controller
+            The last step's command and its applied (allocated, limit-respecting) value:
+            ``[u1, u2, u3, u4]``, or ``[u_x, u_y]`` as the cascade hands them to its position
+            part.
+        state : ControllerState
+            Updated in place (e.g. the saturation direction the next step's integrators
+            respect).
+        """
 
     def config(self) -> dict:
         """What to record in results: name, kind and gains."""

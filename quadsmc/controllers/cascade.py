@@ -171,7 +171,18 @@ class Cascade(VehicleController):
 
     def init(self, batch: int) -> ControllerState:
         return ControllerState(pos=self.position.init(batch), att=self.attitude.init(batch),
-                               cmd_f=None, cmd_df=np.zeros((batch, 2)))
+                               cmd_f=None, cmd_df=np.zeros((batch, 2)), u_xy_cmd=None,
+                               u_xy_lim=None, u1_div=None)
+
+    def applied(self, u_cmd, u_applied, state):
+        """SPEC §14.2, forwarded to both halves: the attitude part gets ``u`` as is; the
+        position part gets its ``[u_x, u_y]`` command and what was applied of it — the
+        tilt-limited value scaled by the applied over the divided-by thrust (a thrust cut by
+        the rotor limits also cuts the horizontal force)."""
+        self.attitude.applied(u_cmd, u_applied, state.att)
+        if state.u_xy_cmd is not None:
+            ratio = (u_applied[:, 0] / state.u1_div)[:, None]
+            self.position.applied(state.u_xy_cmd, state.u_xy_lim * ratio, state.pos)
 
     def config(self) -> dict:
         return {"name": self.name, "kind": self.kind, "cascade": self.gains.as_dict(),
@@ -183,6 +194,7 @@ class Cascade(VehicleController):
         u1, _ = self.attitude.thrust(t, x, ref.select(slice(2, 3)), state.att)
         u1_div = np.maximum(u1, self.u1_min)
         u_xy, _ = self.position.step(t, x, ref.select(slice(0, 2)), u1_div, state.pos)
+        state.u_xy_cmd = np.array(u_xy, dtype=float)
         u_xy = np.array(u_xy, dtype=float)  # limited in place below
         if state.cmd_f is None:
             state.cmd_f = np.zeros((batch, 2))
@@ -203,6 +215,7 @@ class Cascade(VehicleController):
         sig["tilt_limited"] = limited
         sig["u1_div"] = u1_div
         sig["u_xy"] = u_xy
+        state.u_xy_lim, state.u1_div = u_xy, u1_div
         for prefix, sub in (("pos.", state.pos), ("att.", state.att)):
             for k, v in sub.signals.items():
                 sig[prefix + k] = v

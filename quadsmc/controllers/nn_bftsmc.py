@@ -20,6 +20,7 @@ from numba import njit
 
 from ..plant import _rhs_row
 from ._member import check_members, member_gain
+from .antiwindup import check_anti_windup, saturation_direction
 from .base import ControllerState, Gains, PositionController, Track
 from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
@@ -92,7 +93,7 @@ def fast_terminal_phi(rho, a, tau):
 
 @njit(cache=True, nogil=True)
 def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, use_ext,
-                u_xy, sig):
+                sat_dir, u_xy, sig):
     """The NN-BFTSMC law of SPEC §8 for every member and channel ``[x, y]`` (compiled).
 
     Per member b and channel i, with ρ = M − M_d, ρ̇ = N − Ṁ_d and X = [ρ, ρ̇]:
@@ -103,7 +104,9 @@ def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, us
     - disturbance estimate Ŵᵀβ(X) (33), or ``d_ext`` when ``use_ext`` (an oracle);
     - u = (m0/u1) [−f2,0 − Ŵᵀβ + M̈_d − cρ̇ − hΦ'(ρ)ρ̇ − ρ − KS], (43) with the terms (45)
       implies;
-    - Ŵ ← Ŵ + dt ξ3 (β S − μ Ŵ), (44) by forward Euler, in place.
+    - Ŵ ← Ŵ + dt ξ3 (β S − μ Ŵ), (44) by forward Euler, in place; conditional anti-windup
+      (SPEC §14.2): the increment moves u along −S, so where ``sat_dir`` (B, 2) has the sign
+      of −S the drive S is zeroed (the leakage stays).
 
     Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, 2); ``u1`` (B,); ``G`` (B or 1, 6, 2)
     gains in the order :data:`MEMBER_GAINS`; ``P`` (1, 13) packed nominal parameters;
@@ -139,7 +142,7 @@ def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, us
             v = (ddr[b if ddr.shape[0] > 1 else 0, i] - drift[6 + i] - d_hat - c * drho
                  - h * dphi * drho - rho - K * S)
             u_xy[b, i] = scale * v
-            rbf_adapt_row(W[b, i], zeta, S, xi3, mu, dt)
+            rbf_adapt_row(W[b, i], zeta, 0.0 if sat_dir[b, i] * S < 0.0 else S, xi3, mu, dt)
             sig[0, b, i] = rho
             sig[1, b, i] = drho
             sig[2, b, i] = S
@@ -175,6 +178,9 @@ class NNBFTSMCGains(Gains):
         RBF centres and widths (paper defaults).
     W0 : float or array_like
         Initial weights, broadcast to ``(B, 2, m)`` (default 0).
+    anti_windup : {"off", "conditional"}
+        SPEC §14.2: ``conditional`` stops the weight law's drive S where it would deepen the
+        last step's saturation of ``[u_x, u_y]`` (tilt limit, thrust).
     """
 
     c: float | tuple = 20.0
@@ -188,10 +194,12 @@ class NNBFTSMCGains(Gains):
     centers: tuple = PAPER_CENTERS
     widths: float | tuple = PAPER_WIDTH
     W0: float | tuple = 0.0
+    anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("c", "K", "p", "q", "tau")
         self.check_positive("h", "xi3", "mu", strict=False)
+        check_anti_windup(self.anti_windup, ("off", "conditional"), "nn-bftsmc")
         if not self.p < self.q:
             raise ValueError(f"gains p = {self.p!r}, q = {self.q!r}: expected 0 < p < q")
 
@@ -240,6 +248,7 @@ class NNBFTSMC(PositionController):
     summary = "NN-BFTSMC (paper): backstepping fast-terminal SMC, RBF disturbance estimate"
     Gains = NNBFTSMCGains
     member_gains = True
+    anti_windup_scheme = "conditional"
 
     def _setup(self):
         gn = self.gains
@@ -258,7 +267,13 @@ class NNBFTSMC(PositionController):
     def init(self, batch: int) -> ControllerState:
         """Zero (or configured) network weights."""
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(W=self.net.initial_weights(self.gains.W0, batch, 2, "W0"))
+        return ControllerState(W=self.net.initial_weights(self.gains.W0, batch, 2, "W0"),
+                               sat_dir=np.zeros((batch, 2)))
+
+    def applied(self, u_cmd, u_applied, state):
+        """SPEC §14.2: keep the saturation direction of ``[u_x, u_y]`` for the next step."""
+        if self.gains.anti_windup != "off":
+            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def config(self) -> dict:
         out = super().config()
@@ -287,7 +302,7 @@ class NNBFTSMC(PositionController):
                     f(ref.ddr, dtype=float), f(u1, dtype=float), self._G, self.a, self._P,
                     state.W, self.net.centers, self.net._neg_inv_w, self.dt,
                     self._no_ext if ext is None else f(ext, dtype=float), ext is not None,
-                    u_xy, buf)
+                    state.sat_dir, u_xy, buf)
         sig = state.signals
         for k, name in enumerate(_SIGNALS):
             sig[name] = buf[k]

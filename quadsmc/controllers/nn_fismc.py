@@ -25,6 +25,7 @@ from numba import njit
 from ..fractional import MEMORY_MODES, FractionalPair
 from ..plant import _rhs_row, rotor_spin, subsystem_terms, unmix
 from ._member import check_members, member_gain
+from .antiwindup import check_anti_windup, deepens, saturation_direction
 from .base import AttitudeController, ControllerState, Gains, Track, wrap_angle
 from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
@@ -54,7 +55,7 @@ MEMBER_GAINS = ("lam", "Lam", "eta", "xi1", "xi2", "mu", "q_factor")
 
 @njit(cache=True, nogil=True)
 def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r, feedforward,
-               V, W, centers, neg_inv_w, dt, F_ext, g_ext, use_ext, u, u_now, sig):
+               V, W, centers, neg_inv_w, dt, F_ext, g_ext, use_ext, sat_dir, u, u_now, sig):
     """The NN-FISMC law of SPEC §7 for every member and the channels ``ch0 …`` (compiled).
 
     Per member b and channel i of ``[z, φ, θ, ψ]`` (i = ch0 + column), with e, ė and the
@@ -69,7 +70,9 @@ def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r,
     - or F̂, ĝ = ``F_ext``, ``g_ext`` when ``use_ext`` (an oracle: no floor)
     - u = [−F̂ + ÿ_d − λ ė − Λ D^σ e − η S] / ĝ                          (19)
     - V̂ ← V̂ + dt ξ1 (S ζ − μ V̂),  Ŵ ← Ŵ + dt ξ2 (S ζ u − μ Ŵ)           (26), forward Euler,
-      in place; the Ŵ law uses this step's u.
+      in place; the Ŵ law uses this step's u. Conditional anti-windup (SPEC §14.2): both
+      increments move u along −S, so where ``sat_dir`` (B, 4), the last step's saturation
+      direction, has the sign of −S, the driving signal is zeroed (the leakage stays).
 
     Shapes: ``x`` (B, 12); ``e, de, integral, derivative`` (B, n); ``ddr`` (B or 1, n);
     ``G`` (B or 1, 7, 4) gains in the order :data:`MEMBER_GAINS` (q_factor row already
@@ -114,8 +117,9 @@ def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r,
             ui = (ddr[rb, col] - F_hat - lam * dei - Lam * derivative[b, col] - eta * S) / g_hat
             u[b, col] = ui
             u_now[b, i] = ui
-            rbf_adapt_row(V[b, i], zeta, S, xi1, mu, dt)
-            rbf_adapt_row(W[b, i], zeta, S * ui, xi2, mu, dt)
+            drive = 0.0 if sat_dir[b, i] * S < 0.0 else S
+            rbf_adapt_row(V[b, i], zeta, drive, xi1, mu, dt)
+            rbf_adapt_row(W[b, i], zeta, drive * ui, xi2, mu, dt)
             sig[0, b, i] = ei
             sig[1, b, i] = dei
             sig[2, b, i] = S
@@ -155,6 +159,10 @@ class NNFISMCGains(Gains):
         ``"none"`` (the paper's): F̂ is the network alone. ``"nominal"``: F̂ = F0 + V̂ᵀζ with F0
         the nominal drift (gravity, nominal Coriolis, drag and gyroscopic term, Ω_r from the
         previous step's command through the nominal mixer).
+    anti_windup : {"off", "conditional"}
+        SPEC §14.2: ``conditional`` stops the fractional integral's input e and the weight
+        laws' drive S where they would deepen the last step's saturation (default ``off``, the
+        paper's; scenarios in ``rotors`` mode and on RotorPy switch it on).
     caputo : bool
         False (default): Riemann–Liouville; True: the operators act on e − e(0) (Caputo).
     memory : {"full", "window", "oustaloup"}
@@ -177,6 +185,7 @@ class NNFISMCGains(Gains):
     mu: float | tuple = 1e-3
     q_factor: float | tuple = 0.1
     feedforward: str = "none"
+    anti_windup: str = "off"
     caputo: bool = False
     memory: str = DEFAULT_MEMORY
     memory_options: dict = dataclasses.field(default_factory=dict)
@@ -193,6 +202,7 @@ class NNFISMCGains(Gains):
         if self.feedforward not in FEEDFORWARD_MODES:
             raise ValueError(f"gain feedforward = {self.feedforward!r}: expected one of "
                              f"{', '.join(FEEDFORWARD_MODES)}")
+        check_anti_windup(self.anti_windup, ("off", "conditional"), "nn-fismc")
         if self.memory not in MEMORY_MODES:
             raise ValueError(f"gain memory = {self.memory!r}: expected one of "
                              f"{', '.join(MEMORY_MODES)}")
@@ -254,6 +264,7 @@ class NNFISMC(AttitudeController):
     summary = "NN-FISMC (paper): RBF-estimated F and g, fractional integral sliding surface"
     Gains = NNFISMCGains
     member_gains = True
+    anti_windup_scheme = "conditional"
 
     def _setup(self):
         gn = self.gains
@@ -295,7 +306,13 @@ class NNFISMC(AttitudeController):
             u_prev=np.zeros((batch, 4)),
             u_now=np.zeros((batch, 4)),
             sig_buf=None,
+            sat_dir=np.zeros((batch, 4)),
         )
+
+    def applied(self, u_cmd, u_applied, state):
+        """SPEC §14.2: keep the saturation direction per channel for the next step."""
+        if self.gains.anti_windup != "off":
+            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def config(self) -> dict:
         out = super().config()
@@ -339,7 +356,12 @@ class NNFISMC(AttitudeController):
         if i1 == 4:  # yaw error wraps (SPEC §7)
             e[:, -1] = wrap_angle(e[:, -1])
         de = x[:, 8 + i0:8 + i1] - ref.dr
-        integral, derivative = frac.step(e)
+        if self.gains.anti_windup != "off":
+            # Integrating e moves u along −e (through −ηΛ D^(σ−1)e and −Λ D^σ e).
+            e_in = np.where(deepens(state.sat_dir[:, sl], -e), 0.0, e)
+            integral, derivative = frac.step(e_in)
+        else:
+            integral, derivative = frac.step(e)
         ext = self._estimates(t, x, sl, state)
         F_ext, g_ext = (self._no_ext, self._no_ext) if ext is None else ext
         omega_r = self._omega_r(state) if self.feedforward else self._zero1
@@ -355,7 +377,7 @@ class NNFISMC(AttitudeController):
                    self._G, self.g_level, self._P, f(omega_r, dtype=float), self.feedforward,
                    state.V, state.W, self.net.centers, self.net._neg_inv_w, self.dt,
                    f(F_ext, dtype=float), f(g_ext, dtype=float), ext is not None,
-                   u, state.u_now, state.sig_buf)
+                   state.sat_dir, u, state.u_now, state.sig_buf)
         return u
 
     def thrust(self, t, x, ref: Track, state: ControllerState):

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
+from .antiwindup import check_anti_windup, deepens, saturation_direction
 from .base import ControllerState, Gains, PositionController, Track
 from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
 
@@ -40,6 +41,8 @@ class NNPDSMCGains(Gains):
     xi : adaptation gain ξ ≥ 0 of the network.
     mu : σ-modification μ ≥ 0.
     centers, widths : RBF centres and widths (paper defaults, SPEC §5).
+    anti_windup : ``off`` or ``conditional`` (SPEC §14.2): the weight law's drive s stops
+        where it would deepen the last step's saturation of ``[u_x, u_y]``.
     """
 
     c: float | tuple = 3.0
@@ -48,10 +51,12 @@ class NNPDSMCGains(Gains):
     mu: float | tuple = 1e-3
     centers: tuple = PAPER_CENTERS
     widths: float | tuple = PAPER_WIDTH
+    anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("c", "K")
         self.check_positive("xi", "mu", strict=False)
+        check_anti_windup(self.anti_windup, ("off", "conditional"), "nn-pd-smc")
 
 
 class NNPDSMC(PositionController):
@@ -89,6 +94,7 @@ class NNPDSMC(PositionController):
     summary = "NN-PD-SMC baseline [37]: PD sliding surface, RBF disturbance estimate"
     Gains = NNPDSMCGains
     member_gains = True
+    anti_windup_scheme = "conditional"
 
     def _setup(self):
         gn = self.gains
@@ -98,7 +104,12 @@ class NNPDSMC(PositionController):
     def init(self, batch: int) -> ControllerState:
         """Zero network weights."""
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(W=self.net.zeros(batch, 2))
+        return ControllerState(W=self.net.zeros(batch, 2), sat_dir=np.zeros((batch, 2)))
+
+    def applied(self, u_cmd, u_applied, state):
+        """SPEC §14.2: keep the saturation direction of ``[u_x, u_y]`` for the next step."""
+        if self.gains.anti_windup != "off":
+            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def config(self) -> dict:
         out = super().config()
@@ -116,7 +127,9 @@ class NNPDSMC(PositionController):
         d_hat = self.net.output(state.W, zeta)
         v = ref.ddr - f2 - d_hat - G["c"] * drho - G["K"] * s
         u_xy = (self.params.m / np.asarray(u1))[:, None] * v
-        self.net.adapt(state.W, s, zeta, G["xi"], G["mu"], self.dt)
+        # The weight increment moves u along −s: conditional anti-windup zeroes its drive.
+        drive = np.where(deepens(state.sat_dir, -s), 0.0, s) if self.gains.anti_windup != "off" else s
+        self.net.adapt(state.W, drive, zeta, G["xi"], G["mu"], self.dt)
         sig = state.signals
         sig["e"], sig["de"], sig["S"], sig["d_hat"] = rho, drho, s, d_hat
         return u_xy, state

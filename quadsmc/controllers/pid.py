@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from ..plant import subsystem_terms
+from .antiwindup import ANTI_WINDUP_MODES, check_anti_windup, deepens, saturation_direction
 from .base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
 
@@ -33,35 +34,61 @@ def pid_gains(omega):
     return 3.0 * omega**2, omega**3, 3.0 * omega
 
 
-def _pid(e, de, state, kp, ki, kd, dt):
-    """PID acceleration command; the integral is advanced by forward Euler after use."""
+def _pid(e, de, state, kp, ki, kd, dt, aw="off", sat_dir=None, excess=None, g=None):
+    """PID acceleration command; the integral is advanced by forward Euler after use.
+
+    Anti-windup (SPEC §14.2) on ``u = (… − k_i ∫e) / g``: ``backcalc`` adds
+    ``−g (u_applied − u_cmd) / (k_i T_t)`` to the integrand, ``T_t = sqrt(T_i T_d) = sqrt(k_d/k_i)``
+    (Åström & Hägglund); ``conditional`` stops it where it would deepen the saturation.
+    """
     v = -kd * de - kp * e - ki * state.ie
+    if aw == "backcalc":
+        e = e - g * excess / (ki * np.sqrt(kd / ki))
+    elif aw == "conditional":
+        e = np.where(deepens(sat_dir, -e), 0.0, e)
     state.ie = state.ie + dt * e
     return v
 
 
+class _PIDAntiWindup:
+    """``applied`` of both halves: keep the saturation direction and ``u_applied − u_cmd``."""
+
+    anti_windup_scheme = "backcalc"
+
+    def applied(self, u_cmd, u_applied, state):
+        if self.gains.anti_windup != "off":
+            state.sat_dir = saturation_direction(u_cmd, u_applied)
+            state.excess = np.where(state.sat_dir != 0.0, u_applied - u_cmd, 0.0)
+
+
 @dataclasses.dataclass(frozen=True)
 class PIDPositionGains(Gains):
-    """``omega``: closed-loop bandwidth of the x and y loops, rad/s (scalar or ``[ω_x, ω_y]``)."""
+    """``omega``: closed-loop bandwidth of the x and y loops, rad/s (scalar or ``[ω_x, ω_y]``);
+    ``anti_windup``: ``off``, ``backcalc`` (used when switched on) or ``conditional``."""
 
     omega: float | tuple = 1.5
+    anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("omega")
+        check_anti_windup(self.anti_windup, ANTI_WINDUP_MODES, "pid")
 
 
 @dataclasses.dataclass(frozen=True)
 class PIDAttitudeGains(Gains):
-    """``omega``: bandwidths of ``[z, φ, θ, ψ]``, rad/s; ``q_factor``: floor of the z input gain."""
+    """``omega``: bandwidths of ``[z, φ, θ, ψ]``, rad/s; ``q_factor``: floor of the z input gain;
+    ``anti_windup``: ``off``, ``backcalc`` (used when switched on) or ``conditional``."""
 
     omega: float | tuple = (4.0, 15.0, 15.0, 8.0)
     q_factor: float = 0.1
+    anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("omega", "q_factor")
+        check_anti_windup(self.anti_windup, ANTI_WINDUP_MODES, "pid")
 
 
-class PIDPosition(PositionController):
+class PIDPosition(_PIDAntiWindup, PositionController):
     """PID on x, y with nominal drag compensation: ``u_xy = (m0/u1)(M̈_d − f2,0 + v)``."""
 
     name = "pid-pos"
@@ -72,19 +99,22 @@ class PIDPosition(PositionController):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 2, "omega"))
 
     def init(self, batch):
-        return ControllerState(ie=np.zeros((batch, 2)))
+        return ControllerState(ie=np.zeros((batch, 2)), sat_dir=np.zeros((batch, 2)),
+                               excess=np.zeros((batch, 2)))
 
     def step(self, t, x, ref, u1, state):
         rho = x[:, 0:2] - ref.r
         drho = x[:, 6:8] - ref.dr
         _, _, f2 = subsystem_terms(x, self.params)
-        v = _pid(rho, drho, state, self.kp, self.ki, self.kd, self.dt)
+        g = (u1 / self.params.m)[:, None]
+        v = _pid(rho, drho, state, self.kp, self.ki, self.kd, self.dt, self.gains.anti_windup,
+                 state.sat_dir, state.excess, g)
         u_xy = (self.params.m / u1)[:, None] * (ref.ddr - f2 + v)
         state.signals["e"] = rho
         return u_xy, state
 
 
-class PIDAttitude(ChannelAttitudeController):
+class PIDAttitude(_PIDAntiWindup, ChannelAttitudeController):
     """PID on ``[z, φ, θ, ψ]`` over the nominal model: ``u = (ÿ_d − F0 + v) / g0``."""
 
     name = "pid-att"
@@ -98,7 +128,8 @@ class PIDAttitude(ChannelAttitudeController):
     def init(self, batch):
         return ControllerState(z=ControllerState(ie=np.zeros((batch, 1))),
                                att=ControllerState(ie=np.zeros((batch, 3))),
-                               nominal=None, nominal_x=None)
+                               nominal=None, nominal_x=None, sat_dir=np.zeros((batch, 4)),
+                               excess=np.zeros((batch, 4)))
 
     def _law(self, t, x, ref, sl, sub, state):
         # thrust and moments of one cascade step see the same x: evaluate the nominal model
@@ -107,9 +138,10 @@ class PIDAttitude(ChannelAttitudeController):
             state.nominal, state.nominal_x = subsystem_terms(x, self.params), x
         F0, g0, _ = state.nominal
         e, de = self._errors(x, ref, sl)
-        v = _pid(e, de, sub, self.kp[sl], self.ki[sl], self.kd[sl], self.dt)
         g = g0[:, sl]
         if sl.start == 0:
             g = np.maximum(g, self.q)
+        v = _pid(e, de, sub, self.kp[sl], self.ki[sl], self.kd[sl], self.dt,
+                 self.gains.anti_windup, state.sat_dir[:, sl], state.excess[:, sl], g)
         self._log(state, sl, x.shape[0], e=e)
         return (ref.ddr - F0[:, sl] + v) / g

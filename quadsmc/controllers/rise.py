@@ -23,6 +23,7 @@ import numpy as np
 
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
+from .antiwindup import ANTI_WINDUP_MODES, check_anti_windup, deepens, saturation_direction
 from .base import ChannelAttitudeController, ControllerState, Gains, Track
 
 __all__ = ["RISE", "RISEGains"]
@@ -44,6 +45,11 @@ class RISEGains(Gains):
     ks : k_s > 0, the linear gain (k_s + 1) on e2, 1/s.
     beta : β ≥ 0, gain of the integrated sign, m/s³ (z) or rad/s³ (attitude).
     q_factor : floor of the z input gain, g0 ≥ q_factor / m0.
+    anti_windup : ``off``, ``backcalc`` or ``conditional`` (SPEC §14.2). ``backcalc`` (the
+        scheme used when switched on: the integral enters u linearly through 1/g0) adds
+        ``g0 (u_applied − u_cmd) / T_t`` to the integral's rate, ``T_t = 1/sqrt(α1 α2)`` (the
+        geometric mean of the e2 filter and integral time constants); ``conditional`` stops
+        the integrand where it would deepen the saturation.
     """
 
     alpha1: float | tuple = (2.0, 8.0, 8.0, 4.0)
@@ -51,8 +57,10 @@ class RISEGains(Gains):
     ks: float | tuple = (8.0, 30.0, 30.0, 16.0)
     beta: float | tuple = (1.0, 5.0, 5.0, 2.0)
     q_factor: float = 0.1
+    anti_windup: str = "off"
 
     def __post_init__(self):
+        check_anti_windup(self.anti_windup, ANTI_WINDUP_MODES, "rise")
         self.check_positive("alpha1", "alpha2", "ks", "q_factor")
         self.check_positive("beta", strict=False)
 
@@ -92,6 +100,7 @@ class RISE(ChannelAttitudeController):
     summary = "RISE baseline [37] (Xian et al. 2004): robust integral of the sign of the error"
     Gains = RISEGains
     member_gains = True
+    anti_windup_scheme = "backcalc"
 
     def _setup(self):
         gn = self.gains
@@ -104,7 +113,14 @@ class RISE(ChannelAttitudeController):
         check_members(batch, self.g_arr, self.name)
         return ControllerState(
             z=ControllerState(e2_0=None, integral=np.zeros((batch, 1))),
-            att=ControllerState(e2_0=None, integral=np.zeros((batch, 3))))
+            att=ControllerState(e2_0=None, integral=np.zeros((batch, 3))),
+            sat_dir=np.zeros((batch, 4)), excess=np.zeros((batch, 4)))
+
+    def applied(self, u_cmd, u_applied, state):
+        """SPEC §14.2: keep the saturation direction and ``u_applied − u_cmd`` per channel."""
+        if self.gains.anti_windup != "off":
+            state.sat_dir = saturation_direction(u_cmd, u_applied)
+            state.excess = np.where(state.sat_dir != 0.0, u_applied - u_cmd, 0.0)
 
     def _law(self, t, x, ref: Track, sl: slice, sub, state):
         e, de = self._errors(x, ref, sl)
@@ -121,6 +137,12 @@ class RISE(ChannelAttitudeController):
         if sl.start == 0:
             g = np.maximum(g, self.q)
         u = (mu + ref.ddr - F0[:, sl]) / g
-        sub.integral = integral + self.dt * (k1 * G["alpha2"] * e2 + G["beta"] * np.sign(e2))
+        rate = k1 * G["alpha2"] * e2 + G["beta"] * np.sign(e2)
+        aw = self.gains.anti_windup
+        if aw == "backcalc":
+            rate = rate + g * state.excess[:, sl] * np.sqrt(G["alpha1"] * G["alpha2"])
+        elif aw == "conditional":
+            rate = np.where(deepens(state.sat_dir[:, sl], rate), 0.0, rate)
+        sub.integral = integral + self.dt * rate
         self._log(state, sl, x.shape[0], **dict(zip(_SIGNALS, (e1, e2, mu, integral))))
         return u
