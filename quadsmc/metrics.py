@@ -37,6 +37,7 @@ __all__ = [
     "step_metrics",
     "input_metrics",
     "fraction",
+    "allocation_error",
     "to_long",
 ]
 
@@ -55,6 +56,8 @@ METRIC_NAMES = (
     "peak_u",
     "infeasible_fraction",
     "tilt_limited_fraction",
+    "saturated_fraction",
+    "allocation_error",
     "diverged",
     "diverged_at",
 )
@@ -318,6 +321,30 @@ def input_metrics(t, u) -> dict[str, np.ndarray]:
         "chattering": np.sum(np.abs(np.diff(u, axis=1)), axis=1),
         "peak_u": np.max(np.abs(u), axis=1),
     }
+
+
+def allocation_error(u_applied, u_cmd) -> np.ndarray:
+    """RMS of ``u_applied − u_cmd`` over the run, per member (SPEC §14.1): how much of the
+    command the rotor limits took away (the allocated input, before motor lag).
+
+    Parameters
+    ----------
+    u_applied, u_cmd : array_like, shape (B, N)
+        One input channel.
+
+    Returns
+    -------
+    ndarray, shape (B,)
+        In the input's unit; 0 when every command was feasible. Non-finite steps are skipped.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> allocation_error(np.array([[1.0, 2.0]]), np.array([[1.0, 4.0]])).round(4).tolist()
+    [1.4142]
+    """
+    d = np.asarray(u_applied, float) - np.asarray(u_cmd, float)
+    return np.sqrt(np.nanmean(d ** 2, axis=1))
 
 
 def fraction(flags) -> np.ndarray:

@@ -554,7 +554,7 @@ class NativePlant(Plant):
         u_app, info = self.actuators.apply(u_cmd, self._act, self.params, self.dt)
         self.u_allocated = info["u_alloc"]
         if self.actuators.mode == "rotors":
-            self.signals = {"rotor_speed": info["omega"].copy(),
+            self.signals = {"rotor_speed": info["omega"].copy(), "u_alloc": info["u_alloc"],
                             "rotor_saturated": info["rotor_saturated"]}
         x_new = rk_quad_step(x, u_app, info["omega_r"], self._disturbances(i), self._P, self.dt,
                              self.tableau)

@@ -204,6 +204,16 @@ class SimResult:
         tl = self.signals.get("tilt_limited")
         per[("all", "tilt_limited_fraction")] = (_m.fraction(tl.astype(bool)) if tl is not None
                                                  else np.zeros(self.batch))
+        rs = self.signals.get("rotor_saturated")
+        if rs is not None:  # rotors (SPEC §14.1): what the allocation changed
+            rs = rs.astype(bool)
+            per[("all", "saturated_fraction")] = _m.fraction(self.saturated)
+            for i in range(rs.shape[2]):
+                per[(f"rotor{i + 1}", "saturated_fraction")] = _m.fraction(rs[:, :, i])
+            ua = self.signals.get("u_alloc", self.u)
+            for i, ch in enumerate(_m.INPUT_CHANNELS):
+                per[(ch, "allocation_error")] = _m.allocation_error(row(ua[:, :, i]),
+                                                                    row(self.u_cmd[:, :, i]))
         per[("all", "diverged")] = bad.astype(float)
         per[("all", "diverged_at")] = self.diverged_at
         rows = []

@@ -32,6 +32,7 @@ import importlib
 
 import numpy as np
 
+from .allocation import allocate
 from .controllers.base import Track, VehicleController, wrap_angle
 from .plant import Plant
 from .results import SimResult
@@ -53,6 +54,7 @@ __all__ = [
     "ctbm_from_u",
     "u_from_ctbm",
     "allocation_matrix",
+    "rotorpy_allocation_matrices",
     "make_wind",
     "DrydenGust",
     "RotorPyController",
@@ -143,7 +145,8 @@ def _scaled_vehicle(qp: dict, true: QuadParams, nominal: QuadParams, member: int
 def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenario:
     """``scenario`` as flown on RotorPy: its vehicle replaced by the RotorPy ``vehicle``
     (:func:`quad_params_from_rotorpy`) and its additive disturbances removed (RotorPy's wind
-    takes their place). Everything else, uncertainty included, is kept.
+    takes their place); its actuators become ``rotors`` with the vehicle's limits (so
+    anti-windup and ``auto`` gains default on). Everything else, uncertainty included, is kept.
 
     Build controllers for RotorPy from this scenario, so that they know RotorPy's vehicle.
     """
@@ -154,6 +157,9 @@ def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenar
         "m", "l", "Ix", "Iy", "Iz", "Jr", "Kp", "Cd", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi",
         "omega_min", "omega_max", "tau_m")}}
     data["disturbance"] = {"reading": "none: RotorPy wind replaces the additive disturbances"}
+    # RotorPy flies real rotors (its own limits and lag): controllers are built for them.
+    data["actuators"] = {**data["actuators"], "mode": "rotors", "omega_min": None,
+                         "omega_max": None, "tau_m": None}
     return scenario_from_dict(data, source=f"{scenario.name} on rotorpy-{vehicle}")
 
 
@@ -422,8 +428,8 @@ class RotorPyController:
     reference from the flat outputs (:func:`track_from_flat`), steps the controller (which
     advances its own state by its ``dt``, so call once per control step) and returns the
     command as RotorPy control keys: ``cmd_thrust``, ``cmd_moment`` (for the ``cmd_ctbm``
-    abstraction) and ``cmd_motor_speeds``, ``cmd_motor_thrusts`` through the vehicle's own
-    allocation (for ``cmd_motor_speeds``).
+    abstraction) and ``cmd_motor_speeds``, ``cmd_motor_thrusts`` through the rotor-feasible
+    allocation of SPEC §14.1 on the vehicle's geometry (:func:`rotorpy_allocation_matrices`).
 
     Parameters
     ----------
@@ -442,7 +448,9 @@ class RotorPyController:
         self.controller = controller
         self.l = float(controller.params.l)
         self.k_eta = quad_params["k_eta"]
-        self.TM_to_f = np.linalg.inv(allocation_matrix(quad_params))
+        self._G, self._M = rotorpy_allocation_matrices(quad_params, self.l)
+        self._lim = (float(quad_params["rotor_speed_min"]) ** 2,
+                     float(quad_params["rotor_speed_max"]) ** 2)
         self.state = controller.init(1)
         self._psi = None
 
@@ -450,10 +458,11 @@ class RotorPyController:
         x = state_from_rotorpy(state, self._psi)
         self._psi = x[5]
         u, self.state = self.controller.step(t, x[None], track_from_flat(flat_output), self.state)
-        thrust, moment = ctbm_from_u(u[0], self.l)
-        f = self.TM_to_f @ np.concatenate([[thrust], moment])
-        return {"cmd_thrust": float(thrust), "cmd_moment": moment, "cmd_motor_thrusts": f,
-                "cmd_motor_speeds": np.sign(f) * np.sqrt(np.abs(f) / self.k_eta)}
+        w2, u_alloc, _ = allocate(u, self._G, self._M, *self._lim)
+        self.controller.applied(u, u_alloc, self.state)
+        thrust, moment = ctbm_from_u(u_alloc[0], self.l)
+        return {"cmd_thrust": float(thrust), "cmd_moment": moment,
+                "cmd_motor_thrusts": self.k_eta * w2[0], "cmd_motor_speeds": np.sqrt(w2[0])}
 
 
 # -- simulation -------------------------------------------------------------------------------
@@ -463,7 +472,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
                      log_signals: bool = True) -> SimResult:
     """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
 
-    The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_ctbm``
+    The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_motor_speeds``
     abstraction, aerodynamics on, ground off, its RK45 integrator) as the plant: at each
     control step the measured state is converted to our 12-state (plus the scenario's sensor
     noise), the controller computes ``u``, and each of the ``control_every`` plant steps sets
@@ -542,14 +551,28 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
                     log_signals=log_signals, plant=plant)
 
 
-class RotorPyPlant(Plant):
-    """RotorPy's ``Multirotor`` (``cmd_ctbm``, aerodynamics on) as a :class:`~quadsmc.plant.Plant`.
+def rotorpy_allocation_matrices(qp: dict, l: float):
+    """``G`` (``w = G u``, squared rotor speeds from our inputs) and ``M = G⁻¹`` of a RotorPy
+    vehicle, each (1, 4, 4), for :func:`quadsmc.allocation.allocate` (SPEC §14.1): rotor
+    forces ``f = f_to_TM⁻¹ [u1, l u2, l u3, u4]`` (:func:`allocation_matrix`), ``w = f / k_eta``.
+    """
+    G = np.linalg.inv(allocation_matrix(qp)) @ np.diag([1.0, l, l, 1.0]) / qp["k_eta"]
+    return np.ascontiguousarray(G[None]), np.ascontiguousarray(np.linalg.inv(G)[None])
 
-    Each member is its own ``Multirotor`` with its own wind. Commands are converted to
-    collective thrust and body moments (:func:`ctbm_from_u`); the applied ``u`` is what the
-    rotors' actual (lagged, limited) speeds produce, in our inputs. ``infeasible``: a negative
-    rotor force was commanded; ``saturated``: a commanded rotor speed was outside the limits.
-    Logged signals: ``rotorpy.wind`` (B, 3) and ``rotorpy.rotor_speeds`` (B, n).
+
+class RotorPyPlant(Plant):
+    """RotorPy's ``Multirotor`` (``cmd_motor_speeds``, aerodynamics on) as a
+    :class:`~quadsmc.plant.Plant`.
+
+    Each member is its own ``Multirotor`` with its own wind. Commands go through the
+    rotor-feasible allocation of SPEC §14.1 (:mod:`quadsmc.allocation`, the vehicle's own
+    geometry, :func:`rotorpy_allocation_matrices`) to ``cmd_motor_speeds``; RotorPy applies its
+    motor lag. The applied ``u`` is what the rotors' actual (lagged) speeds produce, in our
+    inputs; :attr:`u_allocated` the allocated command. ``infeasible``: a negative rotor force
+    was commanded; ``saturated``: a commanded rotor speed was outside the limits.
+    Logged signals: ``rotorpy.wind`` (B, 3), ``rotorpy.rotor_speeds`` (B, n) (also as
+    ``rotor_speed``, the native plant's name),
+    ``rotor_saturated`` (B, 4) and ``u_alloc`` (B, 4).
     An exception inside RotorPy's integrator makes the member's state non-finite, which the
     loop reports as diverged.
     """
@@ -563,10 +586,11 @@ class RotorPyPlant(Plant):
         super().__init__()
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
         self.member_params = member_params
-        self.vehicles = [Multirotor(p, control_abstraction="cmd_ctbm", aero=True)
+        self.vehicles = [Multirotor(p, control_abstraction="cmd_motor_speeds", aero=True)
                          for p in member_params]
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
+        self._G, self._M = rotorpy_allocation_matrices(qp, l)
         self.wind_spec = None
 
     def start(self, x0):
@@ -576,18 +600,18 @@ class RotorPyPlant(Plant):
 
     def step(self, t, i, x, u_cmd, active):
         qp = self.qp
-        thrust, moment = ctbm_from_u(u_cmd, self.l)
-        f = np.concatenate([thrust[:, None], moment], axis=1) @ self.TM_to_f.T
-        w_cmd = np.sign(f) * np.sqrt(np.abs(f) / qp["k_eta"])
-        infeasible = np.any(f < 0, axis=1)
-        saturated = np.any((w_cmd < qp["rotor_speed_min"]) | (w_cmd > qp["rotor_speed_max"]), axis=1)
+        w2, self.u_allocated, rotor_sat = allocate(
+            u_cmd, self._G, self._M, float(qp["rotor_speed_min"]) ** 2,
+            float(qp["rotor_speed_max"]) ** 2)
+        infeasible = np.any(np.einsum("ij,bj->bi", self._G[0], u_cmd) < 0, axis=1)
+        saturated = rotor_sat.any(axis=1)
+        w_cmd = np.sqrt(w2)
         x_new = x.copy()
         for b in np.flatnonzero(active):
             st = self.states[b]
             try:
                 st["wind"] = np.asarray(self.winds[b].update(t, st["x"]), float)
-                st = self.vehicles[b].step(st, {"cmd_thrust": thrust[b], "cmd_moment": moment[b]},
-                                           self.dt)
+                st = self.vehicles[b].step(st, {"cmd_motor_speeds": w_cmd[b]}, self.dt)
                 x_new[b] = state_from_rotorpy(st, x[b, 5])
             except (ValueError, FloatingPointError, np.linalg.LinAlgError):
                 x_new[b] = np.nan
@@ -595,7 +619,9 @@ class RotorPyPlant(Plant):
         w_rot = np.stack([s["rotor_speeds"] for s in self.states])
         TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
         self.signals = {"rotorpy.wind": np.stack([s["wind"] for s in self.states]),
-                        "rotorpy.rotor_speeds": w_rot}
+                        "rotorpy.rotor_speeds": w_rot, "rotor_speed": w_rot,
+                        "rotor_saturated": rotor_sat,
+                        "u_alloc": self.u_allocated}
         return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
 
     def metadata(self) -> dict:

@@ -45,7 +45,8 @@ class Divergence(enum.IntEnum):
 def build_controller(scenario: Scenario, name: str | None = None) -> VehicleController:
     """The scenario's controller (or ``name`` with the scenario's gains), on nominal parameters.
 
-    The tilt limit of ``[actuators]`` goes into the cascade settings.
+    The tilt limit of ``[actuators]`` goes into the cascade settings; in ``rotors`` mode every
+    law's anti-windup (SPEC §14.2) is on unless its gains say otherwise.
     """
     c = scenario.controller
     dt_c = scenario.simulation.dt * scenario.simulation.control_every
@@ -57,7 +58,8 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
                   attitude_gains=c.attitude if same else None)
     if "+" in chosen or chosen == "pid":
         kwargs["cascade"] = cascade
-    return make_controller(chosen, scenario.nominal_params(), dt_c, **kwargs)
+    return make_controller(chosen, scenario.nominal_params(), dt_c,
+                           anti_windup=scenario.actuators.mode == "rotors", **kwargs)
 
 
 @njit(cache=True, nogil=True)

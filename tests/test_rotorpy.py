@@ -157,13 +157,16 @@ def test_pid_settles_a_1m_step_in_wind():
     assert np.all(_final_error(res) < 0.01)
 
 
-def test_paper_cascade_step_is_bounded_but_saturates():
-    """The paper's gains ask for negative rotor forces on a 1 m step; RotorPy's rotors clip
-    them (docs/rotorpy.md). What holds: it flies, stays within 0.6 m, and does saturate."""
+def test_paper_cascade_step_saturates_and_does_not_settle():
+    """The paper's gains ask for negative thrust (−21 N at 0.2 s) on a 1 m step; the SPEC §14.1
+    allocation keeps the pitch moment and gives up thrust, so the vehicle swings ±46° in pitch
+    and never settles (issue 11, docs/actuators.md). What holds: no divergence, heavy
+    saturation, no settling within the 4 s."""
     res = simulate_rotorpy(_scenario(PAPER, 0.002, 4.0, 1.0), PAPER, wind="constant:1,0,0")
     assert res.success
-    assert np.abs(res.x[0, :, :3] - res.ref.r[:, :3]).max() < 0.6
-    assert res.saturated.mean() > 0.05
+    assert res.saturated.mean() > 0.05               # measured 0.42
+    m = res.metrics().set_index(["channel", "metric"])["value"]
+    assert not m["x", "settling_time"] < 4.0         # measured: never (NaN)
 
 
 def test_result_is_a_quadsmc_result(tmp_path):

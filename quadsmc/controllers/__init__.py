@@ -34,6 +34,9 @@ def _pid_cascade(params, dt, *, position=None, attitude=None, cascade=None):
     return ctrl
 
 
+_pid_cascade.parts = {"position": PIDPosition, "attitude": PIDAttitude}
+
+
 __all__ = [
     "Track", "ControllerState", "Gains", "VehicleController", "PositionController",
     "AttitudeController", "channel_gain", "wrap_angle",

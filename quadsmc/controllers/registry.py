@@ -8,6 +8,7 @@ Names (SPEC §9, §10): a whole-vehicle controller has one name (``pid``); a pai
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from dataclasses import dataclass
 from typing import Callable
@@ -102,6 +103,16 @@ def _resolve(name: str, want: str, field: str) -> Callable:
     return entry.factory
 
 
+def _with_anti_windup(factory, gains):
+    """``gains`` with ``anti_windup`` set to the law's own scheme (SPEC §14.2) when the law has
+    that option and the user gave none."""
+    names = {f.name for f in dataclasses.fields(factory.Gains)} if (
+        isinstance(factory, type) and dataclasses.is_dataclass(getattr(factory, "Gains", None))) else ()
+    if "anti_windup" in names and "anti_windup" not in (gains or {}):
+        return {**(gains or {}), "anti_windup": factory.anti_windup_scheme}
+    return gains
+
+
 def _build(factory, params, dt, gains, field):
     try:
         return factory(params, dt, **(gains or {}))
@@ -111,7 +122,7 @@ def _build(factory, params, dt, gains, field):
 
 def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | None = None,
                     position_gains: dict | None = None, attitude_gains: dict | None = None,
-                    cascade: dict | None = None) -> VehicleController:
+                    cascade: dict | None = None, anti_windup: bool = False) -> VehicleController:
     """Build a whole-vehicle controller from its name.
 
     Parameters
@@ -128,6 +139,9 @@ def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | N
         Gains of the two parts of a pairing.
     cascade : dict, optional
         :class:`~quadsmc.controllers.cascade.CascadeConfig` fields of a pairing.
+    anti_windup : bool
+        Switch every part that has an ``anti_windup`` option to its own scheme (SPEC §14.2)
+        unless its gains name one (the default for rotors mode and RotorPy).
 
     Raises
     ------
@@ -142,10 +156,13 @@ def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | N
     """
     if "+" in name:
         pos_name, _, att_name = name.partition("+")
-        pos = _build(_resolve(pos_name.strip(), "position", "controller.position"),
-                     params, dt, position_gains, "controller.position")
-        att = _build(_resolve(att_name.strip(), "attitude", "controller.attitude"),
-                     params, dt, attitude_gains, "controller.attitude")
+        pos_f = _resolve(pos_name.strip(), "position", "controller.position")
+        att_f = _resolve(att_name.strip(), "attitude", "controller.attitude")
+        if anti_windup:
+            position_gains = _with_anti_windup(pos_f, position_gains)
+            attitude_gains = _with_anti_windup(att_f, attitude_gains)
+        pos = _build(pos_f, params, dt, position_gains, "controller.position")
+        att = _build(att_f, params, dt, attitude_gains, "controller.attitude")
         try:
             return Cascade(pos, att, **(cascade or {}))
         except TypeError as exc:
@@ -156,6 +173,10 @@ def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | N
             "controller; expected [controller.gains]")
     factory = _resolve(name.strip(), "vehicle", "controller.name")
     kwargs = dict(gains or {})
+    if anti_windup:
+        kwargs = _with_anti_windup(factory, kwargs)
+        for part, cls in getattr(factory, "parts", {}).items():
+            kwargs[part] = _with_anti_windup(cls, kwargs.get(part))
     if cascade:
         kwargs["cascade"] = cascade
     return _build(factory, params, dt, kwargs, "controller.gains")
