@@ -177,6 +177,20 @@ class DisturbanceConfig(_Strict):
     phi: str | float | None = None
     theta: str | float | None = None
     psi: str | float | None = None
+    wind: str | None = Field(None, description="wind whose drag acts on the SPEC §2 plant "
+                             "(quadsmc.winddrag): constant:VX,VY,VZ or dryden:MX,MY,MZ,SX,SY,SZ[,ALT]")
+
+    @field_validator("wind")
+    @classmethod
+    def _wind_form(cls, v):
+        kind = (v or "").strip().partition(":")[0].lower()
+        if v is not None and kind not in ("constant", "dryden"):
+            raise ValueError(f"disturbance.wind = {v!r}: expected constant:VX,VY,VZ or "
+                             "dryden:MX,MY,MZ,SX,SY,SZ[,ALT]")
+        if v is not None:
+            from .winddrag import wind_series
+            wind_series(v, 0.01, 1, 1)  # the numbers, checked now
+        return v
 
     def disturbance(self) -> Disturbance:
         ch = {c: getattr(self, c) for c in DISTURBANCE_CHANNELS if getattr(self, c) is not None}
@@ -214,10 +228,16 @@ class ControllerConfig(_Strict):
     ``gains`` for a whole-vehicle controller; ``position`` and ``attitude`` for the two parts
     of a ``POSITION+ATTITUDE`` pairing; ``cascade`` for the SPEC §4 settings (the tilt limit
     comes from ``[actuators]``).
+
+    ``gains`` may instead be a word: ``"auto"``, the vehicle-scaled rule of
+    :mod:`quadsmc.autogains` (closed-loop position bandwidth ``bandwidth``, rad/s), or
+    ``"paper"``, the laws' own defaults. Unset, it is ``auto`` in ``rotors`` mode (and on
+    RotorPy) and ``paper`` otherwise; gain tables given explicitly override the base.
     """
 
     name: str = "pid"
-    gains: dict[str, Any] = Field(default_factory=dict)
+    gains: dict[str, Any] | Literal["auto", "paper"] = Field(default_factory=dict)
+    bandwidth: float | None = Field(None, gt=0, description="position loop of gains = auto, rad/s")
     position: dict[str, Any] = Field(default_factory=dict)
     attitude: dict[str, Any] = Field(default_factory=dict)
     cascade: dict[str, Any] = Field(default_factory=dict)
@@ -254,11 +274,22 @@ class Scenario(_Strict):
         p = self.nominal_params()
         if self.actuators.mode == "rotors" and p.has_rotors:
             self.actuators.actuators().limits(p)
+        if self.gain_mode() == "auto":
+            from .autogains import loop_bandwidths
+            loop_bandwidths(p, self.simulation.dt * self.simulation.control_every,
+                            bandwidth=self.controller.bandwidth)
         self.reference_model()
         self.disturbance.disturbance()
         return self
 
     # -- the parts a simulation needs -------------------------------------------------------
+    def gain_mode(self) -> str:
+        """``"auto"`` or ``"paper"``: the base of the controller's gains (see ControllerConfig)."""
+        g = self.controller.gains
+        if isinstance(g, str):
+            return g
+        return "auto" if self.actuators.mode == "rotors" else "paper"
+
     def nominal_params(self) -> QuadParams:
         """The parameters the controllers know."""
         return self.vehicle.params()

@@ -46,20 +46,39 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
     """The scenario's controller (or ``name`` with the scenario's gains), on nominal parameters.
 
     The tilt limit of ``[actuators]`` goes into the cascade settings; in ``rotors`` mode every
-    law's anti-windup (SPEC §14.2) is on unless its gains say otherwise.
+    law's anti-windup (SPEC §14.2) is on unless its gains say otherwise. The gains start from
+    the scenario's base (:meth:`Scenario.gain_mode`: the vehicle-scaled rule of
+    :mod:`quadsmc.autogains`, or the laws' defaults) with the scenario's tables over it.
     """
     c = scenario.controller
     dt_c = scenario.simulation.dt * scenario.simulation.control_every
-    cascade = {"tilt_max": float(np.deg2rad(scenario.actuators.tilt_max_deg)), **c.cascade}
+    tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
+    cascade = {"tilt_max": tilt, **c.cascade}
     chosen = name or c.name
     same = chosen == c.name
-    kwargs = dict(gains=c.gains if same else None,
-                  position_gains=c.position if same else None,
-                  attitude_gains=c.attitude if same else None)
+    explicit = dict(gains=c.gains if same and isinstance(c.gains, dict) else None,
+                    position_gains=c.position if same else None,
+                    attitude_gains=c.attitude if same else None)
+    if scenario.gain_mode() == "auto":
+        from .autogains import auto_gains
+        base = auto_gains(chosen, scenario.nominal_params(), dt_c, tilt, c.bandwidth)
+        kwargs = {k: _merge_gains(base.get(k), v) for k, v in explicit.items()}
+    else:
+        kwargs = explicit
     if "+" in chosen or chosen == "pid":
         kwargs["cascade"] = cascade
     return make_controller(chosen, scenario.nominal_params(), dt_c,
                            anti_windup=scenario.actuators.mode == "rotors", **kwargs)
+
+
+def _merge_gains(base, top):
+    """``top`` over ``base``, nested tables merged (a PID's position/attitude parts)."""
+    if not base:
+        return top
+    out = dict(base)
+    for k, v in (top or {}).items():
+        out[k] = _merge_gains(out.get(k), v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -166,6 +185,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         ctrl = build_controller(scenario, controller)
     if plant is None:
         dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
+        if scenario.disturbance.wind:
+            from .winddrag import WindDrag
+            dist = WindDrag(dist, scenario.disturbance.wind, params, dt, N * n_sub, sim.seed)
         plant = NativePlant(params, scenario.actuators.actuators(), dist, dt, tableau)
     noise_std = np.asarray(scenario.sensors.noise_std)
     noisy = bool(np.any(noise_std > 0))
