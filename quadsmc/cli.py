@@ -71,7 +71,11 @@ def cli():
               "scenario's [rotorpy] wind): none, "
               "constant:VX,VY,VZ, sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ] or "
               "dryden:MX,MY,MZ,SX,SY,SZ[,ALT] (m/s, Hz, s, m).")
-def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
+@click.option("--gains", "gain_mode", type=click.Choice(["auto", "paper"]), default=None,
+              help="Base of the controller's gains: auto (vehicle-scaled, docs/actuators.md) or "
+                   "paper (the laws' defaults); default: the scenario's (auto in rotors mode "
+                   "and on RotorPy).")
+def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, gain_mode):
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
@@ -84,6 +88,12 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
         raise UsageFailure("--vehicle and --wind: expected --plant rotorpy")
     with user_input():
         sc = load_scenario(scenario)
+        if gain_mode:
+            from .scenario import scenario_from_dict
+            data = sc.to_dict()
+            data["include"] = []
+            data["controller"]["gains"] = gain_mode
+            sc = scenario_from_dict(data, source=f"{scenario} with --gains {gain_mode}")
         vehicle = vehicle or sc.rotorpy.vehicle
         wind = wind if wind is not None else sc.rotorpy.wind
         if rotorpy:
@@ -292,6 +302,42 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
                   *(f"{r[c]:.4g}" for c in ("mean", "p50", "p95", "cvar95", "failure_rate")))
     console.print(t)
     console.print(f"wrote {out_dir}/runs.csv, summary.csv, draws.csv, plots/, manifest.json")
+
+
+@cli.command()
+@click.option("--doc", "doc", type=click.Path(dir_okay=False, path_type=Path),
+              default=Path("docs/actuators.md"), show_default=True,
+              help="Markdown file whose generated sections are rewritten.")
+@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis"]), default="all",
+              show_default=True, help="Which table to make.")
+@click.option("--plant", "plants", multiple=True,
+              type=click.Choice(["quadsmc", "hummingbird", "crazyflie"]),
+              help="Plants of the acceptance table (repeatable; default all three).")
+@click.option("--duration", type=click.FloatRange(min=0.1), default=None,
+              help="Shorten every flight to this many seconds (a quick look; the tables in "
+                   "docs/ are made without it).")
+def actuators(doc, part, plants, duration):
+    """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
+    ablation, written into DOC (docs/actuators.md)."""
+    from .actuators_study import (PLANTS, acceptance, acceptance_markdown, diagnosis,
+                                  diagnosis_markdown, write_doc)
+
+    plants = plants or PLANTS
+    cmd = "quadsmc actuators" + (f" --part {part}" if part != "all" else "") + "".join(
+        f" --plant {p}" for p in plants if tuple(plants) != PLANTS) + (
+        f" --duration {duration}" if duration else "")
+    say = lambda c: click.echo(f"{c.plant} {c.scenario} {c.controller}: "  # noqa: E731
+                               f"{'diverged at %.2f s' % c.diverged_at if c.diverged else 'flew'}, "
+                               f"saturated {100 * c.saturated:.2f} %", err=True)
+    if part in ("all", "diagnosis"):
+        rows = diagnosis(duration=duration, progress=say)
+        write_doc(doc, "diagnosis", diagnosis_markdown(rows, cmd))
+    if part in ("all", "acceptance"):
+        with user_input():
+            cells = acceptance(plants=plants, duration=duration, progress=say)
+        section = "acceptance" + ("" if tuple(plants) == PLANTS else "-" + "-".join(plants))
+        write_doc(doc, section, acceptance_markdown(cells, cmd))
+    click.echo(f"wrote {doc}")
 
 
 def main(argv=None):

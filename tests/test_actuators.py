@@ -1,0 +1,101 @@
+"""Issue 11 on real actuators: representative acceptance cells (the whole table is
+``quadsmc actuators``, docs/actuators.md), the auto-gain rule, wind drag and bad input."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import quadsmc
+from quadsmc.actuators_study import MAX_GUST_RATIO, MAX_SATURATED, MAX_SETTLING, PAPER_PAIR, fly
+from quadsmc.autogains import AUTO_RULES, auto_gains, loop_bandwidths
+from quadsmc.controllers import registered
+from quadsmc.vehicles import preset
+
+
+def test_paper_pair_settles_prefiltered_step_on_rotors():
+    c = fly("step-1m-prefiltered", PAPER_PAIR)
+    assert not c.diverged and c.saturated < MAX_SATURATED
+    assert c.settling <= MAX_SETTLING                 # measured 2.73 s
+
+
+def test_paper_pair_in_gusts_within_ratio_of_se3():
+    pair = fly("hover-gusts", PAPER_PAIR, duration=6.0)
+    se3 = fly("hover-gusts", "se3", duration=6.0)
+    assert not pair.diverged and not se3.diverged
+    assert pair.saturated < MAX_SATURATED and se3.saturated < MAX_SATURATED
+    assert pair.pos_rmse <= MAX_GUST_RATIO * se3.pos_rmse   # measured 0.44 x over 10 s
+
+
+@pytest.mark.parametrize("name", ["nn-bftsmc+rise", "pid", "se3"])
+def test_baselines_fly_paper_rotors_without_divergence(name):
+    c = fly("paper-rotors", name, duration=4.0)
+    assert not c.diverged and c.saturated < MAX_SATURATED
+
+
+@pytest.mark.rotorpy
+def test_paper_pair_settles_on_rotorpy_hummingbird():
+    pytest.importorskip("rotorpy")
+    c = fly("step-1m-prefiltered", PAPER_PAIR, "hummingbird", duration=3.5)
+    assert not c.diverged and c.saturated < MAX_SATURATED
+    assert c.settling <= MAX_SETTLING                 # measured 2.58 s over the full 6 s
+
+
+def test_every_registered_controller_has_a_rule():
+    assert {n for n, _, _ in registered()} == set(AUTO_RULES)
+    assert all(AUTO_RULES[n][0] == kind for n, kind, _ in registered())
+
+
+def test_rule_separates_loops_and_follows_the_vehicle():
+    p = preset("labbadi")
+    fast, slow = loop_bandwidths(p.replace(tau_m=0.0), 1e-3), loop_bandwidths(p.replace(tau_m=0.1), 1e-3)
+    for bw in (fast, slow):
+        assert bw.att >= 4 * bw.pos - 1e-12 and bw.z <= bw.att / 2 + 1e-12
+    assert slow.att == pytest.approx(1 / (2 * 0.1)) and slow.why["att"].startswith("motor lag")
+    assert slow.pos < fast.pos
+    # a heavier vehicle with the same rotors has less authority: no faster loops
+    heavy = loop_bandwidths(p.replace(m=2 * p.m, Ix=2 * p.Ix), 1e-3)
+    assert heavy.att <= fast.att and heavy.z <= fast.z
+
+
+def test_se3_auto_gains_are_the_pole_placement():
+    bw = loop_bandwidths(preset("labbadi"), 1e-3)
+    g = auto_gains("se3", preset("labbadi"), 1e-3)["gains"]
+    assert g["kx"][0] == pytest.approx(bw.pos ** 2) and g["kv"][0] == pytest.approx(2 * bw.pos)
+    # s² + kv s + kx = (s + ω)²: a double root
+    assert np.roots([1, g["kv"][0], g["kx"][0]]) == pytest.approx([-bw.pos, -bw.pos], rel=1e-6)
+
+
+def test_wind_drag_is_k_w_over_m():
+    sc = quadsmc.scenario_from_dict({
+        "name": "w", "simulation": {"duration": 0.5, "dt": 0.001},
+        "vehicle": {"preset": "labbadi", "Kx": 0.3}, "initial": {"state": [0, 0, 1] + [0] * 9},
+        "disturbance": {"wind": "constant:2,0,0"}, "controller": {"name": "pid"},
+        "reference": {"z": 1}})
+    still = sc.model_copy(update={"disturbance": sc.disturbance.model_copy(update={"wind": None})})
+    a = quadsmc.simulate(sc, "pid").x[0, 20, 6]
+    b = quadsmc.simulate(still, "pid").x[0, 20, 6]
+    p = sc.nominal_params()
+    assert a - b == pytest.approx(0.3 * 2 / p.m * 0.02, rel=0.05)  # δ_x t over the first 20 ms
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "quadsmc.cli", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.mark.parametrize("body, field", [
+    ('[actuators]\nmode = "rotors"\nallocation = "best"\n', "actuators.allocation"),
+    ('[actuators]\nmode = "rotors"\nomega_min = 500\nomega_max = 400\n', "omega_min"),
+    ('[vehicle]\npreset = "xu-ozguner"\n[controller]\ngains = "auto"\n', "controller.gains"),
+    ('[controller]\nname = "pid-pos+rise"\n[controller.attitude]\nanti_windup = "always"\n',
+     "anti_windup"),
+])
+def test_bad_input_exits_2_naming_the_field(tmp_path, body, field):
+    f = tmp_path / "sc.toml"
+    f.write_text('name = "x"\n[simulation]\nduration = 0.01\ndt = 0.001\n' + body)
+    r = run("simulate", str(f), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2, r.stderr
+    assert field in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
