@@ -37,6 +37,9 @@ from .campaign import CampaignResult, load_campaign, run_campaign
 from .paper import run_study
 from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
+from .allocation import allocate, plus_matrices
+from .autogains import auto_gains, loop_bandwidths
+from .winddrag import WindDrag
 from . import metrics
 
 __all__ = [
@@ -49,4 +52,5 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
+    "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
 ]

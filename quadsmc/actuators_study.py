@@ -11,7 +11,8 @@ prefiltered, ``hover-gusts``, ``circle``) with each built-in vehicle controller 
 
 :func:`diagnosis` is the ablation of item 1: from the issue's failing configuration
 (``paper-shaped`` on rotors with τ_m = 20 ms and the paper's gains), one factor switched at a
-time. :func:`write_doc` puts both tables into ``docs/actuators.md`` between markers; the
+:func:`paper_on_rotors` is the "on real actuators" section of ``quadsmc paper`` (item 7).
+:func:`write_doc` puts both tables into ``docs/actuators.md`` between markers; the
 command is ``quadsmc actuators``.
 
 Nothing here is tuned: each cell is one simulation with the scenario's own settings.
@@ -27,7 +28,7 @@ import numpy as np
 
 __all__ = ["CONTROLLERS", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cell", "fly", "acceptance",
            "judge", "diagnosis", "ABLATION", "acceptance_markdown", "diagnosis_markdown",
-           "write_doc"]
+           "write_doc", "RotorsSection", "paper_on_rotors"]
 
 #: The vehicle controllers that cover the ten registered ones: the paper's pair, the two
 #: other attitude laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID
@@ -290,3 +291,94 @@ def write_doc(path: Path, section: str, text: str) -> Path:
         doc = doc.rstrip("\n") + ("\n\n" if doc else "") + block + "\n"
     atomic_write(path, lambda p: Path(p).write_text(doc))
     return path
+
+
+@dataclasses.dataclass
+class RotorsSection:
+    """The "on real actuators" part of ``quadsmc paper`` (issue 11 item 7).
+
+    Attributes
+    ----------
+    variant : str
+        ``"paper-rotors"``.
+    metrics : pandas.DataFrame
+        Long table with a ``variant`` column.
+    claims : list of ClaimResult
+        The paper's claims re-evaluated by the same rules.
+    markdown : str
+        The section appended to ``claims.md``.
+    files : list of Path
+    """
+
+    variant: str
+    metrics: object
+    claims: list
+    markdown: str
+    files: list
+
+
+def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None,
+                    progress=None) -> RotorsSection:
+    """The paper's comparisons re-run on ``paper-rotors`` with ``auto`` gains (anti-windup
+    on), the claims re-evaluated by the same rules; writes ``OUT/paper-rotors/`` (one results
+    file per pairing, ``metrics.csv``, ``metrics.md``).
+
+    Parameters
+    ----------
+    out_dir : path
+    pairings : sequence of str
+    duration : float, optional
+        Shorten the runs (as ``quadsmc paper --quick``).
+    rules : ClaimRules, optional
+    progress : callable, optional
+        ``progress(task, done, total)``.
+    """
+    import importlib
+
+    import pandas as pd
+
+    from .paper import headline_tables, tables_markdown
+    from .report.claims import claims_markdown, evaluate_claims
+    from .results import atomic_write
+    from .scenario import load_scenario
+
+    sim = importlib.import_module("quadsmc.simulate")
+    base = _shorten(load_scenario("paper-rotors"), duration)
+    variant = base.name
+    folder = Path(out_dir) / variant
+    folder.mkdir(parents=True, exist_ok=True)
+    frames, files = [], []
+    n = base.simulation.n_steps
+    for p in pairings:
+        sc = base.model_copy(update={"controller": base.controller.model_copy(
+            update={"name": p, "gains": "auto", "position": {}, "attitude": {}})})
+        if progress is not None:
+            progress(f"{p} on rotors", 0, n)
+        res = sim.simulate(sc)
+        files.append(res.save(folder / f"{p}.h5"))
+        m = res.metrics()
+        m.insert(0, "variant", variant)
+        frames.append(m)
+        if progress is not None:
+            progress(f"{p} on rotors", n, n)
+    metrics = pd.concat(frames, ignore_index=True)
+    claims = evaluate_claims(metrics, variant, rules)
+    tables = tables_markdown(headline_tables(metrics))
+    files.append(atomic_write(folder / "metrics.csv", lambda path: metrics.to_csv(path, index=False)))
+    files.append(atomic_write(folder / "metrics.md", lambda path: Path(path).write_text(
+        f"# Headline metrics — {variant}\n\n" + tables)))
+    div = metrics[(metrics["channel"] == "all") & (metrics["metric"] == "diverged")]
+    sat = metrics[(metrics["channel"] == "all") & (metrics["metric"] == "saturated_fraction")]
+    flown = ", ".join(f"{r.controller} {'diverged' if r.value else 'flew'}"
+                      for r in div.itertuples())
+    sats = ", ".join(f"{r.controller} {100 * r.value:.2f} %" for r in sat.itertuples())
+    body = claims_markdown(claims, (variant,)).split("## Summary across variants", 1)[1]
+    text = "\n".join([
+        "", "# On real actuators (issue 11)", "",
+        f"The same comparisons on `{variant}` ({base.simulation.duration:g} s): paper-shaped on "
+        "rotors with a 20 ms motor lag and the paper's disturbances scaled to the rotors, every "
+        "controller with the vehicle-scaled `auto` gains and anti-windup on "
+        "(docs/actuators.md). The claims are judged by the same rules as above.", "",
+        f"Flights: {flown}.", "", f"Steps saturated: {sats}.", "",
+        "## Summary" + body, "## Headline metrics", "", tables])
+    return RotorsSection(variant, metrics, claims, text, files)

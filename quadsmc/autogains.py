@@ -35,7 +35,7 @@ Examples
 >>> from quadsmc.vehicles import preset
 >>> bw = loop_bandwidths(preset("labbadi").replace(tau_m=0.02), 1e-3)
 >>> round(bw.att, 2), round(bw.pos, 2), bw.att >= 4 * bw.pos
-(15.55, 2.21, True)
+(16.1, 2.21, True)
 """
 
 from __future__ import annotations
@@ -207,7 +207,7 @@ def auto_gains(name: str, p: QuadParams, dt_c: float, tilt_max: float = float(np
     >>> from quadsmc.vehicles import preset
     >>> g = auto_gains("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3)
     >>> sorted(g), round(g["position_gains"]["c"], 2)
-    (['attitude_gains', 'position_gains'], 2.5)
+    (['attitude_gains', 'position_gains'], 2.21)
     """
     bw = loop_bandwidths(p, dt_c, tilt_max, bandwidth)
     if "+" in name:

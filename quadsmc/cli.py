@@ -205,7 +205,10 @@ def tune(scenario, controller_name, budget, seed, out_file):
                    "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
-def paper(out_dir, quick, gains, workers):
+@click.option("--rotors/--no-rotors", default=True, show_default=True,
+              help="Also re-run the comparisons on real actuators (paper-rotors, auto gains; "
+                   "docs/actuators.md), appended to claims.md and the report.")
+def paper(out_dir, quick, gains, workers, rotors):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -230,7 +233,8 @@ def paper(out_dir, quick, gains, workers):
                 click.echo(f"{task}: done ({time.perf_counter() - t0:.1f} s)", err=True)
             bar.update(tasks[task], completed=done, total=total)
 
-        study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress)
+        study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress,
+                          rotors=rotors)
     console = Console()
     for p, why in study.unavailable.items():
         console.print(f"[yellow]{p}: {why}[/]")
@@ -240,6 +244,13 @@ def paper(out_dir, quick, gains, workers):
     for row in summary_rows(study.claims, study.variants):
         t.add_row(*row)
     console.print(t)
+    if study.rotors is not None:
+        t = Table(title="claims on real actuators (paper-rotors, auto gains)")
+        for c in ("claim", study.rotors.variant, "summary"):
+            t.add_column(c)
+        for row in summary_rows(study.rotors.claims, (study.rotors.variant,)):
+            t.add_row(*row)
+        console.print(t)
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
                   f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
                   f"in {time.perf_counter() - t0:.1f} s")

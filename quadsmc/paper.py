@@ -220,6 +220,8 @@ class StudyResult:
     wall_time: float = math.nan
     sim_times: dict = dataclasses.field(default_factory=dict)
     files: list = dataclasses.field(default_factory=list)
+    #: The "on real actuators" section (:class:`quadsmc.actuators_study.RotorsSection`), or None.
+    rotors: object = None
 
 
 def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path]:
@@ -232,7 +234,8 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
-              gains_dir: Path | None = None, figures: Sequence[str] | None = None) -> StudyResult:
+              gains_dir: Path | None = None, figures: Sequence[str] | None = None,
+              rotors: bool = False) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
 
     Parameters
@@ -255,6 +258,10 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Folder of the tuned gains (default ``quadsmc/gains``).
     figures : sequence of str, optional
         Names of :data:`quadsmc.report.paper_figures.FIGURES` to draw (default all).
+    rotors : bool
+        Also re-run the comparisons on real actuators (``paper-rotors``, ``auto`` gains;
+        :func:`quadsmc.actuators_study.paper_on_rotors`), appended to ``claims.md`` and the
+        report. The ideal-actuator study is the same either way.
 
     Returns
     -------
@@ -399,6 +406,11 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
                         sim_times=sim_times, files=files)
     header = _claims_header(study)
     text = claims_markdown(claims, study.variants, header=header)
+    if rotors:
+        from .actuators_study import paper_on_rotors
+        study.rotors = paper_on_rotors(out_dir, runnable, duration, rules, say)
+        files.extend(study.rotors.files)
+        text += study.rotors.markdown
     files.append(atomic_write(out_dir / "claims.md", lambda path: Path(path).write_text(text)))
     study.wall_time = time.perf_counter() - t_start
     from .report.html import write_report
