@@ -106,11 +106,15 @@ def test_ideal_actuators_report_infeasible_commands():
     assert 0 < frac <= 1
 
 
-def test_rotors_mode_saturates_and_still_flies():
-    sc = HOVER.model_copy(update={"actuators": HOVER.actuators.model_copy(
-        update={"mode": "rotors", "tau_m": 0.02})})
+@pytest.mark.parametrize("gains", ["paper", "auto"])
+def test_rotors_mode_saturates_and_still_flies(gains):
+    """With the PID's default gains the recovery saturates the rotors; the vehicle-scaled
+    gains (the rotors-mode default) stay within them. Both fly."""
+    sc = HOVER.model_copy(update={
+        "actuators": HOVER.actuators.model_copy(update={"mode": "rotors", "tau_m": 0.02}),
+        "controller": HOVER.controller.model_copy(update={"gains": gains})})
     res = simulate(short(sc, 5.0))
-    assert res.saturated.any()
+    assert res.saturated.any() == (gains == "paper")
     assert res.success
     assert np.abs(res.x[0, -1, 0:3] - res.ref.r[-1, 0:3]).max() < 0.05
 
