@@ -15,13 +15,9 @@ P = preset("labbadi")
 
 
 def _climb(name, attitude_aw, duration=5.0):
-    """A 3 m climb on rotors with thrust-to-weight 1.3: the thrust saturates for seconds."""
-    ctrl = {"name": name}
-    if name == "pid":
-        ctrl["gains"] = {"attitude": {"anti_windup": attitude_aw},
-                         "position": {"anti_windup": attitude_aw}}
-    else:
-        ctrl["attitude"] = {"anti_windup": attitude_aw}
+    """A 3 m climb on rotors with thrust-to-weight 1.3: the thrust saturates for seconds
+    (the laws' own gains, not the vehicle-scaled ones that would ask for less)."""
+    ctrl = {"name": name, "gains": "paper", "attitude": {"anti_windup": attitude_aw}}
     sc = quadsmc.scenario_from_dict({
         "name": "climb", "simulation": {"duration": duration, "dt": 0.002},
         "vehicle": {"preset": "labbadi", "omega_max": 1.15 * 246.6},
@@ -29,7 +25,8 @@ def _climb(name, attitude_aw, duration=5.0):
     return quadsmc.simulate(sc)
 
 
-@pytest.mark.parametrize("name, scheme", [("pid", "backcalc"), ("pid-pos+nn-fismc", "conditional")])
+@pytest.mark.parametrize("name, scheme", [("pid-pos+pid-att", "backcalc"),
+                                          ("pid-pos+nn-fismc", "conditional")])
 def test_windup_without_and_none_with(name, scheme):
     off, on = _climb(name, "off"), _climb(name, scheme)
     assert off.success and on.success

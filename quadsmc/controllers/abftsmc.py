@@ -22,7 +22,7 @@ import numpy as np
 
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
-from .antiwindup import check_anti_windup, deepens, saturation_direction
+from .antiwindup import SaturationMemory, check_anti_windup, deepens
 from .base import ControllerState, Gains, PositionController, Track
 from .fsmc import sat
 from .nn_bftsmc import fast_terminal_phi
@@ -74,7 +74,7 @@ class ABFTSMCGains(Gains):
             raise ValueError(f"gains p = {self.p!r}, q = {self.q!r}: expected 0 < p < q")
 
 
-class ABFTSMC(PositionController):
+class ABFTSMC(SaturationMemory, PositionController):
     """Adaptive backstepping fast-terminal sliding-mode position controller, SPEC §9 ([48]).
 
     Parameters
@@ -122,12 +122,8 @@ class ABFTSMC(PositionController):
         """D̂ = D0."""
         check_members(batch, self.g_arr, self.name)
         return ControllerState(D_hat=np.broadcast_to(self.g_arr["D0"], (batch, 2)).copy(),
-                               sat_dir=np.zeros((batch, 2)))
+                               sat_dir=np.zeros((batch, 2)), excess=np.zeros((batch, 2)))
 
-    def applied(self, u_cmd, u_applied, state):
-        """SPEC §14.2: keep the saturation direction of ``[u_x, u_y]`` for the next step."""
-        if self.gains.anti_windup != "off":
-            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def step(self, t, x, ref: Track, u1, state: ControllerState):
         """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""

@@ -31,7 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ANTI_WINDUP_MODES", "saturation_direction", "deepens", "check_anti_windup"]
+__all__ = ["ANTI_WINDUP_MODES", "saturation_direction", "deepens", "check_anti_windup",
+           "SaturationMemory"]
 
 #: Values of a controller's ``anti_windup`` gain.
 ANTI_WINDUP_MODES = ("off", "conditional", "backcalc")
@@ -72,3 +73,14 @@ def check_anti_windup(value, allowed, controller: str):
     if value not in allowed:
         raise ValueError(f"gain anti_windup = {value!r}: expected one of {', '.join(allowed)} "
                          f"for controller {controller!r}")
+
+
+class SaturationMemory:
+    """Controller mixin: :meth:`applied` keeps, when the ``anti_windup`` gain is not ``off``,
+    the saturation direction ``state.sat_dir`` and ``state.excess = u_applied − u_cmd`` (zero
+    on unsaturated channels) for the next step's integrators. ``init`` must create both."""
+
+    def applied(self, u_cmd, u_applied, state):
+        if self.gains.anti_windup != "off":
+            state.sat_dir = saturation_direction(u_cmd, u_applied)
+            state.excess = np.where(state.sat_dir != 0.0, np.asarray(u_applied) - u_cmd, 0.0)

@@ -20,7 +20,7 @@ from numba import njit
 
 from ..plant import _rhs_row
 from ._member import check_members, member_gain
-from .antiwindup import check_anti_windup, saturation_direction
+from .antiwindup import SaturationMemory, check_anti_windup
 from .base import ControllerState, Gains, PositionController, Track
 from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
@@ -204,7 +204,7 @@ class NNBFTSMCGains(Gains):
             raise ValueError(f"gains p = {self.p!r}, q = {self.q!r}: expected 0 < p < q")
 
 
-class NNBFTSMC(PositionController):
+class NNBFTSMC(SaturationMemory, PositionController):
     """Backstepping fast-terminal SMC with an RBF disturbance estimator, SPEC §8 (paper §III-C).
 
     Implements SPEC §8: surface (35) in the C¹ form of Remark 2, the backstepping law (43)
@@ -268,12 +268,8 @@ class NNBFTSMC(PositionController):
         """Zero (or configured) network weights."""
         check_members(batch, self.g_arr, self.name)
         return ControllerState(W=self.net.initial_weights(self.gains.W0, batch, 2, "W0"),
-                               sat_dir=np.zeros((batch, 2)))
+                               sat_dir=np.zeros((batch, 2)), excess=np.zeros((batch, 2)))
 
-    def applied(self, u_cmd, u_applied, state):
-        """SPEC §14.2: keep the saturation direction of ``[u_x, u_y]`` for the next step."""
-        if self.gains.anti_windup != "off":
-            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def config(self) -> dict:
         out = super().config()

@@ -25,7 +25,7 @@ from numba import njit
 from ..fractional import MEMORY_MODES, FractionalPair
 from ..plant import _rhs_row, rotor_spin, subsystem_terms, unmix
 from ._member import check_members, member_gain
-from .antiwindup import check_anti_windup, deepens, saturation_direction
+from .antiwindup import SaturationMemory, check_anti_windup, deepens
 from .base import AttitudeController, ControllerState, Gains, Track, wrap_angle
 from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
@@ -212,7 +212,7 @@ class NNFISMCGains(Gains):
             raise ValueError(f"gain memory_options = {self.memory_options!r}: expected a table")
 
 
-class NNFISMC(AttitudeController):
+class NNFISMC(SaturationMemory, AttitudeController):
     """RBF-network fractional integral sliding-mode controller, SPEC §7 (paper §III-B).
 
     Implements SPEC §7, eq. (16), (19), (21), (22) with Remark 1, and (26), on the channels
@@ -307,12 +307,9 @@ class NNFISMC(AttitudeController):
             u_now=np.zeros((batch, 4)),
             sig_buf=None,
             sat_dir=np.zeros((batch, 4)),
+            excess=np.zeros((batch, 4)),
         )
 
-    def applied(self, u_cmd, u_applied, state):
-        """SPEC §14.2: keep the saturation direction per channel for the next step."""
-        if self.gains.anti_windup != "off":
-            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def config(self) -> dict:
         out = super().config()

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
-from .antiwindup import check_anti_windup, deepens, saturation_direction
+from .antiwindup import SaturationMemory, check_anti_windup, deepens
 from .base import ControllerState, Gains, PositionController, Track
 from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
 
@@ -59,7 +59,7 @@ class NNPDSMCGains(Gains):
         check_anti_windup(self.anti_windup, ("off", "conditional"), "nn-pd-smc")
 
 
-class NNPDSMC(PositionController):
+class NNPDSMC(SaturationMemory, PositionController):
     """PD sliding-mode position controller with an RBF disturbance estimator, SPEC §9 ([37]).
 
     Parameters
@@ -104,12 +104,9 @@ class NNPDSMC(PositionController):
     def init(self, batch: int) -> ControllerState:
         """Zero network weights."""
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(W=self.net.zeros(batch, 2), sat_dir=np.zeros((batch, 2)))
+        return ControllerState(W=self.net.zeros(batch, 2), sat_dir=np.zeros((batch, 2)),
+                               excess=np.zeros((batch, 2)))
 
-    def applied(self, u_cmd, u_applied, state):
-        """SPEC §14.2: keep the saturation direction of ``[u_x, u_y]`` for the next step."""
-        if self.gains.anti_windup != "off":
-            state.sat_dir = saturation_direction(u_cmd, u_applied)
 
     def config(self) -> dict:
         out = super().config()

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 
 from ..plant import subsystem_terms
-from .antiwindup import ANTI_WINDUP_MODES, check_anti_windup, deepens, saturation_direction
+from .antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
 from .base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
 
@@ -50,17 +50,6 @@ def _pid(e, de, state, kp, ki, kd, dt, aw="off", sat_dir=None, excess=None, g=No
     return v
 
 
-class _PIDAntiWindup:
-    """``applied`` of both halves: keep the saturation direction and ``u_applied − u_cmd``."""
-
-    anti_windup_scheme = "backcalc"
-
-    def applied(self, u_cmd, u_applied, state):
-        if self.gains.anti_windup != "off":
-            state.sat_dir = saturation_direction(u_cmd, u_applied)
-            state.excess = np.where(state.sat_dir != 0.0, u_applied - u_cmd, 0.0)
-
-
 @dataclasses.dataclass(frozen=True)
 class PIDPositionGains(Gains):
     """``omega``: closed-loop bandwidth of the x and y loops, rad/s (scalar or ``[ω_x, ω_y]``);
@@ -88,12 +77,13 @@ class PIDAttitudeGains(Gains):
         check_anti_windup(self.anti_windup, ANTI_WINDUP_MODES, "pid")
 
 
-class PIDPosition(_PIDAntiWindup, PositionController):
+class PIDPosition(SaturationMemory, PositionController):
     """PID on x, y with nominal drag compensation: ``u_xy = (m0/u1)(M̈_d − f2,0 + v)``."""
 
     name = "pid-pos"
     summary = "PID position loop, poles placed at -omega (triple), nominal drag compensated"
     Gains = PIDPositionGains
+    anti_windup_scheme = "backcalc"
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 2, "omega"))
@@ -114,12 +104,13 @@ class PIDPosition(_PIDAntiWindup, PositionController):
         return u_xy, state
 
 
-class PIDAttitude(_PIDAntiWindup, ChannelAttitudeController):
+class PIDAttitude(SaturationMemory, ChannelAttitudeController):
     """PID on ``[z, φ, θ, ψ]`` over the nominal model: ``u = (ÿ_d − F0 + v) / g0``."""
 
     name = "pid-att"
     summary = "PID altitude and attitude loops over the nominal model (gravity, Coriolis, drag)"
     Gains = PIDAttitudeGains
+    anti_windup_scheme = "backcalc"
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 4, "omega"))

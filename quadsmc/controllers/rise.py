@@ -23,7 +23,7 @@ import numpy as np
 
 from ..plant import subsystem_terms
 from ._member import check_members, member_gain
-from .antiwindup import ANTI_WINDUP_MODES, check_anti_windup, deepens, saturation_direction
+from .antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
 from .base import ChannelAttitudeController, ControllerState, Gains, Track
 
 __all__ = ["RISE", "RISEGains"]
@@ -65,7 +65,7 @@ class RISEGains(Gains):
         self.check_positive("beta", strict=False)
 
 
-class RISE(ChannelAttitudeController):
+class RISE(SaturationMemory, ChannelAttitudeController):
     """Robust integral of the sign of the error on ``[z, φ, θ, ψ]`` (Xian et al. 2004), SPEC §9.
 
     Parameters
@@ -116,11 +116,6 @@ class RISE(ChannelAttitudeController):
             att=ControllerState(e2_0=None, integral=np.zeros((batch, 3))),
             sat_dir=np.zeros((batch, 4)), excess=np.zeros((batch, 4)))
 
-    def applied(self, u_cmd, u_applied, state):
-        """SPEC §14.2: keep the saturation direction and ``u_applied − u_cmd`` per channel."""
-        if self.gains.anti_windup != "off":
-            state.sat_dir = saturation_direction(u_cmd, u_applied)
-            state.excess = np.where(state.sat_dir != 0.0, u_applied - u_cmd, 0.0)
 
     def _law(self, t, x, ref: Track, sl: slice, sub, state):
         e, de = self._errors(x, ref, sl)
