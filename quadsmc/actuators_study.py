@@ -337,7 +337,7 @@ def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None
 
     import pandas as pd
 
-    from .paper import headline_tables, tables_markdown
+    from .report.tables import headline_tables, tables_markdown
     from .report.claims import claims_markdown, evaluate_claims
     from .results import atomic_write
     from .scenario import load_scenario
