@@ -68,7 +68,16 @@ def _shorten(sc, duration):
         update={"duration": min(duration, sc.simulation.duration)})})
 
 
-def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | None = None) -> Cell:
+def _regrid(sc, dt):
+    """``sc`` with plant step ``dt`` and the control step kept (as near as whole steps allow)."""
+    sim = sc.simulation
+    every = max(1, int(round(sim.dt * sim.control_every / dt)))
+    return sc.model_copy(update={"simulation": sim.model_copy(
+        update={"dt": float(dt), "control_every": every})})
+
+
+def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | None = None,
+        rotorpy_dt: float | None = None) -> Cell:
     """Fly one cell and measure it (the scenario's own settings; ``duration`` shortens it).
 
     Parameters
@@ -77,6 +86,9 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
     controller : str
     plant : {"quadsmc", "hummingbird", "crazyflie"}
     duration : float, optional
+    rotorpy_dt : float, optional
+        RotorPy's plant step, s (the control step kept where it is a multiple; RotorPy's
+        integrator is adaptive within each step): RotorPy costs ~1.5 ms per step.
     """
     import importlib
 
@@ -92,6 +104,8 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
         flown = sc
     else:
         from .rotorpy_plant import rotorpy_scenario, simulate_rotorpy
+        if rotorpy_dt is not None:
+            sc = _regrid(sc, rotorpy_dt)
         res = simulate_rotorpy(sc, controller, vehicle=plant, log_signals=True)
         flown = rotorpy_scenario(sc, plant)
     m = res.metrics().set_index(["channel", "metric"])["value"]
@@ -109,13 +123,14 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
 
 
 def acceptance(scenarios=SCENARIOS, controllers=CONTROLLERS, plants=PLANTS,
-               duration: float | None = None, progress=None) -> list[Cell]:
+               duration: float | None = None, progress=None,
+               rotorpy_dt: float | None = None) -> list[Cell]:
     """Every cell of the acceptance table (issue 11 item 6), in the given order."""
     cells = []
     for plant in plants:
         for scn in scenarios:
             for c in controllers:
-                cells.append(fly(scn, c, plant, duration))
+                cells.append(fly(scn, c, plant, duration, rotorpy_dt))
                 if progress is not None:
                     progress(cells[-1])
     return cells

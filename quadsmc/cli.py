@@ -329,7 +329,10 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
 @click.option("--duration", type=click.FloatRange(min=0.1), default=None,
               help="Shorten every flight to this many seconds (a quick look; the tables in "
                    "docs/ are made without it).")
-def actuators(doc, part, plants, duration):
+@click.option("--rotorpy-dt", "rotorpy_dt", type=click.FloatRange(min=1e-4), default=None,
+              help="RotorPy's plant step, s (default the scenario's; the control step is kept "
+                   "where it is a multiple).")
+def actuators(doc, part, plants, duration, rotorpy_dt):
     """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
     ablation, written into DOC (docs/actuators.md)."""
     from .actuators_study import (PLANTS, acceptance, acceptance_markdown, diagnosis,
@@ -338,7 +341,8 @@ def actuators(doc, part, plants, duration):
     plants = plants or PLANTS
     cmd = "quadsmc actuators" + (f" --part {part}" if part != "all" else "") + "".join(
         f" --plant {p}" for p in plants if tuple(plants) != PLANTS) + (
-        f" --duration {duration}" if duration else "")
+        f" --duration {duration}" if duration else "") + (
+        f" --rotorpy-dt {rotorpy_dt}" if rotorpy_dt else "")
     say = lambda c: click.echo(f"{c.plant} {c.scenario} {c.controller}: "  # noqa: E731
                                f"{'diverged at %.2f s' % c.diverged_at if c.diverged else 'flew'}, "
                                f"saturated {100 * c.saturated:.2f} %", err=True)
@@ -347,7 +351,8 @@ def actuators(doc, part, plants, duration):
         write_doc(doc, "diagnosis", diagnosis_markdown(rows, cmd))
     if part in ("all", "acceptance"):
         with user_input():
-            cells = acceptance(plants=plants, duration=duration, progress=say)
+            cells = acceptance(plants=plants, duration=duration, progress=say,
+                               rotorpy_dt=rotorpy_dt)
         section = "acceptance" + ("" if tuple(plants) == PLANTS else "-" + "-".join(plants))
         write_doc(doc, section, acceptance_markdown(cells, cmd))
     click.echo(f"wrote {doc}")
