@@ -99,3 +99,14 @@ def test_bad_input_exits_2_naming_the_field(tmp_path, body, field):
     assert r.returncode == 2, r.stderr
     assert field in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_paper_section_on_rotors(tmp_path):
+    from quadsmc.actuators_study import paper_on_rotors
+    sec = paper_on_rotors(tmp_path, ["nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"], duration=0.3)
+    assert sec.variant == "paper-rotors" and "# On real actuators" in sec.markdown
+    assert {c.claim for c in sec.claims} == {"a", "b", "c", "d"}
+    assert (tmp_path / "paper-rotors" / "metrics.csv").stat().st_size > 0
+    m = sec.metrics
+    assert set(m["controller"]) == {"nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"}
+    assert not m.query("metric == 'saturated_fraction'").empty   # rotors-mode metrics present
