@@ -187,7 +187,7 @@ def acceptance_markdown(cells: list[Cell], command: str) -> str:
 #: The ablation of issue 11 item 1: the failing configuration (name, change from
 #: ``paper-shaped``) and one factor switched at a time.
 ABLATION = (
-    ("failing: paper-shaped on rotors, tau_m 20 ms, paper gains", {}),
+    ("issue's case: paper-shaped on rotors, tau_m 20 ms, laws' own gains, no anti-windup", {}),
     ("per-rotor clip instead of the SPEC 14.1 allocation", {"actuators": {"allocation": "clip"}}),
     ("rotor limits and lag off (ideal actuators)", {"actuators": {"mode": "ideal", "tau_m": None}}),
     ("motor lag off (tau_m = 0)", {"actuators": {"tau_m": 0.0}}),
@@ -195,9 +195,9 @@ ABLATION = (
     ("uncertainty off (0 %)", {"uncertainty": {"delta": 0.0}}),
     ("disturbances scaled to the rotors (paper-rotors)", {"disturbance": "paper-rotors"}),
     ("disturbances off", {"disturbance": {}}),
-    ("gains auto (vehicle-scaled)", {"controller": {"gains": "auto"}}),
-    ("outer loop 4x slower than inner (paper gains otherwise)", {"ratio": 4.0}),
-    ("anti-windup on (paper gains otherwise)", {"anti_windup": True}),
+    ("gains auto (vehicle-scaled; anti-windup still off)", {"controller": {"gains": "auto"}}),
+    ("outer loop 4x slower than inner (laws' own gains otherwise)", {"ratio": 4.0}),
+    ("anti-windup on (laws' own gains)", {"anti_windup": True}),
 )
 
 
@@ -220,18 +220,18 @@ def _ablated(change: dict):
 
 
 def _ablation_controller(sc, name: str, change: dict):
-    """The controller of an ablation row (a slower outer loop or anti-windup when asked)."""
-    import importlib
-
+    """The controller of an ablation row: the laws' own gains (or ``auto``), anti-windup off
+    unless the row switches it on, a slower outer loop when the row asks."""
+    from .autogains import auto_gains
     from .controllers import make_controller
 
-    build = importlib.import_module("quadsmc.simulate").build_controller
-    if "ratio" not in change and "anti_windup" not in change:
-        return build(sc, name)
     dt_c = sc.simulation.dt * sc.simulation.control_every
+    tilt = float(np.deg2rad(sc.actuators.tilt_max_deg))
     kw = {"anti_windup": bool(change.get("anti_windup"))}
+    if sc.gain_mode() == "auto":
+        kw.update(auto_gains(name, sc.nominal_params(), dt_c, tilt, sc.controller.bandwidth))
     if "ratio" in change:
-        # outer-loop gains divided so that its bandwidth is 1/ratio of the paper's inner 20 rad/s
+        # outer-loop gains set to 1/ratio of the paper's inner-loop 20 rad/s
         slow = 20.0 / change["ratio"]
         pos = {"nn-bftsmc": {"c": slow, "K": slow}, "nn-pd-smc": {"c": slow, "K": slow},
                "abftsmc": {"c": slow, "K": slow}, "pid-pos": {"omega": slow / 4}}
@@ -241,9 +241,8 @@ def _ablation_controller(sc, name: str, change: dict):
             kw["gains"] = {"position": pos["pid-pos"]}
         elif name == "se3":
             kw["gains"] = {"kx": [slow ** 2 / 16] * 2 + [16.0], "kv": [slow / 2] * 2 + [8.0]}
-    cascade = {"tilt_max": float(np.deg2rad(sc.actuators.tilt_max_deg))}
     if "+" in name or name == "pid":
-        kw["cascade"] = cascade
+        kw["cascade"] = {"tilt_max": tilt}
     return make_controller(name, sc.nominal_params(), dt_c, **kw)
 
 
