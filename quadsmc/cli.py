@@ -260,7 +260,8 @@ def paper(out_dir, quick, gains, workers, ablation):
                 click.echo(f"{task}: done ({time.perf_counter() - t0:.1f} s)", err=True)
             bar.update(tasks[task], completed=done, total=total)
 
-        study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress)
+        study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress,
+                          ablation=ablation)
     console = Console()
     for p, why in study.unavailable.items():
         console.print(f"[yellow]{p}: {why}[/]")
@@ -273,18 +274,11 @@ def paper(out_dir, quick, gains, workers, ablation):
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
                   f"fig2-fig7, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
                   f"in {time.perf_counter() - t0:.1f} s")
-    if ablation:
-        from .ablation import run_ablation, write_ablation
-
-        with _progress("ablation") as bar:
-            task = bar.add_task("ablation", total=None)
-            res = run_ablation(duration=study.duration, gains=gains,
-                               progress=lambda k, n: bar.update(task, completed=k, total=n))
-        write_ablation(res, out_dir)
+    if study.ablation is not None:
         t = Table(title="claim: the neural estimator improves tracking")
         for c in ("law", "scenario", "verdict", "reason"):
             t.add_column(c)
-        for c in res.claims:
+        for c in study.ablation.claims:
             t.add_row(c.claim.split("(")[-1].rstrip(")"), c.variant, c.verdict, c.reason)
         console.print(t)
         console.print(f"wrote {out_dir}/ablation.md, ablation.csv")

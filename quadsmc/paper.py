@@ -211,6 +211,9 @@ class StudyResult:
     files : list of Path
     provenance : dict
         Version, commit, gains and run settings (:func:`provenance`), what the reports show.
+    ablation : AblationResult or None
+        With ``ablation=True``: :func:`quadsmc.ablation.run_ablation` of the same gains and
+        run length (``ablation.md``, ``ablation.csv``).
     """
 
     out_dir: Path
@@ -226,6 +229,7 @@ class StudyResult:
     sim_times: dict = dataclasses.field(default_factory=dict)
     files: list = dataclasses.field(default_factory=list)
     provenance: dict = dataclasses.field(default_factory=dict)
+    ablation: object = None
 
 
 def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path]:
@@ -239,7 +243,8 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
-              gains_dir: Path | None = None, figures: Sequence[str] | None = None) -> StudyResult:
+              gains_dir: Path | None = None, figures: Sequence[str] | None = None,
+              ablation: bool = False) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
 
     ``out_dir`` is written as one unit (:class:`quadsmc.integrity.OutputFolder`): the study
@@ -254,7 +259,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Shorten each run to :data:`QUICK_DURATION` (for CI).
     duration : float, optional
         Explicit run length, s (overrides ``quick``).
-    gains : {"paper", "tuned"}
+    gains : {"paper", "tuned", "learning"}
         See :func:`gain_sources`.
     workers : int
         Processes running the pairings in parallel (1: in this process).
@@ -266,6 +271,9 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Folder of the tuned gains (default ``quadsmc/gains``).
     figures : sequence of str, optional
         Names of :data:`quadsmc.report.paper_figures.FIGURES` to draw (default all).
+    ablation : bool
+        Also run the estimator ablation (:mod:`quadsmc.ablation`) into the same folder;
+        progress task ``"ablation"``.
 
     Returns
     -------
@@ -411,6 +419,12 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
                         gain_source=source, duration=base[0].simulation.duration,
                         sim_times=sim_times, files=files)
     study.provenance = provenance(study)
+    if ablation:
+        from .ablation import run_ablation, write_ablation
+
+        study.ablation = run_ablation(duration=study.duration, gains=gains,
+                                      progress=lambda k, n: say("ablation", k, n))
+        files.extend(write_ablation(study.ablation, out_dir))
     header = _claims_header(study)
     text = claims_markdown(claims, study.variants, header=header)
     files.append(atomic_write(out_dir / "claims.md", lambda path: Path(path).write_text(text)))

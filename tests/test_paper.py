@@ -60,6 +60,10 @@ def test_ablation_flag_writes_its_files(quick_out):
     abl = pd.read_csv(out / "ablation.csv")
     assert set(abl["variant"]) == {"published", "frozen"}
     assert "improves tracking" in output
+    import json
+
+    listed = json.loads((out / "run.json").read_text())["files"]
+    assert {"ablation.md", "ablation.csv"} <= set(listed)   # one unit with the study
 
 
 def test_results_files_reload_with_their_variant(quick_out):
