@@ -211,6 +211,9 @@ class StudyResult:
     files : list of Path
     provenance : dict
         Version, commit, gains and run settings (:func:`provenance`), what the reports show.
+    ablation : AblationResult or None
+        With ``ablation=True``: :func:`quadsmc.ablation.run_ablation` of the same gains and
+        run length (``ablation.md``, ``ablation.csv``).
     """
 
     out_dir: Path
@@ -226,6 +229,9 @@ class StudyResult:
     sim_times: dict = dataclasses.field(default_factory=dict)
     files: list = dataclasses.field(default_factory=list)
     provenance: dict = dataclasses.field(default_factory=dict)
+    #: The "on real actuators" section (:class:`quadsmc.actuators_study.RotorsSection`), or None.
+    rotors: object = None
+    ablation: object = None
 
 
 def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path]:
@@ -239,7 +245,8 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
-              gains_dir: Path | None = None, figures: Sequence[str] | None = None) -> StudyResult:
+              gains_dir: Path | None = None, figures: Sequence[str] | None = None,
+              rotors: bool = False, ablation: bool = False) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
 
     ``out_dir`` is written as one unit (:class:`quadsmc.integrity.OutputFolder`): the study
@@ -254,7 +261,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Shorten each run to :data:`QUICK_DURATION` (for CI).
     duration : float, optional
         Explicit run length, s (overrides ``quick``).
-    gains : {"paper", "tuned"}
+    gains : {"paper", "tuned", "learning"}
         See :func:`gain_sources`.
     workers : int
         Processes running the pairings in parallel (1: in this process).
@@ -266,6 +273,13 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Folder of the tuned gains (default ``quadsmc/gains``).
     figures : sequence of str, optional
         Names of :data:`quadsmc.report.paper_figures.FIGURES` to draw (default all).
+    rotors : bool
+        Also re-run the comparisons on real actuators (``paper-rotors``, ``auto`` gains;
+        :func:`quadsmc.actuators_study.paper_on_rotors`), appended to ``claims.md`` and the
+        report. The ideal-actuator study is the same either way.
+    ablation : bool
+        Also run the estimator ablation (:mod:`quadsmc.ablation`) into the same folder;
+        progress task ``"ablation"``.
 
     Returns
     -------
@@ -411,8 +425,19 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
                         gain_source=source, duration=base[0].simulation.duration,
                         sim_times=sim_times, files=files)
     study.provenance = provenance(study)
+    if ablation:
+        from .ablation import run_ablation, write_ablation
+
+        study.ablation = run_ablation(duration=study.duration, gains=gains,
+                                      progress=lambda k, n: say("ablation", k, n))
+        files.extend(write_ablation(study.ablation, out_dir))
     header = _claims_header(study)
     text = claims_markdown(claims, study.variants, header=header)
+    if rotors:
+        from .actuators_study import paper_on_rotors
+        study.rotors = paper_on_rotors(out_dir, runnable, duration, rules, say)
+        files.extend(study.rotors.files)
+        text += study.rotors.markdown
     files.append(atomic_write(out_dir / "claims.md", lambda path: Path(path).write_text(text)))
     study.wall_time = time.perf_counter() - t_start
     from .report.html import write_report
