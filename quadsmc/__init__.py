@@ -15,7 +15,11 @@ Examples
 'pid'
 """
 
-from ._version import __version__ as __version__
+from .integrity import quiet_startup_interrupts as _quiet_startup
+
+_quiet_startup()  # first: Ctrl-C while the `quadsmc` command imports exits 130, no traceback
+
+from ._version import __version__ as __version__  # noqa: E402
 
 from .vehicles import *  # noqa: F401,F403
 from .vehicles import __all__ as _vehicles_all
@@ -33,10 +37,14 @@ from .campaign import CampaignResult, load_campaign, run_campaign
 from .paper import run_study
 from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
+from .limits import ResourceLimitError, memory_budget
+from .integrity import IntegrityError, OutputFolder
+from .truth import estimator_truth
+from .ablation import run_ablation
 from .allocation import allocate, plus_matrices
 from .autogains import auto_gains, loop_bandwidths
 from .winddrag import WindDrag
-from . import metrics
+from . import estimation, metrics
 
 __all__ = [
     *_vehicles_all,
@@ -49,4 +57,6 @@ __all__ = [
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
+    "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
+    "estimator_truth", "run_ablation", "estimation",
 ]

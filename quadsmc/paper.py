@@ -4,8 +4,10 @@ Five pairings — the attitude/altitude comparison NN-FISMC vs FSMC vs RISE unde
 outer loop, and the position comparison NN-BFTSMC vs NN-PD-SMC vs ABFTSMC over the NN-FISMC
 inner loop (:data:`PAIRINGS`, the proposed pair shared by both) — each run on the three variants
 :data:`VARIANTS` as *one* batch (:func:`quadsmc.simulate.simulate_scenarios`, one member per
-variant), the pairings spread over a process pool. :func:`run_study` writes, per variant,
-``DIR/<variant>/``: ``fig2`` … ``fig6`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
+variant), the pairings spread over a process pool; the ESO baseline ``adrc-pos+adrc``
+(:data:`ESTIMATION_PAIRINGS`) runs beside them for Fig. 7 and its est_* metrics, outside the
+claims and headline tables. :func:`run_study` writes, per variant,
+``DIR/<variant>/``: ``fig2`` … ``fig7`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
 ``metrics.md`` and one results file per pairing (``<pairing>.h5``); at the top, ``claims.md``
 (:mod:`quadsmc.report.claims`), ``metrics.csv`` (all variants) and ``report.html``
 (:mod:`quadsmc.report.html`). ``docs/paper.md`` describes the study.
@@ -31,20 +33,28 @@ from collections.abc import Callable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 
+from .integrity import current_run, writes_folder
 from .report.claims import (PAIRINGS, ClaimResult, ClaimRules, claims_markdown, evaluate_claims,
                             pairing_parts)
 from .report.tables import headline_tables, tables_markdown
 
-__all__ = ["VARIANTS", "QUICK_DURATION", "GAIN_MODES", "StudyResult", "study_scenarios",
-           "unavailable_pairings", "gain_sources", "tuned_gains", "run_study", "provenance"]
+__all__ = ["VARIANTS", "ESTIMATION_PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
+           "study_scenarios", "unavailable_pairings", "gain_sources", "tuned_gains", "run_study",
+           "provenance"]
 
 #: The scenario variants of SPEC §10, in report order.
 VARIANTS = ("paper-literal", "paper-shaped", "paper-xy-strong")
+#: Pairings run beside the study for Fig. 7 and the est_* metrics only (not in the claims or
+#: the headline tables): the ESO baseline of SPEC §14.4.
+ESTIMATION_PAIRINGS = ("adrc-pos+adrc",)
 #: Run length of ``--quick``, s.
 QUICK_DURATION = 4.0
-#: ``--gains``: the controllers' defaults (paper gains for the paper's laws) or the tuned files.
-GAIN_MODES = ("paper", "tuned")
-#: The controller signals kept in memory for the figures and metrics (results files keep all).
+#: ``--gains``: the controllers' defaults (paper gains for the paper's laws), the tuned files,
+#: or ``learning``: the paper's gains but NN-FISMC's adaptation rates for which its estimates
+#: follow the truth (``quadsmc/gains/learning/``, ``docs/estimation.md``).
+GAIN_MODES = ("paper", "tuned", "learning")
+#: The controller signals kept in memory for the figures and metrics (results files keep all),
+#: besides the estimator truths and the declared estimates (SPEC §14.3, Fig. 7).
 _KEEP_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited")
 
 
@@ -92,13 +102,15 @@ def tuned_gains(part: str, kind: str, gains_dir: Path | None = None) -> tuple[di
     ValueError
         If the file is missing or unreadable (the CLI exits with status 2).
     """
+    from .limits import read_input_file
+
     path = (gains_dir or _gains_dir()) / f"{part}.toml"
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
+    if not path.exists():
         raise ValueError(f"--gains tuned: {path} is missing; expected the tuned gains of "
-                         f"{part!r} (run the tuner first, or use --gains paper)") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+                         f"{part!r} (run the tuner first, or use --gains paper)")
+    try:
+        data = tomllib.loads(read_input_file(path, "--gains tuned: gains file"))
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ValueError(f"--gains tuned: {path}: cannot read ({exc})") from None
     ctrl = data.get("controller")
     if isinstance(ctrl, dict):
@@ -116,7 +128,8 @@ def gain_sources(mode: str, pairings: Sequence[str] = PAIRINGS,
 
     ``mode = "paper"``: every controller's defaults (the paper's gains for NN-FISMC and
     NN-BFTSMC, the documented defaults for the baselines). ``"tuned"``: every controller's
-    file in ``quadsmc/gains``.
+    file in ``quadsmc/gains``. ``"learning"``: as ``paper``, but a controller with a file in
+    ``quadsmc/gains/learning`` (NN-FISMC) takes it.
 
     Raises
     ------
@@ -131,7 +144,11 @@ def gain_sources(mode: str, pairings: Sequence[str] = PAIRINGS,
         pos, att = pairing_parts(p)
         g = {"position": {}, "attitude": {}}
         for part, kind in ((pos, "position"), (att, "attitude")):
-            if mode == "paper":
+            learning = _gains_dir() / "learning" / f"{part}.toml"
+            if mode == "learning" and learning.exists():
+                g[kind], _ = tuned_gains(part, kind, learning.parent)
+                source[part] = f"learning set: quadsmc/gains/learning/{learning.name}"
+            elif mode in ("paper", "learning"):
                 source[part] = ("paper gains (controller defaults)" if part in ("nn-fismc", "nn-bftsmc")
                                 else "documented defaults (no paper gains)")
             else:
@@ -161,8 +178,10 @@ def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
     results = simulate_scenarios(scenarios, progress=progress)
     for sc, res in zip(scenarios, results):
         res.save(Path(out_dir) / sc.name / f"{pairing}.h5")
-    slim = [dataclasses.replace(r, signals={k: v for k, v in r.signals.items()
-                                            if k in _KEEP_SIGNALS}) for r in results]
+    slim = [dataclasses.replace(r, signals={
+        k: v for k, v in r.signals.items()
+        if k in _KEEP_SIGNALS or k.startswith("truth.") or k in r.meta["estimates"].values()})
+        for r in results]
     return slim, time.perf_counter() - t0
 
 
@@ -218,12 +237,17 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
     return draw(name, runs, variant, Path(out_dir) / variant)
 
 
+@writes_folder
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
               gains_dir: Path | None = None, figures: Sequence[str] | None = None,
               rotors: bool = False) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
+
+    ``out_dir`` is written as one unit (:class:`quadsmc.integrity.OutputFolder`): the study
+    runs in a hidden sibling folder and its files replace the previous run's only when all
+    are written; ``run.json`` records the run and every file's SHA-256.
 
     Parameters
     ----------
@@ -269,7 +293,9 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     if duration is not None and not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration = {duration!r}: expected a positive number of seconds")
     unavailable = unavailable_pairings()
-    runnable = [p for p in PAIRINGS if p not in unavailable]
+    extra_unavailable = unavailable_pairings(ESTIMATION_PAIRINGS)
+    runnable = [p for p in (*PAIRINGS, *ESTIMATION_PAIRINGS)
+                if p not in unavailable and p not in extra_unavailable]
     per_pairing, source = gain_sources(gains, runnable, gains_dir)
     base = study_scenarios(duration)
     out_dir = Path(out_dir)
@@ -302,7 +328,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
 
     def ready_figures():
         """Figure jobs whose pairings have all run (or cannot), not yet started."""
-        done = {p for (_, p) in results} | set(unavailable)
+        done = {p for (_, p) in results} | set(unavailable) | set(extra_unavailable)
         out = []
         for name, (_, needs) in FIGURES.items():
             if name not in submitted and set(needs) <= done:
@@ -416,6 +442,7 @@ def provenance(study: StudyResult) -> dict[str, str]:
     return {
         "quadsmc version": __version__,
         "git commit": git_commit() or "unknown",
+        "run": current_run() or "not recorded",
         "gains": study.gains,
         "run length": f"{study.duration:g} s at 1 kHz"
                       + (" (--quick)" if study.duration == QUICK_DURATION else ""),

@@ -19,9 +19,11 @@ from .controllers.base import Track, VehicleController
 from .controllers.registry import make_controller
 from .disturbances import Disturbance, DisturbanceSet
 from .integrators import METHODS
+from .limits import check_simulation
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
+from .truth import TRUTH_SIGNALS, TruthLog
 from .vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -116,6 +118,12 @@ def _divergence(x, u, pos_ref, bound):
     return code if _divergence_codes(x, u, pos_ref, float(bound), code) else None
 
 
+def _signal_bytes(wanted, *groups) -> int:
+    """Bytes one member's logged signals take per step."""
+    return sum(np.asarray(v)[0].nbytes if np.ndim(v) else np.asarray(v).nbytes
+               for g in groups for name, v in g.items() if wanted is None or name in wanted)
+
+
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
@@ -148,7 +156,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     log_signals : bool or tuple of str
         Log the controller's internal signals: all (True), none (False) or only those named
         (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
-        bounds memory for large batches.
+        bounds memory for large batches. With the signals come the estimator truths of
+        SPEC §14.3 (``truth.F``, ``truth.g``, ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``,
+        :mod:`quadsmc.truth`; NaN on a plant that is not the SPEC §2 model), logged when
+        ``True`` or when the tuple names one of them.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params`` and ``disturbance``.
@@ -156,6 +167,12 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     Returns
     -------
     SimResult
+
+    Raises
+    ------
+    quadsmc.limits.ResourceLimitError
+        Before anything is allocated, when the run's logs (steps × batch × signals) exceed
+        the memory budget (:func:`quadsmc.limits.memory_budget`).
 
     Examples
     --------
@@ -172,6 +189,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     dt, n_sub = sim.dt, sim.control_every
     dt_c = dt * n_sub
     N = sim.n_steps
+    per_member_ref = reference is not None and np.ndim(reference[0]) == 3
+    check_simulation(N, batch, per_member_reference=per_member_ref)
     tableau = METHODS[sim.method]
     if rng is None:
         rng = np.random.default_rng(sim.seed)
@@ -201,7 +220,6 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         ref = Track(*(np.asarray(a, dtype=float) for a in reference))
         if ref.r.shape[0] != N + 1 or ref.r.shape[-1] != 4 or ref.r.ndim not in (2, 3):
             raise ValueError(f"reference: shape {ref.r.shape}; expected ({N + 1}, 4) or ({N + 1}, B, 4)")
-    per_member_ref = ref.r.ndim == 3
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
     X = np.empty((N + 1, batch, 12))
@@ -215,6 +233,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     frozen = np.zeros(batch, bool)
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
+    # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
+    truth = (TruthLog(N, batch, ctrl.params.packed)
+             if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+             else None)
 
     def log(k, sig):
         for name, val in sig.items():
@@ -242,6 +264,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             Ucmd[k] = u_cmd
             for j in range(n_sub):
                 x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
+                if truth is not None and j == 0:
+                    truth.record(k, x, u_app, plant.truth_inputs())
                 infeasible[k] |= inf
                 saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
@@ -261,6 +285,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             U[k] = u_app
             X[k + 1] = x
             if log_signals:
+                if k == 0:  # the signals' sizes are known now, before their logs exist
+                    check_simulation(N, batch, per_member_reference=per_member_ref,
+                                     signal_bytes=_signal_bytes(wanted, cstate.signals,
+                                                                plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
             if progress is not None and k % 500 == 0:
@@ -271,11 +299,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 break
     if progress is not None:
         progress(N, N)
+    if truth is not None:
+        signals.update({k: v for k, v in truth.signals.items() if wanted is None or k in wanted})
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]
     meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
     meta["plant"] = plant.metadata()
+    meta["estimates"] = dict(ctrl.estimates())
     bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
     return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
                      signals={k: bm(v) for k, v in signals.items()},

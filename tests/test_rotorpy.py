@@ -169,6 +169,10 @@ def test_paper_cascade_step_saturates_and_does_not_settle():
     assert res.saturated.mean() > 0.05               # measured 0.42
     m = res.metrics().set_index(["channel", "metric"])["value"]
     assert not m["x", "settling_time"] < 4.0         # measured: never (NaN)
+    # RotorPy is not the SPEC §2 model: no estimator truth (docs/estimation.md)
+    assert np.all(np.isnan(res.signals["truth.F"])) and np.all(np.isnan(res.signals["truth.D"]))
+    est = res.metrics().query("metric == 'est_r2'")
+    assert len(est) and est["value"].isna().all()
 
 
 def test_result_is_a_quadsmc_result(tmp_path):

@@ -27,6 +27,8 @@ Applied input (SPEC §14.2): after the plant has flown a step, the loop calls
 (before motor lag). Anti-windup reads it; the default does nothing, so a user's controller
 needs no change. The cascade forwards it to both halves (:meth:`Cascade.applied`). Internal signals worth logging go into
 ``state.signals``, a dict of arrays of shape ``(B,)`` or ``(B, k)``, refreshed every step.
+A controller that estimates a quantity of the plant declares which signal holds it with
+``estimates()`` (SPEC §14.3), and every run then scores it (``est_*`` metrics).
 """
 
 from __future__ import annotations
@@ -112,6 +114,20 @@ class Gains:
                 for k, v in dataclasses.asdict(self).items()}
 
 
+def _has_text(value) -> bool:
+    if isinstance(value, str):
+        return True
+    return isinstance(value, list | tuple) and any(_has_text(v) for v in value)
+
+
+def _check_gain_types(controller: str, record: type, gains: dict):
+    """A string where a gain takes numbers is named here, not deep in a float() call."""
+    for f in dataclasses.fields(record):
+        if f.name in gains and "str" not in str(f.type) and _has_text(gains[f.name]):
+            raise ValueError(f"controller {controller!r}: gain {f.name} = {gains[f.name]!r}: "
+                             "expected a number or a list of numbers")
+
+
 class _Base(ABC):
     #: Short name used in the registry and in results.
     name: str = "custom"
@@ -125,6 +141,7 @@ class _Base(ABC):
             raise ValueError(f"dt = {dt!r}: expected a control step > 0 s")
         self.params = params
         self.dt = float(dt)
+        _check_gain_types(self.name, self.Gains, gains)
         try:
             self.gains = self.Gains(**gains)
         except TypeError as exc:
@@ -159,6 +176,18 @@ class _Base(ABC):
     def config(self) -> dict:
         """What to record in results: name, kind and gains."""
         return {"name": self.name, "kind": self.kind, "gains": self.gains.as_dict()}
+
+    def estimates(self) -> dict[str, str]:
+        """The estimates this controller logs, as ``{truth name: signal name}`` (SPEC §14.3).
+
+        A truth name is one of :data:`quadsmc.truth.TRUTH_SIGNALS` (``"truth.F"``,
+        ``"truth.g"``, ``"truth.D"``, ``"truth.adrc"``, ``"truth.adrc_xy"``); the signal is
+        one of this controller's ``state.signals`` with the same channels, e.g.
+        ``{"truth.F": "F_hat"}``. The simulator records the mapping and
+        :meth:`quadsmc.SimResult.metrics` scores each estimate against its truth
+        (``est_rmse``, ``est_nrmse``, ``est_r2``, ``est_lag``). Default: no estimates.
+        """
+        return {}
 
 
 class VehicleController(_Base):
