@@ -24,7 +24,8 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
   also gets the nominal drift as feedforward (the model-based baselines all use it);
 - backstepping and PD surfaces of the position laws (NN-BFTSMC, NN-PD-SMC, ABFTSMC): c = K = ω_pos;
 - RISE: α1 = ω, k_s + 1 = 2ω, α2 = ω/2 (ë2 ≈ −(k_s+1)(ė2 + α2 e2): double pole at −ω);
-- PID: ω of each loop (triple pole, :func:`quadsmc.controllers.pid_gains`).
+- PID: ω of each loop (triple pole, :func:`quadsmc.controllers.pid_gains`);
+- ADRC (Gao's bandwidth parameterization): ω_c = ω of the loop, observer ω_o = 4 ω_c.
 
 Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
 the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
@@ -179,6 +180,9 @@ AUTO_RULES = {
     "nn-fismc": ("attitude", _nn_fismc),
     "fsmc": ("attitude", _fsmc),
     "rise": ("attitude", _rise),
+    "adrc": ("attitude", lambda bw: {"omega_c": bw.channels(),
+                                     "omega_o": [4 * w for w in bw.channels()]}),
+    "adrc-pos": ("position", lambda bw: {"omega_c": bw.pos, "omega_o": 4 * bw.pos}),
     "se3": ("vehicle", _se3),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
