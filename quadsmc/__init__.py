@@ -56,7 +56,7 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
-    "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
     "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",
+    "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
 ]

@@ -238,13 +238,13 @@ def tune(scenario, controller_name, budget, seed, out_file):
                    "paper, with NN-FISMC's adaptation rates of quadsmc/gains/learning.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
-@click.option("--rotors/--no-rotors", default=True, show_default=True,
-              help="Also re-run the comparisons on real actuators (paper-rotors, auto gains; "
-                   "docs/actuators.md), appended to claims.md and the report.")
 @click.option("--ablation", is_flag=True,
               help="Also fly each NN controller published / networks frozen / nominal "
                    "feed-forward / oracle truth: ablation.md, ablation.csv (docs/estimation.md).")
-def paper(out_dir, quick, gains, workers, rotors, ablation):
+@click.option("--rotors/--no-rotors", default=True, show_default=True,
+              help="Also re-run the comparisons on real actuators (paper-rotors, auto gains; "
+                   "docs/actuators.md), appended to claims.md and the report.")
+def paper(out_dir, quick, gains, workers, ablation, rotors):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -274,7 +274,7 @@ def paper(out_dir, quick, gains, workers, rotors, ablation):
             bar.update(tasks[task], completed=done, total=total)
 
         study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress,
-                          rotors=rotors)
+                          rotors=rotors, ablation=ablation)
     console = Console()
     for p, why in study.unavailable.items():
         console.print(f"[yellow]{p}: {why}[/]")
@@ -294,18 +294,11 @@ def paper(out_dir, quick, gains, workers, rotors, ablation):
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
                   f"fig2-fig7, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
                   f"in {time.perf_counter() - t0:.1f} s")
-    if ablation:
-        from .ablation import run_ablation, write_ablation
-
-        with _progress("ablation") as bar:
-            task = bar.add_task("ablation", total=None)
-            res = run_ablation(duration=study.duration, gains=gains,
-                               progress=lambda k, n: bar.update(task, completed=k, total=n))
-        write_ablation(res, out_dir)
+    if study.ablation is not None:
         t = Table(title="claim: the neural estimator improves tracking")
         for c in ("law", "scenario", "verdict", "reason"):
             t.add_column(c)
-        for c in res.claims:
+        for c in study.ablation.claims:
             t.add_row(c.claim.split("(")[-1].rstrip(")"), c.variant, c.verdict, c.reason)
         console.print(t)
         console.print(f"wrote {out_dir}/ablation.md, ablation.csv")

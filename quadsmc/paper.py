@@ -211,6 +211,9 @@ class StudyResult:
     files : list of Path
     provenance : dict
         Version, commit, gains and run settings (:func:`provenance`), what the reports show.
+    ablation : AblationResult or None
+        With ``ablation=True``: :func:`quadsmc.ablation.run_ablation` of the same gains and
+        run length (``ablation.md``, ``ablation.csv``).
     """
 
     out_dir: Path
@@ -228,6 +231,7 @@ class StudyResult:
     provenance: dict = dataclasses.field(default_factory=dict)
     #: The "on real actuators" section (:class:`quadsmc.actuators_study.RotorsSection`), or None.
     rotors: object = None
+    ablation: object = None
 
 
 def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path]:
@@ -242,7 +246,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
               gains_dir: Path | None = None, figures: Sequence[str] | None = None,
-              rotors: bool = False) -> StudyResult:
+              rotors: bool = False, ablation: bool = False) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
 
     ``out_dir`` is written as one unit (:class:`quadsmc.integrity.OutputFolder`): the study
@@ -257,7 +261,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Shorten each run to :data:`QUICK_DURATION` (for CI).
     duration : float, optional
         Explicit run length, s (overrides ``quick``).
-    gains : {"paper", "tuned"}
+    gains : {"paper", "tuned", "learning"}
         See :func:`gain_sources`.
     workers : int
         Processes running the pairings in parallel (1: in this process).
@@ -273,6 +277,9 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Also re-run the comparisons on real actuators (``paper-rotors``, ``auto`` gains;
         :func:`quadsmc.actuators_study.paper_on_rotors`), appended to ``claims.md`` and the
         report. The ideal-actuator study is the same either way.
+    ablation : bool
+        Also run the estimator ablation (:mod:`quadsmc.ablation`) into the same folder;
+        progress task ``"ablation"``.
 
     Returns
     -------
@@ -418,6 +425,12 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
                         gain_source=source, duration=base[0].simulation.duration,
                         sim_times=sim_times, files=files)
     study.provenance = provenance(study)
+    if ablation:
+        from .ablation import run_ablation, write_ablation
+
+        study.ablation = run_ablation(duration=study.duration, gains=gains,
+                                      progress=lambda k, n: say("ablation", k, n))
+        files.extend(write_ablation(study.ablation, out_dir))
     header = _claims_header(study)
     text = claims_markdown(claims, study.variants, header=header)
     if rotors:

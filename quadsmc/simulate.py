@@ -234,9 +234,12 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
     # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
-    truth = (TruthLog(N, batch, ctrl.params.packed)
-             if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
-             else None)
+    truth = None
+    truth_bytes = 0
+    if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS)):
+        truth_bytes = TruthLog.STEP_BYTES
+        check_simulation(N, batch, per_member_reference=per_member_ref, signal_bytes=truth_bytes)
+        truth = TruthLog(N, batch, ctrl.params.packed)
 
     def log(k, sig):
         for name, val in sig.items():
@@ -287,8 +290,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             if log_signals:
                 if k == 0:  # the signals' sizes are known now, before their logs exist
                     check_simulation(N, batch, per_member_reference=per_member_ref,
-                                     signal_bytes=_signal_bytes(wanted, cstate.signals,
-                                                                plant.signals))
+                                     signal_bytes=truth_bytes + _signal_bytes(
+                                         wanted, cstate.signals, plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
             if progress is not None and k % 500 == 0:

@@ -149,6 +149,9 @@ class TruthLog:
         Packed nominal parameters of the controller.
     """
 
+    #: Bytes the log takes per member and step (every truth signal, float64).
+    STEP_BYTES = 8 * sum(len(c) for c in TRUTH_CHANNELS.values())
+
     def __init__(self, n_steps: int, batch: int, P0):
         self.signals = {name: np.full((n_steps, batch, len(TRUTH_CHANNELS[name])), np.nan)
                         for name in TRUTH_SIGNALS}

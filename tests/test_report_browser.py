@@ -38,7 +38,9 @@ def test_every_image_decodes(report, tmp_path):
     m = re.search(r"images loaded: (\d+) of (\d+)", r.stdout)
     assert m, "the report's inline script did not run"
     ok, total = map(int, m.groups())
-    assert total == 6 * len(paper.VARIANTS)
+    from quadsmc.report.html import FIGURES
+
+    assert total == len(FIGURES) * len(paper.VARIANTS)   # fig2-fig7 and trajectory3d
     assert ok == total, f"{total - ok} broken images"
 
 
