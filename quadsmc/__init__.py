@@ -36,7 +36,9 @@ from .rotorpy_plant import simulate_rotorpy
 from .allocation import allocate, plus_matrices
 from .autogains import auto_gains, loop_bandwidths
 from .winddrag import WindDrag
-from . import metrics
+from .truth import estimator_truth
+from .ablation import run_ablation
+from . import estimation, metrics
 
 __all__ = [
     *_vehicles_all,
@@ -49,4 +51,5 @@ __all__ = [
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
+    "estimator_truth", "run_ablation", "estimation",
 ]
