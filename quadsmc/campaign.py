@@ -65,7 +65,7 @@ __all__ = [
 DEFAULT_CHUNK = 250
 
 #: Independent random streams of a run, in the order of the last SeedSequence entry.
-STREAMS = ("uncertainty", "disturbance", "initial", "sensors")
+STREAMS = ("uncertainty", "disturbance", "initial", "sensors", "faults")
 
 #: The only controller signals the metrics read (SPEC §11); logging no others bounds memory.
 METRIC_SIGNALS = ("att_ref", "tilt_limited")
@@ -404,8 +404,10 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     dist = scenario.disturbance.disturbance()
     if cfg.disturbance.active:
         dist = dist.with_draws(scale=d.scale, shift=d.shift)
+    faults = scenario.faults.faults(scenario.nominal_params(), [(seed, int(r)) for r in d.runs])
     res = simulate(scenario, controller, batch=d.runs.size, params=params, disturbance=dist,
-                   x0=d.x0, rng=_RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS)
+                   x0=d.x0, rng=_RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS,
+                   faults=faults)
     # One member at a time: numpy's summation order along a (B, N) axis depends on the array's
     # layout and B, so batched metrics would differ in the last bits between chunk sizes.
     tables = []

@@ -31,6 +31,7 @@ __all__ = [
     "mix",
     "unmix",
     "rotor_spin",
+    "degrade",
     "Actuators",
     "ActuatorState",
     "Plant",
@@ -309,6 +310,32 @@ def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infea
         omega_r[b] = omega[b, 0] + omega[b, 2] - omega[b, 1] - omega[b, 3]
 
 
+def degrade(u, efficiency, KC):
+    """Applied inputs with rotor j's K_p and C_d scaled by ``efficiency[j]`` (SPEC §14.6).
+
+    ``u = M diag(1 − η) M⁻¹ u_healthy``, M the mixing of SPEC §2 (:func:`quadsmc.plant.mix`);
+    exact for any ``u`` since M is invertible.
+
+    Parameters
+    ----------
+    u : ndarray, shape (B, 4)
+        What healthy rotors would apply.
+    efficiency : ndarray, shape (4,)
+        ``1 − η_j``.
+    KC : ndarray, shape (B|1, 2)
+        ``[K_p, C_d]`` per member.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = np.array([[4.0, 0.0, 0.0, 0.0]])
+    >>> degrade(u, np.array([0.5, 1, 1, 1]), np.array([[1.0, 0.1]])).round(3).tolist()
+    [[3.5, 0.0, 0.5, 0.05]]
+    """
+    w2 = _rows(False, np.ascontiguousarray(u, dtype=float), KC)
+    return _rows(True, np.ascontiguousarray(w2 * efficiency), KC)
+
+
 def rotor_spin(w):
     """Net rotor spin along +z, Ω_r = ω1 + ω3 − ω2 − ω4 (SPEC §2), shape ``(B,)``."""
     return w[:, 0] + w[:, 2] - w[:, 1] - w[:, 3]
@@ -521,6 +548,8 @@ class NativePlant(Plant):
         Integration method (RK4 by default, SPEC §12).
     block : int
         Plant steps whose stage-time disturbances are evaluated in one vectorized call.
+    faults : Faults, optional
+        Payload, motor loss and external wrench of SPEC §14.6 (:mod:`quadsmc.faults`).
 
     Examples
     --------
@@ -537,9 +566,10 @@ class NativePlant(Plant):
     name = "quadsmc"
 
     def __init__(self, params: QuadParams, actuators: Actuators, disturbance, dt: float,
-                 tableau=RK4, block: int = 512):
+                 tableau=RK4, block: int = 512, faults=None):
         super().__init__()
         self.params, self.actuators, self.disturbance = params, actuators, disturbance
+        self.faults = faults if faults is not None and faults.active else None
         self.dt, self.tableau, self.block = float(dt), tableau, int(block)
         self._nodes = np.unique(tableau.c)
         self._stage = [int(np.searchsorted(self._nodes, c)) for c in tableau.c]
@@ -566,17 +596,33 @@ class NativePlant(Plant):
         if self.actuators.mode == "rotors":
             self.signals = {"rotor_speed": info["omega"].copy(), "u_alloc": info["u_alloc"],
                             "rotor_saturated": info["rotor_saturated"]}
-        d = self._disturbances(i)
-        x_new = rk_quad_step(x, u_app, info["omega_r"], d, self._P, self.dt, self.tableau)
-        self._last = (info["omega_r"], d)
+        d, P = self._disturbances(i), self._P
+        f = self.faults
+        if f is not None:  # SPEC §14.6, held over the step from its start
+            P = f.with_mass(P, t)
+            eff = f.efficiency(t)
+            if eff is not None:
+                u_app = degrade(u_app, eff, _rotor_coeffs(self.params))
+            if f.has_wrench:
+                d = d + f.accelerations(P, t)[None]
+        x_new = rk_quad_step(x, u_app, info["omega_r"], d, P, self.dt, self.tableau)
+        self._last = (P, info["omega_r"], d)
         return x_new, u_app, info["infeasible"], info["saturated"]
 
     def truth_inputs(self):
-        omega_r, d = self._last
-        return self._P, omega_r, d[0]  # tableau stage 0 is the step's start (c_1 = 0)
+        P, omega_r, d = self._last
+        return P, omega_r, d[0]  # tableau stage 0 is the step's start (c_1 = 0)
 
     def metadata(self) -> dict:
         out = {"name": self.name, "actuators": self.actuators.mode, "method": self.tableau.name}
+        if self.faults is not None:
+            out["faults"] = _fault_record(self.faults)
         if self.actuators.mode == "rotors":
             out["allocation"] = self.actuators.allocation
         return out
+
+
+def _fault_record(f) -> dict:
+    """The faults of a plant, for its metadata."""
+    return {"payload": f.payload, "payload_t": f.payload_t, "motor_loss": list(f.motor_loss),
+            "motor_loss_t": f.motor_loss_t, "force": f.force.tolist(), "torque": f.torque.tolist()}

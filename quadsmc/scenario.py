@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .disturbances import Disturbance
 from .expressions import ExpressionError
+from .faults import FAULT_STREAM, Faults
 from .plant import Actuators, DISTURBANCE_CHANNELS
 from .references import Reference
 from .vehicles import UNCERTAIN_FIELDS, QuadParams, apply_uncertainty, preset, sample_uncertainty
@@ -198,9 +199,11 @@ class DisturbanceConfig(_Strict):
 
 
 class SensorConfig(_Strict):
-    """``[sensors]``: white measurement noise, one standard deviation per state entry."""
+    """``[sensors]``: white measurement noise, one standard deviation per state entry, and the
+    measurement delay of SPEC §14.6 (a whole number of plant steps, checked by the scenario)."""
 
     noise_std: list[float] = Field(default_factory=lambda: [0.0] * 12)
+    delay: float = Field(0.0, ge=0, description="measurement delay, s")
 
     @field_validator("noise_std")
     @classmethod
@@ -208,6 +211,65 @@ class SensorConfig(_Strict):
         if len(v) != 12 or any(not (math.isfinite(s) and s >= 0) for s in v):
             raise ValueError(f"sensors.noise_std = {v}: expected 12 finite numbers >= 0")
         return v
+
+
+class FaultsConfig(_Strict):
+    """``[faults]``: what goes wrong on the true plant (SPEC §14.6, :mod:`quadsmc.faults`).
+
+    ``force`` (world axes, N) and ``torque`` (body axes, N·m) are applied as given with
+    ``draw = "fixed"``; with ``"uniform"`` each member draws each component uniformly in
+    ``[−f_i, f_i]`` (a random direction, seeded per member). ``scale_mass`` (kg) and
+    ``scale_inertia`` (kg·m², per axis) name the vehicle the numbers are for: a vehicle of
+    mass m gets ``force · m / scale_mass`` and ``torque_i · I_i / scale_inertia_i``.
+    """
+
+    payload: float = Field(0.0, gt=-1, description="Δm: true mass × (1 + payload) from payload_t")
+    payload_t: float = Field(0.0, ge=0, description="s")
+    motor_loss: list[float] = Field(default_factory=lambda: [0.0] * 4,
+                                    description="η_j, lost fraction of rotor j's thrust")
+    motor_loss_t: float = Field(0.0, ge=0, description="s")
+    force: list[float] = Field(default_factory=lambda: [0.0] * 3, description="N, world axes")
+    torque: list[float] = Field(default_factory=lambda: [0.0] * 3, description="N·m, body axes")
+    draw: Literal["fixed", "uniform"] = "fixed"
+    scale_mass: float | None = Field(None, gt=0, description="kg")
+    scale_inertia: list[float] | None = None
+
+    @field_validator("motor_loss")
+    @classmethod
+    def _fractions(cls, v):
+        if len(v) != 4 or not all(math.isfinite(e) and 0 <= e < 1 for e in v):
+            raise ValueError(f"faults.motor_loss = {v}: expected 4 fractions in [0, 1)")
+        return v
+
+    @field_validator("force", "torque")
+    @classmethod
+    def _three(cls, v, info):
+        if len(v) != 3 or not all(math.isfinite(e) for e in v):
+            raise ValueError(f"faults.{info.field_name} = {v}: expected 3 finite numbers")
+        return v
+
+    @field_validator("scale_inertia")
+    @classmethod
+    def _inertia(cls, v):
+        if v is not None and (len(v) != 3 or not all(math.isfinite(e) and e > 0 for e in v)):
+            raise ValueError(f"faults.scale_inertia = {v}: expected 3 numbers > 0 (kg·m²)")
+        return v
+
+    def faults(self, nominal: QuadParams, seeds=()):
+        """The :class:`~quadsmc.faults.Faults` of members drawn from ``seeds`` (one
+        ``SeedSequence`` entropy per member; only read with ``draw = "uniform"``)."""
+        F, T = np.array(self.force, float), np.array(self.torque, float)
+        if self.scale_mass is not None:
+            F = F * float(np.asarray(nominal.m).ravel()[0]) / self.scale_mass
+        if self.scale_inertia is not None:
+            inertia = [float(np.asarray(getattr(nominal, k)).ravel()[0]) for k in ("Ix", "Iy", "Iz")]
+            T = T * np.array(inertia) / np.array(self.scale_inertia)
+        if self.draw == "uniform" and (F.any() or T.any()):
+            u = np.array([np.random.default_rng(np.random.SeedSequence([*np.atleast_1d(s), FAULT_STREAM]))
+                          .uniform(-1.0, 1.0, 6) for s in seeds]).reshape(-1, 6)
+            F, T = u[:, :3] * F, u[:, 3:] * T
+        return Faults(self.payload, self.payload_t, tuple(self.motor_loss), self.motor_loss_t,
+                      F, T)
 
 
 class RotorPyConfig(_Strict):
@@ -264,6 +326,7 @@ class Scenario(_Strict):
     reference: ReferenceConfig = ReferenceConfig()
     disturbance: DisturbanceConfig = DisturbanceConfig()
     sensors: SensorConfig = SensorConfig()
+    faults: FaultsConfig = FaultsConfig()
     controller: ControllerConfig = ControllerConfig()
     rotorpy: RotorPyConfig = RotorPyConfig()
     montecarlo: dict[str, Any] = Field(default_factory=dict)
@@ -280,7 +343,26 @@ class Scenario(_Strict):
                             bandwidth=self.controller.bandwidth)
         self.reference_model()
         self.disturbance.disturbance()
+        self.delay_steps()
+        every = self.controller.cascade.get("position_every", 1)
+        if not (isinstance(every, int) and every >= 1):
+            raise ValueError(f"controller.cascade.position_every = {every!r}: expected an "
+                             "integer >= 1 (control steps per position step)")
         return self
+
+    def delay_steps(self) -> int:
+        """``[sensors] delay`` in plant steps (SPEC §14.6).
+
+        Raises
+        ------
+        ValueError
+            If the delay is not a whole number of plant steps.
+        """
+        n = self.sensors.delay / self.simulation.dt
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise ValueError(f"sensors.delay = {self.sensors.delay}: expected a whole number of "
+                             f"plant steps of {self.simulation.dt} s")
+        return int(round(n))
 
     # -- the parts a simulation needs -------------------------------------------------------
     def gain_mode(self) -> str:

@@ -18,6 +18,7 @@ from numba import njit
 from .controllers.base import Track, VehicleController
 from .controllers.registry import make_controller
 from .disturbances import Disturbance, DisturbanceSet
+from .faults import DelayLine, Faults
 from .integrators import METHODS
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
@@ -68,6 +69,10 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
         kwargs = explicit
     if "+" in chosen or chosen == "pid":
         kwargs["cascade"] = cascade
+    elif cascade.get("position_every", 1) != 1:
+        raise ValueError(f"controller = {chosen!r}: controller.cascade.position_every = "
+                         f"{cascade['position_every']} needs a POSITION+ATTITUDE pairing (or pid); "
+                         "a whole-vehicle controller has no position half to run slower")
     return make_controller(chosen, scenario.nominal_params(), dt_c,
                            anti_windup=scenario.actuators.mode == "rotors", **kwargs)
 
@@ -121,7 +126,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
              rng: np.random.Generator | None = None, progress=None,
-             log_signals: bool | tuple[str, ...] = True, plant: Plant | None = None) -> SimResult:
+             log_signals: bool | tuple[str, ...] = True, plant: Plant | None = None,
+             faults: Faults | None = None) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
     Parameters
@@ -152,7 +158,15 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         bounds memory for large batches.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
-        scenario's actuators, ``params`` and ``disturbance``.
+        scenario's actuators, ``params``, ``disturbance`` and ``faults``.
+    faults : Faults, optional
+        Overrides the scenario's ``[faults]`` (SPEC §14.6; member b's random directions are
+        drawn from ``SeedSequence([seed, b, FAULT_STREAM])``).
+
+    Notes
+    -----
+    The controller at ``t_k`` sees the state of ``t_k − τ`` (``[sensors] delay``, whole plant
+    steps, :class:`~quadsmc.faults.DelayLine`) plus the sensor noise (SPEC §14.6).
 
     Returns
     -------
@@ -184,12 +198,15 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             raise ValueError(f"controller dt = {ctrl.dt}: expected the scenario's control step {dt_c}")
     else:
         ctrl = build_controller(scenario, controller)
+    if faults is None:
+        faults = scenario.faults.faults(ctrl.params, [(sim.seed, b) for b in range(batch)])
     if plant is None:
         dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
         if scenario.disturbance.wind:
             from .winddrag import WindDrag
             dist = WindDrag(dist, scenario.disturbance.wind, params, dt, N * n_sub, sim.seed)
-        plant = NativePlant(params, scenario.actuators.actuators(), dist, dt, tableau)
+        plant = NativePlant(params, scenario.actuators.actuators(), dist, dt, tableau,
+                            faults=faults)
     noise_std = np.asarray(scenario.sensors.noise_std)
     noisy = bool(np.any(noise_std > 0))
 
@@ -234,12 +251,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     cstate = ctrl.init(batch)
     plant.start(x)
     X[0] = x
+    delay = DelayLine(scenario.delay_steps(), x) if scenario.delay_steps() else None
     status, message = "finished", "ran to the end"
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for k in range(N):
             tk = t[k]
-            xm = x + rng.standard_normal(x.shape) * noise_std if noisy else x
+            xd = x if delay is None else delay.read()
+            xm = xd + rng.standard_normal(x.shape) * noise_std if noisy else xd
             r_k = (Track(ref.r[k], ref.dr[k], ref.ddr[k]) if per_member_ref
                    else Track(ref.r[k][None], ref.dr[k][None], ref.ddr[k][None]))
             u_cmd, cstate = ctrl.step(tk, xm, r_k, cstate)
@@ -263,6 +282,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 if any_frozen:
                     x_new[frozen] = x[frozen]
                 x = x_new
+                if delay is not None:
+                    delay.push(x)
             # SPEC §14.2: the controller learns what the rotor limits let through.
             ctrl.applied(u_cmd, u_cmd if plant.u_allocated is None else plant.u_allocated,
                          cstate)

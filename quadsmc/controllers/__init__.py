@@ -31,7 +31,8 @@ register("adrc-pos", "position")(ADRCPosition)
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
 def _pid_cascade(params, dt, *, position=None, attitude=None, cascade=None):
     """Whole-vehicle PID: gains as ``{"position": {...}, "attitude": {...}}``."""
-    ctrl = Cascade(PIDPosition(params, dt, **(position or {})),
+    every = (cascade or {}).get("position_every", 1)
+    ctrl = Cascade(PIDPosition(params, dt * every, **(position or {})),
                    PIDAttitude(params, dt, **(attitude or {})), **(cascade or {}))
     ctrl.name = "pid"
     return ctrl

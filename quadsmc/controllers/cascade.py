@@ -27,17 +27,25 @@ class CascadeConfig(Gains):
         Natural frequency ω_n of the command filter on φ_d, θ_d, rad/s.
     filter_zeta : float
         Damping ratio ζ of the command filter.
+    position_every : int
+        n_p of SPEC §14.6 multi-rate control: the position half (position law, tilt limit,
+        (9), command filter) runs every n_p control steps, with its own step n_p·dt, and
+        holds its outputs φ_d, θ_d and their derivatives in between; the attitude
+        controller (``[z, φ, θ, ψ]``, u1 included) runs every step.
     """
 
     tilt_max: float = float(np.deg2rad(45.0))
     u1_min_factor: float = 0.1
     filter_omega: float = 50.0
     filter_zeta: float = 1.0
+    position_every: int = 1
 
     def __post_init__(self):
         if not 0 < self.tilt_max < np.pi / 2:
             raise ValueError(f"tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
         self.check_positive("u1_min_factor", "filter_omega", "filter_zeta")
+        if not (isinstance(self.position_every, int) and self.position_every >= 1):
+            raise ValueError(f"position_every = {self.position_every!r}: expected an integer >= 1")
 
 
 @njit(cache=True, nogil=True)
@@ -157,12 +165,13 @@ class Cascade(VehicleController):
             raise TypeError(f"position controller {position!r}: expected a PositionController")
         if not isinstance(attitude, AttitudeController):
             raise TypeError(f"attitude controller {attitude!r}: expected an AttitudeController")
-        if position.dt != attitude.dt:
-            raise ValueError(f"position dt = {position.dt} and attitude dt = {attitude.dt}: "
-                             "expected the same control step")
         self.position, self.attitude = position, attitude
         self.name = f"{position.name}+{attitude.name}"
         super().__init__(attitude.params, attitude.dt, **config)
+        n_p = self.gains.position_every
+        if abs(position.dt - n_p * attitude.dt) > 1e-12 * attitude.dt:
+            raise ValueError(f"position dt = {position.dt} and attitude dt = {attitude.dt}: "
+                             f"expected position dt = position_every ({n_p}) × attitude dt")
 
     def _setup(self):
         p = self.params
@@ -172,7 +181,7 @@ class Cascade(VehicleController):
     def init(self, batch: int) -> ControllerState:
         return ControllerState(pos=self.position.init(batch), att=self.attitude.init(batch),
                                cmd_f=None, cmd_df=np.zeros((batch, 2)), u_xy_cmd=None,
-                               u_xy_lim=None, u1_div=None)
+                               u_xy_lim=None, u1_div=None, k=0, held=None)
 
     def applied(self, u_cmd, u_applied, state):
         """SPEC §14.2, forwarded to both halves: the attitude part gets ``u`` as is; the
@@ -180,7 +189,7 @@ class Cascade(VehicleController):
         tilt-limited value scaled by the applied over the divided-by thrust (a thrust cut by
         the rotor limits also cuts the horizontal force)."""
         self.attitude.applied(u_cmd, u_applied, state.att)
-        if state.u_xy_cmd is not None:
+        if state.u_xy_cmd is not None and (state.k - 1) % self.gains.position_every == 0:
             ratio = (u_applied[:, 0] / state.u1_div)[:, None]
             self.position.applied(state.u_xy_cmd, state.u_xy_lim * ratio, state.pos)
 
@@ -195,9 +204,28 @@ class Cascade(VehicleController):
         return out
 
     def step(self, t, x, ref: Track, state: ControllerState):
-        cfg = self.gains
         batch = x.shape[0]
         u1, _ = self.attitude.thrust(t, x, ref.select(slice(2, 3)), state.att)
+        sig = state.signals
+        if state.k % self.gains.position_every == 0:
+            self._position_half(t, x, ref, u1, state)
+        state.k += 1
+        h = state.held  # held between position steps; ψ_d is the reference's, every step
+        att_ref = Track(h.r.copy(), h.dr.copy(), h.ddr.copy())
+        for a, b in zip(att_ref, ref):
+            a[:, 2] = b[:, 3]
+        u234, _ = self.attitude.moments(t, x, att_ref, state.att)
+        for k, v in state.att.signals.items():
+            sig["att." + k] = v
+        u = np.empty((batch, 4))
+        u[:, 0] = u1
+        u[:, 1:] = u234
+        return u, state
+
+    def _position_half(self, t, x, ref, u1, state):
+        """SPEC §4 steps 2–5 (its step ``n_p·dt``); the attitude track goes to ``state.held``."""
+        cfg = self.gains
+        batch = x.shape[0]
         u1_div = np.maximum(u1, self.u1_min)
         u_xy, _ = self.position.step(t, x, ref.select(slice(0, 2)), u1_div, state.pos)
         state.u_xy_cmd = np.array(u_xy, dtype=float)
@@ -212,20 +240,14 @@ class Cascade(VehicleController):
         limited = np.empty(batch, dtype=bool)
         psi_track = np.ascontiguousarray(np.stack([ref.r[:, 3], ref.dr[:, 3], ref.ddr[:, 3]]))
         _shape_commands(u_xy, np.ascontiguousarray(x[:, 5]), self.smax, started, state.cmd_f,
-                        state.cmd_df, cfg.filter_omega, cfg.filter_zeta, self.dt, psi_track,
-                        *att_ref, raw, limited)
-        u234, _ = self.attitude.moments(t, x, att_ref, state.att)
+                        state.cmd_df, cfg.filter_omega, cfg.filter_zeta, self.position.dt,
+                        psi_track, *att_ref, raw, limited)
         sig = state.signals
         sig["att_ref"] = att_ref.r
         sig["att_ref_raw"] = raw
         sig["tilt_limited"] = limited
         sig["u1_div"] = u1_div
         sig["u_xy"] = u_xy
-        state.u_xy_lim, state.u1_div = u_xy, u1_div
-        for prefix, sub in (("pos.", state.pos), ("att.", state.att)):
-            for k, v in sub.signals.items():
-                sig[prefix + k] = v
-        u = np.empty((batch, 4))
-        u[:, 0] = u1
-        u[:, 1:] = u234
-        return u, state
+        state.u_xy_lim, state.u1_div, state.held = u_xy, u1_div, att_ref
+        for k, v in state.pos.signals.items():
+            sig["pos." + k] = v

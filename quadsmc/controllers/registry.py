@@ -161,7 +161,8 @@ def make_controller(name: str, params: QuadParams, dt: float, *, gains: dict | N
         if anti_windup:
             position_gains = _with_anti_windup(pos_f, position_gains)
             attitude_gains = _with_anti_windup(att_f, attitude_gains)
-        pos = _build(pos_f, params, dt, position_gains, "controller.position")
+        pos = _build(pos_f, params, dt * (cascade or {}).get("position_every", 1),
+                     position_gains, "controller.position")
         att = _build(att_f, params, dt, attitude_gains, "controller.attitude")
         try:
             return Cascade(pos, att, **(cascade or {}))
