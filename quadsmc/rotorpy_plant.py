@@ -543,12 +543,13 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         winds = [wind]
     else:
         raise ValueError("wind: a wind object flies one vehicle; expected a spec string for batch > 1")
+    faults = sc.faults.faults(sc.nominal_params(), [(sim.seed, b) for b in range(batch)])
     plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
                                        for b in range(batch)], winds, sc.nominal_params().l,
-                         sim.dt)
+                         sim.dt, faults=faults)
     plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
     return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
-                    log_signals=log_signals, plant=plant)
+                    log_signals=log_signals, plant=plant, faults=faults)
 
 
 def rotorpy_allocation_matrices(qp: dict, l: float):
@@ -575,18 +576,25 @@ class RotorPyPlant(Plant):
     ``rotor_saturated`` (B, 4) and ``u_alloc`` (B, 4).
     An exception inside RotorPy's integrator makes the member's state non-finite, which the
     loop reports as diverged.
+
+    Faults (SPEC §14.6, :class:`quadsmc.faults.Faults`) act through the vehicle's parameters,
+    set at the start of every step: the payload through ``mass`` (and its weight), the world
+    force added to the weight, the body torque added to the moment, and the loss of rotor j
+    (RotorPy's rotor order) by flying its wrench at ``ω_j·sqrt(1 − η_j)``, which scales its
+    ``k_eta`` and ``k_m`` by ``1 − η_j`` exactly (its rotor drag and flapping, linear in ω, by
+    ``sqrt(1 − η_j)``).
     """
 
     name = "rotorpy"
 
     def __init__(self, qp: dict, vehicle: str, member_params: list, winds: list, l: float,
-                 dt: float):
-        from rotorpy.vehicles.multirotor import Multirotor
-
+                 dt: float, faults=None):
         super().__init__()
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
         self.member_params = member_params
-        self.vehicles = [Multirotor(p, control_abstraction="cmd_motor_speeds", aero=True)
+        self.faults = faults if faults is not None and faults.active else None
+        cls = _faulty_multirotor()
+        self.vehicles = [cls(p, control_abstraction="cmd_motor_speeds", aero=True)
                          for p in member_params]
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
@@ -607,6 +615,8 @@ class RotorPyPlant(Plant):
         saturated = rotor_sat.any(axis=1)
         w_cmd = np.sqrt(w2)
         x_new = x.copy()
+        if self.faults is not None:
+            self._set_faults(t)
         for b in np.flatnonzero(active):
             st = self.states[b]
             try:
@@ -624,12 +634,46 @@ class RotorPyPlant(Plant):
                         "u_alloc": self.u_allocated}
         return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
 
+    def _set_faults(self, t):
+        """The vehicles' parameters at ``t`` under :attr:`faults` (SPEC §14.6)."""
+        f = self.faults
+        eff = f.efficiency(t)
+        for b, v in enumerate(self.vehicles):
+            v.mass = self.member_params[b]["mass"] * f.mass_factor(t)
+            v.weight = np.array([0.0, 0.0, -v.mass * v.g]) + f.force[min(b, f.force.shape[0] - 1)]
+            v.extra_moment = f.torque[min(b, f.torque.shape[0] - 1)]
+            v.rotor_scale = None if eff is None else np.sqrt(eff)
+
     def metadata(self) -> dict:
         return {"name": "rotorpy", "vehicle": self.vehicle, "wind": self.wind_spec,
                 "rotorpy_version": _version("rotorpy"),
                 "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
                                 {r: np.asarray(p).tolist() for r, p in v.items()}
                                 for k, v in self.qp.items()}}
+
+
+_FAULTY = []
+
+
+def _faulty_multirotor():
+    """RotorPy's ``Multirotor`` with the two hooks faults need: ``rotor_scale`` (per-rotor
+    factor on the speeds its wrench is computed at) and ``extra_moment`` (body axes, N·m).
+    With both unset it is RotorPy's vehicle unchanged."""
+    if not _FAULTY:
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        class FaultyMultirotor(Multirotor):
+            rotor_scale = None
+            extra_moment = None
+
+            def compute_body_wrench(self, body_rates, rotor_speeds, body_airspeed_vector):
+                if self.rotor_scale is not None:
+                    rotor_speeds = rotor_speeds * self.rotor_scale
+                F, M = super().compute_body_wrench(body_rates, rotor_speeds, body_airspeed_vector)
+                return (F, M) if self.extra_moment is None else (F, M + self.extra_moment)
+
+        _FAULTY.append(FaultyMultirotor)
+    return _FAULTY[0]
 
 
 def _version(dist: str) -> str | None:
