@@ -24,7 +24,9 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
   also gets the nominal drift as feedforward (the model-based baselines all use it);
 - backstepping and PD surfaces of the position laws (NN-BFTSMC, NN-PD-SMC, ABFTSMC): c = K = ω_pos;
 - RISE: α1 = ω, k_s + 1 = 2ω, α2 = ω/2 (ë2 ≈ −(k_s+1)(ė2 + α2 e2): double pole at −ω);
-- PID: ω of each loop (triple pole, :func:`quadsmc.controllers.pid_gains`).
+- PID: ω of each loop (triple pole, :func:`quadsmc.controllers.pid_gains`);
+- INDI: ω of each channel (k_p = ω², k_d = 2ω on the incremental double integrator);
+- L1-SE3: se3's gains; the L1 filters keep their defaults (SPEC §14.7).
 
 Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
 the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
@@ -180,6 +182,7 @@ AUTO_RULES = {
     "fsmc": ("attitude", _fsmc),
     "rise": ("attitude", _rise),
     "se3": ("vehicle", _se3),
+    "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }

@@ -14,6 +14,7 @@ from .nn_pd_smc import NNPDSMC, NNPDSMCGains
 from .abftsmc import ABFTSMC, ABFTSMCGains
 from .se3 import SE3, SE3Gains
 from .adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
+from .indi import INDI, INDIGains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -26,6 +27,7 @@ register("abftsmc", "position")(ABFTSMC)
 register("se3", "vehicle")(SE3)
 register("adrc", "attitude")(ADRC)
 register("adrc-pos", "position")(ADRCPosition)
+register("indi", "attitude")(INDI)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -50,4 +52,5 @@ __all__ = [
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
+    "INDI", "INDIGains",
 ]
