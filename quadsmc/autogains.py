@@ -183,6 +183,7 @@ AUTO_RULES = {
     "rise": ("attitude", _rise),
     "se3": ("vehicle", _se3),
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
+    "l1-se3": ("vehicle", _se3),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }

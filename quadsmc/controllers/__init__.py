@@ -15,6 +15,7 @@ from .abftsmc import ABFTSMC, ABFTSMCGains
 from .se3 import SE3, SE3Gains
 from .adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
 from .indi import INDI, INDIGains
+from .l1_se3 import L1SE3, L1SE3Gains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -28,6 +29,7 @@ register("se3", "vehicle")(SE3)
 register("adrc", "attitude")(ADRC)
 register("adrc-pos", "position")(ADRCPosition)
 register("indi", "attitude")(INDI)
+register("l1-se3", "vehicle")(L1SE3)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -52,5 +54,5 @@ __all__ = [
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
-    "INDI", "INDIGains",
+    "INDI", "INDIGains", "L1SE3", "L1SE3Gains",
 ]
