@@ -404,10 +404,17 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     dist = scenario.disturbance.disturbance()
     if cfg.disturbance.active:
         dist = dist.with_draws(scale=d.scale, shift=d.shift)
-    faults = scenario.faults.faults(scenario.nominal_params(), [(seed, int(r)) for r in d.runs])
-    res = simulate(scenario, controller, batch=d.runs.size, params=params, disturbance=dist,
-                   x0=d.x0, rng=_RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS,
-                   faults=faults)
+    fault_seeds = [(seed, int(r)) for r in d.runs]  # the "faults" stream of each run
+    if scenario.rotorpy.fly:  # [rotorpy] fly: RotorPy's plant, the same draws
+        from .rotorpy_plant import simulate_rotorpy
+        res = simulate_rotorpy(scenario, controller, batch=d.runs.size, factors=d.factors,
+                               x0=d.x0, rng=_RunNoise(seed, d.runs),
+                               log_signals=METRIC_SIGNALS, fault_seeds=fault_seeds)
+    else:
+        res = simulate(scenario, controller, batch=d.runs.size, params=params,
+                       disturbance=dist, x0=d.x0, rng=_RunNoise(seed, d.runs),
+                       log_signals=METRIC_SIGNALS,
+                       faults=scenario.faults.faults(scenario.nominal_params(), fault_seeds))
     # One member at a time: numpy's summation order along a (B, N) axis depends on the array's
     # layout and B, so batched metrics would differ in the last bits between chunk sizes.
     tables = []

@@ -469,7 +469,8 @@ class RotorPyController:
 def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | None = None, *,
                      vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
                      rng: np.random.Generator | None = None, progress=None,
-                     log_signals: bool = True) -> SimResult:
+                     log_signals: bool | tuple = True, factors: dict | None = None,
+                     fault_seeds=None) -> SimResult:
     """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
 
     The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_motor_speeds``
@@ -501,7 +502,13 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         Uncertainty draws and sensor noise; default seeded from the scenario.
     progress : callable, optional
         ``progress(k, n)`` every few hundred control steps.
-    log_signals : bool
+    log_signals : bool or tuple of str
+    factors : dict, optional
+        True/nominal factor per uncertain parameter, ``(B,)`` arrays (a campaign's draws);
+        default the scenario's uncertainty drawn from ``rng``.
+    fault_seeds : sequence, optional
+        SeedSequence entropy per member for the ``[faults]`` draws (SPEC §14.6); default
+        ``(seed, b)`` for member b.
 
     Returns
     -------
@@ -533,7 +540,11 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     sim = sc.simulation
     if rng is None:
         rng = np.random.default_rng(sim.seed)
-    true = sc.true_params(batch, rng)
+    if factors is not None:
+        from .vehicles import apply_uncertainty
+        true = apply_uncertainty(sc.nominal_params(), factors)
+    else:
+        true = sc.true_params(batch, rng)
     if not isinstance(controller, VehicleController):
         controller = build_controller(sc, controller)
     if isinstance(wind, str) or wind is None:
@@ -543,7 +554,9 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         winds = [wind]
     else:
         raise ValueError("wind: a wind object flies one vehicle; expected a spec string for batch > 1")
-    faults = sc.faults.faults(sc.nominal_params(), [(sim.seed, b) for b in range(batch)])
+    if fault_seeds is None:
+        fault_seeds = [(sim.seed, b) for b in range(batch)]
+    faults = sc.faults.faults(sc.nominal_params(), fault_seeds)
     plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
                                        for b in range(batch)], winds, sc.nominal_params().l,
                          sim.dt, faults=faults)

@@ -282,6 +282,8 @@ class RotorPyConfig(_Strict):
 
     vehicle: Literal["hummingbird", "crazyflie"] = "hummingbird"
     wind: str | None = Field(None, description="make_wind spec, e.g. constant:1,0,0")
+    fly: bool = Field(False, description="campaigns (and the benchmark) fly this scenario on "
+                      "RotorPy's plant")
 
 
 class ControllerConfig(_Strict):
