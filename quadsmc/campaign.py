@@ -720,11 +720,14 @@ class CampaignPlan:
             with _dask_client(self.scheduler, self.workers) as (client, cluster_info):
                 manifest.update(cluster_info)
                 _write_json(out / "manifest.json", manifest)
+                import dask.base
                 from dask.distributed import as_completed
 
+                # Keys unique per campaign folder: campaigns may share one cluster at once.
+                tag = dask.base.tokenize(str(out.resolve()))[:10]
                 futures = {client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
                                          seed=self.seed, config=self.config, pure=False,
-                                         key=f"quadsmc-mc-{_slug(c)}-{k}"): (c, k)
+                                         key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}"): (c, k)
                            for c, k in todo}
                 for fut in as_completed(futures):
                     c, k = futures.pop(fut)
