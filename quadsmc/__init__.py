@@ -38,6 +38,8 @@ from .autogains import auto_gains, loop_bandwidths
 from .winddrag import WindDrag
 from .truth import estimator_truth
 from .ablation import run_ablation
+from .faults import DelayLine, Faults
+from .benchmark import run_benchmark
 from . import estimation, metrics
 
 __all__ = [
@@ -52,4 +54,5 @@ __all__ = [
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
     "estimator_truth", "run_ablation", "estimation",
+    "Faults", "DelayLine", "run_benchmark",
 ]

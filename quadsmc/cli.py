@@ -373,6 +373,68 @@ def actuators(doc, part, plants, duration):
     click.echo(f"wrote {doc}")
 
 
+def _names(text, default):
+    return tuple(n.strip() for n in text.split(",") if n.strip()) if text else tuple(default)
+
+
+@cli.command()
+@click.option("--quick", is_flag=True, help="1 seed, 5 s tasks, our plant only (unless given).")
+@click.option("--tasks", "tasks", default=None,
+              help="Comma-separated task names (quadsmc.benchmark.TASKS) or scenario files; "
+                   "default all.")
+@click.option("--controllers", "controllers", default=None,
+              help="Comma-separated controller names, POSITION+ATTITUDE pairings or "
+                   "module:Class; default every registered vehicle controller, the paper's "
+                   "pairings and INDI.")
+@click.option("--plants", "plants", default=None,
+              help="Comma-separated plants: quadsmc, hummingbird, crazyflie; default all "
+                   "(quadsmc with --quick).")
+@click.option("--seeds", type=int, default=None, help="Runs per cell; default 10 (1 with --quick).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("benchmark-out"), show_default=True,
+              help="Output folder (leaderboard.csv/.md/.html, runs.csv, cells/).")
+@click.option("--scheduler", default=None,
+              help="Address of a running Dask scheduler; default an embedded LocalCluster.")
+@click.option("--workers", type=int, default=None,
+              help="Worker processes of the embedded cluster; default one per CPU.")
+@click.option("--resume", is_flag=True, help="Continue the benchmark in --out.")
+def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume):
+    """The robust-control benchmark: tasks x controllers x plants x seeds (docs/benchmark.md)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from .benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
+    from .campaign import CampaignError
+
+    seeds = seeds if seeds is not None else (1 if quick else 10)
+    plants = _names(plants, ("quadsmc",) if quick else PLANTS)
+    done = set()
+
+    def progress(cell, d, total):
+        if d >= total and cell not in done:
+            done.add(cell)
+            click.echo(f"{cell}: {total} runs done", err=True)
+
+    with user_input():
+        try:
+            res = run_benchmark(out_dir, tasks=_names(tasks, TASKS), plants=plants,
+                                controllers=_names(controllers, DEFAULT_CONTROLLERS),
+                                seeds=seeds, quick=quick, scheduler=scheduler, workers=workers,
+                                resume=resume, progress=progress)
+        except CampaignError as exc:
+            raise UsageFailure(str(exc)) from None
+    console = Console()
+    t = Table(title=f"score (relative position RMSE; {seeds} seed(s), "
+                    f"{res.wall_time:.1f} s)")
+    for c in ("plant", "controller", "relative RMSE", "tasks compared", "tasks failed"):
+        t.add_column(c)
+    for r in res.score.itertuples():
+        t.add_row(r.plant, r.controller, f"{r.relative_rmse:.3g}", str(r.tasks_compared),
+                  str(r.tasks_failed))
+    console.print(t)
+    console.print(f"wrote {out_dir}/leaderboard.csv, leaderboard.md, leaderboard.html, runs.csv")
+
+
 def main(argv=None):
     """Entry point of the ``quadsmc`` script."""
     try:
