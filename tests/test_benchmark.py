@@ -3,7 +3,6 @@
 import re
 import shutil
 import subprocess
-import sys
 import textwrap
 
 import numpy as np
@@ -62,9 +61,13 @@ def test_score_is_the_median_ratio_with_failures_apart():
     assert s.loc["se3", "relative_rmse"] == 1.0
 
 
-def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "quadsmc.cli", "benchmark", *args],
-                          capture_output=True, text=True, cwd=cwd, timeout=600)
+def _cli(*args):
+    from click.testing import CliRunner
+
+    from quadsmc.cli import cli
+
+    r = CliRunner().invoke(cli, ["benchmark", *args])
+    return subprocess.CompletedProcess(args, r.exit_code, r.stdout, r.stderr)
 
 
 @pytest.mark.parametrize("args, match", [
