@@ -398,7 +398,12 @@ def _names(text, default):
 @click.option("--workers", type=int, default=None,
               help="Worker processes of the embedded cluster; default one per CPU.")
 @click.option("--resume", is_flag=True, help="Continue the benchmark in --out.")
-def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume):
+@click.option("--limits", "limits", default=None, is_flag=False, flag_value="all",
+              help="Instead of the leaderboard: each controller's failure point per "
+                   "disturbance kind (comma-separated kinds, or all) and delay margin, by "
+                   "bisection: limits.csv, limits.md, limits.png.")
+def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume,
+              limits):
     """The robust-control benchmark: tasks x controllers x plants x seeds (docs/benchmark.md)."""
     from rich.console import Console
     from rich.table import Table
@@ -409,6 +414,19 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     seeds = seeds if seeds is not None else (1 if quick else 10)
     plants = _names(plants, ("quadsmc",) if quick else PLANTS)
     done = set()
+    if limits:
+        from .limits import KINDS, limits_study
+
+        with user_input():
+            try:
+                table = limits_study(out_dir, _names(controllers, DEFAULT_CONTROLLERS),
+                                     tuple(KINDS) if limits == "all" else _names(limits, ()),
+                                     seeds=seeds, quick=quick, scheduler=scheduler,
+                                     workers=workers)
+            except CampaignError as exc:
+                raise UsageFailure(str(exc)) from None
+        click.echo((Path(out_dir) / "limits.md").read_text())
+        return
 
     def progress(cell, d, total):
         if d >= total and cell not in done:

@@ -16,7 +16,8 @@ import pandas as pd
 from ..results import atomic_write
 from .html import _CSS, _SCRIPT, _e
 
-__all__ = ["write_leaderboard", "leaderboard_markdown", "render_leaderboard", "task_figure"]
+__all__ = ["write_leaderboard", "leaderboard_markdown", "render_leaderboard", "task_figure",
+           "write_limits", "limits_figure"]
 
 _SORT = """
 function quadsmcSort(th) {
@@ -189,3 +190,57 @@ def write_leaderboard(result, out, *, quick: bool, seeds: int, bound: float) -> 
             render_leaderboard(result, quick=quick, seeds=seeds, bound=bound))),
     ]
     return files
+
+
+def limits_figure(table: pd.DataFrame) -> bytes:
+    """PNG: failure point per controller, one panel per disturbance kind; a hatched bar at the
+    top of the range means the whole range was survived."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = list(dict.fromkeys(table["kind"]))
+    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 4), squeeze=False)
+    for ax, kind in zip(axes[0], kinds):
+        g = table[table["kind"] == kind]
+        pos = np.arange(len(g))
+        survived = g["failure_point"].isna().to_numpy()
+        h = np.where(survived, g["bracket_high"], g["failure_point"]).astype(float)
+        bars = ax.bar(pos, h, color=np.where(survived, "lightgray", "tab:blue"))
+        for b, s in zip(bars, survived):
+            if s:
+                b.set_hatch("//")
+        ax.set_xticks(pos, list(g["controller"]), rotation=70, ha="right", fontsize=7)
+        ax.set_title(f"{kind} ({g['unit'].iloc[0]})", fontsize=9)
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_limits(table: pd.DataFrame, out, *, bound: float, seeds: int) -> list[Path]:
+    """``limits.csv``, ``limits.md`` (failure point per controller and kind, delay margin)
+    and ``limits.png`` into ``out``."""
+    out = Path(out)
+    piv = table.assign(shown=[(">" + _fmt(h)) if not math.isfinite(f) else _fmt(f)
+                              for f, h in zip(table["failure_point"], table["bracket_high"])])
+    wide = piv.pivot(index="controller", columns="kind", values="shown")
+    delay = table[table["kind"] == "delay"].set_index("controller")["survived"]
+    header = ["controller", *[f"{k} ({table[table.kind == k].unit.iloc[0]})" for k in wide.columns]]
+    rows = [[c, *wide.loc[c].tolist()] for c in wide.index]
+    text = "\n".join([
+        "# quadsmc benchmark — failure points\n",
+        f"Smallest intensity at which more than half of {seeds} seeds fail (diverge, or a "
+        f"position error above {bound} m on some axis after 2 s), by bisection; '>x': the "
+        "whole range up to x was survived.\n", _md_table(header, rows) + "\n",
+        "Delay margin (largest measurement delay survived, s): "
+        + ", ".join(f"{c} {_fmt(v)}" for c, v in delay.items()) + "\n"])
+    return [
+        atomic_write(out / "limits.csv",
+                     lambda p: table.to_csv(p, index=False, float_format="%.17g")),
+        atomic_write(out / "limits.md", lambda p: Path(p).write_text(text)),
+        atomic_write(out / "limits.png", lambda p: Path(p).write_bytes(limits_figure(table))),
+    ]

@@ -1,0 +1,56 @@
+"""Failure points by bisection (quadsmc.limits)."""
+
+import math
+
+import pytest
+
+from quadsmc import limits
+from quadsmc.benchmark import FAIL_BOUND, load_task
+
+
+@pytest.mark.parametrize("threshold", [0.0, 0.3, 0.777, 2.0])
+def test_bisection_brackets_a_monotone_threshold(monkeypatch, threshold):
+    """With a failure set [threshold, ∞) the bracket holds the threshold and halves per step."""
+    monkeypatch.setattr(limits, "fails", lambda sc, c, s, b: limits_value(sc) >= threshold)
+    base = load_task("payload", "quadsmc", quick=True)
+    r = limits.failure_point(base, "pid", "motor_loss", seeds=1, bound=FAIL_BOUND, iterations=5,
+                             duration=1.0)
+    if threshold == 0.0:
+        assert r["failure_point"] == 0.0
+    elif threshold > 0.95:
+        assert math.isnan(r["failure_point"]) and r["survived"] == 0.95
+    else:
+        assert r["survived"] < threshold <= r["failure_point"]
+        assert r["failure_point"] - r["survived"] == pytest.approx(0.95 / 2**5)
+
+
+def limits_value(sc):
+    return sc.faults.motor_loss[0]
+
+
+@pytest.mark.parametrize("kind, x, check", [
+    ("wind", 3.0, lambda sc: sc.disturbance.wind == "dryden:3,0,0,1.5,1.5,1.5,1"),
+    ("force", 3.0, lambda sc: sc.faults.force == [3.0, 0.0, 0.0]),
+    ("torque", 0.2, lambda sc: sc.faults.torque == [0.2, 0.0, 0.0]),
+    ("motor_loss", 0.4, lambda sc: sc.faults.motor_loss == [0.4, 0, 0, 0]),
+    ("payload", 3.0, lambda sc: sc.faults.payload == 3.0 and sc.faults.payload_t == 1.0),
+    ("param", 0.75, lambda sc: sc.uncertainty.delta == 0.75 and sc.uncertainty.mode == "uniform"),
+    ("delay", 0.003, lambda sc: sc.delay_steps() == 3),
+])
+def test_each_kind_sets_its_field(kind, x, check):
+    sc = limits.limit_scenario(load_task("payload", "quadsmc"), kind, x, 5.0)
+    assert check(sc)
+    assert kind == "payload" or sc.faults.payload == 0.0   # the base task's own fault cleared
+
+
+def test_unknown_kind_is_named():
+    with pytest.raises(ValueError, match="kind = 'gale'"):
+        limits.limit_scenario(load_task("payload", "quadsmc"), "gale", 1.0, 1.0)
+
+
+def test_pid_falls_at_the_thrust_ceiling():
+    """Rotors up to 2.5 × hover speed give T/W = 6.25: a payload Δm beyond ~5.25 cannot be
+    held (± the 20 % draws of m and K_p), and well below it is."""
+    base = load_task("payload", "quadsmc")
+    assert not limits.fails(limits.limit_scenario(base, "payload", 3.0, 4.0), "pid", 3, FAIL_BOUND)
+    assert limits.fails(limits.limit_scenario(base, "payload", 9.0, 4.0), "pid", 3, FAIL_BOUND)
