@@ -68,7 +68,16 @@ def _shorten(sc, duration):
         update={"duration": min(duration, sc.simulation.duration)})})
 
 
-def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | None = None) -> Cell:
+def _regrid(sc, dt):
+    """``sc`` with plant step ``dt`` and the control step kept (as near as whole steps allow)."""
+    sim = sc.simulation
+    every = max(1, int(round(sim.dt * sim.control_every / dt)))
+    return sc.model_copy(update={"simulation": sim.model_copy(
+        update={"dt": float(dt), "control_every": every})})
+
+
+def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | None = None,
+        rotorpy_dt: float | None = None) -> Cell:
     """Fly one cell and measure it (the scenario's own settings; ``duration`` shortens it).
 
     Parameters
@@ -77,6 +86,9 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
     controller : str
     plant : {"quadsmc", "hummingbird", "crazyflie"}
     duration : float, optional
+    rotorpy_dt : float, optional
+        RotorPy's plant step, s (the control step kept where it is a multiple; RotorPy's
+        integrator is adaptive within each step): RotorPy costs ~1.5 ms per step.
     """
     import importlib
 
@@ -92,6 +104,8 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
         flown = sc
     else:
         from .rotorpy_plant import rotorpy_scenario, simulate_rotorpy
+        if rotorpy_dt is not None:
+            sc = _regrid(sc, rotorpy_dt)
         res = simulate_rotorpy(sc, controller, vehicle=plant, log_signals=True)
         flown = rotorpy_scenario(sc, plant)
     m = res.metrics().set_index(["channel", "metric"])["value"]
@@ -109,13 +123,14 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
 
 
 def acceptance(scenarios=SCENARIOS, controllers=CONTROLLERS, plants=PLANTS,
-               duration: float | None = None, progress=None) -> list[Cell]:
+               duration: float | None = None, progress=None,
+               rotorpy_dt: float | None = None) -> list[Cell]:
     """Every cell of the acceptance table (issue 11 item 6), in the given order."""
     cells = []
     for plant in plants:
         for scn in scenarios:
             for c in controllers:
-                cells.append(fly(scn, c, plant, duration))
+                cells.append(fly(scn, c, plant, duration, rotorpy_dt))
                 if progress is not None:
                     progress(cells[-1])
     return cells
@@ -172,7 +187,7 @@ def acceptance_markdown(cells: list[Cell], command: str) -> str:
 #: The ablation of issue 11 item 1: the failing configuration (name, change from
 #: ``paper-shaped``) and one factor switched at a time.
 ABLATION = (
-    ("failing: paper-shaped on rotors, tau_m 20 ms, paper gains", {}),
+    ("issue's case: paper-shaped on rotors, tau_m 20 ms, laws' own gains, no anti-windup", {}),
     ("per-rotor clip instead of the SPEC 14.1 allocation", {"actuators": {"allocation": "clip"}}),
     ("rotor limits and lag off (ideal actuators)", {"actuators": {"mode": "ideal", "tau_m": None}}),
     ("motor lag off (tau_m = 0)", {"actuators": {"tau_m": 0.0}}),
@@ -180,9 +195,9 @@ ABLATION = (
     ("uncertainty off (0 %)", {"uncertainty": {"delta": 0.0}}),
     ("disturbances scaled to the rotors (paper-rotors)", {"disturbance": "paper-rotors"}),
     ("disturbances off", {"disturbance": {}}),
-    ("gains auto (vehicle-scaled)", {"controller": {"gains": "auto"}}),
-    ("outer loop 4x slower than inner (paper gains otherwise)", {"ratio": 4.0}),
-    ("anti-windup on (paper gains otherwise)", {"anti_windup": True}),
+    ("gains auto (vehicle-scaled; anti-windup still off)", {"controller": {"gains": "auto"}}),
+    ("outer loop 4x slower than inner (laws' own gains otherwise)", {"ratio": 4.0}),
+    ("anti-windup on (laws' own gains)", {"anti_windup": True}),
 )
 
 
@@ -205,18 +220,18 @@ def _ablated(change: dict):
 
 
 def _ablation_controller(sc, name: str, change: dict):
-    """The controller of an ablation row (a slower outer loop or anti-windup when asked)."""
-    import importlib
-
+    """The controller of an ablation row: the laws' own gains (or ``auto``), anti-windup off
+    unless the row switches it on, a slower outer loop when the row asks."""
+    from .autogains import auto_gains
     from .controllers import make_controller
 
-    build = importlib.import_module("quadsmc.simulate").build_controller
-    if "ratio" not in change and "anti_windup" not in change:
-        return build(sc, name)
     dt_c = sc.simulation.dt * sc.simulation.control_every
+    tilt = float(np.deg2rad(sc.actuators.tilt_max_deg))
     kw = {"anti_windup": bool(change.get("anti_windup"))}
+    if sc.gain_mode() == "auto":
+        kw.update(auto_gains(name, sc.nominal_params(), dt_c, tilt, sc.controller.bandwidth))
     if "ratio" in change:
-        # outer-loop gains divided so that its bandwidth is 1/ratio of the paper's inner 20 rad/s
+        # outer-loop gains set to 1/ratio of the paper's inner-loop 20 rad/s
         slow = 20.0 / change["ratio"]
         pos = {"nn-bftsmc": {"c": slow, "K": slow}, "nn-pd-smc": {"c": slow, "K": slow},
                "abftsmc": {"c": slow, "K": slow}, "pid-pos": {"omega": slow / 4}}
@@ -226,9 +241,8 @@ def _ablation_controller(sc, name: str, change: dict):
             kw["gains"] = {"position": pos["pid-pos"]}
         elif name == "se3":
             kw["gains"] = {"kx": [slow ** 2 / 16] * 2 + [16.0], "kv": [slow / 2] * 2 + [8.0]}
-    cascade = {"tilt_max": float(np.deg2rad(sc.actuators.tilt_max_deg))}
     if "+" in name or name == "pid":
-        kw["cascade"] = cascade
+        kw["cascade"] = {"tilt_max": tilt}
     return make_controller(name, sc.nominal_params(), dt_c, **kw)
 
 
@@ -337,7 +351,7 @@ def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None
 
     import pandas as pd
 
-    from .paper import headline_tables, tables_markdown
+    from .report.tables import headline_tables, tables_markdown
     from .report.claims import claims_markdown, evaluate_claims
     from .results import atomic_write
     from .scenario import load_scenario
