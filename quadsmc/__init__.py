@@ -15,7 +15,11 @@ Examples
 'pid'
 """
 
-from ._version import __version__ as __version__
+from .integrity import quiet_startup_interrupts as _quiet_startup
+
+_quiet_startup()  # first: Ctrl-C while the `quadsmc` command imports exits 130, no traceback
+
+from ._version import __version__ as __version__  # noqa: E402
 
 from .vehicles import *  # noqa: F401,F403
 from .vehicles import __all__ as _vehicles_all
@@ -36,10 +40,13 @@ from .rotorpy_plant import simulate_rotorpy
 from .allocation import allocate, plus_matrices
 from .autogains import auto_gains, loop_bandwidths
 from .winddrag import WindDrag
+from .limits import ResourceLimitError, memory_budget
+from .integrity import IntegrityError, OutputFolder
 from .truth import estimator_truth
 from .ablation import run_ablation
 from .faults import DelayLine, Faults
 from .benchmark import run_benchmark
+from .margins import run_limits
 from . import estimation, metrics
 
 __all__ = [
@@ -53,6 +60,7 @@ __all__ = [
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
+    "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",
-    "Faults", "DelayLine", "run_benchmark",
+    "Faults", "DelayLine", "run_benchmark", "run_limits",
 ]

@@ -33,6 +33,7 @@ from collections.abc import Callable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 
+from .integrity import current_run, writes_folder
 from .report.claims import (PAIRINGS, ClaimResult, ClaimRules, claims_markdown, evaluate_claims,
                             pairing_parts)
 from .report.tables import headline_tables, tables_markdown
@@ -101,13 +102,15 @@ def tuned_gains(part: str, kind: str, gains_dir: Path | None = None) -> tuple[di
     ValueError
         If the file is missing or unreadable (the CLI exits with status 2).
     """
+    from .limits import read_input_file
+
     path = (gains_dir or _gains_dir()) / f"{part}.toml"
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
+    if not path.exists():
         raise ValueError(f"--gains tuned: {path} is missing; expected the tuned gains of "
-                         f"{part!r} (run the tuner first, or use --gains paper)") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+                         f"{part!r} (run the tuner first, or use --gains paper)")
+    try:
+        data = tomllib.loads(read_input_file(path, "--gains tuned: gains file"))
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ValueError(f"--gains tuned: {path}: cannot read ({exc})") from None
     ctrl = data.get("controller")
     if isinstance(ctrl, dict):
@@ -234,12 +237,17 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
     return draw(name, runs, variant, Path(out_dir) / variant)
 
 
+@writes_folder
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
               gains_dir: Path | None = None, figures: Sequence[str] | None = None,
               rotors: bool = False) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
+
+    ``out_dir`` is written as one unit (:class:`quadsmc.integrity.OutputFolder`): the study
+    runs in a hidden sibling folder and its files replace the previous run's only when all
+    are written; ``run.json`` records the run and every file's SHA-256.
 
     Parameters
     ----------
@@ -434,6 +442,7 @@ def provenance(study: StudyResult) -> dict[str, str]:
     return {
         "quadsmc version": __version__,
         "git commit": git_commit() or "unknown",
+        "run": current_run() or "not recorded",
         "gains": study.gains,
         "run length": f"{study.duration:g} s at 1 kHz"
                       + (" (--quick)" if study.duration == QUICK_DURATION else ""),

@@ -20,10 +20,11 @@ from .controllers.registry import make_controller
 from .disturbances import Disturbance, DisturbanceSet
 from .faults import DelayLine, Faults
 from .integrators import METHODS
+from .limits import check_simulation
 from .plant import NativePlant, Plant
 from .results import SimResult, run_metadata
 from .scenario import Scenario
-from .truth import TRUTH_SIGNALS, estimator_truth, nan_truth
+from .truth import TRUTH_SIGNALS, TruthLog
 from .vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -122,6 +123,12 @@ def _divergence(x, u, pos_ref, bound):
     return code if _divergence_codes(x, u, pos_ref, float(bound), code) else None
 
 
+def _signal_bytes(wanted, *groups) -> int:
+    """Bytes one member's logged signals take per step."""
+    return sum(np.asarray(v)[0].nbytes if np.ndim(v) else np.asarray(v).nbytes
+               for g in groups for name, v in g.items() if wanted is None or name in wanted)
+
+
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
@@ -155,7 +162,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     log_signals : bool or tuple of str
         Log the controller's internal signals: all (True), none (False) or only those named
         (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
-        bounds memory for large batches.
+        bounds memory for large batches. With the signals come the estimator truths of
+        SPEC §14.3 (``truth.F``, ``truth.g``, ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``,
+        :mod:`quadsmc.truth`; NaN on a plant that is not the SPEC §2 model), logged when
+        ``True`` or when the tuple names one of them.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params``, ``disturbance`` and ``faults``.
@@ -172,6 +182,12 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     -------
     SimResult
 
+    Raises
+    ------
+    quadsmc.limits.ResourceLimitError
+        Before anything is allocated, when the run's logs (steps × batch × signals) exceed
+        the memory budget (:func:`quadsmc.limits.memory_budget`).
+
     Examples
     --------
     >>> from quadsmc import load_scenario
@@ -187,6 +203,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     dt, n_sub = sim.dt, sim.control_every
     dt_c = dt * n_sub
     N = sim.n_steps
+    per_member_ref = reference is not None and np.ndim(reference[0]) == 3
+    check_simulation(N, batch, per_member_reference=per_member_ref)
     tableau = METHODS[sim.method]
     if rng is None:
         rng = np.random.default_rng(sim.seed)
@@ -219,7 +237,6 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         ref = Track(*(np.asarray(a, dtype=float) for a in reference))
         if ref.r.shape[0] != N + 1 or ref.r.shape[-1] != 4 or ref.r.ndim not in (2, 3):
             raise ValueError(f"reference: shape {ref.r.shape}; expected ({N + 1}, 4) or ({N + 1}, B, 4)")
-    per_member_ref = ref.r.ndim == 3
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
     X = np.empty((N + 1, batch, 12))
@@ -234,8 +251,12 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
     # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
-    log_truth = (log_signals is True) or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
-    P0 = np.ascontiguousarray(ctrl.params.packed[:1])
+    truth = None
+    truth_bytes = 0
+    if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS)):
+        truth_bytes = TruthLog.STEP_BYTES
+        check_simulation(N, batch, per_member_reference=per_member_ref, signal_bytes=truth_bytes)
+        truth = TruthLog(N, batch, ctrl.params.packed)
 
     def log(k, sig):
         for name, val in sig.items():
@@ -265,10 +286,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             Ucmd[k] = u_cmd
             for j in range(n_sub):
                 x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
-                if log_truth and j == 0:
-                    inputs = plant.truth_inputs()
-                    log(k, nan_truth(batch) if inputs is None
-                        else estimator_truth(x, u_app, inputs[1], inputs[2], inputs[0], P0))
+                if truth is not None and j == 0:
+                    truth.record(k, x, u_app, plant.truth_inputs())
                 infeasible[k] |= inf
                 saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
@@ -290,6 +309,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             U[k] = u_app
             X[k + 1] = x
             if log_signals:
+                if k == 0:  # the signals' sizes are known now, before their logs exist
+                    check_simulation(N, batch, per_member_reference=per_member_ref,
+                                     signal_bytes=truth_bytes + _signal_bytes(
+                                         wanted, cstate.signals, plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
             if progress is not None and k % 500 == 0:
@@ -300,6 +323,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 break
     if progress is not None:
         progress(N, N)
+    if truth is not None:
+        signals.update({k: v for k, v in truth.signals.items() if wanted is None or k in wanted})
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]

@@ -11,8 +11,8 @@ from click.testing import CliRunner
 
 from quadsmc import paper
 from quadsmc.cli import cli
-from quadsmc.report.claims import (ATTITUDE_PAIRINGS, POSITION_PAIRINGS, VERDICTS, ClaimRules,
-                                   evaluate_claims)
+from quadsmc.report.claims import (ATTITUDE_PAIRINGS, POSITION_PAIRINGS, PROPOSED, VERDICTS,
+                                   ClaimRules, evaluate_claims)
 
 FIGS = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "trajectory3d")
 
@@ -144,6 +144,14 @@ def test_report_html_is_self_contained(quick_out):
 
 
 # -- gains --------------------------------------------------------------------------------------
+
+def test_learning_gains_change_only_nn_fismc():
+    gains, source = paper.gain_sources("learning")
+    att = gains[PROPOSED]["attitude"]
+    assert att["xi1"] == [1000.0, 1000.0, 1000.0, 3000.0] and att["xi2"] == [0.1, 10.0, 10.0, 0.1]
+    assert gains["nn-bftsmc+fsmc"] == {"position": {}, "attitude": {}}
+    assert source["nn-fismc"].startswith("learning set") and source["fsmc"].startswith("documented")
+
 
 def test_tuned_gains_missing_file_exits_2(tmp_path, monkeypatch):
     monkeypatch.setattr(paper, "_gains_dir", lambda: tmp_path)

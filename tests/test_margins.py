@@ -1,10 +1,10 @@
-"""Failure points by bisection (quadsmc.limits)."""
+"""Failure points by bisection (quadsmc.margins)."""
 
 import math
 
 import pytest
 
-from quadsmc import limits
+from quadsmc import margins as limits
 from quadsmc.benchmark import FAIL_BOUND, load_task
 
 
