@@ -125,8 +125,32 @@ def failure_point(base: Scenario, controller: str, kind: str, *, seeds: int, bou
 
 def run_limits(base: Scenario, controllers, kinds=tuple(KINDS), *, seeds: int, bound: float,
                client=None, iterations: int = 6, duration: float = _BASE_DURATION) -> pd.DataFrame:
-    """:func:`failure_point` for every (controller, kind), one Dask task each when ``client``
-    is given; the delay margin is the ``survived`` of kind ``delay``. One row per pair."""
+    """:func:`failure_point` for every (controller, kind); the delay margin is the
+    ``survived`` of kind ``delay``.
+
+    Parameters
+    ----------
+    base : Scenario
+        The task the disturbances are added to (its own faults and wind are cleared).
+    controllers : sequence of str
+    kinds : sequence of str
+        Names of :data:`KINDS`.
+    seeds : int
+        Runs per evaluation (one batch).
+    bound : float
+        Position error after 2 s that counts as failed, m.
+    client : dask.distributed.Client, optional
+        One task per (controller, kind) on it; default: here, one after the other.
+    iterations : int
+        Bisection steps after the two ends.
+    duration : float
+        Flight length, s.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (controller, kind): the dicts of :func:`failure_point`.
+    """
     jobs = [(c, k) for c in controllers for k in kinds]
     kw = dict(seeds=seeds, bound=bound, iterations=iterations, duration=duration)
     if client is None:

@@ -34,8 +34,8 @@ Examples
 >>> Phi, Gam = lowpass_matrices(50.0, 0.7, 1e-3)
 >>> Phi.shape, Gam.shape
 ((2, 2), (2,))
->>> np.round(np.linalg.solve(np.eye(2) - Phi, Gam), 12).tolist()   # DC gain 1
-[1.0, 0.0]
+>>> np.round(np.linalg.solve(np.eye(2) - Phi, Gam), 12).tolist() == [1.0, 0.0]   # DC gain 1
+True
 """
 
 from __future__ import annotations
