@@ -40,7 +40,7 @@ def test_hover_from_offset(name):
 
 
 PAIRINGS = [f"{p}+{a}" for p in ("pid-pos", "nn-bftsmc", "nn-pd-smc", "abftsmc", "adrc-pos")
-            for a in ("pid-att", "nn-fismc", "fsmc", "rise", "adrc")]
+            for a in ("pid-att", "nn-fismc", "fsmc", "rise", "adrc", "indi")]
 
 
 def test_pairings_cover_every_half():
