@@ -58,6 +58,8 @@ SEARCH = {
     "pid": ("vehicle", ("position.omega", "attitude.omega")),
     "adrc": ("attitude", ("omega_c", "omega_o")),
     "adrc-pos": ("position", ("omega_c", "omega_o")),
+    "indi": ("attitude", ("omega", "omega_f")),
+    "l1-se3": ("vehicle", ("kx", "kv", "kR", "kOmega", "omega_l1")),
 }
 
 #: The fixed loop a half is tuned with, at its default (the paper's) gains.

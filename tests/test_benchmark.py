@@ -75,6 +75,7 @@ def _cli(*args):
     (["--controllers", "pid,foo"], r"--controllers 'foo'.*expected a vehicle controller"),
     (["--plants", "mars"], r"--plants 'mars': unknown plant"),
     (["--seeds", "0"], r"--seeds 0: expected an integer >= 1"),
+    (["--limits", "gale"], r"--limits 'gale': unknown kind; expected wind, force"),
 ])
 def test_bad_input_exits_2_with_one_message(args, match, tmp_path):
     r = _cli("--quick", "--out", str(tmp_path / "o"), *args)
