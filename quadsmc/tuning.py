@@ -207,8 +207,8 @@ def _build(problem: TuningProblem, scenario, gains: dict):
     dt_c = scenario.simulation.dt * scenario.simulation.control_every
     tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
     if problem.kind == "vehicle":
-        if problem.controller == "se3":
-            return make_controller("se3", scenario.nominal_params(), dt_c,
+        if problem.controller in ("se3", "l1-se3"):  # no cascade: the tilt limit is a gain
+            return make_controller(problem.controller, scenario.nominal_params(), dt_c,
                                    gains={**gains, "tilt_max": tilt})
         return make_controller(problem.controller, scenario.nominal_params(), dt_c, gains=gains,
                                cascade={"tilt_max": tilt})
