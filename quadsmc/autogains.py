@@ -25,6 +25,7 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
 - backstepping and PD surfaces of the position laws (NN-BFTSMC, NN-PD-SMC, ABFTSMC): c = K = ω_pos;
 - RISE: α1 = ω, k_s + 1 = 2ω, α2 = ω/2 (ë2 ≈ −(k_s+1)(ė2 + α2 e2): double pole at −ω);
 - PID: ω of each loop (triple pole, :func:`quadsmc.controllers.pid_gains`);
+- ADRC (Gao's bandwidth parameterization): ω_c = ω of the loop, observer ω_o = 4 ω_c.
 - INDI: ω of each channel (k_p = ω², k_d = 2ω on the incremental double integrator);
 - L1-SE3: se3's gains; the L1 filters keep their defaults (SPEC §14.7).
 
@@ -181,6 +182,9 @@ AUTO_RULES = {
     "nn-fismc": ("attitude", _nn_fismc),
     "fsmc": ("attitude", _fsmc),
     "rise": ("attitude", _rise),
+    "adrc": ("attitude", lambda bw: {"omega_c": bw.channels(),
+                                     "omega_o": [4 * w for w in bw.channels()]}),
+    "adrc-pos": ("position", lambda bw: {"omega_c": bw.pos, "omega_o": 4 * bw.pos}),
     "se3": ("vehicle", _se3),
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
     "l1-se3": ("vehicle", _se3),

@@ -238,13 +238,13 @@ def tune(scenario, controller_name, budget, seed, out_file):
                    "paper, with NN-FISMC's adaptation rates of quadsmc/gains/learning.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
-@click.option("--ablation", is_flag=True,
-              help="Also fly each NN controller published / networks frozen / nominal "
-                   "feed-forward / oracle truth: ablation.md, ablation.csv (docs/estimation.md).")
 @click.option("--rotors/--no-rotors", default=True, show_default=True,
               help="Also re-run the comparisons on real actuators (paper-rotors, auto gains; "
                    "docs/actuators.md), appended to claims.md and the report.")
-def paper(out_dir, quick, gains, workers, ablation, rotors):
+@click.option("--ablation", is_flag=True,
+              help="Also fly each NN controller published / networks frozen / nominal "
+                   "feed-forward / oracle truth: ablation.md, ablation.csv (docs/estimation.md).")
+def paper(out_dir, quick, gains, workers, rotors, ablation):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
