@@ -59,8 +59,8 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
-    "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
     "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",
     "Faults", "DelayLine", "run_benchmark", "run_limits",
+    "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
 ]

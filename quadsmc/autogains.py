@@ -172,6 +172,13 @@ def _surface(bw):
     return {"c": bw.pos, "K": bw.pos}
 
 
+def _adrc(w):
+    """ADRC's bandwidth parametrization (SPEC §14.4): controller at ω, observer at 4ω."""
+    w = np.atleast_1d(np.asarray(w, float))
+    out = {"omega_c": w.tolist(), "omega_o": (4 * w).tolist()}
+    return {k: v[0] if len(v) == 1 else v for k, v in out.items()}
+
+
 #: Step 2 of the rule per registered controller: ``name → (kind, rule(bw) → gains)``.
 AUTO_RULES = {
     "pid-pos": ("position", lambda bw: {"omega": bw.pos}),
@@ -182,9 +189,8 @@ AUTO_RULES = {
     "nn-fismc": ("attitude", _nn_fismc),
     "fsmc": ("attitude", _fsmc),
     "rise": ("attitude", _rise),
-    "adrc": ("attitude", lambda bw: {"omega_c": bw.channels(),
-                                     "omega_o": [4 * w for w in bw.channels()]}),
-    "adrc-pos": ("position", lambda bw: {"omega_c": bw.pos, "omega_o": 4 * bw.pos}),
+    "adrc": ("attitude", lambda bw: _adrc(bw.channels())),
+    "adrc-pos": ("position", lambda bw: _adrc(bw.pos)),
     "se3": ("vehicle", _se3),
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
     "l1-se3": ("vehicle", _se3),
