@@ -37,13 +37,16 @@ from .campaign import CampaignResult, load_campaign, run_campaign
 from .paper import run_study
 from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
+from .allocation import allocate, plus_matrices
+from .autogains import auto_gains, loop_bandwidths
+from .winddrag import WindDrag
 from .limits import ResourceLimitError, memory_budget
 from .integrity import IntegrityError, OutputFolder
 from .truth import estimator_truth
 from .ablation import run_ablation
-from .allocation import allocate, plus_matrices
-from .autogains import auto_gains, loop_bandwidths
-from .winddrag import WindDrag
+from .faults import DelayLine, Faults
+from .benchmark import run_benchmark
+from .margins import run_limits
 from . import estimation, metrics
 
 __all__ = [
@@ -58,5 +61,6 @@ __all__ = [
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",
+    "Faults", "DelayLine", "run_benchmark", "run_limits",
     "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
 ]

@@ -70,7 +70,7 @@ __all__ = [
 DEFAULT_CHUNK = 250
 
 #: Independent random streams of a run, in the order of the last SeedSequence entry.
-STREAMS = ("uncertainty", "disturbance", "initial", "sensors")
+STREAMS = ("uncertainty", "disturbance", "initial", "sensors", "faults")
 
 #: The only controller signals the metrics read (SPEC §11); logging no others bounds memory.
 METRIC_SIGNALS = ("att_ref", "tilt_limited")
@@ -417,8 +417,17 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     dist = scenario.disturbance.disturbance()
     if cfg.disturbance.active:
         dist = dist.with_draws(scale=d.scale, shift=d.shift)
-    res = simulate(scenario, controller, batch=d.runs.size, params=params, disturbance=dist,
-                   x0=d.x0, rng=_RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS)
+    fault_seeds = [(seed, int(r)) for r in d.runs]  # the "faults" stream of each run
+    if scenario.rotorpy.fly:  # [rotorpy] fly: RotorPy's plant, the same draws
+        from .rotorpy_plant import simulate_rotorpy
+        res = simulate_rotorpy(scenario, controller, batch=d.runs.size, factors=d.factors,
+                               x0=d.x0, rng=_RunNoise(seed, d.runs),
+                               log_signals=METRIC_SIGNALS, fault_seeds=fault_seeds)
+    else:
+        res = simulate(scenario, controller, batch=d.runs.size, params=params,
+                       disturbance=dist, x0=d.x0, rng=_RunNoise(seed, d.runs),
+                       log_signals=METRIC_SIGNALS,
+                       faults=scenario.faults.faults(scenario.nominal_params(), fault_seeds))
     # One member at a time: numpy's summation order along a (B, N) axis depends on the array's
     # layout and B, so batched metrics would differ in the last bits between chunk sizes.
     tables = []
@@ -813,9 +822,13 @@ class CampaignPlan:
             with _dask_client(self.scheduler, self.workers) as (client, cluster_info):
                 manifest.update(cluster_info)
                 _write_json(out / "manifest.json", manifest)
+                import dask.base
+
+                # Keys unique per campaign folder: campaigns may share one cluster at once.
+                tag = dask.base.tokenize(str(out.resolve()))[:10]
                 futures = {client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
                                          seed=self.seed, config=self.config, pure=False,
-                                         key=f"quadsmc-mc-{_slug(c)}-{k}"): (c, k)
+                                         key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}"): (c, k)
                            for c, k in todo}
                 for c, k, table in self._collect(client, futures, len(tasks)):
                     ledger.append(_write_csv(_chunk_path(out, c, k), table), run=run_id)

@@ -469,7 +469,8 @@ class RotorPyController:
 def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | None = None, *,
                      vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
                      rng: np.random.Generator | None = None, progress=None,
-                     log_signals: bool = True) -> SimResult:
+                     log_signals: bool | tuple = True, factors: dict | None = None,
+                     fault_seeds=None) -> SimResult:
     """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
 
     The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_motor_speeds``
@@ -501,7 +502,13 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         Uncertainty draws and sensor noise; default seeded from the scenario.
     progress : callable, optional
         ``progress(k, n)`` every few hundred control steps.
-    log_signals : bool
+    log_signals : bool or tuple of str
+    factors : dict, optional
+        True/nominal factor per uncertain parameter, ``(B,)`` arrays (a campaign's draws);
+        default the scenario's uncertainty drawn from ``rng``.
+    fault_seeds : sequence, optional
+        SeedSequence entropy per member for the ``[faults]`` draws (SPEC §14.6); default
+        ``(seed, b)`` for member b.
 
     Returns
     -------
@@ -533,7 +540,11 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     sim = sc.simulation
     if rng is None:
         rng = np.random.default_rng(sim.seed)
-    true = sc.true_params(batch, rng)
+    if factors is not None:
+        from .vehicles import apply_uncertainty
+        true = apply_uncertainty(sc.nominal_params(), factors)
+    else:
+        true = sc.true_params(batch, rng)
     if not isinstance(controller, VehicleController):
         controller = build_controller(sc, controller)
     if isinstance(wind, str) or wind is None:
@@ -543,12 +554,15 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         winds = [wind]
     else:
         raise ValueError("wind: a wind object flies one vehicle; expected a spec string for batch > 1")
+    if fault_seeds is None:
+        fault_seeds = [(sim.seed, b) for b in range(batch)]
+    faults = sc.faults.faults(sc.nominal_params(), fault_seeds)
     plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
                                        for b in range(batch)], winds, sc.nominal_params().l,
-                         sim.dt)
+                         sim.dt, faults=faults)
     plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
     return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
-                    log_signals=log_signals, plant=plant)
+                    log_signals=log_signals, plant=plant, faults=faults)
 
 
 def rotorpy_allocation_matrices(qp: dict, l: float):
@@ -575,18 +589,25 @@ class RotorPyPlant(Plant):
     ``rotor_saturated`` (B, 4) and ``u_alloc`` (B, 4).
     An exception inside RotorPy's integrator makes the member's state non-finite, which the
     loop reports as diverged.
+
+    Faults (SPEC §14.6, :class:`quadsmc.faults.Faults`) act through the vehicle's parameters,
+    set at the start of every step: the payload through ``mass`` (and its weight), the world
+    force added to the weight, the body torque added to the moment, and the loss of rotor j
+    (RotorPy's rotor order) by flying its wrench at ``ω_j·sqrt(1 − η_j)``, which scales its
+    ``k_eta`` and ``k_m`` by ``1 − η_j`` exactly (its rotor drag and flapping, linear in ω, by
+    ``sqrt(1 − η_j)``).
     """
 
     name = "rotorpy"
 
     def __init__(self, qp: dict, vehicle: str, member_params: list, winds: list, l: float,
-                 dt: float):
-        from rotorpy.vehicles.multirotor import Multirotor
-
+                 dt: float, faults=None):
         super().__init__()
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
         self.member_params = member_params
-        self.vehicles = [Multirotor(p, control_abstraction="cmd_motor_speeds", aero=True)
+        self.faults = faults if faults is not None and faults.active else None
+        cls = _faulty_multirotor()
+        self.vehicles = [cls(p, control_abstraction="cmd_motor_speeds", aero=True)
                          for p in member_params]
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
@@ -607,6 +628,8 @@ class RotorPyPlant(Plant):
         saturated = rotor_sat.any(axis=1)
         w_cmd = np.sqrt(w2)
         x_new = x.copy()
+        if self.faults is not None:
+            self._set_faults(t)
         for b in np.flatnonzero(active):
             st = self.states[b]
             try:
@@ -624,12 +647,46 @@ class RotorPyPlant(Plant):
                         "u_alloc": self.u_allocated}
         return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
 
+    def _set_faults(self, t):
+        """The vehicles' parameters at ``t`` under :attr:`faults` (SPEC §14.6)."""
+        f = self.faults
+        eff = f.efficiency(t)
+        for b, v in enumerate(self.vehicles):
+            v.mass = self.member_params[b]["mass"] * f.mass_factor(t)
+            v.weight = np.array([0.0, 0.0, -v.mass * v.g]) + f.force[min(b, f.force.shape[0] - 1)]
+            v.extra_moment = f.torque[min(b, f.torque.shape[0] - 1)]
+            v.rotor_scale = None if eff is None else np.sqrt(eff)
+
     def metadata(self) -> dict:
         return {"name": "rotorpy", "vehicle": self.vehicle, "wind": self.wind_spec,
                 "rotorpy_version": _version("rotorpy"),
                 "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
                                 {r: np.asarray(p).tolist() for r, p in v.items()}
                                 for k, v in self.qp.items()}}
+
+
+_FAULTY = []
+
+
+def _faulty_multirotor():
+    """RotorPy's ``Multirotor`` with the two hooks faults need: ``rotor_scale`` (per-rotor
+    factor on the speeds its wrench is computed at) and ``extra_moment`` (body axes, N·m).
+    With both unset it is RotorPy's vehicle unchanged."""
+    if not _FAULTY:
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        class FaultyMultirotor(Multirotor):
+            rotor_scale = None
+            extra_moment = None
+
+            def compute_body_wrench(self, body_rates, rotor_speeds, body_airspeed_vector):
+                if self.rotor_scale is not None:
+                    rotor_speeds = rotor_speeds * self.rotor_scale
+                F, M = super().compute_body_wrench(body_rates, rotor_speeds, body_airspeed_vector)
+                return (F, M) if self.extra_moment is None else (F, M + self.extra_moment)
+
+        _FAULTY.append(FaultyMultirotor)
+    return _FAULTY[0]
 
 
 def _version(dist: str) -> str | None:

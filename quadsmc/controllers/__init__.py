@@ -14,6 +14,8 @@ from .nn_pd_smc import NNPDSMC, NNPDSMCGains
 from .abftsmc import ABFTSMC, ABFTSMCGains
 from .se3 import SE3, SE3Gains
 from .adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
+from .indi import INDI, INDIGains
+from .l1_se3 import L1SE3, L1SE3Gains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -26,12 +28,15 @@ register("abftsmc", "position")(ABFTSMC)
 register("se3", "vehicle")(SE3)
 register("adrc", "attitude")(ADRC)
 register("adrc-pos", "position")(ADRCPosition)
+register("indi", "attitude")(INDI)
+register("l1-se3", "vehicle")(L1SE3)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
 def _pid_cascade(params, dt, *, position=None, attitude=None, cascade=None):
     """Whole-vehicle PID: gains as ``{"position": {...}, "attitude": {...}}``."""
-    ctrl = Cascade(PIDPosition(params, dt, **(position or {})),
+    every = (cascade or {}).get("position_every", 1)
+    ctrl = Cascade(PIDPosition(params, dt * every, **(position or {})),
                    PIDAttitude(params, dt, **(attitude or {})), **(cascade or {}))
     ctrl.name = "pid"
     return ctrl
@@ -49,4 +54,5 @@ __all__ = [
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
+    "INDI", "INDIGains", "L1SE3", "L1SE3Gains",
 ]
