@@ -416,6 +416,10 @@ class LyapunovRun:
     floor_fraction : ndarray, shape (B,)
         Share of steps where the theory's premise is broken by a safety device (ĝ floored at
         q for Theorem 2, the tilt limit for Theorem 3).
+    rate_extra : dict of str to ndarray (B, N−1)
+        Terms of ``rate_identity`` that are not in the paper's identity (``"coupling"``).
+    broken : ndarray of bool, shape (B, N, n) or (B, N), optional
+        The steps (and channels) behind ``floor_fraction``.
     """
 
     theorem: str
@@ -431,6 +435,8 @@ class LyapunovRun:
     rate_fd: np.ndarray
     rate_identity: np.ndarray
     floor_fraction: np.ndarray
+    rate_extra: dict = dataclasses.field(default_factory=dict)
+    broken: np.ndarray | None = None
 
     @property
     def L0(self) -> np.ndarray:
@@ -566,11 +572,12 @@ def theorem2_run(t, *, S, e, de, u, F, g, g0, F_hat, g_hat, net, eta, xi1, xi2, 
     return LyapunovRun("2", np.asarray(t, dtype=float), L, parts, b, b, consts,
                        "network" if network else "given", fits, mismatch,
                        np.diff(L, axis=1) / dt, rate[:, :-1],
-                       floored.reshape(B, -1).mean(axis=1))
+                       floored.reshape(B, -1).mean(axis=1), {}, floored)
 
 
 def theorem3_run(t, *, rho, drho, S, Phi, D, d_hat, net, c, h, K, xi3, mu, dt, W0=0.0,
-                 limited=None, rcond: float = 1e-6, tol: float = 1e-6) -> LyapunovRun:
+                 limited=None, coupling=None, rcond: float = 1e-6,
+                 tol: float = 1e-6) -> LyapunovRun:
     """L3 of (41) along a run of NN-BFTSMC (SPEC §8), with a2, b2(t) and the identity (45).
 
     The ideal weights W* are the least-squares fit of the truth D (SPEC §14.3) on β(X),
@@ -591,6 +598,12 @@ def theorem3_run(t, *, rho, drho, S, Phi, D, d_hat, net, c, h, K, xi3, mu, dt, W
         Initial weights.
     limited : ndarray of bool, shape (B, N), optional
         Steps where the tilt limit changed the command (the law (43) was not applied).
+    coupling : ndarray, shape (B, N, 2), optional
+        The acceleration the law did not command and D does not contain, (u1/m0) u_xy(x)
+        − (u1,div/m0) u_xy,cmd: the attitude loop's lag behind the commanded tilt and the u1
+        floor (SPEC §4). Theorem 3 treats the position subsystem alone, so this term is not
+        in (45); when given, ``rate_identity`` includes Sᵀ·coupling and ``parts_rate``
+        records it, so the identity can be checked step by step.
     rcond, tol : float
         As in :func:`theorem2_run`.
 
@@ -631,12 +644,18 @@ def theorem3_run(t, *, rho, drho, S, Phi, D, d_hat, net, c, h, K, xi3, mu, dt, W
         b = b_printed = _half_sq(err)
         rate = rate + np.sum(S * err, axis=-1)
         fits = {}
+    extra = {}
+    if coupling is not None:
+        _check_same("coupling", coupling, S.shape)
+        extra["coupling"] = np.sum(S * np.asarray(coupling, dtype=float), axis=-1)
+        rate = rate + extra["coupling"]
     L = sum(parts.values())
-    lim = (np.zeros(B) if limited is None
-           else np.asarray(limited, dtype=bool).reshape(B, -1).mean(axis=1))
+    broken = np.zeros((B, N), bool) if limited is None else np.asarray(limited, dtype=bool)
+    lim = broken.reshape(B, -1).mean(axis=1)
     return LyapunovRun("3", np.asarray(t, dtype=float), L, parts, b, b_printed, consts,
                        "network" if network else "given", fits, mismatch,
-                       np.diff(L, axis=1) / dt, rate[:, :-1], lim)
+                       np.diff(L, axis=1) / dt, rate[:, :-1], lim,
+                       {k: v[:, :-1] for k, v in extra.items()}, broken)
 
 
 # --- finite time ------------------------------------------------------------------------
@@ -667,6 +686,9 @@ class DecayFit:
         Mean decay rate over the last decade before the band over that of the first decade.
     floor : float
         min |y| / |y0| reached over the run.
+    residual : float
+        max |y| / |y0| over the last 10 % of the run: the level the signal is ultimately
+        bounded by (the measured counterpart of an ultimate bound).
     alpha : float
         The finite-time exponent compared with.
     band : float
@@ -680,6 +702,7 @@ class DecayFit:
     t_zero_finite: float
     rate_ratio: float
     floor: float
+    residual: float
     alpha: float
     band: float
 
@@ -726,7 +749,7 @@ def decay_fit(t, y, *, band: float = 1e-3, alpha: float = 0.6, t_start: float | 
     y0 = float(y[0]) if y.size else math.nan
     nan = math.nan
     if not (y0 > 0 and np.isfinite(y0)) or not np.all(np.isfinite(y)):
-        return DecayFit(y0, nan, nan, nan, nan, nan, nan, nan, alpha, band)
+        return DecayFit(y0, nan, nan, nan, nan, nan, nan, nan, nan, alpha, band)
     env = np.maximum.accumulate(y[::-1])[::-1]
     a = np.log10(np.maximum(env, np.finfo(float).tiny) / y0)
 
@@ -754,7 +777,7 @@ def decay_fit(t, y, *, band: float = 1e-3, alpha: float = 0.6, t_start: float | 
     else:
         t_exp = t_zero = t_fin = math.inf
     return DecayFit(y0, rate, t_band, t_exp, t_fin, t_zero, float(ratio),
-                    float(np.min(y) / y0), alpha, band)
+                    float(np.min(y) / y0), float(10.0 ** residual), alpha, band)
 
 
 def finite_time_verdict(fit: DecayFit, ratio: float = 2.0) -> tuple[str, str]:
@@ -817,7 +840,7 @@ def analyse_result(result) -> RunTheory:
         If the controller is not a cascade, or a needed signal is missing.
     """
     from .controllers.rbf import RBFNetwork
-    from .plant import subsystem_terms
+    from .plant import quad_rhs, subsystem_terms
     from .vehicles import QuadParams
 
     sig = result.signals
@@ -828,6 +851,7 @@ def analyse_result(result) -> RunTheory:
     dt = float(result.t[1] - result.t[0])
     t = result.t[:-1]
     att, pos = cfg["attitude"], cfg["position"]
+    nominal = QuadParams(**result.meta["nominal_params"])
     th2 = th3 = None
 
     def need(*names):
@@ -846,7 +870,6 @@ def analyse_result(result) -> RunTheory:
             notes.append("NN-FISMC with feedforward: the network is not the whole F̂; "
                          "Theorem 2 analysed on the logged estimates")
         net = RBFNetwork(att["network"]["centers"], att["network"]["widths"])
-        nominal = QuadParams(**result.meta["nominal_params"])
         x = result.x[:, :-1]
         B, N = x.shape[:2]
         _, g0, _ = subsystem_terms(np.ascontiguousarray(x.reshape(B * N, 12)), nominal)
@@ -861,10 +884,20 @@ def analyse_result(result) -> RunTheory:
         need("pos.e", "pos.de", "pos.S", "pos.Phi", "pos.d_hat", "truth.D")
         gn = pos["gains"]
         net = RBFNetwork(pos["network"]["centers"], pos["network"]["widths"])
+        coupling = None
+        if "u_xy" in sig and "u1_div" in sig:
+            # (u1/m0) u_xy(x) from the nominal model with the applied input, minus f2,0.
+            x = np.ascontiguousarray(result.x[:, :-1].reshape(-1, 12))
+            B, N = result.x.shape[0], result.t.size - 1
+            u_app = np.ascontiguousarray(np.nan_to_num(result.u).reshape(-1, 4))
+            acc = quad_rhs(0.0, x, u_app, np.zeros(len(x)), np.zeros((1, 6)), nominal)[:, 6:8]
+            acc = (acc - subsystem_terms(x, nominal)[2]).reshape(B, N, 2)
+            coupling = acc - sig["u1_div"][..., None] / nominal.m * sig["u_xy"]
         th3 = theorem3_run(t, rho=sig["pos.e"], drho=sig["pos.de"], S=sig["pos.S"],
                            Phi=sig["pos.Phi"], D=sig["truth.D"], d_hat=sig["pos.d_hat"], net=net,
                            c=gn["c"], h=gn["h"], K=gn["K"], xi3=gn["xi3"], mu=gn["mu"], dt=dt,
-                           W0=gn.get("W0", 0.0), limited=sig.get("tilt_limited"))
+                           W0=gn.get("W0", 0.0), limited=sig.get("tilt_limited"),
+                           coupling=coupling)
     else:
         notes.append(f"position law {pos.get('name')!r}: Theorem 3 is about NN-BFTSMC only")
     return RunTheory(th2, th3, tuple(notes))

@@ -1,0 +1,268 @@
+"""Tests of the Theorem 2/3 machinery (quadsmc.theory) against closed forms.
+
+- the scalar system ẋ = −a x + d, |d| ≤ δ: L = x²/2 obeys L̇ ≤ −aL + δ²/(2a), so L ≤ max(L(0),
+  δ²/(2a²)) and L → δ²/(2a²), attained by d = δ; the printed form of (31) fails at t = 0;
+- the Young step of (30): at the equality case S = ε_F = ε_g u the corrected constant
+  2η − 2 is tight and the printed 2η − 1 gives a false inequality;
+- the paper's gains: μξ1 = 1.5e-6 s⁻¹, so 1/a1 ≈ 7.7 days; a2 = μξ3 = 1.5e-4 s⁻¹;
+- least squares recovers representable weights; the weight replay is the controller's own
+  update (the logged F̂, ĝ, D̂ are reproduced to rounding);
+- decay fits of exponential and finite-time laws against their closed forms;
+- with exact estimates (an oracle, ε = 0), L1 = ½SᵀS decays as e^{−2ηt}, S exponentially at
+  η: "finite-time convergence" does not hold.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadsmc.controllers import NNBFTSMC, NNFISMC, Cascade, RBFNetwork
+from quadsmc.plant import rotor_spin, subsystem_terms, unmix
+from quadsmc.scenario import load_scenario, scenario_from_dict
+from quadsmc.simulate import simulate
+from quadsmc.theory import (TruthMissing, analyse_result, comparison_envelope, decay_fit,
+                            finite_time_verdict, fit_ideal_weights, theorem2_constants,
+                            theorem2_run, theorem3_constants, ultimate_bound)
+
+
+def short(name="paper-shaped", duration=0.3):
+    d = load_scenario(name).to_dict()
+    d["simulation"]["duration"] = duration
+    return scenario_from_dict(d)
+
+
+# --- the scalar system ẋ = −a x + d ----------------------------------------------------------
+
+
+A, DELTA, X0 = 2.0, 3.0, 4.0
+T = np.linspace(0.0, 20.0, 20001)
+
+
+def test_scalar_constant_disturbance_attains_the_limit():
+    """d = δ: x(t) = δ/a + (x0 − δ/a) e^{−at}, so L → δ²/(2a²) = b/a exactly."""
+    x = DELTA / A + (X0 - DELTA / A) * np.exp(-A * T)
+    L = 0.5 * x ** 2
+    b = DELTA ** 2 / (2 * A)                       # Young: x d ≤ (a/2) x² + d²/(2a)
+    bound = ultimate_bound(L[0], A, b, T)
+    assert bound.limit == pytest.approx(DELTA ** 2 / (2 * A ** 2))
+    assert L[-1] == pytest.approx(bound.limit, rel=1e-8)
+    assert np.all(L <= bound.solution + 1e-12)     # the middle term of (31) bounds L
+    assert np.all(L <= bound.corrected + 1e-12)    # L ≤ max(L(0), b/a)
+    assert bound.corrected == L[0]
+    assert bound.printed < L[0]                    # (31)'s right-hand side fails at t = 0
+
+
+def test_scalar_from_inside_the_bound_stays_below_limit():
+    """From L(0) < b/a the corrected bound is b/a, and the printed L(0) − b/a is negative."""
+    x0 = 0.1
+    x = DELTA / A + (x0 - DELTA / A) * np.exp(-A * T)
+    L = 0.5 * x ** 2
+    bound = ultimate_bound(0.5 * x0 ** 2, A, DELTA ** 2 / (2 * A), T)
+    assert bound.corrected == pytest.approx(bound.limit)
+    assert np.all(L <= bound.corrected + 1e-12) and bound.printed < 0
+
+
+def test_scalar_time_varying_disturbance_envelope():
+    """d = δ sin(ωt): the comparison envelope with b(t) = d(t)²/(2a) bounds L; both bounded
+    by δ²/(2a²) after the transient."""
+    dt = 1e-4
+    t = np.arange(0.0, 4.0, dt)
+    d = DELTA * np.sin(5.0 * t)
+    # exact solution of ẋ = −a x + d for d held over each step (ZOH): no integration error
+    x = np.empty_like(t)
+    x[0] = X0
+    e = math.exp(-A * dt)
+    for k in range(t.size - 1):
+        x[k + 1] = e * x[k] + d[k] * (1 - e) / A
+    L = 0.5 * x ** 2
+    env = comparison_envelope(t, L[0], A, d ** 2 / (2 * A))
+    assert np.all(L <= env * (1 + 1e-9) + 1e-15)
+    assert env[-1] <= DELTA ** 2 / (2 * A ** 2) + 1e-9
+    assert np.all(env <= max(L[0], DELTA ** 2 / (2 * A ** 2)) + 1e-12)
+
+
+def test_bound_without_rate_is_no_bound():
+    b = ultimate_bound(1.0, 0.0, 1.0, T[:3])
+    assert b.corrected == math.inf and np.all(np.isinf(b.solution))
+
+
+# --- the constants from the paper's gains ----------------------------------------------------
+
+
+def test_paper_constants():
+    c2 = theorem2_constants(eta=20.0, xi1=1.5e-3, xi2=2e-3, mu=1e-3)
+    assert c2.printed["2 eta_min - 1"] == 39.0 and c2.corrected["2 eta_min - 2"] == 38.0
+    assert c2.a_corrected == pytest.approx(1.5e-6) and c2.binding == "mu xi1_min"
+    days = c2.time_constant / 86400.0
+    assert days == pytest.approx(1.0 / 1.5e-6 / 86400.0) and 7.5 < days < 8.0
+    c3 = theorem3_constants(c=20.0, K=24.0, xi3=0.15, mu=1e-3)
+    assert c3.a_corrected == pytest.approx(1.5e-4) and c3.binding == "mu xi3_min"
+    assert c3.corrected["2 K_min - 1"] == 47.0 and c3.corrected["2 c_min"] == 40.0
+    # per-channel gains: the minimum eigenvalue of the diagonal matrix
+    assert theorem2_constants([20, 3, 20, 20], 1.0, 1.0, 100.0).a_corrected == 4.0
+
+
+def _young_case(eta, dt=1e-5, n=20000):
+    """S-dynamics at the equality case of both Young inequalities: ε_F = ε_g u = S."""
+    t = np.arange(n) * dt
+    S = 0.7 * np.exp(-(eta - 2.0) * t)                  # Ṡ = −ηS + ε_F + ε_g u = −(η − 2) S
+    ch = np.zeros((1, n, 4))
+    S4 = ch.copy()
+    S4[0, :, 0] = S
+    F_hat = ch.copy()
+    F = S4.copy()                                       # ε_F = F − F̂ = S
+    u = np.ones((1, n, 4))
+    g0 = np.ones((1, n, 4))
+    g_hat = np.full((1, n, 4), 2.0)                     # not the network: "given" mode
+    g = g_hat + S4                                      # (g − ĝ) u = S
+    return t, theorem2_run(t, S=S4, e=ch, de=ch, u=u, F=F, g=g, g0=g0, F_hat=F_hat,
+                           g_hat=g_hat, net=RBFNetwork(), eta=eta, xi1=1.0, xi2=1.0,
+                           mu=0.0, dt=dt)
+
+
+def test_young_constant_is_two_eta_minus_two():
+    eta = 20.0
+    t, run = _young_case(eta)
+    assert run.mode == "given"
+    L, b = run.L[0], run.b[0]
+    assert np.allclose(b, 2 * L)                        # ‖ε_F‖²/2 + ‖ε_g u‖²/2 = S²
+    # the identity (29) and the finite difference agree
+    np.testing.assert_allclose(run.rate_fd[0], run.rate_identity[0], rtol=2e-4)
+    # corrected a = 2η − 2: the inequality holds with equality (tight)
+    a_c = 2 * eta - 2
+    excess_c = run.rate_identity[0] - (-a_c * L[:-1] + b[:-1])
+    assert np.abs(excess_c).max() < 1e-12
+    # printed a = 2η − 1: L̇ exceeds −aL + b by exactly L — the printed (30) is false here
+    a_p = theorem2_constants(eta, 1.0, 1.0, 100.0).a_printed
+    assert a_p == 2 * eta - 1
+    excess_p = run.rate_identity[0] - (-a_p * L[:-1] + b[:-1])
+    np.testing.assert_allclose(excess_p, L[:-1], rtol=1e-12)
+
+
+# --- ideal weights and the weight replay ---------------------------------------------------
+
+
+def test_ideal_fit_recovers_representable_weights():
+    rng = np.random.default_rng(3)
+    net = RBFNetwork()
+    X = rng.uniform(-0.6, 0.6, size=(2, 400, 3, 2))
+    zeta = net.activations(X.reshape(-1, 3, 2)).reshape(2, 400, 3, 5)
+    W = rng.normal(size=(2, 3, 5))
+    eps = 0.01 * rng.standard_normal((2, 400, 3))
+    fit = fit_ideal_weights(zeta, np.einsum("bnim,bim->bni", zeta, W) + eps, rcond=1e-12)
+    assert np.all(fit.rank == 5)
+    # the residual is the part of ε orthogonal to the columns of ζ
+    assert np.sqrt(np.mean(fit.residual ** 2)) == pytest.approx(0.01, rel=0.05)
+    assert np.all(fit.r2 > 0.99)
+
+
+def test_replayed_weights_reproduce_logged_estimates():
+    """The network replay is the controller's own law: F̂, ĝ, D̂ to rounding, "network" mode."""
+    r = simulate(short(duration=0.3))
+    th = analyse_result(r)
+    assert th.theorem2.mode == "network" and th.theorem2.est_mismatch < 1e-10
+    assert th.theorem3.mode == "network" and th.theorem3.est_mismatch < 1e-10
+    # L1 along the run stays inside its comparison envelope; ĝ never floored here
+    assert np.all(th.theorem2.L <= th.theorem2.envelope() * (1 + 1e-9))
+    assert th.theorem2.floor_fraction[0] == 0.0
+    # (29) against the finite difference of L1: the derivation holds step by step
+    T2 = th.theorem2
+    dev = np.abs(T2.rate_fd - T2.rate_identity)
+    assert np.median(dev) < 1e-2 * np.median(np.abs(T2.rate_fd))
+
+
+def test_missing_truth_is_reported():
+    r = simulate(short(duration=0.02), log_signals=("att_ref", "att.S"))
+    with pytest.raises(TruthMissing, match="truth"):
+        analyse_result(r)
+
+
+# --- decay fits -----------------------------------------------------------------------------
+
+
+def test_decay_fit_exponential_closed_form():
+    t = np.linspace(0.0, 2.0, 4001)
+    f = decay_fit(t, -3.0 * np.exp(-12.0 * t) * np.cos(0.0 * t))
+    assert f.rate == pytest.approx(12.0, rel=1e-9)
+    assert f.t_band == pytest.approx(math.log(1e3) / 12.0, abs=1e-3)
+    assert f.t_band_exponential == pytest.approx(math.log(1e3) / 12.0)
+    assert f.t_zero_finite == pytest.approx(1.0 / (12.0 * 0.4))
+    assert f.rate_ratio == pytest.approx(1.0, abs=0.02)
+    assert finite_time_verdict(f)[0] == "does not hold"
+
+
+def test_decay_fit_finite_time_closed_form():
+    """ẏ = −k y^α: y^(1−α) = y0^(1−α) − k(1−α)t, reaching the band at a known time."""
+    k, alpha, y0 = 4.0, 0.5, 1.0
+    t = np.linspace(0.0, 1.0, 20001)
+    y = np.clip(y0 ** (1 - alpha) - k * (1 - alpha) * t, 0.0, None) ** (1 / (1 - alpha))
+    f = decay_fit(t, y, alpha=alpha)
+    t_band = (1 - 1e-3 ** (1 - alpha)) * y0 ** (1 - alpha) / (k * (1 - alpha))
+    assert f.t_band == pytest.approx(t_band, abs=1e-4)
+    assert f.rate_ratio == pytest.approx(10 ** (2 * (1 - alpha)), rel=0.05)
+    assert finite_time_verdict(f)[0] == "holds"
+
+
+def test_decay_never_reaching_the_band():
+    t = np.linspace(0.0, 1.0, 1001)
+    f = decay_fit(t, 0.01 + np.exp(-10 * t))
+    assert math.isinf(f.t_band) and f.residual == pytest.approx(0.01 / 1.01, rel=0.05)
+    verdict, why = finite_time_verdict(f)
+    assert verdict == "does not hold" and "never" in why
+
+
+@pytest.mark.parametrize("kw", [{"band": 0.0}, {"band": 1.5}, {"alpha": 1.0}])
+def test_decay_fit_bad_options(kw):
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        decay_fit(np.arange(3.0), np.ones(3), **kw)
+
+
+# --- exact estimates: ε = 0 ---------------------------------------------------------------
+
+
+class _OracleFISMC(NNFISMC):
+    """NN-FISMC handed the true F (disturbance included) and g: estimation error ε ≈ 0."""
+
+    def __init__(self, params, dt, *, true_params, disturbance, **gains):
+        self.true_params, self.disturbance = true_params, disturbance
+        super().__init__(params, dt, **gains)
+
+    def _estimates(self, t, x, sl, state):
+        w = np.sqrt(np.maximum(unmix(state.u_prev, self.true_params), 0.0))
+        F, g, _ = subsystem_terms(x, self.true_params, rotor_spin(w))
+        d = self.disturbance.evaluate(np.array([t + 0.5 * self.dt]), x.shape[0])[0]
+        return (F + d[:, 2:6])[:, sl], g[:, sl]
+
+
+def test_exact_estimates_give_exponential_decay_at_two_eta():
+    sc = short(duration=0.4)
+    nominal, true = sc.nominal_params(), sc.true_params()
+    att = _OracleFISMC(nominal, 1e-3, true_params=true, disturbance=sc.disturbance.disturbance())
+    r = simulate(sc, Cascade(NNBFTSMC(nominal, 1e-3), att, tilt_max=float(np.deg2rad(45))))
+    T2 = analyse_result(r).theorem2
+    assert T2.mode == "given"
+    assert np.all(T2.L <= T2.envelope() * (1 + 1e-6))
+    # On z and ψ the oracle is exact up to the disturbance's sampling time (mid-step against
+    # the truth's step start, ≈ 0.01 m/s²); on φ, θ its Ω_r is the previous step's, so the
+    # gyroscopic term differs while the rotor speeds change fast: measured there, not ε = 0.
+    sig = r.signals
+    keep = [0, 3]
+    sub = {k: sig[f"att.{k}"][..., keep] for k in ("S", "e", "de", "F_hat", "g_hat")}
+    assert np.abs(sig["truth.F"][..., keep] - sub["F_hat"]).max() < 0.01
+    run = theorem2_run(T2.t, S=sub["S"], e=sub["e"], de=sub["de"], u=r.u_cmd[..., keep],
+                       F=sig["truth.F"][..., keep], g=sig["truth.g"][..., keep],
+                       g0=np.ones_like(sub["S"]), F_hat=sub["F_hat"], g_hat=sub["g_hat"],
+                       net=RBFNetwork(), eta=20.0, xi1=1.5e-3, xi2=2e-3, mu=1e-3, dt=1e-3)
+    assert run.mode == "given" and run.b_sup[0] < 1e-3 * run.L0[0]
+    # ε = 0: Ṡ = −ηS, so L1 = ½SᵀS = L1(0) e^{−2ηt} and S decays exponentially at η
+    assert decay_fit(run.t, run.L[0]).rate == pytest.approx(40.0, rel=0.03)
+    for c in range(2):
+        f = decay_fit(run.t, sub["S"][0, :, c])
+        assert f.rate == pytest.approx(20.0, rel=0.03)
+        assert f.t_band == pytest.approx(math.log(1e3) / 20.0, rel=0.03)
+        assert f.rate_ratio == pytest.approx(1.0, abs=0.1)
+        assert finite_time_verdict(f)[0] == "does not hold"
+    assert np.all(run.L <= run.envelope() * (1 + 1e-6))
