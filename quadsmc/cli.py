@@ -195,7 +195,10 @@ def tune(scenario, controller_name, budget, seed, out_file):
                    "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
-def paper(out_dir, quick, gains, workers):
+@click.option("--theory", is_flag=True,
+              help="Also check Theorems 2 and 3 against the proposed pair's runs: Fig. 8, "
+                   "theory.md, theory.csv (docs/theory.md).")
+def paper(out_dir, quick, gains, workers, theory):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -230,9 +233,20 @@ def paper(out_dir, quick, gains, workers):
     for row in summary_rows(study.claims, study.variants):
         t.add_row(*row)
     console.print(t)
-    console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
-                  f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
-                  f"in {time.perf_counter() - t0:.1f} s")
+    if theory:
+        from .paper import PROPOSED, provenance
+        from .report.theory_report import write_theory
+
+        if PROPOSED in study.unavailable:
+            raise click.UsageError(f"--theory: {PROPOSED} {study.unavailable[PROPOSED]}")
+        header = "\n".join(f"- {k}: {v}" for k, v in provenance(study).items())
+        _, tclaims = write_theory(out_dir, study.variants, header=header)
+        for c in tclaims:
+            console.print(f"finite-time convergence, {c.variant}: {c.verdict}")
+    console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv"
+                  + (", theory.md, theory.csv" if theory else "") + " and per variant "
+                  f"fig2-fig6{', fig8' if theory else ''}, trajectory3d, metrics.csv, metrics.md, "
+                  f"<pairing>.h5 in {time.perf_counter() - t0:.1f} s")
 
 @cli.command()
 @click.argument("scenario")

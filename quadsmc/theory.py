@@ -671,8 +671,8 @@ class DecayFit:
         |y| at the start of the fit, in the signal's unit.
     rate : float
         Decay rate λ of the straight-line fit of log|y| (its envelope) from the start to the
-        band, or, if the band is never reached, to one decade above the level |y| keeps over
-        the last 10 % of the run (the resolved part of the decay), 1/s.
+        band, or, if the band is never reached, to twice the level |y| keeps over the last
+        10 % of the run (the resolved part of the decay; NaN if that is under 3 samples), 1/s.
     t_band : float
         Time (from the start) after which |y| stays below ``band``·|y0|, s (inf: never).
     t_band_exponential : float
@@ -763,19 +763,20 @@ def decay_fit(t, y, *, band: float = 1e-3, alpha: float = 0.6, t_start: float | 
     lb = math.log10(band)
     t_band = stays_below(lb)
     residual = float(a[int(0.9 * a.size):].max())
-    t_end = t_band if np.isfinite(t_band) else stays_below(min(residual + 1.0, 0.0))
+    # Without the band, the resolved decay ends where |y| stays within twice its final level.
+    t_end = t_band if np.isfinite(t_band) else stays_below(min(residual + math.log10(2), 0.0))
     end = int(np.searchsorted(t, t_end, side="right"))
-    seg = slice(0, max(end, 2))
-    rate = -float(np.polyfit(t[seg], a[seg] * math.log(10), 1)[0])
+    rate = (-float(np.polyfit(t[:end], a[:end] * math.log(10), 1)[0]) if end >= 3
+            and a[end - 1] < a[0] else nan)
     span_first = stays_below(-1.0)
     span_last = t_band - stays_below(lb + 1.0)
     ratio = span_first / span_last if span_last > 0 and np.isfinite(t_band) else nan
-    if rate > 0:
+    if rate > 0 and np.isfinite(rate):
         t_exp = math.log(1.0 / band) / rate
         t_zero = 1.0 / (rate * (1.0 - alpha))
         t_fin = (1.0 - band ** (1.0 - alpha)) * t_zero
     else:
-        t_exp = t_zero = t_fin = math.inf
+        t_exp = t_zero = t_fin = math.inf if np.isfinite(rate) else nan
     return DecayFit(y0, rate, t_band, t_exp, t_fin, t_zero, float(ratio),
                     float(np.min(y) / y0), float(10.0 ** residual), alpha, band)
 
@@ -798,8 +799,8 @@ def finite_time_verdict(fit: DecayFit, ratio: float = 2.0) -> tuple[str, str]:
     if not np.isfinite(fit.y0) or fit.y0 <= 0:
         return "not decidable", "no initial value to decay from"
     if math.isinf(fit.t_band):
-        return ("does not hold", f"|y| never stays below {fit.band:g}·|y0| (floor "
-                f"{fit.floor:.2g}·|y0|): no convergence to the band, finite or otherwise")
+        return ("does not hold", f"|y| never stays below {fit.band:g}·|y0| (it keeps "
+                f"{fit.residual:.2g}·|y0| over the last 10 % of the run)")
     if not np.isfinite(fit.rate_ratio):
         return "not decidable", "the first or last decade is not resolved by the samples"
     if fit.rate_ratio >= ratio:
