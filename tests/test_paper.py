@@ -22,18 +22,18 @@ FIGS = ("fig2", "fig3", "fig4", "fig5", "fig6", "trajectory3d")
 @pytest.fixture(scope="module")
 def quick_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper") / "paper-out"
-    r = CliRunner().invoke(cli, ["paper", "--quick", "--out", str(out)])
+    r = CliRunner().invoke(cli, ["paper", "--quick", "--theory", "--out", str(out)])
     assert r.exit_code == 0, r.output
     return out, r.output
 
 
 def test_quick_run_writes_every_file(quick_out):
     out, _ = quick_out
-    for name in ("claims.md", "report.html", "metrics.csv"):
+    for name in ("claims.md", "report.html", "metrics.csv", "theory.md", "theory.csv"):
         assert (out / name).stat().st_size > 0
     for v in paper.VARIANTS:
         d = out / v
-        for f in FIGS:
+        for f in (*FIGS, "fig8"):
             for ext in ("png", "svg"):
                 assert (d / f"{f}.{ext}").stat().st_size > 1000, (d, f, ext)
         for name in ("metrics.csv", "metrics.md"):

@@ -266,3 +266,32 @@ def test_exact_estimates_give_exponential_decay_at_two_eta():
         assert f.rate_ratio == pytest.approx(1.0, abs=0.1)
         assert finite_time_verdict(f)[0] == "does not hold"
     assert np.all(run.L <= run.envelope() * (1 + 1e-6))
+
+
+# --- the study outputs ------------------------------------------------------------------------
+
+
+def test_write_theory_outputs(tmp_path):
+    """Fig. 8, theory.md and theory.csv from short runs of the three variants."""
+    import pandas as pd
+
+    from quadsmc.paper import PROPOSED, _with_controller, study_scenarios
+    from quadsmc.report.claims import VERDICTS
+    from quadsmc.report.theory_report import FINITE_TIME_CLAIM, write_theory
+    from quadsmc.simulate import simulate_scenarios
+
+    scs = [_with_controller(sc, PROPOSED, {}) for sc in study_scenarios(0.3)]
+    for sc, r in zip(scs, simulate_scenarios(scs)):
+        r.save(tmp_path / sc.name / f"{PROPOSED}.h5")
+    files, claims = write_theory(tmp_path, [sc.name for sc in scs])
+    assert {c.variant for c in claims} == {sc.name for sc in scs}
+    assert all(c.verdict in VERDICTS and c.claim == "finite-time" for c in claims)
+    for sc in scs:
+        assert (tmp_path / sc.name / "fig8.png").stat().st_size > 1000
+    text = (tmp_path / "theory.md").read_text()
+    assert FINITE_TIME_CLAIM in text and "## Theorem 2" in text and "## Theorem 3" in text
+    table = pd.read_csv(tmp_path / "theory.csv")
+    a = table[(table.quantity == "a (corrected)") & (table.theorem == "2")]["value"].astype(float)
+    assert np.allclose(a, 1.5e-6)
+    held = table[table.quantity == "printed bound holds at t = 0"]["value"]
+    assert set(held) <= {"yes", "no"} and len(held) == 2 * len(scs)
