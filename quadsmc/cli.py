@@ -195,10 +195,13 @@ def tune(scenario, controller_name, budget, seed, out_file):
                    "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
+@click.option("--ablation", is_flag=True,
+              help="Also fly each NN controller published / networks frozen / nominal "
+                   "feed-forward / oracle truth: ablation.md, ablation.csv (docs/estimation.md).")
 @click.option("--theory", is_flag=True,
               help="Also check Theorems 2 and 3 against the proposed pair's runs: Fig. 8, "
                    "theory.md, theory.csv (docs/theory.md).")
-def paper(out_dir, quick, gains, workers, theory):
+def paper(out_dir, quick, gains, workers, ablation, theory):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -233,6 +236,24 @@ def paper(out_dir, quick, gains, workers, theory):
     for row in summary_rows(study.claims, study.variants):
         t.add_row(*row)
     console.print(t)
+    console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
+                  f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
+                  f"in {time.perf_counter() - t0:.1f} s")
+    if ablation:
+        from .ablation import run_ablation, write_ablation
+
+        with _progress("ablation") as bar:
+            task = bar.add_task("ablation", total=None)
+            res = run_ablation(duration=study.duration, gains=gains,
+                               progress=lambda k, n: bar.update(task, completed=k, total=n))
+        write_ablation(res, out_dir)
+        t = Table(title="claim: the neural estimator improves tracking")
+        for c in ("law", "scenario", "verdict", "reason"):
+            t.add_column(c)
+        for c in res.claims:
+            t.add_row(c.claim.split("(")[-1].rstrip(")"), c.variant, c.verdict, c.reason)
+        console.print(t)
+        console.print(f"wrote {out_dir}/ablation.md, ablation.csv")
     if theory:
         from .paper import PROPOSED, provenance
         from .report.theory_report import write_theory
@@ -243,10 +264,8 @@ def paper(out_dir, quick, gains, workers, theory):
         _, tclaims = write_theory(out_dir, study.variants, header=header)
         for c in tclaims:
             console.print(f"finite-time convergence, {c.variant}: {c.verdict}")
-    console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv"
-                  + (", theory.md, theory.csv" if theory else "") + " and per variant "
-                  f"fig2-fig6{', fig8' if theory else ''}, trajectory3d, metrics.csv, metrics.md, "
-                  f"<pairing>.h5 in {time.perf_counter() - t0:.1f} s")
+        console.print(f"wrote {out_dir}/theory.md, theory.csv and per variant fig8")
+
 
 @cli.command()
 @click.argument("scenario")
