@@ -19,8 +19,8 @@ import math
 import numpy as np
 import pytest
 
-from quadsmc.controllers import NNBFTSMC, NNFISMC, Cascade, RBFNetwork
-from quadsmc.plant import rotor_spin, subsystem_terms, unmix
+from quadsmc.ablation import ablation_controller
+from quadsmc.controllers import RBFNetwork
 from quadsmc.scenario import load_scenario, scenario_from_dict
 from quadsmc.simulate import simulate
 from quadsmc.theory import (TruthMissing, analyse_result, comparison_envelope, decay_fit,
@@ -223,25 +223,10 @@ def test_decay_fit_bad_options(kw):
 # --- exact estimates: ε = 0 ---------------------------------------------------------------
 
 
-class _OracleFISMC(NNFISMC):
-    """NN-FISMC handed the true F (disturbance included) and g: estimation error ε ≈ 0."""
-
-    def __init__(self, params, dt, *, true_params, disturbance, **gains):
-        self.true_params, self.disturbance = true_params, disturbance
-        super().__init__(params, dt, **gains)
-
-    def _estimates(self, t, x, sl, state):
-        w = np.sqrt(np.maximum(unmix(state.u_prev, self.true_params), 0.0))
-        F, g, _ = subsystem_terms(x, self.true_params, rotor_spin(w))
-        d = self.disturbance.evaluate(np.array([t + 0.5 * self.dt]), x.shape[0])[0]
-        return (F + d[:, 2:6])[:, sl], g[:, sl]
-
-
 def test_exact_estimates_give_exponential_decay_at_two_eta():
+    """The oracle of the ablation (issue 12) hands NN-FISMC the truth: ε = 0 on z and ψ."""
     sc = short(duration=0.4)
-    nominal, true = sc.nominal_params(), sc.true_params()
-    att = _OracleFISMC(nominal, 1e-3, true_params=true, disturbance=sc.disturbance.disturbance())
-    r = simulate(sc, Cascade(NNBFTSMC(nominal, 1e-3), att, tilt_max=float(np.deg2rad(45))))
+    r = simulate(sc, ablation_controller("nn-fismc", "oracle", sc))
     T2 = analyse_result(r).theorem2
     assert T2.mode == "given"
     assert np.all(T2.L <= T2.envelope() * (1 + 1e-6))
@@ -266,6 +251,27 @@ def test_exact_estimates_give_exponential_decay_at_two_eta():
         assert f.rate_ratio == pytest.approx(1.0, abs=0.1)
         assert finite_time_verdict(f)[0] == "does not hold"
     assert np.all(run.L <= run.envelope() * (1 + 1e-6))
+
+
+def test_exact_disturbance_estimate_leaves_only_the_cascade_coupling():
+    """NN-BFTSMC with D̂ = D (the ablation's oracle): ε_D ≈ 0, so b2 ≈ 0, and what drives L3
+    is the term Theorem 3 leaves out — the attitude loop's lag behind the commanded tilt. The
+    identity (45) matches the finite difference only with that term."""
+    sc = short(duration=4.0)
+    r = simulate(sc, ablation_controller("nn-bftsmc", "oracle", sc))
+    T3 = analyse_result(r).theorem3
+    assert T3.mode == "given" and T3.b_sup[0] < 1e-5
+    ok = ~T3.broken[0, :-1]                      # steps the tilt limit left alone
+    assert ok.sum() > 100                        # (measured: tilt-limited 95 % of 4 s)
+    scale = np.median(np.abs(T3.rate_fd[0, ok]))
+    dev = np.median(np.abs(T3.rate_fd[0] - T3.rate_identity[0])[ok]) / scale
+    dev_paper = np.median(np.abs(T3.rate_fd[0] - T3.rate_identity[0]
+                                 + T3.rate_extra["coupling"][0])[ok]) / scale
+    assert dev < 0.05 and dev_paper > 10 * dev   # measured 0.036 and 1.16
+    # with ε_D = 0 and L3(0) = 0 (the shaped reference starts at the vehicle), Theorem 3
+    # alone predicts L3 ≡ 0; the run's L3 grows: the bound fails for the cascade
+    assert T3.L0[0] == 0.0 and T3.L[0].max() > 1e-3
+    assert np.mean(T3.L[0] <= T3.envelope()[0] * (1 + 1e-9)) < 0.5
 
 
 # --- the study outputs ------------------------------------------------------------------------
