@@ -284,7 +284,7 @@ class IdealFit:
     cond: np.ndarray
 
 
-def fit_ideal_weights(zeta, target, rcond: float = 1e-6) -> IdealFit:
+def fit_ideal_weights(zeta, target, rcond: float = 1e-3) -> IdealFit:
     """Ideal weights as the least-squares fit of a logged truth on the RBF layer (SPEC §5, (14)).
 
     The proofs need one constant weight vector per channel with a bounded residual; any
@@ -299,7 +299,10 @@ def fit_ideal_weights(zeta, target, rcond: float = 1e-6) -> IdealFit:
     target : ndarray, shape (B, N, n)
         What the network should represent (F, g − ĝ0 or D of SPEC §14.3).
     rcond : float
-        Relative cut-off of small singular values.
+        Relative cut-off of small singular values (default 10⁻³). The paper's inputs give a
+        poorly conditioned ζ (cond. 10³–10⁷: the errors stay near one centre); the directions
+        below the cut-off lower the residual by under 1 % on the paper study but multiply
+        ‖V‖ by ~100, and with it μ‖V‖²/2 and the ½Ṽᵀξ⁻¹Ṽ term (``docs/theory.md``).
 
     Returns
     -------
@@ -490,7 +493,7 @@ def _check_same(name, arr, shape):
 
 
 def theorem2_run(t, *, S, e, de, u, F, g, g0, F_hat, g_hat, net, eta, xi1, xi2, mu, dt,
-                 V0=0.0, W0=0.0, rcond: float = 1e-6, tol: float = 1e-6) -> LyapunovRun:
+                 V0=0.0, W0=0.0, rcond: float = 1e-3, tol: float = 1e-6) -> LyapunovRun:
     """L1 of (27) along a run of NN-FISMC (SPEC §7), with a1, b1(t) and the identity (29).
 
     The ideal weights are the least-squares fits of F on ζ(X) (V) and of g − ĝ0 on ζ(X) (W),
@@ -576,7 +579,7 @@ def theorem2_run(t, *, S, e, de, u, F, g, g0, F_hat, g_hat, net, eta, xi1, xi2, 
 
 
 def theorem3_run(t, *, rho, drho, S, Phi, D, d_hat, net, c, h, K, xi3, mu, dt, W0=0.0,
-                 limited=None, coupling=None, rcond: float = 1e-6,
+                 limited=None, coupling=None, rcond: float = 1e-3,
                  tol: float = 1e-6) -> LyapunovRun:
     """L3 of (41) along a run of NN-BFTSMC (SPEC §8), with a2, b2(t) and the identity (45).
 

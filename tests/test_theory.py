@@ -290,12 +290,14 @@ def test_write_theory_outputs(tmp_path):
     for sc, r in zip(scs, simulate_scenarios(scs)):
         r.save(tmp_path / sc.name / f"{PROPOSED}.h5")
     files, claims = write_theory(tmp_path, [sc.name for sc in scs])
-    assert {c.variant for c in claims} == {sc.name for sc in scs}
+    names = [sc.name for sc in scs]
+    assert {c.variant for c in claims} == {*names, *(f"{n} (ε = 0)" for n in names)}
     assert all(c.verdict in VERDICTS and c.claim == "finite-time" for c in claims)
     for sc in scs:
         assert (tmp_path / sc.name / "fig8.png").stat().st_size > 1000
     text = (tmp_path / "theory.md").read_text()
     assert FINITE_TIME_CLAIM in text and "## Theorem 2" in text and "## Theorem 3" in text
+    assert "With exact estimates (ε = 0)" in text
     table = pd.read_csv(tmp_path / "theory.csv")
     a = table[(table.quantity == "a (corrected)") & (table.theorem == "2")]["value"].astype(float)
     assert np.allclose(a, 1.5e-6)

@@ -26,8 +26,8 @@ import numpy as np
 
 from .claims import FAILS, HOLDS, UNDECIDED, ClaimResult
 
-__all__ = ["FINITE_TIME_CLAIM", "theory_table", "decay_table",
-           "finite_time_claim", "fig8", "write_theory"]
+__all__ = ["FINITE_TIME_CLAIM", "ORACLE_RUNS", "theory_table", "decay_table",
+           "oracle_decays", "finite_time_claim", "fig8", "write_theory"]
 
 #: The claim row's text.
 FINITE_TIME_CLAIM = ("finite-time convergence: S (attitude/altitude and position surfaces) and "
@@ -91,6 +91,7 @@ def _rows_of(run):
         ("corrected bound holds over the run", "yes" if np.nanmax(L) <= bound.corrected[0]
          * (1 + 1e-9) else "no"),
         ("implied bound on ‖S‖ = √(2 max(L(0), b/a))", math.sqrt(2 * float(bound.corrected[0]))),
+        ("max ‖S‖ over the run", math.sqrt(2 * float(np.nanmax(run.parts["S"][0])))),
         ("envelope holds: share of time L ≤ envelope", float(np.mean(L <= env * (1 + 1e-9)))),
         ("largest L/envelope − 1", float(np.nanmax(L / env) - 1.0)),
         ("L̇ ≤ −aL + b(t) violated: share of steps", float(np.mean(exc > 0))),
@@ -124,14 +125,18 @@ def _fit_start(t, y):
     return float(t[k])
 
 
-def decay_table(result, *, band: float = 1e-3, alpha: float = 0.6, ratio: float = 2.0):
-    """Decay fits of S and ρ per channel of one run: ``[(signal, DecayFit, verdict, reason)]``."""
+def decay_table(result, *, band: float = 1e-3, alpha: float = 0.6, ratio: float = 2.0,
+                signals=None):
+    """Decay fits of S and ρ per channel of one run: ``[(signal, DecayFit, verdict, reason)]``.
+
+    ``signals``: the names to fit (default all of ``S_z … rho_y`` that the run logged).
+    """
     from ..theory import decay_fit, finite_time_verdict
 
     t = result.t[:-1]
     out = []
     for name, sig, i in _SIGNALS:
-        if sig not in result.signals:
+        if sig not in result.signals or (signals is not None and name not in signals):
             continue
         y = result.signals[sig][0, :, i]
         f = decay_fit(t, y, band=band, alpha=alpha, t_start=_fit_start(t, y))
@@ -160,6 +165,31 @@ def finite_time_claim(decays, variant: str, ratio: float = 2.0) -> ClaimResult:
                        FINITE_TIME_RULE.format(ratio=ratio))
 
 
+#: The exact-estimate runs of :func:`oracle_decays`: the oracle of issue 12's ablation
+#: (:func:`quadsmc.ablation.ablation_controller`) → the signals it isolates.
+ORACLE_RUNS = {"nn-fismc": ("S_z", "S_phi", "S_theta", "S_psi"),
+               "nn-bftsmc": ("S_x", "S_y", "rho_x", "rho_y")}
+
+
+def oracle_decays(scenario) -> tuple[list, dict]:
+    """Decay fits with exact estimates (ε = 0): each NN law handed the truth, partner published.
+
+    Returns ``(decays, tilt_limited)``: the rows of :func:`decay_table` for the attitude
+    surfaces (NN-FISMC oracle) and the position signals (NN-BFTSMC oracle), and the share of
+    tilt-limited steps of each run (where the position law is not applied as designed).
+    """
+    from ..ablation import ablation_controller
+    from ..simulate import simulate
+
+    decays, limited = [], {}
+    keep = ("att.S", "pos.S", "pos.e", "tilt_limited", "att_ref")
+    for law, names in ORACLE_RUNS.items():
+        res = simulate(scenario, ablation_controller(law, "oracle", scenario), log_signals=keep)
+        decays += decay_table(res, signals=names)
+        limited[law] = float(np.mean(res.signals["tilt_limited"]))
+    return decays, limited
+
+
 def fig8(result, analysis, decays, variant: str, out_dir) -> list[Path]:
     """Fig. 8 of one variant: L1 and L3 against their bounds, and the decay of S and ρ."""
     from .paper_figures import _finish, _thin, _title
@@ -175,12 +205,12 @@ def fig8(result, analysis, decays, variant: str, out_dir) -> list[Path]:
             continue
         t = run.t
         b = run.bound()
-        ax.semilogy(*_thin(t, run.L[0]), color="k", lw=1.4, label="L along the run")
+        ax.semilogy(*_thin(t, run.L[0]), color="k", lw=1.6, label="L along the run", zorder=5)
         for key, style in (("S", "--"), ("rho", ":")):
             if key in run.parts:
                 ax.semilogy(*_thin(t, run.parts[key][0]), color="k", ls=style, lw=0.8,
                             label=f"its ½‖{'S' if key == 'S' else 'ρ'}‖² term")
-        ax.semilogy(*_thin(t, run.envelope()[0]), color="#1f77b4", lw=1.0,
+        ax.semilogy(*_thin(t, run.envelope()[0]), color="#1f77b4", lw=1.0, ls="-.",
                     label="envelope e^{−at}L(0) + ∫e^{−a(t−s)}b(s)ds")
         ax.axhline(float(b.corrected[0]), color="#2ca02c", lw=1.0,
                    label="corrected bound max(L(0), b/a)")
@@ -197,13 +227,13 @@ def fig8(result, analysis, decays, variant: str, out_dir) -> list[Path]:
     for name, f, verdict, _ in decays:
         sig, i = next((s, i) for n, s, i in _SIGNALS if n == name)
         y = np.abs(result.signals[sig][0, :, i])
-        k0 = int(np.nanargmax(y))
-        yy = np.maximum(y[k0:] / y[k0], 1e-12)
-        ax.semilogy(*_thin(t[k0:], yy), lw=0.8, label=f"|{name}| ({f.rate:.3g}/s)")
+        yy = np.maximum(y / np.nanmax(y), 1e-12)
+        ax.semilogy(*_thin(t, yy), lw=0.7, label=f"|{name}| ({_fmt(f.rate)}/s)")
     band = decays[0][1].band if decays else 1e-3
     ax.axhline(band, color="k", ls="--", lw=0.8, label=f"band {band:g}")
     ax.set_ylim(1e-7, 2.0)
-    ax.set_title("|S|, |ρ| from their peaks, normalised (finite time, measured)", fontsize=10)
+    ax.set_title("|S|, |ρ| over their peaks (finite time, measured; fitted decay rate from the "
+                 "peak in brackets)", fontsize=10)
     ax.set_xlabel("t [s]")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, ncol=3, loc="lower left")
@@ -212,7 +242,7 @@ def fig8(result, analysis, decays, variant: str, out_dir) -> list[Path]:
     return _finish(fig, Path(out_dir) / "fig8")
 
 
-def _markdown(analyses, decays, claims, header: str) -> str:
+def _markdown(analyses, decays, claims, header: str, oracle=None) -> str:
     from ..theory import FINITE_TIME_RULE
 
     variants = list(analyses)
@@ -240,29 +270,46 @@ def _markdown(analyses, decays, claims, header: str) -> str:
               "rate and the finite-time law ẏ = −λ|y0|^(1−α) sig(y)^α (same initial rate, "
               "α = 0.6) would take, the ratio of the mean decay rates of the last and the first "
               "decade, and the level kept over the last 10 % of the run.", ""]
+    def decay_rows(rows):
+        out = ["| signal | peak | rate [1/s] | band at [s] | exponential [s] "
+               "| finite-time band / zero [s] | rate ratio | residual | verdict |",
+               "|---|---|---|---|---|---|---|---|---|"]
+        for name, f, verdict, _ in rows:
+            out.append(f"| {name} | {_fmt(f.y0)} | {_fmt(f.rate)} | {_fmt(f.t_band)} | "
+                       f"{_fmt(f.t_band_exponential)} | {_fmt(f.t_band_finite)} / "
+                       f"{_fmt(f.t_zero_finite)} | {_fmt(f.rate_ratio)} | {_fmt(f.residual)} "
+                       f"| {verdict} |")
+        return out + [""]
+
     for v in variants:
-        lines += [f"### {v}", "", "| signal | peak | rate [1/s] | band at [s] | exponential [s] "
-                  "| finite-time band / zero [s] | rate ratio | residual | verdict |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        for name, f, verdict, _ in decays[v]:
-            lines.append(f"| {name} | {_fmt(f.y0)} | {_fmt(f.rate)} | {_fmt(f.t_band)} | "
-                         f"{_fmt(f.t_band_exponential)} | {_fmt(f.t_band_finite)} / "
-                         f"{_fmt(f.t_zero_finite)} | {_fmt(f.rate_ratio)} | {_fmt(f.residual)} "
-                         f"| {verdict} |")
-        lines.append("")
+        lines += [f"### {v}", ""] + decay_rows(decays[v])
+    if oracle:
+        lines += ["### With exact estimates (ε = 0)", "",
+                  "The same fits on runs where the law is handed the truth (the oracle of the "
+                  "ablation, `quadsmc.ablation`): NN-FISMC's oracle for the attitude surfaces, "
+                  "NN-BFTSMC's for the position signals, the partner as published. Without "
+                  "estimation error Ṡ = −ηS: what remains is the reaching law itself.", ""]
+        for v in variants:
+            rows, lim = oracle[v]
+            lines += [f"#### {v}", "", "Tilt-limited steps: " + ", ".join(
+                f"{law} oracle {100 * x:.1f} %" for law, x in lim.items()), ""] + decay_rows(rows)
     lines += ["## Claim", "", f"Rule: {FINITE_TIME_RULE.format(ratio=2.0)}; the claim holds in a "
               "variant when it holds for every channel of S and ρ.", "",
-              "| claim | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants),
-              f"| {FINITE_TIME_CLAIM} | " + " | ".join(
-                  next((c.verdict for c in claims if c.variant == v), UNDECIDED) for v in variants)
-              + " |", ""]
+              "| claim | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
+    kinds = [("", FINITE_TIME_CLAIM)] + ([(" (ε = 0)", FINITE_TIME_CLAIM + ", exact estimates")]
+                                         if oracle else [])
+    for suffix, text in kinds:
+        lines.append(f"| {text} | " + " | ".join(
+            next((c.verdict for c in claims if c.variant == v + suffix), UNDECIDED)
+            for v in variants) + " |")
+    lines.append("")
     for c in claims:
         lines.append(f"- {c.variant}: **{c.verdict}** — {c.reason}")
     return "\n".join(lines) + "\n"
 
 
 def write_theory(out_dir, variants, *, pairing: str = "nn-bftsmc+nn-fismc",
-                 header: str = "") -> tuple[list[Path], list[ClaimResult]]:
+                 header: str = "", oracle: bool = True) -> tuple[list[Path], list[ClaimResult]]:
     """Fig. 8 per variant, ``theory.md`` and ``theory.csv`` from a paper study's results.
 
     Parameters
@@ -274,6 +321,9 @@ def write_theory(out_dir, variants, *, pairing: str = "nn-bftsmc+nn-fismc",
         The pairing analysed (the paper's).
     header : str
         Markdown put under the title (provenance).
+    oracle : bool
+        Also fly each variant with exact estimates (:func:`oracle_decays`) and add their decay
+        fits and claim row (variant name suffixed `` (ε = 0)``).
 
     Returns
     -------
@@ -291,13 +341,21 @@ def write_theory(out_dir, variants, *, pairing: str = "nn-bftsmc+nn-fismc",
 
     out_dir = Path(out_dir)
     analyses, decays, claims, files = {}, {}, [], []
+    oracles = {}
     for v in variants:
         res = load_results(out_dir / v / f"{pairing}.h5")
         analyses[v] = analyse_result(res)
         decays[v] = decay_table(res)
         claims.append(finite_time_claim(decays[v], v))
         files += fig8(res, analyses[v], decays[v], v, out_dir / v)
-    text = _markdown(analyses, decays, claims, header)
+    if oracle:
+        from ..scenario import scenario_from_dict
+
+        for v in variants:
+            res = load_results(out_dir / v / f"{pairing}.h5")
+            oracles[v] = oracle_decays(scenario_from_dict(res.meta["scenario"]))
+            claims.append(finite_time_claim(oracles[v][0], v + " (ε = 0)"))
+    text = _markdown(analyses, decays, claims, header, oracles)
     files.append(atomic_write(out_dir / "theory.md", lambda p: Path(p).write_text(text)))
     table = pd.DataFrame(theory_table(analyses))
     dec = pd.DataFrame([{"variant": v, "theorem": "finite-time", "quantity": f"{n}: {k}",
