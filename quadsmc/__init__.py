@@ -38,6 +38,7 @@ from .paper import run_study
 from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
 from . import metrics
+from . import theory
 
 __all__ = [
     *_vehicles_all,
@@ -47,6 +48,6 @@ __all__ = [
     "AttitudeController", "PositionController", "VehicleController", "Cascade",
     "ControllerState", "Track", "make_controller", "register", "registered",
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
-    "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
+    "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics", "theory",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
 ]

@@ -808,8 +808,8 @@ def finite_time_verdict(fit: DecayFit, ratio: float = 2.0) -> tuple[str, str]:
         return "not decidable", "the first or last decade is not resolved by the samples"
     if fit.rate_ratio >= ratio:
         return "holds", f"log-decay steepens {fit.rate_ratio:.3g}× (≥ {ratio:g})"
-    return ("does not hold", f"log-decay rate ratio {fit.rate_ratio:.3g} < {ratio:g}: "
-            f"exponential at {fit.rate:.3g}/s, band at {fit.t_band:.3g} s")
+    return ("does not hold", f"the log-decay does not steepen (rate ratio {fit.rate_ratio:.3g} "
+            f"< {ratio:g}; fitted rate {fit.rate:.3g}/s, band at {fit.t_band:.3g} s)")
 
 
 # --- from a SimResult -------------------------------------------------------------------
