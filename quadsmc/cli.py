@@ -259,12 +259,33 @@ def paper(out_dir, quick, gains, workers, ablation, theory):
         from .report.theory_report import write_theory
 
         if PROPOSED in study.unavailable:
-            raise click.UsageError(f"--theory: {PROPOSED} {study.unavailable[PROPOSED]}")
+            raise UsageFailure(f"--theory: {PROPOSED} {study.unavailable[PROPOSED]}")
         header = "\n".join(f"- {k}: {v}" for k, v in provenance(study).items())
         _, tclaims = write_theory(out_dir, study.variants, header=header)
         for c in tclaims:
             console.print(f"finite-time convergence, {c.variant}: {c.verdict}")
         console.print(f"wrote {out_dir}/theory.md, theory.csv and per variant fig8")
+
+
+@cli.command()
+@click.argument("results", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output folder (default: the results file's folder).")
+@click.option("--oracle", is_flag=True,
+              help="Also fly the scenario with exact estimates (the ablation's oracles).")
+def theory(results, out_dir, oracle):
+    """Check Theorems 2 and 3 on RESULTS (an nn-bftsmc+nn-fismc results file): fig8, theory.md."""
+    from .report.theory_report import write_run_theory
+
+    out_dir = out_dir or results.parent
+    with user_input(f"{results}: "):
+        try:
+            files, claims = write_run_theory(results, out_dir, oracle=oracle)
+        except OSError as exc:
+            raise ValueError(f"cannot read ({exc}); expected a quadsmc results file") from None
+    for c in claims:
+        click.echo(f"finite-time convergence, {c.variant}: {c.verdict}")
+    click.echo("wrote " + ", ".join(str(f) for f in files))
 
 
 @cli.command()

@@ -828,6 +828,14 @@ class RunTheory:
     notes: tuple
 
 
+def _truncate(result, k: int):
+    """The first ``k`` control steps of a result (arrays sliced, nothing copied)."""
+    return dataclasses.replace(
+        result, t=result.t[:k + 1], x=result.x[:, :k + 1], u=result.u[:, :k],
+        u_cmd=result.u_cmd[:, :k], signals={n: v[:, :k] for n, v in result.signals.items()},
+        infeasible=result.infeasible[:, :k], saturated=result.saturated[:, :k])
+
+
 def analyse_result(result) -> RunTheory:
     """Theorems 2 and 3 along the run of a :class:`~quadsmc.SimResult` of ``nn-bftsmc+nn-fismc``.
 
@@ -847,12 +855,21 @@ def analyse_result(result) -> RunTheory:
     from .plant import quad_rhs, subsystem_terms
     from .vehicles import QuadParams
 
+    notes = []
+    dt = float(result.t[1] - result.t[0])
+    if np.any(result.diverged):
+        # A diverged member is frozen and its signals stop meaning anything: the whole batch
+        # is analysed up to the first divergence.
+        k = int(np.floor(np.nanmin(result.diverged_at) / dt))
+        if k < 2:
+            raise ValueError(f"run of {result.controller!r}: diverged at "
+                             f"t = {np.nanmin(result.diverged_at):.3g} s; nothing to analyse")
+        notes.append(f"analysed up to the first divergence, t = {k * dt:.3g} s")
+        result = _truncate(result, k)
     sig = result.signals
     cfg = result.meta.get("controller", {})
     if cfg.get("kind") != "vehicle" or "attitude" not in cfg:
         raise ValueError(f"controller {result.controller!r}: expected a position+attitude cascade")
-    notes = []
-    dt = float(result.t[1] - result.t[0])
     t = result.t[:-1]
     att, pos = cfg["attitude"], cfg["position"]
     nominal = QuadParams(**result.meta["nominal_params"])

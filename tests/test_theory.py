@@ -303,3 +303,39 @@ def test_write_theory_outputs(tmp_path):
     assert np.allclose(a, 1.5e-6)
     held = table[table.quantity == "printed bound holds at t = 0"]["value"]
     assert set(held) <= {"yes", "no"} and len(held) == 2 * len(scs)
+
+
+def test_cli_theory_on_a_results_file(tmp_path):
+    from click.testing import CliRunner
+
+    from quadsmc.cli import cli
+
+    r = simulate(short(duration=0.2))
+    path = r.save(tmp_path / "run" / "results.h5")
+    out = CliRunner().invoke(cli, ["theory", str(path), "--out", str(tmp_path / "th")])
+    assert out.exit_code == 0, out.output
+    assert "finite-time convergence, paper-shaped:" in out.output
+    for name in ("theory.md", "theory.csv", "fig8.png", "fig8.svg"):
+        assert (tmp_path / "th" / name).stat().st_size > 0
+    bad = tmp_path / "bad.h5"
+    bad.write_text("not hdf5")
+    out = CliRunner().invoke(cli, ["theory", str(bad)])
+    assert out.exit_code == 2 and "expected a quadsmc results file" in out.output
+    assert "Traceback" not in out.output
+
+
+def test_diverged_run_is_analysed_up_to_the_divergence():
+    import dataclasses
+
+    r = simulate(short(duration=0.2))
+    k = 120
+    cut = dataclasses.replace(r, diverged=np.array([True]), diverged_at=np.array([k * 1e-3]),
+                              signals={n: np.where(np.arange(v.shape[1])[(None, slice(None))
+                                                   + (None,) * (v.ndim - 2)] >= k, np.nan, v)
+                                       for n, v in r.signals.items()})
+    th = analyse_result(cut)
+    assert th.theorem2.t.size == k and np.all(np.isfinite(th.theorem2.L))
+    assert any("divergence" in n for n in th.notes)
+    early = dataclasses.replace(cut, diverged_at=np.array([1e-3]))
+    with pytest.raises(ValueError, match="diverged"):
+        analyse_result(early)

@@ -11,6 +11,8 @@
 - ``DIR/theory.md`` and ``DIR/theory.csv``: the constants, bounds and checks per variant and
   theorem, the decay fits per channel, and the claim row with its rule.
 
+:func:`write_run_theory` does the same for one results file (``quadsmc theory RESULTS.h5``).
+
 Examples
 --------
 >>> FINITE_TIME_CLAIM.split(":")[0]
@@ -27,7 +29,7 @@ import numpy as np
 from .claims import FAILS, HOLDS, UNDECIDED, ClaimResult
 
 __all__ = ["FINITE_TIME_CLAIM", "ORACLE_RUNS", "theory_table", "decay_table",
-           "oracle_decays", "finite_time_claim", "fig8", "write_theory"]
+           "oracle_decays", "finite_time_claim", "fig8", "write_theory", "write_run_theory"]
 
 #: The claim row's text.
 FINITE_TIME_CLAIM = ("finite-time convergence: S (attitude/altitude and position surfaces) and "
@@ -242,16 +244,20 @@ def fig8(result, analysis, decays, variant: str, out_dir) -> list[Path]:
     return _finish(fig, Path(out_dir) / "fig8")
 
 
-def _markdown(analyses, decays, claims, header: str, oracle=None) -> str:
+def _markdown(analyses, decays, claims, header: str, oracle=None,
+              pairing: str = "nn-bftsmc+nn-fismc") -> str:
     from ..theory import FINITE_TIME_RULE
 
     variants = list(analyses)
     lines = ["# Theorems 2 and 3 checked against the runs (issue 17)", ""]
     if header:
         lines += [header, ""]
-    lines += ["Computed by `quadsmc/theory.py` from each variant's `nn-bftsmc+nn-fismc.h5` "
+    lines += [f"Computed by `quadsmc/theory.py` from the runs of `{pairing}` "
               "(docs/theory.md explains every row). Ideal weights: least squares of the logged "
               "truth (SPEC §14.3) on the controller's RBF layer over the whole run.", ""]
+    notes = [f"- {v}: {n}" for v, th in analyses.items() for n in th.notes]
+    if notes:
+        lines += ["Notes:", "", *notes, ""]
     rows = theory_table(analyses)
     for th in ("2", "3"):
         names = list(dict.fromkeys(r["quantity"] for r in rows if r["theorem"] == th))
@@ -334,35 +340,60 @@ def write_theory(out_dir, variants, *, pairing: str = "nn-bftsmc+nn-fismc",
     quadsmc.theory.TruthMissing
         If a results file carries no truth signals.
     """
+    out_dir = Path(out_dir)
+    runs = {v: (out_dir / v / f"{pairing}.h5", out_dir / v) for v in variants}
+    return _write(runs, out_dir, header, oracle, pairing)
+
+
+def write_run_theory(path, out_dir, *, oracle: bool = False) -> tuple[list[Path], list[ClaimResult]]:
+    """``fig8``, ``theory.md`` and ``theory.csv`` in ``out_dir`` for one results file.
+
+    For a user's own run of ``nn-bftsmc+nn-fismc`` (``quadsmc theory RESULTS.h5``), labelled by
+    its scenario's name.
+
+    Raises
+    ------
+    ValueError
+        Not a results file, not a cascade, or no logged truth (:class:`~quadsmc.theory.TruthMissing`).
+    """
+    from ..results import load_results
+
+    path = Path(path)
+    res = load_results(path)
+    label = res.meta.get("scenario", {}).get("name", path.stem)
+    return _write({label: (path, Path(out_dir))}, Path(out_dir), f"- results: `{path}`", oracle,
+                  res.controller, loaded={label: res})
+
+
+_DECAY_FIELDS = ("y0", "rate", "t_band", "t_band_exponential", "t_band_finite", "t_zero_finite",
+                 "rate_ratio", "residual")
+
+
+def _write(runs, out_dir, header, oracle, pairing, loaded=None):
+    """Analyse ``{label: (results path, figure folder)}`` and write the outputs into ``out_dir``."""
     import pandas as pd
 
     from ..results import atomic_write, load_results
+    from ..scenario import scenario_from_dict
     from ..theory import analyse_result
 
-    out_dir = Path(out_dir)
-    analyses, decays, claims, files = {}, {}, [], []
-    oracles = {}
-    for v in variants:
-        res = load_results(out_dir / v / f"{pairing}.h5")
+    analyses, decays, claims, files, oracles = {}, {}, [], [], {}
+    for v, (path, fig_dir) in runs.items():
+        res = (loaded or {}).get(v) or load_results(path)
         analyses[v] = analyse_result(res)
         decays[v] = decay_table(res)
         claims.append(finite_time_claim(decays[v], v))
-        files += fig8(res, analyses[v], decays[v], v, out_dir / v)
-    if oracle:
-        from ..scenario import scenario_from_dict
-
-        for v in variants:
-            res = load_results(out_dir / v / f"{pairing}.h5")
+        files += fig8(res, analyses[v], decays[v], v, fig_dir)
+        if oracle:
             oracles[v] = oracle_decays(scenario_from_dict(res.meta["scenario"]))
             claims.append(finite_time_claim(oracles[v][0], v + " (ε = 0)"))
-    text = _markdown(analyses, decays, claims, header, oracles)
+    text = _markdown(analyses, decays, claims, header, oracles, pairing)
     files.append(atomic_write(out_dir / "theory.md", lambda p: Path(p).write_text(text)))
-    table = pd.DataFrame(theory_table(analyses))
+    every = {**decays, **{f"{v} (ε = 0)": rows for v, (rows, _) in oracles.items()}}
     dec = pd.DataFrame([{"variant": v, "theorem": "finite-time", "quantity": f"{n}: {k}",
-                         "value": getattr(f, k)} for v in variants for n, f, _, _ in decays[v]
-                        for k in ("y0", "rate", "t_band", "t_band_exponential", "t_band_finite",
-                                  "t_zero_finite", "rate_ratio", "residual")])
-    both = pd.concat([table, dec], ignore_index=True)
+                         "value": getattr(f, k)} for v, rows in every.items()
+                        for n, f, _, _ in rows for k in _DECAY_FIELDS])
+    both = pd.concat([pd.DataFrame(theory_table(analyses)), dec], ignore_index=True)
     both["value"] = both["value"].map(lambda x: x if isinstance(x, str) else float(x))
     files.append(atomic_write(out_dir / "theory.csv", lambda p: both.to_csv(p, index=False)))
     return files, claims
