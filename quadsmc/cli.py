@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from . import __version__
+from ._version import __version__
 
 __all__ = ["main", "cli"]
 
@@ -107,10 +107,11 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
             res = run(sc, ctrl, batch=batch, params=params, progress=report)
     res.save(out_dir / "results.h5")
     table = res.metrics()
+    from .report.figures import plot_run
     from .results import atomic_write
 
     atomic_write(out_dir / "metrics.csv", lambda p: table.to_csv(p, index=False))
-    res.plot(out_dir / "run", member=0)
+    plot_run(res, out_dir / "run", member=0)
     console = Console()
     console.print(f"[bold]{sc.name}[/] / {ctrl.name}: {res.message}")
     _print_summary(console, table)
@@ -190,9 +191,11 @@ def tune(scenario, controller_name, budget, seed, out_file):
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("paper-out"), show_default=True, help="Output folder.")
 @click.option("--quick", is_flag=True, help="4 s runs instead of the paper's 20 s (for CI).")
-@click.option("--gains", type=click.Choice(["paper", "tuned"]), default="paper", show_default=True,
+@click.option("--gains", type=click.Choice(["paper", "tuned", "learning"]), default="paper",
+              show_default=True,
               help="paper: the controllers' defaults (the paper's gains for NN-FISMC and "
-                   "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
+                   "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml; learning: "
+                   "paper, with NN-FISMC's adaptation rates of quadsmc/gains/learning.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
 @click.option("--ablation", is_flag=True,
@@ -208,7 +211,8 @@ def paper(out_dir, quick, gains, workers, ablation, theory):
     from rich.console import Console
     from rich.table import Table
 
-    from .paper import PAIRINGS, gain_sources, run_study, unavailable_pairings
+    from .paper import gain_sources, run_study, unavailable_pairings
+    from .report.claims import PAIRINGS
     from .report.claims import summary_rows
 
     t0 = time.perf_counter()

@@ -128,7 +128,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     log_signals : bool or tuple of str
         Log the controller's internal signals: all (True), none (False) or only those named
         (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
-        bounds memory for large batches.
+        bounds memory for large batches. With the signals come the estimator truths of
+        SPEC §14.3 (``truth.F``, ``truth.g``, ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``,
+        :mod:`quadsmc.truth`; NaN on a plant that is not the SPEC §2 model), logged when
+        ``True`` or when the tuple names one of them.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params`` and ``disturbance``.
@@ -193,7 +196,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     any_frozen = False
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
     # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
-    log_truth = (log_signals is True) or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+    log_truth = log_signals is True or (wanted is not None
+                                        and not wanted.isdisjoint(TRUTH_SIGNALS))
     P0 = np.ascontiguousarray(ctrl.params.packed[:1])
 
     def log(k, sig):
@@ -297,7 +301,7 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
     ValueError
         If the scenarios' grids, nominal vehicles or actuators differ.
     """
-    from .vehicles import apply_uncertainty
+    from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty
 
     first = scenarios[0]
     for sc in scenarios[1:]:
@@ -316,7 +320,7 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
     members = [sc.true_params(1, np.random.default_rng(sc.simulation.seed)) for sc in scenarios]
     factors = {k: np.array([float(np.asarray(getattr(p, k)).ravel()[0]) / getattr(nominal, k)
                             if getattr(nominal, k) else 1.0 for p in members])
-               for k in ("m", "Ix", "Iy", "Iz", "Jr", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi")}
+               for k in UNCERTAIN_FIELDS}
     params = apply_uncertainty(nominal, factors)
     dist = DisturbanceSet(tuple(sc.disturbance.disturbance() for sc in scenarios))
     x0 = np.array([sc.initial.state for sc in scenarios])

@@ -22,16 +22,17 @@ into a vehicle controller; the pairing is named ``POSITION+ATTITUDE``.
 All arrays carry a leading batch axis ``B``. ``step`` advances ``state`` in place and returns
 it (copy it first to keep a snapshot). Internal signals worth logging go into
 ``state.signals``, a dict of arrays of shape ``(B,)`` or ``(B, k)``, refreshed every step.
+A controller that estimates a quantity of the plant declares which signal holds it with
+``estimates()`` (SPEC §14.3), and every run then scores it (``est_*`` metrics).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
-from typing import NamedTuple
-
 import numpy as np
 
+from ..references import Track
 from ..vehicles import QuadParams
 
 __all__ = [
@@ -45,23 +46,6 @@ __all__ = [
     "channel_gain",
     "wrap_angle",
 ]
-
-
-class Track(NamedTuple):
-    """Desired values and their first two time derivatives, each ``(B, n)`` (or broadcastable).
-
-    For a vehicle controller ``n = 4`` in the order ``[x, y, z, ψ]``; for
-    :meth:`AttitudeController.thrust` ``n = 1`` (``[z]``); for
-    :meth:`AttitudeController.moments` ``n = 3`` (``[φ, θ, ψ]``).
-    """
-
-    r: np.ndarray
-    dr: np.ndarray
-    ddr: np.ndarray
-
-    def select(self, idx) -> "Track":
-        """The channels ``idx`` of every field."""
-        return Track(self.r[..., idx], self.dr[..., idx], self.ddr[..., idx])
 
 
 class ControllerState:

@@ -23,6 +23,8 @@ FIGURES = (
     ("fig4", "Fig. 4 — x and y of NN-BFTSMC, NN-PD-SMC and ABFTSMC (each over NN-FISMC)"),
     ("fig5", "Fig. 5 — their errors"),
     ("fig6", "Fig. 6 — inputs u1…u4 of the proposed pair"),
+    ("fig7", "Fig. 7 (beyond the paper) — estimates against the truth: NN-FISMC F̂, NN-BFTSMC D̂, "
+             "ADRC z3, R² in the legends"),
     ("trajectory3d", "3-D trajectory of every pairing with the reference"),
 )
 
@@ -80,11 +82,11 @@ def _img(path: Path, alt: str) -> str:
 
 def render_report(study) -> str:
     """The HTML text of the report of a :class:`~quadsmc.paper.StudyResult`."""
-    from ..paper import headline_tables, provenance
     from ..scenario import load_scenario
     from .claims import CLAIMS, summary_rows
+    from .tables import headline_tables
 
-    prov = provenance(study)
+    prov = dict(study.provenance)
     prov["wall time of the study"] = (f"{study.wall_time:.1f} s" if study.wall_time == study.wall_time
                                       else "—")
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
