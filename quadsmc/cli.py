@@ -259,12 +259,12 @@ def paper(out_dir, quick, gains, workers, ablation, theory):
         console.print(t)
         console.print(f"wrote {out_dir}/ablation.md, ablation.csv")
     if theory:
-        from .paper import PROPOSED, provenance
-        from .report.theory_report import write_theory
+        from .report.claims import PROPOSED
+        from .theory_study import write_theory
 
         if PROPOSED in study.unavailable:
             raise UsageFailure(f"--theory: {PROPOSED} {study.unavailable[PROPOSED]}")
-        header = "\n".join(f"- {k}: {v}" for k, v in provenance(study).items())
+        header = "\n".join(f"- {k}: {v}" for k, v in study.provenance.items())
         _, tclaims = write_theory(out_dir, study.variants, header=header)
         for c in tclaims:
             console.print(f"finite-time convergence, {c.variant}: {c.verdict}")
@@ -279,7 +279,7 @@ def paper(out_dir, quick, gains, workers, ablation, theory):
               help="Also fly the scenario with exact estimates (the ablation's oracles).")
 def theory(results, out_dir, oracle):
     """Check Theorems 2 and 3 on RESULTS (an nn-bftsmc+nn-fismc results file): fig8, theory.md."""
-    from .report.theory_report import write_run_theory
+    from .theory_study import write_run_theory
 
     out_dir = out_dir or results.parent
     with user_input(f"{results}: "):

@@ -281,9 +281,11 @@ def test_write_theory_outputs(tmp_path):
     """Fig. 8, theory.md and theory.csv from short runs of the three variants."""
     import pandas as pd
 
-    from quadsmc.paper import PROPOSED, _with_controller, study_scenarios
+    from quadsmc.paper import _with_controller, study_scenarios
+    from quadsmc.report.claims import PROPOSED
     from quadsmc.report.claims import VERDICTS
-    from quadsmc.report.theory_report import FINITE_TIME_CLAIM, write_theory
+    from quadsmc.report.theory_report import FINITE_TIME_CLAIM
+    from quadsmc.theory_study import write_theory
     from quadsmc.simulate import simulate_scenarios
 
     scs = [_with_controller(sc, PROPOSED, {}) for sc in study_scenarios(0.3)]

@@ -1,17 +1,13 @@
-"""Theorems 2 and 3 checked against the paper study's runs: Fig. 8, the theory table, the
-"finite-time convergence" claim (issue 17; computed by :mod:`quadsmc.theory`).
-
-:func:`write_theory` reads the proposed pairing's results file of each variant
-(``DIR/<variant>/nn-bftsmc+nn-fismc.h5``, written by :func:`quadsmc.paper.run_study`) and writes
+"""Theorems 2 and 3 against the runs, drawn and tabled: Fig. 8, the theory table, the
+"finite-time convergence" claim (issue 17; computed by :mod:`quadsmc.theory`, written by
+:mod:`quadsmc.theory_study`, which for a paper study writes
 
 - ``DIR/<variant>/fig8.{png,svg}``: L1 (27) and L3 (41) against their bounds over time — the
   comparison envelope with b(t), the corrected uniform bound max(L(0), b/a) and the limit b/a
   (the printed (31) right-hand side L(0) − b/a is written on the panel: it is below L(0)) —
   and |S|, |ρ| normalised by their peaks on a log scale with the 10⁻³ band;
 - ``DIR/theory.md`` and ``DIR/theory.csv``: the constants, bounds and checks per variant and
-  theorem, the decay fits per channel, and the claim row with its rule.
-
-:func:`write_run_theory` does the same for one results file (``quadsmc theory RESULTS.h5``).
+  theorem, the decay fits per channel, and the claim row with its rule).
 
 Examples
 --------
@@ -28,8 +24,8 @@ import numpy as np
 
 from .claims import FAILS, HOLDS, UNDECIDED, ClaimResult
 
-__all__ = ["FINITE_TIME_CLAIM", "ORACLE_RUNS", "theory_table", "decay_table",
-           "oracle_decays", "finite_time_claim", "fig8", "write_theory", "write_run_theory"]
+__all__ = ["FINITE_TIME_CLAIM", "theory_table", "decay_table", "finite_time_claim", "fig8",
+           "theory_markdown"]
 
 #: The claim row's text.
 FINITE_TIME_CLAIM = ("finite-time convergence: S (attitude/altitude and position surfaces) and "
@@ -167,31 +163,6 @@ def finite_time_claim(decays, variant: str, ratio: float = 2.0) -> ClaimResult:
                        FINITE_TIME_RULE.format(ratio=ratio))
 
 
-#: The exact-estimate runs of :func:`oracle_decays`: the oracle of issue 12's ablation
-#: (:func:`quadsmc.ablation.ablation_controller`) → the signals it isolates.
-ORACLE_RUNS = {"nn-fismc": ("S_z", "S_phi", "S_theta", "S_psi"),
-               "nn-bftsmc": ("S_x", "S_y", "rho_x", "rho_y")}
-
-
-def oracle_decays(scenario) -> tuple[list, dict]:
-    """Decay fits with exact estimates (ε = 0): each NN law handed the truth, partner published.
-
-    Returns ``(decays, tilt_limited)``: the rows of :func:`decay_table` for the attitude
-    surfaces (NN-FISMC oracle) and the position signals (NN-BFTSMC oracle), and the share of
-    tilt-limited steps of each run (where the position law is not applied as designed).
-    """
-    from ..ablation import ablation_controller
-    from ..simulate import simulate
-
-    decays, limited = [], {}
-    keep = ("att.S", "pos.S", "pos.e", "tilt_limited", "att_ref")
-    for law, names in ORACLE_RUNS.items():
-        res = simulate(scenario, ablation_controller(law, "oracle", scenario), log_signals=keep)
-        decays += decay_table(res, signals=names)
-        limited[law] = float(np.mean(res.signals["tilt_limited"]))
-    return decays, limited
-
-
 def fig8(result, analysis, decays, variant: str, out_dir) -> list[Path]:
     """Fig. 8 of one variant: L1 and L3 against their bounds, and the decay of S and ρ."""
     from .paper_figures import _finish, _thin, _title
@@ -244,8 +215,13 @@ def fig8(result, analysis, decays, variant: str, out_dir) -> list[Path]:
     return _finish(fig, Path(out_dir) / "fig8")
 
 
-def _markdown(analyses, decays, claims, header: str, oracle=None,
-              pairing: str = "nn-bftsmc+nn-fismc") -> str:
+def theory_markdown(analyses, decays, claims, header: str = "", oracle=None,
+                    pairing: str = "nn-bftsmc+nn-fismc") -> str:
+    """``theory.md``: the theory table per theorem, the decay fits, the claim rows.
+
+    ``analyses``: variant → RunTheory; ``decays``: variant → rows of :func:`decay_table`;
+    ``oracle``: variant → ``(rows, tilt-limited shares)`` of the exact-estimate runs.
+    """
     from ..theory import FINITE_TIME_RULE
 
     variants = list(analyses)
@@ -312,88 +288,3 @@ def _markdown(analyses, decays, claims, header: str, oracle=None,
     for c in claims:
         lines.append(f"- {c.variant}: **{c.verdict}** — {c.reason}")
     return "\n".join(lines) + "\n"
-
-
-def write_theory(out_dir, variants, *, pairing: str = "nn-bftsmc+nn-fismc",
-                 header: str = "", oracle: bool = True) -> tuple[list[Path], list[ClaimResult]]:
-    """Fig. 8 per variant, ``theory.md`` and ``theory.csv`` from a paper study's results.
-
-    Parameters
-    ----------
-    out_dir : path
-        The study's output folder (``<variant>/<pairing>.h5`` inside).
-    variants : sequence of str
-    pairing : str
-        The pairing analysed (the paper's).
-    header : str
-        Markdown put under the title (provenance).
-    oracle : bool
-        Also fly each variant with exact estimates (:func:`oracle_decays`) and add their decay
-        fits and claim row (variant name suffixed `` (ε = 0)``).
-
-    Returns
-    -------
-    files, claims : list of Path, list of ClaimResult
-
-    Raises
-    ------
-    quadsmc.theory.TruthMissing
-        If a results file carries no truth signals.
-    """
-    out_dir = Path(out_dir)
-    runs = {v: (out_dir / v / f"{pairing}.h5", out_dir / v) for v in variants}
-    return _write(runs, out_dir, header, oracle, pairing)
-
-
-def write_run_theory(path, out_dir, *, oracle: bool = False) -> tuple[list[Path], list[ClaimResult]]:
-    """``fig8``, ``theory.md`` and ``theory.csv`` in ``out_dir`` for one results file.
-
-    For a user's own run of ``nn-bftsmc+nn-fismc`` (``quadsmc theory RESULTS.h5``), labelled by
-    its scenario's name.
-
-    Raises
-    ------
-    ValueError
-        Not a results file, not a cascade, or no logged truth (:class:`~quadsmc.theory.TruthMissing`).
-    """
-    from ..results import load_results
-
-    path = Path(path)
-    res = load_results(path)
-    label = res.meta.get("scenario", {}).get("name", path.stem)
-    return _write({label: (path, Path(out_dir))}, Path(out_dir), f"- results: `{path}`", oracle,
-                  res.controller, loaded={label: res})
-
-
-_DECAY_FIELDS = ("y0", "rate", "t_band", "t_band_exponential", "t_band_finite", "t_zero_finite",
-                 "rate_ratio", "residual")
-
-
-def _write(runs, out_dir, header, oracle, pairing, loaded=None):
-    """Analyse ``{label: (results path, figure folder)}`` and write the outputs into ``out_dir``."""
-    import pandas as pd
-
-    from ..results import atomic_write, load_results
-    from ..scenario import scenario_from_dict
-    from ..theory import analyse_result
-
-    analyses, decays, claims, files, oracles = {}, {}, [], [], {}
-    for v, (path, fig_dir) in runs.items():
-        res = (loaded or {}).get(v) or load_results(path)
-        analyses[v] = analyse_result(res)
-        decays[v] = decay_table(res)
-        claims.append(finite_time_claim(decays[v], v))
-        files += fig8(res, analyses[v], decays[v], v, fig_dir)
-        if oracle:
-            oracles[v] = oracle_decays(scenario_from_dict(res.meta["scenario"]))
-            claims.append(finite_time_claim(oracles[v][0], v + " (ε = 0)"))
-    text = _markdown(analyses, decays, claims, header, oracles, pairing)
-    files.append(atomic_write(out_dir / "theory.md", lambda p: Path(p).write_text(text)))
-    every = {**decays, **{f"{v} (ε = 0)": rows for v, (rows, _) in oracles.items()}}
-    dec = pd.DataFrame([{"variant": v, "theorem": "finite-time", "quantity": f"{n}: {k}",
-                         "value": getattr(f, k)} for v, rows in every.items()
-                        for n, f, _, _ in rows for k in _DECAY_FIELDS])
-    both = pd.concat([pd.DataFrame(theory_table(analyses)), dec], ignore_index=True)
-    both["value"] = both["value"].map(lambda x: x if isinstance(x, str) else float(x))
-    files.append(atomic_write(out_dir / "theory.csv", lambda p: both.to_csv(p, index=False)))
-    return files, claims
