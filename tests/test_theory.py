@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quadsmc.ablation import ablation_controller
 from quadsmc.controllers import RBFNetwork
@@ -82,6 +84,25 @@ def test_scalar_time_varying_disturbance_envelope():
     assert np.all(L <= env * (1 + 1e-9) + 1e-15)
     assert env[-1] <= DELTA ** 2 / (2 * A ** 2) + 1e-9
     assert np.all(env <= max(L[0], DELTA ** 2 / (2 * A ** 2)) + 1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(L0=st.floats(0.0, 1e3), a=st.floats(1e-3, 1e2),
+       b=st.one_of(st.just(0.0), st.floats(1e-6, 1e3)),
+       w=st.floats(0.0, 1.0))
+def test_comparison_solution_bounds_every_trajectory(L0, a, b, w):
+    """Any L with L̇ = −aL + w·b (0 ≤ w ≤ 1, so L̇ ≤ −aL + b) stays below the comparison
+    solution, which stays below max(L(0), b/a); the printed L(0) − b/a is below L(0) iff b > 0."""
+    t = np.linspace(0.0, 5.0 / a, 200)
+    L = (L0 - w * b / a) * np.exp(-a * t) + w * b / a          # exact solution
+    bound = ultimate_bound(L0, a, b, t)
+    tol = 1e-9 * (1.0 + L0 + b / a)
+    assert np.all(L <= bound.solution + tol)
+    assert np.all(bound.solution <= bound.corrected + tol)
+    assert bound.solution[0] == pytest.approx(L0, abs=tol)
+    assert (bound.printed < L0) == (b > 0)
+    env = comparison_envelope(t, L0, a, np.full(t.size, b))
+    np.testing.assert_allclose(env, bound.solution, rtol=1e-9, atol=tol)
 
 
 def test_bound_without_rate_is_no_bound():
