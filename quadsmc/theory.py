@@ -150,6 +150,13 @@ def theorem3_constants(c, K, xi3, mu) -> Constants:
     return Constants("3", min(cand.values()), min(cand.values()), dict(cand), dict(cand))
 
 
+def _without_weights(c: Constants) -> Constants:
+    """The constants when the estimates are not the networks': no weight-error terms in L."""
+    keep = lambda d: {k: v for k, v in d.items() if not k.startswith("mu xi")}  # noqa: E731
+    p, q = keep(c.printed), keep(c.corrected)
+    return Constants(c.theorem, min(p.values()), min(q.values()), p, q)
+
+
 # --- bounds -------------------------------------------------------------------------------
 
 
@@ -405,8 +412,8 @@ class LyapunovRun:
     constants : Constants
     mode : str
         ``"network"`` when the logged estimates are the networks' (the paper's case) or
-        ``"given"`` (another estimate, e.g. an oracle: the weight terms are dropped and the
-        Young inequalities act on the whole estimate error).
+        ``"given"`` (another estimate, e.g. an oracle: the weight terms are dropped, and with
+        them the μξ candidates of a; the Young inequalities act on the whole estimate error).
     fits : dict of str to IdealFit
         The ideal-weight fits (empty in ``"given"`` mode).
     est_mismatch : float
@@ -567,6 +574,7 @@ def theorem2_run(t, *, S, e, de, u, F, g, g0, F_hat, g_hat, net, eta, xi1, xi2, 
                 + np.sum(S * eps_F, axis=-1) + np.sum(S * eps_gu, axis=-1))
         fits = {"V": fit_V, "W": fit_W}
     else:
+        consts = _without_weights(consts)
         err_F, err_gu = F - F_hat, (g - g_hat) * u
         b = _half_sq(err_F) + _half_sq(err_gu)
         rate = rate_S + np.sum(S * err_F, axis=-1) + np.sum(S * err_gu, axis=-1)
@@ -643,6 +651,7 @@ def theorem3_run(t, *, rho, drho, S, Phi, D, d_hat, net, c, h, K, xi3, mu, dt, W
         rate = rate + np.sum(S * eps, axis=-1) + np.einsum("bkim,bkim,bi->bk", Wt, Wh, mu_b)
         fits = {"W*": fit}
     else:
+        consts = _without_weights(consts)
         err = D - d_hat
         b = b_printed = _half_sq(err)
         rate = rate + np.sum(S * err, axis=-1)

@@ -250,6 +250,8 @@ def test_exact_estimates_give_exponential_decay_at_two_eta():
     r = simulate(sc, ablation_controller("nn-fismc", "oracle", sc))
     T2 = analyse_result(r).theorem2
     assert T2.mode == "given"
+    # no weight terms in L1, so a1 = 2η − 2 = 38 (not μξ1): a tight envelope, and it holds
+    assert T2.constants.a_corrected == 38.0
     assert np.all(T2.L <= T2.envelope() * (1 + 1e-6))
     # On z and ψ the oracle is exact up to the disturbance's sampling time (mid-step against
     # the truth's step start, ≈ 0.01 m/s²); on φ, θ its Ω_r is the previous step's, so the
