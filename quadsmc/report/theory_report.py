@@ -97,6 +97,9 @@ def _rows_of(run):
          else math.nan),
         ("identity (29)/(45) vs finite difference: median |dev| / median |L̇|",
          float(np.median(dev[ok]) / scale) if ok.any() else math.nan),
+        ("(29)/(45) against −aL + b(t) after the Young steps: largest excess (≤ 0 expected)",
+         float(np.nanmax(run.rate_identity[0] - sum(v[0] for v in run.rate_extra.values())
+                         - (-c.a_corrected * L[:-1] + run.b[0, :-1])))),
         ("safety device active (ĝ floor / tilt limit): share of steps",
          float(run.floor_fraction[0])),
         ("estimates", run.mode),
