@@ -90,18 +90,28 @@ def write_run_theory(path, out_dir, *, oracle: bool = False) -> tuple[list[Path]
     """``fig8``, ``theory.md`` and ``theory.csv`` in ``out_dir`` for one results file.
 
     For a user's own run of ``nn-bftsmc+nn-fismc`` (``quadsmc theory RESULTS.h5``), labelled by
-    its scenario's name.
+    its scenario's name. A batch is analysed member by member (labels ``NAME #i``, figures in
+    ``out_dir/member-i/``); ``oracle`` then flies the scenario's own vehicle once, not each
+    member's draw, and is refused.
 
     Raises
     ------
     ValueError
-        Not a results file, not a cascade, or no logged truth (:class:`~quadsmc.theory.TruthMissing`).
+        Not a results file, not a cascade, no logged truth (:class:`~quadsmc.theory.TruthMissing`),
+        or ``oracle`` with a batch.
     """
-    path = Path(path)
+    path, out_dir = Path(path), Path(out_dir)
     res = load_results(path)
     label = res.meta.get("scenario", {}).get("name", path.stem)
-    return _write({label: (path, Path(out_dir))}, Path(out_dir), f"- results: `{path}`", oracle,
-                  res.controller, loaded={label: res})
+    if res.batch == 1:
+        runs, loaded = {label: (path, out_dir)}, {label: res}
+    else:
+        if oracle:
+            raise ValueError(f"--oracle: the results hold a batch of {res.batch}; expected a "
+                             "single run (the oracle flies the scenario's own vehicle)")
+        runs = {f"{label} #{i}": (path, out_dir / f"member-{i}") for i in range(res.batch)}
+        loaded = {f"{label} #{i}": res.member(i) for i in range(res.batch)}
+    return _write(runs, out_dir, f"- results: `{path}`", oracle, res.controller, loaded=loaded)
 
 
 _DECAY_FIELDS = ("y0", "rate", "t_band", "t_band_exponential", "t_band_finite", "t_zero_finite",

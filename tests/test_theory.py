@@ -342,6 +342,13 @@ def test_cli_theory_on_a_results_file(tmp_path):
     assert "finite-time convergence, paper-shaped:" in out.output
     for name in ("theory.md", "theory.csv", "fig8.png", "fig8.svg"):
         assert (tmp_path / "th" / name).stat().st_size > 0
+    batch = simulate(short(duration=0.1), batch=2).save(tmp_path / "b" / "results.h5")
+    out = CliRunner().invoke(cli, ["theory", str(batch)])
+    assert out.exit_code == 0, out.output
+    assert (tmp_path / "b" / "member-1" / "fig8.png").exists()
+    assert "paper-shaped #1" in (tmp_path / "b" / "theory.md").read_text()
+    out = CliRunner().invoke(cli, ["theory", str(batch), "--oracle"])
+    assert out.exit_code == 2 and "batch of 2" in out.output
     bad = tmp_path / "bad.h5"
     bad.write_text("not hdf5")
     out = CliRunner().invoke(cli, ["theory", str(bad)])
