@@ -15,7 +15,11 @@ Examples
 'pid'
 """
 
-from ._version import __version__ as __version__
+from .integrity import quiet_startup_interrupts as _quiet_startup
+
+_quiet_startup()  # first: Ctrl-C while the `quadsmc` command imports exits 130, no traceback
+
+from ._version import __version__ as __version__  # noqa: E402
 
 from .vehicles import *  # noqa: F401,F403
 from .vehicles import __all__ as _vehicles_all
@@ -33,6 +37,8 @@ from .campaign import CampaignResult, load_campaign, run_campaign
 from .paper import run_study
 from .tuning import tune
 from .rotorpy_plant import simulate_rotorpy
+from .limits import ResourceLimitError, memory_budget
+from .integrity import IntegrityError, OutputFolder
 from .truth import estimator_truth
 from .ablation import run_ablation
 from . import estimation, metrics, theory
@@ -47,5 +53,6 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics", "theory",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
+    "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",
 ]
