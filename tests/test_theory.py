@@ -352,7 +352,7 @@ def test_cli_theory_on_a_results_file(tmp_path):
     bad = tmp_path / "bad.h5"
     bad.write_text("not hdf5")
     out = CliRunner().invoke(cli, ["theory", str(bad)])
-    assert out.exit_code == 2 and "expected a quadsmc results file" in out.output
+    assert out.exit_code == 2 and "bad.h5" in out.output and "expected" in out.output
     assert "Traceback" not in out.output
 
 
