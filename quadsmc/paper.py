@@ -34,8 +34,8 @@ from importlib import resources
 from pathlib import Path
 
 from .integrity import current_run, writes_folder
-from .report.claims import (PAIRINGS, ClaimResult, ClaimRules, claims_markdown, evaluate_claims,
-                            pairing_parts)
+from .report.claims import (PAIRINGS, PROPOSED, ClaimResult, ClaimRules, claims_markdown,
+                            evaluate_claims, pairing_parts)
 from .report.tables import headline_tables, tables_markdown
 
 __all__ = ["VARIANTS", "ESTIMATION_PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
@@ -211,6 +211,12 @@ class StudyResult:
     files : list of Path
     provenance : dict
         Version, commit, gains and run settings (:func:`provenance`), what the reports show.
+    ablation : AblationResult or None
+        With ``ablation=True``: :func:`quadsmc.ablation.run_ablation` of the same gains and
+        run length (``ablation.md``, ``ablation.csv``).
+    theory : list of ClaimResult
+        With ``theory=True``: the "finite-time convergence" claims of
+        :func:`quadsmc.theory_study.write_theory` (``theory.md``, ``theory.csv``, ``fig8``).
     """
 
     out_dir: Path
@@ -226,6 +232,8 @@ class StudyResult:
     sim_times: dict = dataclasses.field(default_factory=dict)
     files: list = dataclasses.field(default_factory=list)
     provenance: dict = dataclasses.field(default_factory=dict)
+    ablation: object = None
+    theory: list = dataclasses.field(default_factory=list)
 
 
 def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path]:
@@ -239,7 +247,8 @@ def _figure_job(name: str, variant: str, runs: dict, out_dir: Path) -> list[Path
 def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | None = None,
               gains: str = "paper", workers: int = 2, rules: ClaimRules | None = None,
               progress: Callable[[str, float, float], None] | None = None,
-              gains_dir: Path | None = None, figures: Sequence[str] | None = None) -> StudyResult:
+              gains_dir: Path | None = None, figures: Sequence[str] | None = None,
+              ablation: bool = False, theory: bool = False) -> StudyResult:
     """Run the study of SPEC §10 and write every output.
 
     ``out_dir`` is written as one unit (:class:`quadsmc.integrity.OutputFolder`): the study
@@ -254,7 +263,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Shorten each run to :data:`QUICK_DURATION` (for CI).
     duration : float, optional
         Explicit run length, s (overrides ``quick``).
-    gains : {"paper", "tuned"}
+    gains : {"paper", "tuned", "learning"}
         See :func:`gain_sources`.
     workers : int
         Processes running the pairings in parallel (1: in this process).
@@ -266,6 +275,12 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         Folder of the tuned gains (default ``quadsmc/gains``).
     figures : sequence of str, optional
         Names of :data:`quadsmc.report.paper_figures.FIGURES` to draw (default all).
+    ablation : bool
+        Also run the estimator ablation (:mod:`quadsmc.ablation`) into the same folder;
+        progress task ``"ablation"``.
+    theory : bool
+        Also check Theorems 2 and 3 on the proposed pair's runs (:mod:`quadsmc.theory_study`)
+        into the same folder; progress task ``"theory"``.
 
     Returns
     -------
@@ -286,6 +301,8 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     if duration is not None and not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration = {duration!r}: expected a positive number of seconds")
     unavailable = unavailable_pairings()
+    if theory and PROPOSED in unavailable:
+        raise ValueError(f"theory: {PROPOSED} {unavailable[PROPOSED]}; expected the paper's pair")
     extra_unavailable = unavailable_pairings(ESTIMATION_PAIRINGS)
     runnable = [p for p in (*PAIRINGS, *ESTIMATION_PAIRINGS)
                 if p not in unavailable and p not in extra_unavailable]
@@ -411,6 +428,20 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
                         gain_source=source, duration=base[0].simulation.duration,
                         sim_times=sim_times, files=files)
     study.provenance = provenance(study)
+    if ablation:
+        from .ablation import run_ablation, write_ablation
+
+        study.ablation = run_ablation(duration=study.duration, gains=gains,
+                                      progress=lambda k, n: say("ablation", k, n))
+        files.extend(write_ablation(study.ablation, out_dir))
+    if theory:
+        from .theory_study import write_theory
+
+        say("theory", 0, 1)
+        tfiles, study.theory = write_theory(out_dir, study.variants, pairing=PROPOSED,
+                                            header=_claims_header(study))
+        files.extend(tfiles)
+        say("theory", 1, 1)
     header = _claims_header(study)
     text = claims_markdown(claims, study.variants, header=header)
     files.append(atomic_write(out_dir / "claims.md", lambda path: Path(path).write_text(text)))
