@@ -41,6 +41,9 @@ from .limits import ResourceLimitError, memory_budget
 from .integrity import IntegrityError, OutputFolder
 from .truth import estimator_truth
 from .ablation import run_ablation
+from .allocation import allocate, plus_matrices
+from .autogains import auto_gains, loop_bandwidths
+from .winddrag import WindDrag
 from . import estimation, metrics, theory
 
 __all__ = [
@@ -55,4 +58,5 @@ __all__ = [
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",
+    "allocate", "plus_matrices", "auto_gains", "loop_bandwidths", "WindDrag",
 ]
