@@ -47,7 +47,7 @@ from .ablation import run_ablation
 from .faults import DelayLine, Faults
 from .benchmark import run_benchmark
 from .margins import run_limits
-from . import estimation, metrics
+from . import estimation, metrics, theory
 
 __all__ = [
     *_vehicles_all,
@@ -57,7 +57,7 @@ __all__ = [
     "AttitudeController", "PositionController", "VehicleController", "Cascade",
     "ControllerState", "Track", "make_controller", "register", "registered",
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
-    "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
+    "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics", "theory",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
     "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",

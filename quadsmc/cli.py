@@ -252,7 +252,10 @@ def tune(scenario, controller_name, budget, seed, out_file):
 @click.option("--rotors/--no-rotors", default=True, show_default=True,
               help="Also re-run the comparisons on real actuators (paper-rotors, auto gains; "
                    "docs/actuators.md), appended to claims.md and the report.")
-def paper(out_dir, quick, gains, workers, ablation, rotors):
+@click.option("--theory", is_flag=True,
+              help="Also check Theorems 2 and 3 against the proposed pair's runs: Fig. 8, "
+                   "theory.md, theory.csv (docs/theory.md).")
+def paper(out_dir, quick, gains, workers, ablation, rotors, theory):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -282,7 +285,7 @@ def paper(out_dir, quick, gains, workers, ablation, rotors):
             bar.update(tasks[task], completed=done, total=total)
 
         study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress,
-                          rotors=rotors, ablation=ablation)
+                          rotors=rotors, ablation=ablation, theory=theory)
     console = Console()
     for p, why in study.unavailable.items():
         console.print(f"[yellow]{p}: {why}[/]")
@@ -310,6 +313,32 @@ def paper(out_dir, quick, gains, workers, ablation, rotors):
             t.add_row(c.claim.split("(")[-1].rstrip(")"), c.variant, c.verdict, c.reason)
         console.print(t)
         console.print(f"wrote {out_dir}/ablation.md, ablation.csv")
+    for c in study.theory:
+        console.print(f"finite-time convergence, {c.variant}: {c.verdict}")
+    if theory:
+        console.print(f"wrote {out_dir}/theory.md, theory.csv and per variant fig8")
+
+
+@cli.command()
+@click.argument("results", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output folder (default: the results file's folder).")
+@click.option("--oracle", is_flag=True,
+              help="Also fly the scenario with exact estimates (the ablation's oracles).")
+def theory(results, out_dir, oracle):
+    """Check Theorems 2 and 3 on RESULTS (an nn-bftsmc+nn-fismc results file): fig8, theory.md."""
+    from .theory_study import write_run_theory
+
+    out_dir = out_dir or results.parent
+    with user_input(f"{results}: "):
+        try:
+            files, claims = write_run_theory(results, out_dir, oracle=oracle)
+        except OSError as exc:
+            raise ValueError(f"cannot read ({exc}); expected a quadsmc results file") from None
+    for c in claims:
+        click.echo(f"finite-time convergence, {c.variant}: {c.verdict}")
+    click.echo("wrote " + ", ".join(str(f) for f in files))
+
 
 @cli.command()
 @click.argument("scenario")

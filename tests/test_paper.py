@@ -33,18 +33,19 @@ def quick_out(tmp_path_factory):
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ablation, "run_ablation", small)
-        r = CliRunner().invoke(cli, ["paper", "--quick", "--ablation", "--out", str(out)])
+        r = CliRunner().invoke(cli, ["paper", "--quick", "--ablation", "--theory", "--out",
+                                     str(out)])
     assert r.exit_code == 0, r.output
     return out, r.output
 
 
 def test_quick_run_writes_every_file(quick_out):
     out, _ = quick_out
-    for name in ("claims.md", "report.html", "metrics.csv"):
+    for name in ("claims.md", "report.html", "metrics.csv", "theory.md", "theory.csv"):
         assert (out / name).stat().st_size > 0
     for v in paper.VARIANTS:
         d = out / v
-        for f in FIGS:
+        for f in (*FIGS, "fig8"):
             for ext in ("png", "svg"):
                 assert (d / f"{f}.{ext}").stat().st_size > 1000, (d, f, ext)
         for name in ("metrics.csv", "metrics.md"):
@@ -64,6 +65,7 @@ def test_ablation_flag_writes_its_files(quick_out):
 
     listed = json.loads((out / "run.json").read_text())["files"]
     assert {"ablation.md", "ablation.csv"} <= set(listed)   # one unit with the study
+    assert {"theory.md", "theory.csv", "paper-shaped/fig8.png"} <= set(listed)
 
 
 def test_results_files_reload_with_their_variant(quick_out):
