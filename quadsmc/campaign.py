@@ -47,7 +47,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
 from .plant import DISTURBANCE_CHANNELS
-from .results import atomic_write, git_commit
+from .results import METRIC_SIGNALS, atomic_write, git_commit  # the signals the metrics read
 from .scenario import Scenario, ScenarioError, _format_validation, load_scenario
 from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty
 
@@ -67,8 +67,6 @@ DEFAULT_CHUNK = 250
 #: Independent random streams of a run, in the order of the last SeedSequence entry.
 STREAMS = ("uncertainty", "disturbance", "initial", "sensors")
 
-#: The only controller signals the metrics read (SPEC §11); logging no others bounds memory.
-METRIC_SIGNALS = ("att_ref", "tilt_limited")
 
 #: Metrics plotted when ``montecarlo.headline`` is not given.
 DEFAULT_HEADLINE = ("x.rmse", "y.rmse", "z.rmse", "phi.rmse", "theta.rmse", "psi.rmse",
@@ -365,7 +363,7 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     """Simulate some runs of a campaign as one batch and reduce them to per-run metrics.
 
     This is the body of one campaign task. Only the signals the metrics read are logged
-    (:data:`METRIC_SIGNALS`): memory is about ``B·N·40`` bytes for ``B`` runs of ``N`` steps.
+    (:data:`METRIC_SIGNALS`): memory is about ``B·N·56`` bytes for ``B`` runs of ``N`` steps.
 
     Parameters
     ----------

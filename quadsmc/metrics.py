@@ -31,6 +31,8 @@ from numpy import trapezoid
 
 __all__ = [
     "METRIC_NAMES",
+    "ERROR_METRICS",
+    "FILTERED_SUFFIX",
     "ERROR_CHANNELS",
     "INPUT_CHANNELS",
     "error_metrics",
@@ -40,13 +42,18 @@ __all__ = [
     "to_long",
 ]
 
+#: The tracking-error metrics of :func:`error_metrics`.
+ERROR_METRICS = ("rmse", "iae", "itae", "sse", "peak_after_2s")
+
+#: Suffix of the second, named error set: the same error metrics taken against the filtered
+#: reference and commands the controller tracks (``rmse_filtered``, …; docs/metrics.md). The
+#: unsuffixed names are taken against the reference as written and the raw attitude command.
+FILTERED_SUFFIX = "_filtered"
+
 #: Every metric name of SPEC §11 that appears in the long table, in report order.
 METRIC_NAMES = (
-    "rmse",
-    "iae",
-    "itae",
-    "sse",
-    "peak_after_2s",
+    *ERROR_METRICS,
+    *(m + FILTERED_SUFFIX for m in ERROR_METRICS),
     "rise_time",
     "settling_time",
     "overshoot",

@@ -7,6 +7,7 @@ control grid before a run, so the control loop only indexes arrays.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,9 +15,21 @@ import numpy as np
 from .controllers.base import Track
 from .expressions import Expression, parse_channels
 
-__all__ = ["REF_CHANNELS", "Reference", "prefilter"]
+__all__ = ["REF_CHANNELS", "PREFILTER_TOLERANCE", "PrefilterWarning", "Reference", "prefilter"]
 
 REF_CHANNELS = ("x", "y", "z", "psi")
+
+#: A prefilter that moves a smooth reference by more than this fraction of its span warns.
+PREFILTER_TOLERANCE = 0.01
+
+
+class PrefilterWarning(UserWarning):
+    """The prefilter moved a smooth (time-varying, jump-free) reference noticeably.
+
+    The prefilter of SPEC §4 is meant to shape steps; applied to a trajectory it flies a
+    lagged, smaller version of what was written. Metrics are taken against the written
+    reference by default (docs/metrics.md), so such a run reports the difference.
+    """
 
 
 def prefilter(t, r, omega, y0=None):
@@ -84,7 +97,8 @@ class Reference:
     prefilter_omega : float, optional
         Bandwidth of the SPEC §4 prefilter applied to ``prefilter_channels``; ``None`` = off.
     prefilter_channels : tuple of str
-        Channels the prefilter shapes (SPEC §4: the position references, x and y).
+        Channels the prefilter shapes, named explicitly (the paper's shaped variant: x, y);
+        a prefilter with no channel named is an error.
 
     Examples
     --------
@@ -99,7 +113,7 @@ class Reference:
     z: str | float = 0.0
     psi: str | float = 0.0
     prefilter_omega: float | None = None
-    prefilter_channels: tuple = ("x", "y")
+    prefilter_channels: tuple = ()
     exprs: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -113,19 +127,61 @@ class Reference:
         if self.prefilter_omega is not None and not self.prefilter_omega > 0:
             raise ValueError(f"reference.prefilter_omega = {self.prefilter_omega!r}: "
                              "expected a bandwidth > 0 rad/s (or leave it out)")
+        if self.prefilter_omega is not None and not self.prefilter_channels:
+            raise ValueError(f"reference.prefilter_omega = {self.prefilter_omega!r}: expected "
+                             "reference.prefilter_channels naming the channels it shapes, "
+                             'e.g. ["x", "y"]')
+        if self.prefilter_channels and self.prefilter_omega is None:
+            raise ValueError(f"reference.prefilter_channels = {list(self.prefilter_channels)}: "
+                             "expected reference.prefilter_omega too (the bandwidth, rad/s)")
 
-    def sample(self, t, start=None) -> Track:
-        """Sample on the grid ``t`` (N,): a :class:`Track` of arrays of shape ``(N, 4)``.
+    def _smooth(self, channel: str) -> bool:
+        """Time-varying and free of jumps (no ``step``/``sign``): not what a prefilter is for."""
+        e = self.exprs[channel]
+        return not e.is_constant and not any(w in e.text for w in ("step(", "sign("))
 
-        ``start`` gives the prefilter's initial output per channel ``[x, y, z, ψ]`` (the
-        vehicle's initial position and yaw); without it the prefilter starts at the reference.
+    def written(self, t) -> Track:
+        """The reference as written, unfiltered, on the grid ``t`` (N,): arrays ``(N, 4)``.
+
+        Examples
+        --------
+        >>> ref = Reference(x="2", prefilter_omega=2.0, prefilter_channels=("x",))
+        >>> float(ref.written(np.array([0.0])).r[0, 0])
+        2.0
         """
         t = np.asarray(t, dtype=float)
         cols = [(e(t), e.derivative()(t), e.derivative(2)(t))
                 for e in (self.exprs[c] for c in REF_CHANNELS)]
-        r, dr, ddr = (np.stack([c[i] for c in cols], axis=1) for i in range(3))
+        return Track(*(np.stack([c[i] for c in cols], axis=1) for i in range(3)))
+
+    def sample(self, t, start=None) -> Track:
+        """The track the controller is given on the grid ``t`` (N,): arrays of shape ``(N, 4)``.
+
+        The written reference (:meth:`written`) with the prefilter applied to the named
+        channels. ``start`` gives the prefilter's initial output per channel ``[x, y, z, ψ]``
+        (the vehicle's initial position and yaw); without it the prefilter starts at the
+        reference. Warns (:class:`PrefilterWarning`) when the prefilter moves a smooth
+        reference by more than :data:`PREFILTER_TOLERANCE` of its span.
+        """
+        t = np.asarray(t, dtype=float)
+        r, dr, ddr = (a.copy() for a in self.written(t))
         if self.prefilter_omega is not None and self.prefilter_channels:
             idx = [REF_CHANNELS.index(c) for c in self.prefilter_channels]
             y0 = None if start is None else np.asarray(start, float)[idx]
-            r[:, idx], dr[:, idx], ddr[:, idx] = prefilter(t, r[:, idx], self.prefilter_omega, y0)
+            raw = r[:, idx].copy()
+            r[:, idx], dr[:, idx], ddr[:, idx] = prefilter(t, raw, self.prefilter_omega, y0)
+            for k, (j, c) in enumerate(zip(idx, self.prefilter_channels)):
+                if not self._smooth(c):
+                    continue
+                span = float(np.ptp(raw[:, k]))
+                moved = float(np.max(np.abs(r[:, j] - raw[:, k])))
+                if moved > PREFILTER_TOLERANCE * span:
+                    warnings.warn(
+                        f"reference.{c} = {self.exprs[c].text!r}: the prefilter "
+                        f"(prefilter_omega = {self.prefilter_omega:g} rad/s) moves it by up to "
+                        f"{moved:.3g} ({100 * moved / span:.0f} % of its span {span:.3g}); "
+                        "the vehicle is asked to fly a lagged, smaller path. Metrics are taken "
+                        "against the written reference; remove the channel from "
+                        "reference.prefilter_channels to fly it as written",
+                        PrefilterWarning, stacklevel=2)
         return Track(r, dr, ddr)

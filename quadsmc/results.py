@@ -21,7 +21,16 @@ import numpy as np
 from . import metrics as _m
 from .controllers.base import Track
 
-__all__ = ["SimResult", "load_results", "run_metadata", "atomic_write", "git_commit"]
+__all__ = ["SimResult", "load_results", "run_metadata", "atomic_write", "git_commit",
+           "ERROR_REFERENCES", "METRIC_SIGNALS"]
+
+#: What :meth:`SimResult.errors` measures against: the reference as written (default) or the
+#: filtered reference and commands the controller tracks.
+ERROR_REFERENCES = ("written", "filtered")
+
+#: The controller signals :meth:`SimResult.metrics` and the figures read; what
+#: :func:`quadsmc.simulate` logs by default.
+METRIC_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited")
 
 _REF_INDEX = {"x": 0, "y": 1, "z": 2, "psi": 3}
 
@@ -88,7 +97,8 @@ class SimResult:
     u, u_cmd : ndarray, shape (B, N, 4)
         Applied and commanded inputs held over each control step.
     ref : Track
-        References ``[x, y, z, ψ]`` with derivatives, arrays of shape ``(N+1, 4)``.
+        References ``[x, y, z, ψ]`` with derivatives the controller was given (prefiltered on
+        the channels the scenario names), arrays of shape ``(N+1, 4)`` or ``(N+1, B, 4)``.
     signals : dict of str to ndarray
         The controller's internal signals, ``(B, N, …)``.
     infeasible, saturated : ndarray of bool, shape (B, N)
@@ -103,6 +113,9 @@ class SimResult:
     controller : str
     meta : dict
         Scenario, seed, versions, controller configuration, parameters.
+    ref_written : ndarray, optional
+        The references as the scenario wrote them (before any prefilter), shape of ``ref.r``;
+        default ``ref.r``.
     """
 
     t: np.ndarray
@@ -120,6 +133,11 @@ class SimResult:
     message: str
     controller: str
     meta: dict = field(default_factory=dict)
+    ref_written: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.ref_written is None:
+            self.ref_written = self.ref.r
 
     @property
     def success(self) -> bool:
@@ -131,24 +149,31 @@ class SimResult:
         return self.x.shape[0]
 
     # -- errors --------------------------------------------------------------------------
-    def errors(self, raw: bool = False) -> dict[str, np.ndarray]:
+    def errors(self, against: str = "written") -> dict[str, np.ndarray]:
         """Tracking errors per channel ``x, y, z, phi, theta, psi``, each ``(B, N+1)``.
 
-        Position, altitude and yaw against the reference; roll and pitch against the filtered
-        commands the inner loop tracks (``raw=True``: the unfiltered commands; SPEC §11). The
-        command of step k is known after step k, so the last sample repeats the previous one.
-        A controller that exposes no ``att_ref`` signal gets NaN roll and pitch errors.
+        ``against="written"`` (the default metrics): x, y, z, ψ against the reference as the
+        scenario wrote it, φ, θ against the raw attitude command of SPEC eq. (9) (signal
+        ``att_ref_raw``), what the position loop asked for. ``against="filtered"`` (the
+        ``*_filtered`` metrics): against the prefiltered reference the controller was given
+        (SPEC §4) and the command filter's output the inner loop tracks (``att_ref``; SPEC
+        §11). A controller without a command filter logs only ``att_ref``, which then serves
+        both. The command of step k is known after step k, so the last sample repeats the
+        previous one. A controller that logs no attitude command gets NaN roll and pitch errors.
         """
         from .controllers.base import wrap_angle
 
-        r = self.ref.r
+        if against not in ERROR_REFERENCES:
+            raise ValueError(f"against = {against!r}: expected one of {', '.join(ERROR_REFERENCES)}")
+        r = self.ref_written if against == "written" else self.ref.r
         ref = (lambda i: r[:, :, i].T) if r.ndim == 3 else (lambda i: r[None, :, i])  # noqa: E731
         out = {}
         for ch, i in (("x", 0), ("y", 1), ("z", 2)):
             out[ch] = self.x[:, :, i] - ref(i)
         out["psi"] = wrap_angle(self.x[:, :, 5] - ref(3))
-        key = "att_ref_raw" if raw else "att_ref"
-        att = self.signals.get(key)
+        att = self.signals.get("att_ref")
+        if against == "written":
+            att = self.signals.get("att_ref_raw", att)
         if att is None:
             out["phi"] = out["theta"] = np.full_like(out["x"], np.nan)
         else:
@@ -176,20 +201,22 @@ class SimResult:
         """The SPEC §11 metrics as a long table (see :mod:`quadsmc.metrics`).
 
         Columns ``controller, channel, metric, value`` (plus ``member`` when the batch has
-        more than one). Performance metrics of a diverged member are NaN; its ``diverged``
-        is 1 and ``diverged_at`` the time.
+        more than one). Error metrics are taken against the reference as written (and the raw
+        attitude command); the same metrics with the suffix ``_filtered`` against the filtered
+        reference and commands (:meth:`errors`, docs/metrics.md). Performance metrics of a
+        diverged member are NaN; its ``diverged`` is 1 and ``diverged_at`` the time.
         """
         t = self.t
-        errs = self.errors()
         members = range(self.batch) if member is None else [member]
         bad = self.diverged
         per: dict[tuple[str, str], np.ndarray] = {}
         # Rows made contiguous: NumPy's summation order follows the memory layout, and a
         # member's metrics must not depend on the batch it was simulated in.
         row = np.ascontiguousarray
-        for ch, e in errs.items():
-            for k, v in _m.error_metrics(t, row(e)).items():
-                per[(ch, k)] = v
+        for against, suffix in (("written", ""), ("filtered", _m.FILTERED_SUFFIX)):
+            for ch, e in self.errors(against).items():
+                for k, v in _m.error_metrics(t, row(e)).items():
+                    per[(ch, k + suffix)] = v
         for ch, target in self.step_channels().items():
             y = row(self.x[:, :, _REF_INDEX[ch]])
             for k, v in _m.step_metrics(t, y, target=target).items():
@@ -220,6 +247,7 @@ class SimResult:
         """Batch member ``i`` as a single-member result (with its own scenario, if given)."""
         pick = lambda a: a[i:i + 1]  # noqa: E731
         ref = Track(*(a[:, i] if a.ndim == 3 else a for a in self.ref))
+        written = self.ref_written[:, i] if self.ref_written.ndim == 3 else self.ref_written
         meta = dict(self.meta)
         if meta_scenario is not None:
             meta["scenario"] = meta_scenario.to_dict()
@@ -231,6 +259,7 @@ class SimResult:
         meta["batch"] = 1
         diverged = self.diverged[i:i + 1]
         return SimResult(t=self.t, x=pick(self.x), u=pick(self.u), u_cmd=pick(self.u_cmd), ref=ref,
+                         ref_written=written,
                          signals={k: pick(v) for k, v in self.signals.items()},
                          infeasible=pick(self.infeasible), saturated=pick(self.saturated),
                          diverged=diverged, diverged_at=self.diverged_at[i:i + 1],

@@ -155,6 +155,8 @@ class ReferenceConfig(_Strict):
     z: str | float = 0.0
     psi: str | float = 0.0
     prefilter_omega: float | None = Field(None, gt=0, description="SPEC §4 prefilter bandwidth, rad/s")
+    prefilter_channels: list[Literal["x", "y", "z", "psi"]] = Field(
+        default_factory=list, description="channels the prefilter shapes (named explicitly)")
 
 
 class DisturbanceConfig(_Strict):
@@ -267,7 +269,8 @@ class Scenario(_Strict):
 
     def reference_model(self) -> Reference:
         r = self.reference
-        return Reference(r.x, r.y, r.z, r.psi, prefilter_omega=r.prefilter_omega)
+        return Reference(r.x, r.y, r.z, r.psi, prefilter_omega=r.prefilter_omega,
+                         prefilter_channels=tuple(r.prefilter_channels))
 
     def to_dict(self) -> dict:
         return self.model_dump(mode="json")

@@ -20,7 +20,7 @@ from .controllers.registry import make_controller
 from .disturbances import Disturbance, DisturbanceSet
 from .integrators import METHODS
 from .plant import NativePlant, Plant
-from .results import SimResult, run_metadata
+from .results import METRIC_SIGNALS, SimResult, run_metadata
 from .scenario import Scenario
 from .vehicles import QuadParams
 
@@ -98,8 +98,8 @@ def _divergence(x, u, pos_ref, bound):
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
-             rng: np.random.Generator | None = None, progress=None,
-             log_signals: bool | tuple[str, ...] = True, plant: Plant | None = None) -> SimResult:
+             reference_written=None, rng: np.random.Generator | None = None, progress=None,
+             log_signals: bool | tuple[str, ...] = METRIC_SIGNALS, plant: Plant | None = None) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
     Parameters
@@ -119,15 +119,19 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         Initial states; default the scenario's.
     reference : Track, optional
         Sampled references on the control grid, arrays ``(N+1, 4)`` or per member
-        ``(N+1, B, 4)``; default the scenario's.
+        ``(N+1, B, 4)``; default the scenario's (prefiltered where it says so).
+    reference_written : array_like, optional
+        The references as written (before any prefilter), shape of ``reference.r``; what the
+        default metrics are taken against. Default: ``reference.r``, or the scenario's.
     rng : numpy.random.Generator, optional
         Source of uncertainty draws and sensor noise; default seeded from the scenario.
     progress : callable, optional
         ``progress(k, n)`` called every few hundred steps.
     log_signals : bool or tuple of str
-        Log the controller's internal signals: all (True), none (False) or only those named
-        (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
-        bounds memory for large batches.
+        Log the controller's internal signals: all (True), none (False) or only those named.
+        Default :data:`~quadsmc.results.METRIC_SIGNALS`, what :meth:`SimResult.metrics` and the
+        figures read, which bounds memory for large batches; ``True`` keeps every signal
+        (S, F̂, ĝ, estimates; SPEC §12) for a closer look.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params`` and ``disturbance``.
@@ -172,11 +176,19 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     x[:] = scenario.initial.state if x0 is None else np.asarray(x0, dtype=float)
     t = np.arange(N + 1) * dt_c
     if reference is None:
-        ref = scenario.reference_model().sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+        model = scenario.reference_model()
+        ref = model.sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+        written = model.written(t).r
     else:
         ref = Track(*(np.asarray(a, dtype=float) for a in reference))
         if ref.r.shape[0] != N + 1 or ref.r.shape[-1] != 4 or ref.r.ndim not in (2, 3):
             raise ValueError(f"reference: shape {ref.r.shape}; expected ({N + 1}, 4) or ({N + 1}, B, 4)")
+        written = ref.r
+    if reference_written is not None:
+        written = np.asarray(reference_written, dtype=float)
+        if written.shape != ref.r.shape:
+            raise ValueError(f"reference_written: shape {written.shape}; expected {ref.r.shape}"
+                             " (that of the reference)")
     per_member_ref = ref.r.ndim == 3
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
@@ -250,7 +262,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
     meta["plant"] = plant.metadata()
     bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
-    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
+    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref, ref_written=written,
                      signals={k: bm(v) for k, v in signals.items()},
                      infeasible=bm(infeasible), saturated=bm(saturated),
                      diverged=frozen.copy(), diverged_at=diverged_at, diverged_reason=reasons,
@@ -300,9 +312,11 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
                 raise ValueError(f"scenario {sc.name!r}: [{part}] differs from {first.name!r}; "
                                  "expected the same for every scenario of one batch")
     t = np.arange(first.simulation.n_steps + 1) * first.simulation.dt * first.simulation.control_every
-    tracks = [sc.reference_model().sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
-              for sc in scenarios]
+    models = [sc.reference_model() for sc in scenarios]
+    tracks = [m.sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
+              for m, sc in zip(models, scenarios)]
     ref = Track(*(np.stack([tr[i] for tr in tracks], axis=1) for i in range(3)))
+    written = np.stack([m.written(t).r for m in models], axis=1)
     nominal = first.nominal_params()
     members = [sc.true_params(1, np.random.default_rng(sc.simulation.seed)) for sc in scenarios]
     factors = {k: np.array([float(np.asarray(getattr(p, k)).ravel()[0]) / getattr(nominal, k)
@@ -312,5 +326,5 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
     dist = DisturbanceSet(tuple(sc.disturbance.disturbance() for sc in scenarios))
     x0 = np.array([sc.initial.state for sc in scenarios])
     res = simulate(first, controller, batch=len(scenarios), params=params, disturbance=dist,
-                   x0=x0, reference=ref, **kwargs)
+                   x0=x0, reference=ref, reference_written=written, **kwargs)
     return [res.member(i, meta_scenario=sc) for i, sc in enumerate(scenarios)]

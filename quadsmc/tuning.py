@@ -170,7 +170,9 @@ def tracking_cost(res, kind: str) -> np.ndarray:
     ``100 · (2 − t_div/T)`` instead (worse the earlier it diverged).
 
     ITAE_c = ∫ t|e_c| dt over the channels :data:`TRACKED` of ``kind`` (metres and radians,
-    weight 1 each); dividing by ∫ t dt = T²/2 makes it a time-weighted mean |e|, so late
+    weight 1 each), with errors against the filtered reference and commands the controller is
+    given (``SimResult.errors(against="filtered")``), so a shaped reference is not charged to
+    the gains; dividing by ∫ t dt = T²/2 makes it a time-weighted mean |e|, so late
     errors count most. Δu is the input minus the nominal hover input ``[m0 g, 0, 0, 0]``,
     scaled by ``s = [m0 g, m0 g, m0 g, m0 g l]``.
 
@@ -181,7 +183,7 @@ def tracking_cost(res, kind: str) -> np.ndarray:
     """
     t = res.t
     T = t[-1]
-    errs = res.errors()
+    errs = res.errors(against="filtered")  # what the controller is given to track
     itae = sum(np.trapezoid(t * np.abs(errs[c]), t, axis=1) for c in TRACKED[kind])
     track = itae / (0.5 * T * T)
     nominal = res.meta["nominal_params"]

@@ -232,10 +232,10 @@ def test_se3_per_member_gains_equal_separate_controllers():
     rows = {"kx": [[4, 4, 16], [2, 3, 9], [6, 6, 20]], "kR": [[225, 225, 64], [100, 150, 40],
                                                           [300, 300, 90]]}
     sc = hover_scenario(0.3, OFFSET)
-    both = simulate(sc, make_controller("se3", P, DT, gains=rows), batch=3, x0=x0)
+    both = simulate(sc, make_controller("se3", P, DT, gains=rows), batch=3, x0=x0, log_signals=True)
     for b in range(3):
         one = simulate(sc, make_controller("se3", P, DT, gains={k: v[b] for k, v in rows.items()}),
-                       x0=x0[b])
+                       x0=x0[b], log_signals=True)
         np.testing.assert_allclose(both.u[b], one.u[0], rtol=1e-12, atol=1e-12)
         for name in ("att_ref", "e_R", "e_Omega", "f", "alpha_d", "tilt_limited"):
             np.testing.assert_array_equal(both.signals[name][b], one.signals[name][0])

@@ -82,7 +82,7 @@ def test_user_controller_from_module_path(tmp_path, monkeypatch):
         "simulation": sc.simulation.model_copy(update={"duration": 0.1}),
         "initial": sc.initial.model_copy(update={"state": [0, 0, 1] + [0] * 9}),
         "controller": sc.controller.model_copy(update={"name": "my_ctrl:Hover"})})
-    res = simulate(sc)
+    res = simulate(sc, log_signals=True)
     assert res.controller == "my-hover"
     assert np.allclose(res.x[0, :, :3], [0, 0, 1])  # hover thrust holds the equilibrium
     assert res.signals["calls"][0, -1] == 100

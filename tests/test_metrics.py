@@ -41,7 +41,7 @@ def test_all_names_exist_and_constants():
     for name in qm.__all__:
         assert hasattr(qm, name)
     assert set(ERROR_KEYS) | set(STEP_KEYS) | set(INPUT_KEYS) <= set(METRIC_NAMES)
-    assert len(set(METRIC_NAMES)) == len(METRIC_NAMES) == 15
+    assert len(set(METRIC_NAMES)) == len(METRIC_NAMES) == 20
     assert ERROR_CHANNELS == ("x", "y", "z", "phi", "theta", "psi")
     assert INPUT_CHANNELS == ("u1", "u2", "u3", "u4")
 

@@ -191,7 +191,7 @@ def test_phi_is_c1_and_slope_is_derivative(rho, p, dq, tau):
 def test_fractional_derivative_is_gl_sum_of_logged_error():
     """D^σ e used by (19) equals a direct order-σ GL operator on the logged e (full memory)."""
     sc = scenario(duration=0.5, controller={"attitude": {"memory": "full"}})
-    r = simulate(sc)
+    r = simulate(sc, log_signals=True)
     e = r.signals["att.e"][0]
     direct_int = FractionalOperator(-0.8, DT, (4,), memory="full")
     direct_der = FractionalOperator(0.2, DT, (4,), memory="full")
@@ -220,7 +220,7 @@ def test_oracle_fismc_sliding_variable_decays_at_eta():
     sc = scenario(duration=0.4)
     nominal, true = sc.nominal_params(), sc.true_params()
     att = OracleFISMC(nominal, DT, true_params=true, disturbance=sc.disturbance.disturbance())
-    r = simulate(sc, Cascade(NNBFTSMC(nominal, DT), att, tilt_max=TILT))
+    r = simulate(sc, Cascade(NNBFTSMC(nominal, DT), att, tilt_max=TILT), log_signals=True)
     S = r.signals["att.S"][0]
     k = np.arange(S.shape[0])[:, None]
     pred = S[0] * (1 - att.g_arr["eta"][0] * DT) ** k
@@ -243,7 +243,7 @@ def test_nominal_feedforward_alone_decays_at_eta():
     sc = scenario_from_dict({**sc.to_dict(), "controller": {
         "name": "nn-bftsmc+nn-fismc",
         "attitude": {"feedforward": "nominal", "xi1": 0.0, "xi2": 0.0}}})
-    r = simulate(sc)
+    r = simulate(sc, log_signals=True)
     S = r.signals["att.S"][0]
     pred = S[0] * (1 - 20 * DT) ** np.arange(S.shape[0])[:, None]
     dev = np.abs(S - pred).max(axis=0)
@@ -316,7 +316,7 @@ def test_g_hat_never_below_q(W0, x):
 def test_floors_on_the_literal_scenario():
     """ĝ ≥ q, u1 used by the position loop ≥ u1_min, ‖u_xy‖ ≤ sin(tilt_max) on paper-literal."""
     sc = scenario("paper-literal", duration=3.0)
-    r = simulate(sc)
+    r = simulate(sc, log_signals=True)
     ctrl = make_controller("nn-bftsmc+nn-fismc", sc.nominal_params(), DT)
     assert np.all(r.signals["att.g_hat"] >= ctrl.attitude.q)
     assert np.all(r.signals["u1_div"] >= ctrl.u1_min)
@@ -367,7 +367,7 @@ def test_default_memory_within_one_percent_of_full():
 
 def test_same_seed_bit_identical():
     sc = scenario(duration=0.5, uncertainty={"mode": "uniform"})
-    r1, r2 = simulate(sc, batch=3), simulate(sc, batch=3)
+    r1, r2 = simulate(sc, batch=3, log_signals=True), simulate(sc, batch=3, log_signals=True)
     assert np.array_equal(r1.x, r2.x) and np.array_equal(r1.u, r2.u)
     for k in r1.signals:
         assert np.array_equal(r1.signals[k], r2.signals[k], equal_nan=True), k
@@ -385,11 +385,11 @@ def test_batch_members_independent():
     factors = sample_uncertainty(0.4, 100, np.random.default_rng(7))
     from quadsmc.vehicles import apply_uncertainty
     batched = apply_uncertainty(nominal, factors)
-    rb = simulate(sc, batch=100, params=batched)
+    rb = simulate(sc, batch=100, params=batched, log_signals=True)
     assert rb.success
     for k in (0, 37, 99):
         single = apply_uncertainty(nominal, {f: float(factors[f][k]) for f in UNCERTAIN_FIELDS})
-        rs = simulate(sc, batch=1, params=single)
+        rs = simulate(sc, batch=1, params=single, log_signals=True)
         np.testing.assert_allclose(rb.x[k], rs.x[0], rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(rb.signals["att.S"][k], rs.signals["att.S"][0],
                                    rtol=1e-9, atol=1e-9)
@@ -431,13 +431,13 @@ def test_member_gains_equal_single_runs():
     both = make_controller("nn-bftsmc+nn-fismc", nominal, DT, attitude_gains=MEMBER_ATT,
                            position_gains=MEMBER_POS, cascade={"tilt_max": TILT})
     assert both.attitude.member_gains and both.position.member_gains
-    rb = simulate(sc, both, batch=3, params=true)
+    rb = simulate(sc, both, batch=3, params=true, log_signals=True)
     assert rb.success
     for b in range(3):
         one = make_controller("nn-bftsmc+nn-fismc", nominal, DT,
                               attitude_gains=_row(MEMBER_ATT, b),
                               position_gains=_row(MEMBER_POS, b), cascade={"tilt_max": TILT})
-        rs = simulate(sc, one, batch=1, params=true)
+        rs = simulate(sc, one, batch=1, params=true, log_signals=True)
         np.testing.assert_allclose(rb.x[b], rs.x[0], rtol=1e-9, atol=1e-9)
         for k in ("att.S", "att.g_hat", "att.F_hat", "pos.S", "pos.d_hat"):
             np.testing.assert_allclose(rb.signals[k][b], rs.signals[k][0], rtol=1e-9,

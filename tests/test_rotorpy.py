@@ -129,7 +129,8 @@ def _scenario(name, dt, duration, step):
     return quadsmc.scenario_from_dict({
         "name": "rotorpy-test", "simulation": {"duration": duration, "dt": dt},
         "initial": {"state": [0, 0, 1] + [0] * 9},
-        "reference": {"x": step, "z": 1.0, "prefilter_omega": 2.0}, "controller": {"name": name}})
+        "reference": {"x": step, "z": 1.0, "prefilter_omega": 2.0,
+                      "prefilter_channels": ["x", "y"]}, "controller": {"name": name}})
 
 
 def _final_error(res, seconds=1.0):

@@ -166,7 +166,8 @@ def test_scenarios_in_one_batch_equal_separate_runs():
     base = short(HOVER, 0.5)
     other = base.model_copy(update={
         "name": "other",
-        "reference": base.reference.model_copy(update={"x": "0.3*sin(t)", "prefilter_omega": 3.0}),
+        "reference": base.reference.model_copy(update={"x": "0.3*sin(t)", "prefilter_omega": 3.0,
+                                                      "prefilter_channels": ["x", "y"]}),
         "disturbance": base.disturbance.model_copy(update={"z": "cos(3*t)"}),
         "uncertainty": base.uncertainty.model_copy(update={"delta": 0.2}),
     })

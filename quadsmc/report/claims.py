@@ -67,6 +67,9 @@ class ClaimRules:
     close_rmse_psi : (a) "ψ tracks closely": RMSE of ψ at most this, rad.
     ss_tol_z : (b) "null steady-state error" of z: steady-state error at most this, m.
     ss_tol_angle : (b) the same for φ, θ, ψ, rad (default 1°).
+    errors : which error every rule reads (docs/metrics.md): ``"written"`` (default) against
+        the reference as written and the raw attitude command of (9); ``"filtered"`` against
+        the prefiltered reference and the command filter's output (the ``*_filtered`` metrics).
     attitude, position : the pairings of the two comparisons (law → pairing name).
     """
 
@@ -75,6 +78,7 @@ class ClaimRules:
     close_rmse_psi: float = 0.05
     ss_tol_z: float = 0.02
     ss_tol_angle: float = math.radians(1.0)
+    errors: str = "written"
     attitude: Mapping[str, str] = dataclasses.field(default_factory=lambda: dict(ATTITUDE_PAIRINGS))
     position: Mapping[str, str] = dataclasses.field(default_factory=lambda: dict(POSITION_PAIRINGS))
 
@@ -102,7 +106,12 @@ class _Missing(Exception):
 class _Table:
     """Look-ups in one variant's long metrics table, raising :class:`_Missing` with a reason."""
 
-    def __init__(self, metrics):
+    def __init__(self, metrics, errors: str = "written"):
+        # The error metrics of the chosen set answer to their plain names.
+        from ..metrics import ERROR_METRICS, FILTERED_SUFFIX
+
+        self._alias = ({m: m + FILTERED_SUFFIX for m in ERROR_METRICS} if errors == "filtered"
+                       else {})
         self._v: dict[tuple[str, str, str], float] = {}
         for c, ch, m, v in zip(metrics["controller"], metrics["channel"], metrics["metric"],
                                metrics["value"]):
@@ -115,7 +124,7 @@ class _Table:
         if self._v.get((pairing, "all", "diverged"), 0.0) > 0:
             at = self._v.get((pairing, "all", "diverged_at"), math.nan)
             raise _Missing(f"{pairing}: diverged at t = {at:.3g} s")
-        v = self._v.get((pairing, channel, metric), math.nan)
+        v = self._v.get((pairing, channel, self._alias.get(metric, metric)), math.nan)
         if math.isnan(v):
             raise _Missing(f"{pairing}: {metric} of {channel} missing")
         return v
@@ -226,6 +235,11 @@ def _claim_d(tab: _Table, r: ClaimRules) -> _Conj:
     return conj
 
 
+_ERRORS_TEXT = {
+    "written": "errors against the reference as written, φ, θ against the raw command of (9)",
+    "filtered": "errors against the prefiltered reference, φ, θ against the filtered command",
+}
+
 _RULES = {
     "a": ("for each of FSMC, RISE: φ and θ each have SSE or peak |e| after 2 s ≥ {fail_ratio:g}× "
           "NN-FISMC's, and RMSE z ≤ {close_rmse_z:g} m, RMSE ψ ≤ {close_rmse_psi:g} rad", _claim_a),
@@ -257,15 +271,19 @@ def evaluate_claims(metrics, variant: str, rules: ClaimRules | None = None) -> l
         One per claim, in order a, b, c, d.
     """
     rules = rules or ClaimRules()
+    if rules.errors not in ("written", "filtered"):
+        raise ValueError(f"ClaimRules.errors = {rules.errors!r}: expected written or filtered")
     if "variant" in getattr(metrics, "columns", ()):
         metrics = metrics[metrics["variant"] == variant]
-    tab = _Table(metrics)
+    tab = _Table(metrics, rules.errors)
     out = []
     for key, (rule, fn) in _RULES.items():
         conj = fn(tab, rules)
         verdict, reason = conj.verdict()
-        out.append(ClaimResult(key, variant, verdict, "; ".join(conj.numbers), reason,
-                               rule.format(**dataclasses.asdict(rules))))
+        text = rule.format(**dataclasses.asdict(rules))
+        if key != "c":  # (c) reads step times against the written step target only
+            text += f" ({_ERRORS_TEXT[rules.errors]})"
+        out.append(ClaimResult(key, variant, verdict, "; ".join(conj.numbers), reason, text))
     return out
 
 
