@@ -105,7 +105,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
                                    progress=report)
         else:
             res = run(sc, ctrl, batch=batch, params=params, progress=report)
-    res.save(out_dir / "results.h5")
+    res.save(out_dir / "results.nc")
     table = res.metrics()
     from .results import atomic_write
 
@@ -114,7 +114,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
     console = Console()
     console.print(f"[bold]{sc.name}[/] / {ctrl.name}: {res.message}")
     _print_summary(console, table)
-    console.print(f"wrote {out_dir}/results.h5, metrics.csv, run.png")
+    console.print(f"wrote {out_dir}/results.nc, metrics.csv, run.png")
     if not res.success:
         sys.exit(1)
 
@@ -231,7 +231,7 @@ def paper(out_dir, quick, gains, workers):
         t.add_row(*row)
     console.print(t)
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
-                  f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.h5 "
+                  f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.nc "
                   f"in {time.perf_counter() - t0:.1f} s")
 
 @cli.command()

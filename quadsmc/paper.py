@@ -6,7 +6,7 @@ inner loop (:data:`PAIRINGS`, the proposed pair shared by both) — each run on 
 :data:`VARIANTS` as *one* batch (:func:`quadsmc.simulate.simulate_scenarios`, one member per
 variant), the pairings spread over a process pool. :func:`run_study` writes, per variant,
 ``DIR/<variant>/``: ``fig2`` … ``fig6`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
-``metrics.md`` and one results file per pairing (``<pairing>.h5``); at the top, ``claims.md``
+``metrics.md`` and one results file per pairing (``<pairing>.nc``); at the top, ``claims.md``
 (:mod:`quadsmc.report.claims`), ``metrics.csv`` (all variants) and ``report.html``
 (:mod:`quadsmc.report.html`). ``docs/paper.md`` describes the study.
 
@@ -176,7 +176,7 @@ def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
     t0 = time.perf_counter()
     results = simulate_scenarios(scenarios, progress=progress)
     for sc, res in zip(scenarios, results):
-        res.save(Path(out_dir) / sc.name / f"{pairing}.h5")
+        res.save(Path(out_dir) / sc.name / f"{pairing}.nc", float32=True)
     slim = [dataclasses.replace(r, signals={k: v for k, v in r.signals.items()
                                             if k in _KEEP_SIGNALS}) for r in results]
     return slim, time.perf_counter() - t0
@@ -303,7 +303,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         sim_times[pairing] = secs
         for sc, res in zip(base, slim):
             results[(sc.name, pairing)] = res
-            files.append(out_dir / sc.name / f"{pairing}.h5")
+            files.append(out_dir / sc.name / f"{pairing}.nc")
         say(pairing, n_steps, n_steps)
 
     def ready_figures():

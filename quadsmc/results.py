@@ -1,15 +1,14 @@
-"""Simulation results: :class:`SimResult`, its HDF5 file format and its metrics table.
+"""Simulation results: :class:`SimResult`, its results file and its metrics table.
 
-A results file is plain HDF5 (readable by h5py, h5dump, MATLAB, HDFView, …): datasets
-``t, x, u, u_cmd, ref/r, ref/dr, ref/ddr, infeasible, saturated, diverged, diverged_at,
-signals/<name>`` and attributes ``controller, status, message`` plus ``meta`` (JSON: the
-scenario, seed, quadsmc version, git commit, controller configuration, parameters). Files
-are written to a temporary name and renamed, so a crash never leaves a half-written file.
+A results file is NetCDF-4 with named dimensions, coordinates, units and long names, and the
+metadata (scenario, seed, quadsmc version, git commit, controller configuration, parameters)
+as attributes; :mod:`quadsmc.results_file` describes the layout, and
+``xarray.open_dataset(path)`` reads it. Files are written to a temporary name and renamed, so
+a crash never leaves a half-written file.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import tempfile
@@ -288,52 +287,25 @@ class SimResult:
         return plot_run(self, path=path, member=member)
 
     # -- files ----------------------------------------------------------------------------
-    def save(self, path) -> Path:
-        """Write the HDF5 results file atomically; returns its path."""
-        import h5py
+    def save(self, path, *, float32: bool = False) -> Path:
+        """Write the NetCDF-4 results file (:mod:`quadsmc.results_file`) atomically.
 
-        def write(tmp):
-            with h5py.File(tmp, "w") as f:
-                opts = dict(compression="gzip", compression_opts=4, shuffle=True)
-                for name in ("t", "x", "u", "u_cmd", "infeasible", "saturated", "diverged",
-                             "diverged_at"):
-                    arr = np.asarray(getattr(self, name))
-                    f.create_dataset(name, data=arr, **(opts if arr.ndim > 1 else {}))
-                g = f.create_group("ref")
-                for name, arr in zip(("r", "dr", "ddr"), self.ref):
-                    g.create_dataset(name, data=arr)
-                s = f.create_group("signals")
-                for name, arr in self.signals.items():
-                    s.create_dataset(name, data=np.asarray(arr), **opts)
-                f.attrs["controller"] = self.controller
-                f.attrs["status"] = self.status
-                f.attrs["message"] = self.message
-                f.attrs["diverged_reason"] = json.dumps(self.diverged_reason)
-                f.attrs["meta"] = json.dumps(self.meta, default=str)
-                f.attrs["format"] = "quadsmc-results-1"
+        ``float32=True`` stores the floating-point arrays in single precision (half the size).
+        Returns the path.
+        """
+        from .results_file import write_results
 
-        return atomic_write(Path(path), write)
+        return atomic_write(Path(path), lambda tmp: write_results(self, tmp, float32=float32))
 
 
 def load_results(path) -> SimResult:
-    """Read a results file written by :meth:`SimResult.save`.
+    """Read a results file written by :meth:`SimResult.save` (either layout).
 
     Raises
     ------
     ValueError
         If the file is not a quadsmc results file.
     """
-    import h5py
+    from .results_file import read_results
 
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != "quadsmc-results-1":
-            raise ValueError(f"results file {str(path)!r}: expected format 'quadsmc-results-1'")
-        arrays = {name: f[name][()] for name in ("t", "x", "u", "u_cmd", "infeasible",
-                                                  "saturated", "diverged", "diverged_at")}
-        ref = Track(*(f["ref"][n][()] for n in ("r", "dr", "ddr")))
-        signals = {name: f["signals"][name][()] for name in f["signals"]}
-        attrs = dict(f.attrs)
-    return SimResult(ref=ref, signals=signals, controller=str(attrs["controller"]),
-                     status=str(attrs["status"]), message=str(attrs["message"]),
-                     diverged_reason=json.loads(attrs["diverged_reason"]),
-                     meta=json.loads(attrs["meta"]), **arrays)
+    return SimResult(**read_results(path))

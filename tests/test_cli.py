@@ -36,7 +36,7 @@ def test_simulate_writes_results_metrics_and_figure(tmp_path):
     out = tmp_path / "out"
     r = run("simulate", str(f), "--out", str(out))
     assert r.returncode == 0, r.stderr
-    for name in ("results.h5", "metrics.csv", "run.png"):
+    for name in ("results.nc", "metrics.csv", "run.png"):
         assert (out / name).stat().st_size > 0
     m = pd.read_csv(out / "metrics.csv")
     assert list(m.columns) == ["controller", "channel", "metric", "value"]

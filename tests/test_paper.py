@@ -39,18 +39,24 @@ def test_quick_run_writes_every_file(quick_out):
         for name in ("metrics.csv", "metrics.md"):
             assert (d / name).stat().st_size > 0
         for p in paper.PAIRINGS:
-            assert (d / f"{p}.h5").stat().st_size > 0
+            assert (d / f"{p}.nc").stat().st_size > 0
 
 
 def test_results_files_reload_with_their_variant(quick_out):
     from quadsmc import load_results
 
     out, _ = quick_out
-    res = load_results(out / "paper-shaped" / "nn-bftsmc+fsmc.h5")
+    res = load_results(out / "paper-shaped" / "nn-bftsmc+fsmc.nc")
     assert res.controller == "nn-bftsmc+fsmc"
     assert res.meta["scenario"]["name"] == "paper-shaped"
     assert res.t[-1] == pytest.approx(paper.QUICK_DURATION)
-    assert "att.S" in res.signals  # the files keep every signal
+    from quadsmc.results import METRIC_SIGNALS
+
+    assert set(res.signals) == set(METRIC_SIGNALS)  # what the metrics and figures read
+    import h5py
+
+    with h5py.File(out / "paper-shaped" / "nn-bftsmc+fsmc.nc") as f:
+        assert f["x"].dtype == "float32"  # the study writes single precision
 
 
 def test_metrics_tables(quick_out):
@@ -161,7 +167,7 @@ def test_missing_baseline_is_reported_not_substituted(tmp_path, monkeypatch):
                         lambda pairings=paper.PAIRINGS: {gone: "not available (test)"})
     study = paper.run_study(tmp_path, duration=0.3, workers=2, figures=("fig2", "trajectory3d"))
     assert gone not in set(study.metrics["controller"])
-    assert not (tmp_path / "paper-shaped" / f"{gone}.h5").exists()
+    assert not (tmp_path / "paper-shaped" / f"{gone}.nc").exists()
     a = [c for c in study.claims if c.claim == "a"]
     assert all(c.verdict != "holds" for c in a)
     assert any("not available" in c.reason for c in a) or all(c.verdict == "does not hold" for c in a)

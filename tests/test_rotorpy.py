@@ -178,7 +178,7 @@ def test_result_is_a_quadsmc_result(tmp_path):
     assert not np.allclose(res.signals["rotorpy.wind"][0], res.signals["rotorpy.wind"][1])
     assert res.meta["plant"]["vehicle"] == "crazyflie"
     assert set(res.metrics()["metric"]) == set(native.metrics()["metric"])
-    back = quadsmc.load_results(res.save(tmp_path / "r.h5"))
+    back = quadsmc.load_results(res.save(tmp_path / "r.nc"))
     assert np.array_equal(back.x, res.x)
 
 

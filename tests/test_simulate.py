@@ -37,7 +37,7 @@ def test_pid_rejects_constant_disturbance_without_steady_error():
 
 def test_results_round_trip(tmp_path):
     res = simulate(short(HOVER, 0.2))
-    path = res.save(tmp_path / "r.h5")
+    path = res.save(tmp_path / "r.nc")
     back = load_results(path)
     for name in ("t", "x", "u", "u_cmd", "infeasible", "diverged"):
         assert np.array_equal(getattr(back, name), getattr(res, name))
@@ -201,7 +201,7 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     import os
     import stat
 
-    path = simulate(short(HOVER, 0.01)).save(tmp_path / "r.h5")
+    path = simulate(short(HOVER, 0.01)).save(tmp_path / "r.nc")
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask

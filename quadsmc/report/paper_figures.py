@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS
-from .figures import _pyplot
+from .figures import _pyplot, write_image
 
 __all__ = ["fig2", "fig3", "fig4", "fig5", "fig6", "trajectory3d", "draw", "FIGURES",
            "attitude_figures", "position_figures", "FORMATS", "COLORS"]
@@ -103,8 +103,8 @@ def _finish(fig, path, tight=False):
     written = []
     for fmt in FORMATS:
         target = Path(path).with_suffix(f".{fmt}")
-        atomic_write(target, lambda tmp, fmt=fmt: fig.savefig(
-            tmp, format=fmt, dpi=110, bbox_inches="tight" if tight else None))
+        atomic_write(target, lambda tmp, fmt=fmt: write_image(
+            fig, tmp, fmt, 110, "tight" if tight else None))
         written.append(target)
     plt.close(fig)
     return written
