@@ -16,7 +16,8 @@ them to per-run metrics (SPEC §11) and their distribution.
   under ``OUT/chunks/`` as it arrives, so a killed campaign resumes where it stopped.
 - **Outputs** (:func:`run_campaign`): ``runs.csv`` (long: run, controller, channel, metric,
   value), ``summary.csv`` (:func:`summarize`), ``draws.csv`` (the sampled values per run),
-  ``plots/*.png`` and ``manifest.json``. Floats are written with 17 significant digits, so
+  each also as ``.parquet`` beside it (:mod:`quadsmc.tables`), ``plots/*.png`` and
+  ``manifest.json``. Floats are written with 17 significant digits, so
   the files of a resumed campaign are byte-identical to an uninterrupted one.
 
 Examples
@@ -49,6 +50,7 @@ from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
 from .plant import DISTURBANCE_CHANNELS
 from .results import METRIC_SIGNALS, atomic_write, git_commit  # the signals the metrics read
 from .scenario import Scenario, ScenarioError, _format_validation, load_scenario
+from .tables import write_table
 from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty
 
 __all__ = [
@@ -731,16 +733,16 @@ class CampaignPlan:
         table = table.iloc[np.lexsort((table["run"].to_numpy(), rank))].reset_index(drop=True)
         draws = sample_runs(self.scenario, np.arange(self.runs), seed=self.seed,
                             config=self.config).to_frame()
-        _write_csv(out / "runs.csv", table)
-        _write_csv(out / "summary.csv", summarize(table))
-        _write_csv(out / "draws.csv", draws)
+        for name, df in (("runs", table), ("summary", summarize(table)), ("draws", draws)):
+            write_table(out / f"{name}.csv", df)  # and NAME.parquet beside it
         result = CampaignResult(out=out, runs=_read_csv(out / "runs.csv"),
                                 summary=_read_csv(out / "summary.csv"), draws=draws,
                                 manifest=manifest)
         result.plot()
         manifest.update(status="complete", resumed_chunks=len(finished),
                         wall_time_s=round(time.perf_counter() - t0, 3), failures=result.failures,
-                        files=["runs.csv", "summary.csv", "draws.csv", "plots/", "chunks/"])
+                        files=["runs.csv", "summary.csv", "draws.csv", "runs.parquet",
+                               "summary.parquet", "draws.parquet", "plots/", "chunks/"])
         _write_json(out / "manifest.json", manifest)
         return result
 

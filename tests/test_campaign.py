@@ -323,3 +323,17 @@ def test_resume_checks_the_manifest(scenario_file, local_run):
     res = CliRunner().invoke(cli, base + ["--seed", "11", "--resume"])  # nothing left to run
     assert res.exit_code == 0, res.output
     assert (local_run / "runs.csv").read_bytes() == before
+
+
+@pytest.mark.dask
+def test_tables_are_written_as_parquet_beside_csv_with_their_dtypes(local_run):
+    for name in ("runs", "summary", "draws"):
+        csv = pd.read_csv(local_run / f"{name}.csv")
+        pq = pd.read_parquet(local_run / f"{name}.parquet")
+        assert list(pq.columns) == list(csv.columns)
+        assert len(pq) == len(csv)
+    runs = pd.read_parquet(local_run / "runs.parquet")
+    assert runs["run"].dtype.kind == "i" and runs["value"].dtype == np.float64
+    csv = pd.read_csv(local_run / "runs.csv", keep_default_na=False, na_values=[""],
+                      float_precision="round_trip")
+    np.testing.assert_array_equal(runs["value"].to_numpy(), csv["value"].to_numpy())
