@@ -35,13 +35,28 @@ _REF_INDEX = {"x": 0, "y": 1, "z": 2, "psi": 3}
 
 
 def git_commit() -> str | None:
-    """The commit of the quadsmc source tree, when it is a git checkout."""
+    """The commit quadsmc runs from: live from its checkout, else recorded at build time.
+
+    A source checkout (editable install, or run from the clone) answers with ``git rev-parse
+    HEAD``. An installed copy (``pip install .``) answers with the commit the build recorded
+    in ``quadsmc/_build.json`` (``setup.py``), or ``"not a git checkout"`` when it was built
+    from something else; ``None`` when neither is known.
+    """
+    here = Path(__file__).resolve().parent
+    if (here.parent / ".git").exists():  # the package sits in a checkout (a worktree's .git is a file)
+        try:
+            out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                                 text=True, timeout=5)
+        except (OSError, subprocess.SubprocessError):
+            out = None
+        if out is not None and out.returncode == 0 and out.stdout.strip():
+            return out.stdout.strip()
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                             capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
+        import json
+
+        return json.loads((here / "_build.json").read_text()).get("git_commit")
+    except (OSError, ValueError):
         return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
 
 
 def run_metadata(scenario, controller, params, *, seed, batch) -> dict:

@@ -1,0 +1,57 @@
+"""The git commit is recorded at build time, so a non-editable install knows it."""
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _wheel(src: Path, out: Path) -> Path:
+    # Built as `pip install .` builds: in an isolated environment from pyproject's build-system.
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", str(src), "-w",
+                    str(out)], check=True, capture_output=True, text=True)
+    return next(out.glob("quadsmc-*.whl"))
+
+
+def _head() -> str:
+    return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True, check=True).stdout.strip()
+
+
+@pytest.mark.slow
+def test_installed_wheel_reports_the_commit_it_was_built_from(tmp_path):
+    if not (ROOT / ".git").exists():
+        pytest.skip("the tests do not run from a git checkout")
+    wheel = _wheel(ROOT, tmp_path / "dist")
+    recorded = json.loads(zipfile.ZipFile(wheel).read("quadsmc/_build.json"))["git_commit"]
+    assert recorded.startswith(_head())
+    site = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
+                    str(site), str(wheel)], check=True, capture_output=True)
+    env = dict(os.environ, PYTHONPATH=str(site))
+    out = subprocess.run([sys.executable, "-c", "import quadsmc, quadsmc.results as r; "
+                          "print(quadsmc.__file__); print(r.git_commit())"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, check=True)
+    where, commit = out.stdout.splitlines()
+    assert where.startswith(str(site))  # the installed copy, not the checkout
+    assert commit == recorded
+
+
+@pytest.mark.slow
+def test_a_build_outside_git_says_so(tmp_path):
+    if not (ROOT / ".git").exists():
+        pytest.skip("the tests do not run from a git checkout")
+    src = tmp_path / "src"
+    src.mkdir()
+    archive = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, capture_output=True,
+                             check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    wheel = _wheel(src, tmp_path / "dist")
+    info = json.loads(zipfile.ZipFile(wheel).read("quadsmc/_build.json"))
+    assert info == {"git_commit": "not a git checkout"}
