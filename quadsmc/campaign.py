@@ -299,6 +299,10 @@ def sample_runs(scenario: Scenario, runs, *, seed: int,
         Campaign seed.
     config : MonteCarloConfig, optional
         The validated ``[montecarlo]`` table (default: validated from ``scenario``).
+    progress_topic : str, optional
+        Inside a Dask worker: log ``{"key", "done", "runs"}`` events on this topic every
+        simulated second (``done``: runs' worth of simulated time), which the campaign's
+        client turns into progress that moves within a chunk.
 
     Returns
     -------
@@ -361,7 +365,8 @@ class _RunNoise:
 
 
 def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
-                  config: MonteCarloConfig | None = None) -> pd.DataFrame:
+                  config: MonteCarloConfig | None = None,
+                  progress_topic: str | None = None) -> pd.DataFrame:
     """Simulate some runs of a campaign as one batch and reduce them to per-run metrics.
 
     This is the body of one campaign task. Only the signals the metrics read are logged
@@ -380,6 +385,10 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
         Campaign seed.
     config : MonteCarloConfig, optional
         The validated ``[montecarlo]`` table (default: validated from ``scenario``).
+    progress_topic : str, optional
+        Inside a Dask worker: log ``{"key", "done", "runs"}`` events on this topic every
+        simulated second (``done``: runs' worth of simulated time), which the campaign's
+        client turns into progress that moves within a chunk.
 
     Returns
     -------
@@ -403,8 +412,16 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     dist = scenario.disturbance.disturbance()
     if cfg.disturbance.active:
         dist = dist.with_draws(scale=d.scale, shift=d.shift)
+    report = None
+    if progress_topic is not None:
+        from dask.distributed import get_worker
+
+        worker, key, size = get_worker(), f"{controller}:{int(d.runs[0])}", int(d.runs.size)
+        report = lambda k, n: worker.log_event(  # noqa: E731
+            progress_topic, {"key": key, "done": size * k / n, "runs": size})
     res = simulate(scenario, controller, batch=d.runs.size, params=params, disturbance=dist,
-                   x0=d.x0, rng=_RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS)
+                   x0=d.x0, rng=_RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS,
+                   progress=report)
     # One member at a time: numpy's summation order along a (B, N) axis depends on the array's
     # layout and B, so batched metrics would differ in the last bits between chunk sizes.
     tables = []
@@ -687,7 +704,9 @@ class CampaignPlan:
     def run(self, progress: Callable[[int, int, int], None] | None = None) -> CampaignResult:
         """Simulate the chunks not yet on disk, then write the tables, plots and manifest.
 
-        ``progress(done, total, failures)`` is called after each chunk; counts are
+        ``progress(done, total, failures)`` is called every simulated second of each
+        running chunk (``done`` then counts the runs' worth simulated, a float) and after
+        each chunk; counts are
         simulations (run × controller).
 
         Raises
@@ -712,18 +731,34 @@ class CampaignPlan:
                 _write_json(out / "manifest.json", manifest)
                 from dask.distributed import as_completed
 
+                running: dict[str, float] = {}  # chunk → runs' worth simulated so far
+                landed: set[str] = set()  # late events of a finished chunk are ignored
+                topic = f"quadsmc-progress-{os.getpid()}-{id(self)}" if progress else None
+                if topic is not None:
+                    def moved(event):
+                        msg = event[1]
+                        if msg["key"] in landed:
+                            return
+                        running[msg["key"]] = msg["done"]
+                        progress(done + sum(running.values()), total, failures)
+                    client.subscribe_topic(topic, moved)
                 futures = {client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
                                          seed=self.seed, config=self.config, pure=False,
+                                         progress_topic=topic,
                                          key=f"quadsmc-mc-{_slug(c)}-{k}"): (c, k)
                            for c, k in todo}
                 for fut in as_completed(futures):
                     c, k = futures.pop(fut)
                     table = fut.result()
                     _write_csv(_chunk_path(out, c, k), table)
+                    landed.add(f"{c}:{ranges[k][0]}")
+                    running.pop(f"{c}:{ranges[k][0]}", None)
                     done += len(ranges[k])
                     failures += _failures(table)
                     if progress is not None:
                         progress(done, total, failures)
+                if topic is not None:
+                    client.unsubscribe_topic(topic)
         else:
             manifest.update({k: (self.stored or {}).get(k) for k in ("scheduler", "dask_version")})
 
@@ -840,7 +875,8 @@ def run_campaign(scenario: Scenario, controllers, *, runs: int | None = None, ou
     resume : bool
         Continue the campaign in ``out``: finished chunks are kept, the rest are run.
     progress : callable, optional
-        ``progress(done, total, failures)`` after each chunk; counts are simulations
+        ``progress(done, total, failures)`` every simulated second of each running chunk and
+        after each chunk; counts are simulations
         (run × controller).
 
     Returns

@@ -38,13 +38,36 @@ def user_input(what: str = ""):
         raise UsageFailure(f"{what}{msg}") from None
 
 
-def _progress(description: str):
+def _progress(console=None, *columns):
+    """A progress display that fits 80 columns: name, a 20-wide bar, then ``columns``
+    (default: percent done and time left). Off when stderr is not a terminal."""
+    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    return Progress(TextColumn("{task.description}"), BarColumn(),
-                    TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn(),
-                    transient=True, disable=not sys.stderr.isatty(),
-                    console=None)
+    console = console or Console(stderr=True)
+    columns = columns or (TextColumn("{task.percentage:>3.0f}%"), TimeRemainingColumn())
+    return Progress(TextColumn("{task.description}"), BarColumn(bar_width=20), *columns,
+                    transient=True, console=console,
+                    disable=not (console.is_terminal or console.is_interactive))
+
+
+def _campaign_progress(console=None):
+    """The montecarlo bar: ``runs ━━━ done/total · N diverged · elapsed < left``."""
+    from rich.progress import TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    return _progress(console, TextColumn("{task.completed:.0f}/{task.total:.0f}"),
+                     TextColumn("· {task.fields[failures]} diverged ·"), TimeElapsedColumn(),
+                     TextColumn("<"), TimeRemainingColumn())
+
+
+def _warnings_to_stderr():
+    """Show warnings as ``warning: …`` lines (no file and line of quadsmc's source)."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        click.echo(f"warning: {message}", err=True)
+
+    warnings.showwarning = show
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -53,7 +76,7 @@ def cli():
     """Robust adaptive sliding-mode control of quadrotors (NN-FISMC, NN-BFTSMC and baselines)."""
 
 
-@cli.command()
+@cli.command(short_help="Simulate one scenario; write results, metrics and a figure.")
 @click.argument("scenario")
 @click.option("--controller", "controller_name", default=None,
               help="Controller name (see `quadsmc controllers`); default: the scenario's.")
@@ -97,8 +120,9 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
         params = sc.true_params(batch)
     out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
                           / ctrl.name.replace("+", "_").replace(":", "_"))
-    with _progress("simulate") as bar:
-        task = bar.add_task(f"{sc.name} / {ctrl.name}", total=sc.simulation.n_steps)
+    _warnings_to_stderr()
+    with _progress() as bar:
+        task = bar.add_task(_fit(f"{sc.name} / {ctrl.name}"), total=sc.simulation.n_steps)
         report = lambda k, n: bar.update(task, completed=k)  # noqa: E731
         if rotorpy:
             res = simulate_rotorpy(sc, ctrl, vehicle=vehicle, wind=wind, batch=batch,
@@ -119,23 +143,32 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
         sys.exit(1)
 
 
+def _fit(text: str, width: int = 30) -> str:
+    """``text`` cut to ``width`` characters with an ellipsis (progress bar names)."""
+    return text if len(text) <= width else text[:width - 1] + "…"
+
+
 def _print_summary(console, table):
     from rich.table import Table
+
+    from .tables import text_value
 
     keep = table[table["metric"].isin(["rmse", "sse", "rise_time", "settling_time", "overshoot"])]
     if "member" in keep:
         keep = keep.groupby(["channel", "metric"], as_index=False)["value"].mean()
-    pivot = keep.pivot_table(index="channel", columns="metric", values="value", sort=False)
-    t = Table(title="metrics (SPEC §11; rise/settling in s, overshoot in %)")
+    pivot = keep.pivot_table(index="channel", columns="metric", values="value", sort=False,
+                             dropna=False)
+    t = Table(title="metrics against the reference as written (SPEC §11; m, rad; "
+                    "rise/settling in s, overshoot in %)")
     t.add_column("channel")
     for c in pivot.columns:
         t.add_column(c, justify="right")
     for ch, row in pivot.iterrows():
-        t.add_row(ch, *(f"{v:.4g}" for v in row.values))
+        t.add_row(ch, *(text_value(v, ".4g") for v in row.values))
     console.print(t)
 
 
-@cli.command()
+@cli.command(short_help="List the registered controllers, one line each.")
 def controllers():
     """List the registered controllers, one line each."""
     from .controllers import registered
@@ -146,7 +179,7 @@ def controllers():
                "e.g. pid-pos+pid-att; user classes as module:Class.")
 
 
-@cli.command()
+@cli.command(short_help="List the built-in scenarios.")
 def scenarios():
     """List the built-in scenarios."""
     from .scenario import builtin_scenarios, load_scenario
@@ -156,7 +189,7 @@ def scenarios():
         click.echo(f"{name:<18} {first}")
 
 
-@cli.command()
+@cli.command(short_help="Tune a controller's gains on a scenario (fair procedure).")
 @click.argument("scenario")
 @click.option("--controller", "controller_name", required=True,
               help="Controller to tune: an attitude, position or vehicle name (see docs/tuning.md).")
@@ -164,7 +197,7 @@ def scenarios():
               help="Closed-loop simulations (population x generations).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--out", "out_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Gains file to write (default gains/CONTROLLER.toml).")
+              help="Gains file to write (default runs/tune/CONTROLLER.toml).")
 def tune(scenario, controller_name, budget, seed, out_file):
     """Tune a controller's gains on SCENARIO with the fair procedure of quadsmc.tuning."""
     from .scenario import load_scenario
@@ -174,11 +207,11 @@ def tune(scenario, controller_name, budget, seed, out_file):
     with user_input():
         sc = load_scenario(scenario)
         tuning_problem(controller_name)
-    out_file = out_file or Path("gains") / f"{controller_name}.toml"
+    out_file = out_file or Path("runs") / "tune" / f"{controller_name}.toml"
     command = (f"quadsmc tune {scenario} --controller {controller_name} --budget {budget} "
                f"--seed {seed} --out {out_file}")
-    with _progress("tune") as bar:
-        task = bar.add_task(f"{sc.name} / {controller_name}", total=budget)
+    with _progress() as bar:
+        task = bar.add_task(_fit(f"{sc.name} / {controller_name}"), total=budget)
         res = run_tune(sc, controller_name, budget=budget, seed=seed,
                        progress=lambda k, n, best: bar.update(task, completed=k))
     write_gains(res, out_file, command)
@@ -186,7 +219,7 @@ def tune(scenario, controller_name, budget, seed, out_file):
                f"in {res.evaluations} runs, {res.wall_time:.0f} s; wrote {out_file}")
 
 
-@cli.command()
+@cli.command(short_help="Reproduce the paper's study: figures, metrics, claims, report.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("paper-out"), show_default=True, help="Output folder.")
 @click.option("--quick", is_flag=True, help="4 s runs instead of the paper's 20 s (for CI).")
@@ -209,12 +242,12 @@ def paper(out_dir, quick, gains, workers):
     with user_input():
         unavailable = unavailable_pairings()
         gain_sources(gains, [p for p in PAIRINGS if p not in unavailable])
-    with _progress("paper") as bar:
+    with _progress() as bar:
         tasks, finished = {}, set()
 
         def progress(task, done, total):
             if task not in tasks:
-                tasks[task] = bar.add_task(task, total=total)
+                tasks[task] = bar.add_task(_fit(task), total=total)
             elif bar.disable and done >= total > 0 and task not in finished:
                 finished.add(task)  # no live display: one line per finished task
                 click.echo(f"{task}: done ({time.perf_counter() - t0:.1f} s)", err=True)
@@ -234,7 +267,7 @@ def paper(out_dir, quick, gains, workers):
                   f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.nc "
                   f"in {time.perf_counter() - t0:.1f} s")
 
-@cli.command()
+@cli.command(short_help="Run a Monte Carlo robustness campaign on Dask.")
 @click.argument("scenario")
 @click.option("--controller", "controller_names", default=None,
               help="Controller name(s), comma-separated (NAME[,NAME...]); default: the scenario's.")
@@ -254,10 +287,9 @@ def paper(out_dir, quick, gains, workers):
 @click.option("--resume", is_flag=True,
               help="Continue the campaign in --out, skipping its finished chunks.")
 def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, workers, chunk, resume):
-    """Monte Carlo robustness campaign of SCENARIO on Dask (see docs/montecarlo.md)."""
+    """Run a Monte Carlo robustness campaign of SCENARIO on Dask (see docs/montecarlo.md)."""
+    from rich import box
     from rich.console import Console
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
     from rich.table import Table
 
     from .campaign import CampaignError, plan_campaign
@@ -268,11 +300,11 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
         names = [n.strip() for n in (controller_names or sc.controller.name).split(",")]
         plan = plan_campaign(sc, names, runs=runs, out=out_dir, seed=seed, chunk=chunk,
                              scheduler=scheduler, workers=workers, resume=resume)
-    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("runs · {task.fields[failures]} diverged"), TimeElapsedColumn(),
-                   TimeRemainingColumn(), transient=True, disable=not sys.stderr.isatty())
+    bar = _campaign_progress()
+    if not bar.disable:
+        click.echo(f"{sc.name}: {plan.runs} runs of {', '.join(names)}", err=True)
     with bar:
-        task = bar.add_task(f"{sc.name} / {','.join(names)}", total=None, failures=0)
+        task = bar.add_task("runs", total=None, failures=0)
         try:
             res = plan.run(progress=lambda done, total, failures: bar.update(
                 task, completed=done, total=total, failures=failures))
@@ -282,16 +314,24 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
     m = res.manifest
     console.print(f"[bold]{sc.name}[/]: {res.message}; seed {m['seed']}, chunk {m['chunk']}, "
                   f"{m['wall_time_s']:.1f} s on {m['scheduler'] or 'no cluster (all resumed)'}")
-    t = Table(title="headline metrics over the runs (summary.csv has them all)")
-    for c in ("controller", "metric", "mean", "p50", "p95", "cvar95", "failure_rate"):
-        t.add_column(c, justify="left" if c in ("controller", "metric") else "right")
+    from .tables import text_value
+
     s = res.summary
     s = s[(s["channel"] + "." + s["metric"]).isin(m["headline"])]
-    for _, r in s.iterrows():
-        t.add_row(r["controller"], f"{r['channel']}.{r['metric']}",
-                  *(f"{r[c]:.4g}" for c in ("mean", "p50", "p95", "cvar95", "failure_rate")))
-    console.print(t)
-    console.print(f"wrote {out_dir}/runs.csv, summary.csv, draws.csv, plots/, manifest.json")
+    console.print("headline metrics over the runs (summary.csv has them all):")
+    for ctrl in dict.fromkeys(s["controller"]):
+        rows = s[s["controller"] == ctrl]
+        fail = rows["failure_rate"].iloc[0] if len(rows) else float("nan")
+        t = Table(title=f"{ctrl}: {text_value(100 * fail, '.3g')} % diverged",
+                  box=box.SIMPLE_HEAD, title_justify="left")
+        for c in ("metric", "mean", "p50", "p95", "cvar95"):
+            t.add_column(c, justify="left" if c == "metric" else "right", no_wrap=True)
+        for _, r in rows.iterrows():
+            t.add_row(f"{r['channel']}.{r['metric']}",
+                      *(text_value(r[c], ".4g") for c in ("mean", "p50", "p95", "cvar95")))
+        console.print(t)
+    console.print(f"wrote {out_dir}/runs, summary, draws (.csv and .parquet), plots/, "
+                  "manifest.json")
 
 
 def main(argv=None):

@@ -126,7 +126,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     rng : numpy.random.Generator, optional
         Source of uncertainty draws and sensor noise; default seeded from the scenario.
     progress : callable, optional
-        ``progress(k, n)`` called every few hundred steps.
+        ``progress(k, n)`` (control steps done, of ``n``) called every simulated second and
+        at the end.
     log_signals : bool or tuple of str
         Log the controller's internal signals: all (True), none (False) or only those named.
         Default :data:`~quadsmc.results.METRIC_SIGNALS`, what :meth:`SimResult.metrics` and the
@@ -215,6 +216,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                                               dtype=float if val.dtype != bool else bool)
             arr[k] = val
 
+    every = max(1, int(round(1.0 / dt_c)))  # progress once per simulated second
     cstate = ctrl.init(batch)
     plant.start(x)
     X[0] = x
@@ -248,7 +250,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             if log_signals:
                 log(k, cstate.signals)
                 log(k, plant.signals)
-            if progress is not None and k % 500 == 0:
+            if progress is not None and k % every == 0:
                 progress(k, N)
             if frozen.all():
                 status, message = "failed", "every member diverged"

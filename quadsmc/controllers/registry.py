@@ -95,6 +95,14 @@ def _resolve(name: str, want: str, field: str) -> Callable:
                 f"{want} controller (subclass of quadsmc.controllers.{want.title()}Controller)")
         return obj
     entry = _REGISTRY.get(name)
+    if entry is not None and want == "vehicle" and entry.kind in ("position", "attitude"):
+        pos = ", ".join(n for n, _, _ in registered("position"))
+        att = ", ".join(n for n, _, _ in registered("attitude"))
+        example = f"nn-bftsmc+{name}" if entry.kind == "attitude" else f"{name}+nn-fismc"
+        raise ControllerSpecError(
+            f"{field} = {name!r}: is the {entry.kind} half of a cascade; expected a pairing "
+            f"POSITION+ATTITUDE such as {example!r} (position: {pos}; attitude: {att}) or a "
+            f"vehicle controller, one of {', '.join(n for n, _, _ in registered('vehicle'))}")
     if entry is None or entry.kind != want:
         names = ", ".join(n for n, k, _ in registered(want))
         raise ControllerSpecError(f"{field} = {name!r}: expected a {want} controller, one of "
