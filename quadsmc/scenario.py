@@ -99,14 +99,22 @@ class VehicleConfig(_Strict):
 class UncertaintyConfig(_Strict):
     """``[uncertainty]``: the true plant relative to the nominal one (SPEC §10).
 
-    ``mode = "fixed"`` scales every uncertain parameter by ``1 + delta``; ``"uniform"`` draws
-    each factor in ``[1 − delta, 1 + delta]`` from the scenario seed; ``factors`` names
-    factors per parameter explicitly (taking precedence).
+    ``mode = "fixed"`` scales every uncertain parameter by ``1 + delta``, delta in (−1, 1)
+    (negative: a lighter, less inert vehicle than the controllers assume); ``"uniform"`` draws
+    each factor in ``[1 − delta, 1 + delta]`` from the scenario seed, delta in [0, 1);
+    ``factors`` names factors per parameter explicitly (taking precedence).
     """
 
-    delta: float = Field(0.0, ge=0, lt=1)
+    delta: float = Field(0.0, gt=-1, lt=1)
     mode: Literal["fixed", "uniform"] = "fixed"
     factors: dict[str, float] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _uniform_width(self):
+        if self.mode == "uniform" and self.delta < 0:
+            raise ValueError(f"uncertainty.delta = {self.delta}: expected a half-width in [0, 1) "
+                             'for mode = "uniform" (a negative delta needs mode = "fixed")')
+        return self
 
     @field_validator("factors")
     @classmethod

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from .controllers.base import Track, VehicleController
-from .controllers.registry import make_controller
+from .controllers.registry import make_controller, vehicle_gain_names
 from .disturbances import Disturbance, DisturbanceSet
 from .integrators import METHODS
 from .plant import NativePlant, Plant
@@ -45,7 +45,8 @@ class Divergence(enum.IntEnum):
 def build_controller(scenario: Scenario, name: str | None = None) -> VehicleController:
     """The scenario's controller (or ``name`` with the scenario's gains), on nominal parameters.
 
-    The tilt limit of ``[actuators]`` goes into the cascade settings.
+    The tilt limit of ``[actuators]`` goes into the cascade settings, and into the
+    ``tilt_max`` gain of a whole-vehicle controller that has one (se3) unless its gains set it.
     """
     c = scenario.controller
     dt_c = scenario.simulation.dt * scenario.simulation.control_every
@@ -57,6 +58,8 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
                   attitude_gains=c.attitude if same else None)
     if "+" in chosen or chosen == "pid":
         kwargs["cascade"] = cascade
+    elif "tilt_max" in vehicle_gain_names(chosen) and "tilt_max" not in (kwargs["gains"] or {}):
+        kwargs["gains"] = {**(kwargs["gains"] or {}), "tilt_max": cascade["tilt_max"]}
     return make_controller(chosen, scenario.nominal_params(), dt_c, **kwargs)
 
 

@@ -259,3 +259,14 @@ def test_se3_feedforward_rate_from_yaw_reference():
     for e_W in logged[1:]:
         np.testing.assert_allclose(e_W[0], [0.0, 0.0, -np.sin(w * dt) / dt], atol=1e-9)
     assert len({id(a) for a in logged}) == 4
+
+
+def test_se3_takes_the_scenarios_tilt_limit():
+    from quadsmc.simulate import build_controller
+
+    sc = hover_scenario(0.1, OFFSET)
+    sc = sc.model_copy(update={"actuators": sc.actuators.model_copy(update={"tilt_max_deg": 20.0})})
+    assert build_controller(sc, "se3").gains.tilt_max == pytest.approx(np.deg2rad(20.0))
+    ctrl = sc.controller.model_copy(update={"name": "se3", "gains": {"tilt_max": 0.5}})
+    own = sc.model_copy(update={"controller": ctrl})
+    assert build_controller(own).gains.tilt_max == 0.5  # the scenario's gains win

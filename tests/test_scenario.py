@@ -97,3 +97,14 @@ def test_include_merges_under_the_file(tmp_path):
         '[controller]\nname = "pid"\n')
     sc = load_scenario(tmp_path / "sc.toml")
     assert sc.controller.gains == {"position": {"omega": 2.0}}
+
+
+def test_fixed_uncertainty_may_make_a_lighter_vehicle():
+    from quadsmc.scenario import ScenarioError, scenario_from_dict
+
+    base = {"name": "s", "simulation": {"duration": 1.0, "dt": 0.01}}
+    sc = scenario_from_dict({**base, "uncertainty": {"delta": -0.3, "mode": "fixed"}})
+    assert sc.true_params().m == pytest.approx(0.7 * sc.nominal_params().m)
+    for bad in ({"delta": -0.3, "mode": "uniform"}, {"delta": -1.0}, {"delta": 1.0}):
+        with pytest.raises(ScenarioError, match="uncertainty.delta"):
+            scenario_from_dict({**base, "uncertainty": bad})

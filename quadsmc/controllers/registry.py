@@ -110,6 +110,25 @@ def _resolve(name: str, want: str, field: str) -> Callable:
     return entry.factory
 
 
+def vehicle_gain_names(name: str) -> frozenset:
+    """Gain names a whole-vehicle controller accepts (its ``Gains`` dataclass fields).
+
+    Empty when ``name`` is a pairing or its factory declares no ``Gains``.
+
+    Examples
+    --------
+    >>> "tilt_max" in vehicle_gain_names("se3")
+    True
+    """
+    import dataclasses
+
+    if "+" in name:
+        return frozenset()
+    gains = getattr(_resolve(name.strip(), "vehicle", "controller.name"), "Gains", None)
+    return (frozenset(f.name for f in dataclasses.fields(gains))
+            if gains is not None and dataclasses.is_dataclass(gains) else frozenset())
+
+
 def _build(factory, params, dt, gains, field):
     try:
         return factory(params, dt, **(gains or {}))

@@ -12,18 +12,23 @@ the current ZYX Euler angles, e_x = p − p_d, e_v = v − v_d::
     α_d = −k_R e_R − k_Ω e_Ω − (Ω^ RᵀR_d Ω_d − RᵀR_d Ω̇_d)
 
 k_x, k_v are Lee's gains divided by m, and k_R, k_Ω Lee's divided by J (per body axis), so
-that M = J α_d + Ω × JΩ is exactly Lee's moment; the gains are then independent of the mass
-and inertia. b1d is built from b2c (not Lee's b3d × b1c) so that the ZYX yaw of R_d equals
+the gains do not depend on the mass and inertia; Lee's moment would be M = J α_d + Ω × JΩ.
+b1d is built from b2c (not Lee's b3d × b1c) so that the ZYX yaw of R_d equals
 ψ_d exactly, the convention of our plant and of the yaw metrics.
 
-**Mapping onto u1..u4.** Our plant (SPEC §2, (1)–(3)) writes Euler-angle accelerations with
-the inputs (l/I_x)u2, (l/I_y)u3, u4/I_z. A rigid body would take the moment M. Here the
+**Mapping onto u1..u4: an Euler-rate mapping, not Lee's moment.** Our plant (SPEC §2,
+(1)–(3)) writes Euler-angle accelerations with the inputs (l/I_x)u2, (l/I_y)u3, u4/I_z. The
 desired body angular acceleration α_d is turned into desired Euler-angle accelerations by the
 ZYX kinematics Ω = W(η)η̇, Ω̇ = Wη̈ + Ẇη̇, so η̈_d = W⁻¹(α_d − Ẇη̇), and the nominal model is
-inverted through :func:`~quadsmc.plant.subsystem_terms`: u_i = (η̈_d,i − F0_i)/g0_i. On our
-plant this gives Ω̇ = α_d up to the model error, i.e. Lee's closed loop; on a true rigid body
-the same α_d gives M = Jα_d + Ω×JΩ, Lee's law itself. Thrust needs no mapping: R e3 is the
-thrust direction of (4)–(6).
+inverted through :func:`~quadsmc.plant.subsystem_terms`: u_i = (η̈_d,i − F0_i)/g0_i. On this
+plant that gives Ω̇ = α_d up to the model error, i.e. Lee's closed loop. The applied moment
+(l u2, l u3, u4) is *not* Lee's M = Jα_d + Ω×JΩ: the two agree near hover and part with the
+tilt, because (1)–(3) are not rigid-body dynamics away from it. Measured on the labbadi vehicle
+(6 s runs, paper steps from rest and a recovery from 57° of roll): |(l u2, l u3, u4) − M| is
+below 0.04 N·m (median 3 % of |M|) under 5° of tilt, up to 0.06 N·m (median 10–17 %) at 5–20°,
+and up to 0.7–1.9 N·m (median 30–40 %) above 20°. On a true rigid body (RotorPy) se3
+therefore flies this mapping, not Lee's law. Thrust needs no mapping: R e3 is the thrust
+direction of (4)–(6).
 
 Feedforward Ω_d, Ω̇_d (optional) are backward differences of R_d and Ω_d over the control
 step (the jerk of the reference is not available to the controller).
@@ -370,8 +375,9 @@ class SE3Gains(Gains):
     kv : velocity gain per unit mass, 1/s.
     kR : attitude gain per unit inertia, 1/s².
     kOmega : angular-rate gain per unit inertia, 1/s.
-    tilt_max : limit on the angle between F_d and e3, rad (default 45°, the cascade's). The
-        scenario's ``actuators.tilt_max_deg`` reaches cascades only; set it here for se3.
+    tilt_max : limit on the angle between F_d and e3, rad (default 45°). Built from a scenario
+        (:func:`quadsmc.simulate.build_controller`), it is the scenario's
+        ``actuators.tilt_max_deg`` unless the scenario's gains set it.
     u1_min_factor : the vertical component of F_d is floored at u1_min_factor · m0 · g.
     feedforward : use Ω_d, Ω̇_d from backward differences of R_d (default True).
     """
