@@ -387,7 +387,9 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         files.append(atomic_write(out_dir / sc.name / "metrics.csv",
                                   lambda path, mv=mv: mv.to_csv(path, index=False)))
         tables = headline_tables(mv, unavailable)
-        md = f"# Headline metrics — {sc.name}\n\n" + tables_markdown(tables)
+        md = (f"# Headline metrics — {sc.name}\n\nEvery metric, its unit and what it is "
+              "measured against: [docs/metrics.md](../../docs/metrics.md) (in the quadsmc "
+              "repository).\n\n" + tables_markdown(tables))
         files.append(atomic_write(out_dir / sc.name / "metrics.md",
                                   lambda path, md=md: Path(path).write_text(md)))
         claims.extend(evaluate_claims(mv, sc.name, rules))
@@ -433,11 +435,13 @@ def _claims_header(study: StudyResult) -> str:
 # -- headline tables ---------------------------------------------------------------------------
 
 def _cell(v: float, fmt: str = ".3g", scale: float = 1.0) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "—"
-    if math.isinf(v):
-        return "never"
-    return format(v * scale, fmt)
+    from .tables import text_value
+
+    return text_value(v, fmt, scale)
+
+
+_SYM = {"x": "x", "y": "y", "z": "z", "phi": "φ", "theta": "θ", "psi": "ψ"}
+_UNIT = {"x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
 
 
 def headline_tables(metrics, unavailable: Mapping[str, str] | None = None):
@@ -489,10 +493,17 @@ def headline_tables(metrics, unavailable: Mapping[str, str] | None = None):
             d = val.get((p, "all", "diverged"), 0.0)
             r[-1] = f"yes, at {val.get((p, 'all', 'diverged_at'), math.nan):.3g} s" if d > 0 else "no"
         in_rows.append(r)
+    chans = ("x", "y", "z", "phi", "theta", "psi")
+    f_cells = [(ch, "rmse_filtered") for ch in chans] + [(ch, "sse_filtered") for ch in chans]
+    f_header = (["pairing"] + [f"RMSE {_SYM[ch]} [{_UNIT[ch]}]" for ch in chans]
+                + [f"SSE {_SYM[ch]} [{_UNIT[ch]}]" for ch in chans])
+    f_rows = [row(label(p), p, f_cells) for p in PAIRINGS]
     return [
         ("Attitude/altitude comparison (each under the NN-BFTSMC outer loop)", att_header, att_rows),
         ("Position comparison (each over the NN-FISMC inner loop)", pos_header, pos_rows),
         ("Inputs and feasibility (all pairings, position + attitude)", in_header, in_rows),
+        ("Second metric set: errors against the prefiltered reference and the filtered "
+         "attitude command (what the controllers track; *_filtered)", f_header, f_rows),
     ]
 
 
@@ -505,7 +516,9 @@ def tables_markdown(tables) -> str:
         out += ["| " + " | ".join(r) + " |" for r in rows]
         out.append("")
     out.append("RMSE, SSE (mean |e| over the last 2 s), peak |e| after 2 s, ITAE = ∫t|e|dt; rise "
-               "10→90 % and settling (2 % band) of the x, y steps; roll/pitch errors against the "
-               "filtered commands (SPEC §11). \"never\": the 90 % level or the band is never "
-               "reached; \"—\": no value (diverged run).")
+               "10→90 % and settling (2 % band) of the x, y steps. Errors are taken against the "
+               "reference as written and, for roll and pitch, against the raw command of (9); the "
+               "last table repeats them against the prefiltered reference and the filtered "
+               "command. \"never\": the 90 % level or the band is never reached; \"—\": no "
+               "value (diverged run). Every metric is defined in docs/metrics.md.")
     return "\n".join(out) + "\n"

@@ -57,6 +57,14 @@ def save_figure(fig, path, formats=("png",)) -> list[Path]:
     return written
 
 
+def _plant_note(plant: dict) -> str:
+    """`` — on RotorPy (vehicle), wind …`` for a run that did not fly quadsmc's own model."""
+    if not plant or plant.get("name") in (None, "quadsmc"):
+        return ""
+    wind = plant.get("wind") or "none"
+    return f" — on {plant['name']} ({plant.get('vehicle', '?')}), wind {wind}"
+
+
 def plot_run(result, path=None, member: int = 0, formats=("png",)):
     """States against references (left) and inputs (right) of one batch member.
 
@@ -67,16 +75,24 @@ def plot_run(result, path=None, member: int = 0, formats=("png",)):
     x = result.x[member]
     fig, axes = plt.subplots(4, 3, figsize=(13, 9), sharex=True)
     att_ref = result.signals.get("att_ref")
+    att_raw = result.signals.get("att_ref_raw")
+    pick = (lambda a: a[:, member]) if result.ref.r.ndim == 3 else (lambda a: a)  # noqa: E731
+    written, given = pick(result.ref_written), pick(result.ref.r)
     for i, ch in enumerate(("x", "y", "z", "phi", "theta", "psi")):
         ax = axes[i % 3, i // 3] if i < 3 else axes[i - 3, 1]
         ax.plot(t, x[:, i], label="actual")
-        if ch in ("x", "y", "z"):
-            ax.plot(t, result.ref.r[:, i], "--", label="desired")
-        elif ch == "psi":
-            ax.plot(t, result.ref.r[:, 3], "--", label="desired")
-        elif att_ref is not None:
+        if ch in ("x", "y", "z", "psi"):
+            j = ("x", "y", "z", "psi").index(ch)
+            ax.plot(t, written[:, j], "k--", lw=1.0, label="reference (as written)")
+            if not np.array_equal(written[:, j], given[:, j]):
+                ax.plot(t, given[:, j], ":", color="0.35", label="prefiltered (flown)")
+        else:
             j = 0 if ch == "phi" else 1
-            ax.plot(t[:-1], att_ref[member, :, j], "--", label="commanded (filtered)")
+            if att_raw is not None:
+                ax.plot(t[:-1], att_raw[member, :, j], "k--", lw=1.0, label="command (9)")
+            if att_ref is not None:
+                ax.plot(t[:-1], att_ref[member, :, j], ":", color="0.35",
+                        label="command, filtered" if att_raw is not None else "command")
         ax.set_ylabel(_LABELS[ch])
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
@@ -95,7 +111,8 @@ def plot_run(result, path=None, member: int = 0, formats=("png",)):
     for ax in (axes[3, 0], axes[2, 1], axes[3, 2]):
         ax.set_xlabel("t [s]")
         ax.tick_params(labelbottom=True)
-    fig.suptitle(f"{result.meta.get('scenario', {}).get('name', '')} — {result.controller}")
+    fig.suptitle(f"{result.meta.get('scenario', {}).get('name', '')} — {result.controller}"
+                 + _plant_note(result.meta.get("plant", {})))
     fig.tight_layout()
     if path is not None:
         save_figure(fig, path, formats)

@@ -1,12 +1,15 @@
 """The paper's Figs. 2–6 and a 3-D trajectory, drawn from the study's results (SPEC §10).
 
 - Fig. 2: z, φ, θ, ψ of the attitude/altitude comparison (NN-FISMC, FSMC, RISE, each under
-  the NN-BFTSMC outer loop) against their desired values. z_d and ψ_d are common; φ_d and θ_d
-  are each controller's own (filtered) command from the outer loop, drawn dotted in its colour.
-- Fig. 3: the errors of Fig. 2 (roll/pitch against the filtered commands, SPEC §11).
+  the NN-BFTSMC outer loop) against their desired values. z and ψ are overlaid, the largest
+  excursion drawn first; φ and θ get one row per law (shared scale), each with its own
+  commands: the raw command of (9) dashed black, the command filter's output dotted grey.
+- Fig. 3: the errors of Fig. 2, in the same layout, against the reference as written and,
+  for φ, θ, the raw command (the default metrics, docs/metrics.md).
 - Fig. 4: x and y of the position comparison (NN-BFTSMC, NN-PD-SMC, ABFTSMC, each over
-  NN-FISMC) against the desired (prefiltered in the shaped variant, with the raw step dotted).
-- Fig. 5: the errors of Fig. 4.
+  NN-FISMC) against the reference as written (dashed), with the prefiltered reference the
+  controllers are given dotted in the shaped variant.
+- Fig. 5: the errors of Fig. 4, against the reference as written.
 - Fig. 6: the inputs u1…u4 of the proposed pair only (NN-BFTSMC + NN-FISMC): overlaying five
   chattering input traces makes every one unreadable; the baselines' effort and chattering are
   in the metrics tables. Axis limits follow the bulk of each signal (0.5–99.5 % quantiles after
@@ -75,13 +78,19 @@ def _missing_note(ax, names):
 
 
 def _shared_legend(fig, axes, extra=()):
-    """One legend for the whole figure, under the title (unique labels of every axes)."""
+    """One legend for the whole figure, under the title (unique labels of every axes).
+
+    The laws come first in the paper's order (whatever order they were drawn in), then the
+    other entries as drawn.
+    """
     seen = {}
     for ax in np.ravel(axes):
         for h, lab in zip(*ax.get_legend_handles_labels()):
             seen.setdefault(lab, h)
     for h in extra:
         seen.setdefault(h.get_label(), h)
+    rank = {name: k for k, name in enumerate(DISPLAY.values())}
+    seen = dict(sorted(seen.items(), key=lambda kv: rank.get(kv[0], len(rank))))
     if seen:
         h = fig.get_figheight()
         top = 1.0 - 0.42 / h
@@ -121,8 +130,9 @@ def _robust_limits(ax, t, y, t_skip=0.2, unit=""):
     lo, hi = lo - pad, hi + pad
     peak = np.nanmax(np.abs(y[np.isfinite(y)])) if np.isfinite(y).any() else 0.0
     if peak > max(abs(lo), abs(hi)) * 1.05:
-        ax.text(0.01, 0.97, f"peak |u| = {peak:.3g}{unit} (clipped)", transform=ax.transAxes,
-                fontsize=7, va="top", color="0.3")
+        ax.text(0.985, 0.92, f"axis clipped: peak |u| = {peak:.3g}{unit}",
+                transform=ax.transAxes, fontsize=9, va="top", ha="right", color="0.15",
+                bbox=dict(facecolor="white", edgecolor="0.6", boxstyle="round,pad=0.3"))
     ax.set_ylim(lo, hi)
 
 
@@ -144,8 +154,90 @@ def _pos_present(runs):
     return present, missing
 
 
+def _draw_order(present, values):
+    """``present`` sorted so the largest signal is drawn first and the smallest on top."""
+    size = {p: float(np.nanmax(np.abs(v))) if np.isfinite(v).any() else 0.0
+            for (_, p, _), v in zip(present, values)}
+    return sorted(present, key=lambda item: -size[item[1]])
+
+
+def _attitude_grid(present, missing, errors: bool, variant, title, path):
+    """z and ψ overlaid (full width); φ and θ one row per law, so no law hides another.
+
+    ``errors=False``: the states with their desired values — z_d, ψ_d as written (black
+    dashed); per law its raw command φ_d, θ_d of (9) (black dashed, what the errors are taken
+    against) and the command filter's output (grey dotted). ``errors=True``: the errors
+    against the reference as written and the raw command (:meth:`SimResult.errors`).
+    """
+    from matplotlib.gridspec import GridSpec
+    from matplotlib.lines import Line2D
+
+    plt = _pyplot()
+    rows = max(1, len(present))
+    fig = plt.figure(figsize=(11, 4.2 + 1.9 * rows))
+    gs = GridSpec(2 + rows, 2, figure=fig, height_ratios=[1.3] + [1.0] * rows + [1.3])
+    ax_z = fig.add_subplot(gs[0, :])
+    ax_psi = fig.add_subplot(gs[-1, :], sharex=ax_z)
+    grid = [(fig.add_subplot(gs[1 + k, 0], sharex=ax_z), fig.add_subplot(gs[1 + k, 1], sharex=ax_z))
+            for k in range(rows)]
+    errs = {p: res.errors() for _, p, res in present}
+    sym = {"z": "z", "phi": "φ", "theta": "θ", "psi": "ψ"}
+    unit = {"z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
+    for ax, ch, i in ((ax_z, "z", 2), (ax_psi, "psi", 5)):
+        vals = [errs[p][ch][0] if errors else res.x[0, :, i] for _, p, res in present]
+        for law, p, res in _draw_order(present, [v - (0 if errors else np.nanmean(v)) for v in vals]):
+            v = errs[p][ch][0] if errors else res.x[0, :, i]
+            ax.plot(*_thin(res.t, v), color=COLORS[law], lw=1.2, alpha=0.85, label=DISPLAY[law])
+        if present and not errors:
+            res = present[0][2]
+            ax.plot(*_thin(res.t, res.ref_written[:, 2 if ch == "z" else 3]), "k--", lw=1.0,
+                    label="desired (as written)")
+        ax.set_ylabel(f"$e_{{{sym[ch]}}}$ [{unit[ch]}]" if errors else f"{sym[ch]} [{unit[ch]}]")
+    for (law, p, res), pair in zip(present, grid):
+        raw = res.signals.get("att_ref_raw", res.signals.get("att_ref"))
+        filt = res.signals.get("att_ref")
+        for ax, ch, j in zip(pair, ("phi", "theta"), (0, 1)):
+            if errors:
+                ax.plot(*_thin(res.t, errs[p][ch][0]), color=COLORS[law], lw=1.1)
+            else:
+                ax.plot(*_thin(res.t, res.x[0, :, 3 + j]), color=COLORS[law], lw=1.2)
+                if raw is not None:
+                    ax.plot(*_thin(res.t[:-1], raw[0, :, j]), "k--", lw=0.9)
+                if filt is not None and filt is not raw:
+                    ax.plot(*_thin(res.t[:-1], filt[0, :, j]), color="0.45", ls=":", lw=0.9)
+            ax.text(0.01, 0.93, f"{DISPLAY[law]}: {sym[ch]}", transform=ax.transAxes, fontsize=9,
+                    va="top", color=COLORS[law], fontweight="bold",
+                    bbox=dict(facecolor="white", edgecolor="none", alpha=0.8, pad=1.5))
+            ax.set_ylabel(f"$e_{{{sym[ch]}}}$ [rad]" if errors else f"{sym[ch]} [rad]")
+    # One scale per column, so the rows compare at a glance.
+    for col in range(2):
+        axes = [pair[col] for pair in grid]
+        lo = min(a.get_ylim()[0] for a in axes)
+        hi = max(a.get_ylim()[1] for a in axes)
+        for a in axes:
+            a.set_ylim(lo, hi)
+    every = [ax_z, ax_psi, *(a for pair in grid for a in pair)]
+    for ax in every:
+        ax.grid(alpha=0.3)
+        if errors:
+            ax.axhline(0.0, color="k", lw=0.6)
+        if ax is not ax_psi:
+            ax.tick_params(labelbottom=False)
+    ax_psi.set_xlabel("t [s]")
+    extra = [] if errors else [
+        Line2D([], [], color="k", ls="--", lw=0.9, label="φ_d, θ_d: raw command of (9)"),
+        Line2D([], [], color="0.45", ls=":", lw=0.9, label="after the command filter")]
+    _shared_legend(fig, [ax_z], extra)
+    _missing_note(ax_z, missing)
+    _title(fig, title, variant)
+    return _finish(fig, path)
+
+
 def fig2(runs, variant: str, out_dir) -> list[Path]:
     """Fig. 2 of one variant: z, φ, θ, ψ of the attitude comparison against desired.
+
+    z and ψ of the three laws overlaid (largest excursion drawn first); φ and θ one row per
+    law, each with its own commands (:func:`_attitude_grid`).
 
     Parameters
     ----------
@@ -156,45 +248,22 @@ def fig2(runs, variant: str, out_dir) -> list[Path]:
     out_dir : path
         Folder of ``fig2.png`` and ``fig2.svg``.
     """
-    plt = _pyplot()
     present, missing = _att_present(runs)
-    chans = _ATT_CHANNELS
-    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
-    ref_done = False
-    for law, p, res in present:
-        t = res.t
-        att = res.signals.get("att_ref")
-        for ax, (ch, i, lab) in zip(axes, chans):
-            ax.plot(*_thin(t, res.x[0, :, i]), color=COLORS[law], lw=1.2, label=DISPLAY[law])
-            if ch in ("phi", "theta") and att is not None:
-                ax.plot(*_thin(t[:-1], att[0, :, i - 3]), color=COLORS[law], lw=0.9, ls=":")
-            ax.set_ylabel(lab)
-        if not ref_done:
-            axes[0].plot(*_thin(t, res.ref.r[:, 2]), "k--", lw=1.0, label="desired $z_d$")
-            axes[3].plot(*_thin(t, res.ref.r[:, 3]), "k--", lw=1.0, label="desired $ψ_d$")
-            ref_done = True
-    from matplotlib.lines import Line2D
-
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    extra = [Line2D([], [], color="0.3", ls=":", lw=1.0,
-                    label="desired φ_d, θ_d: each law's filtered command, dotted in its colour")]
-    _shared_legend(fig, axes, extra)
-    axes[-1].set_xlabel("t [s]")
-    _missing_note(axes[0], missing)
-    _title(fig, "Fig. 2 — altitude and attitude: NN-FISMC vs FSMC vs RISE (under NN-BFTSMC)",
-           variant)
-    return _finish(fig, Path(out_dir) / "fig2")
+    return _attitude_grid(present, missing, False, variant,
+                          "Fig. 2 — altitude and attitude: NN-FISMC vs FSMC vs RISE "
+                          "(under NN-BFTSMC)", Path(out_dir) / "fig2")
 
 
 def _error_figure(present, missing, channels, title, variant, path, height):
-    """Errors of each law over ``channels`` (``(name, y-label)``), one panel each."""
+    """Errors of each law over ``channels`` (``(name, y-label)``), one panel each; the law
+    with the largest error is drawn first so the smaller ones stay visible."""
     plt = _pyplot()
     fig, axes = plt.subplots(len(channels), 1, figsize=(10, height), sharex=True)
-    for law, p, res in present:
-        errs = res.errors()
-        for ax, (ch, _) in zip(axes, channels):
-            ax.plot(*_thin(res.t, errs[ch][0]), color=COLORS[law], lw=1.1, label=DISPLAY[law])
+    errs = {p: res.errors() for _, p, res in present}
+    for ax, (ch, _) in zip(axes, channels):
+        for law, p, res in _draw_order(present, [errs[p][ch][0] for _, p, _ in present]):
+            ax.plot(*_thin(res.t, errs[p][ch][0]), color=COLORS[law], lw=1.1, alpha=0.85,
+                    label=DISPLAY[law])
     for ax, (_, label) in zip(axes, channels):
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_ylabel(label)
@@ -207,13 +276,12 @@ def _error_figure(present, missing, channels, title, variant, path, height):
 
 
 def fig3(runs, variant: str, out_dir) -> list[Path]:
-    """Fig. 3 of one variant: the errors of Fig. 2 (arguments as :func:`fig2`)."""
+    """Fig. 3 of one variant: the errors of Fig. 2 (arguments as :func:`fig2`), against the
+    reference as written and, for φ, θ, the raw command of (9)."""
     present, missing = _att_present(runs)
-    channels = [("z", "$e_{z}$ [m]"), ("phi", "$e_{φ}$ [rad]"), ("theta", "$e_{θ}$ [rad]"),
-                ("psi", "$e_{ψ}$ [rad]")]
-    return _error_figure(present, missing, channels,
-                         "Fig. 3 — altitude and attitude errors (φ, θ against the filtered commands)",
-                         variant, Path(out_dir) / "fig3", 10)
+    return _attitude_grid(present, missing, True, variant,
+                          "Fig. 3 — altitude and attitude errors (against the reference as "
+                          "written; φ, θ against the raw command)", Path(out_dir) / "fig3")
 
 
 def fig4(runs, variant: str, out_dir) -> list[Path]:
@@ -221,9 +289,6 @@ def fig4(runs, variant: str, out_dir) -> list[Path]:
     plt = _pyplot()
     present, missing = _pos_present(runs)
     any_res = next((r for r in runs.values() if r is not None), None)
-    step_targets = any_res.step_channels() if any_res is not None else {}
-    shaped = bool((any_res.meta.get("scenario", {}).get("reference", {}) or {})
-                  .get("prefilter_omega")) if any_res is not None else False
 
     fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
     for law, p, res in present:
@@ -231,11 +296,11 @@ def fig4(runs, variant: str, out_dir) -> list[Path]:
             ax.plot(*_thin(res.t, res.x[0, :, i]), color=COLORS[law], lw=1.3, label=DISPLAY[law])
     if any_res is not None:
         for ax, i, ch in zip(axes, (0, 1), ("x", "y")):
-            ax.plot(*_thin(any_res.t, any_res.ref.r[:, i]), "k--", lw=1.0,
-                    label=f"desired ${ch}_d$" + (" (prefiltered)" if shaped else ""))
-            if shaped and ch in step_targets:
-                ax.axhline(step_targets[ch], color="0.4", ls=":", lw=0.9, label=f"step {ch} = "
-                           f"{step_targets[ch]:g} m")
+            ax.plot(*_thin(any_res.t, any_res.ref_written[:, i]), "k--", lw=1.0,
+                    label="desired (as written)")
+            if not np.array_equal(any_res.ref.r[:, i], any_res.ref_written[:, i]):
+                ax.plot(*_thin(any_res.t, any_res.ref.r[:, i]), color="0.35", ls=":", lw=1.1,
+                        label="prefiltered (what the controller is given)")
     for ax, lab in zip(axes, ("x [m]", "y [m]")):
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
@@ -251,7 +316,8 @@ def fig5(runs, variant: str, out_dir) -> list[Path]:
     """Fig. 5 of one variant: the errors of Fig. 4."""
     present, missing = _pos_present(runs)
     return _error_figure(present, missing, [("x", "$e_x$ [m]"), ("y", "$e_y$ [m]")],
-                         "Fig. 5 — horizontal position errors", variant, Path(out_dir) / "fig5", 7)
+                         "Fig. 5 — horizontal position errors (against the reference as written)",
+                         variant, Path(out_dir) / "fig5", 7)
 
 
 def fig6(runs, variant: str, out_dir) -> list[Path]:
@@ -283,29 +349,45 @@ def fig6(runs, variant: str, out_dir) -> list[Path]:
 
 
 def trajectory3d(runs, variant: str, out_dir) -> list[Path]:
-    """The 3-D paths of every pairing in ``runs`` with the reference."""
+    """The 3-D paths of every pairing in ``runs`` with the reference as written.
+
+    The legend lists the pairings in study order, then the reference and the start and end
+    markers (one entry each); ends are drawn on top, edged in black, over thinner paths.
+    """
+    from matplotlib.lines import Line2D
+
     plt = _pyplot()
     fig = plt.figure(figsize=(9, 7.5))
     ax = fig.add_subplot(projection="3d")
-    ref_drawn = False
+    handles = []
+    ends = []
+    first = None
     for p, r in runs.items():
         if r is None:
             continue
-        pos = p.partition("+")[0]
-        att = p.partition("+")[2]
+        first = first or r
+        pos, _, att = p.partition("+")
         name = f"{DISPLAY.get(pos, pos)} + {DISPLAY.get(att, att)}"
         t, xs = _thin(r.t, r.x[0])
-        ax.plot(xs[:, 0], xs[:, 1], xs[:, 2], color=_PAIR_COLORS.get(p), lw=1.2, label=name)
-        ax.scatter(*xs[-1, :3], color=_PAIR_COLORS.get(p), s=18, marker="s")
-        if not ref_drawn:
-            _, rr = _thin(r.t, r.ref.r)
-            ax.plot(rr[:, 0], rr[:, 1], rr[:, 2], "k--", lw=1.2, label="reference")
-            ax.scatter(*r.x[0, 0, :3], color="k", s=25, marker="o", label="start")
-            ref_drawn = True
+        (line,) = ax.plot(xs[:, 0], xs[:, 1], xs[:, 2], color=_PAIR_COLORS.get(p), lw=0.9,
+                          alpha=0.8, label=name)
+        handles.append(line)
+        ends.append((r.x[0, -1, :3], _PAIR_COLORS.get(p)))
+    if first is not None:
+        _, rr = _thin(first.t, first.ref_written)
+        ax.plot(rr[:, 0], rr[:, 1], rr[:, 2], "k--", lw=1.2)
+        ax.scatter(*first.x[0, 0, :3], color="k", s=30, marker="o", depthshade=False)
+        for end, color in ends:
+            ax.scatter(*end, color=color, s=45, marker="s", edgecolors="k", linewidths=0.8,
+                       depthshade=False, zorder=5)
+        handles += [Line2D([], [], color="k", ls="--", lw=1.2, label="reference (as written)"),
+                    Line2D([], [], color="k", marker="o", ls="", label="start"),
+                    Line2D([], [], color="0.6", marker="s", markeredgecolor="k", ls="",
+                           label="end of run (pairing's colour)")]
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.legend(fontsize=8, loc="upper left", title="■ end of run", title_fontsize=7)
+    ax.legend(handles=handles, fontsize=8, loc="upper left")
     absent = [p for p, r in runs.items() if r is None]
     if absent:
         fig.text(0.99, 0.01, "not available: " + ", ".join(absent), ha="right", fontsize=8)
