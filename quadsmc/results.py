@@ -175,26 +175,32 @@ class SimResult:
         both. The command of step k is known after step k, so the last sample repeats the
         previous one. A controller that logs no attitude command gets NaN roll and pitch errors.
         """
+        return dict(self._errors(against))
+
+    def _errors(self, against: str):
+        """``(channel, error)`` one channel at a time, in :data:`ERROR_CHANNELS` order (a
+        large batch then holds one ``(B, N+1)`` error array at a time)."""
         from .controllers.base import wrap_angle
 
         if against not in ERROR_REFERENCES:
             raise ValueError(f"against = {against!r}: expected one of {', '.join(ERROR_REFERENCES)}")
         r = self.ref_written if against == "written" else self.ref.r
         ref = (lambda i: r[:, :, i].T) if r.ndim == 3 else (lambda i: r[None, :, i])  # noqa: E731
-        out = {}
-        for ch, i in (("x", 0), ("y", 1), ("z", 2)):
-            out[ch] = self.x[:, :, i] - ref(i)
-        out["psi"] = wrap_angle(self.x[:, :, 5] - ref(3))
         att = self.signals.get("att_ref")
         if against == "written":
             att = self.signals.get("att_ref_raw", att)
-        if att is None:
-            out["phi"] = out["theta"] = np.full_like(out["x"], np.nan)
-        else:
-            att = np.concatenate([att, att[:, -1:]], axis=1)
-            out["phi"] = self.x[:, :, 3] - att[:, :, 0]
-            out["theta"] = self.x[:, :, 4] - att[:, :, 1]
-        return {c: out[c] for c in _m.ERROR_CHANNELS}
+        for ch in _m.ERROR_CHANNELS:
+            if ch in ("x", "y", "z"):
+                i = ("x", "y", "z").index(ch)
+                yield ch, self.x[:, :, i] - ref(i)
+            elif ch == "psi":
+                yield ch, wrap_angle(self.x[:, :, 5] - ref(3))
+            elif att is None:
+                yield ch, np.full(self.x.shape[:2], np.nan)
+            else:
+                j = 0 if ch == "phi" else 1
+                cmd = np.concatenate([att[:, :, j], att[:, -1:, j]], axis=1)
+                yield ch, self.x[:, :, 3 + j] - cmd
 
     def step_channels(self) -> dict[str, float]:
         """Channels whose reference is a constant (x, y in the paper: steps), with the target.
@@ -228,7 +234,7 @@ class SimResult:
         # member's metrics must not depend on the batch it was simulated in.
         row = np.ascontiguousarray
         for against, suffix in (("written", ""), ("filtered", _m.FILTERED_SUFFIX)):
-            for ch, e in self.errors(against).items():
+            for ch, e in self._errors(against):
                 for k, v in _m.error_metrics(t, row(e)).items():
                     per[(ch, k + suffix)] = v
         for ch, target in self.step_channels().items():
