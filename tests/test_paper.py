@@ -285,3 +285,20 @@ def test_claims_filter_on_variant_column():
                       _set(m, POSITION_PAIRINGS["nn-bftsmc"], "x", "itae", 9.0).assign(variant="bad")])
     assert {c.claim: c.verdict for c in evaluate_claims(both, "good")}["d"] == "holds"
     assert {c.claim: c.verdict for c in evaluate_claims(both, "bad")}["d"] == "does not hold"
+
+
+def test_claims_read_the_written_errors_unless_told_to_read_the_filtered_set():
+    m = _synthetic()
+    nn = ATTITUDE_PAIRINGS["nn-fismc"]
+    filtered = m[m.metric.isin(["sse", "peak_after_2s", "rmse", "itae"])].copy()
+    filtered["metric"] = filtered["metric"] + "_filtered"
+    both = pd.concat([m, filtered], ignore_index=True)
+    # Against the raw command NN-FISMC's roll is 3° off; against the filtered one it is held.
+    both = _set(both, nn, "phi", "sse", 0.05)
+    assert _verdicts(both)["b"] == "does not hold"
+    res = {c.claim: c for c in evaluate_claims(both, "v", ClaimRules(errors="filtered"))}
+    assert res["b"].verdict == "holds"
+    assert "filtered" in res["b"].rule
+    assert "as written" in evaluate_claims(both, "v")[1].rule
+    with pytest.raises(ValueError, match="errors"):
+        evaluate_claims(both, "v", ClaimRules(errors="raw"))
