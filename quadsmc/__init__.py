@@ -25,7 +25,7 @@ from .vehicles import *  # noqa: F401,F403
 from .vehicles import __all__ as _vehicles_all
 from .plant import Actuators, NativePlant, Plant, mix, quad_rhs, subsystem_terms, unmix
 from .expressions import Expression, ExpressionError
-from .references import Reference, prefilter
+from .references import PrefilterWarning, Reference, prefilter
 from .disturbances import Disturbance
 from .fractional import FractionalOperator, FractionalPair, gl_weights
 from .controllers import (AttitudeController, Cascade, ControllerState, PositionController,
@@ -33,6 +33,7 @@ from .controllers import (AttitudeController, Cascade, ControllerState, Position
 from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_dict
 from .simulate import simulate, simulate_scenarios
 from .results import SimResult, load_results
+from .tables import read_table, write_table
 from .campaign import CampaignResult, load_campaign, run_campaign
 from .paper import run_study
 from .tuning import tune
@@ -42,11 +43,12 @@ from . import metrics
 __all__ = [
     *_vehicles_all,
     "Actuators", "Plant", "NativePlant", "mix", "unmix", "quad_rhs", "subsystem_terms",
-    "Expression", "ExpressionError", "Reference", "prefilter", "Disturbance",
+    "Expression", "ExpressionError", "Reference", "PrefilterWarning", "prefilter", "Disturbance",
     "FractionalOperator", "FractionalPair", "gl_weights",
     "AttitudeController", "PositionController", "VehicleController", "Cascade",
     "ControllerState", "Track", "make_controller", "register", "registered",
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics",
+    "write_table", "read_table",
     "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
 ]

@@ -335,5 +335,21 @@ def test_tables_are_written_as_parquet_beside_csv_with_their_dtypes(local_run):
     runs = pd.read_parquet(local_run / "runs.parquet")
     assert runs["run"].dtype.kind == "i" and runs["value"].dtype == np.float64
     csv = pd.read_csv(local_run / "runs.csv", keep_default_na=False, na_values=[""],
-                      float_precision="round_trip")
+                      **({} if int(pd.__version__.split(".")[0]) >= 3
+                         else {"float_precision": "round_trip"}))
     np.testing.assert_array_equal(runs["value"].to_numpy(), csv["value"].to_numpy())
+
+
+@pytest.mark.dask
+def test_progress_moves_within_a_chunk(tmp_path):
+    """Workers report every simulated second, so the count moves before a chunk lands."""
+    from quadsmc import load_scenario
+    from quadsmc.campaign import run_campaign
+
+    scenario = load_scenario(write_scenario(tmp_path / "sc.toml", duration=2.5))
+    seen = []
+    run_campaign(scenario, ["pid"], runs=2, chunk=2, workers=1, seed=3, out=tmp_path / "p",
+                 progress=lambda done, total, failures: seen.append((done, total)))
+    assert seen[0] == (0, 2) and seen[-1] == (2, 2)
+    inside = [d for d, _ in seen if 0 < d < 2]
+    assert inside and inside == sorted(inside)  # moved, and never backwards

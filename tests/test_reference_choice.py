@@ -29,8 +29,9 @@ def test_prefiltered_circle_warns_and_is_measured_against_the_written_circle():
     follows it exactly is off the written circle by |1 − H e^(−j·dt/2)| (0.8285 m at
     dt = 0.01 s; 0.8246 m continuous) in steady state, and on the filtered path (error 0).
     """
-    with pytest.warns(PrefilterWarning, match=r"reference\.x = 'cos\(t\)'"):
+    with pytest.warns(PrefilterWarning) as caught:
         res = simulate(_circle())
+    assert {str(w.message).split(" =")[0] for w in caught} == {"reference.x", "reference.y"}
     x = res.x.copy()
     x[0, :, 0:3] = res.ref.r[:, 0:3]
     flown = dataclasses.replace(res, x=x)

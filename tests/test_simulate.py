@@ -1,6 +1,7 @@
 """The simulation loop: PID flies, divergence is caught per member, runs are reproducible."""
 
 import copy
+import warnings
 
 import numpy as np
 import pytest
@@ -171,9 +172,14 @@ def test_scenarios_in_one_batch_equal_separate_runs():
         "disturbance": base.disturbance.model_copy(update={"z": "cos(3*t)"}),
         "uncertainty": base.uncertainty.model_copy(update={"delta": 0.2}),
     })
-    together = simulate_scenarios([base, other])
+    from quadsmc.references import PrefilterWarning
+
+    with pytest.warns(PrefilterWarning, match="reference.x = '0.3"):  # a smooth x, prefiltered
+        together = simulate_scenarios([base, other])
     for sc, res in zip((base, other), together):
-        alone = simulate(sc)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PrefilterWarning)
+            alone = simulate(sc)
         assert np.array_equal(alone.x, res.x)
         assert np.array_equal(alone.u, res.u)
         assert res.meta["scenario"]["name"] == sc.name
