@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     if out is not None:
         import pandas as pd
 
-        from quadsmc.tables import write_table
+        from quadsmc.table_files import write_table
 
         for path in write_table(out / "figures.csv", pd.DataFrame(
                 rows, columns=["benchmark", "name", "value", "unit"])):

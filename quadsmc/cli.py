@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from . import __version__
+from ._version import __version__
 
 __all__ = ["main", "cli"]
 
@@ -131,10 +131,11 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
             res = run(sc, ctrl, batch=batch, params=params, progress=report)
     res.save(out_dir / "results.nc")
     table = res.metrics()
+    from .report.figures import plot_run
     from .results import atomic_write
 
     atomic_write(out_dir / "metrics.csv", lambda p: table.to_csv(p, index=False))
-    res.plot(out_dir / "run", member=0)
+    plot_run(res, out_dir / "run", member=0)
     console = Console()
     console.print(f"[bold]{sc.name}[/] / {ctrl.name}: {res.message}")
     _print_summary(console, table)
@@ -151,7 +152,7 @@ def _fit(text: str, width: int = 30) -> str:
 def _print_summary(console, table):
     from rich.table import Table
 
-    from .tables import text_value
+    from .table_files import text_value
 
     keep = table[table["metric"].isin(["rmse", "sse", "rise_time", "settling_time", "overshoot"])]
     if "member" in keep:
@@ -235,7 +236,8 @@ def paper(out_dir, quick, gains, workers):
     from rich.console import Console
     from rich.table import Table
 
-    from .paper import PAIRINGS, gain_sources, run_study, unavailable_pairings
+    from .paper import gain_sources, run_study, unavailable_pairings
+    from .report.claims import PAIRINGS
     from .report.claims import summary_rows
 
     t0 = time.perf_counter()
@@ -314,7 +316,7 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
     m = res.manifest
     console.print(f"[bold]{sc.name}[/]: {res.message}; seed {m['seed']}, chunk {m['chunk']}, "
                   f"{m['wall_time_s']:.1f} s on {m['scheduler'] or 'no cluster (all resumed)'}")
-    from .tables import text_value
+    from .table_files import text_value
 
     s = res.summary
     s = s[(s["channel"] + "." + s["metric"]).isin(m["headline"])]

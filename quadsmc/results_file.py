@@ -205,7 +205,7 @@ def _read_legacy(path) -> dict:
     """The plain-HDF5 layout ``quadsmc-results-1`` as keyword arguments of SimResult."""
     import h5py
 
-    from .controllers.base import Track
+    from .references import Track
 
     with h5py.File(path, "r") as f:
         arrays = {name: f[name][()] for name in ("t", "x", "u", "u_cmd", "infeasible",
@@ -230,7 +230,7 @@ def read_results(path) -> dict:
     import h5netcdf
     import h5py
 
-    from .controllers.base import Track
+    from .references import Track
 
     try:
         with h5py.File(path, "r") as f:

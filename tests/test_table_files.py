@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from quadsmc.tables import MISSING, NEVER, read_table, text_value, write_table
+from quadsmc.table_files import MISSING, NEVER, read_table, text_value, write_table
 
 
 def test_csv_and_parquet_hold_the_same_table_with_dtypes(tmp_path):
