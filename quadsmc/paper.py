@@ -44,8 +44,6 @@ VARIANTS = ("paper-literal", "paper-shaped", "paper-xy-strong")
 QUICK_DURATION = 4.0
 #: ``--gains``: the controllers' defaults (paper gains for the paper's laws) or the tuned files.
 GAIN_MODES = ("paper", "tuned")
-#: The controller signals kept in memory for the figures and metrics (results files keep all).
-_KEEP_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited")
 
 
 def study_scenarios(duration: float | None = None):
@@ -150,7 +148,8 @@ def _with_controller(sc, pairing: str, gains: Mapping[str, dict]):
 
 
 def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
-    """Worker: the variants of one pairing as one batch; saves results, returns slim copies."""
+    """Worker: the variants of one pairing as one batch; saves results (float32) and returns
+    them (they hold only the signals the metrics and figures read, simulate's default)."""
     from .simulate import simulate_scenarios
 
     def progress(k, n):
@@ -161,9 +160,7 @@ def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
     results = simulate_scenarios(scenarios, progress=progress)
     for sc, res in zip(scenarios, results):
         res.save(Path(out_dir) / sc.name / f"{pairing}.nc", float32=True)
-    slim = [dataclasses.replace(r, signals={k: v for k, v in r.signals.items()
-                                            if k in _KEEP_SIGNALS}) for r in results]
-    return slim, time.perf_counter() - t0
+    return results, time.perf_counter() - t0
 
 
 @dataclasses.dataclass
