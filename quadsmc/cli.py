@@ -7,6 +7,7 @@ the value and what was expected, and exits with status 2 — never a traceback.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from pathlib import Path
 
@@ -70,8 +71,31 @@ def _warnings_to_stderr():
     warnings.showwarning = show
 
 
+class RunFailure(click.ClickException):
+    """Not the user's mistake (a lost cluster): ``error: …`` and exit status 3, resumable."""
+
+    exit_code = 3
+
+    def show(self, file=None):
+        click.echo(f"error: {self.message}", err=True)
+
+
+def _set_budget(ctx, param, value):
+    if value is not None:
+        from .limits import ENV_BUDGET, parse_size
+
+        with user_input():
+            parse_size(value)
+        os.environ[ENV_BUDGET] = value  # read by every process of the run, Dask workers too
+    return value
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="quadsmc")
+@click.option("--memory-budget", default=None, metavar="SIZE", expose_value=False,
+              callback=_set_budget, is_eager=True,
+              help="Largest allocation a run may make, e.g. 8GB (default: half the machine's "
+                   "memory, or $QUADSMC_MEMORY_BUDGET); see docs/reliability.md.")
 def cli():
     """Robust adaptive sliding-mode control of quadrotors (NN-FISMC, NN-BFTSMC and baselines)."""
 
@@ -98,6 +122,8 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
+    from .integrity import OutputFolder
+    from .limits import check_simulation
     from .scenario import load_scenario
     from .simulate import build_controller
     from .simulate import simulate as run
@@ -117,11 +143,15 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
             except ImportError as exc:
                 raise UsageFailure(str(exc)) from None
         ctrl = build_controller(sc, controller_name)
+        check_simulation(sc.simulation.n_steps, batch)
         params = sc.true_params(batch)
     out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
                           / ctrl.name.replace("+", "_").replace(":", "_"))
+    folder = OutputFolder(out_dir)
+    with user_input():
+        stage = folder.open()
     _warnings_to_stderr()
-    with _progress() as bar:
+    with folder, _progress() as bar:
         task = bar.add_task(_fit(f"{sc.name} / {ctrl.name}"), total=sc.simulation.n_steps)
         report = lambda k, n: bar.update(task, completed=k)  # noqa: E731
         if rotorpy:
@@ -129,17 +159,17 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind):
                                    progress=report)
         else:
             res = run(sc, ctrl, batch=batch, params=params, progress=report)
-    res.save(out_dir / "results.nc")
-    table = res.metrics()
-    from .report.figures import plot_run
-    from .results import atomic_write
+        res.save(stage / "results.nc")
+        table = res.metrics()
+        from .report.figures import plot_run
+        from .results import atomic_write
 
-    atomic_write(out_dir / "metrics.csv", lambda p: table.to_csv(p, index=False))
-    plot_run(res, out_dir / "run", member=0)
+        atomic_write(stage / "metrics.csv", lambda p: table.to_csv(p, index=False))
+        plot_run(res, stage / "run", member=0)
     console = Console()
     console.print(f"[bold]{sc.name}[/] / {ctrl.name}: {res.message}")
     _print_summary(console, table)
-    console.print(f"wrote {out_dir}/results.nc, metrics.csv, run.png")
+    console.print(f"wrote {out_dir}/results.nc, metrics.csv, run.png, run.json (run {folder.run})")
     if not res.success:
         sys.exit(1)
 
@@ -224,12 +254,17 @@ def tune(scenario, controller_name, budget, seed, out_file):
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("paper-out"), show_default=True, help="Output folder.")
 @click.option("--quick", is_flag=True, help="4 s runs instead of the paper's 20 s (for CI).")
-@click.option("--gains", type=click.Choice(["paper", "tuned"]), default="paper", show_default=True,
+@click.option("--gains", type=click.Choice(["paper", "tuned", "learning"]), default="paper",
+              show_default=True,
               help="paper: the controllers' defaults (the paper's gains for NN-FISMC and "
-                   "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml.")
+                   "NN-BFTSMC); tuned: every controller's quadsmc/gains/<name>.toml; learning: "
+                   "paper, with NN-FISMC's adaptation rates of quadsmc/gains/learning.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes running the pairings in parallel.")
-def paper(out_dir, quick, gains, workers):
+@click.option("--ablation", is_flag=True,
+              help="Also fly each NN controller published / networks frozen / nominal "
+                   "feed-forward / oracle truth: ablation.md, ablation.csv (docs/estimation.md).")
+def paper(out_dir, quick, gains, workers, ablation):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -240,8 +275,11 @@ def paper(out_dir, quick, gains, workers):
     from .report.claims import PAIRINGS
     from .report.claims import summary_rows
 
+    from .integrity import check_writable
+
     t0 = time.perf_counter()
     with user_input():
+        check_writable(out_dir)
         unavailable = unavailable_pairings()
         gain_sources(gains, [p for p in PAIRINGS if p not in unavailable])
     with _progress() as bar:
@@ -266,8 +304,23 @@ def paper(out_dir, quick, gains, workers):
         t.add_row(*row)
     console.print(t)
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
-                  f"fig2-fig6, trajectory3d, metrics.csv, metrics.md, <pairing>.nc "
+                  f"fig2-fig7, trajectory3d, metrics.csv, metrics.md, <pairing>.nc "
                   f"in {time.perf_counter() - t0:.1f} s")
+    if ablation:
+        from .ablation import run_ablation, write_ablation
+
+        with _progress() as bar:
+            task = bar.add_task("ablation", total=None)
+            res = run_ablation(duration=study.duration, gains=gains,
+                               progress=lambda k, n: bar.update(task, completed=k, total=n))
+        write_ablation(res, out_dir)
+        t = Table(title="claim: the neural estimator improves tracking")
+        for c in ("law", "scenario", "verdict", "reason"):
+            t.add_column(c)
+        for c in res.claims:
+            t.add_row(c.claim.split("(")[-1].rstrip(")"), c.variant, c.verdict, c.reason)
+        console.print(t)
+        console.print(f"wrote {out_dir}/ablation.md, ablation.csv")
 
 @cli.command(short_help="Run a Monte Carlo robustness campaign on Dask.")
 @click.argument("scenario")
@@ -294,7 +347,7 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
     from rich.console import Console
     from rich.table import Table
 
-    from .campaign import CampaignError, plan_campaign
+    from .campaign import CampaignError, CampaignInterrupted, plan_campaign
     from .scenario import load_scenario
 
     with user_input():
@@ -310,6 +363,8 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
         try:
             res = plan.run(progress=lambda done, total, failures: bar.update(
                 task, completed=done, total=total, failures=failures))
+        except CampaignInterrupted as exc:  # lost scheduler or workers: resumable
+            raise RunFailure(str(exc)) from None
         except CampaignError as exc:  # no dask.distributed, or the scheduler is unreachable
             raise UsageFailure(str(exc)) from None
     console = Console()
@@ -337,12 +392,54 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
 
 
 def main(argv=None):
-    """Entry point of the ``quadsmc`` script."""
+    """Entry point of the ``quadsmc`` script.
+
+    Exit status: 0 done, 1 a simulation diverged, 2 a user's mistake, 3 the cluster was lost
+    (resumable), 130 interrupted (Ctrl-C; no partial output is left).
+    """
+    import signal
+
+    from .integrity import interrupted, remember_interrupts
+
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        remember_interrupts()  # replaces the start-up handler
     try:
-        cli.main(args=argv, prog_name="quadsmc", standalone_mode=True)
+        try:
+            rc = cli.main(args=argv, prog_name="quadsmc", standalone_mode=False)
+        except click.exceptions.Abort as exc:  # click turns Ctrl-C into Abort
+            if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+                raise KeyboardInterrupt from None
+            click.echo("aborted", err=True)
+            sys.exit(1)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except click.exceptions.Exit as exc:
+            sys.exit(exc.exit_code)
     except KeyboardInterrupt:
-        click.echo("interrupted", err=True)
-        sys.exit(130)
+        _interrupted()
+    finally:  # the outputs are complete: a late Ctrl-C during teardown changes nothing
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if interrupted():  # a Ctrl-C that a library swallowed still ends as one
+        _interrupted()
+    if isinstance(rc, int) and rc:  # --help or a missing command
+        sys.exit(rc)
+
+
+def _interrupted():
+    """Ctrl-C: say so, exit 130, and stop a second Ctrl-C from printing a traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    click.echo("interrupted", err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # Exit now: outputs are already cleaned up, and a normal teardown can take a late
+    # signal (Python restores SIGINT's default while finalizing) and die of it instead.
+    from multiprocessing import util
+
+    util._exit_function()  # multiprocessing's own atexit: releases what pools registered
+    os._exit(130)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -224,7 +224,9 @@ class SimResult:
         more than one). Error metrics are taken against the reference as written (and the raw
         attitude command); the same metrics with the suffix ``_filtered`` against the filtered
         reference and commands (:meth:`errors`, docs/metrics.md). Performance metrics of a
-        diverged member are NaN; its ``diverged`` is 1 and ``diverged_at`` the time.
+        diverged member are NaN; its ``diverged`` is 1 and ``diverged_at`` the time. Last come
+        the estimation metrics ``est_*`` of every estimate the controller declared
+        (:mod:`quadsmc.estimation`, SPEC §14.3).
         """
         t = self.t
         members = range(self.batch) if member is None else [member]
@@ -253,6 +255,11 @@ class SimResult:
                                                  else np.zeros(self.batch))
         per[("all", "diverged")] = bad.astype(float)
         per[("all", "diverged_at")] = self.diverged_at
+        from .estimation import estimation_rows
+
+        # After the SPEC §11 rows, so that those keep their order (SPEC §14.3).
+        for key, v in estimation_rows(self).items():
+            per[key] = np.where(bad, np.nan, v)
         rows = []
         for b in members:
             for (ch, metric), v in per.items():
@@ -303,24 +310,48 @@ class SimResult:
 
     # -- files ----------------------------------------------------------------------------
     def save(self, path, *, float32: bool = False) -> Path:
-        """Write the NetCDF-4 results file (:mod:`quadsmc.results_file`) atomically.
+        """Write the NetCDF-4 results file (:mod:`quadsmc.results_file`) atomically, and its
+        SHA-256 sidecar (:func:`quadsmc.integrity.write_checksum`).
 
         ``float32=True`` stores the floating-point arrays in single precision (half the size).
         Returns the path.
         """
+        from .integrity import write_checksum
         from .results_file import write_results
 
-        return atomic_write(Path(path), lambda tmp: write_results(self, tmp, float32=float32))
+        path = atomic_write(Path(path), lambda tmp: write_results(self, tmp, float32=float32))
+        write_checksum(path)
+        return path
 
 
 def load_results(path) -> SimResult:
     """Read a results file written by :meth:`SimResult.save` (either layout).
 
+    The file is first checked against its recorded SHA-256 (its sidecar or its folder's
+    ``run.json``, :func:`quadsmc.integrity.verify_file`); a file with no recorded checksum
+    is read unchecked.
+
     Raises
     ------
+    quadsmc.integrity.IntegrityError
+        The file does not match its checksum (damaged or changed); the message names it.
     ValueError
-        If the file is not a quadsmc results file.
+        The file is missing, unreadable or not a quadsmc results file; the message names
+        the path and the cause.
     """
+    import json
+
+    from .integrity import verify_file
     from .results_file import read_results
 
-    return SimResult(**read_results(path))
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"results file {str(path)!r}: no such file")
+    verify_file(path)
+    try:
+        return SimResult(**read_results(path))
+    except (OSError, KeyError, ValueError, TypeError, json.JSONDecodeError) as exc:
+        if isinstance(exc, ValueError) and str(exc).startswith("results file"):
+            raise
+        raise ValueError(f"results file {str(path)!r}: unreadable ({type(exc).__name__}: "
+                         f"{exc}); expected a file written by SimResult.save") from None

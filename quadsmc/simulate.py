@@ -19,9 +19,11 @@ from .controllers.base import Track, VehicleController
 from .controllers.registry import make_controller, vehicle_gain_names
 from .disturbances import Disturbance, DisturbanceSet
 from .integrators import METHODS
+from .limits import check_simulation
 from .plant import NativePlant, Plant
 from .results import METRIC_SIGNALS, SimResult, run_metadata
 from .scenario import Scenario
+from .truth import TRUTH_SIGNALS, TruthLog
 from .vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -98,11 +100,17 @@ def _divergence(x, u, pos_ref, bound):
     return code if _divergence_codes(x, u, pos_ref, float(bound), code) else None
 
 
+def _signal_bytes(wanted, *groups) -> int:
+    """Bytes one member's logged signals take per step."""
+    return sum(np.asarray(v)[0].nbytes if np.ndim(v) else np.asarray(v).nbytes
+               for g in groups for name, v in g.items() if wanted is None or name in wanted)
+
+
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
              reference_written=None, rng: np.random.Generator | None = None, progress=None,
-             log_signals: bool | tuple[str, ...] = METRIC_SIGNALS, plant: Plant | None = None) -> SimResult:
+             log_signals: bool | tuple[str, ...] | None = None, plant: Plant | None = None) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
     Parameters
@@ -132,10 +140,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         ``progress(k, n)`` (control steps done, of ``n``) called every simulated second and
         at the end.
     log_signals : bool or tuple of str
-        Log the controller's internal signals: all (True), none (False) or only those named.
-        Default :data:`~quadsmc.results.METRIC_SIGNALS`, what :meth:`SimResult.metrics` and the
-        figures read, which bounds memory for large batches; ``True`` keeps every signal
-        (S, F̂, ĝ, estimates; SPEC §12) for a closer look.
+        Log the controller's internal signals: all (True), none (False), only those named,
+        or (default, ``None``) what :meth:`SimResult.metrics` and the figures read:
+        :data:`~quadsmc.results.METRIC_SIGNALS` plus the estimates the controller declares
+        (:meth:`~quadsmc.controllers.base.VehicleController.estimates`) and their truths, which
+        bounds memory for large batches; ``True`` keeps every signal (S, F̂, ĝ, …; SPEC §12).
+        With the signals come the estimator truths of SPEC §14.3 (``truth.F``, ``truth.g``,
+        ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``, :mod:`quadsmc.truth`; NaN on a plant
+        that is not the SPEC §2 model), logged when ``True`` or when the set names one of them.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params`` and ``disturbance``.
@@ -143,6 +155,12 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     Returns
     -------
     SimResult
+
+    Raises
+    ------
+    quadsmc.limits.ResourceLimitError
+        Before anything is allocated, when the run's logs (steps × batch × signals) exceed
+        the memory budget (:func:`quadsmc.limits.memory_budget`).
 
     Examples
     --------
@@ -159,6 +177,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     dt, n_sub = sim.dt, sim.control_every
     dt_c = dt * n_sub
     N = sim.n_steps
+    per_member_ref = reference is not None and np.ndim(reference[0]) == 3
+    check_simulation(N, batch, per_member_reference=per_member_ref)
     tableau = METHODS[sim.method]
     if rng is None:
         rng = np.random.default_rng(sim.seed)
@@ -193,7 +213,6 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         if written.shape != ref.r.shape:
             raise ValueError(f"reference_written: shape {written.shape}; expected {ref.r.shape}"
                              " (that of the reference)")
-    per_member_ref = ref.r.ndim == 3
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
     X = np.empty((N + 1, batch, 12))
@@ -206,7 +225,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     diverged_at = np.full(batch, np.nan)
     frozen = np.zeros(batch, bool)
     any_frozen = False
+    if log_signals is None:  # what the metrics and figures read
+        declared = dict(ctrl.estimates())
+        log_signals = (*METRIC_SIGNALS, *declared, *declared.values())
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
+    # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
+    truth = (TruthLog(N, batch, ctrl.params.packed)
+             if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS))
+             else None)
 
     def log(k, sig):
         for name, val in sig.items():
@@ -235,6 +261,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             Ucmd[k] = u_cmd
             for j in range(n_sub):
                 x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
+                if truth is not None and j == 0:
+                    truth.record(k, x, u_app, plant.truth_inputs())
                 infeasible[k] |= inf
                 saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
@@ -251,6 +279,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             U[k] = u_app
             X[k + 1] = x
             if log_signals:
+                if k == 0:  # the signals' sizes are known now, before their logs exist
+                    check_simulation(N, batch, per_member_reference=per_member_ref,
+                                     signal_bytes=_signal_bytes(wanted, cstate.signals,
+                                                                plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
             if progress is not None and k % every == 0:
@@ -261,11 +293,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 break
     if progress is not None:
         progress(N, N)
+    if truth is not None:
+        signals.update({k: v for k, v in truth.signals.items() if wanted is None or k in wanted})
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]
     meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
     meta["plant"] = plant.metadata()
+    meta["estimates"] = dict(ctrl.estimates())
     bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
     return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref, ref_written=written,
                      signals={k: bm(v) for k, v in signals.items()},

@@ -11,18 +11,29 @@ from click.testing import CliRunner
 
 from quadsmc import paper
 from quadsmc.cli import cli
-from quadsmc.report.claims import (ATTITUDE_PAIRINGS, POSITION_PAIRINGS, VERDICTS, ClaimRules,
-                                   evaluate_claims)
+from quadsmc.report.claims import (ATTITUDE_PAIRINGS, POSITION_PAIRINGS, PROPOSED, VERDICTS,
+                                   ClaimRules, evaluate_claims)
 
-FIGS = ("fig2", "fig3", "fig4", "fig5", "fig6", "trajectory3d")
+FIGS = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "trajectory3d")
 
 
 # -- the whole command ------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def quick_out(tmp_path_factory):
+    import quadsmc.ablation as ablation
+
     out = tmp_path_factory.mktemp("paper") / "paper-out"
-    r = CliRunner().invoke(cli, ["paper", "--quick", "--out", str(out)])
+    real = ablation.run_ablation
+
+    def small(**kw):  # the CLI's ablation, on one law, two variants and a short run
+        kw.update(scenarios=["paper-shaped"], laws=("nn-pd-smc",), variants=("published", "frozen"),
+                  duration=2.5)
+        return real(**kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ablation, "run_ablation", small)
+        r = CliRunner().invoke(cli, ["paper", "--quick", "--ablation", "--out", str(out)])
     assert r.exit_code == 0, r.output
     return out, r.output
 
@@ -42,6 +53,15 @@ def test_quick_run_writes_every_file(quick_out):
             assert (d / f"{p}.nc").stat().st_size > 0
 
 
+def test_ablation_flag_writes_its_files(quick_out):
+    out, output = quick_out
+    md = (out / "ablation.md").read_text()
+    assert "the neural estimator improves tracking (NN-PD-SMC)" in md
+    abl = pd.read_csv(out / "ablation.csv")
+    assert set(abl["variant"]) == {"published", "frozen"}
+    assert "improves tracking" in output
+
+
 def test_results_files_reload_with_their_variant(quick_out):
     from quadsmc import load_results
 
@@ -52,7 +72,8 @@ def test_results_files_reload_with_their_variant(quick_out):
     assert res.t[-1] == pytest.approx(paper.QUICK_DURATION)
     from quadsmc.results import METRIC_SIGNALS
 
-    assert set(res.signals) == set(METRIC_SIGNALS)  # what the metrics and figures read
+    declared = res.meta["estimates"]  # with their truths, for est_* and Fig. 7
+    assert set(res.signals) == set(METRIC_SIGNALS) | set(declared) | set(declared.values())
     import h5py
 
     with h5py.File(out / "paper-shaped" / "nn-bftsmc+fsmc.nc") as f:
@@ -64,7 +85,10 @@ def test_metrics_tables(quick_out):
     m = pd.read_csv(out / "paper-literal" / "metrics.csv")
     assert list(m.columns[:5]) == ["variant", "controller", "channel", "metric", "value"]
     assert set(m["variant"]) == {"paper-literal"}
-    assert set(m["controller"]) == set(paper.PAIRINGS)
+    assert set(m["controller"]) == set(paper.PAIRINGS) | set(paper.ESTIMATION_PAIRINGS)
+    est = m[m["metric"].str.startswith("est_")]
+    assert set(est["metric"]) == {"est_rmse", "est_nrmse", "est_r2", "est_lag"}
+    assert {"F.z", "D.x", "adrc.psi", "adrc_xy.y"} <= set(est["channel"])
     allm = pd.read_csv(out / "metrics.csv")
     assert set(allm["variant"]) == set(paper.VARIANTS)
     md = (out / "paper-shaped" / "metrics.md").read_text()
@@ -127,6 +151,14 @@ def test_report_html_is_self_contained(quick_out):
 
 
 # -- gains --------------------------------------------------------------------------------------
+
+def test_learning_gains_change_only_nn_fismc():
+    gains, source = paper.gain_sources("learning")
+    att = gains[PROPOSED]["attitude"]
+    assert att["xi1"] == [1000.0, 1000.0, 1000.0, 3000.0] and att["xi2"] == [0.1, 10.0, 10.0, 0.1]
+    assert gains["nn-bftsmc+fsmc"] == {"position": {}, "attitude": {}}
+    assert source["nn-fismc"].startswith("learning set") and source["fsmc"].startswith("documented")
+
 
 def test_tuned_gains_missing_file_exits_2(tmp_path, monkeypatch):
     monkeypatch.setattr(paper, "_gains_dir", lambda: tmp_path)

@@ -89,8 +89,12 @@ def test_rotor_limits_keep_the_commanded_inputs_and_float32_halves_the_file(tmp_
 
 
 def test_default_logging_keeps_what_metrics_and_figures_read():
+    """METRIC_SIGNALS, plus the estimates the controller declares and their truths (est_*)."""
     res = simulate(_short("paper-shaped", 0.05))
-    assert set(res.signals) == set(METRIC_SIGNALS)
+    declared = res.meta["estimates"]
+    assert declared  # NN-FISMC and NN-BFTSMC declare F̂, ĝ, D̂
+    assert set(res.signals) == set(METRIC_SIGNALS) | set(declared) | set(declared.values())
+    assert not {"att.S", "u_xy"} & set(res.signals)  # the rest only with log_signals=True
 
 
 def test_the_earlier_plain_hdf5_layout_still_loads(tmp_path, shaped):
