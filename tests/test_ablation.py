@@ -36,7 +36,7 @@ def test_oracle_reproduces_the_sliding_decay_of_spec_7():
 
     sc = short(0.4)
     ctrl = ablation_controller("nn-fismc", "oracle", sc)
-    S = simulate(sc, ctrl).signals["att.S"][0]
+    S = simulate(sc, ctrl, log_signals=True).signals["att.S"][0]
     t = np.arange(S.shape[0]) * DT
     m = t < 0.25
     for c in (0, 3):
@@ -45,8 +45,8 @@ def test_oracle_reproduces_the_sliding_decay_of_spec_7():
     nominal = sc.nominal_params()
     other = OracleFISMC(nominal, DT, true_params=sc.true_params(),
                         disturbance=sc.disturbance.disturbance())
-    S2 = simulate(sc, Cascade(NNBFTSMC(nominal, DT), other, tilt_max=ctrl.gains.tilt_max)
-                  ).signals["att.S"][0]
+    S2 = simulate(sc, Cascade(NNBFTSMC(nominal, DT), other, tilt_max=ctrl.gains.tilt_max),
+                  log_signals=True).signals["att.S"][0]
     np.testing.assert_allclose(S, S2, rtol=1e-9, atol=1e-9 * np.abs(S).max())
 
 

@@ -117,7 +117,7 @@ def test_truth_is_the_plants_acceleration():
     """ÿ from finite differences of the logged states equals F + g u of the logged truth
     (and the position accelerations f2,0 + g2,0 u_xy + D) to O(dt)."""
     sc = short(duration=1.0)
-    r = simulate(sc, "nn-bftsmc+nn-fismc")
+    r = simulate(sc, "nn-bftsmc+nn-fismc", log_signals=True)
     dt = sc.simulation.dt
     acc = (r.x[0, 1:, 6:12] - r.x[0, :-1, 6:12]) / dt      # forward difference: ÿ at t_k + dt/2
     F, g = r.signals["truth.F"][0], r.signals["truth.g"][0]
@@ -137,7 +137,7 @@ def test_truth_is_the_plants_acceleration():
 
 
 def test_declared_estimates_reach_the_metrics():
-    r = simulate(short(), "nn-bftsmc+nn-fismc")
+    r = simulate(short(), "nn-bftsmc+nn-fismc", log_signals=True)
     assert r.meta["estimates"] == {"truth.D": "pos.d_hat", "truth.F": "att.F_hat",
                                    "truth.g": "att.g_hat"}
     for name in TRUTH_SIGNALS:
