@@ -405,7 +405,7 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
                   "manifest.json")
 
 
-@cli.command()
+@cli.command(short_help="Write the tables of every controller on real actuators.")
 @click.option("--doc", "doc", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("docs/actuators.md"), show_default=True,
               help="Markdown file whose generated sections are rewritten.")
