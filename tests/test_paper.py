@@ -77,7 +77,9 @@ def test_results_files_reload_with_their_variant(quick_out):
     from quadsmc.results import METRIC_SIGNALS
 
     declared = res.meta["estimates"]  # with their truths, for est_* and Fig. 7
-    assert set(res.signals) == set(METRIC_SIGNALS) | set(declared) | set(declared.values())
+    assert set(res.signals) == ({"att_ref", "att_ref_raw", "tilt_limited"}  # ideal: no rotor signals
+                                 | set(declared) | set(declared.values()))
+    assert set(res.signals) <= set(METRIC_SIGNALS) | set(declared) | set(declared.values())
     import h5py
 
     with h5py.File(out / "paper-shaped" / "nn-bftsmc+fsmc.nc") as f:

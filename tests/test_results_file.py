@@ -93,7 +93,9 @@ def test_default_logging_keeps_what_metrics_and_figures_read():
     res = simulate(_short("paper-shaped", 0.05))
     declared = res.meta["estimates"]
     assert declared  # NN-FISMC and NN-BFTSMC declare F̂, ĝ, D̂
-    assert set(res.signals) == set(METRIC_SIGNALS) | set(declared) | set(declared.values())
+    assert set(res.signals) == ({"att_ref", "att_ref_raw", "tilt_limited"}  # ideal: no rotor signals
+                                 | set(declared) | set(declared.values()))
+    assert set(res.signals) <= set(METRIC_SIGNALS) | set(declared) | set(declared.values())
     assert not {"att.S", "u_xy"} & set(res.signals)  # the rest only with log_signals=True
 
 
