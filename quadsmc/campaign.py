@@ -16,7 +16,8 @@ them to per-run metrics (SPEC §11) and their distribution.
   under ``OUT/chunks/`` as it arrives, so a killed campaign resumes where it stopped.
 - **Outputs** (:func:`run_campaign`): ``runs.csv`` (long: run, controller, channel, metric,
   value), ``summary.csv`` (:func:`summarize`), ``draws.csv`` (the sampled values per run),
-  ``plots/*.png`` and ``manifest.json``. Floats are written with 17 significant digits, so
+  each also as ``.parquet`` beside it (:mod:`quadsmc.table_files`), ``plots/*.png`` and
+  ``manifest.json``. Floats are written with 17 significant digits, so
   the files of a resumed campaign are byte-identical to an uninterrupted one.
 
 Examples
@@ -51,8 +52,9 @@ from .limits import (MAX_RUNS, MAX_TASKS, campaign_bytes, check_memory, format_s
                      simulation_bytes)
 from .metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
 from .plant import DISTURBANCE_CHANNELS
-from .results import atomic_write, git_commit
+from .results import METRIC_SIGNALS, atomic_write, git_commit  # the signals the metrics read
 from .scenario import Scenario, ScenarioError, _format_validation, load_scenario
+from .table_files import write_table
 from .vehicles import UNCERTAIN_FIELDS, apply_uncertainty, sample_uncertainty
 
 __all__ = [
@@ -72,8 +74,6 @@ DEFAULT_CHUNK = 250
 #: Independent random streams of a run, in the order of the last SeedSequence entry.
 STREAMS = ("uncertainty", "disturbance", "initial", "sensors", "faults")
 
-#: The only controller signals the metrics read (SPEC §11); logging no others bounds memory.
-METRIC_SIGNALS = ("att_ref", "tilt_limited")
 
 #: Metrics plotted when ``montecarlo.headline`` is not given.
 DEFAULT_HEADLINE = ("x.rmse", "y.rmse", "z.rmse", "phi.rmse", "theta.rmse", "psi.rmse",
@@ -375,11 +375,12 @@ class _RunNoise:
 
 
 def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
-                  config: MonteCarloConfig | None = None) -> pd.DataFrame:
+                  config: MonteCarloConfig | None = None,
+                  progress_topic: str | None = None) -> pd.DataFrame:
     """Simulate some runs of a campaign as one batch and reduce them to per-run metrics.
 
     This is the body of one campaign task. Only the signals the metrics read are logged
-    (:data:`METRIC_SIGNALS`): memory is about ``B·N·40`` bytes for ``B`` runs of ``N`` steps.
+    (:data:`METRIC_SIGNALS`): memory is about ``B·N·56`` bytes for ``B`` runs of ``N`` steps.
 
     Parameters
     ----------
@@ -394,6 +395,10 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
         Campaign seed.
     config : MonteCarloConfig, optional
         The validated ``[montecarlo]`` table (default: validated from ``scenario``).
+    progress_topic : str, optional
+        Inside a Dask worker: log ``{"key", "done", "runs"}`` events on this topic every
+        simulated second (``done``: runs' worth of simulated time), which the campaign's
+        client turns into progress that moves within a chunk.
 
     Returns
     -------
@@ -417,16 +422,24 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     dist = scenario.disturbance.disturbance()
     if cfg.disturbance.active:
         dist = dist.with_draws(scale=d.scale, shift=d.shift)
+    report = None
+    if progress_topic is not None:
+        from dask.distributed import get_worker
+
+        worker, key, size = get_worker(), f"{controller}:{int(d.runs[0])}", int(d.runs.size)
+        report = lambda k, n: worker.log_event(  # noqa: E731
+            progress_topic, {"key": key, "done": size * k / n, "runs": size})
     fault_seeds = [(seed, int(r)) for r in d.runs]  # the "faults" stream of each run
     if scenario.rotorpy.fly:  # [rotorpy] fly: RotorPy's plant, the same draws
         from .rotorpy_plant import simulate_rotorpy
         res = simulate_rotorpy(scenario, controller, batch=d.runs.size, factors=d.factors,
                                x0=d.x0, rng=_RunNoise(seed, d.runs),
-                               log_signals=METRIC_SIGNALS, fault_seeds=fault_seeds)
+                               log_signals=METRIC_SIGNALS, fault_seeds=fault_seeds,
+                               progress=report)
     else:
         res = simulate(scenario, controller, batch=d.runs.size, params=params,
                        disturbance=dist, x0=d.x0, rng=_RunNoise(seed, d.runs),
-                       log_signals=METRIC_SIGNALS,
+                       log_signals=METRIC_SIGNALS, progress=report,
                        faults=scenario.faults.faults(scenario.nominal_params(), fault_seeds))
     # One member at a time: numpy's summation order along a (B, N) axis depends on the array's
     # layout and B, so batched metrics would differ in the last bits between chunk sizes.
@@ -787,7 +800,9 @@ class CampaignPlan:
     def run(self, progress: Callable[[int, int, int], None] | None = None) -> CampaignResult:
         """Simulate the chunks not yet on disk, then write the tables, plots and manifest.
 
-        ``progress(done, total, failures)`` is called after each chunk; counts are
+        ``progress(done, total, failures)`` is called every simulated second of each
+        running chunk (``done`` then counts the runs' worth simulated, a float) and after
+        each chunk; counts are
         simulations (run × controller).
 
         Raises
@@ -826,16 +841,32 @@ class CampaignPlan:
 
                 # Keys unique per campaign folder: campaigns may share one cluster at once.
                 tag = dask.base.tokenize(str(out.resolve()))[:10]
+                running: dict[str, float] = {}  # chunk → runs' worth simulated so far
+                landed: set[str] = set()  # late events of a finished chunk are ignored
+                topic = f"quadsmc-progress-{os.getpid()}-{id(self)}" if progress else None
+                if topic is not None:
+                    def moved(event):
+                        msg = event[1]
+                        if msg["key"] in landed:
+                            return
+                        running[msg["key"]] = msg["done"]
+                        progress(done + sum(running.values()), total, failures)
+                    client.subscribe_topic(topic, moved)
                 futures = {client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
                                          seed=self.seed, config=self.config, pure=False,
+                                         progress_topic=topic,
                                          key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}"): (c, k)
                            for c, k in todo}
                 for c, k, table in self._collect(client, futures, len(tasks)):
                     ledger.append(_write_csv(_chunk_path(out, c, k), table), run=run_id)
+                    landed.add(f"{c}:{ranges[k][0]}")
+                    running.pop(f"{c}:{ranges[k][0]}", None)
                     done += len(ranges[k])
                     failures += _failures(table)
                     if progress is not None:
                         progress(done, total, failures)
+                if topic is not None:
+                    client.unsubscribe_topic(topic)
         else:
             manifest.update({k: (self.stored or {}).get(k) for k in ("scheduler", "dask_version")})
 
@@ -845,22 +876,23 @@ class CampaignPlan:
         table = table.iloc[np.lexsort((table["run"].to_numpy(), rank))].reset_index(drop=True)
         draws = sample_runs(self.scenario, np.arange(self.runs), seed=self.seed,
                             config=self.config).to_frame()
-        _write_csv(out / "runs.csv", table)
-        _write_csv(out / "summary.csv", summarize(table))
-        _write_csv(out / "draws.csv", draws)
+        for name, df in (("runs", table), ("summary", summarize(table)), ("draws", draws)):
+            write_table(out / f"{name}.csv", df)  # and NAME.parquet beside it
         result = CampaignResult(out=out, runs=_read_csv(out / "runs.csv"),
                                 summary=_read_csv(out / "summary.csv"), draws=draws,
                                 manifest=manifest)
         result.plot()
         made = {"/".join(p.relative_to(out).parts): run_id
-                for p in [out / "runs.csv", out / "summary.csv", out / "draws.csv",
+                for p in [*(out / f"{n}.{ext}" for n in ("runs", "summary", "draws")
+                            for ext in ("csv", "parquet")),
                           *sorted((out / "plots").glob("*.png"))]}
         ours = {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix() for ck in tasks}
         made.update({f"chunks/{k}": e["run"] for k, e in ledger.entries().items() if k in ours})
         manifest.update(status="complete", run=run_id, resumed_chunks=len(finished),
                         recomputed_chunks=recomputed,
                         wall_time_s=round(time.perf_counter() - t0, 3), failures=result.failures,
-                        files=["runs.csv", "summary.csv", "draws.csv", "plots/", "chunks/"],
+                        files=["runs.csv", "summary.csv", "draws.csv", "runs.parquet",
+                               "summary.parquet", "draws.parquet", "plots/", "chunks/"],
                         checksums={name: {"sha256": sha256_file(out / name), "run": made[name]}
                                    for name in sorted(made)})
         _write_json(out / "manifest.json", manifest)
@@ -1030,7 +1062,8 @@ def run_campaign(scenario: Scenario, controllers, *, runs: int | None = None, ou
     resume : bool
         Continue the campaign in ``out``: finished chunks are kept, the rest are run.
     progress : callable, optional
-        ``progress(done, total, failures)`` after each chunk; counts are simulations
+        ``progress(done, total, failures)`` every simulated second of each running chunk and
+        after each chunk; counts are simulations
         (run × controller).
 
     Returns

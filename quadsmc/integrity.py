@@ -3,7 +3,7 @@
 Every file quadsmc writes for later use carries a SHA-256 of its bytes, whatever its format:
 
 - a results file (:meth:`quadsmc.SimResult.save`) gets a sidecar ``<file>.sha256`` in the
-  format of ``sha256sum`` (so ``sha256sum -c results.h5.sha256`` checks it by hand);
+  format of ``sha256sum`` (so ``sha256sum -c results.nc.sha256`` checks it by hand);
 - an output folder (``quadsmc simulate --out``, ``quadsmc paper --out``) gets ``run.json``:
   the run that made it (an id, the command, the times, the version) and every file with its
   size, SHA-256 and the run that wrote it;

@@ -8,7 +8,7 @@ variant), the pairings spread over a process pool; the ESO baseline ``adrc-pos+a
 (:data:`ESTIMATION_PAIRINGS`) runs beside them for Fig. 7 and its est_* metrics, outside the
 claims and headline tables. :func:`run_study` writes, per variant,
 ``DIR/<variant>/``: ``fig2`` … ``fig7`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
-``metrics.md`` and one results file per pairing (``<pairing>.h5``); at the top, ``claims.md``
+``metrics.md`` and one results file per pairing (``<pairing>.nc``, float32 NetCDF-4); at the top, ``claims.md``
 (:mod:`quadsmc.report.claims`), ``metrics.csv`` (all variants) and ``report.html``
 (:mod:`quadsmc.report.html`). ``docs/paper.md`` describes the study.
 
@@ -53,9 +53,6 @@ QUICK_DURATION = 4.0
 #: or ``learning``: the paper's gains but NN-FISMC's adaptation rates for which its estimates
 #: follow the truth (``quadsmc/gains/learning/``, ``docs/estimation.md``).
 GAIN_MODES = ("paper", "tuned", "learning")
-#: The controller signals kept in memory for the figures and metrics (results files keep all),
-#: besides the estimator truths and the declared estimates (SPEC §14.3, Fig. 7).
-_KEEP_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited")
 
 
 def study_scenarios(duration: float | None = None):
@@ -166,8 +163,11 @@ def _with_controller(sc, pairing: str, gains: Mapping[str, dict]):
     return sc.model_copy(update={"controller": ctrl})
 
 
-def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
-    """Worker: the variants of one pairing as one batch; saves results, returns slim copies."""
+def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None, full: bool = False):
+    """Worker: the variants of one pairing as one batch; saves results (float32) and returns
+    them (they hold only the signals the metrics and figures read, simulate's default).
+
+    ``full``: every signal, saved in float64 (what :mod:`quadsmc.theory` replays)."""
     from .simulate import simulate_scenarios
 
     def progress(k, n):
@@ -175,14 +175,10 @@ def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None):
             queue.put((pairing, k, n))
 
     t0 = time.perf_counter()
-    results = simulate_scenarios(scenarios, progress=progress)
+    results = simulate_scenarios(scenarios, progress=progress, log_signals=True if full else None)
     for sc, res in zip(scenarios, results):
-        res.save(Path(out_dir) / sc.name / f"{pairing}.h5")
-    slim = [dataclasses.replace(r, signals={
-        k: v for k, v in r.signals.items()
-        if k in _KEEP_SIGNALS or k.startswith("truth.") or k in r.meta["estimates"].values()})
-        for r in results]
-    return slim, time.perf_counter() - t0
+        res.save(Path(out_dir) / sc.name / f"{pairing}.nc", float32=not full)
+    return results, time.perf_counter() - t0
 
 
 @dataclasses.dataclass
@@ -340,7 +336,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         sim_times[pairing] = secs
         for sc, res in zip(base, slim):
             results[(sc.name, pairing)] = res
-            files.append(out_dir / sc.name / f"{pairing}.h5")
+            files.append(out_dir / sc.name / f"{pairing}.nc")
         say(pairing, n_steps, n_steps)
 
     def ready_figures():
@@ -370,7 +366,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
             def put(item):
                 say(*item)
         for p in runnable:
-            collect(p, _run_pairing(p, jobs[p], out_dir, _Q))
+            collect(p, _run_pairing(p, jobs[p], out_dir, _Q, theory and p == PROPOSED))
             for job in ready_figures():
                 figure_done(_figure_job(*job, out_dir))
         for job in ready_figures():
@@ -384,7 +380,8 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         ctx = mp.get_context("fork")
         with ctx.Manager() as manager, ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             queue = manager.Queue()
-            kinds = {pool.submit(_run_pairing, p, jobs[p], out_dir, queue): ("sim", p)
+            kinds = {pool.submit(_run_pairing, p, jobs[p], out_dir, queue,
+                                 theory and p == PROPOSED): ("sim", p)
                      for p in runnable}
             for job in ready_figures():  # figures whose pairings are all unavailable
                 kinds[pool.submit(_figure_job, *job, out_dir)] = ("fig", job[0])
@@ -424,7 +421,9 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
         files.append(atomic_write(out_dir / sc.name / "metrics.csv",
                                   lambda path, mv=mv: mv.to_csv(path, index=False)))
         tables = headline_tables(mv, unavailable)
-        md = f"# Headline metrics — {sc.name}\n\n" + tables_markdown(tables)
+        md = (f"# Headline metrics — {sc.name}\n\nEvery metric, its unit and what it is "
+              "measured against: [docs/metrics.md](../../docs/metrics.md) (in the quadsmc "
+              "repository).\n\n" + tables_markdown(tables))
         files.append(atomic_write(out_dir / sc.name / "metrics.md",
                                   lambda path, md=md: Path(path).write_text(md)))
         claims.extend(evaluate_claims(mv, sc.name, rules))

@@ -1,15 +1,14 @@
-"""Simulation results: :class:`SimResult`, its HDF5 file format and its metrics table.
+"""Simulation results: :class:`SimResult`, its results file and its metrics table.
 
-A results file is plain HDF5 (readable by h5py, h5dump, MATLAB, HDFView, …): datasets
-``t, x, u, u_cmd, ref/r, ref/dr, ref/ddr, infeasible, saturated, diverged, diverged_at,
-signals/<name>`` and attributes ``controller, status, message`` plus ``meta`` (JSON: the
-scenario, seed, quadsmc version, git commit, controller configuration, parameters). Files
-are written to a temporary name and renamed, so a crash never leaves a half-written file.
+A results file is NetCDF-4 with named dimensions, coordinates, units and long names, and the
+metadata (scenario, seed, quadsmc version, git commit, controller configuration, parameters)
+as attributes; :mod:`quadsmc.results_file` describes the layout, and
+``xarray.open_dataset(path)`` reads it. Files are written to a temporary name and renamed, so
+a crash never leaves a half-written file.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import tempfile
@@ -21,19 +20,43 @@ import numpy as np
 from . import metrics as _m
 from .controllers.base import Track
 
-__all__ = ["SimResult", "load_results", "run_metadata", "atomic_write", "git_commit"]
+__all__ = ["SimResult", "load_results", "run_metadata", "atomic_write", "git_commit",
+           "ERROR_REFERENCES", "METRIC_SIGNALS"]
+
+#: What :meth:`SimResult.errors` measures against: the reference as written (default) or the
+#: filtered reference and commands the controller tracks.
+ERROR_REFERENCES = ("written", "filtered")
+
+#: The controller signals :meth:`SimResult.metrics` and the figures read; what
+#: :func:`quadsmc.simulate` logs by default.
+METRIC_SIGNALS = ("att_ref", "att_ref_raw", "tilt_limited", "rotor_saturated", "u_alloc")
 
 _REF_INDEX = {"x": 0, "y": 1, "z": 2, "psi": 3}
 
 
 def git_commit() -> str | None:
-    """The commit of the quadsmc source tree, when it is a git checkout."""
+    """The commit quadsmc runs from: live from its checkout, else recorded at build time.
+
+    A source checkout (editable install, or run from the clone) answers with ``git rev-parse
+    HEAD``. An installed copy (``pip install .``) answers with the commit the build recorded
+    in ``quadsmc/_build.json`` (``setup.py``), or ``"not a git checkout"`` when it was built
+    from something else; ``None`` when neither is known.
+    """
+    here = Path(__file__).resolve().parent
+    if (here.parent / ".git").exists():  # the package sits in a checkout (a worktree's .git is a file)
+        try:
+            out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                                 text=True, timeout=5)
+        except (OSError, subprocess.SubprocessError):
+            out = None
+        if out is not None and out.returncode == 0 and out.stdout.strip():
+            return out.stdout.strip()
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                             capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
+        import json
+
+        return json.loads((here / "_build.json").read_text()).get("git_commit")
+    except (OSError, ValueError):
         return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
 
 
 def run_metadata(scenario, controller, params, *, seed, batch) -> dict:
@@ -88,7 +111,8 @@ class SimResult:
     u, u_cmd : ndarray, shape (B, N, 4)
         Applied and commanded inputs held over each control step.
     ref : Track
-        References ``[x, y, z, ψ]`` with derivatives, arrays of shape ``(N+1, 4)``.
+        References ``[x, y, z, ψ]`` with derivatives the controller was given (prefiltered on
+        the channels the scenario names), arrays of shape ``(N+1, 4)`` or ``(N+1, B, 4)``.
     signals : dict of str to ndarray
         The controller's internal signals, ``(B, N, …)``.
     infeasible, saturated : ndarray of bool, shape (B, N)
@@ -103,6 +127,9 @@ class SimResult:
     controller : str
     meta : dict
         Scenario, seed, versions, controller configuration, parameters.
+    ref_written : ndarray, optional
+        The references as the scenario wrote them (before any prefilter), shape of ``ref.r``;
+        default ``ref.r``.
     """
 
     t: np.ndarray
@@ -120,6 +147,11 @@ class SimResult:
     message: str
     controller: str
     meta: dict = field(default_factory=dict)
+    ref_written: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.ref_written is None:
+            self.ref_written = self.ref.r
 
     @property
     def success(self) -> bool:
@@ -131,31 +163,44 @@ class SimResult:
         return self.x.shape[0]
 
     # -- errors --------------------------------------------------------------------------
-    def errors(self, raw: bool = False) -> dict[str, np.ndarray]:
+    def errors(self, against: str = "written") -> dict[str, np.ndarray]:
         """Tracking errors per channel ``x, y, z, phi, theta, psi``, each ``(B, N+1)``.
 
-        Position, altitude and yaw against the reference; roll and pitch against the filtered
-        commands the inner loop tracks (``raw=True``: the unfiltered commands; SPEC §11). The
-        command of step k is known after step k, so the last sample repeats the previous one.
-        A controller that exposes no ``att_ref`` signal gets NaN roll and pitch errors.
+        ``against="written"`` (the default metrics): x, y, z, ψ against the reference as the
+        scenario wrote it, φ, θ against the raw attitude command of SPEC eq. (9) (signal
+        ``att_ref_raw``), what the position loop asked for. ``against="filtered"`` (the
+        ``*_filtered`` metrics): against the prefiltered reference the controller was given
+        (SPEC §4) and the command filter's output the inner loop tracks (``att_ref``; SPEC
+        §11). A controller without a command filter logs only ``att_ref``, which then serves
+        both. The command of step k is known after step k, so the last sample repeats the
+        previous one. A controller that logs no attitude command gets NaN roll and pitch errors.
         """
+        return dict(self._errors(against))
+
+    def _errors(self, against: str):
+        """``(channel, error)`` one channel at a time, in :data:`ERROR_CHANNELS` order (a
+        large batch then holds one ``(B, N+1)`` error array at a time)."""
         from .controllers.base import wrap_angle
 
-        r = self.ref.r
+        if against not in ERROR_REFERENCES:
+            raise ValueError(f"against = {against!r}: expected one of {', '.join(ERROR_REFERENCES)}")
+        r = self.ref_written if against == "written" else self.ref.r
         ref = (lambda i: r[:, :, i].T) if r.ndim == 3 else (lambda i: r[None, :, i])  # noqa: E731
-        out = {}
-        for ch, i in (("x", 0), ("y", 1), ("z", 2)):
-            out[ch] = self.x[:, :, i] - ref(i)
-        out["psi"] = wrap_angle(self.x[:, :, 5] - ref(3))
-        key = "att_ref_raw" if raw else "att_ref"
-        att = self.signals.get(key)
-        if att is None:
-            out["phi"] = out["theta"] = np.full_like(out["x"], np.nan)
-        else:
-            att = np.concatenate([att, att[:, -1:]], axis=1)
-            out["phi"] = self.x[:, :, 3] - att[:, :, 0]
-            out["theta"] = self.x[:, :, 4] - att[:, :, 1]
-        return {c: out[c] for c in _m.ERROR_CHANNELS}
+        att = self.signals.get("att_ref")
+        if against == "written":
+            att = self.signals.get("att_ref_raw", att)
+        for ch in _m.ERROR_CHANNELS:
+            if ch in ("x", "y", "z"):
+                i = ("x", "y", "z").index(ch)
+                yield ch, self.x[:, :, i] - ref(i)
+            elif ch == "psi":
+                yield ch, wrap_angle(self.x[:, :, 5] - ref(3))
+            elif att is None:
+                yield ch, np.full(self.x.shape[:2], np.nan)
+            else:
+                j = 0 if ch == "phi" else 1
+                cmd = np.concatenate([att[:, :, j], att[:, -1:, j]], axis=1)
+                yield ch, self.x[:, :, 3 + j] - cmd
 
     def step_channels(self) -> dict[str, float]:
         """Channels whose reference is a constant (x, y in the paper: steps), with the target.
@@ -176,21 +221,24 @@ class SimResult:
         """The SPEC §11 metrics as a long table (see :mod:`quadsmc.metrics`).
 
         Columns ``controller, channel, metric, value`` (plus ``member`` when the batch has
-        more than one). Performance metrics of a diverged member are NaN; its ``diverged``
-        is 1 and ``diverged_at`` the time. Last come the estimation metrics ``est_*`` of
-        every estimate the controller declared (:mod:`quadsmc.estimation`, SPEC §14.3).
+        more than one). Error metrics are taken against the reference as written (and the raw
+        attitude command); the same metrics with the suffix ``_filtered`` against the filtered
+        reference and commands (:meth:`errors`, docs/metrics.md). Performance metrics of a
+        diverged member are NaN; its ``diverged`` is 1 and ``diverged_at`` the time. Last come
+        the estimation metrics ``est_*`` of every estimate the controller declared
+        (:mod:`quadsmc.estimation`, SPEC §14.3).
         """
         t = self.t
-        errs = self.errors()
         members = range(self.batch) if member is None else [member]
         bad = self.diverged
         per: dict[tuple[str, str], np.ndarray] = {}
         # Rows made contiguous: NumPy's summation order follows the memory layout, and a
         # member's metrics must not depend on the batch it was simulated in.
         row = np.ascontiguousarray
-        for ch, e in errs.items():
-            for k, v in _m.error_metrics(t, row(e)).items():
-                per[(ch, k)] = v
+        for against, suffix in (("written", ""), ("filtered", _m.FILTERED_SUFFIX)):
+            for ch, e in self._errors(against):
+                for k, v in _m.error_metrics(t, row(e)).items():
+                    per[(ch, k + suffix)] = v
         for ch, target in self.step_channels().items():
             y = row(self.x[:, :, _REF_INDEX[ch]])
             for k, v in _m.step_metrics(t, y, target=target).items():
@@ -236,6 +284,7 @@ class SimResult:
         """Batch member ``i`` as a single-member result (with its own scenario, if given)."""
         pick = lambda a: a[i:i + 1]  # noqa: E731
         ref = Track(*(a[:, i] if a.ndim == 3 else a for a in self.ref))
+        written = self.ref_written[:, i] if self.ref_written.ndim == 3 else self.ref_written
         meta = dict(self.meta)
         if meta_scenario is not None:
             meta["scenario"] = meta_scenario.to_dict()
@@ -247,6 +296,7 @@ class SimResult:
         meta["batch"] = 1
         diverged = self.diverged[i:i + 1]
         return SimResult(t=self.t, x=pick(self.x), u=pick(self.u), u_cmd=pick(self.u_cmd), ref=ref,
+                         ref_written=written,
                          signals={k: pick(v) for k, v in self.signals.items()},
                          infeasible=pick(self.infeasible), saturated=pick(self.saturated),
                          diverged=diverged, diverged_at=self.diverged_at[i:i + 1],
@@ -269,40 +319,23 @@ class SimResult:
         return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
 
     # -- files ----------------------------------------------------------------------------
-    def save(self, path) -> Path:
-        """Write the HDF5 results file atomically, and its SHA-256 sidecar
-        (:func:`quadsmc.integrity.write_checksum`); returns its path."""
-        import h5py
+    def save(self, path, *, float32: bool = False) -> Path:
+        """Write the NetCDF-4 results file (:mod:`quadsmc.results_file`) atomically, and its
+        SHA-256 sidecar (:func:`quadsmc.integrity.write_checksum`).
 
-        def write(tmp):
-            with h5py.File(tmp, "w") as f:
-                opts = dict(compression="gzip", compression_opts=4, shuffle=True)
-                for name in ("t", "x", "u", "u_cmd", "infeasible", "saturated", "diverged",
-                             "diverged_at"):
-                    arr = np.asarray(getattr(self, name))
-                    f.create_dataset(name, data=arr, **(opts if arr.ndim > 1 else {}))
-                g = f.create_group("ref")
-                for name, arr in zip(("r", "dr", "ddr"), self.ref):
-                    g.create_dataset(name, data=arr)
-                s = f.create_group("signals")
-                for name, arr in self.signals.items():
-                    s.create_dataset(name, data=np.asarray(arr), **opts)
-                f.attrs["controller"] = self.controller
-                f.attrs["status"] = self.status
-                f.attrs["message"] = self.message
-                f.attrs["diverged_reason"] = json.dumps(self.diverged_reason)
-                f.attrs["meta"] = json.dumps(self.meta, default=str)
-                f.attrs["format"] = "quadsmc-results-1"
-
+        ``float32=True`` stores the floating-point arrays in single precision (half the size).
+        Returns the path.
+        """
         from .integrity import write_checksum
+        from .results_file import write_results
 
-        path = atomic_write(Path(path), write)
+        path = atomic_write(Path(path), lambda tmp: write_results(self, tmp, float32=float32))
         write_checksum(path)
         return path
 
 
 def load_results(path) -> SimResult:
-    """Read a results file written by :meth:`SimResult.save`.
+    """Read a results file written by :meth:`SimResult.save` (either layout).
 
     The file is first checked against its recorded SHA-256 (its sidecar or its folder's
     ``run.json``, :func:`quadsmc.integrity.verify_file`); a file with no recorded checksum
@@ -316,33 +349,19 @@ def load_results(path) -> SimResult:
         The file is missing, unreadable or not a quadsmc results file; the message names
         the path and the cause.
     """
+    import json
+
     from .integrity import verify_file
+    from .results_file import read_results
 
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"results file {str(path)!r}: no such file")
     verify_file(path)
     try:
-        return _read_results(path)
+        return SimResult(**read_results(path))
     except (OSError, KeyError, ValueError, TypeError, json.JSONDecodeError) as exc:
         if isinstance(exc, ValueError) and str(exc).startswith("results file"):
             raise
         raise ValueError(f"results file {str(path)!r}: unreadable ({type(exc).__name__}: "
                          f"{exc}); expected a file written by SimResult.save") from None
-
-
-def _read_results(path: Path) -> SimResult:
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != "quadsmc-results-1":
-            raise ValueError(f"results file {str(path)!r}: expected format 'quadsmc-results-1'")
-        arrays = {name: f[name][()] for name in ("t", "x", "u", "u_cmd", "infeasible",
-                                                  "saturated", "diverged", "diverged_at")}
-        ref = Track(*(f["ref"][n][()] for n in ("r", "dr", "ddr")))
-        signals = {name: f["signals"][name][()] for name in f["signals"]}
-        attrs = dict(f.attrs)
-    return SimResult(ref=ref, signals=signals, controller=str(attrs["controller"]),
-                     status=str(attrs["status"]), message=str(attrs["message"]),
-                     diverged_reason=json.loads(attrs["diverged_reason"]),
-                     meta=json.loads(attrs["meta"]), **arrays)

@@ -107,14 +107,22 @@ class VehicleConfig(_Strict):
 class UncertaintyConfig(_Strict):
     """``[uncertainty]``: the true plant relative to the nominal one (SPEC §10).
 
-    ``mode = "fixed"`` scales every uncertain parameter by ``1 + delta``; ``"uniform"`` draws
-    each factor in ``[1 − delta, 1 + delta]`` from the scenario seed; ``factors`` names
-    factors per parameter explicitly (taking precedence).
+    ``mode = "fixed"`` scales every uncertain parameter by ``1 + delta``, delta in (−1, 1)
+    (negative: a lighter, less inert vehicle than the controllers assume); ``"uniform"`` draws
+    each factor in ``[1 − delta, 1 + delta]`` from the scenario seed, delta in [0, 1);
+    ``factors`` names factors per parameter explicitly (taking precedence).
     """
 
-    delta: float = Field(0.0, ge=0, lt=1)
+    delta: float = Field(0.0, gt=-1, lt=1)
     mode: Literal["fixed", "uniform"] = "fixed"
     factors: dict[str, float] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _uniform_width(self):
+        if self.mode == "uniform" and self.delta < 0:
+            raise ValueError(f"uncertainty.delta = {self.delta}: expected a half-width in [0, 1) "
+                             'for mode = "uniform" (a negative delta needs mode = "fixed")')
+        return self
 
     @field_validator("factors")
     @classmethod
@@ -173,6 +181,8 @@ class ReferenceConfig(_Strict):
     z: str | float = 0.0
     psi: str | float = 0.0
     prefilter_omega: float | None = Field(None, gt=0, description="SPEC §4 prefilter bandwidth, rad/s")
+    prefilter_channels: list[Literal["x", "y", "z", "psi"]] = Field(
+        default_factory=list, description="channels the prefilter shapes (named explicitly)")
 
 
 class DisturbanceConfig(_Strict):
@@ -401,7 +411,8 @@ class Scenario(_Strict):
 
     def reference_model(self) -> Reference:
         r = self.reference
-        return Reference(r.x, r.y, r.z, r.psi, prefilter_omega=r.prefilter_omega)
+        return Reference(r.x, r.y, r.z, r.psi, prefilter_omega=r.prefilter_omega,
+                         prefilter_channels=tuple(r.prefilter_channels))
 
     def to_dict(self) -> dict:
         return self.model_dump(mode="json")

@@ -16,13 +16,13 @@ import numpy as np
 from numba import njit
 
 from .controllers.base import Track, VehicleController
-from .controllers.registry import make_controller
+from .controllers.registry import make_controller, vehicle_gain_names
 from .disturbances import Disturbance, DisturbanceSet
 from .faults import DelayLine, Faults
 from .integrators import METHODS
 from .limits import check_simulation
 from .plant import NativePlant, Plant
-from .results import SimResult, run_metadata
+from .results import METRIC_SIGNALS, SimResult, run_metadata
 from .scenario import Scenario
 from .truth import TRUTH_SIGNALS, TruthLog
 from .vehicles import QuadParams
@@ -51,7 +51,9 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
     The tilt limit of ``[actuators]`` goes into the cascade settings; in ``rotors`` mode every
     law's anti-windup (SPEC §14.2) is on unless its gains say otherwise. The gains start from
     the scenario's base (:meth:`Scenario.gain_mode`: the vehicle-scaled rule of
-    :mod:`quadsmc.autogains`, or the laws' defaults) with the scenario's tables over it.
+    :mod:`quadsmc.autogains`, or the laws' defaults) with the scenario's tables over it, and the
+    ``tilt_max`` gain of a whole-vehicle controller that has one (se3) comes from it too unless
+    its gains set it.
     """
     c = scenario.controller
     dt_c = scenario.simulation.dt * scenario.simulation.control_every
@@ -70,10 +72,13 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
         kwargs = explicit
     if "+" in chosen or chosen == "pid":
         kwargs["cascade"] = cascade
-    elif cascade.get("position_every", 1) != 1:
-        raise ValueError(f"controller = {chosen!r}: controller.cascade.position_every = "
-                         f"{cascade['position_every']} needs a POSITION+ATTITUDE pairing (or pid); "
-                         "a whole-vehicle controller has no position half to run slower")
+    else:
+        if cascade.get("position_every", 1) != 1:
+            raise ValueError(f"controller = {chosen!r}: controller.cascade.position_every = "
+                             f"{cascade['position_every']} needs a POSITION+ATTITUDE pairing (or pid); "
+                             "a whole-vehicle controller has no position half to run slower")
+        if "tilt_max" in vehicle_gain_names(chosen) and "tilt_max" not in (kwargs["gains"] or {}):
+            kwargs["gains"] = {**(kwargs["gains"] or {}), "tilt_max": tilt}
     return make_controller(chosen, scenario.nominal_params(), dt_c,
                            anti_windup=scenario.actuators.mode == "rotors", **kwargs)
 
@@ -132,8 +137,8 @@ def _signal_bytes(wanted, *groups) -> int:
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
-             rng: np.random.Generator | None = None, progress=None,
-             log_signals: bool | tuple[str, ...] = True, plant: Plant | None = None,
+             reference_written=None, rng: np.random.Generator | None = None, progress=None,
+             log_signals: bool | tuple[str, ...] | None = None, plant: Plant | None = None,
              faults: Faults | None = None) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
@@ -154,18 +159,24 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         Initial states; default the scenario's.
     reference : Track, optional
         Sampled references on the control grid, arrays ``(N+1, 4)`` or per member
-        ``(N+1, B, 4)``; default the scenario's.
+        ``(N+1, B, 4)``; default the scenario's (prefiltered where it says so).
+    reference_written : array_like, optional
+        The references as written (before any prefilter), shape of ``reference.r``; what the
+        default metrics are taken against. Default: ``reference.r``, or the scenario's.
     rng : numpy.random.Generator, optional
         Source of uncertainty draws and sensor noise; default seeded from the scenario.
     progress : callable, optional
-        ``progress(k, n)`` called every few hundred steps.
+        ``progress(k, n)`` (control steps done, of ``n``) called every simulated second and
+        at the end.
     log_signals : bool or tuple of str
-        Log the controller's internal signals: all (True), none (False) or only those named
-        (e.g. ``("att_ref", "tilt_limited")``, what :meth:`SimResult.metrics` reads), which
-        bounds memory for large batches. With the signals come the estimator truths of
-        SPEC §14.3 (``truth.F``, ``truth.g``, ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``,
-        :mod:`quadsmc.truth`; NaN on a plant that is not the SPEC §2 model), logged when
-        ``True`` or when the tuple names one of them.
+        Log the controller's internal signals: all (True), none (False), only those named,
+        or (default, ``None``) what :meth:`SimResult.metrics` and the figures read:
+        :data:`~quadsmc.results.METRIC_SIGNALS` plus the estimates the controller declares
+        (:meth:`~quadsmc.controllers.base.VehicleController.estimates`) and their truths, which
+        bounds memory for large batches; ``True`` keeps every signal (S, F̂, ĝ, …; SPEC §12).
+        With the signals come the estimator truths of SPEC §14.3 (``truth.F``, ``truth.g``,
+        ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``, :mod:`quadsmc.truth`; NaN on a plant
+        that is not the SPEC §2 model), logged when ``True`` or when the set names one of them.
     plant : Plant, optional
         What to fly; default the SPEC §2 model (:class:`~quadsmc.plant.NativePlant`) with the
         scenario's actuators, ``params``, ``disturbance`` and ``faults``.
@@ -232,11 +243,19 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     x[:] = scenario.initial.state if x0 is None else np.asarray(x0, dtype=float)
     t = np.arange(N + 1) * dt_c
     if reference is None:
-        ref = scenario.reference_model().sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+        model = scenario.reference_model()
+        ref = model.sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+        written = model.written(t).r
     else:
         ref = Track(*(np.asarray(a, dtype=float) for a in reference))
         if ref.r.shape[0] != N + 1 or ref.r.shape[-1] != 4 or ref.r.ndim not in (2, 3):
             raise ValueError(f"reference: shape {ref.r.shape}; expected ({N + 1}, 4) or ({N + 1}, B, 4)")
+        written = ref.r
+    if reference_written is not None:
+        written = np.asarray(reference_written, dtype=float)
+        if written.shape != ref.r.shape:
+            raise ValueError(f"reference_written: shape {written.shape}; expected {ref.r.shape}"
+                             " (that of the reference)")
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
     X = np.empty((N + 1, batch, 12))
@@ -249,6 +268,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     diverged_at = np.full(batch, np.nan)
     frozen = np.zeros(batch, bool)
     any_frozen = False
+    if log_signals is None:  # what the metrics and figures read
+        declared = dict(ctrl.estimates())
+        log_signals = (*METRIC_SIGNALS, *declared, *declared.values())
     wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
     # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
     truth = None
@@ -269,6 +291,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                                               dtype=float if val.dtype != bool else bool)
             arr[k] = val
 
+    every = max(1, int(round(1.0 / dt_c)))  # progress once per simulated second
     cstate = ctrl.init(batch)
     plant.start(x)
     X[0] = x
@@ -315,7 +338,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                                          wanted, cstate.signals, plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
-            if progress is not None and k % 500 == 0:
+            if progress is not None and k % every == 0:
                 progress(k, N)
             if frozen.all():
                 status, message = "failed", "every member diverged"
@@ -332,7 +355,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     meta["plant"] = plant.metadata()
     meta["estimates"] = dict(ctrl.estimates())
     bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
-    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref,
+    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref, ref_written=written,
                      signals={k: bm(v) for k, v in signals.items()},
                      infeasible=bm(infeasible), saturated=bm(saturated),
                      diverged=frozen.copy(), diverged_at=diverged_at, diverged_reason=reasons,
@@ -382,9 +405,11 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
                 raise ValueError(f"scenario {sc.name!r}: [{part}] differs from {first.name!r}; "
                                  "expected the same for every scenario of one batch")
     t = np.arange(first.simulation.n_steps + 1) * first.simulation.dt * first.simulation.control_every
-    tracks = [sc.reference_model().sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
-              for sc in scenarios]
+    models = [sc.reference_model() for sc in scenarios]
+    tracks = [m.sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
+              for m, sc in zip(models, scenarios)]
     ref = Track(*(np.stack([tr[i] for tr in tracks], axis=1) for i in range(3)))
+    written = np.stack([m.written(t).r for m in models], axis=1)
     nominal = first.nominal_params()
     members = [sc.true_params(1, np.random.default_rng(sc.simulation.seed)) for sc in scenarios]
     factors = {k: np.array([float(np.asarray(getattr(p, k)).ravel()[0]) / getattr(nominal, k)
@@ -394,5 +419,5 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
     dist = DisturbanceSet(tuple(sc.disturbance.disturbance() for sc in scenarios))
     x0 = np.array([sc.initial.state for sc in scenarios])
     res = simulate(first, controller, batch=len(scenarios), params=params, disturbance=dist,
-                   x0=x0, reference=ref, **kwargs)
+                   x0=x0, reference=ref, reference_written=written, **kwargs)
     return [res.member(i, meta_scenario=sc) for i, sc in enumerate(scenarios)]

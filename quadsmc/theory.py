@@ -891,7 +891,9 @@ def analyse_result(result) -> RunTheory:
                                f"({', '.join(missing)}); the truth of SPEC §14.3 is needed "
                                "for the ideal weights")
         if missing:
-            raise ValueError(f"run of {result.controller!r}: signals {', '.join(missing)} missing")
+            raise ValueError(f"run of {result.controller!r}: signals {', '.join(missing)} missing; "
+                             "expected a run that logged them (simulate(..., log_signals=True), "
+                             "quadsmc simulate --all-signals)")
 
     if att.get("name") == "nn-fismc":
         need("att.S", "att.e", "att.de", "att.F_hat", "att.g_hat", "truth.F", "truth.g")

@@ -1,8 +1,8 @@
 """Theorems 2 and 3 checked against runs, end to end: the study step of ``quadsmc paper --theory``
-and ``quadsmc theory RESULTS.h5`` (issue 17).
+and ``quadsmc theory RESULTS.nc`` (issue 17).
 
 :func:`write_theory` reads the proposed pairing's results file of each variant of a paper study
-(``DIR/<variant>/nn-bftsmc+nn-fismc.h5``, written by :func:`quadsmc.paper.run_study`),
+(``DIR/<variant>/nn-bftsmc+nn-fismc.nc``, written by :func:`quadsmc.paper.run_study`),
 analyses it (:func:`quadsmc.theory.analyse_result`), optionally flies each variant again with
 exact estimates (:func:`oracle_decays`, the oracles of :mod:`quadsmc.ablation`), and writes
 ``<variant>/fig8``, ``theory.md`` and ``theory.csv`` (drawn and tabled by
@@ -62,7 +62,7 @@ def write_theory(out_dir, variants, *, pairing: str = "nn-bftsmc+nn-fismc",
     Parameters
     ----------
     out_dir : path
-        The study's output folder (``<variant>/<pairing>.h5`` inside).
+        The study's output folder (``<variant>/<pairing>.nc`` inside).
     variants : sequence of str
     pairing : str
         The pairing analysed (the paper's).
@@ -82,14 +82,14 @@ def write_theory(out_dir, variants, *, pairing: str = "nn-bftsmc+nn-fismc",
         If a results file carries no truth signals.
     """
     out_dir = Path(out_dir)
-    runs = {v: (out_dir / v / f"{pairing}.h5", out_dir / v) for v in variants}
+    runs = {v: (out_dir / v / f"{pairing}.nc", out_dir / v) for v in variants}
     return _write(runs, out_dir, header, oracle, pairing)
 
 
 def write_run_theory(path, out_dir, *, oracle: bool = False) -> tuple[list[Path], list[ClaimResult]]:
     """``fig8``, ``theory.md`` and ``theory.csv`` in ``out_dir`` for one results file.
 
-    For a user's own run of ``nn-bftsmc+nn-fismc`` (``quadsmc theory RESULTS.h5``), labelled by
+    For a user's own run of ``nn-bftsmc+nn-fismc`` (``quadsmc theory RESULTS.nc``), labelled by
     its scenario's name. A batch is analysed member by member (labels ``NAME #i``, figures in
     ``out_dir/member-i/``); ``oracle`` then flies the scenario's own vehicle once, not each
     member's draw, and is refused.

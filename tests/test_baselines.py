@@ -232,10 +232,10 @@ def test_se3_per_member_gains_equal_separate_controllers():
     rows = {"kx": [[4, 4, 16], [2, 3, 9], [6, 6, 20]], "kR": [[225, 225, 64], [100, 150, 40],
                                                           [300, 300, 90]]}
     sc = hover_scenario(0.3, OFFSET)
-    both = simulate(sc, make_controller("se3", P, DT, gains=rows), batch=3, x0=x0)
+    both = simulate(sc, make_controller("se3", P, DT, gains=rows), batch=3, x0=x0, log_signals=True)
     for b in range(3):
         one = simulate(sc, make_controller("se3", P, DT, gains={k: v[b] for k, v in rows.items()}),
-                       x0=x0[b])
+                       x0=x0[b], log_signals=True)
         np.testing.assert_allclose(both.u[b], one.u[0], rtol=1e-12, atol=1e-12)
         for name in ("att_ref", "e_R", "e_Omega", "f", "alpha_d", "tilt_limited"):
             np.testing.assert_array_equal(both.signals[name][b], one.signals[name][0])
@@ -259,3 +259,14 @@ def test_se3_feedforward_rate_from_yaw_reference():
     for e_W in logged[1:]:
         np.testing.assert_allclose(e_W[0], [0.0, 0.0, -np.sin(w * dt) / dt], atol=1e-9)
     assert len({id(a) for a in logged}) == 4
+
+
+def test_se3_takes_the_scenarios_tilt_limit():
+    from quadsmc.simulate import build_controller
+
+    sc = hover_scenario(0.1, OFFSET)
+    sc = sc.model_copy(update={"actuators": sc.actuators.model_copy(update={"tilt_max_deg": 20.0})})
+    assert build_controller(sc, "se3").gains.tilt_max == pytest.approx(np.deg2rad(20.0))
+    ctrl = sc.controller.model_copy(update={"name": "se3", "gains": {"tilt_max": 0.5}})
+    own = sc.model_copy(update={"controller": ctrl})
+    assert build_controller(own).gains.tilt_max == 0.5  # the scenario's gains win

@@ -25,7 +25,7 @@ def test_sigma_hat_converges_to_the_constant_matched_uncertainty():
     """With v̇ = a0 + σ and the exact predictor step, ṽ_{k+1} = e ṽ_k + Φ (σ̂_k − σ),
     Φ = (e − 1)/a_s, e = e^{a_s T}; the law σ̂_k = −Φ⁻¹ e ṽ_k makes ṽ → −Φσ, hence
     σ̂ → e^{a_s T} σ: the uncertainty, lagged by one predictor step (the factor → 1 as T → 0)."""
-    res = simulate(_hover(DIST), "l1-se3")
+    res = simulate(_hover(DIST), "l1-se3", log_signals=True)
     ctrl = L1SE3(preset("labbadi"), 1e-3)
     expected = np.exp(ctrl.a_s * 1e-3) * np.array(list(DIST.values()))
     sigma = res.signals["sigma_hat"][0, -200:].mean(axis=0)

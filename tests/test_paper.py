@@ -51,7 +51,7 @@ def test_quick_run_writes_every_file(quick_out):
         for name in ("metrics.csv", "metrics.md"):
             assert (d / name).stat().st_size > 0
         for p in paper.PAIRINGS:
-            assert (d / f"{p}.h5").stat().st_size > 0
+            assert (d / f"{p}.nc").stat().st_size > 0
 
 
 def test_ablation_flag_writes_its_files(quick_out):
@@ -72,11 +72,20 @@ def test_results_files_reload_with_their_variant(quick_out):
     from quadsmc import load_results
 
     out, _ = quick_out
-    res = load_results(out / "paper-shaped" / "nn-bftsmc+fsmc.h5")
+    res = load_results(out / "paper-shaped" / "nn-bftsmc+fsmc.nc")
     assert res.controller == "nn-bftsmc+fsmc"
     assert res.meta["scenario"]["name"] == "paper-shaped"
     assert res.t[-1] == pytest.approx(paper.QUICK_DURATION)
-    assert "att.S" in res.signals  # the files keep every signal
+    from quadsmc.results import METRIC_SIGNALS
+
+    declared = res.meta["estimates"]  # with their truths, for est_* and Fig. 7
+    assert set(res.signals) == ({"att_ref", "att_ref_raw", "tilt_limited"}  # ideal: no rotor signals
+                                 | set(declared) | set(declared.values()))
+    assert set(res.signals) <= set(METRIC_SIGNALS) | set(declared) | set(declared.values())
+    import h5py
+
+    with h5py.File(out / "paper-shaped" / "nn-bftsmc+fsmc.nc") as f:
+        assert f["x"].dtype == "float32"  # the study writes single precision
 
 
 def test_metrics_tables(quick_out):
@@ -198,7 +207,7 @@ def test_missing_baseline_is_reported_not_substituted(tmp_path, monkeypatch):
                         lambda pairings=paper.PAIRINGS: {gone: "not available (test)"})
     study = paper.run_study(tmp_path, duration=0.3, workers=2, figures=("fig2", "trajectory3d"))
     assert gone not in set(study.metrics["controller"])
-    assert not (tmp_path / "paper-shaped" / f"{gone}.h5").exists()
+    assert not (tmp_path / "paper-shaped" / f"{gone}.nc").exists()
     a = [c for c in study.claims if c.claim == "a"]
     assert all(c.verdict != "holds" for c in a)
     assert any("not available" in c.reason for c in a) or all(c.verdict == "does not hold" for c in a)
@@ -316,3 +325,20 @@ def test_claims_filter_on_variant_column():
                       _set(m, POSITION_PAIRINGS["nn-bftsmc"], "x", "itae", 9.0).assign(variant="bad")])
     assert {c.claim: c.verdict for c in evaluate_claims(both, "good")}["d"] == "holds"
     assert {c.claim: c.verdict for c in evaluate_claims(both, "bad")}["d"] == "does not hold"
+
+
+def test_claims_read_the_written_errors_unless_told_to_read_the_filtered_set():
+    m = _synthetic()
+    nn = ATTITUDE_PAIRINGS["nn-fismc"]
+    filtered = m[m.metric.isin(["sse", "peak_after_2s", "rmse", "itae"])].copy()
+    filtered["metric"] = filtered["metric"] + "_filtered"
+    both = pd.concat([m, filtered], ignore_index=True)
+    # Against the raw command NN-FISMC's roll is 3° off; against the filtered one it is held.
+    both = _set(both, nn, "phi", "sse", 0.05)
+    assert _verdicts(both)["b"] == "does not hold"
+    res = {c.claim: c for c in evaluate_claims(both, "v", ClaimRules(errors="filtered"))}
+    assert res["b"].verdict == "holds"
+    assert "filtered" in res["b"].rule
+    assert "as written" in evaluate_claims(both, "v")[1].rule
+    with pytest.raises(ValueError, match="errors"):
+        evaluate_claims(both, "v", ClaimRules(errors="raw"))

@@ -190,17 +190,17 @@ def test_string_gain_names_the_field(tmp_path):
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     sc = scenario_from_dict({"name": "s", "simulation": {"duration": 0.05, "dt": 0.001}})
-    path = tmp_path_factory.mktemp("res") / "r.h5"
+    path = tmp_path_factory.mktemp("res") / "r.nc"
     simulate(sc).save(path)
     return path
 
 
 def test_flipped_bit_is_refused_with_the_path(saved, tmp_path):
-    bad = tmp_path / "r.h5"
+    bad = tmp_path / "r.nc"
     data = bytearray(saved.read_bytes())
     data[len(data) // 2] ^= 0x01
     bad.write_bytes(bytes(data))
-    (tmp_path / "r.h5.sha256").write_text((saved.parent / "r.h5.sha256").read_text())
+    (tmp_path / "r.nc.sha256").write_text((saved.parent / "r.nc.sha256").read_text())
     with pytest.raises(IntegrityError, match=f"{bad}: checksum mismatch"):
         load_results(bad)
     assert load_results(saved).x.shape == (1, 51, 12)  # the intact original loads
@@ -208,21 +208,21 @@ def test_flipped_bit_is_refused_with_the_path(saved, tmp_path):
 
 @pytest.mark.parametrize("content", [b"", b"not hdf5 at all", b"\x89HDF\r\n\x1a\n" + b"\0" * 64])
 def test_unreadable_results_name_the_path(tmp_path, content):
-    f = tmp_path / "junk.h5"
+    f = tmp_path / "junk.nc"
     f.write_bytes(content)
     with pytest.raises(ValueError, match=f"results file '{f}'"):
         load_results(f)
     with pytest.raises(ValueError, match="no such file"):
-        load_results(tmp_path / "missing.h5")
+        load_results(tmp_path / "missing.nc")
 
 
 def test_results_file_missing_a_dataset_names_the_path(saved, tmp_path):
     import h5py
 
-    f = tmp_path / "cut.h5"
+    f = tmp_path / "cut.nc"
     f.write_bytes(saved.read_bytes())
     with h5py.File(f, "a") as h:
-        del h["u_cmd"]
+        del h["phi"]
     with pytest.raises(ValueError, match=f"results file '{f}': unreadable"):
         load_results(f)  # no sidecar next to the copy: read unchecked, and fails by name
 
@@ -298,9 +298,9 @@ def test_simulate_output_records_its_run(tmp_path):
     res = invoke("simulate", write(tmp_path, BASE), "--out", out)
     assert res.exit_code == 0, res.output
     rec = json.loads((out / RECORD).read_text())
-    assert set(rec["files"]) == {"results.h5", "results.h5.sha256", "metrics.csv", "run.png"}
+    assert set(rec["files"]) == {"results.nc", "results.nc.sha256", "metrics.csv", "run.png"}
     assert rec["run"] in res.output
-    assert verify_file(out / "results.h5")
+    assert verify_file(out / "results.nc")
     res = invoke("verify", out)
     assert res.exit_code == 0 and "4 files match" in res.output, res.output
     with open(out / "metrics.csv", "a") as f:
@@ -354,7 +354,7 @@ def test_a_swallowed_ctrl_c_still_stops_publication(tmp_path, monkeypatch):
         pass  # swallowed, "Exception ignored"
     with pytest.raises(KeyboardInterrupt):
         with OutputFolder(tmp_path / "o") as stage:
-            (stage / "results.h5").write_text("made after the interrupt")
+            (stage / "results.nc").write_text("made after the interrupt")
     assert not (tmp_path / "o").exists() and not list(tmp_path.iterdir())
 
 

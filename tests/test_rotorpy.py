@@ -129,7 +129,8 @@ def _scenario(name, dt, duration, step):
     return quadsmc.scenario_from_dict({
         "name": "rotorpy-test", "simulation": {"duration": duration, "dt": dt},
         "initial": {"state": [0, 0, 1] + [0] * 9},
-        "reference": {"x": step, "z": 1.0, "prefilter_omega": 2.0},
+        "reference": {"x": step, "z": 1.0, "prefilter_omega": 2.0,
+                      "prefilter_channels": ["x", "y"]},
         # the laws' own gains: these tests hold the findings of docs/rotorpy.md, made with them
         "controller": {"name": name, "gains": "paper"}})
 
@@ -186,7 +187,7 @@ def test_result_is_a_quadsmc_result(tmp_path):
     assert not np.allclose(res.signals["rotorpy.wind"][0], res.signals["rotorpy.wind"][1])
     assert res.meta["plant"]["vehicle"] == "crazyflie"
     assert set(res.metrics()["metric"]) == set(native.metrics()["metric"])
-    back = quadsmc.load_results(res.save(tmp_path / "r.h5"))
+    back = quadsmc.load_results(res.save(tmp_path / "r.nc"))
     assert np.array_equal(back.x, res.x)
 
 

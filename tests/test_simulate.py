@@ -1,6 +1,7 @@
 """The simulation loop: PID flies, divergence is caught per member, runs are reproducible."""
 
 import copy
+import warnings
 
 import numpy as np
 import pytest
@@ -37,7 +38,7 @@ def test_pid_rejects_constant_disturbance_without_steady_error():
 
 def test_results_round_trip(tmp_path):
     res = simulate(short(HOVER, 0.2))
-    path = res.save(tmp_path / "r.h5")
+    path = res.save(tmp_path / "r.nc")
     back = load_results(path)
     for name in ("t", "x", "u", "u_cmd", "infeasible", "diverged"):
         assert np.array_equal(getattr(back, name), getattr(res, name))
@@ -170,13 +171,19 @@ def test_scenarios_in_one_batch_equal_separate_runs():
     base = short(HOVER, 0.5)
     other = base.model_copy(update={
         "name": "other",
-        "reference": base.reference.model_copy(update={"x": "0.3*sin(t)", "prefilter_omega": 3.0}),
+        "reference": base.reference.model_copy(update={"x": "0.3*sin(t)", "prefilter_omega": 3.0,
+                                                      "prefilter_channels": ["x", "y"]}),
         "disturbance": base.disturbance.model_copy(update={"z": "cos(3*t)"}),
         "uncertainty": base.uncertainty.model_copy(update={"delta": 0.2}),
     })
-    together = simulate_scenarios([base, other])
+    from quadsmc.references import PrefilterWarning
+
+    with pytest.warns(PrefilterWarning, match="reference.x = '0.3"):  # a smooth x, prefiltered
+        together = simulate_scenarios([base, other])
     for sc, res in zip((base, other), together):
-        alone = simulate(sc)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PrefilterWarning)
+            alone = simulate(sc)
         assert np.array_equal(alone.x, res.x)
         assert np.array_equal(alone.u, res.u)
         assert res.meta["scenario"]["name"] == sc.name
@@ -204,7 +211,7 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     import os
     import stat
 
-    path = simulate(short(HOVER, 0.01)).save(tmp_path / "r.h5")
+    path = simulate(short(HOVER, 0.01)).save(tmp_path / "r.nc")
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask

@@ -182,7 +182,7 @@ def test_ideal_fit_recovers_representable_weights():
 
 def test_replayed_weights_reproduce_logged_estimates():
     """The network replay is the controller's own law: F̂, ĝ, D̂ to rounding, "network" mode."""
-    r = simulate(short(duration=0.3))
+    r = simulate(short(duration=0.3), log_signals=True)
     th = analyse_result(r)
     assert th.theorem2.mode == "network" and th.theorem2.est_mismatch < 1e-10
     assert th.theorem3.mode == "network" and th.theorem3.est_mismatch < 1e-10
@@ -247,7 +247,7 @@ def test_decay_fit_bad_options(kw):
 def test_exact_estimates_give_exponential_decay_at_two_eta():
     """The oracle of the ablation (issue 12) hands NN-FISMC the truth: ε = 0 on z and ψ."""
     sc = short(duration=0.4)
-    r = simulate(sc, ablation_controller("nn-fismc", "oracle", sc))
+    r = simulate(sc, ablation_controller("nn-fismc", "oracle", sc), log_signals=True)
     T2 = analyse_result(r).theorem2
     assert T2.mode == "given"
     # no weight terms in L1, so a1 = 2η − 2 = 38 (not μξ1): a tight envelope, and it holds
@@ -281,7 +281,7 @@ def test_exact_disturbance_estimate_leaves_only_the_cascade_coupling():
     is the term Theorem 3 leaves out — the attitude loop's lag behind the commanded tilt. The
     identity (45) matches the finite difference only with that term."""
     sc = short(duration=4.0)
-    r = simulate(sc, ablation_controller("nn-bftsmc", "oracle", sc))
+    r = simulate(sc, ablation_controller("nn-bftsmc", "oracle", sc), log_signals=True)
     T3 = analyse_result(r).theorem3
     assert T3.mode == "given" and T3.b_sup[0] < 1e-5
     ok = ~T3.broken[0, :-1]                      # steps the tilt limit left alone
@@ -312,8 +312,8 @@ def test_write_theory_outputs(tmp_path):
     from quadsmc.simulate import simulate_scenarios
 
     scs = [_with_controller(sc, PROPOSED, {}) for sc in study_scenarios(0.3)]
-    for sc, r in zip(scs, simulate_scenarios(scs)):
-        r.save(tmp_path / sc.name / f"{PROPOSED}.h5")
+    for sc, r in zip(scs, simulate_scenarios(scs, log_signals=True)):
+        r.save(tmp_path / sc.name / f"{PROPOSED}.nc")
     files, claims = write_theory(tmp_path, [sc.name for sc in scs])
     names = [sc.name for sc in scs]
     assert {c.variant for c in claims} == {*names, *(f"{n} (ε = 0)" for n in names)}
@@ -335,14 +335,14 @@ def test_cli_theory_on_a_results_file(tmp_path):
 
     from quadsmc.cli import cli
 
-    r = simulate(short(duration=0.2))
+    r = simulate(short(duration=0.2), log_signals=True)
     path = r.save(tmp_path / "run" / "results.h5")
     out = CliRunner().invoke(cli, ["theory", str(path), "--out", str(tmp_path / "th")])
     assert out.exit_code == 0, out.output
     assert "finite-time convergence, paper-shaped:" in out.output
     for name in ("theory.md", "theory.csv", "fig8.png", "fig8.svg"):
         assert (tmp_path / "th" / name).stat().st_size > 0
-    batch = simulate(short(duration=0.1), batch=2).save(tmp_path / "b" / "results.h5")
+    batch = simulate(short(duration=0.1), batch=2, log_signals=True).save(tmp_path / "b" / "results.h5")
     out = CliRunner().invoke(cli, ["theory", str(batch)])
     assert out.exit_code == 0, out.output
     assert (tmp_path / "b" / "member-1" / "fig8.png").exists()
@@ -359,7 +359,7 @@ def test_cli_theory_on_a_results_file(tmp_path):
 def test_diverged_run_is_analysed_up_to_the_divergence():
     import dataclasses
 
-    r = simulate(short(duration=0.2))
+    r = simulate(short(duration=0.2), log_signals=True)
     k = 120
     cut = dataclasses.replace(r, diverged=np.array([True]), diverged_at=np.array([k * 1e-3]),
                               signals={n: np.where(np.arange(v.shape[1])[(None, slice(None))

@@ -96,11 +96,38 @@ def _resolve(name: str, want: str, field: str) -> Callable:
                 f"{want} controller (subclass of quadsmc.controllers.{want.title()}Controller)")
         return obj
     entry = _REGISTRY.get(name)
+    if entry is not None and want == "vehicle" and entry.kind in ("position", "attitude"):
+        pos = ", ".join(n for n, _, _ in registered("position"))
+        att = ", ".join(n for n, _, _ in registered("attitude"))
+        example = f"nn-bftsmc+{name}" if entry.kind == "attitude" else f"{name}+nn-fismc"
+        raise ControllerSpecError(
+            f"{field} = {name!r}: is the {entry.kind} half of a cascade; expected a pairing "
+            f"POSITION+ATTITUDE such as {example!r} (position: {pos}; attitude: {att}) or a "
+            f"vehicle controller, one of {', '.join(n for n, _, _ in registered('vehicle'))}")
     if entry is None or entry.kind != want:
         names = ", ".join(n for n, k, _ in registered(want))
         raise ControllerSpecError(f"{field} = {name!r}: expected a {want} controller, one of "
                                   f"{names} (or module:Class)")
     return entry.factory
+
+
+def vehicle_gain_names(name: str) -> frozenset:
+    """Gain names a whole-vehicle controller accepts (its ``Gains`` dataclass fields).
+
+    Empty when ``name`` is a pairing or its factory declares no ``Gains``.
+
+    Examples
+    --------
+    >>> "tilt_max" in vehicle_gain_names("se3")
+    True
+    """
+    import dataclasses
+
+    if "+" in name:
+        return frozenset()
+    gains = getattr(_resolve(name.strip(), "vehicle", "controller.name"), "Gains", None)
+    return (frozenset(f.name for f in dataclasses.fields(gains))
+            if gains is not None and dataclasses.is_dataclass(gains) else frozenset())
 
 
 def _with_anti_windup(factory, gains):

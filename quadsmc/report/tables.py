@@ -15,18 +15,22 @@ __all__ = ["headline_tables", "tables_markdown"]
 
 
 def _cell(v: float, fmt: str = ".3g", scale: float = 1.0) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "—"
-    if math.isinf(v):
-        return "never"
-    return format(v * scale, fmt)
+    from ..table_files import text_value  # the one spelling of "missing" and "never"
+
+    return text_value(v, fmt, scale)
+
+
+_SYM = {"x": "x", "y": "y", "z": "z", "phi": "φ", "theta": "θ", "psi": "ψ"}
+_UNIT = {"x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
 
 
 def headline_tables(metrics, unavailable: Mapping[str, str] | None = None):
     """Headline metrics of one variant as tables ``(title, header, rows)`` of strings.
 
     Tables: the attitude/altitude comparison, the position comparison, inputs and
-    feasibility of all pairings. A pairing that did not run has one "not available" row.
+    feasibility of all pairings (errors against the reference as written and the raw attitude
+    command), then the second metric set (``*_filtered``) of all pairings. A pairing that did
+    not run has one "not available" row.
     """
     unavailable = dict(unavailable or {})
     val: dict[tuple[str, str, str], float] = {}
@@ -71,10 +75,17 @@ def headline_tables(metrics, unavailable: Mapping[str, str] | None = None):
             d = val.get((p, "all", "diverged"), 0.0)
             r[-1] = f"yes, at {val.get((p, 'all', 'diverged_at'), math.nan):.3g} s" if d > 0 else "no"
         in_rows.append(r)
+    chans = ("x", "y", "z", "phi", "theta", "psi")
+    f_cells = [(ch, "rmse_filtered") for ch in chans] + [(ch, "sse_filtered") for ch in chans]
+    f_header = (["pairing"] + [f"RMSE {_SYM[ch]} [{_UNIT[ch]}]" for ch in chans]
+                + [f"SSE {_SYM[ch]} [{_UNIT[ch]}]" for ch in chans])
+    f_rows = [row(label(p), p, f_cells) for p in PAIRINGS]
     return [
         ("Attitude/altitude comparison (each under the NN-BFTSMC outer loop)", att_header, att_rows),
         ("Position comparison (each over the NN-FISMC inner loop)", pos_header, pos_rows),
         ("Inputs and feasibility (all pairings, position + attitude)", in_header, in_rows),
+        ("Second metric set: errors against the prefiltered reference and the filtered "
+         "attitude command (what the controllers track; *_filtered)", f_header, f_rows),
     ]
 
 
@@ -87,7 +98,9 @@ def tables_markdown(tables) -> str:
         out += ["| " + " | ".join(r) + " |" for r in rows]
         out.append("")
     out.append("RMSE, SSE (mean |e| over the last 2 s), peak |e| after 2 s, ITAE = ∫t|e|dt; rise "
-               "10→90 % and settling (2 % band) of the x, y steps; roll/pitch errors against the "
-               "filtered commands (SPEC §11). \"never\": the 90 % level or the band is never "
-               "reached; \"—\": no value (diverged run).")
+               "10→90 % and settling (2 % band) of the x, y steps. Errors are taken against the "
+               "reference as written and, for roll and pitch, against the raw command of (9); the "
+               "last table repeats them against the prefiltered reference and the filtered "
+               "command. \"never\": the 90 % level or the band is never reached; \"—\": no "
+               "value (diverged run). Every metric is defined in docs/metrics.md.")
     return "\n".join(out) + "\n"
