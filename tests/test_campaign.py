@@ -299,12 +299,17 @@ def test_killed_campaign_resumes_to_identical_files(scenario_file, local_run, tm
     landed = len(list(out.glob("chunks/*/chunk-*.csv")))
     assert 1 <= landed < int(RUNS) * len(CONTROLLERS)
     assert not (out / "runs.csv").exists()
+    # A chunk counts as done once its ledger line is whole; the kill may fall between its file
+    # landing and that line (the chunk is then recomputed), so trust the ledger, not the files.
+    ledger = out / "chunks" / "ledger.jsonl"
+    recorded = sum(1 for line in ledger.read_text().splitlines(keepends=True)
+                   if line.endswith("\n")) if ledger.exists() else 0
     res = CliRunner().invoke(cli, ["montecarlo", str(scenario_file), "--controller",
                                    ",".join(CONTROLLERS), "--runs", RUNS, "--seed", "11",
                                    "--out", str(out), "--workers", "1", "--resume"])
     assert res.exit_code == 0, res.output
     m = json.loads((out / "manifest.json").read_text())
-    assert m["chunk"] == 1 and m["resumed_chunks"] >= landed
+    assert m["chunk"] == 1 and m["resumed_chunks"] >= recorded
     for name in ("runs.csv", "summary.csv", "draws.csv"):
         assert (out / name).read_bytes() == (local_run / name).read_bytes(), name
 
