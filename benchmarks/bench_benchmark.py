@@ -17,7 +17,7 @@ import time
 
 
 def main(argv=None):
-    from quadsmc.benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
+    from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="10 seeds, 20 s tasks, all plants")

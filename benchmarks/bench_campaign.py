@@ -30,7 +30,7 @@ def main(argv=None):
     from dask.distributed import Client, LocalCluster
 
     from quadsmc import load_scenario, registered
-    from quadsmc.campaign import DEFAULT_CHUNK, run_campaign
+    from quadsmc.studies.campaign import DEFAULT_CHUNK, run_campaign
 
     cascade = "nn-bftsmc+nn-fismc"
     default = cascade if "nn-bftsmc" in {r[0] for r in registered()} else "pid"

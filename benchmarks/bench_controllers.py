@@ -30,8 +30,8 @@ import timeit
 import numpy as np
 
 from quadsmc.controllers import Track, make_controller
-from quadsmc.scenario import load_scenario, scenario_from_dict
-from quadsmc.simulate import simulate
+from quadsmc.scenario.files import load_scenario, scenario_from_dict
+from quadsmc.simulation.loop import simulate
 
 SCENARIO = "paper-shaped"
 CONTROLLER = "nn-bftsmc+nn-fismc"
@@ -92,7 +92,7 @@ def bench_step(batch, number=200, repeat=15):
 _FIRST_CALL = """
 import time, numpy as np
 from quadsmc.controllers import Track, make_controller
-from quadsmc.vehicles import preset
+from quadsmc.model.vehicles import preset
 start = time.perf_counter()
 ctrl = make_controller("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3)
 ctrl.step(0.0, np.zeros((1, 12)), Track(np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 4))),

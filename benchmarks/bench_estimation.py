@@ -11,7 +11,7 @@ import argparse
 import time
 
 from quadsmc import load_scenario, simulate
-from quadsmc.truth import TRUTH_SIGNALS
+from quadsmc.model.truth import TRUTH_SIGNALS
 
 
 def _best(fn, repeat):

@@ -1,4 +1,4 @@
-"""Benchmark and accuracy table of quadsmc.fractional (SPEC §6).
+"""Benchmark and accuracy table of quadsmc.controllers.fractional (SPEC §6).
 
 Run ``python benchmarks/bench_fractional.py`` (about 30 s) for both parts, or pass
 ``--perf`` or ``--accuracy`` for one. Output lines are ``name: value unit``.
@@ -22,7 +22,7 @@ import time
 import numpy as np
 from scipy.special import gamma
 
-from quadsmc.fractional import DEFAULT_WINDOW, FractionalOperator
+from quadsmc.controllers.fractional import DEFAULT_WINDOW, FractionalOperator
 
 SHAPE = (1000, 4)
 HISTORY = (1_000, 10_000, 100_000)

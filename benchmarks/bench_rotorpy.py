@@ -2,7 +2,7 @@
 simulator with quadsmc's ``se3`` (``pid`` until ``se3`` is registered) on our plant.
 
 The same two 10 s flights at 100 Hz on RotorPy's hummingbird (quadsmc flies the mapped
-parameters of :func:`quadsmc.rotorpy_plant.quad_params_from_rotorpy`): hover at 1 m and a
+parameters of :func:`quadsmc.plants.rotorpy.quad_params_from_rotorpy`): hover at 1 m and a
 1 m-radius circle at 0.2 Hz. Printed as simulated steps per second and their ratio, plus
 quadsmc's batched throughput at B = 1000 (vehicle-steps per second). The last line is
 ``speedup_vs_rotorpy: X``, the single-vehicle ratio over both flights.
@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 import quadsmc
-from quadsmc.rotorpy_plant import rotorpy_scenario, rotorpy_vehicle
-from quadsmc.simulate import build_controller
+from quadsmc.plants.rotorpy import rotorpy_scenario, rotorpy_vehicle
+from quadsmc.simulation.loop import build_controller
 
 DURATION, DT = 10.0, 0.01
 RADIUS, FREQ = 1.0, 0.2  # circle: m, Hz

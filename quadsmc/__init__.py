@@ -15,40 +15,41 @@ Examples
 'pid'
 """
 
-from .integrity import quiet_startup_interrupts as _quiet_startup
+from quadsmc.integrity import quiet_startup_interrupts as _quiet_startup
 
 _quiet_startup()  # first: Ctrl-C while the `quadsmc` command imports exits 130, no traceback
 
-from ._version import __version__ as __version__  # noqa: E402
+from quadsmc._version import __version__ as __version__  # noqa: E402
 
-from .vehicles import *  # noqa: F401,F403
-from .vehicles import __all__ as _vehicles_all
-from .plant import Actuators, NativePlant, Plant, mix, quad_rhs, subsystem_terms, unmix
-from .expressions import Expression, ExpressionError
-from .references import PrefilterWarning, Reference, prefilter
-from .disturbances import Disturbance
-from .fractional import FractionalOperator, FractionalPair, gl_weights
-from .controllers import (AttitudeController, Cascade, ControllerState, PositionController,
+from quadsmc.model.vehicles import *  # noqa: F401,F403
+from quadsmc.model.vehicles import __all__ as _vehicles_all
+from quadsmc.model.plant import Actuators, NativePlant, Plant, mix, quad_rhs, subsystem_terms, unmix
+from quadsmc.scenario.expressions import Expression, ExpressionError
+from quadsmc.scenario.references import PrefilterWarning, Reference, prefilter
+from quadsmc.scenario.disturbances import Disturbance
+from quadsmc.controllers.fractional import FractionalOperator, FractionalPair, gl_weights
+from quadsmc.controllers import (AttitudeController, Cascade, ControllerState, PositionController,
                           Track, VehicleController, make_controller, register, registered)
-from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_dict
-from .simulate import simulate, simulate_scenarios
-from .results import SimResult, load_results
-from .table_files import read_table, write_table
-from .campaign import CampaignResult, load_campaign, run_campaign
-from .paper import run_study
-from .tuning import tune
-from .rotorpy_plant import simulate_rotorpy
-from .allocation import allocate, plus_matrices
-from .autogains import auto_gains, loop_bandwidths
-from .winddrag import WindDrag
-from .limits import ResourceLimitError, memory_budget
-from .integrity import IntegrityError, OutputFolder
-from .truth import estimator_truth
-from .ablation import run_ablation
-from .faults import DelayLine, Faults
-from .benchmark import run_benchmark
-from .margins import run_limits
-from . import estimation, metrics, theory
+from quadsmc.scenario.files import Scenario, ScenarioError, load_scenario, scenario_from_dict
+from quadsmc.simulation.loop import simulate, simulate_scenarios
+from quadsmc.simulation.results import SimResult, load_results
+from quadsmc.table_files import read_table, write_table
+from quadsmc.studies.campaign import CampaignResult, load_campaign, run_campaign
+from quadsmc.studies.paper import run_study
+from quadsmc.studies.tuning import tune
+from quadsmc.plants.rotorpy import simulate_rotorpy
+from quadsmc.model.allocation import allocate, plus_matrices
+from quadsmc.model.autogains import auto_gains, loop_bandwidths
+from quadsmc.scenario.wind import WindDrag
+from quadsmc.limits import ResourceLimitError, memory_budget
+from quadsmc.integrity import IntegrityError, OutputFolder
+from quadsmc.model.truth import estimator_truth
+from quadsmc.studies.ablation import run_ablation
+from quadsmc.model.faults import DelayLine, Faults
+from quadsmc.studies.benchmark import run_benchmark
+from quadsmc.studies.margins import run_limits
+from quadsmc.simulation import estimation, metrics
+from quadsmc.analysis import theory
 
 __all__ = [
     *_vehicles_all,

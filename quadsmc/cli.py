@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from ._version import __version__
+from quadsmc._version import __version__
 
 __all__ = ["main", "cli"]
 
@@ -82,7 +82,7 @@ class RunFailure(click.ClickException):
 
 def _set_budget(ctx, param, value):
     if value is not None:
-        from .limits import ENV_BUDGET, parse_size
+        from quadsmc.limits import ENV_BUDGET, parse_size
 
         with user_input():
             parse_size(value)
@@ -130,11 +130,11 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
-    from .integrity import OutputFolder, interrupted
-    from .limits import check_simulation
-    from .scenario import load_scenario
-    from .simulate import build_controller
-    from .simulate import simulate as run
+    from quadsmc.integrity import OutputFolder, interrupted
+    from quadsmc.limits import check_simulation
+    from quadsmc.scenario.files import load_scenario
+    from quadsmc.simulation.loop import build_controller
+    from quadsmc.simulation.loop import simulate as run
 
     rotorpy = plant == "rotorpy"
     if not rotorpy and (vehicle or wind):
@@ -142,7 +142,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
     with user_input():
         sc = load_scenario(scenario)
         if gain_mode:
-            from .scenario import scenario_from_dict
+            from quadsmc.scenario.files import scenario_from_dict
             data = sc.to_dict()
             data["include"] = []
             data["controller"]["gains"] = gain_mode
@@ -150,7 +150,8 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
         vehicle = vehicle or sc.rotorpy.vehicle
         wind = wind if wind is not None else sc.rotorpy.wind
         if rotorpy:
-            from .rotorpy_plant import make_wind, rotorpy_scenario, simulate_rotorpy
+            from quadsmc.plants.rotorpy import rotorpy_scenario, simulate_rotorpy
+            from quadsmc.scenario.wind import make_wind
             try:
                 make_wind(wind, sc.simulation.dt)
                 sc = rotorpy_scenario(sc, vehicle)
@@ -181,8 +182,8 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
                       log_signals=True if all_signals else None)
         res.save(stage / "results.nc")
         table = res.metrics()
-        from .report.figures import plot_run
-        from .results import atomic_write
+        from quadsmc.report.figures import plot_run
+        from quadsmc.integrity import atomic_write
 
         atomic_write(stage / "metrics.csv", lambda p: table.to_csv(p, index=False))
         plot_run(res, stage / "run", member=0)
@@ -202,7 +203,7 @@ def _fit(text: str, width: int = 30) -> str:
 def _print_summary(console, table):
     from rich.table import Table
 
-    from .table_files import text_value
+    from quadsmc.table_files import text_value
 
     keep = table[table["metric"].isin(["rmse", "sse", "rise_time", "settling_time", "overshoot"])]
     if "member" in keep:
@@ -222,7 +223,7 @@ def _print_summary(console, table):
 @cli.command(short_help="List the registered controllers, one line each.")
 def controllers():
     """List the registered controllers, one line each."""
-    from .controllers import registered
+    from quadsmc.controllers import registered
 
     for name, kind, summary in registered():
         click.echo(f"{name:<12} {kind:<9} {summary}")
@@ -233,7 +234,7 @@ def controllers():
 @cli.command(short_help="List the built-in scenarios.")
 def scenarios():
     """List the built-in scenarios."""
-    from .scenario import builtin_scenarios, load_scenario
+    from quadsmc.scenario.files import builtin_scenarios, load_scenario
 
     for name in builtin_scenarios():
         first = (load_scenario(name).description.strip().splitlines() or [""])[0]
@@ -250,12 +251,12 @@ def scenarios():
 @click.option("--out", "out_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Gains file to write (default runs/tune/CONTROLLER.toml).")
 def tune(scenario, controller_name, budget, seed, out_file):
-    """Tune a controller's gains on SCENARIO with the fair procedure of quadsmc.tuning."""
-    from .scenario import load_scenario
-    from .tuning import tune as run_tune
-    from .tuning import tuning_problem, write_gains
+    """Tune a controller's gains on SCENARIO with the fair procedure of quadsmc.studies.tuning."""
+    from quadsmc.scenario.files import load_scenario
+    from quadsmc.studies.tuning import tune as run_tune
+    from quadsmc.studies.tuning import tuning_problem, write_gains
 
-    from .integrity import check_writable
+    from quadsmc.integrity import check_writable
 
     out_file = out_file or Path("gains") / f"{controller_name}.toml"
     with user_input():
@@ -301,11 +302,13 @@ def paper(out_dir, quick, gains, workers, ablation, rotors, theory):
     from rich.console import Console
     from rich.table import Table
 
-    from .paper import gain_sources, run_study, unavailable_pairings
-    from .report.claims import PAIRINGS
-    from .report.claims import summary_rows
+    from quadsmc.studies.paper import run_study
+    from quadsmc.studies.paper_setup import gain_sources
+    from quadsmc.studies.paper_setup import unavailable_pairings
+    from quadsmc.report.claims import PAIRINGS
+    from quadsmc.report.claims import summary_rows
 
-    from .integrity import check_writable
+    from quadsmc.integrity import check_writable
 
     t0 = time.perf_counter()
     with user_input():
@@ -366,7 +369,7 @@ def paper(out_dir, quick, gains, workers, ablation, rotors, theory):
               help="Also fly the scenario with exact estimates (the ablation's oracles).")
 def theory(results, out_dir, oracle):
     """Check Theorems 2 and 3 on RESULTS (an nn-bftsmc+nn-fismc results file): fig8, theory.md."""
-    from .theory_study import write_run_theory
+    from quadsmc.studies.theory import write_run_theory
 
     out_dir = out_dir or results.parent
     with user_input(f"{results}: "):
@@ -404,8 +407,8 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
     from rich.console import Console
     from rich.table import Table
 
-    from .campaign import CampaignError, CampaignInterrupted, plan_campaign
-    from .scenario import load_scenario
+    from quadsmc.studies.campaign import CampaignError, CampaignInterrupted, plan_campaign
+    from quadsmc.scenario.files import load_scenario
 
     with user_input():
         sc = load_scenario(scenario)
@@ -428,7 +431,7 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
     m = res.manifest
     console.print(f"[bold]{sc.name}[/]: {res.message}; seed {m['seed']}, chunk {m['chunk']}, "
                   f"{m['wall_time_s']:.1f} s on {m['scheduler'] or 'no cluster (all resumed)'}")
-    from .table_files import text_value
+    from quadsmc.table_files import text_value
 
     s = res.summary
     s = s[(s["channel"] + "." + s["metric"]).isin(m["headline"])]
@@ -453,7 +456,7 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
 def verify(folder):
     """Check every file of an output FOLDER (run.json) or campaign (manifest.json) against its
     recorded SHA-256; exit 2 and name each file that differs."""
-    from .integrity import verify_folder
+    from quadsmc.integrity import verify_folder
 
     with user_input():
         checked, problems = verify_folder(folder)
@@ -482,7 +485,7 @@ def verify(folder):
 def actuators(doc, part, plants, duration, rotorpy_dt):
     """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
     ablation, written into DOC (docs/actuators.md)."""
-    from .actuators_study import (PLANTS, acceptance, acceptance_markdown, diagnosis,
+    from quadsmc.studies.actuators import (PLANTS, acceptance, acceptance_markdown, diagnosis,
                                   diagnosis_markdown, write_doc)
 
     plants = plants or PLANTS
@@ -512,7 +515,7 @@ def _names(text, default):
 @cli.command(short_help="Run the robust-control benchmark and write its leaderboard.")
 @click.option("--quick", is_flag=True, help="1 seed, 5 s tasks, our plant only (unless given).")
 @click.option("--tasks", "tasks", default=None,
-              help="Comma-separated task names (quadsmc.benchmark.TASKS) or scenario files; "
+              help="Comma-separated task names (quadsmc.studies.benchmark.TASKS) or scenario files; "
                    "default all.")
 @click.option("--controllers", "controllers", default=None,
               help="Comma-separated controller names, POSITION+ATTITUDE pairings or "
@@ -540,14 +543,14 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     from rich.console import Console
     from rich.table import Table
 
-    from .benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
-    from .campaign import CampaignError
+    from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
+    from quadsmc.studies.campaign import CampaignError
 
     seeds = seeds if seeds is not None else (1 if quick else 10)
     plants = _names(plants, ("quadsmc",) if quick else PLANTS)
     done = set()
     if limits:
-        from .margins import KINDS, limits_study
+        from quadsmc.studies.margins import KINDS, limits_study
 
         with user_input():
             try:
@@ -593,7 +596,7 @@ def main(argv=None):
     """
     import signal
 
-    from .integrity import interrupted, remember_interrupts
+    from quadsmc.integrity import interrupted, remember_interrupts
 
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         remember_interrupts()  # replaces the start-up handler
@@ -626,7 +629,7 @@ def _interrupted():
 
     import logging
 
-    from .integrity import abort_open_folders
+    from quadsmc.integrity import abort_open_folders
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     abort_open_folders()  # also one interrupted between creating its stage and using it

@@ -8,7 +8,7 @@ Every file quadsmc writes for later use carries a SHA-256 of its bytes, whatever
   the run that made it (an id, the command, the times, the version) and every file with its
   size, SHA-256 and the run that wrote it;
 - a Monte Carlo campaign records each chunk in an append-only ledger and every file in
-  ``manifest.json`` (:mod:`quadsmc.campaign`).
+  ``manifest.json`` (:mod:`quadsmc.studies.campaign`).
 
 :class:`OutputFolder` makes a folder one unit: the run writes into a hidden sibling
 ``.NAME.partial-RUN-PID``; only when it is whole are its files moved into ``NAME`` (the files of
@@ -30,6 +30,7 @@ True
 """
 
 from __future__ import annotations
+import tempfile
 
 import contextlib
 import datetime as _dt
@@ -96,7 +97,7 @@ def abort_open_folders() -> None:
 
 def write_checksum(path) -> Path:
     """Write ``<path>.sha256`` (``sha256sum`` format) next to ``path``; returns the sidecar."""
-    from .results import atomic_write
+    from quadsmc.integrity import atomic_write
 
     path = Path(path)
     line = f"{sha256_file(path)}  {path.name}\n"
@@ -271,8 +272,9 @@ class OutputFolder:
 
     def commit(self) -> Path:
         """Move the staged files into ``final`` and write ``run.json``; returns ``final``."""
-        from ._version import __version__
-        from .results import atomic_write, git_commit
+        from quadsmc._version import __version__
+        from quadsmc._version import git_commit
+        from quadsmc.integrity import atomic_write
 
         stage, final = self.stage, self.final
         if interrupted():  # a Ctrl-C some library swallowed: never publish that run
@@ -521,3 +523,28 @@ def verify_folder(folder) -> tuple[int, list[str]]:
         elif sha256_file(path) != entry.get("sha256"):
             problems.append(f"{name}: checksum mismatch (changed or damaged)")
     return len(files), problems
+
+
+# mkstemp creates files readable by the owner only; results get the permissions a plain
+# open() would give them. The umask can only be read by setting it, so it is read once here.
+_UMASK = os.umask(0o022)
+
+
+os.umask(_UMASK)
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(tmp_path)`` then rename onto ``path`` (same folder, so the rename is atomic)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -53,7 +53,7 @@ def write_table(path, df) -> list[Path]:
 
     Returns both paths. NaN is an empty CSV field, +inf is ``inf``; floats round-trip.
     """
-    from .results import atomic_write
+    from quadsmc.integrity import atomic_write
 
     csv = Path(path).with_suffix(".csv")
     parquet = csv.with_suffix(".parquet")

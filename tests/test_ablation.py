@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from quadsmc import load_scenario, simulate
-from quadsmc.ablation import (ablation_controller, ablation_markdown, estimator_claim,
+from quadsmc.studies.ablation import (ablation_controller, ablation_markdown, estimator_claim,
                               run_ablation)
 
 DT = 1e-3

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import quadsmc
-from quadsmc.actuators_study import MAX_GUST_RATIO, MAX_SATURATED, MAX_SETTLING, PAPER_PAIR, fly
-from quadsmc.autogains import AUTO_RULES, auto_gains, loop_bandwidths
+from quadsmc.studies.actuators import MAX_GUST_RATIO, MAX_SATURATED, MAX_SETTLING, PAPER_PAIR, fly
+from quadsmc.model.autogains import AUTO_RULES, auto_gains, loop_bandwidths
 from quadsmc.controllers import registered
-from quadsmc.vehicles import preset
+from quadsmc.model.vehicles import preset
 
 
 def test_paper_pair_settles_prefiltered_step_on_rotors():
@@ -102,7 +102,7 @@ def test_bad_input_exits_2_naming_the_field(tmp_path, body, field):
 
 
 def test_paper_section_on_rotors(tmp_path):
-    from quadsmc.actuators_study import paper_on_rotors
+    from quadsmc.studies.actuators import paper_on_rotors
     sec = paper_on_rotors(tmp_path, ["nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"], duration=0.3)
     assert sec.variant == "paper-rotors" and "# On real actuators" in sec.markdown
     assert {c.claim for c in sec.claims} == {"a", "b", "c", "d"}

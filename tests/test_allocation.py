@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsmc.allocation import allocate, plus_matrices
-from quadsmc.vehicles import preset
+from quadsmc.model.allocation import allocate, plus_matrices
+from quadsmc.model.vehicles import preset
 
 P = preset("labbadi")
 G, M = plus_matrices(P.Kp, P.Cd)
@@ -15,7 +15,7 @@ HOVER = P.m * P.g
 
 
 def test_matrices_are_inverse_and_match_spec_mixer():
-    from quadsmc.plant import mix, unmix
+    from quadsmc.model.plant import mix, unmix
     assert np.allclose(M[0] @ G[0], np.eye(4))
     w = np.array([[1e4, 2e4, 3e4, 4e4]])
     assert np.allclose(M[0] @ w[0], mix(w, P)[0])

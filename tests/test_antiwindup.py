@@ -9,7 +9,7 @@ import pytest
 import quadsmc
 from quadsmc.controllers import Track, make_controller
 from quadsmc.controllers.antiwindup import saturation_direction
-from quadsmc.vehicles import preset
+from quadsmc.model.vehicles import preset
 
 P = preset("labbadi")
 
@@ -91,7 +91,7 @@ def test_saturation_threshold_is_spec_relative():
 
 def test_off_by_default_on_in_rotors_mode():
     sc = quadsmc.load_scenario("paper-shaped")
-    build_controller = importlib.import_module("quadsmc.simulate").build_controller
+    build_controller = importlib.import_module("quadsmc.simulation.loop").build_controller
     c = build_controller(sc)
     assert c.position.gains.anti_windup == "off" and c.attitude.gains.anti_windup == "off"
     rot = sc.model_copy(update={"actuators": sc.actuators.model_copy(update={"mode": "rotors"})})

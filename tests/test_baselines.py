@@ -6,11 +6,11 @@ import pytest
 from quadsmc.controllers import (ABFTSMC, RISE, SE3, PIDAttitude, Track, make_controller,
                                  pid_gains, registered)
 from quadsmc.controllers.se3 import euler_rate_matrix, euler_to_rotation, rotation_to_euler
-from quadsmc.integrators import METHODS
-from quadsmc.plant import quad_rhs, rk_quad_step, subsystem_terms
-from quadsmc.scenario import load_scenario, scenario_from_dict
-from quadsmc.simulate import simulate
-from quadsmc.vehicles import preset
+from quadsmc.model.integrators import METHODS
+from quadsmc.model.plant import quad_rhs, rk_quad_step, subsystem_terms
+from quadsmc.scenario.files import load_scenario, scenario_from_dict
+from quadsmc.simulation.loop import simulate
+from quadsmc.model.vehicles import preset
 
 P = preset("labbadi")
 DT = 1e-3
@@ -262,7 +262,7 @@ def test_se3_feedforward_rate_from_yaw_reference():
 
 
 def test_se3_takes_the_scenarios_tilt_limit():
-    from quadsmc.simulate import build_controller
+    from quadsmc.simulation.loop import build_controller
 
     sc = hover_scenario(0.1, OFFSET)
     sc = sc.model_copy(update={"actuators": sc.actuators.model_copy(update={"tilt_max_deg": 20.0})})

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from quadsmc import benchmark as bm
-from quadsmc.references import Reference
+from quadsmc.studies import benchmark as bm
+from quadsmc.scenario.references import Reference
 
 
 @pytest.mark.parametrize("task", bm.TASKS)

@@ -35,7 +35,7 @@ def test_installed_wheel_reports_the_commit_it_was_built_from(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
                     str(site), str(wheel)], check=True, capture_output=True)
     env = dict(os.environ, PYTHONPATH=str(site))
-    out = subprocess.run([sys.executable, "-c", "import quadsmc, quadsmc.results as r; "
+    out = subprocess.run([sys.executable, "-c", "import quadsmc, quadsmc.simulation.results as r; "
                           "print(quadsmc.__file__); print(r.git_commit())"],
                          cwd=tmp_path, env=env, capture_output=True, text=True, check=True)
     where, commit = out.stdout.splitlines()

@@ -18,10 +18,10 @@ import pytest
 from click.testing import CliRunner
 
 from quadsmc import registered, scenario_from_dict
-from quadsmc.campaign import (chunk_ranges, cvar, montecarlo_config, quantile, sample_runs,
+from quadsmc.studies.campaign import (chunk_ranges, cvar, montecarlo_config, quantile, sample_runs,
                               simulate_runs, summarize)
 from quadsmc.cli import cli
-from quadsmc.scenario import ScenarioError
+from quadsmc.scenario.files import ScenarioError
 
 PAPER = str(resources.files("quadsmc").joinpath("scenarios", "paper-shaped.toml"))
 CASCADE = "nn-bftsmc+nn-fismc"
@@ -349,7 +349,7 @@ def test_tables_are_written_as_parquet_beside_csv_with_their_dtypes(local_run):
 def test_progress_moves_within_a_chunk(tmp_path):
     """Workers report every simulated second, so the count moves before a chunk lands."""
     from quadsmc import load_scenario
-    from quadsmc.campaign import run_campaign
+    from quadsmc.studies.campaign import run_campaign
 
     scenario = load_scenario(write_scenario(tmp_path / "sc.toml", duration=2.5))
     seen = []

@@ -18,7 +18,7 @@ OPTIONS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 
 
 def test_every_module_is_listed():
-    assert {"quadsmc.simulate", "quadsmc.plant", "quadsmc.controllers.nn_fismc"} <= set(MODULES)
+    assert {"quadsmc.simulation.loop", "quadsmc.model.plant", "quadsmc.controllers.nn_fismc"} <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 
 from quadsmc import load_scenario, preset, simulate
 from quadsmc.controllers import PIDAttitude, PIDPosition, Cascade
-from quadsmc.estimation import estimation_metrics
-from quadsmc.truth import TRUTH_SIGNALS, estimator_truth
-from quadsmc.vehicles import apply_uncertainty
+from quadsmc.simulation.estimation import estimation_metrics
+from quadsmc.model.truth import TRUTH_SIGNALS, estimator_truth
+from quadsmc.model.vehicles import apply_uncertainty
 
 T = np.arange(0.0, 8.0, 1e-3)
 

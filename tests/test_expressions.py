@@ -1,4 +1,4 @@
-"""Tests for quadsmc.expressions: values, symbolic derivatives, safety."""
+"""Tests for quadsmc.scenario.expressions: values, symbolic derivatives, safety."""
 
 import ast
 import builtins
@@ -12,8 +12,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-import quadsmc.expressions as expressions
-from quadsmc.expressions import Expression, ExpressionError, parse_channels
+import quadsmc.scenario.expressions as expressions
+from quadsmc.scenario.expressions import Expression, ExpressionError, parse_channels
 
 TIMES = st.floats(-20.0, 20.0, allow_nan=False, allow_infinity=False)
 TIME_ARRAYS = st.lists(TIMES, min_size=1, max_size=8).map(np.array)

@@ -6,11 +6,11 @@ import pytest
 from quadsmc import load_scenario, simulate
 from quadsmc.controllers import PIDAttitude, PIDPosition, VehicleController, make_controller
 from quadsmc.controllers.base import ControllerState
-from quadsmc.disturbances import Disturbance
-from quadsmc.faults import DelayLine, Faults
-from quadsmc.plant import Actuators, NativePlant, degrade, mix, quad_rhs, unmix
-from quadsmc.scenario import ScenarioError, scenario_from_dict
-from quadsmc.vehicles import preset
+from quadsmc.scenario.disturbances import Disturbance
+from quadsmc.model.faults import DelayLine, Faults
+from quadsmc.model.plant import Actuators, NativePlant, degrade, mix, quad_rhs, unmix
+from quadsmc.scenario.files import ScenarioError, scenario_from_dict
+from quadsmc.model.vehicles import preset
 
 P = preset("labbadi")
 HOVER = np.array([[P.m * P.g, 0.0, 0.0, 0.0]])
@@ -193,7 +193,7 @@ def test_payload_hover_thrust_settles_at_the_new_weight():
 @pytest.mark.rotorpy
 def test_rotorpy_faults_act_through_the_vehicle():
     pytest.importorskip("rotorpy")
-    from quadsmc.rotorpy_plant import _faulty_multirotor, rotorpy_vehicle
+    from quadsmc.plants.rotorpy import _faulty_multirotor, rotorpy_vehicle
 
     qp = rotorpy_vehicle("hummingbird")
     v = _faulty_multirotor()(qp, control_abstraction="cmd_motor_speeds", aero=True)
@@ -213,7 +213,7 @@ def test_rotorpy_faults_act_through_the_vehicle():
 @pytest.mark.rotorpy
 def test_rotorpy_payload_step_drops_the_vehicle():
     pytest.importorskip("rotorpy")
-    from quadsmc.rotorpy_plant import simulate_rotorpy
+    from quadsmc.plants.rotorpy import simulate_rotorpy
 
     sc = _short("hover", simulation={"duration": 0.05, "dt": 0.005},
                 faults={"payload": 0.3, "payload_t": 0.0}, controller={"name": "pid"})
@@ -222,7 +222,7 @@ def test_rotorpy_payload_step_drops_the_vehicle():
         def step(self, t, x, ref, state):
             return np.array([[self.params.m * self.params.g, 0.0, 0.0, 0.0]]), state
 
-    from quadsmc.rotorpy_plant import rotorpy_scenario
+    from quadsmc.plants.rotorpy import rotorpy_scenario
     rsc = rotorpy_scenario(sc, "hummingbird")
     res = simulate_rotorpy(sc, Hover(rsc.nominal_params(), 0.005), wind="none")
     a = 9.81 / 1.3 - 9.81

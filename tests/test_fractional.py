@@ -1,4 +1,4 @@
-"""Tests of quadsmc.fractional against closed forms, invariants and cross-checks (SPEC §6, §7)."""
+"""Tests of quadsmc.controllers.fractional against closed forms, invariants and cross-checks (SPEC §6, §7)."""
 
 import copy
 import math
@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.signal import sosfilt, sosfreqz
 from scipy.special import binom, gamma
 
-from quadsmc.fractional import (
+from quadsmc.controllers.fractional import (
     DEFAULT_OMEGA_B,
     FractionalOperator,
     FractionalPair,

@@ -7,10 +7,10 @@ from scipy import signal
 from quadsmc import load_scenario, simulate
 from quadsmc.controllers import INDI, Track
 from quadsmc.controllers.indi import lowpass_matrices
-from quadsmc.disturbances import Disturbance
-from quadsmc.plant import Actuators, NativePlant
-from quadsmc.scenario import scenario_from_dict
-from quadsmc.vehicles import preset
+from quadsmc.scenario.disturbances import Disturbance
+from quadsmc.model.plant import Actuators, NativePlant
+from quadsmc.scenario.files import scenario_from_dict
+from quadsmc.model.vehicles import preset
 
 P = preset("labbadi")
 

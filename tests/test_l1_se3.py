@@ -5,8 +5,8 @@ import pytest
 
 from quadsmc import load_scenario, simulate
 from quadsmc.controllers import L1SE3, make_controller
-from quadsmc.scenario import scenario_from_dict
-from quadsmc.vehicles import preset
+from quadsmc.scenario.files import scenario_from_dict
+from quadsmc.model.vehicles import preset
 
 DIST = {"x": 0.5, "y": -0.3, "z": -1.0, "phi": 5.0, "theta": -3.0, "psi": 1.0}
 

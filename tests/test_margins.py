@@ -1,11 +1,11 @@
-"""Failure points by bisection (quadsmc.margins)."""
+"""Failure points by bisection (quadsmc.studies.margins)."""
 
 import math
 
 import pytest
 
-from quadsmc import margins as limits
-from quadsmc.benchmark import FAIL_BOUND, load_task
+from quadsmc.studies import margins as limits
+from quadsmc.studies.benchmark import FAIL_BOUND, load_task
 
 
 @pytest.mark.parametrize("threshold", [0.0, 0.3, 0.777, 2.0])

@@ -1,4 +1,4 @@
-"""Tests of quadsmc.metrics (SPEC §11) against closed forms and invariants."""
+"""Tests of quadsmc.simulation.metrics (SPEC §11) against closed forms and invariants."""
 
 import math
 
@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-import quadsmc.metrics as qm
-from quadsmc.metrics import (
+import quadsmc.simulation.metrics as qm
+from quadsmc.simulation.metrics import (
     ERROR_CHANNELS,
     INPUT_CHANNELS,
     METRIC_NAMES,

@@ -22,11 +22,11 @@ from hypothesis import strategies as st
 from quadsmc.controllers import (NNBFTSMC, NNFISMC, Cascade, ControllerSpecError, RBFNetwork,
                                  Track, fast_terminal_phi, make_controller, registered)
 from quadsmc.controllers.nn_fismc import DEFAULT_MEMORY
-from quadsmc.fractional import FractionalOperator
-from quadsmc.plant import rotor_spin, subsystem_terms, unmix
-from quadsmc.scenario import load_scenario, scenario_from_dict
-from quadsmc.simulate import simulate
-from quadsmc.vehicles import UNCERTAIN_FIELDS, preset, sample_uncertainty
+from quadsmc.controllers.fractional import FractionalOperator
+from quadsmc.model.plant import rotor_spin, subsystem_terms, unmix
+from quadsmc.scenario.files import load_scenario, scenario_from_dict
+from quadsmc.simulation.loop import simulate
+from quadsmc.model.vehicles import UNCERTAIN_FIELDS, preset, sample_uncertainty
 
 DT = 1e-3
 TILT = float(np.deg2rad(45.0))
@@ -383,7 +383,7 @@ def test_batch_members_independent():
     sc = scenario(duration=2.0)
     nominal = sc.nominal_params()
     factors = sample_uncertainty(0.4, 100, np.random.default_rng(7))
-    from quadsmc.vehicles import apply_uncertainty
+    from quadsmc.model.vehicles import apply_uncertainty
     batched = apply_uncertainty(nominal, factors)
     rb = simulate(sc, batch=100, params=batched, log_signals=True)
     assert rb.success

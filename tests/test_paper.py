@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from quadsmc import paper
+from quadsmc.studies import paper, paper_setup
 from quadsmc.cli import cli
 from quadsmc.report.claims import (ATTITUDE_PAIRINGS, POSITION_PAIRINGS, PROPOSED, VERDICTS,
                                    ClaimRules, evaluate_claims)
@@ -21,7 +21,7 @@ FIGS = ("fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "trajectory3d")
 
 @pytest.fixture(scope="module")
 def quick_out(tmp_path_factory):
-    import quadsmc.ablation as ablation
+    import quadsmc.studies.ablation as ablation
 
     out = tmp_path_factory.mktemp("paper") / "paper-out"
     real = ablation.run_ablation
@@ -76,7 +76,7 @@ def test_results_files_reload_with_their_variant(quick_out):
     assert res.controller == "nn-bftsmc+fsmc"
     assert res.meta["scenario"]["name"] == "paper-shaped"
     assert res.t[-1] == pytest.approx(paper.QUICK_DURATION)
-    from quadsmc.results import METRIC_SIGNALS
+    from quadsmc.simulation.results import METRIC_SIGNALS
 
     declared = res.meta["estimates"]  # with their truths, for est_* and Fig. 7
     assert set(res.signals) == ({"att_ref", "att_ref_raw", "tilt_limited"}  # ideal: no rotor signals
@@ -169,7 +169,7 @@ def test_learning_gains_change_only_nn_fismc():
 
 
 def test_tuned_gains_missing_file_exits_2(tmp_path, monkeypatch):
-    monkeypatch.setattr(paper, "_gains_dir", lambda: tmp_path)
+    monkeypatch.setattr(paper_setup, "_gains_dir", lambda: tmp_path)
     r = CliRunner().invoke(cli, ["paper", "--quick", "--gains", "tuned", "--out",
                                  str(tmp_path / "o")])
     assert r.exit_code == 2

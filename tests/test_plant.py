@@ -5,9 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsmc.integrators import METHODS, RK4, rk_step
-from quadsmc.plant import Actuators, mix, quad_rhs, rotor_spin, subsystem_terms, unmix
-from quadsmc.vehicles import PRESETS, QuadParams, apply_uncertainty, preset
+from quadsmc.model.integrators import METHODS, RK4, rk_step
+from quadsmc.model.plant import Actuators, mix, quad_rhs, rotor_spin, subsystem_terms, unmix
+from quadsmc.model.vehicles import PRESETS, QuadParams, apply_uncertainty, preset
 
 P = preset("labbadi")
 
@@ -225,7 +225,7 @@ def test_hover_speed_matches_params_md():
 
 
 def test_fused_rk_kernel_equals_generic_rk_step():
-    from quadsmc.plant import rk_quad_step
+    from quadsmc.model.plant import rk_quad_step
 
     rng = np.random.default_rng(4)
     B = 7

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from quadsmc import load_scenario, simulate
-from quadsmc.metrics import ERROR_METRICS, FILTERED_SUFFIX
-from quadsmc.references import PrefilterWarning, Reference
-from quadsmc.scenario import ScenarioError, scenario_from_dict
+from quadsmc.simulation.metrics import ERROR_METRICS, FILTERED_SUFFIX
+from quadsmc.scenario.references import PrefilterWarning, Reference
+from quadsmc.scenario.files import ScenarioError, scenario_from_dict
 
 
 def _circle(duration=12.0, omega=2.0):

@@ -27,7 +27,7 @@ from quadsmc.integrity import (INCOMPLETE, RECORD, IntegrityError, Ledger, Outpu
 from quadsmc.limits import (ENV_BUDGET, ResourceLimitError, check_simulation, format_size,
                             parse_size,
                             read_input_file, simulation_bytes)
-from quadsmc.scenario import ScenarioError
+from quadsmc.scenario.files import ScenarioError
 
 BASE = 'name = "x"\n[simulation]\nduration = 0.05\ndt = 0.001\n'
 

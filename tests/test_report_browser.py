@@ -7,7 +7,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from quadsmc import paper
+from quadsmc.studies import paper
 
 pytestmark = pytest.mark.browser
 

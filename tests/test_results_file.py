@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from quadsmc import load_results, load_scenario, simulate
-from quadsmc.plant import STATE_NAMES
-from quadsmc.results import METRIC_SIGNALS
+from quadsmc.model.plant import STATE_NAMES
+from quadsmc.simulation.results import METRIC_SIGNALS
 
 
 def _short(name, seconds, **tables):

@@ -10,13 +10,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import quadsmc
-from quadsmc.plant import quad_rhs
-from quadsmc.rotorpy_plant import (RotorPyController, ScenarioTrajectory, allocation_matrix,
-                                   body_rates_from_euler_rates, ctbm_from_u, euler_from_quat,
-                                   euler_rates_from_body_rates, make_wind,
-                                   quad_params_from_rotorpy, quat_from_euler, rotorpy_scenario,
-                                   rotorpy_state, rotorpy_vehicle, simulate_rotorpy,
-                                   state_from_rotorpy)
+from quadsmc.model.plant import quad_rhs
+from quadsmc.plants.rotorpy import RotorPyController, ScenarioTrajectory, allocation_matrix, body_rates_from_euler_rates, ctbm_from_u, euler_from_quat, euler_rates_from_body_rates, quad_params_from_rotorpy, quat_from_euler, rotorpy_scenario, rotorpy_state, rotorpy_vehicle, simulate_rotorpy, state_from_rotorpy
+from quadsmc.scenario.wind import make_wind
 
 pytestmark = pytest.mark.rotorpy
 pytest.importorskip("rotorpy")
@@ -241,7 +237,7 @@ def test_cli_bad_wind_exits_2(tmp_path):
 def test_scenario_rotorpy_table_sets_vehicle_and_wind(tmp_path):
     pytest.importorskip("rotorpy")
     from quadsmc import scenario_from_dict
-    from quadsmc.rotorpy_plant import simulate_rotorpy
+    from quadsmc.plants.rotorpy import simulate_rotorpy
 
     sc = scenario_from_dict({"name": "rp", "simulation": {"duration": 0.2, "dt": 0.01},
                              "initial": {"state": [0, 0, 1] + [0] * 9}, "reference": {"z": 1},

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from quadsmc.scenario import ScenarioError, builtin_scenarios, load_scenario, scenario_from_dict
+from quadsmc.scenario.files import ScenarioError, builtin_scenarios, load_scenario, scenario_from_dict
 
 BASE = {"name": "t", "simulation": {"duration": 1.0, "dt": 0.001}}
 
@@ -100,7 +100,7 @@ def test_include_merges_under_the_file(tmp_path):
 
 
 def test_fixed_uncertainty_may_make_a_lighter_vehicle():
-    from quadsmc.scenario import ScenarioError, scenario_from_dict
+    from quadsmc.scenario.files import ScenarioError, scenario_from_dict
 
     base = {"name": "s", "simulation": {"duration": 1.0, "dt": 0.01}}
     sc = scenario_from_dict({**base, "uncertainty": {"delta": -0.3, "mode": "fixed"}})

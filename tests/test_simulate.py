@@ -8,7 +8,7 @@ import pytest
 
 from quadsmc import (Disturbance, apply_uncertainty, load_results, load_scenario, make_controller,
                      scenario_from_dict, simulate)
-from quadsmc.references import prefilter
+from quadsmc.scenario.references import prefilter
 
 HOVER = load_scenario("hover")
 
@@ -166,7 +166,7 @@ def test_bad_batch(bad):
 
 
 def test_scenarios_in_one_batch_equal_separate_runs():
-    from quadsmc.simulate import simulate_scenarios
+    from quadsmc.simulation.loop import simulate_scenarios
 
     base = short(HOVER, 0.5)
     other = base.model_copy(update={
@@ -176,7 +176,7 @@ def test_scenarios_in_one_batch_equal_separate_runs():
         "disturbance": base.disturbance.model_copy(update={"z": "cos(3*t)"}),
         "uncertainty": base.uncertainty.model_copy(update={"delta": 0.2}),
     })
-    from quadsmc.references import PrefilterWarning
+    from quadsmc.scenario.references import PrefilterWarning
 
     with pytest.warns(PrefilterWarning, match="reference.x = '0.3"):  # a smooth x, prefiltered
         together = simulate_scenarios([base, other])

@@ -1,4 +1,4 @@
-"""Tests of the Theorem 2/3 machinery (quadsmc.theory) against closed forms.
+"""Tests of the Theorem 2/3 machinery (quadsmc.analysis.theory) against closed forms.
 
 - the scalar system ẋ = −a x + d, |d| ≤ δ: L = x²/2 obeys L̇ ≤ −aL + δ²/(2a), so L ≤ max(L(0),
   δ²/(2a²)) and L → δ²/(2a²), attained by d = δ; the printed form of (31) fails at t = 0;
@@ -21,11 +21,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsmc.ablation import ablation_controller
+from quadsmc.studies.ablation import ablation_controller
 from quadsmc.controllers import RBFNetwork
-from quadsmc.scenario import load_scenario, scenario_from_dict
-from quadsmc.simulate import simulate
-from quadsmc.theory import (TruthMissing, analyse_result, comparison_envelope, decay_fit,
+from quadsmc.scenario.files import load_scenario, scenario_from_dict
+from quadsmc.simulation.loop import simulate
+from quadsmc.analysis.theory import (TruthMissing, analyse_result, comparison_envelope, decay_fit,
                             finite_time_verdict, fit_ideal_weights, theorem2_constants,
                             theorem2_run, theorem3_constants, ultimate_bound)
 
@@ -304,12 +304,13 @@ def test_write_theory_outputs(tmp_path):
     """Fig. 8, theory.md and theory.csv from short runs of the three variants."""
     import pandas as pd
 
-    from quadsmc.paper import _with_controller, study_scenarios
+    from quadsmc.studies.paper_setup import _with_controller
+    from quadsmc.studies.paper_setup import study_scenarios
     from quadsmc.report.claims import PROPOSED
     from quadsmc.report.claims import VERDICTS
-    from quadsmc.report.theory_report import FINITE_TIME_CLAIM
-    from quadsmc.theory_study import write_theory
-    from quadsmc.simulate import simulate_scenarios
+    from quadsmc.report.theory import FINITE_TIME_CLAIM
+    from quadsmc.studies.theory import write_theory
+    from quadsmc.simulation.loop import simulate_scenarios
 
     scs = [_with_controller(sc, PROPOSED, {}) for sc in study_scenarios(0.3)]
     for sc, r in zip(scs, simulate_scenarios(scs, log_signals=True)):

@@ -1,4 +1,4 @@
-"""The fair tuning procedure (quadsmc.tuning) and the shipped tuned gains."""
+"""The fair tuning procedure (quadsmc.studies.tuning) and the shipped tuned gains."""
 
 from importlib import resources
 from pathlib import Path
@@ -9,9 +9,9 @@ import tomli_w
 from click.testing import CliRunner
 
 from quadsmc.cli import cli
-from quadsmc.scenario import load_scenario, scenario_from_dict
-from quadsmc.simulate import build_controller, simulate
-from quadsmc.tuning import (BOX_DECADES, SEARCH, evaluate, read_record, tracking_cost, tune,
+from quadsmc.scenario.files import load_scenario, scenario_from_dict
+from quadsmc.simulation.loop import build_controller, simulate
+from quadsmc.studies.tuning import (BOX_DECADES, SEARCH, evaluate, read_record, tracking_cost, tune,
                             tuning_problem, write_gains)
 
 GAINS_DIR = Path(str(resources.files("quadsmc") / "gains"))

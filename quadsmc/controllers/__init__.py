@@ -1,21 +1,21 @@
 """Controllers: the contract, the cascade, the registry and the built-in laws."""
 
-from .base import (AttitudeController, ControllerState, Gains, PositionController, Track,
+from quadsmc.controllers.base import (AttitudeController, ControllerState, Gains, PositionController, Track,
                    VehicleController, channel_gain, wrap_angle)
-from .cascade import Cascade, CascadeConfig, desired_attitude, limit_tilt
-from .pid import PIDAttitude, PIDPosition, pid_gains
-from .registry import ControllerSpecError, make_controller, register, registered
-from .rbf import RBFNetwork
-from .nn_fismc import NNFISMC, NNFISMCGains
-from .nn_bftsmc import NNBFTSMC, NNBFTSMCGains, fast_terminal_phi
-from .fsmc import FSMC, FSMCGains
-from .rise import RISE, RISEGains
-from .nn_pd_smc import NNPDSMC, NNPDSMCGains
-from .abftsmc import ABFTSMC, ABFTSMCGains
-from .se3 import SE3, SE3Gains
-from .adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
-from .indi import INDI, INDIGains
-from .l1_se3 import L1SE3, L1SE3Gains
+from quadsmc.controllers.cascade import Cascade, CascadeConfig, desired_attitude, limit_tilt
+from quadsmc.controllers.pid import PIDAttitude, PIDPosition, pid_gains
+from quadsmc.controllers.registry import ControllerSpecError, make_controller, register, registered
+from quadsmc.controllers.rbf import RBFNetwork
+from quadsmc.controllers.nn_fismc import NNFISMC, NNFISMCGains
+from quadsmc.controllers.nn_bftsmc import NNBFTSMC, NNBFTSMCGains, fast_terminal_phi
+from quadsmc.controllers.fsmc import FSMC, FSMCGains
+from quadsmc.controllers.rise import RISE, RISEGains
+from quadsmc.controllers.nn_pd_smc import NNPDSMC, NNPDSMCGains
+from quadsmc.controllers.abftsmc import ABFTSMC, ABFTSMCGains
+from quadsmc.controllers.se3 import SE3, SE3Gains
+from quadsmc.controllers.adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
+from quadsmc.controllers.indi import INDI, INDIGains
+from quadsmc.controllers.l1_se3 import L1SE3, L1SE3Gains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)

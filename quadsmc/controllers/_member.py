@@ -3,7 +3,7 @@
 The baselines of SPEC §9 (``fsmc``, ``rise``, ``nn-pd-smc``, ``abftsmc``, ``se3``) accept
 every numeric gain either as usual (a number, or one number per channel) or with a leading
 batch axis, shape ``(B, n_ch)`` (or ``(B, 1)``, shared over channels): member b then runs
-with row b. :mod:`quadsmc.tuning` uses this to evaluate a whole optimizer population in one
+with row b. :mod:`quadsmc.studies.tuning` uses this to evaluate a whole optimizer population in one
 call of the batched simulator. Controllers that set ``member_gains = True`` support it.
 """
 

@@ -20,12 +20,12 @@ import dataclasses
 
 import numpy as np
 
-from ..plant import subsystem_terms
-from ._member import check_members, member_gain
-from .antiwindup import SaturationMemory, check_anti_windup, deepens
-from .base import ControllerState, Gains, PositionController, Track
-from .fsmc import sat
-from .nn_bftsmc import fast_terminal_phi
+from quadsmc.model.plant import subsystem_terms
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
+from quadsmc.controllers.fsmc import sat
+from quadsmc.controllers.nn_bftsmc import fast_terminal_phi
 
 __all__ = ["ABFTSMC", "ABFTSMCGains"]
 
@@ -94,7 +94,7 @@ class ABFTSMC(SaturationMemory, PositionController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = ABFTSMC(p, 1e-3)

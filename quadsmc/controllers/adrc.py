@@ -46,9 +46,9 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from ._member import check_members, member_gain
-from .base import ChannelAttitudeController, ControllerState, Gains, PositionController, Track
-from .cascade import _limit_tilt_row
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, PositionController, Track
+from quadsmc.controllers.cascade import _limit_tilt_row
 
 __all__ = ["ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains", "eso_matrices"]
 
@@ -220,7 +220,7 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = ADRC(p, 1e-3)
@@ -297,7 +297,7 @@ class ADRCPosition(_ADRCMixin, PositionController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = ADRCPosition(p, 1e-3)

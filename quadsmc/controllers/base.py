@@ -37,8 +37,8 @@ import dataclasses
 from abc import ABC, abstractmethod
 import numpy as np
 
-from ..references import Track
-from ..vehicles import QuadParams
+from quadsmc.scenario.references import Track
+from quadsmc.model.vehicles import QuadParams
 
 __all__ = [
     "Track",
@@ -180,7 +180,7 @@ class _Base(ABC):
     def estimates(self) -> dict[str, str]:
         """The estimates this controller logs, as ``{truth name: signal name}`` (SPEC §14.3).
 
-        A truth name is one of :data:`quadsmc.truth.TRUTH_SIGNALS` (``"truth.F"``,
+        A truth name is one of :data:`quadsmc.model.truth.TRUTH_SIGNALS` (``"truth.F"``,
         ``"truth.g"``, ``"truth.D"``, ``"truth.adrc"``, ``"truth.adrc_xy"``); the signal is
         one of this controller's ``state.signals`` with the same channels, e.g.
         ``{"truth.F": "F_hat"}``. The simulator records the mapping and

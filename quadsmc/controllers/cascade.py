@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from .base import (AttitudeController, ControllerState, Gains, PositionController, Track,
+from quadsmc.controllers.base import (AttitudeController, ControllerState, Gains, PositionController, Track,
                    VehicleController)
 
 __all__ = ["Cascade", "CascadeConfig", "desired_attitude", "limit_tilt"]

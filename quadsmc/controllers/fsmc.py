@@ -6,7 +6,7 @@ Per channel of the fully-actuated subsystem ``[z, φ, θ, ψ]`` (SPEC §3, (7)),
     S = ė + λ e + Λ D^σ e
     u = [ −F0 + ÿ_d − λ ė − Λ D^(1+σ) e − η S − k sat(S/ϕ) ] / g0
 
-with F0, g0 the nominal drift and input gain (:func:`quadsmc.plant.subsystem_terms`, Ω_r = 0
+with F0, g0 the nominal drift and input gain (:func:`quadsmc.model.plant.subsystem_terms`, Ω_r = 0
 as in the PID baseline) and D^(1+σ) e the backward difference of the D^σ e sequence, so that
 Ṡ = −ηS − k sat(S/ϕ) holds exactly in discrete time on the nominal plant. No network and no
 integral-error term: that is the paper's point of difference with NN-FISMC (SPEC §7).
@@ -22,11 +22,11 @@ import dataclasses
 
 import numpy as np
 
-from ..fractional import MEMORY_MODES, FractionalOperator
-from ..plant import subsystem_terms
-from ._member import check_members, member_gain
-from .base import ChannelAttitudeController, ControllerState, Gains, Track
-from .nn_fismc import DEFAULT_MEMORY
+from quadsmc.controllers.fractional import MEMORY_MODES, FractionalOperator
+from quadsmc.model.plant import subsystem_terms
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
+from quadsmc.controllers.nn_fismc import DEFAULT_MEMORY
 
 __all__ = ["FSMC", "FSMCGains", "sat"]
 
@@ -41,7 +41,7 @@ def sat(s):
 @dataclasses.dataclass(frozen=True)
 class FSMCGains(Gains):
     """Gains of :class:`FSMC` (SPEC §9). Not in the paper: defaults are sensible starting
-    values (the centres of the tuning boxes, :mod:`quadsmc.tuning`); shipped tuned values are in
+    values (the centres of the tuning boxes, :mod:`quadsmc.studies.tuning`); shipped tuned values are in
     ``quadsmc/gains/fsmc.toml``.
 
     Every numeric gain is a number, one number per channel ``[z, φ, θ, ψ]``, or one row per
@@ -59,7 +59,7 @@ class FSMCGains(Gains):
     caputo : D^σ acts on e − e(0) (default False, Riemann–Liouville). Caputo removes the
         t^(−σ) start of D^σ e but remembers e(0) as a bias −Λ e(0) t^(−σ)/Γ(1 − σ) in S that
         decays only like t^(−σ), so an initial offset leaves a slowly fading error.
-    memory, memory_options : fractional memory mode (:class:`quadsmc.fractional.FractionalOperator`),
+    memory, memory_options : fractional memory mode (:class:`quadsmc.controllers.fractional.FractionalOperator`),
         default that of NN-FISMC.
     """
 
@@ -108,7 +108,7 @@ class FSMC(ChannelAttitudeController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = FSMC(p, 1e-3)

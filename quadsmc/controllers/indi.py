@@ -45,8 +45,8 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from ..plant import subsystem_terms
-from .base import ChannelAttitudeController, ControllerState, Gains, Track, channel_gain
+from quadsmc.model.plant import subsystem_terms
+from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track, channel_gain
 
 __all__ = ["INDI", "INDIGains", "lowpass_matrices"]
 
@@ -155,7 +155,7 @@ class INDI(ChannelAttitudeController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> p = preset("labbadi")
     >>> ctrl = INDI(p, 1e-3)
     >>> st = ctrl.init(1)

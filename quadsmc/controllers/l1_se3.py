@@ -5,7 +5,7 @@ Per channel i of ``[x, y, z, φ, θ, ψ]`` the plant is taken as ÿ = F0 + g0 (u
 F0, g0 the nominal model of SPEC §3 and σ the matched uncertainty. Writing σ_a = g0 σ (the
 uncertainty as an acceleration, so that one predictor serves every channel) and
 ``a0 = F0 + g0 u`` the nominal acceleration under the applied input (one evaluation of the
-SPEC §2 model, :func:`quadsmc.plant.quad_rhs`, with the nominal parameters), per control step
+SPEC §2 model, :func:`quadsmc.model.plant.quad_rhs`, with the nominal parameters), per control step
 T::
 
     dv̂/dt = a0 + σ̂_a + a_s (v̂ − v)                                  state predictor
@@ -25,7 +25,7 @@ sample for a constant σ, which is what "piecewise-constant adaptation" means.
 Examples
 --------
 >>> import numpy as np
->>> from quadsmc.vehicles import preset
+>>> from quadsmc.model.vehicles import preset
 >>> from quadsmc.controllers import Track
 >>> p = preset("labbadi")
 >>> ctrl = L1SE3(p, 1e-3)
@@ -43,9 +43,9 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from ..plant import quad_rhs, subsystem_terms
-from .base import ControllerState, Track, channel_gain
-from .se3 import SE3, SE3Gains
+from quadsmc.model.plant import quad_rhs, subsystem_terms
+from quadsmc.controllers.base import ControllerState, Track, channel_gain
+from quadsmc.controllers.se3 import SE3, SE3Gains
 
 __all__ = ["L1SE3", "L1SE3Gains"]
 

@@ -18,11 +18,11 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from ..plant import _rhs_row
-from ._member import check_members, member_gain
-from .antiwindup import SaturationMemory, check_anti_windup
-from .base import ControllerState, Gains, PositionController, Track
-from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
+from quadsmc.model.plant import _rhs_row
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup
+from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
+from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
 
 __all__ = ["NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi"]
@@ -98,8 +98,8 @@ def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, us
 
     Per member b and channel i, with ρ = M − M_d, ρ̇ = N − Ṁ_d and X = [ρ, ρ̇]:
 
-    - drift f2,0 of (8) from the nominal plant (:func:`quadsmc.plant._rhs_row` with zero input
-      and disturbance, as :func:`quadsmc.plant.subsystem_terms` does);
+    - drift f2,0 of (8) from the nominal plant (:func:`quadsmc.model.plant._rhs_row` with zero input
+      and disturbance, as :func:`quadsmc.model.plant.subsystem_terms` does);
     - Φ, Φ' of (35) with Remark 2 (:func:`_phi`), S = ρ̇ + cρ + hΦ(ρ) (35);
     - disturbance estimate Ŵᵀβ(X) (33), or ``d_ext`` when ``use_ext`` (an oracle);
     - u = (m0/u1) [−f2,0 − Ŵᵀβ + M̈_d − cρ̇ − hΦ'(ρ)ρ̇ − ρ − KS], (43) with the terms (45)
@@ -233,7 +233,7 @@ class NNBFTSMC(SaturationMemory, PositionController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = NNBFTSMC(p, 1e-3)

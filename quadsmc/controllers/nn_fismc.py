@@ -12,7 +12,7 @@ Per channel of the fully-actuated subsystem ``[z, φ, θ, ψ]`` (SPEC §3, (7)),
 with X_i = [e_i, ė_i] and ζ the RBF layer of SPEC §5 (:class:`~quadsmc.controllers.rbf.RBFNetwork`).
 D^(σ−1) e is the fractional integral of order 1 − σ and D^σ e its backward difference, so that
 D^σ e is exactly the discrete time derivative of the term in S (SPEC §7; with GL memory this is
-the order-σ GL sum, see :class:`quadsmc.fractional.FractionalPair`).
+the order-σ GL sum, see :class:`quadsmc.controllers.fractional.FractionalPair`).
 """
 
 from __future__ import annotations
@@ -22,12 +22,12 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from ..fractional import MEMORY_MODES, FractionalPair
-from ..plant import _rhs_row, rotor_spin, subsystem_terms, unmix
-from ._member import check_members, member_gain
-from .antiwindup import SaturationMemory, check_anti_windup, deepens
-from .base import AttitudeController, ControllerState, Gains, Track, wrap_angle
-from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
+from quadsmc.controllers.fractional import MEMORY_MODES, FractionalPair
+from quadsmc.model.plant import _rhs_row, rotor_spin, subsystem_terms, unmix
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.base import AttitudeController, ControllerState, Gains, Track, wrap_angle
+from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
 
 __all__ = ["NNFISMC", "NNFISMCGains", "FEEDFORWARD_MODES", "DEFAULT_MEMORY",
@@ -63,8 +63,8 @@ def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r,
 
     - S = ė + λ e + Λ D^(σ−1) e                                        (16), §13.6
     - F̂ = V̂ᵀ ζ(X), plus the nominal drift F0 when ``feedforward``      (21)
-      (F0 from :func:`quadsmc.plant._rhs_row` with zero input and disturbance, as
-      :func:`quadsmc.plant.subsystem_terms` does, Ω_r = ``omega_r``)
+      (F0 from :func:`quadsmc.model.plant._rhs_row` with zero input and disturbance, as
+      :func:`quadsmc.model.plant.subsystem_terms` does, Ω_r = ``omega_r``)
     - ĝ = max(ĝ0 + Ŵᵀ ζ(X), q), ĝ0 the nominal input gain of SPEC §3
       (cos φ cos θ / m0 for z, the constants ``g_level`` otherwise)   (22), Remark 1
     - or F̂, ĝ = ``F_ext``, ``g_ext`` when ``use_ext`` (an oracle: no floor)
@@ -166,7 +166,7 @@ class NNFISMCGains(Gains):
     caputo : bool
         False (default): Riemann–Liouville; True: the operators act on e − e(0) (Caputo).
     memory : {"full", "window", "oustaloup"}
-        Fractional memory mode (:class:`quadsmc.fractional.FractionalOperator`); default
+        Fractional memory mode (:class:`quadsmc.controllers.fractional.FractionalOperator`); default
         :data:`DEFAULT_MEMORY`.
     memory_options : dict
         Options of that mode (``window``; ``band``, ``n``).
@@ -249,7 +249,7 @@ class NNFISMC(SaturationMemory, AttitudeController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> ctrl = NNFISMC(preset("labbadi"), 1e-3)
     >>> st = ctrl.init(2)

@@ -17,11 +17,11 @@ import dataclasses
 
 import numpy as np
 
-from ..plant import subsystem_terms
-from ._member import check_members, member_gain
-from .antiwindup import SaturationMemory, check_anti_windup, deepens
-from .base import ControllerState, Gains, PositionController, Track
-from .rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
+from quadsmc.model.plant import subsystem_terms
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
+from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork
 
 __all__ = ["NNPDSMC", "NNPDSMCGains"]
 
@@ -79,7 +79,7 @@ class NNPDSMC(SaturationMemory, PositionController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = NNPDSMC(p, 1e-3)

@@ -13,9 +13,9 @@ import dataclasses
 
 import numpy as np
 
-from ..plant import subsystem_terms
-from .antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
-from .base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
+from quadsmc.model.plant import subsystem_terms
+from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
 
 __all__ = ["PIDPosition", "PIDAttitude", "pid_gains"]

@@ -13,9 +13,9 @@ import importlib
 from dataclasses import dataclass
 from typing import Callable
 
-from ..vehicles import QuadParams
-from .base import AttitudeController, PositionController, VehicleController
-from .cascade import Cascade
+from quadsmc.model.vehicles import QuadParams
+from quadsmc.controllers.base import AttitudeController, PositionController, VehicleController
+from quadsmc.controllers.cascade import Cascade
 
 __all__ = ["register", "registered", "make_controller", "ControllerSpecError"]
 

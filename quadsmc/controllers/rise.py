@@ -21,10 +21,10 @@ import dataclasses
 
 import numpy as np
 
-from ..plant import subsystem_terms
-from ._member import check_members, member_gain
-from .antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
-from .base import ChannelAttitudeController, ControllerState, Gains, Track
+from quadsmc.model.plant import subsystem_terms
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
 
 __all__ = ["RISE", "RISEGains"]
 
@@ -85,7 +85,7 @@ class RISE(SaturationMemory, ChannelAttitudeController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = RISE(p, 1e-3)

@@ -20,7 +20,7 @@ b1d is built from b2c (not Lee's b3d × b1c) so that the ZYX yaw of R_d equals
 (1)–(3)) writes Euler-angle accelerations with the inputs (l/I_x)u2, (l/I_y)u3, u4/I_z. The
 desired body angular acceleration α_d is turned into desired Euler-angle accelerations by the
 ZYX kinematics Ω = W(η)η̇, Ω̇ = Wη̈ + Ẇη̇, so η̈_d = W⁻¹(α_d − Ẇη̇), and the nominal model is
-inverted through :func:`~quadsmc.plant.subsystem_terms`: u_i = (η̈_d,i − F0_i)/g0_i. On this
+inverted through :func:`~quadsmc.model.plant.subsystem_terms`: u_i = (η̈_d,i − F0_i)/g0_i. On this
 plant that gives Ω̇ = α_d up to the model error, i.e. Lee's closed loop. The applied moment
 (l u2, l u3, u4) is *not* Lee's M = Jα_d + Ω×JΩ: the two agree near hover and part with the
 tilt, because (1)–(3) are not rigid-body dynamics away from it. Measured on the labbadi vehicle
@@ -46,9 +46,9 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from ..plant import _rhs_row, pack_params, subsystem_terms
-from ._member import check_members, member_gain
-from .base import ControllerState, Gains, Track, VehicleController
+from quadsmc.model.plant import _rhs_row, pack_params, subsystem_terms
+from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController
 
 __all__ = ["SE3", "SE3Gains", "euler_to_rotation", "rotation_to_euler", "euler_rate_matrix"]
 
@@ -230,8 +230,8 @@ def _se3_law(x, r, dr, ddr, G, P, g_in, u1_min, tan_tilt, dt, feedforward, histo
 
     Per member b (gain row, parameter row and reference row b, or 0 when shared):
 
-    - drift from :func:`quadsmc.plant._rhs_row` with zero input, disturbance and rotor spin,
-      as :func:`quadsmc.plant.subsystem_terms` does: a0 = ẍ, ÿ, z̈ drift, F0 = η̈ drift
+    - drift from :func:`quadsmc.model.plant._rhs_row` with zero input, disturbance and rotor spin,
+      as :func:`quadsmc.model.plant.subsystem_terms` does: a0 = ẍ, ÿ, z̈ drift, F0 = η̈ drift
     - F_d = m0 (−k_x e_x − k_v e_v + p̈_d − a0), vertical part floored at ``u1_min``,
       horizontal part scaled to ≤ tan(tilt_max) F_z (``limited``)
     - b3d, b1d ∝ b2c × b3d, b2d = b3d × b1d, R_d = [b1d b2d b3d]; f = max(F_d · R e3, 0)
@@ -376,7 +376,7 @@ class SE3Gains(Gains):
     kR : attitude gain per unit inertia, 1/s².
     kOmega : angular-rate gain per unit inertia, 1/s.
     tilt_max : limit on the angle between F_d and e3, rad (default 45°). Built from a scenario
-        (:func:`quadsmc.simulate.build_controller`), it is the scenario's
+        (:func:`quadsmc.simulation.loop.build_controller`), it is the scenario's
         ``actuators.tilt_max_deg`` unless the scenario's gains set it.
     u1_min_factor : the vertical component of F_d is floored at u1_min_factor · m0 · g.
     feedforward : use Ω_d, Ω̇_d from backward differences of R_d (default True).
@@ -424,7 +424,7 @@ class SE3(VehicleController):
     Examples
     --------
     >>> import numpy as np
-    >>> from quadsmc.vehicles import preset
+    >>> from quadsmc.model.vehicles import preset
     >>> from quadsmc.controllers import Track
     >>> p = preset("labbadi")
     >>> ctrl = SE3(p, 1e-3)

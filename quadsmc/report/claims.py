@@ -109,7 +109,7 @@ class _Table:
 
     def __init__(self, metrics, errors: str = "written"):
         # The error metrics of the chosen set answer to their plain names.
-        from ..metrics import ERROR_METRICS, FILTERED_SUFFIX
+        from quadsmc.simulation.metrics import ERROR_METRICS, FILTERED_SUFFIX
 
         self._alias = ({m: m + FILTERED_SUFFIX for m in ERROR_METRICS} if errors == "filtered"
                        else {})

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import _pyplot, save_figure
+from quadsmc.report.figures import _pyplot, save_figure
 
 __all__ = ["plot_metric", "plot_distributions"]
 

@@ -47,7 +47,7 @@ def write_image(fig, path, fmt: str, dpi: float, bbox_inches=None) -> None:
 
 def save_figure(fig, path, formats=("png",)) -> list[Path]:
     """Save ``fig`` atomically next to ``path`` in each format; returns the written paths."""
-    from ..results import atomic_write
+    from quadsmc.integrity import atomic_write
 
     written = []
     for fmt in formats:

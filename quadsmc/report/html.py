@@ -81,10 +81,10 @@ def _img(path: Path, alt: str) -> str:
 
 
 def render_report(study) -> str:
-    """The HTML text of the report of a :class:`~quadsmc.paper.StudyResult`."""
-    from ..scenario import load_scenario
-    from .claims import CLAIMS, summary_rows
-    from .tables import headline_tables
+    """The HTML text of the report of a :class:`~quadsmc.studies.paper.StudyResult`."""
+    from quadsmc.scenario.files import load_scenario
+    from quadsmc.report.claims import CLAIMS, summary_rows
+    from quadsmc.report.tables import headline_tables
 
     prov = dict(study.provenance)
     prov["wall time of the study"] = (f"{study.wall_time:.1f} s" if study.wall_time == study.wall_time
@@ -158,7 +158,7 @@ def render_report(study) -> str:
 
 def write_report(study, path) -> Path:
     """Write :func:`render_report` atomically to ``path``; returns it."""
-    from ..results import atomic_write
+    from quadsmc.integrity import atomic_write
 
     text = render_report(study)
     return atomic_write(Path(path), lambda p: Path(p).write_text(text, encoding="utf-8"))

@@ -1,6 +1,6 @@
 """The benchmark's outputs: ``leaderboard.csv`` (long), ``leaderboard.md`` and a self-contained
 ``leaderboard.html`` (sortable tables, one figure per task of the position RMSE distribution
-per controller). Takes a result object (``quadsmc.benchmark.BenchmarkResult``: ``runs``,
+per controller). Takes a result object (``quadsmc.studies.benchmark.BenchmarkResult``: ``runs``,
 ``leaderboard``, ``score``, ``cannot``, ``wall_time``); never imports the study.
 """
 
@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..results import atomic_write
-from .html import _CSS, _SCRIPT, _e
+from quadsmc.integrity import atomic_write
+from quadsmc.report.html import _CSS, _SCRIPT, _e
 
 __all__ = ["write_leaderboard", "leaderboard_markdown", "render_leaderboard", "task_figure",
            "write_limits", "limits_figure"]

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, PROPOSED
-from .figures import _pyplot, write_image
+from quadsmc.report.claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, PROPOSED
+from quadsmc.report.figures import _pyplot, write_image
 
 __all__ = ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "trajectory3d", "draw", "FIGURES",
            "attitude_figures", "position_figures", "FORMATS", "COLORS"]
@@ -106,7 +106,7 @@ def _shared_legend(fig, axes, extra=()):
 def _finish(fig, path, tight=False):
     """Lay out, save in :data:`FORMATS` atomically, close. ``tight=False`` skips the second
     layout pass of ``bbox_inches="tight"`` (tight_layout already fits the labels)."""
-    from ..results import atomic_write
+    from quadsmc.integrity import atomic_write
 
     plt = _pyplot()
     if not tight:
@@ -408,7 +408,7 @@ _FIG7_UNITS = ["m/s²", "rad/s²", "rad/s²", "rad/s²", "m/s²", "m/s²"]
 
 def fig7(runs, variant: str, out_dir) -> list[Path]:
     """Fig. 7 of one variant: each estimate against its truth (see the module docstring)."""
-    from ..estimation import WARMUP, estimation_metrics
+    from quadsmc.simulation.estimation import WARMUP, estimation_metrics
 
     plt = _pyplot()
     fig, axes = plt.subplots(6, 2, figsize=(12, 13), sharex=True)

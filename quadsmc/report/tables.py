@@ -9,13 +9,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from .claims import ATTITUDE_PAIRINGS, DISPLAY, PAIRINGS, POSITION_PAIRINGS, label
+from quadsmc.report.claims import ATTITUDE_PAIRINGS, DISPLAY, PAIRINGS, POSITION_PAIRINGS, label
 
 __all__ = ["headline_tables", "tables_markdown"]
 
 
 def _cell(v: float, fmt: str = ".3g", scale: float = 1.0) -> str:
-    from ..table_files import text_value  # the one spelling of "missing" and "never"
+    from quadsmc.table_files import text_value  # the one spelling of "missing" and "never"
 
     return text_value(v, fmt, scale)
 

@@ -1,0 +1,1 @@
+"""Analyses of finished runs: the paper's Lyapunov bounds checked against them."""

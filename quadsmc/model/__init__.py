@@ -1,0 +1,1 @@
+"""The vehicle model: parameters, the SPEC §2 plant, integrators, allocation."""

@@ -1,0 +1,236 @@
+"""Vehicle-scaled gains (``gains = "auto"``): one rule for every controller (issue 11, docs/actuators.md).
+
+Step 1 — what the vehicle allows. From the nominal parameters the controller knows (mass m,
+arm l, inertia I, rotor coefficients K_p, C_d, rotor limits, motor time constant τ_m), the
+control step dt_c and the tilt limit:
+
+- attitude bandwidth ω_att = min(1/(2 τ_m), 1/(10 dt_c), sqrt(½ α_max / θ_ref)), where
+  α_max = 2 l K_p Δ / I_x is the roll acceleration a differential Δ = min(w_max − w_h,
+  w_h − w_min) around hover gives (w in ω², w_h at hover) and θ_ref = 0.35 rad (20°): the
+  motor lag costs at most 27° of phase at the crossover, the control rate 10 samples per
+  rise, and a 20° attitude step uses at most half the rotors' differential authority;
+- position bandwidth ω_pos = min(chosen bandwidth, ω_att / 4, sqrt(½ g tan(tilt_max) / 1 m)):
+  the time-scale separation of at least 4 between the loops, and a 1 m step asking at most
+  half the horizontal acceleration the tilt limit allows;
+- altitude ω_z = min(2 ω_pos, ω_att / 2, sqrt(½ (T/W − 1) g / 1 m)) with T/W = 4 K_p w_max / (m g);
+- yaw ω_ψ = min(ω_att / 2, sqrt(½ α_ψ / 0.5 rad)), α_ψ = 4 C_d Δ / I_z.
+
+Step 2 — the same placement for every law: each channel's error dynamics get a double pole at
+−ω of its loop (a triple pole for the PID, whose integrator is a third state):
+
+- PD-like laws (SE3 per unit mass/inertia): k_p = ω², k_d = 2ω;
+- sliding laws with S = ė + λe (+ fractional term) and Ṡ = −ηS (NN-FISMC, FSMC): λ = η = ω,
+  the fractional weight Λ = 0.1 ω^(units) (a tenth of the proportional term at ω); NN-FISMC
+  also gets the nominal drift as feedforward (the model-based baselines all use it);
+- backstepping and PD surfaces of the position laws (NN-BFTSMC, NN-PD-SMC, ABFTSMC): c = K = ω_pos;
+- RISE: α1 = ω, k_s + 1 = 2ω, α2 = ω/2 (ë2 ≈ −(k_s+1)(ė2 + α2 e2): double pole at −ω);
+- PID: ω of each loop (triple pole, :func:`quadsmc.controllers.pid_gains`);
+- ADRC (Gao's bandwidth parameterization): ω_c = ω of the loop, observer ω_o = 4 ω_c.
+- INDI: ω of each channel (k_p = ω², k_d = 2ω on the incremental double integrator);
+- L1-SE3: se3's gains; the L1 filters keep their defaults (SPEC §14.7).
+
+Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
+the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
+raises ``ValueError`` naming the field.
+
+Examples
+--------
+>>> from quadsmc.model.vehicles import preset
+>>> bw = loop_bandwidths(preset("labbadi").replace(tau_m=0.02), 1e-3)
+>>> round(bw.att, 2), round(bw.pos, 2), bw.att >= 4 * bw.pos
+(16.1, 2.21, True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from quadsmc.model.vehicles import QuadParams
+
+__all__ = ["LoopBandwidths", "loop_bandwidths", "auto_gains", "AUTO_RULES", "GAIN_MODES"]
+
+#: Values of ``[controller] gains`` when it is a word: ``auto`` (this rule) or ``paper``
+#: (the law's own defaults: the paper's for its pair, the shipped ones for the baselines).
+GAIN_MODES = ("auto", "paper")
+
+_THETA_REF = 0.35     # rad, the attitude step the authority limit is sized for
+_PSI_REF = 0.5        # rad, the yaw step
+_STEP = 1.0           # m, the position step
+_SEPARATION = 4.0     # attitude loop at least 4x the position loop
+_DEFAULT_BANDWIDTH = 2.5  # rad/s, position loop when the scenario names none
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopBandwidths:
+    """Closed-loop bandwidths (rad/s) of the rule and the limit that set each (``why``)."""
+
+    pos: float
+    z: float
+    att: float
+    psi: float
+    why: dict
+
+    def channels(self) -> list[float]:
+        """``[ω_z, ω_att, ω_att, ω_ψ]`` over the attitude channels ``[z, φ, θ, ψ]``."""
+        return [self.z, self.att, self.att, self.psi]
+
+
+def _scalar(p: QuadParams, name: str) -> float:
+    v = np.asarray(getattr(p, name), float)
+    return float(v.ravel()[0])
+
+
+def loop_bandwidths(p: QuadParams, dt_c: float, tilt_max: float = float(np.deg2rad(45.0)),
+                    bandwidth: float | None = None) -> LoopBandwidths:
+    """Step 1 of the rule (module docstring): the loops' bandwidths for vehicle ``p``.
+
+    Parameters
+    ----------
+    p : QuadParams
+        Nominal parameters, with rotor data.
+    dt_c : float
+        Control step, s.
+    tilt_max : float
+        Tilt limit, rad.
+    bandwidth : float, optional
+        The chosen position bandwidth, rad/s (default 2.5); lowered when the vehicle cannot.
+
+    Raises
+    ------
+    ValueError
+        The vehicle has no rotor data or limits (names the field), or ``bandwidth`` ≤ 0.
+    """
+    if not p.has_rotors:
+        raise ValueError(f"controller.gains = 'auto': vehicle {p.name!r} has no rotor data "
+                         "(vehicle.Kp, vehicle.Cd); expected a vehicle with rotor limits")
+    if not np.isfinite(_scalar(p, "omega_max")):
+        raise ValueError(f"controller.gains = 'auto': vehicle.omega_max = inf for {p.name!r}; "
+                         "expected a finite rotor speed limit")
+    if bandwidth is not None and not (np.isfinite(bandwidth) and bandwidth > 0):
+        raise ValueError(f"controller.bandwidth = {bandwidth!r}: expected a number > 0 (rad/s)")
+    m, g, l = _scalar(p, "m"), _scalar(p, "g"), _scalar(p, "l")
+    Kp, Cd = _scalar(p, "Kp"), _scalar(p, "Cd")
+    w_min, w_max = _scalar(p, "omega_min") ** 2, _scalar(p, "omega_max") ** 2
+    w_h = m * g / (4 * Kp)
+    delta = max(min(w_max - w_h, w_h - w_min), 0.0)
+    tw = 4 * Kp * w_max / (m * g)
+    if tw <= 1.0:
+        raise ValueError(f"controller.gains = 'auto': vehicle {p.name!r} has thrust-to-weight "
+                         f"{tw:.2f}; expected > 1 (vehicle.omega_max)")
+    alpha = 2 * l * Kp * delta / _scalar(p, "Ix")
+    alpha_psi = 4 * Cd * delta / _scalar(p, "Iz")
+    tau = _scalar(p, "tau_m")
+    att_caps = {"motor lag 1/(2 tau_m)": 1 / (2 * tau) if tau > 0 else np.inf,
+                "control rate 1/(10 dt_c)": 1 / (10 * dt_c),
+                "rotor authority": np.sqrt(0.5 * alpha / _THETA_REF)}
+    att_why = min(att_caps, key=att_caps.get)
+    att = att_caps[att_why]
+    pos_caps = {"chosen bandwidth": _DEFAULT_BANDWIDTH if bandwidth is None else float(bandwidth),
+                "separation att/4": att / _SEPARATION,
+                "tilt limit": np.sqrt(0.5 * g * np.tan(tilt_max) / _STEP)}
+    pos_why = min(pos_caps, key=pos_caps.get)
+    pos = pos_caps[pos_why]
+    z_caps = {"2x position": 2 * pos, "att/2": att / 2,
+              "thrust margin": np.sqrt(0.5 * (tw - 1) * g / _STEP)}
+    z_why = min(z_caps, key=z_caps.get)
+    psi_caps = {"att/2": att / 2, "yaw authority": np.sqrt(0.5 * alpha_psi / _PSI_REF)}
+    psi_why = min(psi_caps, key=psi_caps.get)
+    return LoopBandwidths(pos=float(pos), z=float(z_caps[z_why]), att=float(att),
+                          psi=float(psi_caps[psi_why]),
+                          why={"pos": pos_why, "z": z_why, "att": att_why, "psi": psi_why})
+
+
+def _fractional_weight(omega, exponent):
+    return [0.1 * w ** exponent for w in omega]
+
+
+def _nn_fismc(bw, sigma=0.2):
+    w = bw.channels()
+    return {"lam": w, "eta": w, "Lam": _fractional_weight(w, 2 - sigma), "feedforward": "nominal"}
+
+
+def _fsmc(bw, sigma=0.2):
+    w = bw.channels()
+    return {"lam": w, "eta": w, "Lam": _fractional_weight(w, 1 - sigma)}
+
+
+def _rise(bw):
+    w = bw.channels()
+    return {"alpha1": w, "ks": [max(2 * x - 1, 0.1) for x in w], "alpha2": [x / 2 for x in w]}
+
+
+def _se3(bw):
+    kx = [bw.pos ** 2, bw.pos ** 2, bw.z ** 2]
+    kR = [bw.att ** 2, bw.att ** 2, bw.psi ** 2]
+    return {"kx": kx, "kv": [2 * np.sqrt(k) for k in kx], "kR": kR,
+            "kOmega": [2 * np.sqrt(k) for k in kR]}
+
+
+def _surface(bw):
+    return {"c": bw.pos, "K": bw.pos}
+
+
+def _adrc(w):
+    """ADRC's bandwidth parametrization (SPEC §14.4): controller at ω, observer at 4ω."""
+    w = np.atleast_1d(np.asarray(w, float))
+    out = {"omega_c": w.tolist(), "omega_o": (4 * w).tolist()}
+    return {k: v[0] if len(v) == 1 else v for k, v in out.items()}
+
+
+#: Step 2 of the rule per registered controller: ``name → (kind, rule(bw) → gains)``.
+AUTO_RULES = {
+    "pid-pos": ("position", lambda bw: {"omega": bw.pos}),
+    "pid-att": ("attitude", lambda bw: {"omega": bw.channels()}),
+    "nn-bftsmc": ("position", _surface),
+    "nn-pd-smc": ("position", _surface),
+    "abftsmc": ("position", _surface),
+    "nn-fismc": ("attitude", _nn_fismc),
+    "fsmc": ("attitude", _fsmc),
+    "rise": ("attitude", _rise),
+    "adrc": ("attitude", lambda bw: _adrc(bw.channels())),
+    "adrc-pos": ("position", lambda bw: _adrc(bw.pos)),
+    "se3": ("vehicle", _se3),
+    "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
+    "l1-se3": ("vehicle", _se3),
+    "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
+                                   "attitude": {"omega": bw.channels()}}),
+}
+
+
+def auto_gains(name: str, p: QuadParams, dt_c: float, tilt_max: float = float(np.deg2rad(45.0)),
+               bandwidth: float | None = None) -> dict:
+    """``make_controller`` keyword arguments with the vehicle-scaled gains of controller ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A registered vehicle controller or ``POSITION+ATTITUDE`` pairing.
+    p, dt_c, tilt_max, bandwidth
+        As :func:`loop_bandwidths`.
+
+    Returns
+    -------
+    dict
+        ``{"gains": …}`` or ``{"position_gains": …, "attitude_gains": …}``; a part with no
+        rule (a user's class) gets none.
+
+    Examples
+    --------
+    >>> from quadsmc.model.vehicles import preset
+    >>> g = auto_gains("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3)
+    >>> sorted(g), round(g["position_gains"]["c"], 2)
+    (['attitude_gains', 'position_gains'], 2.21)
+    """
+    bw = loop_bandwidths(p, dt_c, tilt_max, bandwidth)
+    if "+" in name:
+        pos, _, att = (s.strip() for s in name.partition("+"))
+        out = {"position_gains": {}, "attitude_gains": {}}
+        if pos in AUTO_RULES and AUTO_RULES[pos][0] == "position":
+            out["position_gains"] = AUTO_RULES[pos][1](bw)
+        if att in AUTO_RULES and AUTO_RULES[att][0] == "attitude":
+            out["attitude_gains"] = AUTO_RULES[att][1](bw)
+        return out
+    rule = AUTO_RULES.get(name.strip())
+    return {"gains": rule[1](bw) if rule and rule[0] == "vehicle" else {}}

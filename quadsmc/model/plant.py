@@ -1,0 +1,628 @@
+"""The rigid quadrotor of SPEC §2: equations (1)–(6) as corrected, rotor mixing and actuators.
+
+State layout (SPEC §1), shape ``(B, 12)``::
+
+    [x, y, z, φ, θ, ψ, ẋ, ẏ, ż, φ̇, θ̇, ψ̇]
+
+Inputs ``u = [u1, u2, u3, u4]``, shape ``(B, 4)``: total thrust (N), roll and pitch force
+differences (N, acting on the arm length l) and yaw moment (N·m). Disturbances ``δ``, shape
+``(B, 6)``, are additive accelerations on ``[x, y, z, φ, θ, ψ]``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from quadsmc.model.allocation import ALLOCATION_MODES, _allocate_row, plus_matrices
+from quadsmc.model.integrators import RK4
+from quadsmc.model.vehicles import QuadParams
+
+__all__ = [
+    "STATE_NAMES",
+    "DISTURBANCE_CHANNELS",
+    "quad_rhs",
+    "rk_quad_step",
+    "pack_params",
+    "subsystem_terms",
+    "mix",
+    "unmix",
+    "rotor_spin",
+    "degrade",
+    "Actuators",
+    "ActuatorState",
+    "Plant",
+    "NativePlant",
+]
+
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi",
+               "vx", "vy", "vz", "p_phi", "p_theta", "p_psi")
+DISTURBANCE_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
+
+
+def pack_params(p: QuadParams, batch: int | None = None) -> np.ndarray:
+    """:attr:`QuadParams.packed`, checked against the batch size (1 or ``batch`` members)."""
+    P = p.packed
+    if batch is not None and P.shape[0] not in (1, batch):
+        raise ValueError(f"vehicle parameters have {P.shape[0]} members; expected 1 or batch = {batch}")
+    return P
+
+
+@njit(cache=True, nogil=True)
+def _rhs_row(out, x, u, omega_r, d, P):
+    """SPEC eq. (1)–(6), corrected (SPEC §13), for one vehicle: ``out = ẋ``."""
+    m, l, Ix, Iy, Iz, Jr, Kx, Ky, Kz, Kphi, Ktheta, Kpsi, g = (
+        P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8], P[9], P[10], P[11], P[12])
+    phi, theta, psi = x[3], x[4], x[5]
+    vx, vy, vz, dphi, dtheta, dpsi = x[6], x[7], x[8], x[9], x[10], x[11]
+    cphi, sphi = np.cos(phi), np.sin(phi)
+    cth, sth = np.cos(theta), np.sin(theta)
+    cpsi, spsi = np.cos(psi), np.sin(psi)
+    for i in range(6):
+        out[i] = x[i + 6]
+    a = u[0] / m
+    out[6] = -(Kx / m) * vx + (cphi * sth * cpsi + sphi * spsi) * a + d[0]  # (6)
+    out[7] = -(Ky / m) * vy + (cphi * sth * spsi - sphi * cpsi) * a + d[1]  # (5)
+    out[8] = -(Kz / m) * vz - g + cphi * cth * a + d[2]  # (4)
+    out[9] = (((Iy - Iz) * dtheta * dpsi - Jr * omega_r * dtheta - Kphi * dphi * abs(dphi)) / Ix
+              + (l / Ix) * u[1] + d[3])  # (1)
+    out[10] = (((Iz - Ix) * dphi * dpsi + Jr * omega_r * dphi - Ktheta * dtheta * abs(dtheta)) / Iy
+               + (l / Iy) * u[2] + d[4])  # (2)
+    out[11] = (((Ix - Iy) * dphi * dtheta - Kpsi * dpsi * abs(dpsi)) / Iz
+               + u[3] / Iz + d[5])  # (3)
+
+
+@njit(cache=True, nogil=True)
+def _rhs_batch(x, u, omega_r, d, P):
+    B = x.shape[0]
+    out = np.empty_like(x)
+    for b in range(B):
+        _rhs_row(out[b], x[b], u[b], omega_r[b], d[b if d.shape[0] > 1 else 0],
+                 P[b if P.shape[0] > 1 else 0])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _rk_batch(x, u, omega_r, d_stages, P, h, A, bw, c):
+    """One explicit Runge–Kutta step of the quadrotor for every member (fused fast path)."""
+    B, n = x.shape
+    s = bw.shape[0]
+    out = np.empty_like(x)
+    k = np.empty((s, n))
+    yi = np.empty(n)
+    for b in range(B):
+        Pb = P[b if P.shape[0] > 1 else 0]
+        for i in range(s):
+            for q in range(n):
+                acc = x[b, q]
+                for j in range(i):
+                    acc += h * A[i, j] * k[j, q]
+                yi[q] = acc
+            di = d_stages[i]
+            _rhs_row(k[i], yi, u[b], omega_r[b], di[b if di.shape[0] > 1 else 0], Pb)
+        for q in range(n):
+            acc = x[b, q]
+            for i in range(s):
+                acc += h * bw[i] * k[i, q]
+            out[b, q] = acc
+    return out
+
+
+def quad_rhs(t, x, u, omega_r, delta, p):
+    """Time derivative of the state, SPEC eq. (1)–(6) with the corrections of SPEC §13.
+
+    Parameters
+    ----------
+    t : float
+        Time, s (the model is time-invariant; kept for the integrator's signature).
+    x : ndarray, shape (B, 12)
+        State.
+    u : ndarray, shape (B, 4)
+        Applied inputs ``[u1, u2, u3, u4]`` (N, N, N, N·m).
+    omega_r : ndarray, shape (B,)
+        Net rotor spin Ω_r = ω1 + ω3 − ω2 − ω4, rad/s.
+    delta : ndarray, shape (B, 6) or (1, 6)
+        Additive accelerations on ``[x, y, z, φ, θ, ψ]`` (m/s², rad/s²).
+    p : QuadParams or ndarray
+        True vehicle parameters (floats or ``(B,)`` arrays), or :func:`pack_params` of them.
+
+    Returns
+    -------
+    ndarray, shape (B, 12)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quadsmc.model.vehicles import preset
+    >>> p = preset("labbadi")
+    >>> x = np.zeros((1, 12)); u = np.array([[p.m * p.g, 0, 0, 0]])
+    >>> float(np.abs(quad_rhs(0.0, x, u, np.zeros(1), np.zeros((1, 6)), p)).max())
+    0.0
+    """
+    P = p if isinstance(p, np.ndarray) else p.packed
+    return _rhs_batch(_c(x), _c(u), _c(omega_r), _c(delta), P)
+
+
+def rk_quad_step(x, u, omega_r, d_stages, P, h, tableau):
+    """Advance the quadrotor by one step of ``tableau`` holding ``u`` (SPEC §12), all members.
+
+    The fused fast path of :func:`quadsmc.model.integrators.rk_step` applied to :func:`quad_rhs`
+    (the tests check that both agree).
+
+    Parameters
+    ----------
+    x : ndarray, shape (B, 12)
+    u : ndarray, shape (B, 4)
+    omega_r : ndarray, shape (B,)
+    d_stages : ndarray, shape (s, B or 1, 6)
+        Disturbances at the stage times ``t + c_i h``.
+    P : ndarray, shape (B or 1, 13)
+        :func:`pack_params` of the true parameters.
+    h : float
+    tableau : Tableau
+    """
+    A, bw, c = tableau.arrays()
+    return _rk_batch(_c(x), _c(u), _c(omega_r), _c(d_stages), P, float(h), A, bw, c)
+
+
+def _c(a):
+    """``a`` as a C-contiguous float array (no copy when it already is one)."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def subsystem_terms(x, p: QuadParams, omega_r=None):
+    """Drift and input gains of the subsystems (SPEC §3, (7) and (8)) from :func:`quad_rhs`.
+
+    Evaluating the model once with zero input and zero disturbance gives the drift, so the
+    equations are written only in :func:`quad_rhs`.
+
+    Parameters
+    ----------
+    x : ndarray, shape (B, 12)
+    p : QuadParams
+        Parameters to evaluate with (the controllers pass their nominal ones).
+    omega_r : ndarray, shape (B,), optional
+        Net rotor spin for the gyroscopic terms, rad/s (default 0).
+
+    Returns
+    -------
+    F : ndarray, shape (B, 4)
+        Drift of the fully-actuated channels ``[z, φ, θ, ψ]`` (gravity included).
+    g : ndarray, shape (B, 4)
+        Input gains ``[cos φ cos θ / m, l/I_x, l/I_y, 1/I_z]``.
+    f2 : ndarray, shape (B, 2)
+        Drift of ``[x, y]``: ``−[K_x ẋ, K_y ẏ]/m``.
+    """
+    batch = x.shape[0]
+    if omega_r is None:
+        omega_r = np.zeros(batch)
+    d = quad_rhs(0.0, x, np.zeros((batch, 4)), omega_r, np.zeros((1, 6)), p)
+    g = np.empty((batch, 4))
+    g[:, 0] = np.cos(x[:, 3]) * np.cos(x[:, 4]) / p.m
+    g[:, 1] = p.l / p.Ix
+    g[:, 2] = p.l / p.Iy
+    g[:, 3] = 1.0 / p.Iz
+    return d[:, 8:12], g, d[:, 6:8]
+
+
+@njit(cache=True, nogil=True)
+def _mix_row(out, w2, Kp, Cd):
+    """``u = M ω²`` for one vehicle (SPEC §2 plus configuration)."""
+    out[0] = Kp * (w2[0] + w2[1] + w2[2] + w2[3])
+    out[1] = Kp * (w2[1] - w2[3])
+    out[2] = Kp * (w2[2] - w2[0])
+    out[3] = Cd * (w2[1] + w2[3] - w2[0] - w2[2])
+
+
+@njit(cache=True, nogil=True)
+def _unmix_row(out, u, Kp, Cd):
+    """``ω² = M⁻¹ u`` for one vehicle, unclipped."""
+    a = u[0] / (4.0 * Kp)
+    b2 = u[1] / (2.0 * Kp)
+    b3 = u[2] / (2.0 * Kp)
+    d = u[3] / (4.0 * Cd)
+    out[0] = a - b3 - d
+    out[1] = a + b2 + d
+    out[2] = a + b3 - d
+    out[3] = a - b2 + d
+
+
+@njit(cache=True, nogil=True)
+def _rows(kernel_mix, v, KC):
+    out = np.empty_like(v)
+    for b in range(v.shape[0]):
+        k = KC[b if KC.shape[0] > 1 else 0]
+        if kernel_mix:
+            _mix_row(out[b], v[b], k[0], k[1])
+        else:
+            _unmix_row(out[b], v[b], k[0], k[1])
+    return out
+
+
+def _rotor_coeffs(p: QuadParams) -> np.ndarray:
+    return np.ascontiguousarray(np.stack(np.broadcast_arrays(
+        np.asarray(p.Kp, float), np.asarray(p.Cd, float)), axis=-1).reshape(-1, 2))
+
+
+def mix(w2, p: QuadParams):
+    """Inputs from squared rotor speeds, SPEC §2 plus configuration: ``u = M ω²``.
+
+    Rotor 1 front (+x), 2 left (+y), 3 rear (−x), 4 right (−y); 1 and 3 spin counter-clockwise.
+
+    Parameters
+    ----------
+    w2 : ndarray, shape (B, 4)
+        Squared rotor speeds, rad²/s².
+    p : QuadParams
+
+    Returns
+    -------
+    ndarray, shape (B, 4)
+    """
+    return _rows(True, np.ascontiguousarray(w2, dtype=float), _rotor_coeffs(p))
+
+
+def unmix(u, p: QuadParams):
+    """Squared rotor speeds that produce ``u``: ``ω² = M⁻¹ u`` (SPEC §2), unclipped.
+
+    Negative entries mean the command is physically infeasible.
+    """
+    return _rows(False, np.ascontiguousarray(u, dtype=float), _rotor_coeffs(p))
+
+
+@njit(cache=True, nogil=True)
+def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infeasible, saturated,
+             u_alloc, rotor_sat):
+    """Actuator modes of SPEC §2 / §14.1 for every member; ``lim`` rows are (ω_min², ω_max², decay).
+
+    ``rotors``: the allocation of :mod:`quadsmc.model.allocation` (``u_alloc``, per-rotor
+    ``rotor_sat``), then the motor lag on ω; ``ideal`` is SPEC §2's exact application.
+    """
+    w2 = np.empty(4)
+    for b in range(u_cmd.shape[0]):
+        k = KC[b if KC.shape[0] > 1 else 0]
+        _unmix_row(w2, u_cmd[b], k[0], k[1])
+        big = max(abs(w2[0]), abs(w2[1]), abs(w2[2]), abs(w2[3]))
+        # Relative tolerance: a hover command evaluates to tiny negative ω² by rounding only.
+        infeasible[b] = min(w2[0], w2[1], w2[2], w2[3]) < -1e-9 * big
+        saturated[b] = False
+        if ideal:
+            for i in range(4):
+                omega[b, i] = np.sqrt(max(w2[i], 0.0))
+                rotor_sat[b, i] = False
+            u_out[b] = u_cmd[b]
+            u_alloc[b] = u_cmd[b]
+        else:
+            lm = lim[b if lim.shape[0] > 1 else 0]
+            _allocate_row(u_cmd[b], G[b if G.shape[0] > 1 else 0], M[b if M.shape[0] > 1 else 0],
+                          lm[0], lm[1], priority, w2, u_alloc[b], rotor_sat[b])
+            for i in range(4):
+                saturated[b] = saturated[b] or rotor_sat[b, i]
+                wc = np.sqrt(w2[i])
+                omega[b, i] = wc + (omega[b, i] - wc) * lm[2]
+                w2[i] = omega[b, i] * omega[b, i]
+            _mix_row(u_out[b], w2, k[0], k[1])
+        omega_r[b] = omega[b, 0] + omega[b, 2] - omega[b, 1] - omega[b, 3]
+
+
+def degrade(u, efficiency, KC):
+    """Applied inputs with rotor j's K_p and C_d scaled by ``efficiency[j]`` (SPEC §14.6).
+
+    ``u = M diag(1 − η) M⁻¹ u_healthy``, M the mixing of SPEC §2 (:func:`quadsmc.model.plant.mix`);
+    exact for any ``u`` since M is invertible.
+
+    Parameters
+    ----------
+    u : ndarray, shape (B, 4)
+        What healthy rotors would apply.
+    efficiency : ndarray, shape (4,)
+        ``1 − η_j``.
+    KC : ndarray, shape (B|1, 2)
+        ``[K_p, C_d]`` per member.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u = np.array([[4.0, 0.0, 0.0, 0.0]])
+    >>> degrade(u, np.array([0.5, 1, 1, 1]), np.array([[1.0, 0.1]])).round(3).tolist()
+    [[3.5, 0.0, 0.5, 0.05]]
+    """
+    w2 = _rows(False, np.ascontiguousarray(u, dtype=float), KC)
+    return _rows(True, np.ascontiguousarray(w2 * efficiency), KC)
+
+
+def rotor_spin(w):
+    """Net rotor spin along +z, Ω_r = ω1 + ω3 − ω2 − ω4 (SPEC §2), shape ``(B,)``."""
+    return w[:, 0] + w[:, 2] - w[:, 1] - w[:, 3]
+
+
+@dataclass
+class ActuatorState:
+    """Motor speeds (rad/s), shape ``(B, 4)``; only the ``rotors`` mode with lag evolves it."""
+
+    omega: np.ndarray
+
+
+@dataclass(frozen=True)
+class Actuators:
+    """Map commanded inputs to applied inputs (SPEC §2 actuator modes, §14.1 allocation).
+
+    Parameters
+    ----------
+    mode : {"ideal", "rotors"}
+        ``ideal`` applies the command exactly (the paper's assumption) and flags steps that
+        need a negative ω²; ``rotors`` allocates the command to rotor speeds within
+        ``[ω_min, ω_max]`` (``allocation``), applies ``M ω²`` and, with ``tau_m > 0``, a
+        first-order motor lag on ω.
+    omega_min, omega_max : float, optional
+        Rotor speed limits, rad/s (default: the vehicle's).
+    tau_m : float, optional
+        Motor time constant, s (default: the vehicle's). The lag is integrated exactly over
+        each plant step with the command held: ω ← ω_c + (ω − ω_c) e^(−dt/τ_m); the updated ω
+        is applied during that step. The limits apply to the commanded speeds ω_c.
+    allocation : {"priority", "clip"}
+        ``rotors`` only: SPEC §14.1's priority allocation (roll/pitch, then thrust, then yaw;
+        :mod:`quadsmc.model.allocation`) or each rotor clipped on its own.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quadsmc.model.vehicles import preset
+    >>> p = preset("labbadi")
+    >>> act = Actuators("ideal")
+    >>> st = act.init(p, 1)
+    >>> u, info = act.apply(np.array([[p.m * p.g, 0, 0, 0]]), st, p, 1e-3)
+    >>> bool(info["infeasible"][0])
+    False
+    """
+
+    mode: str = "ideal"
+    omega_min: float | None = None
+    omega_max: float | None = None
+    tau_m: float | None = None
+    allocation: str = "priority"
+
+    def __post_init__(self):
+        if self.mode not in ("ideal", "rotors"):
+            raise ValueError(f"actuators.mode = {self.mode!r}: expected 'ideal' or 'rotors'")
+        if self.allocation not in ALLOCATION_MODES:
+            raise ValueError(f"actuators.allocation = {self.allocation!r}: expected one of "
+                             f"{', '.join(ALLOCATION_MODES)}")
+        for name in ("omega_min", "omega_max", "tau_m"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"actuators.{name} = {v!r}: expected a finite number >= 0")
+        if (self.omega_min is not None and self.omega_max is not None
+                and self.omega_min >= self.omega_max):
+            raise ValueError(f"actuators.omega_min = {self.omega_min!r}: expected less than "
+                             f"omega_max = {self.omega_max!r}")
+
+    def limits(self, p: QuadParams):
+        lo = p.omega_min if self.omega_min is None else self.omega_min
+        hi = p.omega_max if self.omega_max is None else self.omega_max
+        tau = p.tau_m if self.tau_m is None else self.tau_m
+        if np.any(np.asarray(lo) >= np.asarray(hi)):
+            raise ValueError(f"actuators.omega_min = {lo!r}: expected less than omega_max = {hi!r}")
+        return lo, hi, tau
+
+    def init(self, p: QuadParams, batch: int) -> ActuatorState:
+        """Motors start at the hover speed (zero when the vehicle has no rotor data)."""
+        w0 = p.hover_omega() if p.has_rotors else 0.0
+        return ActuatorState(omega=np.broadcast_to(np.asarray(w0, float)[..., None], (batch, 4)).copy())
+
+    def apply(self, u_cmd, state: ActuatorState, p: QuadParams, dt: float):
+        """Applied inputs for one plant step.
+
+        Returns
+        -------
+        u : ndarray, shape (B, 4)
+            Applied inputs.
+        info : dict
+            ``omega_r`` (B,), ``infeasible`` (B,) bool (a negative ω² was needed),
+            ``saturated`` (B,) bool (``rotors``: a rotor limit was active), ``rotor_saturated``
+            (B, 4) bool per rotor, ``u_alloc`` (B, 4) the allocated (limit-respecting)
+            command before the motor lag, ``omega`` (B, 4) the rotor speeds applied, rad/s.
+        """
+        batch = u_cmd.shape[0]
+        if not p.has_rotors:
+            if self.mode == "rotors":
+                raise ValueError(
+                    f"actuators.mode = 'rotors': vehicle {p.name!r} has no rotor data (Kp, Cd); "
+                    "expected mode 'ideal'")
+            false = np.zeros(batch, bool)
+            return u_cmd, {"omega_r": np.zeros(batch), "infeasible": false, "saturated": false,
+                           "rotor_saturated": np.zeros((batch, 4), bool), "u_alloc": u_cmd,
+                           "omega": state.omega}
+        KC, G, M, lim = self._coefficients(p, dt)
+        u_out = np.empty((batch, 4))
+        u_alloc = np.empty((batch, 4))
+        omega_r = np.empty(batch)
+        infeasible = np.empty(batch, bool)
+        saturated = np.empty(batch, bool)
+        rotor_sat = np.empty((batch, 4), bool)
+        _actuate(np.ascontiguousarray(u_cmd, dtype=float), KC, G, M, lim, self.mode == "ideal",
+                 self.allocation == "priority", state.omega, u_out, omega_r, infeasible,
+                 saturated, u_alloc, rotor_sat)
+        return u_out, {"omega_r": omega_r, "infeasible": infeasible, "saturated": saturated,
+                       "rotor_saturated": rotor_sat, "u_alloc": u_alloc, "omega": state.omega}
+
+    def _coefficients(self, p: QuadParams, dt: float):
+        """Rotor coefficients (B|1, 2), allocation matrices G, M (B|1, 4, 4) and limits
+        (B|1, 3), computed once per (params, dt)."""
+        key = (id(p), dt)
+        cache = self.__dict__.get("_cache")
+        if cache is None or cache[0] != key:
+            lo, hi, tau = self.limits(p)
+            tau = np.asarray(tau, float)
+            decay = np.where(tau > 0, np.exp(-dt / np.maximum(tau, 1e-300)), 0.0)
+            lim = np.stack(np.broadcast_arrays(np.asarray(lo, float) ** 2,
+                                               np.asarray(hi, float) ** 2, decay), axis=-1)
+            KC = _rotor_coeffs(p)
+            G, M = plus_matrices(KC[:, 0], KC[:, 1])
+            cache = (key, KC, G, M, np.ascontiguousarray(lim.reshape(-1, 3)), p)
+            object.__setattr__(self, "_cache", cache)  # frozen dataclass: a private memo only
+        return cache[1], cache[2], cache[3], cache[4]
+
+
+class Plant(ABC):
+    """What the simulation loop integrates between control steps (SPEC §12).
+
+    :func:`quadsmc.simulation.loop` owns the loop (measurement, control, divergence, logging) and
+    asks a plant for one step of ``dt`` at a time. :class:`NativePlant` is the SPEC §2
+    model; :class:`quadsmc.plants.rotorpy.RotorPyPlant` flies RotorPy's vehicle instead.
+    """
+
+    name = "plant"
+
+    def __init__(self):
+        #: Extra per-step signals to log, refreshed by :meth:`step` (name → ``(B, …)``).
+        self.signals: dict[str, np.ndarray] = {}
+        #: The last step's allocated command ``(B, 4)``: what the rotor limits let through,
+        #: before any motor lag (SPEC §14.1); the loop hands it to the controller's
+        #: anti-windup (SPEC §14.2). ``None``: the command passed unchanged.
+        self.u_allocated: np.ndarray | None = None
+
+    @abstractmethod
+    def start(self, x0: np.ndarray) -> None:
+        """Reset to the initial states ``x0`` of shape ``(B, 12)``."""
+
+    @abstractmethod
+    def step(self, t: float, i: int, x: np.ndarray, u_cmd: np.ndarray, active: np.ndarray):
+        """Advance from ``t`` (plant step ``i``) by one step, holding ``u_cmd``.
+
+        Parameters
+        ----------
+        t : float
+            Time at the start of the step, s.
+        i : int
+            Index of the plant step (``t = i · dt``).
+        x : ndarray, shape (B, 12)
+            States at ``t`` (SPEC §1 layout).
+        u_cmd : ndarray, shape (B, 4)
+            Commanded inputs.
+        active : ndarray of bool, shape (B,)
+            Members still flying (the loop freezes the others; a plant may skip them).
+
+        Returns
+        -------
+        x_new : ndarray, shape (B, 12)
+        u_applied : ndarray, shape (B, 4)
+            What the vehicle actually received, in the same units as ``u_cmd``.
+        infeasible, saturated : ndarray of bool, shape (B,)
+            The command needed a negative rotor thrust / hit a rotor limit.
+        """
+
+    def metadata(self) -> dict:
+        """What to record about the plant in the results."""
+        return {"name": self.name}
+
+    def truth_inputs(self):
+        """What the estimator truth (SPEC §14.3) needs from the last :meth:`step`, or ``None``.
+
+        ``(P, omega_r, delta)``: packed true parameters (B or 1, 13), Ω_r of the applied rotor
+        speeds (B,) and the disturbance at the step's start (B or 1, 6), for
+        :func:`quadsmc.model.truth.estimator_truth`. ``None`` (the default) means this plant is not
+        the SPEC §2 model, and the truth is logged as NaN.
+        """
+        return None
+
+
+class NativePlant(Plant):
+    """The SPEC §2 model: actuators, then one Runge–Kutta step with stage-time disturbances.
+
+    Parameters
+    ----------
+    params : QuadParams
+        True parameters (floats or ``(B,)`` arrays).
+    actuators : Actuators
+    disturbance : object with ``evaluate(times, batch) -> (T, B or 1, 6)``
+        E.g. :class:`quadsmc.scenario.disturbances.Disturbance`.
+    dt : float
+        Plant step, s.
+    tableau : Tableau
+        Integration method (RK4 by default, SPEC §12).
+    block : int
+        Plant steps whose stage-time disturbances are evaluated in one vectorized call.
+    faults : Faults, optional
+        Payload, motor loss and external wrench of SPEC §14.6 (:mod:`quadsmc.model.faults`).
+
+    Examples
+    --------
+    >>> from quadsmc.model.vehicles import preset
+    >>> from quadsmc.scenario.disturbances import Disturbance
+    >>> p = preset("labbadi")
+    >>> plant = NativePlant(p, Actuators(), Disturbance(), 1e-3)
+    >>> x = np.zeros((1, 12)); plant.start(x)
+    >>> x1, u, inf, sat = plant.step(0.0, 0, x, np.array([[p.m * p.g, 0, 0, 0]]), np.ones(1, bool))
+    >>> float(np.abs(x1).max())
+    0.0
+    """
+
+    name = "quadsmc"
+
+    def __init__(self, params: QuadParams, actuators: Actuators, disturbance, dt: float,
+                 tableau=RK4, block: int = 512, faults=None):
+        super().__init__()
+        self.params, self.actuators, self.disturbance = params, actuators, disturbance
+        self.faults = faults if faults is not None and faults.active else None
+        self.dt, self.tableau, self.block = float(dt), tableau, int(block)
+        self._nodes = np.unique(tableau.c)
+        self._stage = [int(np.searchsorted(self._nodes, c)) for c in tableau.c]
+
+    def start(self, x0):
+        self.batch = x0.shape[0]
+        self._P = pack_params(self.params, self.batch)
+        self._act = self.actuators.init(self.params, self.batch)
+        self._d, self._d0 = None, 0
+
+    def _disturbances(self, i):
+        """Stage-time disturbances of plant step ``i``, ``(s, B or 1, 6)``."""
+        if self._d is None or not self._d0 <= i < self._d0 + self._d.shape[0]:
+            steps = np.arange(i, i + self.block)
+            times = ((steps[:, None] + self._nodes[None, :]) * self.dt).ravel()
+            d = self.disturbance.evaluate(times, self.batch)
+            d = d.reshape(self.block, self._nodes.size, -1, 6)
+            self._d, self._d0 = np.ascontiguousarray(d[:, self._stage]), i
+        return self._d[i - self._d0]
+
+    def step(self, t, i, x, u_cmd, active):
+        u_app, info = self.actuators.apply(u_cmd, self._act, self.params, self.dt)
+        self.u_allocated = info["u_alloc"]
+        if self.actuators.mode == "rotors":
+            self.signals = {"rotor_speed": info["omega"].copy(), "u_alloc": info["u_alloc"],
+                            "rotor_saturated": info["rotor_saturated"]}
+        d, P = self._disturbances(i), self._P
+        f = self.faults
+        if f is not None:  # SPEC §14.6, held over the step from its start
+            P = f.with_mass(P, t)
+            eff = f.efficiency(t)
+            if eff is not None:
+                u_app = degrade(u_app, eff, _rotor_coeffs(self.params))
+            if f.has_wrench:
+                d = d + f.accelerations(P, t)[None]
+        x_new = rk_quad_step(x, u_app, info["omega_r"], d, P, self.dt, self.tableau)
+        self._last = (P, info["omega_r"], d)
+        return x_new, u_app, info["infeasible"], info["saturated"]
+
+    def truth_inputs(self):
+        P, omega_r, d = self._last
+        return P, omega_r, d[0]  # tableau stage 0 is the step's start (c_1 = 0)
+
+    def metadata(self) -> dict:
+        out = {"name": self.name, "actuators": self.actuators.mode, "method": self.tableau.name}
+        if self.faults is not None:
+            out["faults"] = _fault_record(self.faults)
+        if self.actuators.mode == "rotors":
+            out["allocation"] = self.actuators.allocation
+        return out
+
+
+def _fault_record(f) -> dict:
+    """The faults of a plant, for its metadata."""
+    return {"payload": f.payload, "payload_t": f.payload_t, "motor_loss": list(f.motor_loss),
+            "motor_loss_t": f.motor_loss_t, "force": f.force.tolist(), "torque": f.torque.tolist()}

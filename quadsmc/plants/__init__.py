@@ -1,0 +1,1 @@
+"""Plants other than our own model that the same loop flies (RotorPy)."""

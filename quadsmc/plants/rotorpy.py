@@ -1,0 +1,557 @@
+"""Fly quadsmc controllers on RotorPy (spencerfolk/rotorpy), an independent simulator.
+
+RotorPy integrates a quaternion rigid body with true body-rate dynamics, first-order motor
+lag and speed limits, rotor drag, induced inflow, parasitic drag and wind. This module joins
+it to quadsmc in three pieces (see ``docs/rotorpy.md``):
+
+- **Conversions.** RotorPy's state (world position and velocity, scalar-last body-to-world
+  quaternion ``q``, body rates ``w``) to our 12-state (ZYX Euler angles and Euler-angle rates,
+  SPEC §1) and back; our ``u = [u1, u2, u3, u4]`` to RotorPy's collective thrust and body
+  moments (``cmd_ctbm``): ``thrust = u1``, ``moment = [l·u2, l·u3, u4]``. Both simulators are
+  z-up with body x forward, so no sign changes are needed (``tests/test_rotorpy.py`` checks it).
+- **Adapters.** :class:`RotorPyController` makes any quadsmc :class:`VehicleController` a
+  RotorPy controller (``update(t, state, flat_output)``), reading its references from
+  RotorPy's flat outputs; :class:`ScenarioTrajectory` is a RotorPy trajectory that returns a
+  scenario's sampled references as flat outputs. Together they run in RotorPy's own
+  ``simulate()``.
+- **A quadsmc run on RotorPy's plant.** :func:`simulate_rotorpy` mirrors
+  :func:`quadsmc.simulation.loop`: the scenario's references, initial state, grid, sensor noise and
+  controller, on a RotorPy vehicle with a RotorPy wind, returning a :class:`SimResult`.
+
+The controller's nominal parameters come from the RotorPy vehicle
+(:func:`quad_params_from_rotorpy`). The scenario's additive disturbances δ are *not* applied:
+on RotorPy the disturbance is its wind (:func:`make_wind`).
+
+RotorPy is imported inside functions only, so this module imports without the extra.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+
+import numpy as np
+
+from quadsmc.model.allocation import allocate
+from quadsmc.controllers.base import Track, VehicleController, wrap_angle
+from quadsmc.model.plant import Plant
+from quadsmc.simulation.results import SimResult
+from quadsmc.scenario.files import Scenario, scenario_from_dict
+from quadsmc.model.vehicles import QuadParams
+from quadsmc.scenario.wind import _require_rotorpy, make_wind
+
+__all__ = ["RotorPyPlant", "ROTORPY_VEHICLES", "rotorpy_vehicle", "quad_params_from_rotorpy", "rotorpy_scenario", "euler_from_quat", "quat_from_euler", "body_rates_from_euler_rates", "euler_rates_from_body_rates", "state_from_rotorpy", "rotorpy_state", "ctbm_from_u", "u_from_ctbm", "allocation_matrix", "rotorpy_allocation_matrices", "RotorPyController", "ScenarioTrajectory", "simulate_rotorpy"]
+
+#: RotorPy vehicles by name (``rotorpy.vehicles.<name>_params``).
+ROTORPY_VEHICLES = ("hummingbird", "crazyflie")
+
+
+def rotorpy_vehicle(name: str) -> dict:
+    """A copy of RotorPy's parameter dict ``quad_params`` of vehicle ``name``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not one of :data:`ROTORPY_VEHICLES`.
+    """
+    if name not in ROTORPY_VEHICLES:
+        raise ValueError(f"vehicle = {name!r}: expected one of {', '.join(ROTORPY_VEHICLES)}")
+    _require_rotorpy()
+    return copy.deepcopy(importlib.import_module(f"rotorpy.vehicles.{name}_params").quad_params)
+
+
+def _hover_speed(qp: dict) -> float:
+    return float(np.sqrt(qp["mass"] * 9.81 / (qp["num_rotors"] * qp["k_eta"])))
+
+
+def quad_params_from_rotorpy(qp: dict, name: str = "rotorpy") -> QuadParams:
+    """The :class:`QuadParams` a quadsmc controller knows for a RotorPy vehicle.
+
+    Mapping: ``m = mass``, ``I_x, I_y, I_z = Ixx, Iyy, Izz`` (products of inertia dropped),
+    ``l`` = mean rotor distance from the centre, ``K_p = k_eta``, ``C_d = k_m``, ``J_r = 0``
+    (RotorPy has no rotor gyroscopic term). RotorPy's rotor drag ``H = −ω k_d v`` per rotor is
+    linear in airspeed; linearized at hover (``ω_h = sqrt(m g / (n k_eta))``, n rotors) it is
+    our translational drag ``K_x = K_y = n k_d ω_h``, ``K_z = n k_z ω_h`` (induced inflow).
+    The quadratic parasitic drag ``c_D`` has no counterpart and is left to the controller's
+    robustness, as are the rotational drags (``K_φ = K_θ = K_ψ = 0``). Rotor limits and the
+    motor time constant are copied.
+
+    Examples
+    --------
+    >>> qp = {"mass": 0.5, "Ixx": 3.65e-3, "Iyy": 3.68e-3, "Izz": 7.03e-3, "num_rotors": 4,
+    ...       "rotor_pos": {"r1": np.array([0.12, 0.12, 0.0])}, "k_eta": 5.57e-6,
+    ...       "k_m": 1.36e-7, "k_d": 1.19e-4, "k_z": 2.32e-4, "rotor_speed_min": 0,
+    ...       "rotor_speed_max": 1500, "tau_m": 0.005}
+    >>> p = quad_params_from_rotorpy(qp, "hummingbird")
+    >>> round(p.l, 4), round(float(p.hover_omega()), 1)
+    (0.1697, 469.2)
+    """
+    n = qp["num_rotors"]
+    w_h = _hover_speed(qp)
+    arm = float(np.mean([np.linalg.norm(r) for r in qp["rotor_pos"].values()]))
+    kxy = n * qp.get("k_d", 0.0) * w_h
+    return QuadParams(
+        m=qp["mass"], l=arm, Ix=qp["Ixx"], Iy=qp["Iyy"], Iz=qp["Izz"], Jr=0.0,
+        Kp=qp["k_eta"], Cd=qp["k_m"], Kx=kxy, Ky=kxy, Kz=n * qp.get("k_z", 0.0) * w_h,
+        g=9.81, omega_min=float(qp["rotor_speed_min"]), omega_max=float(qp["rotor_speed_max"]),
+        tau_m=qp["tau_m"], name=f"rotorpy-{name}",
+        source=f"rotorpy.vehicles.{name}_params, mapped by quadsmc.plants.rotorpy")
+
+
+def _scaled_vehicle(qp: dict, true: QuadParams, nominal: QuadParams, member: int) -> dict:
+    """RotorPy parameters of batch member ``member`` of the true plant (scenario uncertainty)."""
+    def ratio(field):
+        t = np.asarray(getattr(true, field), float)
+        t = t[member] if t.ndim else float(t)
+        n = float(getattr(nominal, field))
+        return t / n if n else 1.0
+
+    out = copy.deepcopy(qp)
+    out["mass"] *= ratio("m")
+    for k, f in (("Ixx", "Ix"), ("Iyy", "Iy"), ("Izz", "Iz"), ("k_d", "Kx"), ("k_z", "Kz"),
+                 ("c_Dx", "Kx"), ("c_Dy", "Ky"), ("c_Dz", "Kz")):
+        if k in out:
+            out[k] *= ratio(f)
+    return out
+
+
+def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenario:
+    """``scenario`` as flown on RotorPy: its vehicle replaced by the RotorPy ``vehicle``
+    (:func:`quad_params_from_rotorpy`) and its additive disturbances removed (RotorPy's wind
+    takes their place); its actuators become ``rotors`` with the vehicle's limits (so
+    anti-windup and ``auto`` gains default on). Everything else, uncertainty included, is kept.
+
+    Build controllers for RotorPy from this scenario, so that they know RotorPy's vehicle.
+    """
+    p = quad_params_from_rotorpy(rotorpy_vehicle(vehicle), vehicle)
+    data = scenario.to_dict()
+    data["include"] = []
+    data["vehicle"] = {"preset": None, **{k: float(getattr(p, k)) for k in (
+        "m", "l", "Ix", "Iy", "Iz", "Jr", "Kp", "Cd", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi",
+        "omega_min", "omega_max", "tau_m")}}
+    data["disturbance"] = {"reading": "none: RotorPy wind replaces the additive disturbances"}
+    # RotorPy flies real rotors (its own limits and lag): controllers are built for them.
+    data["actuators"] = {**data["actuators"], "mode": "rotors", "omega_min": None,
+                         "omega_max": None, "tau_m": None}
+    return scenario_from_dict(data, source=f"{scenario.name} on rotorpy-{vehicle}")
+
+
+# -- conversions ------------------------------------------------------------------------------
+def euler_from_quat(q) -> np.ndarray:
+    """ZYX Euler angles ``[φ, θ, ψ]`` (SPEC §1) of scalar-last body-to-world quaternions.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        ``[i, j, k, w]`` (RotorPy's and SciPy's order).
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Roll, pitch in [−π/2, π/2], yaw in (−π, π], rad.
+
+    Examples
+    --------
+    >>> e = euler_from_quat(quat_from_euler([0.1, -0.2, 0.3]))
+    >>> np.round(e, 12).tolist()
+    [0.1, -0.2, 0.3]
+    """
+    q = np.asarray(q, float)
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial is slow to import
+
+    zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
+    return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
+
+
+def quat_from_euler(euler) -> np.ndarray:
+    """Scalar-last quaternions of ``R = Rz(ψ) Ry(θ) Rx(φ)`` from ``[φ, θ, ψ]``, shape (..., 4)."""
+    e = np.asarray(euler, float)
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_euler("ZYX", e.reshape(-1, 3)[:, ::-1]).as_quat()
+    return q.reshape(e.shape[:-1] + (4,))
+
+
+def body_rates_from_euler_rates(euler, deuler) -> np.ndarray:
+    """Body rates ``ω = [p, q, r]`` from ZYX Euler angles and their rates, shape (..., 3).
+
+    ``p = φ̇ − sin θ ψ̇``, ``q = cos φ θ̇ + sin φ cos θ ψ̇``, ``r = −sin φ θ̇ + cos φ cos θ ψ̇``.
+    """
+    e, d = np.asarray(euler, float), np.asarray(deuler, float)
+    sf, cf, st, ct = np.sin(e[..., 0]), np.cos(e[..., 0]), np.sin(e[..., 1]), np.cos(e[..., 1])
+    return np.stack([d[..., 0] - st * d[..., 2],
+                     cf * d[..., 1] + sf * ct * d[..., 2],
+                     -sf * d[..., 1] + cf * ct * d[..., 2]], axis=-1)
+
+
+def euler_rates_from_body_rates(euler, w) -> np.ndarray:
+    """ZYX Euler-angle rates ``[φ̇, θ̇, ψ̇]`` from body rates (the inverse kinematics), (..., 3).
+
+    Singular at ``|θ| = π/2`` (SPEC §11 counts that as diverged).
+
+    Examples
+    --------
+    >>> e, de = np.array([0.3, -0.4, 1.0]), np.array([0.5, 0.2, -0.7])
+    >>> bool(np.allclose(euler_rates_from_body_rates(e, body_rates_from_euler_rates(e, de)), de))
+    True
+    """
+    e, w = np.asarray(euler, float), np.asarray(w, float)
+    sf, cf, ct = np.sin(e[..., 0]), np.cos(e[..., 0]), np.cos(e[..., 1])
+    a = sf * w[..., 1] + cf * w[..., 2]
+    return np.stack([w[..., 0] + np.tan(e[..., 1]) * a,
+                     cf * w[..., 1] - sf * w[..., 2],
+                     a / ct], axis=-1)
+
+
+def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray:
+    """Our 12-state ``[x, y, z, φ, θ, ψ, ẋ, ẏ, ż, φ̇, θ̇, ψ̇]`` from a RotorPy state dict.
+
+    ``psi_prev`` (the previous yaw) unwraps ψ so that it stays continuous, as on our plant.
+    """
+    e = euler_from_quat(state["q"])
+    if psi_prev is not None:
+        e[2] = psi_prev + wrap_angle(e[2] - psi_prev)
+    return np.concatenate([state["x"], e, state["v"], euler_rates_from_body_rates(e, state["w"])])
+
+
+def rotorpy_state(x, rotor_speeds, wind=(0.0, 0.0, 0.0)) -> dict:
+    """A RotorPy state dict from our 12-state ``x`` and the rotor speeds (rad/s)."""
+    x = np.asarray(x, float)
+    return {"x": x[0:3].copy(), "v": x[6:9].copy(), "q": quat_from_euler(x[3:6]),
+            "w": body_rates_from_euler_rates(x[3:6], x[9:12]),
+            "wind": np.asarray(wind, float).copy(),
+            "rotor_speeds": np.asarray(rotor_speeds, float).copy()}
+
+
+def ctbm_from_u(u, l):
+    """RotorPy's ``cmd_ctbm`` from our inputs: ``thrust = u1`` (N), ``moment = [l u2, l u3, u4]``
+    (N·m, body axes), ``u`` of shape (..., 4). Returns ``(thrust (...), moment (..., 3))``."""
+    u = np.asarray(u, float)
+    return u[..., 0], np.stack([l * u[..., 1], l * u[..., 2], u[..., 3]], axis=-1)
+
+
+def u_from_ctbm(thrust, moment, l) -> np.ndarray:
+    """Our inputs ``[u1, u2, u3, u4]`` from a collective thrust and body moments, (..., 4)."""
+    m = np.asarray(moment, float)
+    return np.stack([np.asarray(thrust, float) * np.ones(m.shape[:-1]),
+                     m[..., 0] / l, m[..., 1] / l, m[..., 2]], axis=-1)
+
+
+def allocation_matrix(qp: dict) -> np.ndarray:
+    """RotorPy's rotor-force to thrust-and-moment map ``f_to_TM`` (4 × n), as its
+    ``Multirotor`` builds it: rows thrust, ``(r_i × e_z)`` x and y, ``(k_m/k_eta)·dir_i``."""
+    arms = np.stack([np.cross(r, [0.0, 0.0, 1.0])[:2] for r in qp["rotor_pos"].values()], 1)
+    return np.vstack([np.ones(qp["num_rotors"]), arms,
+                      qp["k_m"] / qp["k_eta"] * np.asarray(qp["rotor_directions"], float)])
+
+
+# -- adapters ---------------------------------------------------------------------------------
+def track_from_flat(flat: dict) -> Track:
+    """Our reference ``[x, y, z, ψ]`` with two derivatives, each ``(1, 4)``, from RotorPy flat outputs."""
+    def row(pos, yaw):
+        return np.append(np.asarray(pos, float), float(yaw))[None]
+
+    return Track(row(flat["x"], flat["yaw"]), row(flat["x_dot"], flat["yaw_dot"]),
+                 row(flat["x_ddot"], flat.get("yaw_ddot", 0.0)))
+
+
+class ScenarioTrajectory:
+    """A RotorPy trajectory (``update(t) -> flat outputs``) that replays sampled references.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N+1,)
+        The grid the references were sampled on, s.
+    ref : Track
+        ``[x, y, z, ψ]`` and two derivatives, arrays ``(N+1, 4)`` (``Reference.sample``).
+
+    Between grid points the values are interpolated linearly; jerk and snap are zero.
+    """
+
+    def __init__(self, t, ref: Track):
+        self.t, self.ref = np.asarray(t, float), ref
+
+    def update(self, t):
+        tt = min(float(t), self.t[-1])
+        r, dr, ddr = (np.array([np.interp(tt, self.t, a[:, i]) for i in range(4)])
+                      for a in self.ref)
+        zero = np.zeros(3)
+        return {"x": r[:3], "x_dot": dr[:3], "x_ddot": ddr[:3], "x_dddot": zero,
+                "x_ddddot": zero, "yaw": r[3], "yaw_dot": dr[3], "yaw_ddot": ddr[3]}
+
+
+class RotorPyController:
+    """A quadsmc :class:`VehicleController` as a RotorPy controller, for one vehicle.
+
+    Each ``update(t, state, flat_output)`` converts RotorPy's state to our 12-state, takes the
+    reference from the flat outputs (:func:`track_from_flat`), steps the controller (which
+    advances its own state by its ``dt``, so call once per control step) and returns the
+    command as RotorPy control keys: ``cmd_thrust``, ``cmd_moment`` (for the ``cmd_ctbm``
+    abstraction) and ``cmd_motor_speeds``, ``cmd_motor_thrusts`` through the rotor-feasible
+    allocation of SPEC §14.1 on the vehicle's geometry (:func:`rotorpy_allocation_matrices`).
+
+    Parameters
+    ----------
+    controller : VehicleController
+        Built on the RotorPy vehicle's nominal parameters (:func:`rotorpy_scenario`).
+    quad_params : dict
+        The RotorPy vehicle's parameters (:func:`rotorpy_vehicle`).
+
+    Attributes
+    ----------
+    state : ControllerState
+        The controller's state; ``state.signals`` holds the last step's signals.
+    """
+
+    def __init__(self, controller: VehicleController, quad_params: dict):
+        self.controller = controller
+        self.l = float(controller.params.l)
+        self.k_eta = quad_params["k_eta"]
+        self._G, self._M = rotorpy_allocation_matrices(quad_params, self.l)
+        self._lim = (float(quad_params["rotor_speed_min"]) ** 2,
+                     float(quad_params["rotor_speed_max"]) ** 2)
+        self.state = controller.init(1)
+        self._psi = None
+
+    def update(self, t, state, flat_output):
+        x = state_from_rotorpy(state, self._psi)
+        self._psi = x[5]
+        u, self.state = self.controller.step(t, x[None], track_from_flat(flat_output), self.state)
+        w2, u_alloc, _ = allocate(u, self._G, self._M, *self._lim)
+        self.controller.applied(u, u_alloc, self.state)
+        thrust, moment = ctbm_from_u(u_alloc[0], self.l)
+        return {"cmd_thrust": float(thrust), "cmd_moment": moment,
+                "cmd_motor_thrusts": self.k_eta * w2[0], "cmd_motor_speeds": np.sqrt(w2[0])}
+
+
+# -- simulation -------------------------------------------------------------------------------
+def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | None = None, *,
+                     vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
+                     rng: np.random.Generator | None = None, progress=None,
+                     log_signals: bool | tuple = True, factors: dict | None = None,
+                     fault_seeds=None) -> SimResult:
+    """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
+
+    The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_motor_speeds``
+    abstraction, aerodynamics on, ground off, its RK45 integrator) as the plant: at each
+    control step the measured state is converted to our 12-state (plus the scenario's sensor
+    noise), the controller computes ``u``, and each of the ``control_every`` plant steps sets
+    the wind from ``wind.update(t, position)`` and advances RotorPy by ``dt`` holding the
+    command, as RotorPy's own ``simulate()`` does. Divergence follows SPEC §11 (a diverged
+    member is frozen); an exception inside RotorPy's integrator counts as non-finite.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Grid, initial state, references, uncertainty, sensors and default controller. Its
+        vehicle and disturbances are replaced (:func:`rotorpy_scenario`).
+    controller : VehicleController or str, optional
+        An instance (built on :func:`rotorpy_scenario`'s nominal parameters), a name, or
+        ``None`` for the scenario's own, built on the RotorPy vehicle.
+    vehicle : {"hummingbird", "crazyflie"}, optional
+        Default: the scenario's ``[rotorpy].vehicle`` (hummingbird).
+    wind : str or object, optional
+        A :func:`make_wind` spec, or a RotorPy wind object (``batch = 1`` only). Default: the
+        scenario's ``[rotorpy].wind`` (still air when it has none; ``"none"`` forces still air).
+    batch : int
+        Vehicles flown side by side (each its own RotorPy ``Multirotor``; they differ by the
+        scenario's uniform uncertainty draws and by Dryden gusts, each member seeded apart).
+    x0 : array_like, shape (12,) or (B, 12), optional
+    rng : numpy.random.Generator, optional
+        Uncertainty draws and sensor noise; default seeded from the scenario.
+    progress : callable, optional
+        ``progress(k, n)`` every few hundred control steps.
+    log_signals : bool or tuple of str
+    factors : dict, optional
+        True/nominal factor per uncertain parameter, ``(B,)`` arrays (a campaign's draws);
+        default the scenario's uncertainty drawn from ``rng``.
+    fault_seeds : sequence, optional
+        SeedSequence entropy per member for the ``[faults]`` draws (SPEC §14.6); default
+        ``(seed, b)`` for member b.
+
+    Returns
+    -------
+    SimResult
+        ``x`` from RotorPy's state; ``u_cmd`` the commands; ``u`` the thrust and moments of
+        the rotors' actual (lagged, limited) speeds at the end of each step, in our inputs;
+        ``infeasible`` a negative rotor force was commanded; ``saturated`` a commanded rotor
+        speed was outside the limits; signals also ``rotorpy.wind`` (B, N, 3) and
+        ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle and wind.
+
+    Examples
+    --------
+    >>> from quadsmc import load_scenario
+    >>> sc = load_scenario("hover")
+    >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
+    ...     update={"duration": 0.05, "dt": 0.01})})
+    >>> simulate_rotorpy(sc, "pid", wind="constant:1,0,0").x.shape  # doctest: +SKIP
+    (1, 6, 12)
+    """
+    from quadsmc.simulation.loop import build_controller, simulate
+
+    if batch < 1:
+        raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
+    _require_rotorpy()
+    vehicle = vehicle or scenario.rotorpy.vehicle
+    wind = scenario.rotorpy.wind if wind is None else wind
+    qp = rotorpy_vehicle(vehicle)
+    sc = rotorpy_scenario(scenario, vehicle)
+    sim = sc.simulation
+    if rng is None:
+        rng = np.random.default_rng(sim.seed)
+    if factors is not None:
+        from quadsmc.model.vehicles import apply_uncertainty
+        true = apply_uncertainty(sc.nominal_params(), factors)
+    else:
+        true = sc.true_params(batch, rng)
+    if not isinstance(controller, VehicleController):
+        controller = build_controller(sc, controller)
+    if isinstance(wind, str) or wind is None:
+        seeds = np.random.SeedSequence(sim.seed).spawn(batch)
+        winds = [make_wind(wind, sim.dt, np.random.default_rng(s)) for s in seeds]
+    elif batch == 1:
+        winds = [wind]
+    else:
+        raise ValueError("wind: a wind object flies one vehicle; expected a spec string for batch > 1")
+    if fault_seeds is None:
+        fault_seeds = [(sim.seed, b) for b in range(batch)]
+    faults = sc.faults.faults(sc.nominal_params(), fault_seeds)
+    plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
+                                       for b in range(batch)], winds, sc.nominal_params().l,
+                         sim.dt, faults=faults)
+    plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
+    return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
+                    log_signals=log_signals, plant=plant, faults=faults)
+
+
+def rotorpy_allocation_matrices(qp: dict, l: float):
+    """``G`` (``w = G u``, squared rotor speeds from our inputs) and ``M = G⁻¹`` of a RotorPy
+    vehicle, each (1, 4, 4), for :func:`quadsmc.model.allocation.allocate` (SPEC §14.1): rotor
+    forces ``f = f_to_TM⁻¹ [u1, l u2, l u3, u4]`` (:func:`allocation_matrix`), ``w = f / k_eta``.
+    """
+    G = np.linalg.inv(allocation_matrix(qp)) @ np.diag([1.0, l, l, 1.0]) / qp["k_eta"]
+    return np.ascontiguousarray(G[None]), np.ascontiguousarray(np.linalg.inv(G)[None])
+
+
+class RotorPyPlant(Plant):
+    """RotorPy's ``Multirotor`` (``cmd_motor_speeds``, aerodynamics on) as a
+    :class:`~quadsmc.model.plant.Plant`.
+
+    Each member is its own ``Multirotor`` with its own wind. Commands go through the
+    rotor-feasible allocation of SPEC §14.1 (:mod:`quadsmc.model.allocation`, the vehicle's own
+    geometry, :func:`rotorpy_allocation_matrices`) to ``cmd_motor_speeds``; RotorPy applies its
+    motor lag. The applied ``u`` is what the rotors' actual (lagged) speeds produce, in our
+    inputs; :attr:`u_allocated` the allocated command. ``infeasible``: a negative rotor force
+    was commanded; ``saturated``: a commanded rotor speed was outside the limits.
+    Logged signals: ``rotorpy.wind`` (B, 3), ``rotorpy.rotor_speeds`` (B, n) (also as
+    ``rotor_speed``, the native plant's name),
+    ``rotor_saturated`` (B, 4) and ``u_alloc`` (B, 4).
+    An exception inside RotorPy's integrator makes the member's state non-finite, which the
+    loop reports as diverged.
+
+    Faults (SPEC §14.6, :class:`quadsmc.model.faults.Faults`) act through the vehicle's parameters,
+    set at the start of every step: the payload through ``mass`` (and its weight), the world
+    force added to the weight, the body torque added to the moment, and the loss of rotor j
+    (RotorPy's rotor order) by flying its wrench at ``ω_j·sqrt(1 − η_j)``, which scales its
+    ``k_eta`` and ``k_m`` by ``1 − η_j`` exactly (its rotor drag and flapping, linear in ω, by
+    ``sqrt(1 − η_j)``).
+    """
+
+    name = "rotorpy"
+
+    def __init__(self, qp: dict, vehicle: str, member_params: list, winds: list, l: float,
+                 dt: float, faults=None):
+        super().__init__()
+        self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
+        self.member_params = member_params
+        self.faults = faults if faults is not None and faults.active else None
+        cls = _faulty_multirotor()
+        self.vehicles = [cls(p, control_abstraction="cmd_motor_speeds", aero=True)
+                         for p in member_params]
+        self.f_to_TM = allocation_matrix(qp)
+        self.TM_to_f = np.linalg.inv(self.f_to_TM)
+        self._G, self._M = rotorpy_allocation_matrices(qp, l)
+        self.wind_spec = None
+
+    def start(self, x0):
+        n_rot = self.qp["num_rotors"]
+        self.states = [rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b])))
+                       for b in range(x0.shape[0])]
+
+    def step(self, t, i, x, u_cmd, active):
+        qp = self.qp
+        w2, self.u_allocated, rotor_sat = allocate(
+            u_cmd, self._G, self._M, float(qp["rotor_speed_min"]) ** 2,
+            float(qp["rotor_speed_max"]) ** 2)
+        infeasible = np.any(np.einsum("ij,bj->bi", self._G[0], u_cmd) < 0, axis=1)
+        saturated = rotor_sat.any(axis=1)
+        w_cmd = np.sqrt(w2)
+        x_new = x.copy()
+        if self.faults is not None:
+            self._set_faults(t)
+        for b in np.flatnonzero(active):
+            st = self.states[b]
+            try:
+                st["wind"] = np.asarray(self.winds[b].update(t, st["x"]), float)
+                st = self.vehicles[b].step(st, {"cmd_motor_speeds": w_cmd[b]}, self.dt)
+                x_new[b] = state_from_rotorpy(st, x[b, 5])
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                x_new[b] = np.nan
+            self.states[b] = st
+        w_rot = np.stack([s["rotor_speeds"] for s in self.states])
+        TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
+        self.signals = {"rotorpy.wind": np.stack([s["wind"] for s in self.states]),
+                        "rotorpy.rotor_speeds": w_rot, "rotor_speed": w_rot,
+                        "rotor_saturated": rotor_sat,
+                        "u_alloc": self.u_allocated}
+        return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
+
+    def _set_faults(self, t):
+        """The vehicles' parameters at ``t`` under :attr:`faults` (SPEC §14.6)."""
+        f = self.faults
+        eff = f.efficiency(t)
+        for b, v in enumerate(self.vehicles):
+            v.mass = self.member_params[b]["mass"] * f.mass_factor(t)
+            v.weight = np.array([0.0, 0.0, -v.mass * v.g]) + f.force[min(b, f.force.shape[0] - 1)]
+            v.extra_moment = f.torque[min(b, f.torque.shape[0] - 1)]
+            v.rotor_scale = None if eff is None else np.sqrt(eff)
+
+    def metadata(self) -> dict:
+        return {"name": "rotorpy", "vehicle": self.vehicle, "wind": self.wind_spec,
+                "rotorpy_version": _version("rotorpy"),
+                "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
+                                {r: np.asarray(p).tolist() for r, p in v.items()}
+                                for k, v in self.qp.items()}}
+
+
+_FAULTY = []
+
+
+def _faulty_multirotor():
+    """RotorPy's ``Multirotor`` with the two hooks faults need: ``rotor_scale`` (per-rotor
+    factor on the speeds its wrench is computed at) and ``extra_moment`` (body axes, N·m).
+    With both unset it is RotorPy's vehicle unchanged."""
+    if not _FAULTY:
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        class FaultyMultirotor(Multirotor):
+            rotor_scale = None
+            extra_moment = None
+
+            def compute_body_wrench(self, body_rates, rotor_speeds, body_airspeed_vector):
+                if self.rotor_scale is not None:
+                    rotor_speeds = rotor_speeds * self.rotor_scale
+                F, M = super().compute_body_wrench(body_rates, rotor_speeds, body_airspeed_vector)
+                return (F, M) if self.extra_moment is None else (F, M + self.extra_moment)
+
+        _FAULTY.append(FaultyMultirotor)
+    return _FAULTY[0]
+
+
+def _version(dist: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return None

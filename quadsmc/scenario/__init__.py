@@ -1,0 +1,1 @@
+"""What a run is: scenario files, expressions, references, disturbances."""

@@ -1,0 +1,1 @@
+"""The discrete-time loop, its results and the metrics computed from them."""

@@ -1,0 +1,423 @@
+"""The discrete-time loop of SPEC §12: measure, control (zero-order hold), integrate by RK4.
+
+For ``k = 0 … N−1`` at ``t_k = k·dt_c``: measure ``x_k`` (optional noise), the controller
+computes ``u_k`` and advances its state by ``dt_c``; the plant integrates ``control_every``
+steps of ``dt`` holding ``u_k``, disturbances evaluated at the stage times. Each batch member
+is checked for divergence (SPEC §11) after every plant step; a diverged member is frozen at
+its last state and flagged with the time, the others go on.
+"""
+
+from __future__ import annotations
+
+import enum
+import warnings
+
+import numpy as np
+from numba import njit
+
+from quadsmc.controllers.base import Track, VehicleController
+from quadsmc.controllers.registry import make_controller, vehicle_gain_names
+from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
+from quadsmc.model.faults import DelayLine, Faults
+from quadsmc.model.integrators import METHODS
+from quadsmc.limits import check_simulation
+from quadsmc.model.plant import NativePlant, Plant
+from quadsmc.simulation.results import METRIC_SIGNALS, SimResult, run_metadata
+from quadsmc.scenario.files import Scenario
+from quadsmc.model.truth import TRUTH_SIGNALS, TruthLog
+from quadsmc.model.vehicles import QuadParams
+
+__all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
+
+
+class Divergence(enum.IntEnum):
+    """Why a batch member was stopped (SPEC §11)."""
+
+    NONE = 0
+    NONFINITE = 1
+    TILT = 2
+    POSITION = 3
+
+    @property
+    def message(self) -> str:
+        return {0: "ran to the end", 1: "non-finite state or input",
+                2: "|roll| or |pitch| beyond pi/2",
+                3: "position error beyond the divergence bound"}[int(self)]
+
+
+def build_controller(scenario: Scenario, name: str | None = None) -> VehicleController:
+    """The scenario's controller (or ``name`` with the scenario's gains), on nominal parameters.
+
+    The tilt limit of ``[actuators]`` goes into the cascade settings; in ``rotors`` mode every
+    law's anti-windup (SPEC §14.2) is on unless its gains say otherwise. The gains start from
+    the scenario's base (:meth:`Scenario.gain_mode`: the vehicle-scaled rule of
+    :mod:`quadsmc.model.autogains`, or the laws' defaults) with the scenario's tables over it, and the
+    ``tilt_max`` gain of a whole-vehicle controller that has one (se3) comes from it too unless
+    its gains set it.
+    """
+    c = scenario.controller
+    dt_c = scenario.simulation.dt * scenario.simulation.control_every
+    tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
+    cascade = {"tilt_max": tilt, **c.cascade}
+    chosen = name or c.name
+    same = chosen == c.name
+    explicit = dict(gains=c.gains if same and isinstance(c.gains, dict) else None,
+                    position_gains=c.position if same else None,
+                    attitude_gains=c.attitude if same else None)
+    if scenario.gain_mode() == "auto":
+        from quadsmc.model.autogains import auto_gains
+        base = auto_gains(chosen, scenario.nominal_params(), dt_c, tilt, c.bandwidth)
+        kwargs = {k: _merge_gains(base.get(k), v) for k, v in explicit.items()}
+    else:
+        kwargs = explicit
+    if "+" in chosen or chosen == "pid":
+        kwargs["cascade"] = cascade
+    else:
+        if cascade.get("position_every", 1) != 1:
+            raise ValueError(f"controller = {chosen!r}: controller.cascade.position_every = "
+                             f"{cascade['position_every']} needs a POSITION+ATTITUDE pairing (or pid); "
+                             "a whole-vehicle controller has no position half to run slower")
+        if "tilt_max" in vehicle_gain_names(chosen) and "tilt_max" not in (kwargs["gains"] or {}):
+            kwargs["gains"] = {**(kwargs["gains"] or {}), "tilt_max": tilt}
+    return make_controller(chosen, scenario.nominal_params(), dt_c,
+                           anti_windup=scenario.actuators.mode == "rotors", **kwargs)
+
+
+def _merge_gains(base, top):
+    """``top`` over ``base``, nested tables merged (a PID's position/attitude parts)."""
+    if not base:
+        return top
+    out = dict(base)
+    for k, v in (top or {}).items():
+        out[k] = _merge_gains(out.get(k), v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _divergence_codes(x, u, pos_ref, bound, code):
+    """Fill ``code`` (B,) with the SPEC §11 divergence code of each member; True if any."""
+    found = False
+    half_pi = np.pi / 2
+    for b in range(x.shape[0]):
+        c = 0
+        r = pos_ref[b if pos_ref.shape[0] > 1 else 0]
+        err2 = 0.0
+        for i in range(3):
+            d = x[b, i] - r[i]
+            err2 += d * d
+        if err2 > bound * bound:
+            c = 3
+        if abs(x[b, 3]) > half_pi or abs(x[b, 4]) > half_pi:
+            c = 2
+        finite = np.isfinite(err2)
+        for i in range(x.shape[1]):
+            finite = finite and np.isfinite(x[b, i])
+        for i in range(u.shape[1]):
+            finite = finite and np.isfinite(u[b, i])
+        if not finite:
+            c = 1
+        code[b] = c
+        found = found or c > 0
+    return found
+
+
+def _divergence(x, u, pos_ref, bound):
+    """Divergence code per member (SPEC §11), shape ``(B,)``; ``None`` when no member diverged."""
+    code = np.empty(x.shape[0], dtype=np.int8)
+    pos_ref = np.ascontiguousarray(np.atleast_2d(pos_ref), dtype=float)
+    return code if _divergence_codes(x, u, pos_ref, float(bound), code) else None
+
+
+def _signal_bytes(wanted, *groups) -> int:
+    """Bytes one member's logged signals take per step."""
+    return sum(np.asarray(v)[0].nbytes if np.ndim(v) else np.asarray(v).nbytes
+               for g in groups for name, v in g.items() if wanted is None or name in wanted)
+
+
+def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
+             batch: int = 1, params: QuadParams | None = None,
+             disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
+             reference_written=None, rng: np.random.Generator | None = None, progress=None,
+             log_signals: bool | tuple[str, ...] | None = None, plant: Plant | None = None,
+             faults: Faults | None = None) -> SimResult:
+    """Simulate a scenario for a batch of vehicles.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Grid, vehicle, actuators, references, disturbances, sensors and default controller.
+    controller : VehicleController or str, optional
+        A controller instance, a registered name, or ``None`` for the scenario's own.
+    batch : int
+        Number of vehicles ``B``.
+    params : QuadParams, optional
+        True plant parameters (floats or ``(B,)`` arrays); default: the scenario's
+        uncertainty applied to its nominal vehicle.
+    disturbance : Disturbance, optional
+        Overrides the scenario's (e.g. with per-member amplitude and phase draws).
+    x0 : array_like, shape (12,) or (B, 12), optional
+        Initial states; default the scenario's.
+    reference : Track, optional
+        Sampled references on the control grid, arrays ``(N+1, 4)`` or per member
+        ``(N+1, B, 4)``; default the scenario's (prefiltered where it says so).
+    reference_written : array_like, optional
+        The references as written (before any prefilter), shape of ``reference.r``; what the
+        default metrics are taken against. Default: ``reference.r``, or the scenario's.
+    rng : numpy.random.Generator, optional
+        Source of uncertainty draws and sensor noise; default seeded from the scenario.
+    progress : callable, optional
+        ``progress(k, n)`` (control steps done, of ``n``) called every simulated second and
+        at the end.
+    log_signals : bool or tuple of str
+        Log the controller's internal signals: all (True), none (False), only those named,
+        or (default, ``None``) what :meth:`SimResult.metrics` and the figures read:
+        :data:`~quadsmc.simulation.results.METRIC_SIGNALS` plus the estimates the controller declares
+        (:meth:`~quadsmc.controllers.base.VehicleController.estimates`) and their truths, which
+        bounds memory for large batches; ``True`` keeps every signal (S, F̂, ĝ, …; SPEC §12).
+        With the signals come the estimator truths of SPEC §14.3 (``truth.F``, ``truth.g``,
+        ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``, :mod:`quadsmc.model.truth`; NaN on a plant
+        that is not the SPEC §2 model), logged when ``True`` or when the set names one of them.
+    plant : Plant, optional
+        What to fly; default the SPEC §2 model (:class:`~quadsmc.model.plant.NativePlant`) with the
+        scenario's actuators, ``params``, ``disturbance`` and ``faults``.
+    faults : Faults, optional
+        Overrides the scenario's ``[faults]`` (SPEC §14.6; member b's random directions are
+        drawn from ``SeedSequence([seed, b, FAULT_STREAM])``).
+
+    Notes
+    -----
+    The controller at ``t_k`` sees the state of ``t_k − τ`` (``[sensors] delay``, whole plant
+    steps, :class:`~quadsmc.model.faults.DelayLine`) plus the sensor noise (SPEC §14.6).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    quadsmc.limits.ResourceLimitError
+        Before anything is allocated, when the run's logs (steps × batch × signals) exceed
+        the memory budget (:func:`quadsmc.limits.memory_budget`).
+
+    Examples
+    --------
+    >>> from quadsmc import load_scenario
+    >>> sc = load_scenario("hover")
+    >>> res = simulate(sc.model_copy(update={"simulation": sc.simulation.model_copy(
+    ...     update={"duration": 0.1})}))
+    >>> res.x.shape
+    (1, 101, 12)
+    """
+    if batch < 1:
+        raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
+    sim = scenario.simulation
+    dt, n_sub = sim.dt, sim.control_every
+    dt_c = dt * n_sub
+    N = sim.n_steps
+    per_member_ref = reference is not None and np.ndim(reference[0]) == 3
+    check_simulation(N, batch, per_member_reference=per_member_ref)
+    tableau = METHODS[sim.method]
+    if rng is None:
+        rng = np.random.default_rng(sim.seed)
+    if params is None:
+        params = scenario.true_params(batch, rng)
+    if isinstance(controller, VehicleController):
+        ctrl = controller
+        if abs(ctrl.dt - dt_c) > 1e-12:
+            raise ValueError(f"controller dt = {ctrl.dt}: expected the scenario's control step {dt_c}")
+    else:
+        ctrl = build_controller(scenario, controller)
+    if faults is None:
+        faults = scenario.faults.faults(ctrl.params, [(sim.seed, b) for b in range(batch)])
+    if plant is None:
+        dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
+        if scenario.disturbance.wind:
+            from quadsmc.scenario.wind import WindDrag
+            dist = WindDrag(dist, scenario.disturbance.wind, params, dt, N * n_sub, sim.seed)
+        plant = NativePlant(params, scenario.actuators.actuators(), dist, dt, tableau,
+                            faults=faults)
+    noise_std = np.asarray(scenario.sensors.noise_std)
+    noisy = bool(np.any(noise_std > 0))
+
+    x = np.empty((batch, 12))
+    x[:] = scenario.initial.state if x0 is None else np.asarray(x0, dtype=float)
+    t = np.arange(N + 1) * dt_c
+    if reference is None:
+        model = scenario.reference_model()
+        ref = model.sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+        written = model.written(t).r
+    else:
+        ref = Track(*(np.asarray(a, dtype=float) for a in reference))
+        if ref.r.shape[0] != N + 1 or ref.r.shape[-1] != 4 or ref.r.ndim not in (2, 3):
+            raise ValueError(f"reference: shape {ref.r.shape}; expected ({N + 1}, 4) or ({N + 1}, B, 4)")
+        written = ref.r
+    if reference_written is not None:
+        written = np.asarray(reference_written, dtype=float)
+        if written.shape != ref.r.shape:
+            raise ValueError(f"reference_written: shape {written.shape}; expected {ref.r.shape}"
+                             " (that of the reference)")
+
+    # Logged time-major, so each step writes one contiguous block; returned batch-major.
+    X = np.empty((N + 1, batch, 12))
+    U = np.full((N, batch, 4), np.nan)
+    Ucmd = np.full((N, batch, 4), np.nan)
+    infeasible = np.zeros((N, batch), bool)
+    saturated = np.zeros((N, batch), bool)
+    signals: dict[str, np.ndarray] = {}
+    code = np.zeros(batch, dtype=np.int8)
+    diverged_at = np.full(batch, np.nan)
+    frozen = np.zeros(batch, bool)
+    any_frozen = False
+    if log_signals is None:  # what the metrics and figures read
+        declared = dict(ctrl.estimates())
+        log_signals = (*METRIC_SIGNALS, *declared, *declared.values())
+    wanted = None if isinstance(log_signals, bool) else frozenset(log_signals)
+    # The estimator truth of SPEC §14.3, logged with the signals when they are wanted.
+    truth = None
+    truth_bytes = 0
+    if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS)):
+        truth_bytes = TruthLog.STEP_BYTES
+        check_simulation(N, batch, per_member_reference=per_member_ref, signal_bytes=truth_bytes)
+        truth = TruthLog(N, batch, ctrl.params.packed)
+
+    def log(k, sig):
+        for name, val in sig.items():
+            if wanted is not None and name not in wanted:
+                continue
+            arr = signals.get(name)
+            if arr is None:
+                val = np.asarray(val)
+                arr = signals[name] = np.full((N, batch) + val.shape[1:], np.nan,
+                                              dtype=float if val.dtype != bool else bool)
+            arr[k] = val
+
+    every = max(1, int(round(1.0 / dt_c)))  # progress once per simulated second
+    cstate = ctrl.init(batch)
+    plant.start(x)
+    X[0] = x
+    delay = DelayLine(scenario.delay_steps(), x) if scenario.delay_steps() else None
+    status, message = "finished", "ran to the end"
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for k in range(N):
+            tk = t[k]
+            xd = x if delay is None else delay.read()
+            xm = xd + rng.standard_normal(x.shape) * noise_std if noisy else xd
+            r_k = (Track(ref.r[k], ref.dr[k], ref.ddr[k]) if per_member_ref
+                   else Track(ref.r[k][None], ref.dr[k][None], ref.ddr[k][None]))
+            u_cmd, cstate = ctrl.step(tk, xm, r_k, cstate)
+            Ucmd[k] = u_cmd
+            for j in range(n_sub):
+                x_new, u_app, inf, sat = plant.step(tk + j * dt, k * n_sub + j, x, u_cmd, ~frozen)
+                if truth is not None and j == 0:
+                    truth.record(k, x, u_app, plant.truth_inputs())
+                infeasible[k] |= inf
+                saturated[k] |= sat
+                new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
+                                       sim.divergence_bound)
+                newly = None if new_code is None else (new_code > 0) & ~frozen
+                if newly is not None and newly.any():
+                    code[newly] = new_code[newly]
+                    diverged_at[newly] = tk + (j + 1) * dt
+                    frozen |= newly
+                    any_frozen = True
+                if any_frozen:
+                    x_new[frozen] = x[frozen]
+                x = x_new
+                if delay is not None:
+                    delay.push(x)
+            # SPEC §14.2: the controller learns what the rotor limits let through.
+            ctrl.applied(u_cmd, u_cmd if plant.u_allocated is None else plant.u_allocated,
+                         cstate)
+            U[k] = u_app
+            X[k + 1] = x
+            if log_signals:
+                if k == 0:  # the signals' sizes are known now, before their logs exist
+                    check_simulation(N, batch, per_member_reference=per_member_ref,
+                                     signal_bytes=truth_bytes + _signal_bytes(
+                                         wanted, cstate.signals, plant.signals))
+                log(k, cstate.signals)
+                log(k, plant.signals)
+            if progress is not None and k % every == 0:
+                progress(k, N)
+            if frozen.all():
+                status, message = "failed", "every member diverged"
+                X[k + 2:] = X[k + 1]
+                break
+    if progress is not None:
+        progress(N, N)
+    if truth is not None:
+        signals.update({k: v for k, v in truth.signals.items() if wanted is None or k in wanted})
+    if frozen.any() and status != "failed":
+        status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
+    reasons = [Divergence(c).message for c in code]
+    meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
+    meta["plant"] = plant.metadata()
+    meta["estimates"] = dict(ctrl.estimates())
+    bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
+    return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref, ref_written=written,
+                     signals={k: bm(v) for k, v in signals.items()},
+                     infeasible=bm(infeasible), saturated=bm(saturated),
+                     diverged=frozen.copy(), diverged_at=diverged_at, diverged_reason=reasons,
+                     status=status, message=message, controller=ctrl.name, meta=meta)
+
+
+def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> list[SimResult]:
+    """Run several scenarios that share a time grid and vehicle as one batch, one member each.
+
+    The members differ in references, disturbances, initial states and uncertainty; the
+    controller is built once from the first scenario's nominal vehicle and the given name (or
+    its own). Returns one single-member :class:`SimResult` per scenario, as if each had been
+    simulated alone (batch members are independent).
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        Same ``[simulation]`` (but the seed), ``[vehicle]``, ``[actuators]`` and ``[sensors]``.
+    controller : str, optional
+        Controller name; default the first scenario's.
+    **kwargs
+        Passed to :func:`simulate` (``progress``, ``log_signals``, …).
+
+    Examples
+    --------
+    >>> from quadsmc import load_scenario
+    >>> a = load_scenario("hover")
+    >>> a = a.model_copy(update={"simulation": a.simulation.model_copy(update={"duration": 0.01})})
+    >>> b = a.model_copy(update={"name": "b", "reference": a.reference.model_copy(update={"x": "1"})})
+    >>> [r.meta["scenario"]["name"] for r in simulate_scenarios([a, b])]
+    ['hover', 'b']
+
+    Raises
+    ------
+    ValueError
+        If the scenarios' grids, nominal vehicles or actuators differ.
+    """
+    from quadsmc.model.vehicles import UNCERTAIN_FIELDS, apply_uncertainty
+
+    first = scenarios[0]
+    for sc in scenarios[1:]:
+        for part in ("simulation", "vehicle", "actuators", "sensors"):
+            a, b = getattr(first, part), getattr(sc, part)
+            if part == "simulation":
+                a, b = a.model_copy(update={"seed": 0}), b.model_copy(update={"seed": 0})
+            if a != b:
+                raise ValueError(f"scenario {sc.name!r}: [{part}] differs from {first.name!r}; "
+                                 "expected the same for every scenario of one batch")
+    t = np.arange(first.simulation.n_steps + 1) * first.simulation.dt * first.simulation.control_every
+    models = [sc.reference_model() for sc in scenarios]
+    tracks = [m.sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
+              for m, sc in zip(models, scenarios)]
+    ref = Track(*(np.stack([tr[i] for tr in tracks], axis=1) for i in range(3)))
+    written = np.stack([m.written(t).r for m in models], axis=1)
+    nominal = first.nominal_params()
+    members = [sc.true_params(1, np.random.default_rng(sc.simulation.seed)) for sc in scenarios]
+    factors = {k: np.array([float(np.asarray(getattr(p, k)).ravel()[0]) / getattr(nominal, k)
+                            if getattr(nominal, k) else 1.0 for p in members])
+               for k in UNCERTAIN_FIELDS}
+    params = apply_uncertainty(nominal, factors)
+    dist = DisturbanceSet(tuple(sc.disturbance.disturbance() for sc in scenarios))
+    x0 = np.array([sc.initial.state for sc in scenarios])
+    res = simulate(first, controller, batch=len(scenarios), params=params, disturbance=dist,
+                   x0=x0, reference=ref, reference_written=written, **kwargs)
+    return [res.member(i, meta_scenario=sc) for i, sc in enumerate(scenarios)]

@@ -1,0 +1,1 @@
+"""Studies built on simulations: the paper, tuning, Monte Carlo campaigns."""

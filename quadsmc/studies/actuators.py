@@ -1,0 +1,398 @@
+"""Issue 11's study: every controller on real actuators — acceptance table and diagnosis ablation.
+
+:func:`acceptance` flies the rotor scenarios (``paper-rotors``, ``step-1m`` raw and
+prefiltered, ``hover-gusts``, ``circle``) with each built-in vehicle controller on our plant
+(rotors, 20 ms lag) and on RotorPy's hummingbird and crazyflie, with the scenarios' defaults
+(``auto`` gains, anti-windup on), and checks the lines of issue 11 item 6:
+
+- 0 divergences and saturation on < 2 % of steps, every cell;
+- the paper's pair settles the 1 m step (x, 2 % band) within 3 s, every plant and both forms;
+- its position RMSE in gusts at most 1.25 × ``se3``'s on the same plant.
+
+:func:`diagnosis` is the ablation of item 1: from the issue's failing configuration
+(``paper-shaped`` on rotors with τ_m = 20 ms and the paper's gains), one factor switched at a
+:func:`paper_on_rotors` is the "on real actuators" section of ``quadsmc paper`` (item 7).
+:func:`write_doc` puts both tables into ``docs/actuators.md`` between markers; the
+command is ``quadsmc actuators``.
+
+Nothing here is tuned: each cell is one simulation with the scenario's own settings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["CONTROLLERS", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cell", "fly", "acceptance",
+           "judge", "diagnosis", "ABLATION", "acceptance_markdown", "diagnosis_markdown",
+           "write_doc", "RotorsSection", "paper_on_rotors"]
+
+#: The vehicle controllers that cover the ten registered ones: the paper's pair, the two
+#: other attitude laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID
+#: cascade (pid-pos over pid-att) and SE3.
+CONTROLLERS = ("nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc", "nn-bftsmc+rise", "nn-pd-smc+nn-fismc",
+               "abftsmc+nn-fismc", "pid", "se3")
+PAPER_PAIR = "nn-bftsmc+nn-fismc"
+SCENARIOS = ("paper-rotors", "step-1m", "step-1m-prefiltered", "hover-gusts", "circle")
+PLANTS = ("quadsmc", "hummingbird", "crazyflie")
+STEP_SCENARIOS = ("step-1m", "step-1m-prefiltered")
+MAX_SATURATED = 0.02
+MAX_SETTLING = 3.0
+MAX_GUST_RATIO = 1.25
+
+
+@dataclasses.dataclass
+class Cell:
+    """One flight's figures: ``saturated`` fraction of steps, ``settling`` time of x (s, NaN
+    never), ``pos_rmse`` (m, RMS of the 3-D position error), the auto-gain ``limits``."""
+
+    scenario: str
+    controller: str
+    plant: str
+    diverged: bool
+    diverged_at: float
+    reason: str
+    saturated: float
+    settling: float
+    pos_rmse: float
+    limits: str = ""
+
+
+def _shorten(sc, duration):
+    if duration is None:
+        return sc
+    return sc.model_copy(update={"simulation": sc.simulation.model_copy(
+        update={"duration": min(duration, sc.simulation.duration)})})
+
+
+def _regrid(sc, dt):
+    """``sc`` with plant step ``dt`` and the control step kept (as near as whole steps allow)."""
+    sim = sc.simulation
+    every = max(1, int(round(sim.dt * sim.control_every / dt)))
+    return sc.model_copy(update={"simulation": sim.model_copy(
+        update={"dt": float(dt), "control_every": every})})
+
+
+def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | None = None,
+        rotorpy_dt: float | None = None) -> Cell:
+    """Fly one cell and measure it (the scenario's own settings; ``duration`` shortens it).
+
+    Parameters
+    ----------
+    scenario : str or Scenario
+    controller : str
+    plant : {"quadsmc", "hummingbird", "crazyflie"}
+    duration : float, optional
+    rotorpy_dt : float, optional
+        RotorPy's plant step, s (the control step kept where it is a multiple; RotorPy's
+        integrator is adaptive within each step): RotorPy costs ~1.5 ms per step.
+    """
+    import importlib
+
+    from quadsmc.model.autogains import loop_bandwidths
+    from quadsmc.scenario.files import Scenario, load_scenario
+
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    sc = _shorten(sc, duration)
+    sim = importlib.import_module("quadsmc.simulation.loop")
+    wanted = ("att_ref", "tilt_limited", "rotor_saturated", "u_alloc")
+    if plant == "quadsmc":
+        res = sim.simulate(sc, controller, log_signals=wanted)
+        flown = sc
+    else:
+        from quadsmc.plants.rotorpy import rotorpy_scenario, simulate_rotorpy
+        if rotorpy_dt is not None:
+            sc = _regrid(sc, rotorpy_dt)
+        res = simulate_rotorpy(sc, controller, vehicle=plant, log_signals=True)
+        flown = rotorpy_scenario(sc, plant)
+    m = res.metrics().set_index(["channel", "metric"])["value"]
+    limits = ""
+    if flown.gain_mode() == "auto":
+        bw = loop_bandwidths(flown.nominal_params(),
+                             flown.simulation.dt * flown.simulation.control_every,
+                             float(np.deg2rad(flown.actuators.tilt_max_deg)),
+                             flown.controller.bandwidth)
+        limits = (f"att {bw.att:.1f} ({bw.why['att']}), pos {bw.pos:.2f} ({bw.why['pos']}) rad/s")
+    rmse = math.sqrt(sum(float(m[(c, "rmse")]) ** 2 for c in ("x", "y", "z")))
+    return Cell(sc.name, controller, plant, bool(res.diverged[0]), float(res.diverged_at[0]),
+                res.diverged_reason[0], float(res.saturated.mean()),
+                float(m.get(("x", "settling_time"), np.nan)), rmse, limits)
+
+
+def acceptance(scenarios=SCENARIOS, controllers=CONTROLLERS, plants=PLANTS,
+               duration: float | None = None, progress=None,
+               rotorpy_dt: float | None = None) -> list[Cell]:
+    """Every cell of the acceptance table (issue 11 item 6), in the given order."""
+    cells = []
+    for plant in plants:
+        for scn in scenarios:
+            for c in controllers:
+                cells.append(fly(scn, c, plant, duration, rotorpy_dt))
+                if progress is not None:
+                    progress(cells[-1])
+    return cells
+
+
+def judge(cells: list[Cell]) -> list[tuple[Cell, list[str]]]:
+    """The failed lines of each cell (an empty list: the cell passes every line)."""
+    se3 = {(c.scenario, c.plant): c.pos_rmse for c in cells if c.controller == "se3"}
+    out = []
+    for c in cells:
+        bad = []
+        if c.diverged:
+            bad.append(f"diverged at {c.diverged_at:.2f} s ({c.reason})")
+        if c.saturated >= MAX_SATURATED:
+            bad.append(f"saturated {100 * c.saturated:.1f} % of steps (>= 2 %)")
+        if c.controller == PAPER_PAIR and c.scenario in STEP_SCENARIOS and not (
+                c.settling <= MAX_SETTLING):
+            bad.append("x never settles" if not np.isfinite(c.settling)
+                       else f"x settles in {c.settling:.2f} s (> 3 s)")
+        if c.controller == PAPER_PAIR and c.scenario == "hover-gusts":
+            ref = se3.get((c.scenario, c.plant))
+            if ref is not None and not c.pos_rmse <= MAX_GUST_RATIO * ref:
+                bad.append(f"gust RMSE {c.pos_rmse / ref:.2f} x se3's (> 1.25)")
+        out.append((c, bad))
+    return out
+
+
+def _fmt(v, spec):
+    return "never" if not np.isfinite(v) else format(v, spec)
+
+
+def acceptance_markdown(cells: list[Cell], command: str) -> str:
+    """The acceptance table as Markdown: one row per cell, the failed lines spelled out."""
+    se3 = {(c.scenario, c.plant): c.pos_rmse for c in cells if c.controller == "se3"}
+    lines = [f"Made by `{command}`.", "",
+             "| plant | scenario | controller | diverged | saturated % | x settling s | "
+             "pos RMSE m | ÷ se3 | verdict |", "|---|---|---|---|---|---|---|---|---|"]
+    for c, bad in judge(cells):
+        ratio = c.pos_rmse / se3[(c.scenario, c.plant)] if (c.scenario, c.plant) in se3 else np.nan
+        div = f"at {c.diverged_at:.2f} s" if c.diverged else "no"
+        lines.append(f"| {c.plant} | {c.scenario} | {c.controller} | {div} | "
+                     f"{100 * c.saturated:.2f} | {_fmt(c.settling, '.2f')} | "
+                     f"{_fmt(c.pos_rmse, '.3f')} | {_fmt(ratio, '.2f')} | "
+                     f"{'pass' if not bad else 'FAIL: ' + '; '.join(bad)} |")
+    limits = {(c.plant, c.scenario): c.limits for c in cells if c.limits}
+    lines += ["", "Loop bandwidths the `auto` rule chose, and what limited them:", ""]
+    for (plant, scn), text in limits.items():
+        lines.append(f"- {plant}, {scn}: {text}")
+    fails = sum(bool(b) for _, b in judge(cells))
+    lines += ["", f"{len(cells) - fails} of {len(cells)} cells pass every line."]
+    return "\n".join(lines)
+
+
+#: The ablation of issue 11 item 1: the failing configuration (name, change from
+#: ``paper-shaped``) and one factor switched at a time.
+ABLATION = (
+    ("issue's case: paper-shaped on rotors, tau_m 20 ms, laws' own gains, no anti-windup", {}),
+    ("per-rotor clip instead of the SPEC 14.1 allocation", {"actuators": {"allocation": "clip"}}),
+    ("rotor limits and lag off (ideal actuators)", {"actuators": {"mode": "ideal", "tau_m": None}}),
+    ("motor lag off (tau_m = 0)", {"actuators": {"tau_m": 0.0}}),
+    ("control rate 250 Hz (from 1 kHz)", {"simulation": {"control_every": 4}}),
+    ("uncertainty off (0 %)", {"uncertainty": {"delta": 0.0}}),
+    ("disturbances scaled to the rotors (paper-rotors)", {"disturbance": "paper-rotors"}),
+    ("disturbances off", {"disturbance": {}}),
+    ("gains auto (vehicle-scaled; anti-windup still off)", {"controller": {"gains": "auto"}}),
+    ("outer loop 4x slower than inner (laws' own gains otherwise)", {"ratio": 4.0}),
+    ("anti-windup on (laws' own gains)", {"anti_windup": True}),
+)
+
+
+def _ablated(change: dict):
+    from quadsmc.scenario.files import load_scenario, scenario_from_dict
+
+    base = load_scenario("paper-shaped").to_dict()
+    base["include"] = []
+    base["actuators"].update({"mode": "rotors", "tau_m": 0.02})
+    base["controller"]["gains"] = "paper"
+    for key, val in change.items():
+        if key == "disturbance":
+            base["disturbance"] = (load_scenario(val).to_dict()["disturbance"]
+                                   if isinstance(val, str) else {"reading": "none"})
+        elif key in ("ratio", "anti_windup"):
+            continue
+        else:
+            base[key] = {**base[key], **val}
+    return scenario_from_dict(base, source="ablation")
+
+
+def _ablation_controller(sc, name: str, change: dict):
+    """The controller of an ablation row: the laws' own gains (or ``auto``), anti-windup off
+    unless the row switches it on, a slower outer loop when the row asks."""
+    from quadsmc.model.autogains import auto_gains
+    from quadsmc.controllers import make_controller
+
+    dt_c = sc.simulation.dt * sc.simulation.control_every
+    tilt = float(np.deg2rad(sc.actuators.tilt_max_deg))
+    kw = {"anti_windup": bool(change.get("anti_windup"))}
+    if sc.gain_mode() == "auto":
+        kw.update(auto_gains(name, sc.nominal_params(), dt_c, tilt, sc.controller.bandwidth))
+    if "ratio" in change:
+        # outer-loop gains set to 1/ratio of the paper's inner-loop 20 rad/s
+        slow = 20.0 / change["ratio"]
+        pos = {"nn-bftsmc": {"c": slow, "K": slow}, "nn-pd-smc": {"c": slow, "K": slow},
+               "abftsmc": {"c": slow, "K": slow}, "pid-pos": {"omega": slow / 4}}
+        if "+" in name:
+            kw["position_gains"] = pos.get(name.partition("+")[0], {})
+        elif name == "pid":
+            kw["gains"] = {"position": pos["pid-pos"]}
+        elif name == "se3":
+            kw["gains"] = {"kx": [slow ** 2 / 16] * 2 + [16.0], "kv": [slow / 2] * 2 + [8.0]}
+    if "+" in name or name == "pid":
+        kw["cascade"] = {"tilt_max": tilt}
+    return make_controller(name, sc.nominal_params(), dt_c, **kw)
+
+
+def diagnosis(controllers=CONTROLLERS, rows=ABLATION, duration: float | None = None,
+              progress=None) -> list[tuple[str, Cell]]:
+    """The ablation table of issue 11 item 1 on our plant: ``(row, Cell)`` for every row and
+    controller."""
+    import importlib
+
+    sim = importlib.import_module("quadsmc.simulation.loop")
+    out = []
+    for label, change in rows:
+        sc = _shorten(_ablated(change), duration)
+        for name in controllers:
+            ctrl = _ablation_controller(sc, name, change)
+            res = sim.simulate(sc, ctrl, log_signals=("att_ref", "tilt_limited"))
+            m = res.metrics().set_index(["channel", "metric"])["value"]
+            rmse = math.sqrt(sum(float(m[(c, "rmse")]) ** 2 for c in ("x", "y", "z")))
+            cell = Cell(sc.name, name, "quadsmc", bool(res.diverged[0]), float(res.diverged_at[0]),
+                        res.diverged_reason[0], float(res.saturated.mean()),
+                        float(m.get(("x", "settling_time"), np.nan)), rmse)
+            out.append((label, cell))
+            if progress is not None:
+                progress(cell)
+    return out
+
+
+def diagnosis_markdown(rows: list[tuple[str, Cell]], command: str) -> str:
+    """The ablation as Markdown: rows factors, columns controllers; a cell is ``div t`` (the
+    divergence time) or the position RMSE and the saturated share."""
+    names = list(dict.fromkeys(c.controller for _, c in rows))
+    labels = list(dict.fromkeys(r for r, _ in rows))
+    table = {(r, c.controller): c for r, c in rows}
+    lines = [f"Made by `{command}`. Cell: `div T` = diverged at T s; otherwise position RMSE (m) "
+             "/ share of steps saturated.", "",
+             "| factor switched | " + " | ".join(names) + " |",
+             "|---|" + "---|" * len(names)]
+    for r in labels:
+        cells = []
+        for n in names:
+            c = table[(r, n)]
+            cells.append(f"div {c.diverged_at:.2f}" if c.diverged else
+                         f"{c.pos_rmse:.3f} / {100 * c.saturated:.0f} %")
+        lines.append(f"| {r} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_doc(path: Path, section: str, text: str) -> Path:
+    """Replace the text between ``<!-- begin SECTION -->`` and ``<!-- end SECTION -->`` in
+    ``path`` (atomically); append the section when the markers are missing."""
+    from quadsmc.integrity import atomic_write
+
+    path = Path(path)
+    doc = path.read_text() if path.exists() else ""
+    begin, end = f"<!-- begin {section} -->", f"<!-- end {section} -->"
+    block = f"{begin}\n{text}\n{end}"
+    if begin in doc and end in doc:
+        doc = doc[:doc.index(begin)] + block + doc[doc.index(end) + len(end):]
+    else:
+        doc = doc.rstrip("\n") + ("\n\n" if doc else "") + block + "\n"
+    atomic_write(path, lambda p: Path(p).write_text(doc))
+    return path
+
+
+@dataclasses.dataclass
+class RotorsSection:
+    """The "on real actuators" part of ``quadsmc paper`` (issue 11 item 7).
+
+    Attributes
+    ----------
+    variant : str
+        ``"paper-rotors"``.
+    metrics : pandas.DataFrame
+        Long table with a ``variant`` column.
+    claims : list of ClaimResult
+        The paper's claims re-evaluated by the same rules.
+    markdown : str
+        The section appended to ``claims.md``.
+    files : list of Path
+    """
+
+    variant: str
+    metrics: object
+    claims: list
+    markdown: str
+    files: list
+
+
+def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None,
+                    progress=None) -> RotorsSection:
+    """The paper's comparisons re-run on ``paper-rotors`` with ``auto`` gains (anti-windup
+    on), the claims re-evaluated by the same rules; writes ``OUT/paper-rotors/`` (one results
+    file per pairing, ``metrics.csv``, ``metrics.md``).
+
+    Parameters
+    ----------
+    out_dir : path
+    pairings : sequence of str
+    duration : float, optional
+        Shorten the runs (as ``quadsmc paper --quick``).
+    rules : ClaimRules, optional
+    progress : callable, optional
+        ``progress(task, done, total)``.
+    """
+    import importlib
+
+    import pandas as pd
+
+    from quadsmc.report.tables import headline_tables, tables_markdown
+    from quadsmc.report.claims import claims_markdown, evaluate_claims
+    from quadsmc.integrity import atomic_write
+    from quadsmc.scenario.files import load_scenario
+
+    sim = importlib.import_module("quadsmc.simulation.loop")
+    base = _shorten(load_scenario("paper-rotors"), duration)
+    variant = base.name
+    folder = Path(out_dir) / variant
+    folder.mkdir(parents=True, exist_ok=True)
+    frames, files = [], []
+    n = base.simulation.n_steps
+    for p in pairings:
+        sc = base.model_copy(update={"controller": base.controller.model_copy(
+            update={"name": p, "gains": "auto", "position": {}, "attitude": {}})})
+        if progress is not None:
+            progress(f"{p} on rotors", 0, n)
+        res = sim.simulate(sc)
+        files.append(res.save(folder / f"{p}.h5"))
+        m = res.metrics()
+        m.insert(0, "variant", variant)
+        frames.append(m)
+        if progress is not None:
+            progress(f"{p} on rotors", n, n)
+    metrics = pd.concat(frames, ignore_index=True)
+    claims = evaluate_claims(metrics, variant, rules)
+    tables = tables_markdown(headline_tables(metrics))
+    files.append(atomic_write(folder / "metrics.csv", lambda path: metrics.to_csv(path, index=False)))
+    files.append(atomic_write(folder / "metrics.md", lambda path: Path(path).write_text(
+        f"# Headline metrics — {variant}\n\n" + tables)))
+    div = metrics[(metrics["channel"] == "all") & (metrics["metric"] == "diverged")]
+    sat = metrics[(metrics["channel"] == "all") & (metrics["metric"] == "saturated_fraction")]
+    flown = ", ".join(f"{r.controller} {'diverged' if r.value else 'flew'}"
+                      for r in div.itertuples())
+    sats = ", ".join(f"{r.controller} {100 * r.value:.2f} %" for r in sat.itertuples())
+    body = claims_markdown(claims, (variant,)).split("## Summary across variants", 1)[1]
+    text = "\n".join([
+        "", "# On real actuators (issue 11)", "",
+        f"The same comparisons on `{variant}` ({base.simulation.duration:g} s): paper-shaped on "
+        "rotors with a 20 ms motor lag and the paper's disturbances scaled to the rotors, every "
+        "controller with the vehicle-scaled `auto` gains and anti-windup on "
+        "(docs/actuators.md). The claims are judged by the same rules as above.", "",
+        f"Flights: {flown}.", "", f"Steps saturated: {sats}.", "",
+        "## Summary" + body, "## Headline metrics", "", tables])
+    return RotorsSection(variant, metrics, claims, text, files)

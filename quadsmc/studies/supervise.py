@@ -1,0 +1,121 @@
+"""Watching a Dask cluster while a campaign waits on it: lost schedulers and vanished workers.
+
+Left alone, a ``dask.distributed`` client waits in silence when every worker is gone (tasks
+stay queued) and raises a bare ``CancelledError`` when the scheduler dies.
+:func:`supervised` yields futures as they finish, like ``as_completed``, but checks the
+cluster every :data:`POLL_S` seconds and raises :class:`ClusterLost` — with what was lost —
+when the scheduler stops answering, or when no worker has been connected for ``patience``
+seconds. A campaign turns that into "N of M chunks saved; run again with --resume"
+(:mod:`quadsmc.studies.campaign`). docs/reliability.md gives the detection times measured.
+
+Examples
+--------
+>>> ClusterLost("the scheduler stopped answering").args[0]
+'the scheduler stopped answering'
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+__all__ = ["dask_setup", "ClusterLost", "POLL_S", "ENV_PATIENCE", "DEFAULT_PATIENCE_S", "patience",
+           "supervised", "lost_cluster_errors"]
+
+#: Seconds between checks of the cluster while no task finishes.
+POLL_S = 1.0
+#: Environment variable: seconds without any worker before a campaign gives up.
+ENV_PATIENCE = "QUADSMC_WORKER_PATIENCE"
+#: Default of :data:`ENV_PATIENCE`, s (a LocalCluster's nanny restarts a dead worker in ~2 s).
+DEFAULT_PATIENCE_S = 30.0
+
+
+class ClusterLost(RuntimeError):
+    """The scheduler or every worker is gone; the message says which and for how long."""
+
+
+def patience() -> float:
+    """Seconds without a worker tolerated: ``QUADSMC_WORKER_PATIENCE`` or the default.
+
+    Raises
+    ------
+    ValueError
+        If the variable is not a positive number.
+    """
+    text = os.environ.get(ENV_PATIENCE, "").strip()
+    if not text:
+        return DEFAULT_PATIENCE_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise ValueError(f"{ENV_PATIENCE} = {text!r}: expected a number of seconds > 0")
+    return value
+
+
+def lost_cluster_errors() -> tuple[type, ...]:
+    """Exceptions that mean the connection to the cluster broke (not a task's own error)."""
+    from concurrent.futures import CancelledError
+
+    from distributed.comm.core import CommClosedError
+
+    return (CancelledError, CommClosedError, OSError, TimeoutError)
+
+
+def supervised(client, futures, *, wait_s: float | None = None):
+    """Yield ``futures`` as they finish, raising :class:`ClusterLost` if the cluster goes.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    futures : iterable of distributed.Future
+    wait_s : float, optional
+        Seconds with no worker connected before giving up (default :func:`patience`).
+
+    Raises
+    ------
+    ClusterLost
+        The scheduler stopped answering, or no worker was connected for ``wait_s`` seconds.
+    """
+    from distributed import wait
+
+    wait_s = patience() if wait_s is None else wait_s
+    pending = set(futures)
+    seen_worker = time.monotonic()
+    errors = lost_cluster_errors()
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        except errors as exc:
+            raise ClusterLost(f"the scheduler stopped answering ({type(exc).__name__})") from None
+        yield from done
+        if done or not pending:
+            continue
+        try:
+            if client.status != "running":
+                raise OSError(f"client {client.status}")
+            workers = client.nthreads()  # a round trip: fails when the scheduler is gone
+        except errors as exc:
+            raise ClusterLost(f"the scheduler stopped answering ({type(exc).__name__}: "
+                              f"{exc})") from None
+        if workers:
+            seen_worker = time.monotonic()
+        elif time.monotonic() - seen_worker > wait_s:
+            raise ClusterLost(f"no Dask worker connected for {wait_s:g} s "
+                              f"({ENV_PATIENCE} sets how long to wait)")
+
+
+def dask_setup(worker) -> None:
+    """Dask preload hook (``preload=["quadsmc.studies.supervise"]``): the worker ignores Ctrl-C.
+
+    A terminal sends Ctrl-C to the whole process group; a worker of an embedded cluster
+    would print its tracebacks, while the client already stops it (and the cluster) itself.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
