@@ -23,7 +23,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-__all__ = ["MISSING", "NEVER", "write_table", "read_table", "text_value"]
+__all__ = ["MISSING", "NEVER", "write_csv", "read_csv", "write_table", "read_table",
+           "text_value"]
 
 #: How text outputs (Markdown, HTML, console) write a missing value.
 MISSING = "—"
@@ -48,6 +49,22 @@ def text_value(v, fmt: str = ".3g", scale: float = 1.0) -> str:
     return format(v * scale, fmt)
 
 
+def write_csv(path, df) -> Path:
+    """Write ``df`` as the CSV ``path``, atomically: NaN an empty field, floats round-trip."""
+    from quadsmc.integrity import atomic_write
+
+    return atomic_write(Path(path), lambda p: df.to_csv(p, index=False, float_format=_FLOAT))
+
+
+def read_csv(path):
+    """Read a CSV written by :func:`write_csv`, every float exactly as written."""
+    import pandas as pd
+
+    # pandas >= 3 parses floats exactly by default (and deprecates the option); older needs it.
+    exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+    return pd.read_csv(path, keep_default_na=False, na_values=[""], **exact)
+
+
 def write_table(path, df) -> list[Path]:
     """Write ``df`` as ``path`` (``.csv``) and the same name with ``.parquet``, atomically.
 
@@ -55,9 +72,8 @@ def write_table(path, df) -> list[Path]:
     """
     from quadsmc.integrity import atomic_write
 
-    csv = Path(path).with_suffix(".csv")
+    csv = write_csv(Path(path).with_suffix(".csv"), df)
     parquet = csv.with_suffix(".parquet")
-    atomic_write(csv, lambda p: df.to_csv(p, index=False, float_format=_FLOAT))
     atomic_write(parquet, lambda p: df.to_parquet(p, index=False, engine="pyarrow"))
     return [csv, parquet]
 
@@ -70,5 +86,4 @@ def read_table(path):
     parquet = path.with_suffix(".parquet")
     if parquet.exists():
         return pd.read_parquet(parquet, engine="pyarrow")
-    exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-    return pd.read_csv(path.with_suffix(".csv"), keep_default_na=False, na_values=[""], **exact)
+    return read_csv(path.with_suffix(".csv"))

@@ -56,7 +56,7 @@ from quadsmc.simulation.results import METRIC_SIGNALS  # the signals the metrics
 from quadsmc._version import git_commit
 from quadsmc.integrity import atomic_write
 from quadsmc.scenario.files import Scenario, ScenarioError, _format_validation, load_scenario
-from quadsmc.table_files import write_table
+from quadsmc.table_files import read_csv, write_csv, write_table
 from quadsmc.model.vehicles import UNCERTAIN_FIELDS, apply_uncertainty, sample_uncertainty
 
 __all__ = [
@@ -83,7 +83,6 @@ DEFAULT_HEADLINE = ("x.rmse", "y.rmse", "z.rmse", "phi.rmse", "theta.rmse", "psi
                     "u1.chattering", "u1.effort")
 
 _KEYS = ("run", "controller", "channel", "metric", "value")
-_FLOAT = "%.17g"  # round-trips every float64
 _FORMAT = "quadsmc-montecarlo-1"
 _IDENTITY = ("scenario", "seed", "runs", "chunk", "controllers")
 #: Rows of :meth:`SimResult.metrics` per run, rounded up (52 today), for the memory check.
@@ -534,16 +533,6 @@ def _chunk_path(out: Path, controller: str, k: int) -> Path:
     return out / "chunks" / _slug(controller) / f"chunk-{k:05d}.csv"
 
 
-def _write_csv(path: Path, df: pd.DataFrame) -> Path:
-    return atomic_write(path, lambda p: df.to_csv(p, index=False, float_format=_FLOAT))
-
-
-# pandas >= 3 parses floats exactly by default (and deprecates the option); older needs it.
-_EXACT_FLOATS = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-
-
-def _read_csv(path: Path) -> pd.DataFrame:
-    return pd.read_csv(path, keep_default_na=False, na_values=[""], **_EXACT_FLOATS)
 
 
 def _failures(table: pd.DataFrame) -> int:
@@ -647,9 +636,9 @@ def load_campaign(out) -> CampaignResult:
             raise IntegrityError(f"{path}: {'missing' if not path.is_file() else 'checksum mismatch'}"
                                  f" (manifest.json records sha256 {entry['sha256'][:12]}…); the "
                                  "campaign folder was changed after it was written")
-    return CampaignResult(out=out, runs=_read_csv(out / "runs.csv"),
-                          summary=_read_csv(out / "summary.csv"),
-                          draws=_read_csv(out / "draws.csv"), manifest=manifest)
+    return CampaignResult(out=out, runs=read_csv(out / "runs.csv"),
+                          summary=read_csv(out / "summary.csv"),
+                          draws=read_csv(out / "draws.csv"), manifest=manifest)
 
 
 # -- execution --------------------------------------------------------------------------------
@@ -832,7 +821,7 @@ class CampaignPlan:
         todo = [ck for ck in tasks if ck not in finished]
         total = self.runs * len(controllers)
         done = sum(len(ranges[k]) for _, k in finished)
-        failures = sum(_failures(_read_csv(_chunk_path(out, *ck))) for ck in finished)
+        failures = sum(_failures(read_csv(_chunk_path(out, *ck))) for ck in finished)
         if progress is not None:
             progress(done, total, failures)
         if todo:
@@ -860,7 +849,7 @@ class CampaignPlan:
                                          key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}"): (c, k)
                            for c, k in todo}
                 for c, k, table in self._collect(client, futures, len(tasks)):
-                    ledger.append(_write_csv(_chunk_path(out, c, k), table), run=run_id)
+                    ledger.append(write_csv(_chunk_path(out, c, k), table), run=run_id)
                     landed.add(f"{c}:{ranges[k][0]}")
                     running.pop(f"{c}:{ranges[k][0]}", None)
                     done += len(ranges[k])
@@ -873,15 +862,15 @@ class CampaignPlan:
             manifest.update({k: (self.stored or {}).get(k) for k in ("scheduler", "dask_version")})
 
         # Rows: controllers in the order given, runs ascending, each run's rows in metrics() order.
-        table = pd.concat([_read_csv(_chunk_path(out, *ck)) for ck in tasks], ignore_index=True)
+        table = pd.concat([read_csv(_chunk_path(out, *ck)) for ck in tasks], ignore_index=True)
         rank = table["controller"].map({c: j for j, c in enumerate(controllers)}).to_numpy()
         table = table.iloc[np.lexsort((table["run"].to_numpy(), rank))].reset_index(drop=True)
         draws = sample_runs(self.scenario, np.arange(self.runs), seed=self.seed,
                             config=self.config).to_frame()
         for name, df in (("runs", table), ("summary", summarize(table)), ("draws", draws)):
             write_table(out / f"{name}.csv", df)  # and NAME.parquet beside it
-        result = CampaignResult(out=out, runs=_read_csv(out / "runs.csv"),
-                                summary=_read_csv(out / "summary.csv"), draws=draws,
+        result = CampaignResult(out=out, runs=read_csv(out / "runs.csv"),
+                                summary=read_csv(out / "summary.csv"), draws=draws,
                                 manifest=manifest)
         result.plot()
         made = {"/".join(p.relative_to(out).parts): run_id
@@ -934,7 +923,7 @@ class CampaignPlan:
 def _chunk_problem(path: Path, controller: str, runs: range) -> str | None:
     """Why a chunk file that matches its checksum still cannot be used, or None."""
     try:
-        t = _read_csv(path)
+        t = read_csv(path)
     except (OSError, ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         return f"unreadable ({type(exc).__name__})"
     if list(t.columns) != list(_KEYS):
