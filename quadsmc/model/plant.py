@@ -310,6 +310,46 @@ def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infea
         omega_r[b] = omega[b, 0] + omega[b, 2] - omega[b, 1] - omega[b, 3]
 
 
+@njit(cache=True, nogil=True)
+def _degrade_row(u, efficiency, k, w2):
+    """:func:`degrade` for one vehicle, in place on ``u`` (4,); ``k`` = ``[K_p, C_d]``."""
+    _unmix_row(w2, u, k[0], k[1])
+    for i in range(4):
+        w2[i] = w2[i] * efficiency[i]
+    _mix_row(u, w2, k[0], k[1])
+
+
+@njit(cache=True, nogil=True)
+def _native_step(t, x, u_cmd, omega, d, KC, G, M, lim, ideal, priority, A, bw, c, h, faults,
+                 u_out, u_alloc, omega_r, infeasible, saturated, rotor_sat):
+    """One step of :class:`NativePlant` for every member (compiled): actuators, faults, RK.
+
+    ``faults`` = ``(P, P_payload, t_payload, efficiency, t_loss, acc, acc_payload)`` from
+    :meth:`NativePlant.compiled`: the packed parameters before/after the payload step, the
+    rotor efficiencies (empty: none lost) and the wrench accelerations (empty: none), each
+    evaluated by :class:`quadsmc.model.faults.Faults`, so only the switching at ``t`` is
+    here. Returns ``(x_new, P, d)``, the parameters and disturbances the step used.
+    """
+    P_pre, P_post, t_pay, eff, t_loss, acc_pre, acc_post = faults
+    _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infeasible,
+             saturated, u_alloc, rotor_sat)
+    late = t >= t_pay
+    P = P_post if late else P_pre
+    if eff.shape[0] > 0 and t >= t_loss:
+        _degrade_batch(u_out, eff, KC)
+    if acc_pre.shape[0] > 0:
+        acc = acc_post if late else acc_pre
+        nb = max(d.shape[1], acc.shape[0])
+        dw = np.empty((d.shape[0], nb, 6))
+        for i in range(d.shape[0]):
+            for b in range(nb):
+                for q in range(6):
+                    dw[i, b, q] = (d[i, b if d.shape[1] > 1 else 0, q]
+                                   + acc[b if acc.shape[0] > 1 else 0, q])
+        d = dw
+    return _rk_batch(x, u_out, omega_r, d, P, h, A, bw, c), P, d
+
+
 def degrade(u, efficiency, KC):
     """Applied inputs with rotor j's K_p and C_d scaled by ``efficiency[j]`` (SPEC §14.6).
 
@@ -332,8 +372,16 @@ def degrade(u, efficiency, KC):
     >>> degrade(u, np.array([0.5, 1, 1, 1]), np.array([[1.0, 0.1]])).round(3).tolist()
     [[3.5, 0.0, 0.5, 0.05]]
     """
-    w2 = _rows(False, np.ascontiguousarray(u, dtype=float), KC)
-    return _rows(True, np.ascontiguousarray(w2 * efficiency), KC)
+    out = np.array(u, dtype=float)
+    _degrade_batch(out, np.ascontiguousarray(efficiency, dtype=float), KC)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _degrade_batch(u, efficiency, KC):
+    w2 = np.empty(4)
+    for b in range(u.shape[0]):
+        _degrade_row(u[b], efficiency, KC[b if KC.shape[0] > 1 else 0], w2)
 
 
 def rotor_spin(w):
@@ -579,6 +627,7 @@ class NativePlant(Plant):
         self._P = pack_params(self.params, self.batch)
         self._act = self.actuators.init(self.params, self.batch)
         self._d, self._d0 = None, 0
+        self._kernel = self.compiled()
 
     def _disturbances(self, i):
         """Stage-time disturbances of plant step ``i``, ``(s, B or 1, 6)``."""
@@ -590,7 +639,52 @@ class NativePlant(Plant):
             self._d, self._d0 = np.ascontiguousarray(d[:, self._stage]), i
         return self._d[i - self._d0]
 
+    def compiled(self):
+        """What :func:`_native_step` takes besides the state and command, or ``None`` when
+        this plant cannot step compiled (a vehicle without rotor data). Call after :meth:`start`.
+
+        Returns ``(KC, G, M, lim, ideal, priority, A, bw, c, faults)``; ``faults`` holds the
+        parameters, efficiencies and wrench accelerations :class:`~quadsmc.model.faults.Faults`
+        gives before and after its switching times.
+        """
+        if not self.params.has_rotors:
+            return None
+        act = self.actuators
+        KC, G, M, lim = act._coefficients(self.params, self.dt)
+        A, bw, c = self.tableau.arrays()
+        P, f = self._P, self.faults
+        none = np.zeros((0, 6))
+        if f is None:
+            faults = (P, P, np.inf, np.zeros(0), np.inf, none, none)
+        else:
+            t_pay = f.payload_t if f.payload else np.inf
+            P_post = f.with_mass(P, f.payload_t)
+            eff = f.efficiency(np.inf)
+            acc = ((f.accelerations(P, 0.0), f.accelerations(P_post, 0.0)) if f.has_wrench
+                   else (none, none))
+            faults = (P, np.ascontiguousarray(P_post), float(t_pay),
+                      np.zeros(0) if eff is None else np.ascontiguousarray(eff, dtype=float),
+                      float(f.motor_loss_t), *(np.ascontiguousarray(a, dtype=float) for a in acc))
+        return (KC, G, M, lim, act.mode == "ideal", act.allocation == "priority", A, bw, c,
+                faults)
+
     def step(self, t, i, x, u_cmd, active):
+        kernel = self._kernel
+        if kernel is not None:
+            B = self.batch
+            u_app, u_alloc, omega_r = np.empty((B, 4)), np.empty((B, 4)), np.empty(B)
+            inf, sat, rsat = np.empty(B, bool), np.empty(B, bool), np.empty((B, 4), bool)
+            KC, G, M, lim, ideal, priority, A, bw, c, faults = kernel
+            x_new, P, d = _native_step(float(t), _c(x), _c(u_cmd), self._act.omega,
+                                       self._disturbances(i), KC, G, M, lim, ideal, priority,
+                                       A, bw, c, self.dt, faults, u_app, u_alloc, omega_r,
+                                       inf, sat, rsat)
+            self.u_allocated = u_alloc
+            if not ideal:
+                self.signals = {"rotor_speed": self._act.omega.copy(), "u_alloc": u_alloc,
+                                "rotor_saturated": rsat}
+            self._last = (P, omega_r, d)
+            return x_new, u_app, inf, sat
         u_app, info = self.actuators.apply(u_cmd, self._act, self.params, self.dt)
         self.u_allocated = info["u_alloc"]
         if self.actuators.mode == "rotors":
