@@ -639,6 +639,17 @@ class NativePlant(Plant):
             self._d, self._d0 = np.ascontiguousarray(d[:, self._stage]), i
         return self._d[i - self._d0]
 
+    def disturbance_steps(self, i: int, n: int):
+        """Stage-time disturbances of plant steps ``i … i + n − 1``, ``(n, s, B or 1, 6)``,
+        from the same blocks :meth:`step` evaluates."""
+        parts, end = [], i + n
+        while i < end:
+            self._disturbances(i)
+            j = min(end, self._d0 + self._d.shape[0])
+            parts.append(self._d[i - self._d0:j - self._d0])
+            i = j
+        return parts[0] if len(parts) == 1 else np.ascontiguousarray(np.concatenate(parts))
+
     def compiled(self):
         """What :func:`_native_step` takes besides the state and command, or ``None`` when
         this plant cannot step compiled (a vehicle without rotor data). Call after :meth:`start`.

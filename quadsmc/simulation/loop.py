@@ -16,12 +16,14 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController
+from quadsmc.controllers.compiled import compiled_form
 from quadsmc.controllers.registry import make_controller, vehicle_gain_names
 from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.model.faults import DelayLine, Faults
 from quadsmc.model.integrators import METHODS
 from quadsmc.limits import check_simulation
 from quadsmc.model.plant import NativePlant, Plant
+from quadsmc.simulation.compiled import _divergence_row, compiled_enabled, run_chunk
 from quadsmc.simulation.results import METRIC_SIGNALS, SimResult, run_metadata
 from quadsmc.scenario.files import Scenario
 from quadsmc.model.truth import TRUTH_SIGNALS, TruthLog
@@ -97,25 +99,8 @@ def _merge_gains(base, top):
 def _divergence_codes(x, u, pos_ref, bound, code):
     """Fill ``code`` (B,) with the SPEC §11 divergence code of each member; True if any."""
     found = False
-    half_pi = np.pi / 2
     for b in range(x.shape[0]):
-        c = 0
-        r = pos_ref[b if pos_ref.shape[0] > 1 else 0]
-        err2 = 0.0
-        for i in range(3):
-            d = x[b, i] - r[i]
-            err2 += d * d
-        if err2 > bound * bound:
-            c = 3
-        if abs(x[b, 3]) > half_pi or abs(x[b, 4]) > half_pi:
-            c = 2
-        finite = np.isfinite(err2)
-        for i in range(x.shape[1]):
-            finite = finite and np.isfinite(x[b, i])
-        for i in range(u.shape[1]):
-            finite = finite and np.isfinite(u[b, i])
-        if not finite:
-            c = 1
+        c = _divergence_row(x[b], u[b], pos_ref[b if pos_ref.shape[0] > 1 else 0], bound)
         code[b] = c
         found = found or c > 0
     return found
@@ -132,6 +117,82 @@ def _signal_bytes(wanted, *groups) -> int:
     """Bytes one member's logged signals take per step."""
     return sum(np.asarray(v)[0].nbytes if np.ndim(v) else np.asarray(v).nbytes
                for g in groups for name, v in g.items() if wanted is None or name in wanted)
+
+
+#: Signals of :class:`NativePlant` in ``rotors`` mode, in its order: (name, is_bool, width).
+_PLANT_SIGNALS = (("rotor_speed", False, 4), ("u_alloc", False, 4), ("rotor_saturated", True, 4))
+
+
+def _signal_logs(form, plant, N, batch, log_signals, wanted):
+    """Logs of the compiled loop: ``(bytes per member-step, signals, flog, blog, fcols,
+    bcols, plant_f, plant_b)``; ``signals`` are views of ``flog``/``blog`` (N, B, …) in the
+    order the Python loop logs them, NaN (float) or True (bool) until written, as there."""
+    entries = list(form.signals)
+    plant_f, plant_b = form.n_float, form.n_bool
+    if plant.actuators.mode == "rotors":
+        fc, bc = plant_f, plant_b
+        for name, is_bool, width in _PLANT_SIGNALS:
+            entries.append((name, is_bool, bc if is_bool else fc, width))
+            if is_bool:
+                bc += width
+            else:
+                fc += width
+    chosen = [e for e in entries if log_signals and (wanted is None or e[0] in wanted)]
+    fcols, bcols, where = [], [], []
+    for name, is_bool, col, width in chosen:
+        cols = bcols if is_bool else fcols
+        where.append((name, is_bool, len(cols), width))
+        cols.extend(range(col, col + max(width, 1)))
+    flog = np.full((N, batch, len(fcols)), np.nan)
+    blog = np.ones((N, batch, len(bcols)), bool)
+    signals = {name: (blog if is_bool else flog)[:, :, j:j + width] if width
+               else (blog if is_bool else flog)[:, :, j]
+               for name, is_bool, j, width in where}
+    nbytes = sum(max(w, 1) * (1 if b else 8) for _, b, _, w in chosen)
+    return (nbytes, signals, flog, blog, np.array(fcols, np.int64), np.array(bcols, np.int64),
+            plant_f, plant_b)
+
+
+def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
+                  diverged_at, frozen, t, ref, rng, noise_std, logs, truth, packed, progress,
+                  every):
+    """The control loop in chunks of :func:`quadsmc.simulation.compiled.run_chunk`, at most a
+    disturbance block long and ending where the Python loop reports progress; True when every
+    member diverged."""
+    sim = scenario.simulation
+    N, n_sub, batch = Ucmd.shape[0], sim.control_every, x.shape[0]
+    tau = scenario.delay_steps()
+    delay_buf = np.repeat(np.asarray(x, float)[None], tau + 1, axis=0)  # as DelayLine
+    delay_i = np.zeros(1, np.int64)
+    r3 = [np.ascontiguousarray(a.reshape(N + 1, -1, 4), dtype=float) for a in ref]
+    _, _, flog, blog, fcols, bcols, plant_f, plant_b = logs
+    fsig = np.full((batch, form.n_float + 8), np.nan)
+    bsig = np.zeros((batch, form.n_bool + 4), bool)
+    if truth is None:
+        tlog, P0 = (np.zeros((0, 1, 1)),) * 5, np.zeros((1, 13))
+    else:
+        tlog = tuple(truth.signals.values())
+        P0 = np.ascontiguousarray(np.atleast_2d(packed)[:1], dtype=float)
+    kernel, omega = plant.compiled(), plant._act.omega
+    no_noise = np.zeros((0, batch, 12))
+    std = np.ascontiguousarray(noise_std, dtype=float)
+    span = max(1, plant.block // n_sub)
+    k = 0
+    while k < N:
+        end = min(N, k + span, (k + every - 1) // every * every + 1)
+        noise = no_noise if rng is None else rng.standard_normal((end - k, batch, 12))
+        d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
+        k, x, stopped = run_chunk(k, end, n_sub, plant.dt, t, form.step, form.applied,
+                                  form.state, form.const, kernel, omega, d, x, X, U, Ucmd,
+                                  infeasible, saturated, code, diverged_at, frozen, *r3,
+                                  float(sim.divergence_bound), noise, std, delay_buf, delay_i,
+                                  fsig, bsig, fcols, bcols, flog, blog, plant_f,
+                                  plant_b, tlog, P0)
+        if progress is not None and (k - 1) % every == 0:
+            progress(k - 1, N)
+        if stopped:
+            return True
+    return False
 
 
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
@@ -292,14 +353,28 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             arr[k] = val
 
     every = max(1, int(round(1.0 / dt_c)))  # progress once per simulated second
-    cstate = ctrl.init(batch)
     plant.start(x)
     X[0] = x
-    delay = DelayLine(scenario.delay_steps(), x) if scenario.delay_steps() else None
     status, message = "finished", "ran to the end"
+    form = None
+    if compiled_enabled() and isinstance(plant, NativePlant) and plant.compiled() is not None:
+        form = compiled_form(ctrl, batch)
+    if form is not None:
+        logs = _signal_logs(form, plant, N, batch, log_signals, wanted)
+        if log_signals:
+            check_simulation(N, batch, per_member_reference=per_member_ref,
+                             signal_bytes=truth_bytes + logs[0])
+        stopped = _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated,
+                                code, diverged_at, frozen, t, ref, rng if noisy else None,
+                                noise_std, logs, truth, ctrl.params.packed, progress, every)
+        signals.update(logs[1])
+        if stopped:
+            status, message = "failed", "every member diverged"
+    cstate = ctrl.init(batch) if form is None else None
+    delay = DelayLine(scenario.delay_steps(), x) if scenario.delay_steps() else None
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        for k in range(N):
+        for k in range(N) if form is None else ():
             tk = t[k]
             xd = x if delay is None else delay.read()
             xm = xd + rng.standard_normal(x.shape) * noise_std if noisy else xd

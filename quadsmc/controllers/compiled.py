@@ -1,0 +1,315 @@
+"""Compiled forms of the shipped cascades, for the compiled simulation loop (issue 16).
+
+A :class:`CompiledForm` is what :mod:`quadsmc.simulation.compiled` needs to run a controller
+inside one Numba loop without returning to Python between steps: an ``njit`` step function,
+an ``njit`` applied-input function (SPEC §14.2), the controller's state and constants as
+tuples of arrays, and the layout of the signals the step writes. The step functions call the
+controllers' own compiled law kernels (:func:`quadsmc.controllers.nn_fismc._fismc_law`,
+:func:`quadsmc.controllers.nn_bftsmc._bftsmc_law`, :func:`quadsmc.controllers.cascade._shape_commands`,
+the Oustaloup filter of :mod:`quadsmc.controllers.fractional`), so no law is written twice;
+what is here is the glue :meth:`Cascade.step` does in Python, step for step in the same
+floating-point order, so the results are bit-identical (``tests/test_compiled.py``).
+
+:func:`compiled_form` returns ``None`` for every controller it does not know exactly (a
+subclass, an estimate hook overridden, a memory mode other than ``oustaloup``, Caputo
+operators): those run on the Python path, unchanged.
+
+Contract of the step functions::
+
+    step(k, t, x, r, dr, ddr, state, const, u, fsig, bsig)   # u (B, 4) written
+    applied(u_cmd, u_applied, state, const)
+
+with ``r, dr, ddr`` the reference ``[x, y, z, ψ]`` at step k, shape ``(1 or B, 4)``;
+``fsig`` (B, F) and ``bsig`` (B, K) the float and bool signals of :attr:`CompiledForm.signals`.
+
+Examples
+--------
+>>> from quadsmc.controllers import make_controller
+>>> from quadsmc.model.vehicles import preset
+>>> form = compiled_form(make_controller("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3), 2)
+>>> form.signals[0]
+('att_ref', False, 0, 3)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from quadsmc.controllers.cascade import Cascade, _shape_commands
+from quadsmc.controllers.fractional import _integer_stages, _oustaloup_filter
+from quadsmc.controllers.nn_bftsmc import NNBFTSMC, _bftsmc_law
+from quadsmc.controllers.nn_fismc import NNFISMC, _fismc_law
+from quadsmc.model.plant import _unmix_row
+
+__all__ = ["CompiledForm", "compiled_form"]
+
+
+@dataclasses.dataclass
+class CompiledForm:
+    """A controller the compiled loop can run (see the module text).
+
+    Attributes
+    ----------
+    step, applied : numba dispatchers
+    state, const : tuple
+        Arrays the step advances in place, and its constants.
+    signals : tuple of (name, is_bool, column, width)
+        In the order the Python path logs them; ``width`` 0 marks a ``(B,)`` signal stored
+        in one column.
+    n_float, n_bool : int
+        Columns of ``fsig`` and ``bsig``.
+    """
+
+    step: object
+    applied: object
+    state: tuple
+    const: tuple
+    signals: tuple
+    n_float: int
+    n_bool: int
+
+
+def _layout(entries):
+    """``(name, is_bool, width)`` → signals with their columns, and the column counts."""
+    out, nf, nb = [], 0, 0
+    for name, is_bool, width in entries:
+        if is_bool:
+            out.append((name, True, nb, width))
+            nb += max(width, 1)
+        else:
+            out.append((name, False, nf, width))
+            nf += max(width, 1)
+    return tuple(out), nf, nb
+
+
+_PAPER_SIGNALS = _layout(
+    [("att_ref", False, 3), ("att_ref_raw", False, 3), ("tilt_limited", True, 0),
+     ("u1_div", False, 0), ("u_xy", False, 2)]
+    + [("pos." + n, False, 2) for n in ("e", "de", "S", "Phi", "d_hat")]
+    + [("att." + n, False, 4) for n in ("e", "de", "S", "F_hat", "g_hat", "frac_int",
+                                        "frac_der")])
+
+
+def compiled_form(ctrl, batch: int):
+    """The :class:`CompiledForm` of ``ctrl`` for ``batch`` members, or ``None`` (Python path).
+
+    Known: the cascade ``nn-bftsmc+nn-fismc`` (any gains, anti-windup, ``position_every``,
+    feedforward; ``memory = "oustaloup"`` without Caputo).
+    """
+    if type(ctrl) is not Cascade:
+        return None
+    pos, att = ctrl.position, ctrl.attitude
+    if type(pos) is NNBFTSMC and type(att) is NNFISMC:
+        return _paper_form(ctrl, batch)
+    return None
+
+
+def _oustaloup_parts(pair):
+    """The Oustaloup kernel of a :class:`FractionalPair`, or ``None`` if not that mode."""
+    op = pair.integral
+    if op.memory != "oustaloup" or op.caputo:
+        return None
+    return op._kernel
+
+
+def _paper_form(ctrl, batch):
+    pos, att = ctrl.position, ctrl.attitude
+    cs = ctrl.init(batch)
+    ps, at = cs.pos, cs.att
+    kz, ka = _oustaloup_parts(at.frac_z), _oustaloup_parts(at.frac_att)
+    if kz is None or ka is None:
+        return None
+    cfg = ctrl.gains
+    f = np.ascontiguousarray
+    state = (np.zeros(2, np.int64),                                   # k, started
+             ps.W, ps.sat_dir, ps.excess, np.empty((5, batch, 2)),
+             np.zeros((batch, 2)), cs.cmd_df, np.zeros((batch, 2)), np.zeros((batch, 2)),
+             np.zeros(batch), np.zeros((3, batch, 3)), np.zeros((batch, 3)),
+             np.zeros(batch, bool),
+             at.V, at.W, kz.s, kz.integer_state, np.zeros(batch), ka.s, ka.integer_state,
+             np.zeros(batch * 3), at.u_prev, at.u_now, at.sat_dir, at.excess,
+             np.empty((7, batch, 4)))
+    kc = np.array([float(att.params.Kp), float(att.params.Cd)]) if att._has_rotors \
+        else np.zeros(2)
+    const = (cfg.position_every, float(ctrl.u1_min), float(ctrl.smax), float(cfg.filter_omega),
+             float(cfg.filter_zeta), float(pos.dt), pos._G, float(pos.a), pos._P,
+             f(pos.net.centers), pos.net._neg_inv_w, pos.gains.anti_windup != "off",
+             att._G, f(att.g_level), att._P, bool(att.feedforward), f(att.net.centers),
+             att.net._neg_inv_w, float(att.dt), att.gains.anti_windup != "off",
+             kz.has_filter, kz.c, kz.rho, float(kz.direct), kz.m, float(kz.dt),
+             bool(att._has_rotors), kc, att._no_ext)
+    sig, nf, nb = _PAPER_SIGNALS
+    return CompiledForm(_paper_step, _paper_applied, state, const, sig, nf, nb)
+
+
+@njit(cache=True, nogil=True)
+def _fractional_step(e_in, s, integer_state, prev, has_filter, c, rho, direct, m, dt,
+                     integral, derivative):
+    """:class:`FractionalPair` ``step`` in Oustaloup mode (:class:`_OustaloupKernel`): the
+    integral D^(σ−1) of ``e_in`` (flat, member-major) and its backward difference."""
+    y = np.empty(e_in.shape[0])
+    if has_filter:
+        _oustaloup_filter(s, c, rho, direct, e_in, y)
+    else:
+        y[:] = e_in
+    if m != 0:
+        _integer_stages(integer_state, m > 0, dt, y)
+    n = integral.shape[1]
+    for i in range(y.shape[0]):
+        b, col = i // n, i % n
+        integral[b, col] = y[i]
+        derivative[b, col] = (y[i] - prev[i]) / dt
+        prev[i] = y[i]
+
+
+@njit(cache=True, nogil=True)
+def _wrap(a):
+    """:func:`quadsmc.controllers.base.wrap_angle` of one number."""
+    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+
+
+@njit(cache=True, nogil=True)
+def _fismc_half(ch0, x, rr, rdr, rddr, st, cp, u):
+    """NN-FISMC's ``_law`` on channels ``ch0 … ch0 + n`` (n = ``u.shape[1]``): errors, the
+    conditional anti-windup of the fractional input, the fractional pair, Ω_r, the law."""
+    (_, _, _, _, _, _, _, _, _, _, _, _, _,
+     V, W, zs, zi, zp, as_, ai, ap, u_prev, u_now, sat, _, buf) = st
+    (_, _, _, _, _, _, _, _, _, _, _, _,
+     G, g_level, P, ff, centers, niw, dt, aw, has_filter, c, rho, direct, m, fdt,
+     has_rotors, kc, no_ext) = cp
+    B, n = u.shape
+    e = np.empty((B, n))
+    de = np.empty((B, n))
+    e_in = np.empty(B * n)
+    for b in range(B):
+        rb = b if rr.shape[0] > 1 else 0
+        for col in range(n):
+            i = ch0 + col
+            e[b, col] = x[b, 2 + i] - rr[rb, col]
+        if ch0 + n == 4:
+            e[b, n - 1] = _wrap(e[b, n - 1])
+        for col in range(n):
+            i = ch0 + col
+            de[b, col] = x[b, 8 + i] - rdr[rb, col]
+            ev = e[b, col]
+            e_in[b * n + col] = 0.0 if aw and sat[b, i] * (-ev) > 0.0 else ev
+    integral = np.empty((B, n))
+    derivative = np.empty((B, n))
+    if ch0 == 0:
+        _fractional_step(e_in, zs, zi, zp, has_filter, c, rho, direct, m, fdt, integral,
+                         derivative)
+    else:
+        _fractional_step(e_in, as_, ai, ap, has_filter, c, rho, direct, m, fdt, integral,
+                         derivative)
+    if ff and has_rotors:
+        omega_r = np.empty(B)
+        w2 = np.empty(4)
+        for b in range(B):
+            _unmix_row(w2, u_prev[b], kc[0], kc[1])
+            for j in range(4):
+                w2[j] = np.sqrt(w2[j] if not w2[j] < 0.0 else 0.0)
+            omega_r[b] = w2[0] + w2[2] - w2[1] - w2[3]
+    else:
+        omega_r = np.zeros(1)
+    _fismc_law(ch0, x, e, de, integral, derivative, rddr, G, g_level, P, omega_r, ff, V, W,
+               centers, niw, dt, no_ext, no_ext, False, sat, u, u_now, buf)
+
+
+@njit(cache=True, nogil=True)
+def _paper_step(k, t, x, r, dr, ddr, st, cp, u, fsig, bsig):
+    """:meth:`Cascade.step` of ``nn-bftsmc+nn-fismc`` (SPEC §4, §7, §8), compiled."""
+    (iarr, Wp, psat, _, pbuf, cmd_f, cmd_df, uxy_cmd, uxy_lim, u1_div, held, raw, limited,
+     _, _, _, _, _, _, _, _, u_prev, u_now, _, _, abuf) = st
+    (n_p, u1_min, smax, wn, zeta, pdt, pG, pa, pP, pcent, pniw, _,
+     _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, no_ext) = cp
+    B = x.shape[0]
+    Br = r.shape[0]
+    # (1) u1 from the altitude channel
+    rz, dz, ddz = np.empty((Br, 1)), np.empty((Br, 1)), np.empty((Br, 1))
+    for b in range(Br):
+        rz[b, 0], dz[b, 0], ddz[b, 0] = r[b, 2], dr[b, 2], ddr[b, 2]
+    u1 = np.empty((B, 1))
+    _fismc_half(0, x, rz, dz, ddz, st, cp, u1)
+    # (2)–(5) the position half, every n_p steps
+    if iarr[0] % n_p == 0:
+        for b in range(B):
+            v = u1[b, 0]
+            u1_div[b] = v if not v < u1_min else u1_min
+        u_xy = np.empty((B, 2))
+        _bftsmc_law(x, r, dr, ddr, u1_div, pG, pa, pP, Wp, pcent, pniw, pdt, no_ext, False,
+                    psat, u_xy, pbuf)
+        uxy_cmd[:] = u_xy
+        psi = np.empty(B)
+        for b in range(B):
+            psi[b] = x[b, 5]
+        psi_track = np.empty((3, Br))
+        for b in range(Br):
+            psi_track[0, b], psi_track[1, b], psi_track[2, b] = r[b, 3], dr[b, 3], ddr[b, 3]
+        _shape_commands(u_xy, psi, smax, iarr[1] != 0, cmd_f, cmd_df, wn, zeta, pdt,
+                        psi_track, held[0], held[1], held[2], raw, limited)
+        iarr[1] = 1
+        uxy_lim[:] = u_xy
+    iarr[0] += 1
+    # (6) the attitude channels track the held commands, ψ_d the reference's
+    ar, adr, addr = held[0].copy(), held[1].copy(), held[2].copy()
+    for b in range(B):
+        rb = b if Br > 1 else 0
+        ar[b, 2], adr[b, 2], addr[b, 2] = r[rb, 3], dr[rb, 3], ddr[rb, 3]
+    u234 = np.empty((B, 3))
+    _fismc_half(1, x, ar, adr, addr, st, cp, u234)
+    # NNFISMC.moments: the previous command is this one
+    tmp = u_prev.copy()
+    u_prev[:] = u_now
+    u_now[:] = tmp
+    for b in range(B):
+        u[b, 0] = u1[b, 0]
+        for i in range(3):
+            u[b, 1 + i] = u234[b, i]
+        for i in range(3):
+            fsig[b, i] = held[0, b, i]
+            fsig[b, 3 + i] = raw[b, i]
+        bsig[b, 0] = limited[b]
+        fsig[b, 6] = u1_div[b]
+        fsig[b, 7] = uxy_lim[b, 0]
+        fsig[b, 8] = uxy_lim[b, 1]
+        for s in range(5):
+            for i in range(2):
+                fsig[b, 9 + 2 * s + i] = pbuf[s, b, i]
+        for s in range(7):
+            for i in range(4):
+                fsig[b, 19 + 4 * s + i] = abuf[s, b, i]
+
+
+@njit(cache=True, nogil=True)
+def _saturation(u_cmd, u_applied, sat_dir, excess):
+    """:meth:`SaturationMemory.applied` (SPEC §14.2) for one batch, in place."""
+    for b in range(u_cmd.shape[0]):
+        for i in range(u_cmd.shape[1]):
+            uc = u_cmd[b, i]
+            diff = uc - u_applied[b, i]
+            au = abs(uc)
+            sat = abs(diff) > 1e-9 * (au if au > 1.0 else 1.0)
+            sd = np.sign(diff) if sat else 0.0
+            sat_dir[b, i] = sd
+            excess[b, i] = u_applied[b, i] - uc if sd != 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _paper_applied(u_cmd, u_applied, st, cp):
+    """:meth:`Cascade.applied`: both halves' anti-windup memory, when switched on."""
+    iarr, psat, pexc, uxy_cmd, uxy_lim, u1_div = st[0], st[2], st[3], st[7], st[8], st[9]
+    asat, aexc = st[23], st[24]
+    n_p, pos_aw, att_aw = cp[0], cp[11], cp[19]
+    if att_aw:
+        _saturation(u_cmd, u_applied, asat, aexc)
+    if pos_aw and (iarr[0] - 1) % n_p == 0:
+        B = u_cmd.shape[0]
+        lim = np.empty((B, 2))
+        for b in range(B):
+            ratio = u_applied[b, 0] / u1_div[b]
+            lim[b, 0] = uxy_lim[b, 0] * ratio
+            lim[b, 1] = uxy_lim[b, 1] * ratio
+        _saturation(uxy_cmd, lim, psat, pexc)

@@ -1,0 +1,142 @@
+"""The compiled simulation loop (issue 16): SPEC §12's loop inside one Numba function.
+
+When the controller has a compiled form (:func:`quadsmc.controllers.compiled.compiled_form`)
+and the plant is the SPEC §2 model with rotor data (:meth:`NativePlant.compiled`),
+:func:`quadsmc.simulation.loop.simulate` runs the control steps here in chunks of at most one
+simulated second (so progress callbacks and Ctrl-C still work between chunks): measurement
+(delay line, pre-drawn sensor noise), the controller's compiled step, ``control_every`` plant
+steps (:func:`quadsmc.model.plant._native_step`), the divergence check of SPEC §11 and the
+freeze, the applied input of SPEC §14.2, the estimator truth of SPEC §14.3 and the logs. The
+order of every floating-point operation is that of the Python loop, so the results are
+bit-identical (``tests/test_compiled.py``). ``QUADSMC_COMPILED=0`` in the environment forces
+the Python loop.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from numba import njit
+
+from quadsmc.model.plant import _native_step
+from quadsmc.model.truth import _truth_rows
+
+__all__ = ["ENV_COMPILED", "compiled_enabled", "run_chunk"]
+
+#: Environment switch: ``0`` (or ``false``, ``no``, ``off``) forces the Python loop.
+ENV_COMPILED = "QUADSMC_COMPILED"
+
+
+def compiled_enabled() -> bool:
+    """False when :data:`ENV_COMPILED` says ``0``/``false``/``no``/``off``."""
+    return os.environ.get(ENV_COMPILED, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+@njit(cache=True, nogil=True)
+def _divergence_row(x, u, r, bound):
+    """SPEC §11 divergence code of one member: 0 none, 1 non-finite, 2 tilt, 3 position."""
+    c = 0
+    err2 = 0.0
+    for i in range(3):
+        d = x[i] - r[i]
+        err2 += d * d
+    if err2 > bound * bound:
+        c = 3
+    if abs(x[3]) > np.pi / 2 or abs(x[4]) > np.pi / 2:
+        c = 2
+    finite = np.isfinite(err2)
+    for i in range(x.shape[0]):
+        finite = finite and np.isfinite(x[i])
+    for i in range(u.shape[0]):
+        finite = finite and np.isfinite(u[i])
+    if not finite:
+        c = 1
+    return c
+
+
+@njit(cache=True, nogil=True)
+def _run(k0, k1, n_sub, dt, t, step, applied, cs, cp, plant, omega, d, x, X, U, Ucmd,
+         infeasible, saturated, code, diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound,
+         noise, noise_std, delay_buf, delay_i, fsig, bsig, fcols, bcols, flog, blog,
+         plant_f, plant_b, truth, P0):
+    """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate`.
+
+    Returns ``(k, x, stopped)``: the next step, the state, and whether every member had
+    diverged (the rest of ``X`` then holds the last state).
+    """
+    KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
+    B = x.shape[0]
+    N = Ucmd.shape[0]
+    tau = delay_buf.shape[0] - 1
+    u_cmd = np.empty((B, 4))
+    u_app = np.empty((B, 4))
+    u_alloc = np.empty((B, 4))
+    omega_r = np.empty(B)
+    inf = np.empty(B, np.bool_)
+    sat = np.empty(B, np.bool_)
+    rsat = np.empty((B, 4), np.bool_)
+    any_frozen = False
+    for b in range(B):
+        any_frozen = any_frozen or frozen[b]
+    for k in range(k0, k1):
+        tk = t[k]
+        xm = delay_buf[max(delay_i[0] - tau, 0) % (tau + 1)].copy() if tau > 0 else x
+        if noise.shape[0] > 0:
+            xm = xm + noise[k - k0] * noise_std
+        step(k, tk, xm, ref_r[k], ref_dr[k], ref_ddr[k], cs, cp, u_cmd, fsig, bsig)
+        Ucmd[k] = u_cmd
+        for j in range(n_sub):
+            x_new, P, dj = _native_step(tk + j * dt, x, u_cmd, omega, d[(k - k0) * n_sub + j],
+                                        KC, G, M, lim, ideal, priority, A, bw, c, dt, faults,
+                                        u_app, u_alloc, omega_r, inf, sat, rsat)
+            if truth[0].shape[0] > 0 and j == 0:
+                _truth_rows(x, u_app, omega_r, dj[0], P, P0, truth[0][k], truth[1][k],
+                            truth[2][k], truth[3][k], truth[4][k])
+            pos_ref = ref_r[min(k + 1, N)]
+            for b in range(B):
+                infeasible[k, b] |= inf[b]
+                saturated[k, b] |= sat[b]
+                cb = _divergence_row(x_new[b], u_app[b], pos_ref[b if pos_ref.shape[0] > 1 else 0],
+                                     bound)
+                if cb > 0 and not frozen[b]:
+                    code[b] = cb
+                    diverged_at[b] = tk + (j + 1) * dt
+                    frozen[b] = True
+                    any_frozen = True
+            if any_frozen:
+                for b in range(B):
+                    if frozen[b]:
+                        x_new[b] = x[b]
+            x = x_new
+            if tau > 0:
+                delay_i[0] += 1
+                delay_buf[delay_i[0] % (tau + 1)] = x
+        applied(u_cmd, u_alloc, cs, cp)
+        U[k] = u_app
+        X[k + 1] = x
+        if not ideal:
+            for b in range(B):
+                for i in range(4):
+                    fsig[b, plant_f + i] = omega[b, i]
+                    fsig[b, plant_f + 4 + i] = u_alloc[b, i]
+                    bsig[b, plant_b + i] = rsat[b, i]
+        for j in range(fcols.shape[0]):
+            for b in range(B):
+                flog[k, b, j] = fsig[b, fcols[j]]
+        for j in range(bcols.shape[0]):
+            for b in range(B):
+                blog[k, b, j] = bsig[b, bcols[j]]
+        done = True
+        for b in range(B):
+            done = done and frozen[b]
+        if done:
+            for i in range(k + 2, X.shape[0]):
+                X[i] = X[k + 1]
+            return k + 1, x, True
+    return k1, x, False
+
+
+def run_chunk(*args):
+    """:func:`_run` (the loop above); ``args`` as it lists them."""
+    return _run(*args)
