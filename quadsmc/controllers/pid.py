@@ -12,9 +12,10 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import njit
 
-from quadsmc.model.plant import subsystem_terms
-from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
+from quadsmc.model.plant import _rhs_row
+from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup
 from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
 
@@ -34,20 +35,90 @@ def pid_gains(omega):
     return 3.0 * omega**2, omega**3, 3.0 * omega
 
 
-def _pid(e, de, state, kp, ki, kd, dt, aw="off", sat_dir=None, excess=None, g=None):
-    """PID acceleration command; the integral is advanced by forward Euler after use.
+#: Codes of the ``anti_windup`` modes in the compiled kernels.
+_AW_CODE = {"off": 0, "conditional": 1, "backcalc": 2}
 
-    Anti-windup (SPEC §14.2) on ``u = (… − k_i ∫e) / g``: ``backcalc`` adds
+
+@njit(cache=True, nogil=True)
+def _pid_row(e, de, ie, kp, ki, kd, dt, aw, sat_dir, excess, g):
+    """PID acceleration command of one channel, ``(v, ∫e next)``: the integral is advanced by
+    forward Euler after use.
+
+    Anti-windup (SPEC §14.2) on ``u = (… − k_i ∫e) / g``: ``backcalc`` (``aw`` 2) adds
     ``−g (u_applied − u_cmd) / (k_i T_t)`` to the integrand, ``T_t = sqrt(T_i T_d) = sqrt(k_d/k_i)``
-    (Åström & Hägglund); ``conditional`` stops it where it would deepen the saturation.
+    (Åström & Hägglund); ``conditional`` (1) stops it where it would deepen the saturation
+    (``sat_dir · (−e) > 0``, :func:`quadsmc.controllers.antiwindup.deepens`).
     """
-    v = -kd * de - kp * e - ki * state.ie
-    if aw == "backcalc":
+    v = -kd * de - kp * e - ki * ie
+    if aw == 2:
         e = e - g * excess / (ki * np.sqrt(kd / ki))
-    elif aw == "conditional":
-        e = np.where(deepens(sat_dir, -e), 0.0, e)
-    state.ie = state.ie + dt * e
-    return v
+    elif aw == 1 and sat_dir * (-e) > 0.0:
+        e = 0.0
+    return v, ie + dt * e
+
+
+@njit(cache=True, nogil=True)
+def _pid_position_law(x, r, dr, ddr, u1, P, kp, ki, kd, dt, aw, sat_dir, excess, ie, u_xy,
+                      e_sig):
+    """:class:`PIDPosition` for every member (compiled): ``u_xy = (m0/u1)(M̈_d − f2,0 + v)``.
+
+    ``r, dr, ddr`` (B or 1, ≥ 2) hold ``[x, y]`` first; f2,0 is the nominal drift of
+    :func:`quadsmc.model.plant._rhs_row` with zero input (as :func:`subsystem_terms`);
+    ``ie`` (B, 2) advances in place, ``e_sig`` (B, 2) gets ρ.
+    """
+    drift = np.empty(12)
+    u0 = np.zeros(4)
+    d0 = np.zeros(6)
+    m = P[0, 0]
+    for b in range(x.shape[0]):
+        rb = b if r.shape[0] > 1 else 0
+        _rhs_row(drift, x[b], u0, 0.0, d0, P[0])
+        g = u1[b] / m
+        scale = m / u1[b]
+        for i in range(2):
+            rho = x[b, i] - r[rb, i]
+            drho = x[b, 6 + i] - dr[rb, i]
+            v, ie[b, i] = _pid_row(rho, drho, ie[b, i], kp[i], ki[i], kd[i], dt, aw,
+                                   sat_dir[b, i], excess[b, i], g)
+            u_xy[b, i] = scale * (ddr[rb, i] - drift[6 + i] + v)
+            e_sig[b, i] = rho
+
+
+@njit(cache=True, nogil=True)
+def _pid_attitude_law(ch0, x, r, dr, ddr, P, g_level, q, kp, ki, kd, dt, aw, sat_dir, excess,
+                      ie, u, e_sig):
+    """:class:`PIDAttitude` on the channels ``ch0 …`` of ``[z, φ, θ, ψ]`` (compiled):
+    ``u = (ÿ_d − F0 + v) / g0``, g0 of z floored at ``q``.
+
+    ``r, dr, ddr`` (B or 1, n) for those channels; F0 and g0 the nominal drift and input gains
+    of SPEC §3 (:func:`quadsmc.model.plant._rhs_row`, ``g_level`` = ``[·, l/I_x, l/I_y, 1/I_z]``);
+    ``ie`` (B, n) advances in place; ``u`` (B, n) and the columns ``ch0 …`` of ``e_sig``
+    (B, 4) are written.
+    """
+    drift = np.empty(12)
+    u0 = np.zeros(4)
+    d0 = np.zeros(6)
+    m = P[0, 0]
+    n = u.shape[1]
+    for b in range(x.shape[0]):
+        rb = b if r.shape[0] > 1 else 0
+        _rhs_row(drift, x[b], u0, 0.0, d0, P[0])
+        for col in range(n):
+            i = ch0 + col
+            e = x[b, 2 + i] - r[rb, col]
+            if i == 3:
+                e = np.pi - np.mod(np.pi - e, 2 * np.pi)  # yaw wrap, SPEC §7
+            de = x[b, 8 + i] - dr[rb, col]
+            if i == 0:
+                g = np.cos(x[b, 3]) * np.cos(x[b, 4]) / m
+                if g < q:  # (a NaN gain stays NaN, as np.maximum)
+                    g = q
+            else:
+                g = g_level[i]
+            v, ie[b, col] = _pid_row(e, de, ie[b, col], kp[i], ki[i], kd[i], dt, aw,
+                                     sat_dir[b, i], excess[b, i], g)
+            u[b, col] = (ddr[rb, col] - drift[8 + i] + v) / g
+            e_sig[b, i] = e
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,19 +158,21 @@ class PIDPosition(SaturationMemory, PositionController):
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 2, "omega"))
+        self._P = np.ascontiguousarray(self.params.packed[:1])
+        self._aw = _AW_CODE[self.gains.anti_windup]
 
     def init(self, batch):
         return ControllerState(ie=np.zeros((batch, 2)), sat_dir=np.zeros((batch, 2)),
                                excess=np.zeros((batch, 2)))
 
     def step(self, t, x, ref, u1, state):
-        rho = x[:, 0:2] - ref.r
-        drho = x[:, 6:8] - ref.dr
-        _, _, f2 = subsystem_terms(x, self.params)
-        g = (u1 / self.params.m)[:, None]
-        v = _pid(rho, drho, state, self.kp, self.ki, self.kd, self.dt, self.gains.anti_windup,
-                 state.sat_dir, state.excess, g)
-        u_xy = (self.params.m / u1)[:, None] * (ref.ddr - f2 + v)
+        """``u_xy`` (B, 2) by :func:`_pid_position_law` (compiled); ρ logged as ``e``."""
+        f = np.ascontiguousarray
+        u_xy, rho = np.empty((x.shape[0], 2)), np.empty((x.shape[0], 2))
+        _pid_position_law(f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                          f(ref.ddr, dtype=float), f(u1, dtype=float), self._P, self.kp,
+                          self.ki, self.kd, self.dt, self._aw, state.sat_dir, state.excess,
+                          state.ie, u_xy, rho)
         state.signals["e"] = rho
         return u_xy, state
 
@@ -115,24 +188,26 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 4, "omega"))
         self.q = self.gains.q_factor / self.params.m
+        p = self.params
+        self._P = np.ascontiguousarray(p.packed[:1])
+        self._g_level = np.array([np.nan, p.l / p.Ix, p.l / p.Iy, 1.0 / p.Iz])
+        self._aw = _AW_CODE[self.gains.anti_windup]
 
     def init(self, batch):
         return ControllerState(z=ControllerState(ie=np.zeros((batch, 1))),
                                att=ControllerState(ie=np.zeros((batch, 3))),
-                               nominal=None, nominal_x=None, sat_dir=np.zeros((batch, 4)),
+                               sat_dir=np.zeros((batch, 4)),
                                excess=np.zeros((batch, 4)))
 
     def _law(self, t, x, ref, sl, sub, state):
-        # thrust and moments of one cascade step see the same x: evaluate the nominal model
-        # once per step (always afresh in the first phase, so an x updated in place is safe).
-        if sl.start == 0 or state.nominal_x is not x:
-            state.nominal, state.nominal_x = subsystem_terms(x, self.params), x
-        F0, g0, _ = state.nominal
-        e, de = self._errors(x, ref, sl)
-        g = g0[:, sl]
-        if sl.start == 0:
-            g = np.maximum(g, self.q)
-        v = _pid(e, de, sub, self.kp[sl], self.ki[sl], self.kd[sl], self.dt,
-                 self.gains.anti_windup, state.sat_dir[:, sl], state.excess[:, sl], g)
-        self._log(state, sl, x.shape[0], e=e)
-        return (ref.ddr - F0[:, sl] + v) / g
+        """``u`` on the channels ``sl`` by :func:`_pid_attitude_law` (compiled); ``e`` logged."""
+        sig = state.signals
+        if sl.start == 0 or "e" not in sig:
+            sig["e"] = np.full((x.shape[0], 4), np.nan)
+        f = np.ascontiguousarray
+        u = np.empty((x.shape[0], sl.stop - sl.start))
+        _pid_attitude_law(sl.start, f(x, dtype=float), f(ref.r, dtype=float),
+                          f(ref.dr, dtype=float), f(ref.ddr, dtype=float), self._P,
+                          self._g_level, float(self.q), self.kp, self.ki, self.kd, self.dt,
+                          self._aw, state.sat_dir, state.excess, sub.ie, u, sig["e"])
+        return u
