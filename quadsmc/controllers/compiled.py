@@ -14,21 +14,23 @@ floating-point order, so the results are bit-identical (``tests/test_compiled.py
 subclass, an estimate hook overridden, a memory mode other than ``oustaloup``, Caputo
 operators): those run on the Python path, unchanged.
 
-Contract of the step functions::
+The compiled loop calls, with ``kind`` a compile-time constant::
 
-    step(k, t, x, r, dr, ddr, state, const, u, fsig, bsig)   # u (B, 4) written
-    applied(u_cmd, u_applied, state, const)
+    cascade_step(kind, x, r, dr, ddr, state, const, u, fsig, bsig)   # u (B, 4) written
+    cascade_applied(kind, u_cmd, u_applied, state, const)
 
-with ``r, dr, ddr`` the reference ``[x, y, z, ψ]`` at step k, shape ``(1 or B, 4)``;
+with ``r, dr, ddr`` the reference ``[x, y, z, ψ]`` at the step, shape ``(1 or B, 4)``;
 ``fsig`` (B, F) and ``bsig`` (B, K) the float and bool signals of :attr:`CompiledForm.signals`.
+The halves are chosen by ``kind`` through Numba overloads rather than passed as function
+values, so every function here is cached on disk (``cache=True``).
 
 Examples
 --------
 >>> from quadsmc.controllers import make_controller
 >>> from quadsmc.model.vehicles import preset
 >>> form = compiled_form(make_controller("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3), 2)
->>> form.signals[0]
-('att_ref', False, 0, 3)
+>>> form.signals[:3]
+(('att_ref', False, 0, 3), ('att_ref_raw', False, 3, 3), ('tilt_limited', True, 0, 0))
 """
 
 from __future__ import annotations
@@ -36,15 +38,17 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from quadsmc.controllers.cascade import Cascade, _shape_commands
 from quadsmc.controllers.fractional import _integer_stages, _oustaloup_filter
 from quadsmc.controllers.nn_bftsmc import NNBFTSMC, _bftsmc_law
 from quadsmc.controllers.nn_fismc import NNFISMC, _fismc_law
+from quadsmc.controllers.pid import PIDAttitude, PIDPosition, _pid_attitude_law, _pid_position_law
 from quadsmc.model.plant import _unmix_row
 
-__all__ = ["CompiledForm", "compiled_form"]
+__all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "PAPER", "PID"]
 
 
 @dataclasses.dataclass
@@ -53,9 +57,12 @@ class CompiledForm:
 
     Attributes
     ----------
-    step, applied : numba dispatchers
+    kind : int
+        Which compiled cascade: :data:`PAPER` or :data:`PID`; :func:`cascade_step` and
+        :func:`cascade_applied` pick their halves' kernels by it, at compile time.
     state, const : tuple
-        Arrays the step advances in place, and its constants.
+        ``(cascade, position half, attitude half)``: arrays the step advances in place, and
+        constants.
     signals : tuple of (name, is_bool, column, width)
         In the order the Python path logs them; ``width`` 0 marks a ``(B,)`` signal stored
         in one column.
@@ -63,13 +70,16 @@ class CompiledForm:
         Columns of ``fsig`` and ``bsig``.
     """
 
-    step: object
-    applied: object
+    kind: int
     state: tuple
     const: tuple
     signals: tuple
     n_float: int
     n_bool: int
+
+
+#: :attr:`CompiledForm.kind` of ``nn-bftsmc+nn-fismc`` and of ``pid``.
+PAPER, PID = 0, 1
 
 
 def _layout(entries):
@@ -85,26 +95,81 @@ def _layout(entries):
     return tuple(out), nf, nb
 
 
-_PAPER_SIGNALS = _layout(
-    [("att_ref", False, 3), ("att_ref_raw", False, 3), ("tilt_limited", True, 0),
-     ("u1_div", False, 0), ("u_xy", False, 2)]
-    + [("pos." + n, False, 2) for n in ("e", "de", "S", "Phi", "d_hat")]
-    + [("att." + n, False, 4) for n in ("e", "de", "S", "F_hat", "g_hat", "frac_int",
-                                        "frac_der")])
+#: Signals of the cascade itself, then its halves' with their prefixes (the Python order).
+_CASCADE_SIGNALS = [("att_ref", False, 3), ("att_ref_raw", False, 3),
+                    ("tilt_limited", True, 0), ("u1_div", False, 0), ("u_xy", False, 2)]
+_BFTSMC_SIGNALS = ("e", "de", "S", "Phi", "d_hat")
+_FISMC_SIGNALS = ("e", "de", "S", "F_hat", "g_hat", "frac_int", "frac_der")
 
 
 def compiled_form(ctrl, batch: int):
     """The :class:`CompiledForm` of ``ctrl`` for ``batch`` members, or ``None`` (Python path).
 
-    Known: the cascade ``nn-bftsmc+nn-fismc`` (any gains, anti-windup, ``position_every``,
-    feedforward; ``memory = "oustaloup"`` without Caputo).
+    Known: the cascades ``nn-bftsmc+nn-fismc`` (any gains, anti-windup,
+    ``position_every``, feedforward; ``memory = "oustaloup"`` without Caputo) and ``pid``
+    (``pid-pos+pid-att``, any gains and anti-windup mode).
     """
     if type(ctrl) is not Cascade:
         return None
     pos, att = ctrl.position, ctrl.attitude
+    cs = ctrl.init(batch)
     if type(pos) is NNBFTSMC and type(att) is NNFISMC:
-        return _paper_form(ctrl, batch)
-    return None
+        halves, kind = (_bftsmc_half(pos, cs.pos, batch), _fismc_parts(att, cs.att, batch)), PAPER
+    elif type(pos) is PIDPosition and type(att) is PIDAttitude:
+        halves, kind = (_pid_pos_half(pos, cs.pos, batch), _pid_att_half(att, cs.att, batch)), PID
+    else:
+        return None
+    if halves[1] is None:
+        return None
+    (pst, pcp, psig), (ast, acp, asig) = halves
+    cfg = ctrl.gains
+    state = (np.zeros(2, np.int64),                                   # k, started
+             np.zeros((batch, 2)), cs.cmd_df, np.zeros((batch, 2)), np.zeros((batch, 2)),
+             np.zeros(batch), np.zeros((3, batch, 3)), np.zeros((batch, 3)),
+             np.zeros(batch, bool))
+    const = (cfg.position_every, float(ctrl.u1_min), float(ctrl.smax), float(cfg.filter_omega),
+             float(cfg.filter_zeta), float(pos.dt))
+    sig, nf, nb = _layout(_CASCADE_SIGNALS + [("pos." + n, False, 2) for n in psig]
+                          + [("att." + n, False, 4) for n in asig])
+    return CompiledForm(kind, (state, pst, ast), (const, pcp, acp), sig, nf, nb)
+
+
+def _bftsmc_half(pos, ps, batch):
+    f = np.ascontiguousarray
+    state = (ps.W, ps.sat_dir, ps.excess, np.empty((5, batch, 2)))
+    const = (pos._G, float(pos.a), pos._P, f(pos.net.centers), pos.net._neg_inv_w,
+             float(pos.dt), pos.gains.anti_windup != "off", np.zeros((1, 2)))
+    return state, const, _BFTSMC_SIGNALS
+
+
+def _fismc_parts(att, at, batch):
+    kz, ka = _oustaloup_parts(at.frac_z), _oustaloup_parts(at.frac_att)
+    if kz is None or ka is None:
+        return None
+    f = np.ascontiguousarray
+    state = (at.V, at.W, kz.s, kz.integer_state, np.zeros(batch), ka.s, ka.integer_state,
+             np.zeros(batch * 3), at.u_prev, at.u_now, at.sat_dir, at.excess,
+             np.empty((7, batch, 4)))
+    kc = np.array([float(att.params.Kp), float(att.params.Cd)]) if att._has_rotors \
+        else np.zeros(2)
+    const = (att._G, f(att.g_level), att._P, bool(att.feedforward), f(att.net.centers),
+             att.net._neg_inv_w, float(att.dt), att.gains.anti_windup != "off",
+             kz.has_filter, kz.c, kz.rho, float(kz.direct), kz.m, float(kz.dt),
+             bool(att._has_rotors), kc, att._no_ext)
+    return state, const, _FISMC_SIGNALS
+
+
+def _pid_pos_half(pos, ps, batch):
+    state = (ps.ie, ps.sat_dir, ps.excess, np.empty((batch, 2)))
+    const = (pos._P, pos.kp, pos.ki, pos.kd, float(pos.dt), pos._aw)
+    return state, const, ("e",)
+
+
+def _pid_att_half(att, at, batch):
+    state = (at.z.ie, at.att.ie, at.sat_dir, at.excess, np.full((batch, 4), np.nan))
+    const = (att._P, att._g_level, float(att.q), att.kp, att.ki, att.kd, float(att.dt),
+             att._aw)
+    return state, const, ("e",)
 
 
 def _oustaloup_parts(pair):
@@ -115,34 +180,92 @@ def _oustaloup_parts(pair):
     return op._kernel
 
 
-def _paper_form(ctrl, batch):
-    pos, att = ctrl.position, ctrl.attitude
-    cs = ctrl.init(batch)
-    ps, at = cs.pos, cs.att
-    kz, ka = _oustaloup_parts(at.frac_z), _oustaloup_parts(at.frac_att)
-    if kz is None or ka is None:
-        return None
-    cfg = ctrl.gains
-    f = np.ascontiguousarray
-    state = (np.zeros(2, np.int64),                                   # k, started
-             ps.W, ps.sat_dir, ps.excess, np.empty((5, batch, 2)),
-             np.zeros((batch, 2)), cs.cmd_df, np.zeros((batch, 2)), np.zeros((batch, 2)),
-             np.zeros(batch), np.zeros((3, batch, 3)), np.zeros((batch, 3)),
-             np.zeros(batch, bool),
-             at.V, at.W, kz.s, kz.integer_state, np.zeros(batch), ka.s, ka.integer_state,
-             np.zeros(batch * 3), at.u_prev, at.u_now, at.sat_dir, at.excess,
-             np.empty((7, batch, 4)))
-    kc = np.array([float(att.params.Kp), float(att.params.Cd)]) if att._has_rotors \
-        else np.zeros(2)
-    const = (cfg.position_every, float(ctrl.u1_min), float(ctrl.smax), float(cfg.filter_omega),
-             float(cfg.filter_zeta), float(pos.dt), pos._G, float(pos.a), pos._P,
-             f(pos.net.centers), pos.net._neg_inv_w, pos.gains.anti_windup != "off",
-             att._G, f(att.g_level), att._P, bool(att.feedforward), f(att.net.centers),
-             att.net._neg_inv_w, float(att.dt), att.gains.anti_windup != "off",
-             kz.has_filter, kz.c, kz.rho, float(kz.direct), kz.m, float(kz.dt),
-             bool(att._has_rotors), kc, att._no_ext)
-    sig, nf, nb = _PAPER_SIGNALS
-    return CompiledForm(_paper_step, _paper_applied, state, const, sig, nf, nb)
+@njit(cache=True, nogil=True)
+def cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
+    """:meth:`Cascade.step` (SPEC §4 steps 1–6) over the compiled halves of ``kind``, in its
+    order: ``_thrust`` (u1), ``_position`` (u_xy, every n_p steps), the tilt limit, (9) and
+    the command filter (:func:`_shape_commands`), ``_moments`` (u2…u4), then the signals."""
+    (iarr, cmd_f, cmd_df, uxy_cmd, uxy_lim, u1_div, held, raw, limited), pst, ast = st
+    (n_p, u1_min, smax, wn, zeta, pdt), pcp, acp = cp
+    B = x.shape[0]
+    Br = r.shape[0]
+    # (1) u1 from the altitude channel
+    rz, dz, ddz = np.empty((Br, 1)), np.empty((Br, 1)), np.empty((Br, 1))
+    for b in range(Br):
+        rz[b, 0], dz[b, 0], ddz[b, 0] = r[b, 2], dr[b, 2], ddr[b, 2]
+    u1 = np.empty((B, 1))
+    _thrust(kind, x, rz, dz, ddz, ast, acp, u1)
+    # (2)–(5) the position half, every n_p steps
+    if iarr[0] % n_p == 0:
+        for b in range(B):
+            v = u1[b, 0]
+            u1_div[b] = v if not v < u1_min else u1_min
+        u_xy = np.empty((B, 2))
+        _position(kind, x, r, dr, ddr, u1_div, pst, pcp, u_xy)
+        uxy_cmd[:] = u_xy
+        psi = np.empty(B)
+        for b in range(B):
+            psi[b] = x[b, 5]
+        psi_track = np.empty((3, Br))
+        for b in range(Br):
+            psi_track[0, b], psi_track[1, b], psi_track[2, b] = r[b, 3], dr[b, 3], ddr[b, 3]
+        _shape_commands(u_xy, psi, smax, iarr[1] != 0, cmd_f, cmd_df, wn, zeta, pdt,
+                        psi_track, held[0], held[1], held[2], raw, limited)
+        iarr[1] = 1
+        uxy_lim[:] = u_xy
+    iarr[0] += 1
+    # (6) the attitude channels track the held commands, ψ_d the reference's
+    ar, adr, addr = held[0].copy(), held[1].copy(), held[2].copy()
+    for b in range(B):
+        rb = b if Br > 1 else 0
+        ar[b, 2], adr[b, 2], addr[b, 2] = r[rb, 3], dr[rb, 3], ddr[rb, 3]
+    u234 = np.empty((B, 3))
+    _moments(kind, x, ar, adr, addr, ast, acp, u234)
+    for b in range(B):
+        u[b, 0] = u1[b, 0]
+        for i in range(3):
+            u[b, 1 + i] = u234[b, i]
+            fsig[b, i] = held[0, b, i]
+            fsig[b, 3 + i] = raw[b, i]
+        bsig[b, 0] = limited[b]
+        fsig[b, 6] = u1_div[b]
+        fsig[b, 7] = uxy_lim[b, 0]
+        fsig[b, 8] = uxy_lim[b, 1]
+    _write_signals(kind, pst, ast, fsig, 9)
+
+
+@njit(cache=True, nogil=True)
+def cascade_applied(kind, u_cmd, u_applied, st, cp):
+    """:meth:`Cascade.applied`: the attitude half gets ``u``; the position half its
+    ``u_xy`` command and the tilt-limited value scaled by applied over divided-by thrust."""
+    (iarr, _, _, uxy_cmd, uxy_lim, u1_div, _, _, _), pst, ast = st
+    n_p = cp[0][0]
+    _att_applied(kind, u_cmd, u_applied, ast, cp[2])
+    if (iarr[0] - 1) % n_p == 0:
+        B = u_cmd.shape[0]
+        lim = np.empty((B, 2))
+        for b in range(B):
+            ratio = u_applied[b, 0] / u1_div[b]
+            lim[b, 0] = uxy_lim[b, 0] * ratio
+            lim[b, 1] = uxy_lim[b, 1] * ratio
+        _pos_applied(kind, uxy_cmd, lim, pst, cp[1])
+
+
+@njit(cache=True, nogil=True)
+def _saturation(u_cmd, u_applied, sat_dir, excess):
+    """:meth:`SaturationMemory.applied` (SPEC §14.2) for one batch, in place."""
+    for b in range(u_cmd.shape[0]):
+        for i in range(u_cmd.shape[1]):
+            uc = u_cmd[b, i]
+            diff = uc - u_applied[b, i]
+            au = abs(uc)
+            sat = abs(diff) > 1e-9 * (au if au > 1.0 else 1.0)
+            sd = np.sign(diff) if sat else 0.0
+            sat_dir[b, i] = sd
+            excess[b, i] = u_applied[b, i] - uc if sd != 0.0 else 0.0
+
+
+# -- nn-bftsmc + nn-fismc ------------------------------------------------------------------
 
 
 @njit(cache=True, nogil=True)
@@ -172,13 +295,11 @@ def _wrap(a):
 
 
 @njit(cache=True, nogil=True)
-def _fismc_half(ch0, x, rr, rdr, rddr, st, cp, u):
+def _fismc_channels(ch0, x, rr, rdr, rddr, st, cp, u):
     """NN-FISMC's ``_law`` on channels ``ch0 … ch0 + n`` (n = ``u.shape[1]``): errors, the
     conditional anti-windup of the fractional input, the fractional pair, Ω_r, the law."""
-    (_, _, _, _, _, _, _, _, _, _, _, _, _,
-     V, W, zs, zi, zp, as_, ai, ap, u_prev, u_now, sat, _, buf) = st
-    (_, _, _, _, _, _, _, _, _, _, _, _,
-     G, g_level, P, ff, centers, niw, dt, aw, has_filter, c, rho, direct, m, fdt,
+    V, W, zs, zi, zp, as_, ai, ap, u_prev, u_now, sat, _, buf = st
+    (G, g_level, P, ff, centers, niw, dt, aw, has_filter, c, rho, direct, m, fdt,
      has_rotors, kc, no_ext) = cp
     B, n = u.shape
     e = np.empty((B, n))
@@ -187,8 +308,7 @@ def _fismc_half(ch0, x, rr, rdr, rddr, st, cp, u):
     for b in range(B):
         rb = b if rr.shape[0] > 1 else 0
         for col in range(n):
-            i = ch0 + col
-            e[b, col] = x[b, 2 + i] - rr[rb, col]
+            e[b, col] = x[b, 2 + ch0 + col] - rr[rb, col]
         if ch0 + n == 4:
             e[b, n - 1] = _wrap(e[b, n - 1])
         for col in range(n):
@@ -219,97 +339,147 @@ def _fismc_half(ch0, x, rr, rdr, rddr, st, cp, u):
 
 
 @njit(cache=True, nogil=True)
-def _paper_step(k, t, x, r, dr, ddr, st, cp, u, fsig, bsig):
-    """:meth:`Cascade.step` of ``nn-bftsmc+nn-fismc`` (SPEC §4, §7, §8), compiled."""
-    (iarr, Wp, psat, _, pbuf, cmd_f, cmd_df, uxy_cmd, uxy_lim, u1_div, held, raw, limited,
-     _, _, _, _, _, _, _, _, u_prev, u_now, _, _, abuf) = st
-    (n_p, u1_min, smax, wn, zeta, pdt, pG, pa, pP, pcent, pniw, _,
-     _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, _, no_ext) = cp
-    B = x.shape[0]
-    Br = r.shape[0]
-    # (1) u1 from the altitude channel
-    rz, dz, ddz = np.empty((Br, 1)), np.empty((Br, 1)), np.empty((Br, 1))
-    for b in range(Br):
-        rz[b, 0], dz[b, 0], ddz[b, 0] = r[b, 2], dr[b, 2], ddr[b, 2]
-    u1 = np.empty((B, 1))
-    _fismc_half(0, x, rz, dz, ddz, st, cp, u1)
-    # (2)–(5) the position half, every n_p steps
-    if iarr[0] % n_p == 0:
-        for b in range(B):
-            v = u1[b, 0]
-            u1_div[b] = v if not v < u1_min else u1_min
-        u_xy = np.empty((B, 2))
-        _bftsmc_law(x, r, dr, ddr, u1_div, pG, pa, pP, Wp, pcent, pniw, pdt, no_ext, False,
-                    psat, u_xy, pbuf)
-        uxy_cmd[:] = u_xy
-        psi = np.empty(B)
-        for b in range(B):
-            psi[b] = x[b, 5]
-        psi_track = np.empty((3, Br))
-        for b in range(Br):
-            psi_track[0, b], psi_track[1, b], psi_track[2, b] = r[b, 3], dr[b, 3], ddr[b, 3]
-        _shape_commands(u_xy, psi, smax, iarr[1] != 0, cmd_f, cmd_df, wn, zeta, pdt,
-                        psi_track, held[0], held[1], held[2], raw, limited)
-        iarr[1] = 1
-        uxy_lim[:] = u_xy
-    iarr[0] += 1
-    # (6) the attitude channels track the held commands, ψ_d the reference's
-    ar, adr, addr = held[0].copy(), held[1].copy(), held[2].copy()
-    for b in range(B):
-        rb = b if Br > 1 else 0
-        ar[b, 2], adr[b, 2], addr[b, 2] = r[rb, 3], dr[rb, 3], ddr[rb, 3]
-    u234 = np.empty((B, 3))
-    _fismc_half(1, x, ar, adr, addr, st, cp, u234)
-    # NNFISMC.moments: the previous command is this one
+def _fismc_thrust(x, r, dr, ddr, st, cp, u1):
+    _fismc_channels(0, x, r, dr, ddr, st, cp, u1)
+
+
+@njit(cache=True, nogil=True)
+def _fismc_moments(x, r, dr, ddr, st, cp, u234):
+    _fismc_channels(1, x, r, dr, ddr, st, cp, u234)
+    u_prev, u_now = st[8], st[9]  # NNFISMC.moments: this command becomes the previous one
     tmp = u_prev.copy()
     u_prev[:] = u_now
     u_now[:] = tmp
-    for b in range(B):
-        u[b, 0] = u1[b, 0]
-        for i in range(3):
-            u[b, 1 + i] = u234[b, i]
-        for i in range(3):
-            fsig[b, i] = held[0, b, i]
-            fsig[b, 3 + i] = raw[b, i]
-        bsig[b, 0] = limited[b]
-        fsig[b, 6] = u1_div[b]
-        fsig[b, 7] = uxy_lim[b, 0]
-        fsig[b, 8] = uxy_lim[b, 1]
+
+
+@njit(cache=True, nogil=True)
+def _bftsmc_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
+    W, sat, _, buf = st
+    G, a, P, centers, niw, dt, _, no_ext = cp
+    _bftsmc_law(x, r, dr, ddr, u1_div, G, a, P, W, centers, niw, dt, no_ext, False, sat, u_xy,
+                buf)
+
+
+@njit(cache=True, nogil=True)
+def _paper_signals(pst, ast, fsig, col):
+    pbuf, abuf = pst[3], ast[12]
+    for b in range(fsig.shape[0]):
         for s in range(5):
             for i in range(2):
-                fsig[b, 9 + 2 * s + i] = pbuf[s, b, i]
+                fsig[b, col + 2 * s + i] = pbuf[s, b, i]
         for s in range(7):
             for i in range(4):
-                fsig[b, 19 + 4 * s + i] = abuf[s, b, i]
+                fsig[b, col + 10 + 4 * s + i] = abuf[s, b, i]
 
 
 @njit(cache=True, nogil=True)
-def _saturation(u_cmd, u_applied, sat_dir, excess):
-    """:meth:`SaturationMemory.applied` (SPEC §14.2) for one batch, in place."""
-    for b in range(u_cmd.shape[0]):
-        for i in range(u_cmd.shape[1]):
-            uc = u_cmd[b, i]
-            diff = uc - u_applied[b, i]
-            au = abs(uc)
-            sat = abs(diff) > 1e-9 * (au if au > 1.0 else 1.0)
-            sd = np.sign(diff) if sat else 0.0
-            sat_dir[b, i] = sd
-            excess[b, i] = u_applied[b, i] - uc if sd != 0.0 else 0.0
+def _fismc_applied(u_cmd, u_applied, st, cp):
+    if cp[7]:
+        _saturation(u_cmd, u_applied, st[10], st[11])
 
 
 @njit(cache=True, nogil=True)
-def _paper_applied(u_cmd, u_applied, st, cp):
-    """:meth:`Cascade.applied`: both halves' anti-windup memory, when switched on."""
-    iarr, psat, pexc, uxy_cmd, uxy_lim, u1_div = st[0], st[2], st[3], st[7], st[8], st[9]
-    asat, aexc = st[23], st[24]
-    n_p, pos_aw, att_aw = cp[0], cp[11], cp[19]
-    if att_aw:
-        _saturation(u_cmd, u_applied, asat, aexc)
-    if pos_aw and (iarr[0] - 1) % n_p == 0:
-        B = u_cmd.shape[0]
-        lim = np.empty((B, 2))
-        for b in range(B):
-            ratio = u_applied[b, 0] / u1_div[b]
-            lim[b, 0] = uxy_lim[b, 0] * ratio
-            lim[b, 1] = uxy_lim[b, 1] * ratio
-        _saturation(uxy_cmd, lim, psat, pexc)
+def _bftsmc_applied(u_cmd, u_applied, st, cp):
+    if cp[6]:
+        _saturation(u_cmd, u_applied, st[1], st[2])
+
+
+# -- pid -----------------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True)
+def _pid_thrust(x, r, dr, ddr, st, cp, u1):
+    ie_z, _, sat, exc, e_sig = st
+    P, g_level, q, kp, ki, kd, dt, aw = cp
+    for b in range(e_sig.shape[0]):
+        for i in range(4):
+            e_sig[b, i] = np.nan
+    _pid_attitude_law(0, x, r, dr, ddr, P, g_level, q, kp, ki, kd, dt, aw, sat, exc, ie_z, u1,
+                      e_sig)
+
+
+@njit(cache=True, nogil=True)
+def _pid_moments(x, r, dr, ddr, st, cp, u234):
+    _, ie_a, sat, exc, e_sig = st
+    P, g_level, q, kp, ki, kd, dt, aw = cp
+    _pid_attitude_law(1, x, r, dr, ddr, P, g_level, q, kp, ki, kd, dt, aw, sat, exc, ie_a,
+                      u234, e_sig)
+
+
+@njit(cache=True, nogil=True)
+def _pid_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
+    ie, sat, exc, e_sig = st
+    P, kp, ki, kd, dt, aw = cp
+    _pid_position_law(x, r, dr, ddr, u1_div, P, kp, ki, kd, dt, aw, sat, exc, ie, u_xy, e_sig)
+
+
+@njit(cache=True, nogil=True)
+def _pid_signals(pst, ast, fsig, col):
+    pe, ae = pst[3], ast[4]
+    for b in range(fsig.shape[0]):
+        fsig[b, col] = pe[b, 0]
+        fsig[b, col + 1] = pe[b, 1]
+        for i in range(4):
+            fsig[b, col + 2 + i] = ae[b, i]
+
+
+@njit(cache=True, nogil=True)
+def _pid_pos_applied(u_cmd, u_applied, st, cp):
+    if cp[5] != 0:
+        _saturation(u_cmd, u_applied, st[1], st[2])
+
+
+@njit(cache=True, nogil=True)
+def _pid_att_applied(u_cmd, u_applied, st, cp):
+    if cp[7] != 0:
+        _saturation(u_cmd, u_applied, st[2], st[3])
+
+
+# -- the halves of each kind, chosen at compile time ---------------------------------------
+
+
+def _choose(kind, *impls):
+    """Overload body: ``impls[kind]`` called with the other arguments (``kind`` literal)."""
+    if not isinstance(kind, types.IntegerLiteral):
+        return None
+    impl = impls[kind.literal_value]
+    return lambda kind, *args: impl(*args)
+
+
+def _thrust(kind, x, r, dr, ddr, st, cp, u1):
+    """u1 (B, 1) of the attitude half (SPEC §4 step 1)."""
+
+
+def _position(kind, x, r, dr, ddr, u1_div, st, cp, u_xy):
+    """u_xy (B, 2) of the position half (SPEC §4 step 2)."""
+
+
+def _moments(kind, x, r, dr, ddr, st, cp, u234):
+    """u2…u4 (B, 3) of the attitude half (SPEC §4 step 6)."""
+
+
+def _write_signals(kind, pst, ast, fsig, col):
+    """The halves' signals into ``fsig`` from column ``col``."""
+
+
+def _pos_applied(kind, u_cmd, u_applied, st, cp):
+    """SPEC §14.2 memory of the position half."""
+
+
+def _att_applied(kind, u_cmd, u_applied, st, cp):
+    """SPEC §14.2 memory of the attitude half."""
+
+
+def _register(stub, impls):
+    def typer(kind, *args):
+        return _choose(kind, *impls)
+    overload(stub)(typer)
+
+
+for _stub, _impls in ((_thrust, (_fismc_thrust, _pid_thrust)),
+                      (_position, (_bftsmc_position, _pid_position)),
+                      (_moments, (_fismc_moments, _pid_moments)),
+                      (_write_signals, (_paper_signals, _pid_signals)),
+                      (_pos_applied, (_bftsmc_applied, _pid_pos_applied)),
+                      (_att_applied, (_fismc_applied, _pid_att_applied))):
+    _register(_stub, _impls)

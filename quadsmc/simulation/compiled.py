@@ -17,8 +17,9 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from numba import njit
+from numba import literally, njit
 
+from quadsmc.controllers.compiled import cascade_applied, cascade_step
 from quadsmc.model.plant import _native_step
 from quadsmc.model.truth import _truth_rows
 
@@ -56,15 +57,17 @@ def _divergence_row(x, u, r, bound):
 
 
 @njit(cache=True, nogil=True)
-def _run(k0, k1, n_sub, dt, t, step, applied, cs, cp, plant, omega, d, x, X, U, Ucmd,
+def _run(kind, k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd,
          infeasible, saturated, code, diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound,
          noise, noise_std, delay_buf, delay_i, fsig, bsig, fcols, bcols, flog, blog,
          plant_f, plant_b, truth, P0):
     """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate`.
 
+    ``kind``: the controller's :attr:`CompiledForm.kind` (compiled once per kind).
     Returns ``(k, x, stopped)``: the next step, the state, and whether every member had
     diverged (the rest of ``X`` then holds the last state).
     """
+    literally(kind)
     KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
     B = x.shape[0]
     N = Ucmd.shape[0]
@@ -84,7 +87,7 @@ def _run(k0, k1, n_sub, dt, t, step, applied, cs, cp, plant, omega, d, x, X, U, 
         xm = delay_buf[max(delay_i[0] - tau, 0) % (tau + 1)].copy() if tau > 0 else x
         if noise.shape[0] > 0:
             xm = xm + noise[k - k0] * noise_std
-        step(k, tk, xm, ref_r[k], ref_dr[k], ref_ddr[k], cs, cp, u_cmd, fsig, bsig)
+        cascade_step(kind, xm, ref_r[k], ref_dr[k], ref_ddr[k], cs, cp, u_cmd, fsig, bsig)
         Ucmd[k] = u_cmd
         for j in range(n_sub):
             x_new, P, dj = _native_step(tk + j * dt, x, u_cmd, omega, d[(k - k0) * n_sub + j],
@@ -112,7 +115,7 @@ def _run(k0, k1, n_sub, dt, t, step, applied, cs, cp, plant, omega, d, x, X, U, 
             if tau > 0:
                 delay_i[0] += 1
                 delay_buf[delay_i[0] % (tau + 1)] = x
-        applied(u_cmd, u_alloc, cs, cp)
+        cascade_applied(kind, u_cmd, u_alloc, cs, cp)
         U[k] = u_app
         X[k + 1] = x
         if not ideal:

@@ -182,8 +182,8 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
         end = min(N, k + span, (k + every - 1) // every * every + 1)
         noise = no_noise if rng is None else rng.standard_normal((end - k, batch, 12))
         d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
-        k, x, stopped = run_chunk(k, end, n_sub, plant.dt, t, form.step, form.applied,
-                                  form.state, form.const, kernel, omega, d, x, X, U, Ucmd,
+        k, x, stopped = run_chunk(form.kind, k, end, n_sub, plant.dt, t, form.state,
+                                  form.const, kernel, omega, d, x, X, U, Ucmd,
                                   infeasible, saturated, code, diverged_at, frozen, *r3,
                                   float(sim.divergence_bound), noise, std, delay_buf, delay_i,
                                   fsig, bsig, fcols, bcols, flog, blog, plant_f,
