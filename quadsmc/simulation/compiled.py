@@ -124,11 +124,10 @@ def _run(kind, k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd,
                     fsig[b, plant_f + i] = omega[b, i]
                     fsig[b, plant_f + 4 + i] = u_alloc[b, i]
                     bsig[b, plant_b + i] = rsat[b, i]
-        for j in range(fcols.shape[0]):
-            for b in range(B):
+        for b in range(B):
+            for j in range(fcols.shape[0]):
                 flog[k, b, j] = fsig[b, fcols[j]]
-        for j in range(bcols.shape[0]):
-            for b in range(B):
+            for j in range(bcols.shape[0]):
                 blog[k, b, j] = bsig[b, bcols[j]]
         done = True
         for b in range(B):
