@@ -1,10 +1,11 @@
 """Plant + PID throughput (the foundation's benchmark, issue 2).
 
 Prints vehicle-steps per second of the whole loop (plant RK4 at 1 kHz, PID cascade, logging)
-for B = 1, 100, 1000 on a shortened hover (all signals logged, and at B = 1000 also only the
-signals the metrics need), and the wall time of the full 20 s hover at 1 kHz
+for B = 1, 100, 1000 on a shortened hover (the default signals; at B = 1000 also only the
+signals the metrics need, and every signal), and the wall time of the full 20 s hover at 1 kHz
 (B = 1). Numba compiles the plant kernel on first use (cached afterwards); a warm-up run keeps
-that out of the figures.
+that out of the figures. Each figure is the best of ``--repeat`` runs. The last line states
+issue 16's target for plant + PID at B = 1000 beside the figure.
 """
 
 from __future__ import annotations
@@ -13,7 +14,13 @@ import argparse
 import os
 import time
 
+from targets import target_line
+
 from quadsmc import load_scenario, simulate
+from quadsmc.simulation.results import METRIC_SIGNALS
+
+#: Issue 16: plant + PID at B = 1000, all signals logged, vehicle-steps/s.
+TARGET_PID_B1000 = 2e6
 
 
 def _scenario(duration):
@@ -41,14 +48,20 @@ def main(argv=None):
     steps = sc.simulation.n_steps
     for batch in (1, 100, 1000):
         wall = _best(lambda: simulate(sc, batch=batch), args.repeat)
-        print(f"plant+pid.B{batch}: {steps * batch / wall:.3g} vehicle-steps/s (all signals logged)")
-    # What a large batch logs when only its metrics are wanted (campaigns, tuning).
-    lean = ("att_ref", "tilt_limited")
-    wall = _best(lambda: simulate(sc, batch=1000, log_signals=lean), args.repeat)
+        print(f"plant+pid.B{batch}: {steps * batch / wall:.3g} vehicle-steps/s "
+              "(default signals: the metrics' and the estimates')")
+    # What a large batch logs when only its metrics are wanted (campaigns, tuning), and all.
+    wall = _best(lambda: simulate(sc, batch=1000, log_signals=METRIC_SIGNALS), args.repeat)
     print(f"plant+pid.B1000.metrics_signals: {steps * 1000 / wall:.3g} vehicle-steps/s")
+    wall = _best(lambda: simulate(sc, batch=1000, log_signals=True), args.repeat)
+    every = steps * 1000 / wall
+    print(f"plant+pid.B1000.all_signals: {every:.3g} vehicle-steps/s")
     full = _scenario(20.0)
-    wall = _best(lambda: simulate(full), 1)
+    wall = _best(lambda: simulate(full), args.repeat)
     print(f"hover_20s_1kHz.B1: {wall:.2f} s wall ({full.simulation.n_steps / wall:.3g} steps/s)")
+    print(target_line("plant+pid.B1000 all signals", every, "vehicle-steps/s",
+                      TARGET_PID_B1000, at_least=True))
+
 
 
 if __name__ == "__main__":

@@ -21,8 +21,8 @@ The compiled loop calls, with ``kind`` a compile-time constant::
 
 with ``r, dr, ddr`` the reference ``[x, y, z, ψ]`` at the step, shape ``(1 or B, 4)``;
 ``fsig`` (B, F) and ``bsig`` (B, K) the float and bool signals of :attr:`CompiledForm.signals`.
-The halves are chosen by ``kind`` through Numba overloads rather than passed as function
-values, so every function here is cached on disk (``cache=True``).
+The halves are chosen by ``kind`` at compile time (Numba overloads) rather than passed as
+function values, so the compiled loop is cached on disk (``cache=True``).
 
 Examples
 --------
@@ -180,75 +180,98 @@ def _oustaloup_parts(pair):
     return op._kernel
 
 
-@njit(cache=True, nogil=True)
 def cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
-    """:meth:`Cascade.step` (SPEC §4 steps 1–6) over the compiled halves of ``kind``, in its
-    order: ``_thrust`` (u1), ``_position`` (u_xy, every n_p steps), the tilt limit, (9) and
-    the command filter (:func:`_shape_commands`), ``_moments`` (u2…u4), then the signals."""
-    (iarr, cmd_f, cmd_df, uxy_cmd, uxy_lim, u1_div, held, raw, limited), pst, ast = st
-    (n_p, u1_min, smax, wn, zeta, pdt), pcp, acp = cp
-    B = x.shape[0]
-    Br = r.shape[0]
-    # (1) u1 from the altitude channel
-    rz, dz, ddz = np.empty((Br, 1)), np.empty((Br, 1)), np.empty((Br, 1))
-    for b in range(Br):
-        rz[b, 0], dz[b, 0], ddz[b, 0] = r[b, 2], dr[b, 2], ddr[b, 2]
-    u1 = np.empty((B, 1))
-    _thrust(kind, x, rz, dz, ddz, ast, acp, u1)
-    # (2)–(5) the position half, every n_p steps
-    if iarr[0] % n_p == 0:
-        for b in range(B):
-            v = u1[b, 0]
-            u1_div[b] = v if not v < u1_min else u1_min
-        u_xy = np.empty((B, 2))
-        _position(kind, x, r, dr, ddr, u1_div, pst, pcp, u_xy)
-        uxy_cmd[:] = u_xy
-        psi = np.empty(B)
-        for b in range(B):
-            psi[b] = x[b, 5]
-        psi_track = np.empty((3, Br))
-        for b in range(Br):
-            psi_track[0, b], psi_track[1, b], psi_track[2, b] = r[b, 3], dr[b, 3], ddr[b, 3]
-        _shape_commands(u_xy, psi, smax, iarr[1] != 0, cmd_f, cmd_df, wn, zeta, pdt,
-                        psi_track, held[0], held[1], held[2], raw, limited)
-        iarr[1] = 1
-        uxy_lim[:] = u_xy
-    iarr[0] += 1
-    # (6) the attitude channels track the held commands, ψ_d the reference's
-    ar, adr, addr = held[0].copy(), held[1].copy(), held[2].copy()
-    for b in range(B):
-        rb = b if Br > 1 else 0
-        ar[b, 2], adr[b, 2], addr[b, 2] = r[rb, 3], dr[rb, 3], ddr[rb, 3]
-    u234 = np.empty((B, 3))
-    _moments(kind, x, ar, adr, addr, ast, acp, u234)
-    for b in range(B):
-        u[b, 0] = u1[b, 0]
-        for i in range(3):
-            u[b, 1 + i] = u234[b, i]
-            fsig[b, i] = held[0, b, i]
-            fsig[b, 3 + i] = raw[b, i]
-        bsig[b, 0] = limited[b]
-        fsig[b, 6] = u1_div[b]
-        fsig[b, 7] = uxy_lim[b, 0]
-        fsig[b, 8] = uxy_lim[b, 1]
-    _write_signals(kind, pst, ast, fsig, 9)
+    """:meth:`Cascade.step` (SPEC §4 steps 1–6) over the compiled halves of ``kind``; callable
+    in compiled code only, with ``kind`` a compile-time constant (see :func:`_cascade_step`)."""
+    raise TypeError("cascade_step: compiled code only")
 
 
-@njit(cache=True, nogil=True)
 def cascade_applied(kind, u_cmd, u_applied, st, cp):
-    """:meth:`Cascade.applied`: the attitude half gets ``u``; the position half its
-    ``u_xy`` command and the tilt-limited value scaled by applied over divided-by thrust."""
-    (iarr, _, _, uxy_cmd, uxy_lim, u1_div, _, _, _), pst, ast = st
-    n_p = cp[0][0]
-    _att_applied(kind, u_cmd, u_applied, ast, cp[2])
-    if (iarr[0] - 1) % n_p == 0:
-        B = u_cmd.shape[0]
-        lim = np.empty((B, 2))
+    """:meth:`Cascade.applied` over the compiled halves of ``kind``; compiled code only."""
+    raise TypeError("cascade_applied: compiled code only")
+
+
+@overload(cascade_step)
+def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
+    """The body of :func:`cascade_step` for one ``kind``, in :meth:`Cascade.step`'s order:
+    ``thrust`` (u1), ``position`` (u_xy, every n_p steps) with the floored thrust, the tilt
+    limit, (9) and the command filter (:func:`_shape_commands`), ``moments`` (u2…u4) on the
+    held commands with the reference's ψ_d, then the signals."""
+    if not isinstance(kind, types.IntegerLiteral):
+        return None
+    thrust, position, moments, write = _HALVES[kind.literal_value][:4]
+
+    def impl(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
+        (iarr, cmd_f, cmd_df, uxy_cmd, uxy_lim, u1_div, held, raw, limited), pst, ast = st
+        (n_p, u1_min, smax, wn, zeta, pdt), pcp, acp = cp
+        B = x.shape[0]
+        Br = r.shape[0]
+        rz, dz, ddz = np.empty((Br, 1)), np.empty((Br, 1)), np.empty((Br, 1))
+        for b in range(Br):
+            rz[b, 0], dz[b, 0], ddz[b, 0] = r[b, 2], dr[b, 2], ddr[b, 2]
+        u1 = np.empty((B, 1))
+        thrust(x, rz, dz, ddz, ast, acp, u1)
+        if iarr[0] % n_p == 0:
+            for b in range(B):
+                v = u1[b, 0]
+                u1_div[b] = v if not v < u1_min else u1_min
+            u_xy = np.empty((B, 2))
+            position(x, r, dr, ddr, u1_div, pst, pcp, u_xy)
+            uxy_cmd[:] = u_xy
+            psi = np.empty(B)
+            for b in range(B):
+                psi[b] = x[b, 5]
+            psi_track = np.empty((3, Br))
+            for b in range(Br):
+                psi_track[0, b], psi_track[1, b], psi_track[2, b] = r[b, 3], dr[b, 3], ddr[b, 3]
+            _shape_commands(u_xy, psi, smax, iarr[1] != 0, cmd_f, cmd_df, wn, zeta, pdt,
+                            psi_track, held[0], held[1], held[2], raw, limited)
+            iarr[1] = 1
+            uxy_lim[:] = u_xy
+        iarr[0] += 1
+        ar, adr, addr = held[0].copy(), held[1].copy(), held[2].copy()
         for b in range(B):
-            ratio = u_applied[b, 0] / u1_div[b]
-            lim[b, 0] = uxy_lim[b, 0] * ratio
-            lim[b, 1] = uxy_lim[b, 1] * ratio
-        _pos_applied(kind, uxy_cmd, lim, pst, cp[1])
+            rb = b if Br > 1 else 0
+            ar[b, 2], adr[b, 2], addr[b, 2] = r[rb, 3], dr[rb, 3], ddr[rb, 3]
+        u234 = np.empty((B, 3))
+        moments(x, ar, adr, addr, ast, acp, u234)
+        for b in range(B):
+            u[b, 0] = u1[b, 0]
+            for i in range(3):
+                u[b, 1 + i] = u234[b, i]
+                fsig[b, i] = held[0, b, i]
+                fsig[b, 3 + i] = raw[b, i]
+            bsig[b, 0] = limited[b]
+            fsig[b, 6] = u1_div[b]
+            fsig[b, 7] = uxy_lim[b, 0]
+            fsig[b, 8] = uxy_lim[b, 1]
+        write(pst, ast, fsig, 9)
+
+    return impl
+
+
+@overload(cascade_applied)
+def _cascade_applied(kind, u_cmd, u_applied, st, cp):
+    """The body of :func:`cascade_applied`: the attitude half gets ``u``; the position half
+    its ``u_xy`` command and the tilt-limited value scaled by applied over divided-by thrust."""
+    if not isinstance(kind, types.IntegerLiteral):
+        return None
+    pos_applied, att_applied = _HALVES[kind.literal_value][4:]
+
+    def impl(kind, u_cmd, u_applied, st, cp):
+        (iarr, _, _, uxy_cmd, uxy_lim, u1_div, _, _, _), pst, ast = st
+        n_p = cp[0][0]
+        att_applied(u_cmd, u_applied, ast, cp[2])
+        if (iarr[0] - 1) % n_p == 0:
+            B = u_cmd.shape[0]
+            lim = np.empty((B, 2))
+            for b in range(B):
+                ratio = u_applied[b, 0] / u1_div[b]
+                lim[b, 0] = uxy_lim[b, 0] * ratio
+                lim[b, 1] = uxy_lim[b, 1] * ratio
+            pos_applied(uxy_cmd, lim, pst, cp[1])
+
+    return impl
 
 
 @njit(cache=True, nogil=True)
@@ -435,51 +458,11 @@ def _pid_att_applied(u_cmd, u_applied, st, cp):
         _saturation(u_cmd, u_applied, st[2], st[3])
 
 
-# -- the halves of each kind, chosen at compile time ---------------------------------------
+# -- the halves of each kind: thrust, position, moments, signals, and their applied inputs --
 
-
-def _choose(kind, *impls):
-    """Overload body: ``impls[kind]`` called with the other arguments (``kind`` literal)."""
-    if not isinstance(kind, types.IntegerLiteral):
-        return None
-    impl = impls[kind.literal_value]
-    return lambda kind, *args: impl(*args)
-
-
-def _thrust(kind, x, r, dr, ddr, st, cp, u1):
-    """u1 (B, 1) of the attitude half (SPEC §4 step 1)."""
-
-
-def _position(kind, x, r, dr, ddr, u1_div, st, cp, u_xy):
-    """u_xy (B, 2) of the position half (SPEC §4 step 2)."""
-
-
-def _moments(kind, x, r, dr, ddr, st, cp, u234):
-    """u2…u4 (B, 3) of the attitude half (SPEC §4 step 6)."""
-
-
-def _write_signals(kind, pst, ast, fsig, col):
-    """The halves' signals into ``fsig`` from column ``col``."""
-
-
-def _pos_applied(kind, u_cmd, u_applied, st, cp):
-    """SPEC §14.2 memory of the position half."""
-
-
-def _att_applied(kind, u_cmd, u_applied, st, cp):
-    """SPEC §14.2 memory of the attitude half."""
-
-
-def _register(stub, impls):
-    def typer(kind, *args):
-        return _choose(kind, *impls)
-    overload(stub)(typer)
-
-
-for _stub, _impls in ((_thrust, (_fismc_thrust, _pid_thrust)),
-                      (_position, (_bftsmc_position, _pid_position)),
-                      (_moments, (_fismc_moments, _pid_moments)),
-                      (_write_signals, (_paper_signals, _pid_signals)),
-                      (_pos_applied, (_bftsmc_applied, _pid_pos_applied)),
-                      (_att_applied, (_fismc_applied, _pid_att_applied))):
-    _register(_stub, _impls)
+_HALVES = {
+    PAPER: (_fismc_thrust, _bftsmc_position, _fismc_moments, _paper_signals, _bftsmc_applied,
+            _fismc_applied),
+    PID: (_pid_thrust, _pid_position, _pid_moments, _pid_signals, _pid_pos_applied,
+          _pid_att_applied),
+}

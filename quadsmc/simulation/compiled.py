@@ -17,9 +17,9 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from numba import literally, njit
+from numba import njit
 
-from quadsmc.controllers.compiled import cascade_applied, cascade_step
+from quadsmc.controllers.compiled import PAPER, PID, cascade_applied, cascade_step
 from quadsmc.model.plant import _native_step
 from quadsmc.model.truth import _truth_rows
 
@@ -57,17 +57,20 @@ def _divergence_row(x, u, r, bound):
 
 
 @njit(cache=True, nogil=True)
-def _run(kind, k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd,
-         infeasible, saturated, code, diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound,
-         noise, noise_std, delay_buf, delay_i, fsig, bsig, fcols, bcols, flog, blog,
-         plant_f, plant_b, truth, P0):
+def _run(kind, args):
     """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate`.
 
-    ``kind``: the controller's :attr:`CompiledForm.kind` (compiled once per kind).
+    ``kind``: the controller's :attr:`CompiledForm.kind`, a compile-time constant (the
+    entry points below pass it; one compiled loop per kind); ``args``: the tuple
+    ``(k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd, infeasible, saturated,
+    code, diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf,
+    delay_i, fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, truth, P0)``.
     Returns ``(k, x, stopped)``: the next step, the state, and whether every member had
     diverged (the rest of ``X`` then holds the last state).
     """
-    literally(kind)
+    (k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
+     diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf, delay_i,
+     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, truth, P0) = args
     KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
     B = x.shape[0]
     N = Ucmd.shape[0]
@@ -139,6 +142,19 @@ def _run(kind, k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd,
     return k1, x, False
 
 
-def run_chunk(*args):
-    """:func:`_run` (the loop above); ``args`` as it lists them."""
-    return _run(*args)
+@njit(cache=True, nogil=True)
+def _run_paper(args):
+    return _run(PAPER, args)
+
+
+@njit(cache=True, nogil=True)
+def _run_pid(args):
+    return _run(PID, args)
+
+
+_RUNS = {PAPER: _run_paper, PID: _run_pid}
+
+
+def run_chunk(kind, *args):
+    """:func:`_run` (the loop above) for the controller ``kind``; ``args`` as it lists them."""
+    return _RUNS[kind](args)
