@@ -45,7 +45,8 @@ from quadsmc.controllers.cascade import Cascade, _shape_commands
 from quadsmc.controllers.fractional import _integer_stages, _oustaloup_filter
 from quadsmc.controllers.nn_bftsmc import NNBFTSMC, _bftsmc_law
 from quadsmc.controllers.nn_fismc import NNFISMC, _fismc_law
-from quadsmc.controllers.pid import PIDAttitude, PIDPosition, _pid_attitude_law, _pid_position_law
+from quadsmc.controllers.pid import (PIDAttitude, PIDPosition, _nominal_drift, _pid_attitude_law,
+                                    _pid_position_law)
 from quadsmc.model.plant import _unmix_row
 
 __all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "PAPER", "PID"]
@@ -115,8 +116,12 @@ def compiled_form(ctrl, batch: int):
     cs = ctrl.init(batch)
     if type(pos) is NNBFTSMC and type(att) is NNFISMC:
         halves, kind = (_bftsmc_half(pos, cs.pos, batch), _fismc_parts(att, cs.att, batch)), PAPER
-    elif type(pos) is PIDPosition and type(att) is PIDAttitude:
-        halves, kind = (_pid_pos_half(pos, cs.pos, batch), _pid_att_half(att, cs.att, batch)), PID
+    elif (type(pos) is PIDPosition and type(att) is PIDAttitude
+          and np.array_equal(pos._P, att._P)):
+        # one nominal model evaluation per step serves both halves (same x, same vehicle)
+        drift = np.empty((batch, 12))
+        halves = _pid_pos_half(pos, cs.pos, batch, drift), _pid_att_half(att, cs.att, batch, drift)
+        kind = PID
     else:
         return None
     if halves[1] is None:
@@ -159,14 +164,14 @@ def _fismc_parts(att, at, batch):
     return state, const, _FISMC_SIGNALS
 
 
-def _pid_pos_half(pos, ps, batch):
-    state = (ps.ie, ps.sat_dir, ps.excess, np.empty((batch, 2)))
-    const = (pos._P, pos.kp, pos.ki, pos.kd, float(pos.dt), pos._aw)
+def _pid_pos_half(pos, ps, batch, drift):
+    state = (ps.ie, ps.sat_dir, ps.excess, np.empty((batch, 2)), drift)
+    const = (float(pos._P[0, 0]), pos.kp, pos.ki, pos.kd, float(pos.dt), pos._aw)
     return state, const, ("e",)
 
 
-def _pid_att_half(att, at, batch):
-    state = (at.z.ie, at.att.ie, at.sat_dir, at.excess, np.full((batch, 4), np.nan))
+def _pid_att_half(att, at, batch, drift):
+    state = (at.z.ie, at.att.ie, at.sat_dir, at.excess, np.full((batch, 4), np.nan), drift)
     const = (att._P, att._g_level, float(att.q), att.kp, att.ki, att.kd, float(att.dt),
              att._aw)
     return state, const, ("e",)
@@ -412,28 +417,30 @@ def _bftsmc_applied(u_cmd, u_applied, st, cp):
 
 @njit(cache=True, nogil=True)
 def _pid_thrust(x, r, dr, ddr, st, cp, u1):
-    ie_z, _, sat, exc, e_sig = st
+    ie_z, _, sat, exc, e_sig, drift = st
     P, g_level, q, kp, ki, kd, dt, aw = cp
     for b in range(e_sig.shape[0]):
         for i in range(4):
             e_sig[b, i] = np.nan
-    _pid_attitude_law(0, x, r, dr, ddr, P, g_level, q, kp, ki, kd, dt, aw, sat, exc, ie_z, u1,
-                      e_sig)
+    _nominal_drift(x, P, drift)  # the step's one evaluation, for both halves
+    _pid_attitude_law(0, x, r, dr, ddr, drift, P[0, 0], g_level, q, kp, ki, kd, dt, aw, sat,
+                      exc, ie_z, u1, e_sig)
 
 
 @njit(cache=True, nogil=True)
 def _pid_moments(x, r, dr, ddr, st, cp, u234):
-    _, ie_a, sat, exc, e_sig = st
+    _, ie_a, sat, exc, e_sig, drift = st
     P, g_level, q, kp, ki, kd, dt, aw = cp
-    _pid_attitude_law(1, x, r, dr, ddr, P, g_level, q, kp, ki, kd, dt, aw, sat, exc, ie_a,
-                      u234, e_sig)
+    _pid_attitude_law(1, x, r, dr, ddr, drift, P[0, 0], g_level, q, kp, ki, kd, dt, aw, sat,
+                      exc, ie_a, u234, e_sig)
 
 
 @njit(cache=True, nogil=True)
 def _pid_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
-    ie, sat, exc, e_sig = st
-    P, kp, ki, kd, dt, aw = cp
-    _pid_position_law(x, r, dr, ddr, u1_div, P, kp, ki, kd, dt, aw, sat, exc, ie, u_xy, e_sig)
+    ie, sat, exc, e_sig, drift = st
+    m, kp, ki, kd, dt, aw = cp
+    _pid_position_law(x, r, dr, ddr, u1_div, drift, m, kp, ki, kd, dt, aw, sat, exc, ie, u_xy,
+                      e_sig)
 
 
 @njit(cache=True, nogil=True)

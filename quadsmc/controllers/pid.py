@@ -58,21 +58,27 @@ def _pid_row(e, de, ie, kp, ki, kd, dt, aw, sat_dir, excess, g):
 
 
 @njit(cache=True, nogil=True)
-def _pid_position_law(x, r, dr, ddr, u1, P, kp, ki, kd, dt, aw, sat_dir, excess, ie, u_xy,
-                      e_sig):
-    """:class:`PIDPosition` for every member (compiled): ``u_xy = (m0/u1)(M̈_d − f2,0 + v)``.
-
-    ``r, dr, ddr`` (B or 1, ≥ 2) hold ``[x, y]`` first; f2,0 is the nominal drift of
-    :func:`quadsmc.model.plant._rhs_row` with zero input (as :func:`subsystem_terms`);
-    ``ie`` (B, 2) advances in place, ``e_sig`` (B, 2) gets ρ.
-    """
-    drift = np.empty(12)
+def _nominal_drift(x, P, out):
+    """The nominal model's ẋ with zero input and disturbance (:func:`quadsmc.model.plant._rhs_row`,
+    as :func:`subsystem_terms`), every member: ``out`` (B, 12); f2,0 = ``out[:, 6:8]``,
+    F0 = ``out[:, 8:12]``."""
     u0 = np.zeros(4)
     d0 = np.zeros(6)
-    m = P[0, 0]
+    for b in range(x.shape[0]):
+        _rhs_row(out[b], x[b], u0, 0.0, d0, P[0])
+
+
+@njit(cache=True, nogil=True)
+def _pid_position_law(x, r, dr, ddr, u1, drift, m, kp, ki, kd, dt, aw, sat_dir, excess, ie,
+                      u_xy, e_sig):
+    """:class:`PIDPosition` for every member (compiled): ``u_xy = (m0/u1)(M̈_d − f2,0 + v)``.
+
+    ``r, dr, ddr`` (B or 1, ≥ 2) hold ``[x, y]`` first; ``drift`` (B, 12) is
+    :func:`_nominal_drift` at ``x``, ``m`` the nominal mass; ``ie`` (B, 2) advances in
+    place, ``e_sig`` (B, 2) gets ρ.
+    """
     for b in range(x.shape[0]):
         rb = b if r.shape[0] > 1 else 0
-        _rhs_row(drift, x[b], u0, 0.0, d0, P[0])
         g = u1[b] / m
         scale = m / u1[b]
         for i in range(2):
@@ -80,29 +86,24 @@ def _pid_position_law(x, r, dr, ddr, u1, P, kp, ki, kd, dt, aw, sat_dir, excess,
             drho = x[b, 6 + i] - dr[rb, i]
             v, ie[b, i] = _pid_row(rho, drho, ie[b, i], kp[i], ki[i], kd[i], dt, aw,
                                    sat_dir[b, i], excess[b, i], g)
-            u_xy[b, i] = scale * (ddr[rb, i] - drift[6 + i] + v)
+            u_xy[b, i] = scale * (ddr[rb, i] - drift[b, 6 + i] + v)
             e_sig[b, i] = rho
 
 
 @njit(cache=True, nogil=True)
-def _pid_attitude_law(ch0, x, r, dr, ddr, P, g_level, q, kp, ki, kd, dt, aw, sat_dir, excess,
-                      ie, u, e_sig):
+def _pid_attitude_law(ch0, x, r, dr, ddr, drift, m, g_level, q, kp, ki, kd, dt, aw, sat_dir,
+                      excess, ie, u, e_sig):
     """:class:`PIDAttitude` on the channels ``ch0 …`` of ``[z, φ, θ, ψ]`` (compiled):
     ``u = (ÿ_d − F0 + v) / g0``, g0 of z floored at ``q``.
 
-    ``r, dr, ddr`` (B or 1, n) for those channels; F0 and g0 the nominal drift and input gains
-    of SPEC §3 (:func:`quadsmc.model.plant._rhs_row`, ``g_level`` = ``[·, l/I_x, l/I_y, 1/I_z]``);
-    ``ie`` (B, n) advances in place; ``u`` (B, n) and the columns ``ch0 …`` of ``e_sig``
-    (B, 4) are written.
+    ``r, dr, ddr`` (B or 1, n) for those channels; F0 = ``drift[:, 8:12]``
+    (:func:`_nominal_drift` at ``x``) and g0 the nominal input gains of SPEC §3
+    (cos φ cos θ / m for z, ``g_level`` = ``[·, l/I_x, l/I_y, 1/I_z]``); ``ie`` (B, n) advances
+    in place; ``u`` (B, n) and the columns ``ch0 …`` of ``e_sig`` (B, 4) are written.
     """
-    drift = np.empty(12)
-    u0 = np.zeros(4)
-    d0 = np.zeros(6)
-    m = P[0, 0]
     n = u.shape[1]
     for b in range(x.shape[0]):
         rb = b if r.shape[0] > 1 else 0
-        _rhs_row(drift, x[b], u0, 0.0, d0, P[0])
         for col in range(n):
             i = ch0 + col
             e = x[b, 2 + i] - r[rb, col]
@@ -117,7 +118,7 @@ def _pid_attitude_law(ch0, x, r, dr, ddr, P, g_level, q, kp, ki, kd, dt, aw, sat
                 g = g_level[i]
             v, ie[b, col] = _pid_row(e, de, ie[b, col], kp[i], ki[i], kd[i], dt, aw,
                                      sat_dir[b, i], excess[b, i], g)
-            u[b, col] = (ddr[rb, col] - drift[8 + i] + v) / g
+            u[b, col] = (ddr[rb, col] - drift[b, 8 + i] + v) / g
             e_sig[b, i] = e
 
 
@@ -168,11 +169,13 @@ class PIDPosition(SaturationMemory, PositionController):
     def step(self, t, x, ref, u1, state):
         """``u_xy`` (B, 2) by :func:`_pid_position_law` (compiled); ρ logged as ``e``."""
         f = np.ascontiguousarray
-        u_xy, rho = np.empty((x.shape[0], 2)), np.empty((x.shape[0], 2))
-        _pid_position_law(f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
-                          f(ref.ddr, dtype=float), f(u1, dtype=float), self._P, self.kp,
-                          self.ki, self.kd, self.dt, self._aw, state.sat_dir, state.excess,
-                          state.ie, u_xy, rho)
+        x = f(x, dtype=float)
+        u_xy, rho, drift = (np.empty((x.shape[0], k)) for k in (2, 2, 12))
+        _nominal_drift(x, self._P, drift)
+        _pid_position_law(x, f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                          f(ref.ddr, dtype=float), f(u1, dtype=float), drift, self._P[0, 0],
+                          self.kp, self.ki, self.kd, self.dt, self._aw, state.sat_dir,
+                          state.excess, state.ie, u_xy, rho)
         state.signals["e"] = rho
         return u_xy, state
 
@@ -196,7 +199,7 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
     def init(self, batch):
         return ControllerState(z=ControllerState(ie=np.zeros((batch, 1))),
                                att=ControllerState(ie=np.zeros((batch, 3))),
-                               sat_dir=np.zeros((batch, 4)),
+                               nominal=None, nominal_x=None, sat_dir=np.zeros((batch, 4)),
                                excess=np.zeros((batch, 4)))
 
     def _law(self, t, x, ref, sl, sub, state):
@@ -205,9 +208,16 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
         if sl.start == 0 or "e" not in sig:
             sig["e"] = np.full((x.shape[0], 4), np.nan)
         f = np.ascontiguousarray
+        # thrust and moments of one cascade step see the same x: the nominal model once per
+        # step (always afresh in the first phase, so an x updated in place is safe).
+        if sl.start == 0 or state.nominal_x is not x:
+            state.nominal = np.empty((x.shape[0], 12))
+            _nominal_drift(f(x, dtype=float), self._P, state.nominal)
+            state.nominal_x = x
         u = np.empty((x.shape[0], sl.stop - sl.start))
         _pid_attitude_law(sl.start, f(x, dtype=float), f(ref.r, dtype=float),
-                          f(ref.dr, dtype=float), f(ref.ddr, dtype=float), self._P,
-                          self._g_level, float(self.q), self.kp, self.ki, self.kd, self.dt,
-                          self._aw, state.sat_dir, state.excess, sub.ie, u, sig["e"])
+                          f(ref.dr, dtype=float), f(ref.ddr, dtype=float), state.nominal,
+                          self._P[0, 0], self._g_level, float(self.q), self.kp, self.ki,
+                          self.kd, self.dt, self._aw, state.sat_dir, state.excess, sub.ie, u,
+                          sig["e"])
         return u

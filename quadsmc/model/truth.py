@@ -147,13 +147,17 @@ class TruthLog:
     n_steps, batch : int
     P0 : ndarray, shape (1, 13)
         Packed nominal parameters of the controller.
+    fill : bool
+        Start the logs at NaN (default); ``False`` leaves them unset for a caller that writes
+        every step it reaches and fills the rest.
     """
 
     #: Bytes the log takes per member and step (every truth signal, float64).
     STEP_BYTES = 8 * sum(len(c) for c in TRUTH_CHANNELS.values())
 
-    def __init__(self, n_steps: int, batch: int, P0):
-        self.signals = {name: np.full((n_steps, batch, len(TRUTH_CHANNELS[name])), np.nan)
+    def __init__(self, n_steps: int, batch: int, P0, fill: bool = True):
+        make = (lambda shape: np.full(shape, np.nan)) if fill else np.empty
+        self.signals = {name: make((n_steps, batch, len(TRUTH_CHANNELS[name])))
                         for name in TRUTH_SIGNALS}
         self._out = list(self.signals.values())
         self._P0 = np.ascontiguousarray(np.atleast_2d(P0)[:1], dtype=float)

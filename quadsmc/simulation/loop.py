@@ -126,7 +126,7 @@ _PLANT_SIGNALS = (("rotor_speed", False, 4), ("u_alloc", False, 4), ("rotor_satu
 def _signal_logs(form, plant, N, batch, log_signals, wanted):
     """Logs of the compiled loop: ``(bytes per member-step, signals, flog, blog, fcols,
     bcols, plant_f, plant_b)``; ``signals`` are views of ``flog``/``blog`` (N, B, …) in the
-    order the Python loop logs them, NaN (float) or True (bool) until written, as there."""
+    order the Python loop logs them (unset: the caller fills what a stop leaves unwritten)."""
     entries = list(form.signals)
     plant_f, plant_b = form.n_float, form.n_bool
     if plant.actuators.mode == "rotors":
@@ -143,8 +143,8 @@ def _signal_logs(form, plant, N, batch, log_signals, wanted):
         cols = bcols if is_bool else fcols
         where.append((name, is_bool, len(cols), width))
         cols.extend(range(col, col + max(width, 1)))
-    flog = np.full((N, batch, len(fcols)), np.nan)
-    blog = np.ones((N, batch, len(bcols)), bool)
+    flog = np.empty((N, batch, len(fcols)))
+    blog = np.empty((N, batch, len(bcols)), bool)
     signals = {name: (blog if is_bool else flog)[:, :, j:j + width] if width
                else (blog if is_bool else flog)[:, :, j]
                for name, is_bool, j, width in where}
@@ -157,8 +157,8 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
                   diverged_at, frozen, t, ref, rng, noise_std, logs, truth, packed, progress,
                   every):
     """The control loop in chunks of :func:`quadsmc.simulation.compiled.run_chunk`, at most a
-    disturbance block long and ending where the Python loop reports progress; True when every
-    member diverged."""
+    disturbance block long and ending where the Python loop reports progress; returns the
+    number of control steps flown (less than N when every member diverged)."""
     sim = scenario.simulation
     N, n_sub, batch = Ucmd.shape[0], sim.control_every, x.shape[0]
     tau = scenario.delay_steps()
@@ -191,8 +191,8 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
         if progress is not None and (k - 1) % every == 0:
             progress(k - 1, N)
         if stopped:
-            return True
-    return False
+            return k
+    return N
 
 
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
@@ -319,9 +319,16 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                              " (that of the reference)")
 
     # Logged time-major, so each step writes one contiguous block; returned batch-major.
+    plant.start(x)
+    form = None
+    if compiled_enabled() and isinstance(plant, NativePlant) and plant.compiled() is not None:
+        form = compiled_form(ctrl, batch)
+    # The compiled loop writes every row it reaches and fills the rest after a stop, so its
+    # logs need no first fill (one memory pass fewer).
+    unset = (lambda shape: np.full(shape, np.nan)) if form is None else np.empty
     X = np.empty((N + 1, batch, 12))
-    U = np.full((N, batch, 4), np.nan)
-    Ucmd = np.full((N, batch, 4), np.nan)
+    U = unset((N, batch, 4))
+    Ucmd = unset((N, batch, 4))
     infeasible = np.zeros((N, batch), bool)
     saturated = np.zeros((N, batch), bool)
     signals: dict[str, np.ndarray] = {}
@@ -339,7 +346,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS)):
         truth_bytes = TruthLog.STEP_BYTES
         check_simulation(N, batch, per_member_reference=per_member_ref, signal_bytes=truth_bytes)
-        truth = TruthLog(N, batch, ctrl.params.packed)
+        truth = TruthLog(N, batch, ctrl.params.packed, fill=form is None)
 
     def log(k, sig):
         for name, val in sig.items():
@@ -353,23 +360,22 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             arr[k] = val
 
     every = max(1, int(round(1.0 / dt_c)))  # progress once per simulated second
-    plant.start(x)
     X[0] = x
     status, message = "finished", "ran to the end"
-    form = None
-    if compiled_enabled() and isinstance(plant, NativePlant) and plant.compiled() is not None:
-        form = compiled_form(ctrl, batch)
     if form is not None:
         logs = _signal_logs(form, plant, N, batch, log_signals, wanted)
         if log_signals:
             check_simulation(N, batch, per_member_reference=per_member_ref,
                              signal_bytes=truth_bytes + logs[0])
-        stopped = _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated,
-                                code, diverged_at, frozen, t, ref, rng if noisy else None,
-                                noise_std, logs, truth, ctrl.params.packed, progress, every)
+        done = _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
+                             diverged_at, frozen, t, ref, rng if noisy else None, noise_std,
+                             logs, truth, ctrl.params.packed, progress, every)
         signals.update(logs[1])
-        if stopped:
+        if done < N:
             status, message = "failed", "every member diverged"
+            for a in (U, Ucmd, logs[2], *(truth.signals.values() if truth else ())):
+                a[done:] = np.nan
+            logs[3][done:] = True  # as np.full(…, nan, bool) in the Python loop
     cstate = ctrl.init(batch) if form is None else None
     delay = DelayLine(scenario.delay_steps(), x) if scenario.delay_steps() else None
     with np.errstate(all="ignore"), warnings.catch_warnings():
