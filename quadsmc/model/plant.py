@@ -52,27 +52,56 @@ def pack_params(p: QuadParams, batch: int | None = None) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def _rhs_row(out, x, u, omega_r, d, P):
-    """SPEC eq. (1)–(6), corrected (SPEC §13), for one vehicle: ``out = ẋ``."""
-    m, l, Ix, Iy, Iz, Jr, Kx, Ky, Kz, Kphi, Ktheta, Kpsi, g = (
-        P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8], P[9], P[10], P[11], P[12])
-    phi, theta, psi = x[3], x[4], x[5]
-    vx, vy, vz, dphi, dtheta, dpsi = x[6], x[7], x[8], x[9], x[10], x[11]
+def _accelerations(phi, theta, psi, vx, vy, vz, dphi, dtheta, dpsi, u1, u2, u3, u4, omega_r,
+                   d1, d2, d3, d4, d5, d6, m, l, Ix, Iy, Iz, Jr, Kx, Ky, Kz, Kphi, Ktheta,
+                   Kpsi, g):
+    """SPEC eq. (1)–(6), corrected (SPEC §13): the accelerations ``[ẍ, ÿ, z̈, φ̈, θ̈, ψ̈]``
+    of one vehicle from its attitude, rates, inputs, Ω_r, disturbance and parameters (the
+    order of :attr:`QuadParams.packed`).
+
+    Written once for :func:`_rhs_row` and :func:`_rhs_at`, which read the state from a row
+    or by index; scalars in, so no array view (and its reference count) per call.
+    """
     cphi, sphi = np.cos(phi), np.sin(phi)
     cth, sth = np.cos(theta), np.sin(theta)
     cpsi, spsi = np.cos(psi), np.sin(psi)
-    for i in range(6):
-        out[i] = x[i + 6]
-    a = u[0] / m
-    out[6] = -(Kx / m) * vx + (cphi * sth * cpsi + sphi * spsi) * a + d[0]  # (6)
-    out[7] = -(Ky / m) * vy + (cphi * sth * spsi - sphi * cpsi) * a + d[1]  # (5)
-    out[8] = -(Kz / m) * vz - g + cphi * cth * a + d[2]  # (4)
-    out[9] = (((Iy - Iz) * dtheta * dpsi - Jr * omega_r * dtheta - Kphi * dphi * abs(dphi)) / Ix
-              + (l / Ix) * u[1] + d[3])  # (1)
-    out[10] = (((Iz - Ix) * dphi * dpsi + Jr * omega_r * dphi - Ktheta * dtheta * abs(dtheta)) / Iy
-               + (l / Iy) * u[2] + d[4])  # (2)
-    out[11] = (((Ix - Iy) * dphi * dtheta - Kpsi * dpsi * abs(dpsi)) / Iz
-               + u[3] / Iz + d[5])  # (3)
+    a = u1 / m
+    return (-(Kx / m) * vx + (cphi * sth * cpsi + sphi * spsi) * a + d1,  # (6)
+            -(Ky / m) * vy + (cphi * sth * spsi - sphi * cpsi) * a + d2,  # (5)
+            -(Kz / m) * vz - g + cphi * cth * a + d3,  # (4)
+            (((Iy - Iz) * dtheta * dpsi - Jr * omega_r * dtheta - Kphi * dphi * abs(dphi)) / Ix
+             + (l / Ix) * u2 + d4),  # (1)
+            (((Iz - Ix) * dphi * dpsi + Jr * omega_r * dphi - Ktheta * dtheta * abs(dtheta)) / Iy
+             + (l / Iy) * u3 + d5),  # (2)
+            (((Ix - Iy) * dphi * dtheta - Kpsi * dpsi * abs(dpsi)) / Iz
+             + u4 / Iz + d6))  # (3)
+
+
+@njit(cache=True, nogil=True)
+def _rhs_row(out, x, u, omega_r, d, P):
+    """SPEC eq. (1)–(6) for one vehicle: ``out = ẋ`` (12,) of ``x`` (12,), ``u`` (4,),
+    ``d`` (6,), ``P`` (13,) (:func:`_accelerations`)."""
+    for q in range(6):
+        out[q] = x[q + 6]
+    out[6], out[7], out[8], out[9], out[10], out[11] = _accelerations(
+        x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], u[0], u[1], u[2], u[3],
+        omega_r, d[0], d[1], d[2], d[3], d[4], d[5], P[0], P[1], P[2], P[3], P[4], P[5], P[6],
+        P[7], P[8], P[9], P[10], P[11], P[12])
+
+
+@njit(cache=True, nogil=True)
+def _rhs_at(out, i, x, b, u, ub, omega_r, d, db, P, pb):
+    """:func:`_rhs_row` with rows by index: ``out[i] = ẋ`` of ``x[b]`` with ``u[ub]``,
+    disturbance ``d[db]`` and parameters ``P[pb]`` (no views: the fast path of the batch
+    kernels)."""
+    for q in range(6):
+        out[i, q] = x[b, q + 6]
+    (out[i, 6], out[i, 7], out[i, 8], out[i, 9], out[i, 10],
+     out[i, 11]) = _accelerations(
+        x[b, 3], x[b, 4], x[b, 5], x[b, 6], x[b, 7], x[b, 8], x[b, 9], x[b, 10], x[b, 11],
+        u[ub, 0], u[ub, 1], u[ub, 2], u[ub, 3], omega_r, d[db, 0], d[db, 1], d[db, 2],
+        d[db, 3], d[db, 4], d[db, 5], P[pb, 0], P[pb, 1], P[pb, 2], P[pb, 3], P[pb, 4],
+        P[pb, 5], P[pb, 6], P[pb, 7], P[pb, 8], P[pb, 9], P[pb, 10], P[pb, 11], P[pb, 12])
 
 
 @njit(cache=True, nogil=True)
@@ -80,34 +109,49 @@ def _rhs_batch(x, u, omega_r, d, P):
     B = x.shape[0]
     out = np.empty_like(x)
     for b in range(B):
-        _rhs_row(out[b], x[b], u[b], omega_r[b], d[b if d.shape[0] > 1 else 0],
-                 P[b if P.shape[0] > 1 else 0])
+        _rhs_at(out, b, x, b, u, b, omega_r[b], d, b if d.shape[0] > 1 else 0, P,
+                b if P.shape[0] > 1 else 0)
     return out
 
 
 @njit(cache=True, nogil=True)
 def _rk_batch(x, u, omega_r, d_stages, P, h, A, bw, c):
-    """One explicit Runge–Kutta step of the quadrotor for every member (fused fast path)."""
+    """One explicit Runge–Kutta step of the quadrotor for every member (fused fast path).
+
+    Stage i: ``y_i = x + Σ_j (h a_ij) k_j`` summed in j order, ``k_i = f(y_i)``; then
+    ``x + Σ_i (h b_i) k_i``. Rows by index and the stage sums over whole state vectors (which
+    the compiler vectorizes, each element summed in the same order).
+    """
     B, n = x.shape
     s = bw.shape[0]
+    Bd = d_stages.shape[1]
+    d2 = d_stages.reshape(s * Bd, 6)
     out = np.empty_like(x)
     k = np.empty((s, n))
-    yi = np.empty(n)
+    yi = np.empty((1, n))
+    hA = np.empty((s, s))
+    hb = np.empty(s)
+    for i in range(s):
+        hb[i] = h * bw[i]
+        for j in range(s):
+            hA[i, j] = h * A[i, j]
     for b in range(B):
-        Pb = P[b if P.shape[0] > 1 else 0]
+        pb = b if P.shape[0] > 1 else 0
+        db = b if Bd > 1 else 0
         for i in range(s):
             for q in range(n):
-                acc = x[b, q]
-                for j in range(i):
-                    acc += h * A[i, j] * k[j, q]
-                yi[q] = acc
-            di = d_stages[i]
-            _rhs_row(k[i], yi, u[b], omega_r[b], di[b if di.shape[0] > 1 else 0], Pb)
+                yi[0, q] = x[b, q]
+            for j in range(i):
+                a = hA[i, j]
+                for q in range(n):
+                    yi[0, q] += a * k[j, q]
+            _rhs_at(k, i, yi, 0, u, b, omega_r[b], d2, i * Bd + db, P, pb)
         for q in range(n):
-            acc = x[b, q]
-            for i in range(s):
-                acc += h * bw[i] * k[i, q]
-            out[b, q] = acc
+            out[b, q] = x[b, q]
+        for i in range(s):
+            a = hb[i]
+            for q in range(n):
+                out[b, q] += a * k[i, q]
     return out
 
 
