@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from quadsmc.model.plant import _rhs_row
+from quadsmc.model.plant import _rhs_at
 from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup
 from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
@@ -59,13 +59,13 @@ def _pid_row(e, de, ie, kp, ki, kd, dt, aw, sat_dir, excess, g):
 
 @njit(cache=True, nogil=True)
 def _nominal_drift(x, P, out):
-    """The nominal model's ẋ with zero input and disturbance (:func:`quadsmc.model.plant._rhs_row`,
+    """The nominal model's ẋ with zero input and disturbance (:func:`quadsmc.model.plant._rhs_at`,
     as :func:`subsystem_terms`), every member: ``out`` (B, 12); f2,0 = ``out[:, 6:8]``,
     F0 = ``out[:, 8:12]``."""
-    u0 = np.zeros(4)
-    d0 = np.zeros(6)
+    u0 = np.zeros((1, 4))
+    d0 = np.zeros((1, 6))
     for b in range(x.shape[0]):
-        _rhs_row(out[b], x[b], u0, 0.0, d0, P[0])
+        _rhs_at(out, b, x, b, u0, 0, 0.0, d0, 0, P, 0)
 
 
 @njit(cache=True, nogil=True)

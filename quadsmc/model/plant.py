@@ -255,25 +255,32 @@ def subsystem_terms(x, p: QuadParams, omega_r=None):
 
 
 @njit(cache=True, nogil=True)
+def _mix(w1, w2, w3, w4, Kp, Cd):
+    """``u = M ω²`` for one vehicle (SPEC §2 plus configuration), from the four ω²."""
+    return (Kp * (w1 + w2 + w3 + w4), Kp * (w2 - w4), Kp * (w3 - w1),
+            Cd * (w2 + w4 - w1 - w3))
+
+
+@njit(cache=True, nogil=True)
+def _unmix(u1, u2, u3, u4, Kp, Cd):
+    """``ω² = M⁻¹ u`` for one vehicle, unclipped, from the four inputs."""
+    a = u1 / (4.0 * Kp)
+    b2 = u2 / (2.0 * Kp)
+    b3 = u3 / (2.0 * Kp)
+    d = u4 / (4.0 * Cd)
+    return a - b3 - d, a + b2 + d, a + b3 - d, a - b2 + d
+
+
+@njit(cache=True, nogil=True)
 def _mix_row(out, w2, Kp, Cd):
-    """``u = M ω²`` for one vehicle (SPEC §2 plus configuration)."""
-    out[0] = Kp * (w2[0] + w2[1] + w2[2] + w2[3])
-    out[1] = Kp * (w2[1] - w2[3])
-    out[2] = Kp * (w2[2] - w2[0])
-    out[3] = Cd * (w2[1] + w2[3] - w2[0] - w2[2])
+    """:func:`_mix` of a row ``w2`` (4,) into ``out`` (4,)."""
+    out[0], out[1], out[2], out[3] = _mix(w2[0], w2[1], w2[2], w2[3], Kp, Cd)
 
 
 @njit(cache=True, nogil=True)
 def _unmix_row(out, u, Kp, Cd):
-    """``ω² = M⁻¹ u`` for one vehicle, unclipped."""
-    a = u[0] / (4.0 * Kp)
-    b2 = u[1] / (2.0 * Kp)
-    b3 = u[2] / (2.0 * Kp)
-    d = u[3] / (4.0 * Cd)
-    out[0] = a - b3 - d
-    out[1] = a + b2 + d
-    out[2] = a + b3 - d
-    out[3] = a - b2 + d
+    """:func:`_unmix` of a row ``u`` (4,) into ``out`` (4,)."""
+    out[0], out[1], out[2], out[3] = _unmix(u[0], u[1], u[2], u[3], Kp, Cd)
 
 
 @njit(cache=True, nogil=True)
@@ -328,9 +335,11 @@ def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infea
     ``rotor_sat``), then the motor lag on ω; ``ideal`` is SPEC §2's exact application.
     """
     w2 = np.empty(4)
-    for b in range(u_cmd.shape[0]):
-        k = KC[b if KC.shape[0] > 1 else 0]
-        _unmix_row(w2, u_cmd[b], k[0], k[1])
+    for b in range(u_cmd.shape[0]):  # rows by index where it is hot (no views per member)
+        kb = b if KC.shape[0] > 1 else 0
+        Kp, Cd = KC[kb, 0], KC[kb, 1]
+        w2[0], w2[1], w2[2], w2[3] = _unmix(u_cmd[b, 0], u_cmd[b, 1], u_cmd[b, 2], u_cmd[b, 3],
+                                            Kp, Cd)
         big = max(abs(w2[0]), abs(w2[1]), abs(w2[2]), abs(w2[3]))
         # Relative tolerance: a hover command evaluates to tiny negative ω² by rounding only.
         infeasible[b] = min(w2[0], w2[1], w2[2], w2[3]) < -1e-9 * big
@@ -339,8 +348,8 @@ def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infea
             for i in range(4):
                 omega[b, i] = np.sqrt(max(w2[i], 0.0))
                 rotor_sat[b, i] = False
-            u_out[b] = u_cmd[b]
-            u_alloc[b] = u_cmd[b]
+                u_out[b, i] = u_cmd[b, i]
+                u_alloc[b, i] = u_cmd[b, i]
         else:
             lm = lim[b if lim.shape[0] > 1 else 0]
             _allocate_row(u_cmd[b], G[b if G.shape[0] > 1 else 0], M[b if M.shape[0] > 1 else 0],
@@ -350,7 +359,8 @@ def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infea
                 wc = np.sqrt(w2[i])
                 omega[b, i] = wc + (omega[b, i] - wc) * lm[2]
                 w2[i] = omega[b, i] * omega[b, i]
-            _mix_row(u_out[b], w2, k[0], k[1])
+            u_out[b, 0], u_out[b, 1], u_out[b, 2], u_out[b, 3] = _mix(w2[0], w2[1], w2[2], w2[3],
+                                                                      Kp, Cd)
         omega_r[b] = omega[b, 0] + omega[b, 2] - omega[b, 1] - omega[b, 3]
 
 

@@ -2,7 +2,7 @@
 
 Per control step k, from the true state x_k, the applied input u_k, the true parameters, the
 disturbance δ(t_k) and Ω_r of the applied rotor speeds, :func:`estimator_truth` evaluates the
-model :func:`quadsmc.model.plant._rhs_row` (never a second copy of it) and returns:
+model :func:`quadsmc.model.plant._accelerations` (never a second copy of it) and returns:
 
 ================  ============  ===========================================================
 name              shape         what it is (SPEC §14.3)
@@ -44,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from quadsmc.model.plant import _rhs_row
+from quadsmc.model.plant import _rhs_at
 
 __all__ = ["TRUTH_SIGNALS", "TRUTH_CHANNELS", "estimator_truth", "TruthLog"]
 
@@ -65,7 +65,7 @@ TRUTH_CHANNELS = {
 def _truth_rows(x, u, omega_r, d, P, P0, F, g, D, f, fxy):
     """SPEC §14.3 for every member (compiled); outputs written in place.
 
-    Four :func:`quadsmc.model.plant._rhs_row` evaluations per member, true and nominal model, each
+    Four :func:`quadsmc.model.plant._rhs_at` evaluations per member, true and nominal model, each
     with no input and with a unit input. (1)–(6) are affine in u, and each acceleration sees
     one input (z, φ, θ, ψ: u1…u4; x, y: u1), so the difference of the two is that input's
     gain and ÿ with the applied input is drift + gain · u.
@@ -74,20 +74,18 @@ def _truth_rows(x, u, omega_r, d, P, P0, F, g, D, f, fxy):
     ``P`` (B or 1, 13) true and ``P0`` (1, 13) nominal packed parameters.
     """
     B = x.shape[0]
-    zero_u = np.zeros(4)
-    unit_u = np.ones(4)
-    zero_d = np.zeros(6)
-    drift = np.empty(12)     # true, no input: F_i on [z, φ, θ, ψ] (§3), f2 + δ2 on [x, y]
-    unit = np.empty(12)      # true, unit input
-    nom0 = np.empty(12)      # nominal, no input, no disturbance: f2,0
-    nom1 = np.empty(12)      # nominal, unit input: f2,0 + g2,0 u_xy / u1, and g_i,0 = b0
-    for b in range(B):
-        Pb = P[b if P.shape[0] > 1 else 0]
-        db = d[b if d.shape[0] > 1 else 0]
-        _rhs_row(drift, x[b], zero_u, omega_r[b], db, Pb)
-        _rhs_row(unit, x[b], unit_u, omega_r[b], db, Pb)
-        _rhs_row(nom0, x[b], zero_u, 0.0, zero_d, P0[0])
-        _rhs_row(nom1, x[b], unit_u, 0.0, zero_d, P0[0])
+    zero_u = np.zeros((1, 4))
+    unit_u = np.ones((1, 4))
+    zero_d = np.zeros((1, 6))
+    ev = np.empty((4, 12))   # rows: true no input (F_i on [z, φ, θ, ψ], f2 + δ2 on [x, y]),
+    drift, unit, nom0, nom1 = ev[0], ev[1], ev[2], ev[3]  # true unit input, nominal no input
+    for b in range(B):       # and no disturbance (f2,0), nominal unit input (g_i,0 = b0)
+        pb = b if P.shape[0] > 1 else 0
+        db = b if d.shape[0] > 1 else 0
+        _rhs_at(ev, 0, x, b, zero_u, 0, omega_r[b], d, db, P, pb)
+        _rhs_at(ev, 1, x, b, unit_u, 0, omega_r[b], d, db, P, pb)
+        _rhs_at(ev, 2, x, b, zero_u, 0, 0.0, zero_d, 0, P0, 0)
+        _rhs_at(ev, 3, x, b, unit_u, 0, 0.0, zero_d, 0, P0, 0)
         for i in range(4):
             gi = unit[8 + i] - drift[8 + i]
             F[b, i] = drift[8 + i]

@@ -23,7 +23,7 @@ from quadsmc.controllers.compiled import PAPER, PID, cascade_applied, cascade_st
 from quadsmc.model.plant import _native_step
 from quadsmc.model.truth import _truth_rows
 
-__all__ = ["ENV_COMPILED", "compiled_enabled", "run_chunk"]
+__all__ = ["ENV_COMPILED", "compiled_enabled", "divergence_code", "run_chunk"]
 
 #: Environment switch: ``0`` (or ``false``, ``no``, ``off``) forces the Python loop.
 ENV_COMPILED = "QUADSMC_COMPILED"
@@ -35,22 +35,23 @@ def compiled_enabled() -> bool:
 
 
 @njit(cache=True, nogil=True)
-def _divergence_row(x, u, r, bound):
-    """SPEC §11 divergence code of one member: 0 none, 1 non-finite, 2 tilt, 3 position."""
+def divergence_code(x, b, u, r, rb, bound):
+    """SPEC §11 divergence code of member ``b`` (state ``x[b]``, input ``u[b]``, position
+    reference ``r[rb, :3]``): 0 none, 1 non-finite, 2 tilt, 3 position."""
     c = 0
     err2 = 0.0
     for i in range(3):
-        d = x[i] - r[i]
+        d = x[b, i] - r[rb, i]
         err2 += d * d
     if err2 > bound * bound:
         c = 3
-    if abs(x[3]) > np.pi / 2 or abs(x[4]) > np.pi / 2:
+    if abs(x[b, 3]) > np.pi / 2 or abs(x[b, 4]) > np.pi / 2:
         c = 2
     finite = np.isfinite(err2)
-    for i in range(x.shape[0]):
-        finite = finite and np.isfinite(x[i])
-    for i in range(u.shape[0]):
-        finite = finite and np.isfinite(u[i])
+    for i in range(x.shape[1]):
+        finite = finite and np.isfinite(x[b, i])
+    for i in range(u.shape[1]):
+        finite = finite and np.isfinite(u[b, i])
     if not finite:
         c = 1
     return c
@@ -103,7 +104,7 @@ def _run(kind, args):
             for b in range(B):
                 infeasible[k, b] |= inf[b]
                 saturated[k, b] |= sat[b]
-                cb = _divergence_row(x_new[b], u_app[b], pos_ref[b if pos_ref.shape[0] > 1 else 0],
+                cb = divergence_code(x_new, b, u_app, pos_ref, b if pos_ref.shape[0] > 1 else 0,
                                      bound)
                 if cb > 0 and not frozen[b]:
                     code[b] = cb

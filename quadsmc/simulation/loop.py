@@ -23,7 +23,7 @@ from quadsmc.model.faults import DelayLine, Faults
 from quadsmc.model.integrators import METHODS
 from quadsmc.limits import check_simulation
 from quadsmc.model.plant import NativePlant, Plant
-from quadsmc.simulation.compiled import _divergence_row, compiled_enabled, run_chunk
+from quadsmc.simulation.compiled import compiled_enabled, divergence_code, run_chunk
 from quadsmc.simulation.results import METRIC_SIGNALS, SimResult, run_metadata
 from quadsmc.scenario.files import Scenario
 from quadsmc.model.truth import TRUTH_SIGNALS, TruthLog
@@ -100,7 +100,7 @@ def _divergence_codes(x, u, pos_ref, bound, code):
     """Fill ``code`` (B,) with the SPEC §11 divergence code of each member; True if any."""
     found = False
     for b in range(x.shape[0]):
-        c = _divergence_row(x[b], u[b], pos_ref[b if pos_ref.shape[0] > 1 else 0], bound)
+        c = divergence_code(x, b, u, pos_ref, b if pos_ref.shape[0] > 1 else 0, bound)
         code[b] = c
         found = found or c > 0
     return found
