@@ -16,11 +16,12 @@ operators): those run on the Python path, unchanged.
 
 The compiled loop calls, with ``kind`` a compile-time constant::
 
-    cascade_step(kind, x, r, dr, ddr, state, const, u, fsig, bsig)   # u (B, 4) written
+    cascade_step(kind, x, r, dr, ddr, state, const, u, fsig, bsig, halves)   # u (B, 4)
     cascade_applied(kind, u_cmd, u_applied, state, const)
 
 with ``r, dr, ddr`` the reference ``[x, y, z, ψ]`` at the step, shape ``(1 or B, 4)``;
-``fsig`` (B, F) and ``bsig`` (B, K) the float and bool signals of :attr:`CompiledForm.signals`.
+``fsig`` (B, F) and ``bsig`` (B, K) the float and bool signals of :attr:`CompiledForm.signals`
+(the halves' written only when ``halves``, i.e. when some are logged).
 The halves are chosen by ``kind`` at compile time (Numba overloads) rather than passed as
 function values, so the compiled loop is cached on disk (``cache=True``).
 
@@ -49,7 +50,8 @@ from quadsmc.controllers.pid import (PIDAttitude, PIDPosition, _nominal_drift, _
                                     _pid_position_law)
 from quadsmc.model.plant import _unmix_row
 
-__all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "PAPER", "PID"]
+__all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "PAPER", "PID",
+           "CASCADE_COLUMNS"]
 
 
 @dataclasses.dataclass
@@ -99,6 +101,8 @@ def _layout(entries):
 #: Signals of the cascade itself, then its halves' with their prefixes (the Python order).
 _CASCADE_SIGNALS = [("att_ref", False, 3), ("att_ref_raw", False, 3),
                     ("tilt_limited", True, 0), ("u1_div", False, 0), ("u_xy", False, 2)]
+#: Float columns of the cascade's own signals; the halves' follow.
+CASCADE_COLUMNS = 9
 _BFTSMC_SIGNALS = ("e", "de", "S", "Phi", "d_hat")
 _FISMC_SIGNALS = ("e", "de", "S", "F_hat", "g_hat", "frac_int", "frac_der")
 
@@ -185,9 +189,10 @@ def _oustaloup_parts(pair):
     return op._kernel
 
 
-def cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
+def cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig, halves):
     """:meth:`Cascade.step` (SPEC §4 steps 1–6) over the compiled halves of ``kind``; callable
-    in compiled code only, with ``kind`` a compile-time constant (see :func:`_cascade_step`)."""
+    in compiled code only, with ``kind`` a compile-time constant (see :func:`_cascade_step`).
+    ``halves``: also write the halves' signals (columns from :data:`CASCADE_COLUMNS` on)."""
     raise TypeError("cascade_step: compiled code only")
 
 
@@ -197,7 +202,7 @@ def cascade_applied(kind, u_cmd, u_applied, st, cp):
 
 
 @overload(cascade_step)
-def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
+def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig, halves):
     """The body of :func:`cascade_step` for one ``kind``, in :meth:`Cascade.step`'s order:
     ``thrust`` (u1), ``position`` (u_xy, every n_p steps) with the floored thrust, the tilt
     limit, (9) and the command filter (:func:`_shape_commands`), ``moments`` (u2…u4) on the
@@ -206,7 +211,7 @@ def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
         return None
     thrust, position, moments, write = _HALVES[kind.literal_value][:4]
 
-    def impl(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
+    def impl(kind, x, r, dr, ddr, st, cp, u, fsig, bsig, halves):
         (iarr, cmd_f, cmd_df, uxy_cmd, uxy_lim, u1_div, held, raw, limited), pst, ast = st
         (n_p, u1_min, smax, wn, zeta, pdt), pcp, acp = cp
         B = x.shape[0]
@@ -250,7 +255,8 @@ def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig):
             fsig[b, 6] = u1_div[b]
             fsig[b, 7] = uxy_lim[b, 0]
             fsig[b, 8] = uxy_lim[b, 1]
-        write(pst, ast, fsig, 9)
+        if halves:
+            write(pst, ast, fsig, CASCADE_COLUMNS)
 
     return impl
 

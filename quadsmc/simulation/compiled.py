@@ -65,13 +65,14 @@ def _run(kind, args):
     entry points below pass it; one compiled loop per kind); ``args``: the tuple
     ``(k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd, infeasible, saturated,
     code, diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf,
-    delay_i, fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, truth, P0)``.
+    delay_i, fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, halves, plant_sig, truth,
+    P0)``; ``halves``, ``plant_sig``: whether the halves' and the plant's signals are logged.
     Returns ``(k, x, stopped)``: the next step, the state, and whether every member had
     diverged (the rest of ``X`` then holds the last state).
     """
     (k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
      diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf, delay_i,
-     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, truth, P0) = args
+     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, halves, plant_sig, truth, P0) = args
     KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
     B = x.shape[0]
     N = Ucmd.shape[0]
@@ -91,7 +92,8 @@ def _run(kind, args):
         xm = delay_buf[max(delay_i[0] - tau, 0) % (tau + 1)].copy() if tau > 0 else x
         if noise.shape[0] > 0:
             xm = xm + noise[k - k0] * noise_std
-        cascade_step(kind, xm, ref_r[k], ref_dr[k], ref_ddr[k], cs, cp, u_cmd, fsig, bsig)
+        cascade_step(kind, xm, ref_r[k], ref_dr[k], ref_ddr[k], cs, cp, u_cmd, fsig, bsig,
+                     halves)
         Ucmd[k] = u_cmd
         for j in range(n_sub):
             x_new, P, dj = _native_step(tk + j * dt, x, u_cmd, omega, d[(k - k0) * n_sub + j],
@@ -122,7 +124,7 @@ def _run(kind, args):
         cascade_applied(kind, u_cmd, u_alloc, cs, cp)
         U[k] = u_app
         X[k + 1] = x
-        if not ideal:
+        if plant_sig:
             for b in range(B):
                 for i in range(4):
                     fsig[b, plant_f + i] = omega[b, i]
