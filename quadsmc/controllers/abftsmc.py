@@ -23,6 +23,7 @@ import numpy as np
 from quadsmc.model.plant import subsystem_terms
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.errors import tracking_errors
 from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.fsmc import sat
 from quadsmc.controllers.nn_bftsmc import fast_terminal_phi
@@ -128,8 +129,7 @@ class ABFTSMC(SaturationMemory, PositionController):
     def step(self, t, x, ref: Track, u1, state: ControllerState):
         """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
         G = self.g_arr
-        rho = x[:, 0:2] - ref.r
-        drho = x[:, 6:8] - ref.dr
+        rho, drho = tracking_errors(x, 0, ref.r, ref.dr)  # ρ, ρ̇ (SPEC §8)
         _, _, f2 = subsystem_terms(x, self.params)
         phi, dphi = fast_terminal_phi(rho, self.a, self.tau)
         S = drho + G["c"] * rho + G["h"] * phi

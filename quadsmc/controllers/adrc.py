@@ -49,6 +49,9 @@ from numba import njit
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.cascade import _limit_tilt_row
+from quadsmc.controllers.errors import wrap_row as _wrap
+from quadsmc.controllers.guards import floor, input_gain_floor
+from quadsmc.model.plant import level_input_gains, thrust_gain
 
 __all__ = ["ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains", "eso_matrices"]
 
@@ -87,11 +90,6 @@ def eso_matrices(omega_o, dt: float):
             E = expm(M * dt)
             Phi[g, i], Gam[g, i] = E[:3, :3], E[:3, 3:]
     return np.ascontiguousarray(Phi), np.ascontiguousarray(Gam)
-
-
-@njit(cache=True, nogil=True)
-def _wrap(a):
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 @njit(cache=True, nogil=True)
@@ -238,8 +236,8 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
     def _setup(self):
         self._setup_adrc()
         p = self.params
-        self.g_level = np.array([1.0 / p.m, p.l / p.Ix, p.l / p.Iy, 1.0 / p.Iz])
-        self.q = self.gains.q_factor / p.m
+        self.g_level = level_input_gains(p)
+        self.q = input_gain_floor(self.gains.q_factor, p)[0]
 
     def init(self, batch: int) -> ControllerState:
         check_members(batch, self.g_arr, self.name)
@@ -257,7 +255,7 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
         dy = x[:, 8 + sl.start:8 + sl.stop]
         b0 = np.broadcast_to(self.g_level[sl], (batch, sl.stop - sl.start)).copy()
         if sl.start == 0:
-            b0[:, 0] = np.maximum(np.cos(x[:, 3]) * np.cos(x[:, 4]) / self.params.m, self.q)
+            b0[:, 0] = floor(thrust_gain(x, self.params.m), self.q)
             state.sig_buf = np.full((len(_SIGNALS), batch, 4), np.nan)
             for k, name in enumerate(_SIGNALS):
                 state.signals[name] = state.sig_buf[k]

@@ -37,6 +37,7 @@ import dataclasses
 from abc import ABC, abstractmethod
 import numpy as np
 
+from quadsmc.controllers.errors import tracking_errors, wrap_angle
 from quadsmc.scenario.references import Track
 from quadsmc.model.vehicles import QuadParams
 
@@ -85,11 +86,6 @@ def channel_gain(value, n: int, name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"gain {name} = {value!r}: expected finite numbers")
     return arr
-
-
-def wrap_angle(a):
-    """Wrap an angle to (−π, π] (yaw error, SPEC §7)."""
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -281,11 +277,9 @@ class ChannelAttitudeController(AttitudeController):
 
     @staticmethod
     def _errors(x, ref: Track, sl: slice):
-        """``e = y − y_d`` (yaw wrapped to (−π, π], SPEC §7) and ``ė``, each ``(B, len(sl))``."""
-        e = x[:, 2 + sl.start:2 + sl.stop] - ref.r
-        if sl.stop == 4:
-            e[:, -1] = wrap_angle(e[:, -1])
-        return e, x[:, 8 + sl.start:8 + sl.stop] - ref.dr
+        """``e = y − y_d`` (yaw wrapped to (−π, π], SPEC §7) and ``ė``, each ``(B, len(sl))``
+        (:func:`quadsmc.controllers.errors.tracking_errors`)."""
+        return tracking_errors(x, 2 + sl.start, ref.r, ref.dr)
 
     @staticmethod
     def _log(state: ControllerState, sl: slice, batch: int, **signals):

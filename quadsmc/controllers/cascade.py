@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 from numba import njit
 
+from quadsmc.controllers.guards import floor, thrust_floor
 from quadsmc.controllers.base import (AttitudeController, ControllerState, Gains, PositionController, Track,
                    VehicleController)
 
@@ -50,7 +51,8 @@ class CascadeConfig(Gains):
 
 @njit(cache=True, nogil=True)
 def _limit_tilt_row(u_xy, smax):
-    """SPEC §4 step 3 for one vehicle, in place; True when the limit was active."""
+    """SPEC §4 step 3 for one vehicle: ``u_xy[0:2]`` scaled, direction kept, to norm ≤ ``smax``
+    in place; True when the limit was active. SE(3) limits its force vector with it."""
     norm = np.hypot(u_xy[0], u_xy[1])
     if norm > smax:
         u_xy[0] *= smax / norm
@@ -175,7 +177,7 @@ class Cascade(VehicleController):
 
     def _setup(self):
         p = self.params
-        self.u1_min = self.gains.u1_min_factor * p.m * p.g
+        self.u1_min = thrust_floor(self.gains.u1_min_factor, p)
         self.smax = float(np.sin(self.gains.tilt_max))
 
     def init(self, batch: int) -> ControllerState:
@@ -226,7 +228,7 @@ class Cascade(VehicleController):
         """SPEC §4 steps 2–5 (its step ``n_p·dt``); the attitude track goes to ``state.held``."""
         cfg = self.gains
         batch = x.shape[0]
-        u1_div = np.maximum(u1, self.u1_min)
+        u1_div = floor(u1, self.u1_min)
         u_xy, _ = self.position.step(t, x, ref.select(slice(0, 2)), u1_div, state.pos)
         state.u_xy_cmd = np.array(u_xy, dtype=float)
         u_xy = np.array(u_xy, dtype=float)  # limited in place below

@@ -25,6 +25,7 @@ import numpy as np
 from quadsmc.controllers.fractional import MEMORY_MODES, FractionalOperator
 from quadsmc.model.plant import subsystem_terms
 from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.guards import floor, input_gain_floor
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
 from quadsmc.controllers.nn_fismc import DEFAULT_MEMORY
 
@@ -128,7 +129,7 @@ class FSMC(ChannelAttitudeController):
         gn = self.gains
         self.g_arr = {n: member_gain(getattr(gn, n), 4, n)
                       for n in ("lam", "Lam", "eta", "k", "phi")}
-        self.q = gn.q_factor / self.params.m
+        self.q = input_gain_floor(gn.q_factor, self.params)[0]
         FractionalOperator(gn.sigma, self.dt, (1, 1), memory=gn.memory, caputo=bool(gn.caputo),
                            **gn.memory_options)  # fail at construction on bad options
 
@@ -156,7 +157,7 @@ class FSMC(ChannelAttitudeController):
         F0, g0, _ = subsystem_terms(x, self.params)
         g = g0[:, sl]
         if sl.start == 0:
-            g = np.maximum(g, self.q)
+            g = floor(g, self.q)
         u = (-F0[:, sl] + ref.ddr - G["lam"] * de - G["Lam"] * frac_dot - G["eta"] * S
              - G["k"] * sat(S / G["phi"])) / g
         self._log(state, sl, x.shape[0], **dict(zip(_SIGNALS, (e, de, S, frac))))

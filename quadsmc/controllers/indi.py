@@ -45,7 +45,9 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from quadsmc.model.plant import subsystem_terms
+from quadsmc.model.plant import level_input_gains, subsystem_terms
+from quadsmc.controllers.errors import wrap_row as _wrap
+from quadsmc.controllers.guards import floor, input_gain_floor
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track, channel_gain
 
 __all__ = ["INDI", "INDIGains", "lowpass_matrices"]
@@ -64,11 +66,6 @@ def lowpass_matrices(omega_f: float, zeta_f: float, dt: float):
     M[1, 0], M[1, 1], M[1, 2] = -w * w, -2.0 * zeta_f * w, w * w
     E = expm(M * dt)
     return np.ascontiguousarray(E[:2, :2]), np.ascontiguousarray(E[:2, 2])
-
-
-@njit(cache=True, nogil=True)
-def _wrap(a):
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 @njit(cache=True, nogil=True)
@@ -174,8 +171,8 @@ class INDI(ChannelAttitudeController):
         w = channel_gain(gn.omega, 4, "omega")
         self.kp, self.kd = np.ascontiguousarray(w * w), np.ascontiguousarray(2.0 * w)
         self.Phi, self.Gam = lowpass_matrices(gn.omega_f, gn.zeta_f, self.dt)
-        self.g_level = np.array([1.0 / p.m, p.l / p.Ix, p.l / p.Iy, 1.0 / p.Iz])
-        self.q = gn.q_factor / p.m
+        self.g_level = level_input_gains(p)
+        self.q = input_gain_floor(gn.q_factor, p)[0]
         tau = float(np.asarray(p.tau_m if gn.tau_act is None else gn.tau_act).ravel()[0])
         self.lag = float(np.exp(-self.dt / tau)) if tau > 0 else 0.0
 
@@ -196,7 +193,7 @@ class INDI(ChannelAttitudeController):
         F0, g_all, _ = subsystem_terms(x, self.params)
         g0 = np.broadcast_to(self.g_level[sl], (batch, n)).copy()
         if sl.start == 0:
-            g0[:, 0] = np.maximum(g_all[:, 0], self.q)
+            g0[:, 0] = floor(g_all[:, 0], self.q)
             state.sig_buf = np.full((len(_SIGNALS), batch, 4), np.nan)
             for k, name in enumerate(_SIGNALS):
                 state.signals[name] = state.sig_buf[k]

@@ -21,6 +21,7 @@ from numba import njit
 from quadsmc.model.plant import _rhs_row
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup
+from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
@@ -128,8 +129,7 @@ def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, us
         scale = m0 / u1[b]
         for i in range(2):
             c, h, K, xi3, mu, tau = gb[0, i], gb[1, i], gb[2, i], gb[3, i], gb[4, i], gb[5, i]
-            rho = x[b, i] - r[rb, i]
-            drho = x[b, 6 + i] - dr[b if dr.shape[0] > 1 else 0, i]
+            rho, drho = tracking_error_row(x[b], i, r[rb, i], dr[b if dr.shape[0] > 1 else 0, i])
             phi, dphi = _phi(rho, a, tau)
             S = drho + c * rho + h * phi
             X[0] = rho

@@ -23,10 +23,12 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers.fractional import MEMORY_MODES, FractionalPair
-from quadsmc.model.plant import _rhs_row, rotor_spin, subsystem_terms, unmix
+from quadsmc.model.plant import _rhs_row, level_input_gains, rotor_spin, thrust_gain_row, unmix
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup, deepens
-from quadsmc.controllers.base import AttitudeController, ControllerState, Gains, Track, wrap_angle
+from quadsmc.controllers.base import AttitudeController, ControllerState, Gains, Track
+from quadsmc.controllers.errors import tracking_errors
+from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
 
@@ -110,10 +112,8 @@ def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r,
                 F_hat = rbf_output_row(V[b, i], zeta)
                 if feedforward:
                     F_hat += drift[8 + i]
-                g0 = np.cos(x[b, 3]) * np.cos(x[b, 4]) / m0 if i == 0 else g_level[i]
-                g_hat = g0 + rbf_output_row(W[b, i], zeta)
-                if g_hat < q:   # (not max(): a NaN estimate stays NaN, as np.maximum)
-                    g_hat = q
+                g0 = thrust_gain_row(x[b, 3], x[b, 4], m0) if i == 0 else g_level[i]
+                g_hat = floor_row(g0 + rbf_output_row(W[b, i], zeta), q)
             ui = (ddr[rb, col] - F_hat - lam * dei - Lam * derivative[b, col] - eta * S) / g_hat
             u[b, col] = ui
             u_now[b, i] = ui
@@ -271,9 +271,8 @@ class NNFISMC(SaturationMemory, AttitudeController):
         self.g_arr = {n: member_gain(getattr(gn, n), 4, n) for n in MEMBER_GAINS}
         self.net = RBFNetwork(gn.centers, gn.widths, n_inputs=2)
         # Level input gains [1/m0, l/Ix, l/Iy, 1/Iz] from the nominal model; q = q_factor·ĝ0.
-        _, g_level, _ = subsystem_terms(np.zeros((1, 12)), self.params)
-        self.g_level = g_level[0]
-        self.q = self.g_arr["q_factor"] * self.g_level            # (1 or B, 4)
+        self.g_level = level_input_gains(self.params)
+        self.q = input_gain_floor(self.g_arr["q_factor"], self.params)  # (1 or B, 4)
         rows = max(v.shape[0] for v in self.g_arr.values())
         packed = {**self.g_arr, "q_factor": self.q}
         # Packed for the kernel: (1 or B, 7, 4), C order.
@@ -353,10 +352,7 @@ class NNFISMC(SaturationMemory, AttitudeController):
         returns u, shape ``(B, n)``."""
         i0, i1 = sl.start, sl.stop
         batch = x.shape[0]
-        e = x[:, 2 + i0:2 + i1] - ref.r
-        if i1 == 4:  # yaw error wraps (SPEC §7)
-            e[:, -1] = wrap_angle(e[:, -1])
-        de = x[:, 8 + i0:8 + i1] - ref.dr
+        e, de = tracking_errors(x, 2 + i0, ref.r, ref.dr)  # yaw wrapped (SPEC §7)
         if self.gains.anti_windup != "off":
             # Integrating e moves u along −e (through −ηΛ D^(σ−1)e and −Λ D^σ e).
             e_in = np.where(deepens(state.sat_dir[:, sl], -e), 0.0, e)

@@ -15,6 +15,8 @@ import numpy as np
 
 from quadsmc.model.plant import subsystem_terms
 from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.errors import tracking_errors
+from quadsmc.controllers.guards import floor, input_gain_floor
 from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
 
@@ -93,8 +95,7 @@ class PIDPosition(SaturationMemory, PositionController):
                                excess=np.zeros((batch, 2)))
 
     def step(self, t, x, ref, u1, state):
-        rho = x[:, 0:2] - ref.r
-        drho = x[:, 6:8] - ref.dr
+        rho, drho = tracking_errors(x, 0, ref.r, ref.dr)
         _, _, f2 = subsystem_terms(x, self.params)
         g = (u1 / self.params.m)[:, None]
         v = _pid(rho, drho, state, self.kp, self.ki, self.kd, self.dt, self.gains.anti_windup,
@@ -114,7 +115,7 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 4, "omega"))
-        self.q = self.gains.q_factor / self.params.m
+        self.q = input_gain_floor(self.gains.q_factor, self.params)[0]
 
     def init(self, batch):
         return ControllerState(z=ControllerState(ie=np.zeros((batch, 1))),
@@ -131,7 +132,7 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
         e, de = self._errors(x, ref, sl)
         g = g0[:, sl]
         if sl.start == 0:
-            g = np.maximum(g, self.q)
+            g = floor(g, self.q)
         v = _pid(e, de, sub, self.kp[sl], self.ki[sl], self.kd[sl], self.dt,
                  self.gains.anti_windup, state.sat_dir[:, sl], state.excess[:, sl], g)
         self._log(state, sl, x.shape[0], e=e)

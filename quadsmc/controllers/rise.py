@@ -24,6 +24,7 @@ import numpy as np
 from quadsmc.model.plant import subsystem_terms
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.guards import floor, input_gain_floor
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
 
 __all__ = ["RISE", "RISEGains"]
@@ -106,7 +107,7 @@ class RISE(SaturationMemory, ChannelAttitudeController):
         gn = self.gains
         self.g_arr = {n: member_gain(getattr(gn, n), 4, n)
                       for n in ("alpha1", "alpha2", "ks", "beta")}
-        self.q = gn.q_factor / self.params.m
+        self.q = input_gain_floor(gn.q_factor, self.params)[0]
 
     def init(self, batch: int) -> ControllerState:
         """Zero integral; e2(0) is taken at the first step."""
@@ -130,7 +131,7 @@ class RISE(SaturationMemory, ChannelAttitudeController):
         F0, g0, _ = subsystem_terms(x, self.params)
         g = g0[:, sl]
         if sl.start == 0:
-            g = np.maximum(g, self.q)
+            g = floor(g, self.q)
         u = (mu + ref.ddr - F0[:, sl]) / g
         rate = k1 * G["alpha2"] * e2 + G["beta"] * np.sign(e2)
         aw = self.gains.anti_windup

@@ -46,9 +46,12 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from quadsmc.model.plant import _rhs_row, pack_params, subsystem_terms
+from quadsmc.model.plant import _rhs_row, level_input_gains, pack_params
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController
+from quadsmc.controllers.cascade import _limit_tilt_row
+from quadsmc.controllers.errors import tracking_error_row
+from quadsmc.controllers.guards import floor_row, thrust_floor
 
 __all__ = ["SE3", "SE3Gains", "euler_to_rotation", "rotation_to_euler", "euler_rate_matrix"]
 
@@ -280,22 +283,13 @@ def _se3_law(x, r, dr, ddr, G, P, g_in, u1_min, tan_tilt, dt, feedforward, histo
         _rhs_row(drift, xb, u0, 0.0, d0, Pb)
         m0 = Pb[0]
         for i in range(3):
-            ex = xb[i] - r[rb, i]
+            ex, ev = tracking_error_row(xb, i, r[rb, i], dr[drb, i])
             sig[1, b, i] = ex
-            ev = xb[6 + i] - dr[drb, i]
             F[i] = m0 * (-gb[0, i] * ex - gb[1, i] * ev + ddr[ddrb, i] - drift[6 + i])
-        # Tilt limit: vertical part floored, horizontal part scaled to ≤ tan(tilt_max)·F_z.
-        fmin = u1_min[b if u1_min.shape[0] > 1 else 0]
-        if F[2] < fmin:  # (not max(): a NaN stays NaN, as np.maximum)
-            F[2] = fmin
-        h = np.hypot(F[0], F[1])
-        h_max = tan_tilt * F[2]
-        lim = h > h_max
-        limited[b] = lim
-        if lim:
-            s = h_max / h
-            F[0] *= s
-            F[1] *= s
+        # Tilt limit: vertical part floored, horizontal part scaled to ≤ tan(tilt_max)·F_z
+        # (the cascade's u1 floor and tilt limit, SPEC §4 steps 2–3, on the force vector).
+        F[2] = floor_row(F[2], u1_min[b if u1_min.shape[0] > 1 else 0])
+        limited[b] = _limit_tilt_row(F, tan_tilt * F[2])
 
         n = np.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
         for i in range(3):
@@ -444,7 +438,7 @@ class SE3(VehicleController):
         gn = self.gains
         p = self.params
         self.g_arr = {n: member_gain(getattr(gn, n), 3, n) for n in MEMBER_GAINS}
-        self.u1_min = gn.u1_min_factor * p.m * p.g
+        self.u1_min = thrust_floor(gn.u1_min_factor, p)
         self.tan_tilt = np.tan(gn.tilt_max)
         rows = max(v.shape[0] for v in self.g_arr.values())
         # Packed for the kernel: (1 or B, 4, 3), C order.
@@ -453,8 +447,7 @@ class SE3(VehicleController):
         self._P = p.packed
         # Nominal input gains [cos φ cos θ / m0, l/Ix, l/Iy, 1/Iz] (only the constant three
         # are used), one row per parameter row.
-        _, g_in, _ = subsystem_terms(np.zeros((self._P.shape[0], 12)), p)
-        self._g_in = np.ascontiguousarray(g_in)
+        self._g_in = np.ascontiguousarray(level_input_gains(p, self._P.shape[0]))
         self._u1_min = np.ascontiguousarray(np.atleast_1d(np.asarray(self.u1_min, float)))
 
     def init(self, batch: int) -> ControllerState:

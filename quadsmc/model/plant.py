@@ -31,6 +31,8 @@ __all__ = [
     "mix",
     "unmix",
     "rotor_spin",
+    "thrust_gain",
+    "level_input_gains",
     "degrade",
     "Actuators",
     "ActuatorState",
@@ -168,6 +170,40 @@ def rk_quad_step(x, u, omega_r, d_stages, P, h, tableau):
     return _rk_batch(_c(x), _c(u), _c(omega_r), _c(d_stages), P, float(h), A, bw, c)
 
 
+@njit(cache=True, nogil=True)
+def thrust_gain_row(phi, theta, m):
+    """g_z = cos φ cos θ / m, the input gain of the z channel (SPEC §3), one vehicle."""
+    return np.cos(phi) * np.cos(theta) / m
+
+
+@njit(cache=True, nogil=True)
+def _thrust_gain_batch(x, m, out):
+    for b in range(x.shape[0]):
+        out[b] = thrust_gain_row(x[b, 3], x[b, 4], m[b if m.shape[0] > 1 else 0])
+
+
+def thrust_gain(x, m):
+    """g_z = cos φ cos θ / m of SPEC §3 for every member, shape ``(B,)``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (B, 12)
+    m : float or ndarray, shape (B,)
+        Mass, kg (a controller passes its nominal m0).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.zeros((1, 12)); x[0, 3] = np.pi / 3
+    >>> thrust_gain(x, 0.5).round(6).tolist()
+    [1.0]
+    """
+    out = np.empty(x.shape[0])
+    _thrust_gain_batch(_c(x), np.ascontiguousarray(np.atleast_1d(np.asarray(m, dtype=float))),
+                       out)
+    return out
+
+
 def _c(a):
     """``a`` as a C-contiguous float array (no copy when it already is one)."""
     if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous:
@@ -203,11 +239,21 @@ def subsystem_terms(x, p: QuadParams, omega_r=None):
         omega_r = np.zeros(batch)
     d = quad_rhs(0.0, x, np.zeros((batch, 4)), omega_r, np.zeros((1, 6)), p)
     g = np.empty((batch, 4))
-    g[:, 0] = np.cos(x[:, 3]) * np.cos(x[:, 4]) / p.m
+    g[:, 0] = thrust_gain(x, p.m)
     g[:, 1] = p.l / p.Ix
     g[:, 2] = p.l / p.Iy
     g[:, 3] = 1.0 / p.Iz
     return d[:, 8:12], g, d[:, 6:8]
+
+
+def level_input_gains(p: QuadParams, rows: int | None = None):
+    """Input gains at level attitude (φ = θ = 0), ``[1/m, l/I_x, l/I_y, 1/I_z]`` (SPEC §3).
+
+    Shape ``(4,)``, or ``(rows, 4)``, one row per parameter row, when ``rows`` is given
+    (:func:`subsystem_terms` at the zero state).
+    """
+    g = subsystem_terms(np.zeros((1 if rows is None else rows, 12)), p)[1]
+    return g[0] if rows is None else g
 
 
 @njit(cache=True, nogil=True)
@@ -307,7 +353,7 @@ def _actuate(u_cmd, KC, G, M, lim, ideal, priority, omega, u_out, omega_r, infea
                 omega[b, i] = wc + (omega[b, i] - wc) * lm[2]
                 w2[i] = omega[b, i] * omega[b, i]
             _mix_row(u_out[b], w2, k[0], k[1])
-        omega_r[b] = omega[b, 0] + omega[b, 2] - omega[b, 1] - omega[b, 3]
+        omega_r[b] = rotor_spin_row(omega[b])
 
 
 def degrade(u, efficiency, KC):
@@ -336,9 +382,30 @@ def degrade(u, efficiency, KC):
     return _rows(True, np.ascontiguousarray(w2 * efficiency), KC)
 
 
+@njit(cache=True, nogil=True)
+def rotor_spin_row(w):
+    """Net rotor spin along +z, Ω_r = ω1 + ω3 − ω2 − ω4 (SPEC §2), of one vehicle's ``w`` (4,)."""
+    return w[0] + w[2] - w[1] - w[3]
+
+
+@njit(cache=True, nogil=True)
+def _rotor_spin_batch(w, out):
+    for b in range(w.shape[0]):
+        out[b] = rotor_spin_row(w[b])
+
+
 def rotor_spin(w):
-    """Net rotor spin along +z, Ω_r = ω1 + ω3 − ω2 − ω4 (SPEC §2), shape ``(B,)``."""
-    return w[:, 0] + w[:, 2] - w[:, 1] - w[:, 3]
+    """Net rotor spin along +z, Ω_r = ω1 + ω3 − ω2 − ω4 (SPEC §2), shape ``(B,)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rotor_spin(np.array([[400.0, 390.0, 410.0, 380.0]])).tolist()
+    [40.0]
+    """
+    out = np.empty(np.shape(w)[0])
+    _rotor_spin_batch(_c(w), out)
+    return out
 
 
 @dataclass
