@@ -554,7 +554,7 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
 
         with user_input():
             try:
-                table = limits_study(out_dir, _names(controllers, DEFAULT_CONTROLLERS),
+                limits_study(out_dir, _names(controllers, DEFAULT_CONTROLLERS),
                                      tuple(KINDS) if limits == "all" else _names(limits, ()),
                                      seeds=seeds, quick=quick, scheduler=scheduler,
                                      workers=workers)

@@ -82,7 +82,7 @@ def leaderboard_markdown(result, *, quick: bool, seeds: int, bound: float) -> st
     """The text of ``leaderboard.md``."""
     w = _wide(result.leaderboard)
     ref = result.score["reference"].iloc[0] if len(result.score) else "—"
-    parts = [f"# quadsmc benchmark — leaderboard\n",
+    parts = ["# quadsmc benchmark — leaderboard\n",
              f"{seeds} seed(s) per cell{', quick (5 s tasks)' if quick else ''}; "
              f"wall time {result.wall_time:.1f} s.\n",
              "## Score\n", _SCORE_NOTE.format(ref=ref, bound=bound) + "\n",

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quadsmc.scenario.expressions import Expression, parse_channels
+from quadsmc.scenario.expressions import parse_channels
 
 __all__ = ["REF_CHANNELS", "PREFILTER_TOLERANCE", "PrefilterWarning", "Track", "Reference",
            "prefilter"]

@@ -24,10 +24,13 @@ never reached and returns NaN for "never settles". Each metric is therefore writ
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy import trapezoid
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "METRIC_NAMES",

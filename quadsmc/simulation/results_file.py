@@ -31,7 +31,6 @@ Files of the earlier plain-HDF5 layout (``format = "quadsmc-results-1"``) are st
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 

@@ -22,6 +22,7 @@ them to per-run metrics (SPEC §11) and their distribution.
 
 Examples
 --------
+>>> from quadsmc import load_scenario
 >>> sc = load_scenario("hover")
 >>> d = sample_runs(sc, [0, 1], seed=3)
 >>> d.x0.shape, d.scale.shape
@@ -41,7 +42,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -55,7 +56,7 @@ from quadsmc.model.plant import DISTURBANCE_CHANNELS
 from quadsmc.simulation.results import METRIC_SIGNALS  # the signals the metrics read
 from quadsmc._version import git_commit
 from quadsmc.integrity import atomic_write
-from quadsmc.scenario.files import Scenario, ScenarioError, _format_validation, load_scenario
+from quadsmc.scenario.files import Scenario, ScenarioError, _format_validation
 from quadsmc.table_files import read_csv, write_csv, write_table
 from quadsmc.model.vehicles import UNCERTAIN_FIELDS, apply_uncertainty, sample_uncertainty
 
@@ -243,6 +244,7 @@ def montecarlo_config(scenario: Scenario) -> MonteCarloConfig:
 
     Examples
     --------
+    >>> from quadsmc import load_scenario
     >>> sc = load_scenario("hover")
     >>> montecarlo_config(sc).initial.std is None
     True
@@ -409,6 +411,7 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
 
     Examples
     --------
+    >>> from quadsmc import load_scenario
     >>> sc = load_scenario("hover")
     >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 0.1})})
     >>> t = simulate_runs(sc, "pid", [4, 5], seed=0)
