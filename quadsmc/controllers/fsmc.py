@@ -25,7 +25,7 @@ import numpy as np
 from quadsmc.controllers.fractional import MEMORY_MODES, FractionalOperator
 from quadsmc.model.plant import subsystem_terms
 from quadsmc.controllers._member import check_members, member_gain
-from quadsmc.controllers.guards import floor, input_gain_floor
+from quadsmc.controllers.guards import floored_input_gains, input_gain_floor
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
 from quadsmc.controllers.nn_fismc import DEFAULT_MEMORY
 
@@ -155,9 +155,7 @@ class FSMC(ChannelAttitudeController):
         sub.prev = frac
         S = de + G["lam"] * e + G["Lam"] * frac
         F0, g0, _ = subsystem_terms(x, self.params)
-        g = g0[:, sl]
-        if sl.start == 0:
-            g = floor(g, self.q)
+        g = floored_input_gains(g0, sl, self.q)
         u = (-F0[:, sl] + ref.ddr - G["lam"] * de - G["Lam"] * frac_dot - G["eta"] * S
              - G["k"] * sat(S / G["phi"])) / g
         self._log(state, sl, x.shape[0], **dict(zip(_SIGNALS, (e, de, S, frac))))

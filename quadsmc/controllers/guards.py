@@ -17,7 +17,7 @@ from numba import njit
 
 from quadsmc.model.plant import level_input_gains
 
-__all__ = ["floor", "input_gain_floor", "thrust_floor"]
+__all__ = ["floor", "floored_input_gains", "input_gain_floor", "thrust_floor"]
 
 
 @njit(cache=True, nogil=True)
@@ -32,6 +32,12 @@ def _floor_batch(v, lo, out):
         out[i] = floor_row(v[i], lo[i if lo.shape[0] > 1 else 0])
 
 
+@njit(cache=True, nogil=True)
+def _floor_column0(g, q):
+    for b in range(g.shape[0]):
+        g[b, 0] = floor_row(g[b, 0], q)
+
+
 def floor(v, lo):
     """``v`` floored at ``lo`` (broadcast to ``v``'s shape), NaN kept: ĝ ≥ q, u1 ≥ u1_min.
 
@@ -41,12 +47,12 @@ def floor(v, lo):
     >>> floor(np.array([0.5, -1.0, np.nan]), 0.0).tolist()
     [0.5, 0.0, nan]
     """
-    v = np.asarray(v, dtype=float)
+    v = np.ascontiguousarray(v, dtype=float)
+    out = np.empty(v.shape)
     lo = np.asarray(lo, dtype=float)
-    lo = lo.reshape(1) if lo.ndim == 0 else np.broadcast_to(lo, v.shape)
-    out = np.empty(v.size)
-    _floor_batch(np.ascontiguousarray(v).reshape(-1), np.ascontiguousarray(lo).reshape(-1), out)
-    return out.reshape(v.shape)
+    lo = lo.reshape(1) if lo.ndim == 0 else np.ascontiguousarray(np.broadcast_to(lo, v.shape))
+    _floor_batch(v.reshape(-1), lo.reshape(-1), out.reshape(-1))
+    return out
 
 
 def input_gain_floor(q_factor, params):
@@ -64,6 +70,26 @@ def input_gain_floor(q_factor, params):
     True
     """
     return np.asarray(q_factor, dtype=float) * level_input_gains(params)
+
+
+def floored_input_gains(g0, sl, q):
+    """The nominal input gains ``g0[:, sl]`` of the channels ``sl`` of ``[z, φ, θ, ψ]``, with
+    g_z floored at ``q`` (Remark 1; the constant l/I_x, l/I_y, 1/I_z need none).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> floored_input_gains(np.array([[0.01, 2.0, 2.0, 5.0]]), slice(0, 1), 0.1).tolist()
+    [[0.1]]
+    """
+    g = g0[:, sl]
+    if sl.start == 0:
+        g = np.array(g)
+        if np.ndim(q) == 0:
+            _floor_column0(g, float(q))
+        else:
+            g[:, 0] = floor(g[:, 0], q)
+    return g
 
 
 def thrust_floor(u1_min_factor, params):

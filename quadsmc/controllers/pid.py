@@ -16,7 +16,7 @@ import numpy as np
 from quadsmc.model.plant import subsystem_terms
 from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
 from quadsmc.controllers.errors import tracking_errors
-from quadsmc.controllers.guards import floor, input_gain_floor
+from quadsmc.controllers.guards import floored_input_gains, input_gain_floor
 from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
 
@@ -130,9 +130,7 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
             state.nominal, state.nominal_x = subsystem_terms(x, self.params), x
         F0, g0, _ = state.nominal
         e, de = self._errors(x, ref, sl)
-        g = g0[:, sl]
-        if sl.start == 0:
-            g = floor(g, self.q)
+        g = floored_input_gains(g0, sl, self.q)
         v = _pid(e, de, sub, self.kp[sl], self.ki[sl], self.kd[sl], self.dt,
                  self.gains.anti_windup, state.sat_dir[:, sl], state.excess[:, sl], g)
         self._log(state, sl, x.shape[0], e=e)

@@ -24,7 +24,7 @@ import numpy as np
 from quadsmc.model.plant import subsystem_terms
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup, deepens
-from quadsmc.controllers.guards import floor, input_gain_floor
+from quadsmc.controllers.guards import floored_input_gains, input_gain_floor
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
 
 __all__ = ["RISE", "RISEGains"]
@@ -129,9 +129,7 @@ class RISE(SaturationMemory, ChannelAttitudeController):
         integral = sub.integral
         mu = k1 * (e2 - sub.e2_0) + integral
         F0, g0, _ = subsystem_terms(x, self.params)
-        g = g0[:, sl]
-        if sl.start == 0:
-            g = floor(g, self.q)
+        g = floored_input_gains(g0, sl, self.q)
         u = (mu + ref.ddr - F0[:, sl]) / g
         rate = k1 * G["alpha2"] * e2 + G["beta"] * np.sign(e2)
         aw = self.gains.anti_windup
