@@ -175,7 +175,8 @@ def make_wind(spec: str | None, dt: float, rng: np.random.Generator | None = Non
     - ``sinusoid:AX,AY,AZ,FX,FY,FZ[,PX,PY,PZ]``: RotorPy's ``SinusoidWind``,
       ``w_i = A_i sin(2π F_i (t + P_i))`` (amplitudes m/s, frequencies Hz ≥ 0, phases s);
     - ``dryden:MX,MY,MZ,SX,SY,SZ[,ALT]``: :class:`DrydenGust`, mean wind M and intensity
-      S ≥ 0 per axis, altitude ALT > 0 (default 2 m), drawn from ``rng``.
+      S ≥ 0 per axis, altitude ALT > 0 (default 2 m), drawn from ``rng`` (default: seed 0,
+      so a run without one is still reproducible).
 
     Raises
     ------
@@ -218,5 +219,5 @@ def make_wind(spec: str | None, dt: float, rng: np.random.Generator | None = Non
         alt = v[6] if len(v) == 7 else 2.0
         if min(v[3:6]) < 0 or alt <= 0:
             raise ValueError(f"wind = {spec!r}: expected intensities SX,SY,SZ >= 0 and ALT > 0")
-        return DrydenGust(dt, v[0:3], v[3:6], alt, rng if rng is not None else np.random.default_rng())
+        return DrydenGust(dt, v[0:3], v[3:6], alt, rng if rng is not None else np.random.default_rng(0))
     raise ValueError(f"wind = {spec!r}: expected {forms}")
