@@ -48,7 +48,9 @@ from quadsmc.controllers.nn_bftsmc import NNBFTSMC, _bftsmc_law
 from quadsmc.controllers.nn_fismc import NNFISMC, _fismc_law
 from quadsmc.controllers.pid import (PIDAttitude, PIDPosition, _nominal_drift, _pid_attitude_law,
                                     _pid_position_law)
-from quadsmc.model.plant import _unmix_row
+from quadsmc.controllers.errors import tracking_error_row
+from quadsmc.controllers.guards import floor_row
+from quadsmc.model.plant import _unmix_row, rotor_spin_row
 
 __all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "PAPER", "PID",
            "CASCADE_COLUMNS"]
@@ -223,8 +225,7 @@ def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig, halves):
         thrust(x, rz, dz, ddz, ast, acp, u1)
         if iarr[0] % n_p == 0:
             for b in range(B):
-                v = u1[b, 0]
-                u1_div[b] = v if not v < u1_min else u1_min
+                u1_div[b] = floor_row(u1[b, 0], u1_min)
             u_xy = np.empty((B, 2))
             position(x, r, dr, ddr, u1_div, pst, pcp, u_xy)
             uxy_cmd[:] = u_xy
@@ -323,12 +324,6 @@ def _fractional_step(e_in, s, integer_state, prev, has_filter, c, rho, direct, m
 
 
 @njit(cache=True, nogil=True)
-def _wrap(a):
-    """:func:`quadsmc.controllers.base.wrap_angle` of one number."""
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
-
-
-@njit(cache=True, nogil=True)
 def _fismc_channels(ch0, x, rr, rdr, rddr, st, cp, u):
     """NN-FISMC's ``_law`` on channels ``ch0 … ch0 + n`` (n = ``u.shape[1]``): errors, the
     conditional anti-windup of the fractional input, the fractional pair, Ω_r, the law."""
@@ -341,14 +336,12 @@ def _fismc_channels(ch0, x, rr, rdr, rddr, st, cp, u):
     e_in = np.empty(B * n)
     for b in range(B):
         rb = b if rr.shape[0] > 1 else 0
-        for col in range(n):
-            e[b, col] = x[b, 2 + ch0 + col] - rr[rb, col]
-        if ch0 + n == 4:
-            e[b, n - 1] = _wrap(e[b, n - 1])
+        drb = b if rdr.shape[0] > 1 else 0
+        xb = x[b]
         for col in range(n):
             i = ch0 + col
-            de[b, col] = x[b, 8 + i] - rdr[rb, col]
-            ev = e[b, col]
+            e[b, col], de[b, col] = tracking_error_row(xb, 2 + i, rr[rb, col], rdr[drb, col])
+            ev = e[b, col]  # conditional anti-windup: no input where it deepens saturation
             e_in[b * n + col] = 0.0 if aw and sat[b, i] * (-ev) > 0.0 else ev
     integral = np.empty((B, n))
     derivative = np.empty((B, n))
@@ -365,7 +358,7 @@ def _fismc_channels(ch0, x, rr, rdr, rddr, st, cp, u):
             _unmix_row(w2, u_prev[b], kc[0], kc[1])
             for j in range(4):
                 w2[j] = np.sqrt(w2[j] if not w2[j] < 0.0 else 0.0)
-            omega_r[b] = w2[0] + w2[2] - w2[1] - w2[3]
+            omega_r[b] = rotor_spin_row(w2)
     else:
         omega_r = np.zeros(1)
     _fismc_law(ch0, x, e, de, integral, derivative, rddr, G, g_level, P, omega_r, ff, V, W,

@@ -14,8 +14,10 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from quadsmc.model.plant import _rhs_at
+from quadsmc.model.plant import _rhs_at, level_input_gains, thrust_gain_row
 from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup
+from quadsmc.controllers.errors import tracking_error_row
+from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
 
@@ -81,9 +83,9 @@ def _pid_position_law(x, r, dr, ddr, u1, drift, m, kp, ki, kd, dt, aw, sat_dir, 
         rb = b if r.shape[0] > 1 else 0
         g = u1[b] / m
         scale = m / u1[b]
+        xb = x[b]
         for i in range(2):
-            rho = x[b, i] - r[rb, i]
-            drho = x[b, 6 + i] - dr[rb, i]
+            rho, drho = tracking_error_row(xb, i, r[rb, i], dr[rb, i])
             v, ie[b, i] = _pid_row(rho, drho, ie[b, i], kp[i], ki[i], kd[i], dt, aw,
                                    sat_dir[b, i], excess[b, i], g)
             u_xy[b, i] = scale * (ddr[rb, i] - drift[b, 6 + i] + v)
@@ -98,24 +100,18 @@ def _pid_attitude_law(ch0, x, r, dr, ddr, drift, m, g_level, q, kp, ki, kd, dt, 
 
     ``r, dr, ddr`` (B or 1, n) for those channels; F0 = ``drift[:, 8:12]``
     (:func:`_nominal_drift` at ``x``) and g0 the nominal input gains of SPEC §3
-    (cos φ cos θ / m for z, ``g_level`` = ``[·, l/I_x, l/I_y, 1/I_z]``); ``ie`` (B, n) advances
+    (g_z = cos φ cos θ / m for z, ``g_level`` = :func:`level_input_gains` otherwise), errors
+    by :func:`quadsmc.controllers.errors.tracking_error_row`; ``ie`` (B, n) advances
     in place; ``u`` (B, n) and the columns ``ch0 …`` of ``e_sig`` (B, 4) are written.
     """
     n = u.shape[1]
     for b in range(x.shape[0]):
         rb = b if r.shape[0] > 1 else 0
+        xb = x[b]
         for col in range(n):
             i = ch0 + col
-            e = x[b, 2 + i] - r[rb, col]
-            if i == 3:
-                e = np.pi - np.mod(np.pi - e, 2 * np.pi)  # yaw wrap, SPEC §7
-            de = x[b, 8 + i] - dr[rb, col]
-            if i == 0:
-                g = np.cos(x[b, 3]) * np.cos(x[b, 4]) / m
-                if g < q:  # (a NaN gain stays NaN, as np.maximum)
-                    g = q
-            else:
-                g = g_level[i]
+            e, de = tracking_error_row(xb, 2 + i, r[rb, col], dr[rb, col])  # ψ wrapped
+            g = floor_row(thrust_gain_row(x[b, 3], x[b, 4], m), q) if i == 0 else g_level[i]
             v, ie[b, col] = _pid_row(e, de, ie[b, col], kp[i], ki[i], kd[i], dt, aw,
                                      sat_dir[b, i], excess[b, i], g)
             u[b, col] = (ddr[rb, col] - drift[b, 8 + i] + v) / g
@@ -190,10 +186,9 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 4, "omega"))
-        self.q = self.gains.q_factor / self.params.m
-        p = self.params
-        self._P = np.ascontiguousarray(p.packed[:1])
-        self._g_level = np.array([np.nan, p.l / p.Ix, p.l / p.Iy, 1.0 / p.Iz])
+        self.q = input_gain_floor(self.gains.q_factor, self.params)[0]
+        self._P = np.ascontiguousarray(self.params.packed[:1])
+        self._g_level = np.ascontiguousarray(level_input_gains(self.params), dtype=float)
         self._aw = _AW_CODE[self.gains.anti_windup]
 
     def init(self, batch):
