@@ -30,9 +30,10 @@ Examples
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-__all__ = ["ANTI_WINDUP_MODES", "saturation_direction", "deepens", "check_anti_windup",
-           "SaturationMemory"]
+__all__ = ["ANTI_WINDUP_MODES", "saturation_direction", "saturation_rows", "deepens",
+           "check_anti_windup", "SaturationMemory"]
 
 #: Values of a controller's ``anti_windup`` gain.
 ANTI_WINDUP_MODES = ("off", "conditional", "backcalc")
@@ -49,10 +50,34 @@ def saturation_direction(u_cmd, u_applied) -> np.ndarray:
     -------
     ndarray, shape (B, n), entries in {−1, 0, +1}
     """
-    u_cmd = np.asarray(u_cmd, float)
-    diff = u_cmd - np.asarray(u_applied, float)
-    sat = np.abs(diff) > 1e-9 * np.maximum(1.0, np.abs(u_cmd))
-    return np.where(sat, np.sign(diff), 0.0)
+    return _saturation_memory(u_cmd, u_applied)[0]
+
+
+@njit(cache=True, nogil=True)
+def saturation_rows(u_cmd, u_applied, sat_dir, excess):
+    """SPEC §14.2's saturation memory for every member and channel, in place (compiled):
+    ``sat_dir`` = sign(u_cmd − u_applied) where ``|u_cmd − u_applied| > 1e-9 · max(1, |u_cmd|)``,
+    else 0; ``excess`` = u_applied − u_cmd there, else 0. All arrays (B, n)."""
+    for b in range(u_cmd.shape[0]):
+        for i in range(u_cmd.shape[1]):
+            uc = u_cmd[b, i]
+            diff = uc - u_applied[b, i]
+            au = abs(uc)
+            sat = abs(diff) > 1e-9 * (au if au > 1.0 else 1.0)  # (NaN: not saturated)
+            sd = np.sign(diff) if sat else 0.0
+            sat_dir[b, i] = sd
+            excess[b, i] = u_applied[b, i] - uc if sd != 0.0 else 0.0
+
+
+def _saturation_memory(u_cmd, u_applied):
+    """``(sat_dir, excess)`` of :func:`saturation_rows` as new arrays of the inputs' shape."""
+    u_cmd, u_applied = np.broadcast_arrays(np.asarray(u_cmd, float), np.asarray(u_applied, float))
+    shape = u_cmd.shape
+    n = shape[-1] if u_cmd.ndim else 1
+    c = [np.ascontiguousarray(a).reshape(-1, n) for a in (u_cmd, u_applied)]
+    sat_dir, excess = np.empty_like(c[0]), np.empty_like(c[0])
+    saturation_rows(c[0], c[1], sat_dir, excess)
+    return sat_dir.reshape(shape), excess.reshape(shape)
 
 
 def deepens(direction, effect) -> np.ndarray:
@@ -82,5 +107,4 @@ class SaturationMemory:
 
     def applied(self, u_cmd, u_applied, state):
         if self.gains.anti_windup != "off":
-            state.sat_dir = saturation_direction(u_cmd, u_applied)
-            state.excess = np.where(state.sat_dir != 0.0, np.asarray(u_applied) - u_cmd, 0.0)
+            state.sat_dir, state.excess = _saturation_memory(u_cmd, u_applied)

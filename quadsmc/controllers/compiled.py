@@ -42,8 +42,9 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
+from quadsmc.controllers.antiwindup import saturation_rows
 from quadsmc.controllers.cascade import Cascade, _shape_commands
-from quadsmc.controllers.fractional import _integer_stages, _oustaloup_filter
+from quadsmc.controllers.fractional import _backward_difference, _oustaloup_step
 from quadsmc.controllers.nn_bftsmc import NNBFTSMC, _bftsmc_law
 from quadsmc.controllers.nn_fismc import NNFISMC, _fismc_law
 from quadsmc.controllers.pid import (PIDAttitude, PIDPosition, _nominal_drift, _pid_attitude_law,
@@ -286,41 +287,18 @@ def _cascade_applied(kind, u_cmd, u_applied, st, cp):
     return impl
 
 
-@njit(cache=True, nogil=True)
-def _saturation(u_cmd, u_applied, sat_dir, excess):
-    """:meth:`SaturationMemory.applied` (SPEC §14.2) for one batch, in place."""
-    for b in range(u_cmd.shape[0]):
-        for i in range(u_cmd.shape[1]):
-            uc = u_cmd[b, i]
-            diff = uc - u_applied[b, i]
-            au = abs(uc)
-            sat = abs(diff) > 1e-9 * (au if au > 1.0 else 1.0)
-            sd = np.sign(diff) if sat else 0.0
-            sat_dir[b, i] = sd
-            excess[b, i] = u_applied[b, i] - uc if sd != 0.0 else 0.0
-
-
 # -- nn-bftsmc + nn-fismc ------------------------------------------------------------------
 
 
 @njit(cache=True, nogil=True)
 def _fractional_step(e_in, s, integer_state, prev, has_filter, c, rho, direct, m, dt,
                      integral, derivative):
-    """:class:`FractionalPair` ``step`` in Oustaloup mode (:class:`_OustaloupKernel`): the
-    integral D^(σ−1) of ``e_in`` (flat, member-major) and its backward difference."""
-    y = np.empty(e_in.shape[0])
-    if has_filter:
-        _oustaloup_filter(s, c, rho, direct, e_in, y)
-    else:
-        y[:] = e_in
-    if m != 0:
-        _integer_stages(integer_state, m > 0, dt, y)
-    n = integral.shape[1]
-    for i in range(y.shape[0]):
-        b, col = i // n, i % n
-        integral[b, col] = y[i]
-        derivative[b, col] = (y[i] - prev[i]) / dt
-        prev[i] = y[i]
+    """:class:`FractionalPair` ``step`` in Oustaloup mode: the integral D^(σ−1) of ``e_in``
+    (flat, member-major) and its backward difference, into ``integral``, ``derivative``
+    (B, n)."""
+    y = integral.reshape(-1)
+    _oustaloup_step(s, c, rho, direct, has_filter, m, dt, integer_state, e_in, y)
+    _backward_difference(y, prev, dt, derivative.reshape(-1))
 
 
 @njit(cache=True, nogil=True)
@@ -402,13 +380,13 @@ def _paper_signals(pst, ast, fsig, col):
 @njit(cache=True, nogil=True)
 def _fismc_applied(u_cmd, u_applied, st, cp):
     if cp[7]:
-        _saturation(u_cmd, u_applied, st[10], st[11])
+        saturation_rows(u_cmd, u_applied, st[10], st[11])
 
 
 @njit(cache=True, nogil=True)
 def _bftsmc_applied(u_cmd, u_applied, st, cp):
     if cp[6]:
-        _saturation(u_cmd, u_applied, st[1], st[2])
+        saturation_rows(u_cmd, u_applied, st[1], st[2])
 
 
 # -- pid -----------------------------------------------------------------------------------
@@ -455,13 +433,13 @@ def _pid_signals(pst, ast, fsig, col):
 @njit(cache=True, nogil=True)
 def _pid_pos_applied(u_cmd, u_applied, st, cp):
     if cp[5] != 0:
-        _saturation(u_cmd, u_applied, st[1], st[2])
+        saturation_rows(u_cmd, u_applied, st[1], st[2])
 
 
 @njit(cache=True, nogil=True)
 def _pid_att_applied(u_cmd, u_applied, st, cp):
     if cp[7] != 0:
-        _saturation(u_cmd, u_applied, st[2], st[3])
+        saturation_rows(u_cmd, u_applied, st[2], st[3])
 
 
 # -- the halves of each kind: thrust, position, moments, signals, and their applied inputs --

@@ -393,8 +393,9 @@ class FractionalPair:
     def step(self, x):
         """Take f(t_k); return ``(D^(σ−1) f(t_k), D^σ f(t_k))``, each of shape ``self.shape``."""
         value = self.integral.step(x)
-        derivative = (value - self._prev) / self.integral.dt
-        self._prev = value
+        derivative = np.empty(value.shape)
+        _backward_difference(value.reshape(-1), self._prev.reshape(-1), self.integral.dt,
+                             derivative.reshape(-1))
         return value, derivative
 
     def reset(self):
@@ -510,12 +511,8 @@ class _OustaloupKernel:
 
     def step(self, x, k):
         y = np.empty(self.size)
-        if self.has_filter:
-            _oustaloup_filter(self.s, self.c, self.rho, self.direct, x, y)
-        else:
-            y[:] = x
-        if self.m:
-            _integer_stages(self.integer_state, self.m > 0, self.dt, y)
+        _oustaloup_step(self.s, self.c, self.rho, self.direct, self.has_filter, self.m,
+                        self.dt, self.integer_state, x, y)
         return y
 
     @property
@@ -543,6 +540,27 @@ def _oustaloup_filter(s, c, rho, direct, x, y):
             s[i, k] = v
             acc += rho[k] * v
         y[i] = acc + direct * xi
+
+
+@njit(cache=True, nogil=True)
+def _oustaloup_step(s, c, rho, direct, has_filter, m, dt, integer_state, x, y):
+    """One step of :class:`_OustaloupKernel` (compiled): the s^β filter when ``has_filter``,
+    then the |m| integer-order stages (differences if m > 0, sums if m < 0); ``y`` = output."""
+    if has_filter:
+        _oustaloup_filter(s, c, rho, direct, x, y)
+    else:
+        y[:] = x
+    if m != 0:
+        _integer_stages(integer_state, m > 0, dt, y)
+
+
+@njit(cache=True, nogil=True)
+def _backward_difference(value, prev, dt, out):
+    """``out = (value − prev) / dt``, then ``prev ← value`` (:class:`FractionalPair`'s D^σ as
+    the backward difference of D^(σ−1)), element by element, in place."""
+    for i in range(value.shape[0]):
+        out[i] = (value[i] - prev[i]) / dt
+        prev[i] = value[i]
 
 
 @njit(cache=True, nogil=True)
