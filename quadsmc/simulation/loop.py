@@ -182,7 +182,10 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
     k = 0
     while k < N:
         end = min(N, k + span, (k + every - 1) // every * every + 1)
-        noise = no_noise if rng is None else rng.standard_normal((end - k, batch, 12))
+        # one draw per control step, as the Python loop makes (``rng`` may be any object with
+        # its ``standard_normal``, e.g. a campaign's per-run streams)
+        noise = no_noise if rng is None else np.stack(
+            [rng.standard_normal((batch, 12)) for _ in range(end - k)])
         d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
         k, x, stopped = run_chunk(form.kind, k, end, n_sub, plant.dt, t, form.state,
                                   form.const, kernel, omega, d, x, X, U, Ucmd,
