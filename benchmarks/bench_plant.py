@@ -19,7 +19,8 @@ from targets import target_line
 from quadsmc import load_scenario, simulate
 from quadsmc.simulation.results import METRIC_SIGNALS
 
-#: Issue 16: plant + PID at B = 1000, all signals logged, vehicle-steps/s.
+#: Issue 16: plant + PID at B = 1000 (the default signals, as issue 16 measured it),
+#: vehicle-steps/s.
 TARGET_PID_B1000 = 2e6
 
 
@@ -46,9 +47,11 @@ def main(argv=None):
     simulate(_scenario(0.01))  # compile and warm up
     sc = _scenario(args.duration)
     steps = sc.simulation.n_steps
+    rates = {}
     for batch in (1, 100, 1000):
         wall = _best(lambda: simulate(sc, batch=batch), args.repeat)
-        print(f"plant+pid.B{batch}: {steps * batch / wall:.3g} vehicle-steps/s "
+        rates[batch] = steps * batch / wall
+        print(f"plant+pid.B{batch}: {rates[batch]:.3g} vehicle-steps/s "
               "(default signals: the metrics' and the estimates')")
     # What a large batch logs when only its metrics are wanted (campaigns, tuning), and all.
     wall = _best(lambda: simulate(sc, batch=1000, log_signals=METRIC_SIGNALS), args.repeat)
@@ -59,7 +62,9 @@ def main(argv=None):
     full = _scenario(20.0)
     wall = _best(lambda: simulate(full), args.repeat)
     print(f"hover_20s_1kHz.B1: {wall:.2f} s wall ({full.simulation.n_steps / wall:.3g} steps/s)")
-    print(target_line("plant+pid.B1000 all signals", every, "vehicle-steps/s",
+    # The target is on the figure issue 16 started from, this benchmark's default-signal
+    # line (which earlier versions labelled "all signals logged"); every signal is above.
+    print(target_line("plant+pid.B1000 default signals", rates[1000], "vehicle-steps/s",
                       TARGET_PID_B1000, at_least=True))
 
 
