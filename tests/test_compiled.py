@@ -115,3 +115,17 @@ def test_what_the_compiled_loop_does_not_know_keeps_the_python_path():
 
     cascade.attitude.__class__ = Oracle
     assert compiled_form(cascade, 2) is None
+
+
+def test_per_member_references_and_disturbances_are_bit_identical(monkeypatch):
+    """simulate_scenarios: one reference and disturbance per member (Track (N+1, B, 4),
+    DisturbanceSet), both loops."""
+    from quadsmc import simulate_scenarios
+
+    scs = [_sc("paper-shaped", 0.2), _sc("paper-xy-strong", 0.2)]
+    out = {}
+    for mode in ("1", "0"):
+        monkeypatch.setenv(ENV_COMPILED, mode)
+        out[mode] = simulate_scenarios(scs, log_signals=True)
+    for a, b in zip(out["1"], out["0"]):
+        _assert_identical(a, b)
