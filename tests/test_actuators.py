@@ -107,6 +107,10 @@ def test_paper_section_on_rotors(tmp_path):
     assert sec.variant == "paper-rotors" and "# On real actuators" in sec.markdown
     assert {c.claim for c in sec.claims} == {"a", "b", "c", "d"}
     assert (tmp_path / "paper-rotors" / "metrics.csv").stat().st_size > 0
+    import h5py
+
+    with h5py.File(tmp_path / "paper-rotors" / "nn-bftsmc+fsmc.nc") as f:  # STUDY_STORAGE
+        assert f["x"].dtype == "float32" and f.attrs["time_stride"] == 4
     m = sec.metrics
     assert set(m["controller"]) == {"nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"}
     assert not m.query("metric == 'saturated_fraction'").empty   # rotors-mode metrics present

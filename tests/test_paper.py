@@ -86,6 +86,8 @@ def test_results_files_reload_with_their_variant(quick_out):
 
     with h5py.File(out / "paper-shaped" / "nn-bftsmc+fsmc.nc") as f:
         assert f["x"].dtype == "float32"  # the study writes single precision
+        assert f.attrs["time_stride"] == 4 and "ref_dot" not in f  # STUDY_STORAGE
+    assert res.t.size == round(paper.QUICK_DURATION / 0.001) // 4 + 1
 
 
 def test_metrics_tables(quick_out):

@@ -125,3 +125,46 @@ def test_a_file_of_another_kind_is_refused(tmp_path):
     (tmp_path / "text.nc").write_text("not hdf5")
     with pytest.raises(ValueError, match="not an HDF5"):
         load_results(tmp_path / "text.nc")
+
+
+def test_study_storage_keeps_every_stride_th_instant_and_says_so(tmp_path):
+    """STUDY_STORAGE: the stored samples are the run's own (float32), the last instant kept,
+    the attributes name the stride, and the reference derivatives read back as NaN."""
+    xr = pytest.importorskip("xarray")
+    from quadsmc.simulation.results_file import STUDY_STORAGE, stored_instants
+
+    res = simulate(_short("paper-shaped", 0.25))  # 251 instants: 250 is not a multiple of 4
+    path = res.save(tmp_path / "s.nc", **STUDY_STORAGE)
+    keep = stored_instants(res.t.size, STUDY_STORAGE["stride"])
+    assert keep[-1] == res.t.size - 1 and np.all(np.diff(keep)[:-1] == STUDY_STORAGE["stride"])
+    back = load_results(path)
+    np.testing.assert_array_equal(back.t, res.t[keep])
+    np.testing.assert_allclose(back.x, res.x[:, keep], rtol=2 ** -23, atol=1e-30)
+    np.testing.assert_allclose(back.u, res.u[:, keep[:-1]], rtol=2 ** -23, atol=1e-30)
+    for k, v in res.signals.items():
+        np.testing.assert_allclose(back.signals[k], np.asarray(v)[:, keep[:-1]], rtol=2 ** -23,
+                                   atol=1e-30, err_msg=k)
+    np.testing.assert_allclose(back.ref.r, res.ref.r[keep], rtol=2 ** -23, atol=1e-30)
+    assert np.isnan(back.ref.dr).all() and np.isnan(back.ref.ddr).all()
+    with xr.open_dataset(path) as ds:
+        assert ds.attrs["time_stride"] == 4 and ds.attrs["ref_derivatives_stored"] == "no"
+        assert ds.attrs["control_dt"] == pytest.approx(res.t[1] - res.t[0])
+        assert "full rate" in ds.attrs["decimation"] and "ref_dot" not in ds
+    with pytest.raises(ValueError, match="stride = 0"):
+        res.save(tmp_path / "bad.nc", stride=0)
+
+
+def test_study_storage_costs_under_three_quarters_of_a_byte_per_logged_value(tmp_path):
+    """A cheap proxy for `paper-out/` under 30 MB: its 24 runs log about 26 million values
+    (20 001 instants × ~55 components); at ≤ 0.75 B each the results files take ≤ 20 MB,
+    beside ~9.5 MB of figures and report (0.67 B measured on this 1 s run, 0.60 B on the
+    study's 20 s runs)."""
+    from quadsmc.simulation.results_file import STUDY_STORAGE
+
+    res = simulate(_short("paper-shaped", 1.0))
+    path = res.save(tmp_path / "s.nc", **STUDY_STORAGE)
+    logged = (res.x.size + res.u.size + 3 * res.ref.r.size
+              + sum(np.asarray(v).size for v in res.signals.values()))
+    with h5py.File(path) as f:
+        stored = sum(f[n].id.get_storage_size() for n in f if isinstance(f[n], h5py.Dataset))
+    assert stored / logged < 0.75

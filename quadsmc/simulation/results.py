@@ -269,17 +269,22 @@ class SimResult:
         return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
 
     # -- files ----------------------------------------------------------------------------
-    def save(self, path, *, float32: bool = False) -> Path:
+    def save(self, path, *, float32: bool = False, stride: int = 1,
+             ref_derivatives: bool = True) -> Path:
         """Write the NetCDF-4 results file (:mod:`quadsmc.simulation.results_file`) atomically, and its
         SHA-256 sidecar (:func:`quadsmc.integrity.write_checksum`).
 
-        ``float32=True`` stores the floating-point arrays in single precision (half the size).
+        ``float32=True`` stores the floating-point arrays in single precision (half the size);
+        ``stride=s`` stores one control instant in ``s`` (and the last), the file's attributes
+        saying so; ``ref_derivatives=False`` leaves out ``ref_dot`` and ``ref_ddot`` (read back
+        as NaN). :data:`quadsmc.simulation.results_file.STUDY_STORAGE` is what the studies use.
         Returns the path.
         """
         from quadsmc.integrity import write_checksum
         from quadsmc.simulation.results_file import write_results
 
-        path = atomic_write(Path(path), lambda tmp: write_results(self, tmp, float32=float32))
+        path = atomic_write(Path(path), lambda tmp: write_results(
+            self, tmp, float32=float32, stride=stride, ref_derivatives=ref_derivatives))
         write_checksum(path)
         return path
 

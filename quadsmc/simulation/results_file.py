@@ -25,6 +25,18 @@ h5py, ``ncdump``, MATLAB or Panoply read it with names and units:
 Arrays are gzip-compressed with byte shuffling, chunked per member along time; floats are
 float64 by default, float32 on request (half the size, about 7 significant digits).
 
+Two more reductions are on request, and the studies use them (:data:`STUDY_STORAGE`):
+
+- ``stride = s``: only one control instant in s is stored (and the last one), the inputs,
+  flags and signals at the start of each stored interval, sampled, not averaged. The global
+  attributes ``time_stride`` (s), ``control_dt`` (the run's step, s) and ``decimation`` (a
+  sentence) say so. Metrics computed from such a file are approximations of the full-rate
+  ones (effort, chattering, peaks and fractions most of all); the studies compute theirs
+  from the full-rate arrays before storing.
+- ``ref_derivatives = False``: ``ref_dot`` and ``ref_ddot`` (the controller's inputs, which
+  no metric or figure reads and the scenario in the attributes reproduces) are left out;
+  the attribute ``ref_derivatives_stored = "no"`` says so and reading gives NaN for them.
+
 Files of the earlier plain-HDF5 layout (``format = "quadsmc-results-1"``) are still read.
 """
 
@@ -35,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FORMAT", "write_results", "read_results"]
+__all__ = ["FORMAT", "STUDY_STORAGE", "stored_instants", "write_results", "read_results"]
 
 #: Value of the global attribute ``format``.
 FORMAT = "quadsmc-results-2"
@@ -64,6 +76,12 @@ _SIG_COMPONENTS = {4: ("z", "phi", "theta", "psi"), 2: ("x", "y")}
 _META_SCALARS = ("seed", "batch", "quadsmc_version", "git_commit")
 _COMPRESS = dict(compression="gzip", compression_opts=4, shuffle=True)
 
+#: How the studies store their runs (``quadsmc paper``, ``paper-rotors``): float32, every
+#: 4th control instant (250 Hz of the paper's 1 kHz; the figures draw at most 2500 points a
+#: line, so a 20 s run redrawn from its file keeps their resolution), no reference
+#: derivatives. About a seventh of the float64 full-rate file.
+STUDY_STORAGE = {"float32": True, "stride": 4, "ref_derivatives": False}
+
 
 def _signal_info(name: str, arr: np.ndarray) -> tuple[str, str, tuple]:
     base = name.rpartition(".")[2]
@@ -74,7 +92,22 @@ def _signal_info(name: str, arr: np.ndarray) -> tuple[str, str, tuple]:
             f"controller signal {name!r} ({base}; listed in the controller's docstring)", comps)
 
 
-def write_results(result, path, *, float32: bool = False) -> None:
+def stored_instants(n_instants: int, stride: int) -> np.ndarray:
+    """Indices of the control instants a file with ``stride`` keeps: every ``stride``-th and
+    the last.
+
+    >>> stored_instants(11, 4).tolist()
+    [0, 4, 8, 10]
+    """
+    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
+        raise ValueError(f"stride = {stride!r}: expected a whole number ≥ 1 (1 stores every "
+                         "control instant)")
+    idx = np.arange(0, n_instants, stride)
+    return idx if idx[-1] == n_instants - 1 else np.append(idx, n_instants - 1)
+
+
+def write_results(result, path, *, float32: bool = False, stride: int = 1,
+                  ref_derivatives: bool = True) -> None:
     """Write ``result`` to ``path`` as NetCDF-4 (the caller makes it atomic).
 
     Parameters
@@ -84,12 +117,20 @@ def write_results(result, path, *, float32: bool = False) -> None:
         File to create (overwritten).
     float32 : bool
         Store floating-point arrays as float32 instead of float64.
+    stride : int
+        Store every ``stride``-th control instant and the last (:func:`stored_instants`);
+        1 stores all.
+    ref_derivatives : bool
+        Store ``ref_dot`` and ``ref_ddot``.
     """
     import h5netcdf
     import h5py
 
     fdt = np.float32 if float32 else np.float64
-    B, n1 = result.x.shape[:2]
+    keep = stored_instants(result.x.shape[1], stride)
+    steps = keep[:-1]  # the stored intervals, each labelled by its start
+    full_t = np.asarray(result.t)
+    B, n1 = result.x.shape[0], keep.size
     n = n1 - 1
     chunk_t = min(n1, 1 << 17)  # whole runs up to 131 s at 1 kHz: fewer, better-packed chunks
 
@@ -114,20 +155,23 @@ def write_results(result, path, *, float32: bool = False) -> None:
                                   data=np.array(values, dtype=object))
             v.attrs.update(long_name=long_name, units="1")
 
-        var("time", ("time",), result.t, "s", "control instant t_k = k dt_c", dtype=np.float64)
-        var("interval", ("interval",), result.t[:-1], "s",
-            "start of the control interval; inputs are held over [t_k, t_k+1)", dtype=np.float64)
+        every = "" if stride == 1 else f" (one in {stride} stored, and the last)"
+        var("time", ("time",), full_t[keep], "s", "control instant t_k = k dt_c" + every,
+            dtype=np.float64)
+        var("interval", ("interval",), full_t[steps], "s",
+            "start of the control interval; inputs are held over [t_k, t_k+1)"
+            + ("" if stride == 1 else ", stored at its start (sampled)"), dtype=np.float64)
         var("member", ("member",), np.arange(B), "1", "batch member (vehicle)", dtype=np.int32)
         names("channel", _CHANNELS, "reference channel")
         for i, (name, units, long_name) in enumerate(_STATES):
-            var(name, ("member", "time"), result.x[:, :, i], units, long_name + " (SPEC §1)")
+            var(name, ("member", "time"), result.x[:, keep, i], units, long_name + " (SPEC §1)")
         same = np.array_equal(result.u, result.u_cmd, equal_nan=True)
         for i, (name, units, long_name) in enumerate(_INPUTS):
-            var(name, ("member", "interval"), result.u[:, :, i], units,
+            var(name, ("member", "interval"), result.u[:, steps, i], units,
                 long_name + " as applied (SPEC §2)"
                 + (" = as commanded by the controller" if same else ""))
             if not same:
-                var(f"{name}_cmd", ("member", "interval"), result.u_cmd[:, :, i], units,
+                var(f"{name}_cmd", ("member", "interval"), result.u_cmd[:, steps, i], units,
                     long_name + " as commanded by the controller")
         # Stored channel-major (time last): each channel's samples sit together and compress.
         per_member = result.ref.r.ndim == 3
@@ -138,17 +182,19 @@ def write_results(result, path, *, float32: bool = False) -> None:
                  "channels the scenario names)" + (" = as written" if written_same else "")),
                 ("ref_dot", result.ref.dr, "first time derivative of ref"),
                 ("ref_ddot", result.ref.ddr, "second time derivative of ref")]
+        if not ref_derivatives:
+            refs = refs[:1]
         if not written_same:
             refs.append(("ref_written", result.ref_written,
                          "reference as the scenario wrote it (before any prefilter)"))
         for name, arr, what in refs:
             suffix = {"ref": "", "ref_dot": " s-1", "ref_ddot": " s-2", "ref_written": ""}[name]
-            var(name, ref_dims, np.transpose(arr, ref_layout), _REF_UNITS + (f", each per{suffix.strip()}" if suffix else ""),
+            var(name, ref_dims, np.transpose(np.asarray(arr)[keep], ref_layout), _REF_UNITS + (f", each per{suffix.strip()}" if suffix else ""),
                 what)
         flags = dict(flag_values=np.array([0, 1], np.int8), flag_meanings="no yes")
-        var("infeasible", ("member", "interval"), result.infeasible.astype(np.int8), "1",
-            "the command needed a negative squared rotor speed (SPEC §2)", **flags)
-        var("saturated", ("member", "interval"), result.saturated.astype(np.int8), "1",
+        var("infeasible", ("member", "interval"), result.infeasible[:, steps].astype(np.int8),
+            "1", "the command needed a negative squared rotor speed (SPEC §2)", **flags)
+        var("saturated", ("member", "interval"), result.saturated[:, steps].astype(np.int8), "1",
             "a rotor limit was hit", **flags)
         var("diverged", ("member",), result.diverged.astype(np.int8), "1",
             "the member diverged and was frozen (SPEC §11)", **flags)
@@ -158,7 +204,7 @@ def write_results(result, path, *, float32: bool = False) -> None:
                               data=np.array(result.diverged_reason, dtype=object))
         v.attrs.update(units="1", long_name="why the member stopped")
         for name, arr in result.signals.items():
-            arr = np.asarray(arr)
+            arr = np.asarray(arr)[:, steps]
             units, long_name, comps = _signal_info(name, arr)
             # Components before time (stored channel-major, as the references).
             dims = ["member"]
@@ -189,7 +235,17 @@ def write_results(result, path, *, float32: bool = False) -> None:
             "float_precision": "float32" if float32 else "float64",
             "u_cmd_equals_u": "yes" if same else "no",
             "ref_written_equals_ref": "yes" if written_same else "no",
+            "ref_derivatives_stored": "yes" if ref_derivatives else "no",
+            "time_stride": int(stride),
+            "control_dt": float(full_t[1] - full_t[0]) if full_t.size > 1 else 0.0,
         }
+        if stride > 1:
+            attrs["decimation"] = (
+                f"one in {stride} of the run's {full_t.size} control instants is stored (and "
+                "the last); inputs, flags and signals are sampled at the start of each stored "
+                "interval, not averaged. Metrics computed from this file approximate the "
+                "full-rate ones (effort, chattering, peaks and fractions most); the study's "
+                "metrics.csv was computed at the full rate before storing.")
         for key in _META_SCALARS:
             if meta.get(key) is not None:
                 attrs[key] = meta[key]
@@ -259,7 +315,9 @@ def read_results(path) -> dict:
             arr = get(name)
             return np.transpose(arr, (2, 0, 1) if arr.ndim == 3 else (1, 0))
 
-        ref = Track(get_ref("ref"), get_ref("ref_dot"), get_ref("ref_ddot"))
+        r = get_ref("ref")
+        ref = (Track(r, get_ref("ref_dot"), get_ref("ref_ddot")) if "ref_dot" in v
+               else Track(r, np.full_like(r, np.nan), np.full_like(r, np.nan)))
         signals = {}
         for name, var in v.items():
             if name.startswith("signal_") and "signal" in var.attrs:

@@ -355,6 +355,7 @@ def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None
     from quadsmc.report.claims import claims_markdown, evaluate_claims
     from quadsmc.integrity import atomic_write
     from quadsmc.scenario.files import load_scenario
+    from quadsmc.simulation.results_file import STUDY_STORAGE
 
     sim = importlib.import_module("quadsmc.simulation.loop")
     base = _shorten(load_scenario("paper-rotors"), duration)
@@ -369,7 +370,7 @@ def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None
         if progress is not None:
             progress(f"{p} on rotors", 0, n)
         res = sim.simulate(sc)
-        files.append(res.save(folder / f"{p}.h5"))
+        files.append(res.save(folder / f"{p}.nc", **STUDY_STORAGE))  # metrics below: full rate
         m = res.metrics()
         m.insert(0, "variant", variant)
         frames.append(m)

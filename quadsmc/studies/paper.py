@@ -8,7 +8,8 @@ variant), the pairings spread over a process pool; the ESO baseline ``adrc-pos+a
 (:data:`ESTIMATION_PAIRINGS`) runs beside them for Fig. 7 and its est_* metrics, outside the
 claims and headline tables. :func:`run_study` writes, per variant,
 ``DIR/<variant>/``: ``fig2`` … ``fig7`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
-``metrics.md`` and one results file per pairing (``<pairing>.nc``, float32 NetCDF-4); at the top, ``claims.md``
+``metrics.md`` and one results file per pairing (``<pairing>.nc``, float32 NetCDF-4, one
+control instant in 4: the metrics are computed at the full rate first); at the top, ``claims.md``
 (:mod:`quadsmc.report.claims`), ``metrics.csv`` (all variants) and ``report.html``
 (:mod:`quadsmc.report.html`). ``docs/paper.md`` describes the study.
 
@@ -49,11 +50,15 @@ QUICK_DURATION = 4.0
 
 
 def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None, full: bool = False):
-    """Worker: the variants of one pairing as one batch; saves results (float32) and returns
-    them (they hold only the signals the metrics and figures read, simulate's default).
+    """Worker: the variants of one pairing as one batch; saves results (as
+    :data:`~quadsmc.simulation.results_file.STUDY_STORAGE`: float32, one control instant in 4)
+    and returns them at the full rate (they hold only the signals the metrics and figures
+    read, simulate's default), from which the metrics and figures are made.
 
-    ``full``: every signal, saved in float64 (what :mod:`quadsmc.analysis.theory` replays)."""
+    ``full``: every signal, saved in float64 at the full rate with the reference derivatives
+    (what :mod:`quadsmc.analysis.theory` replays)."""
     from quadsmc.simulation.loop import simulate_scenarios
+    from quadsmc.simulation.results_file import STUDY_STORAGE
 
     def progress(k, n):
         if queue is not None:
@@ -62,7 +67,7 @@ def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None, full: bool 
     t0 = time.perf_counter()
     results = simulate_scenarios(scenarios, progress=progress, log_signals=True if full else None)
     for sc, res in zip(scenarios, results):
-        res.save(Path(out_dir) / sc.name / f"{pairing}.nc", float32=not full)
+        res.save(Path(out_dir) / sc.name / f"{pairing}.nc", **({} if full else STUDY_STORAGE))
     return results, time.perf_counter() - t0
 
 
