@@ -43,11 +43,10 @@ Files of the earlier plain-HDF5 layout (``format = "quadsmc-results-1"``) are st
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FORMAT", "STUDY_STORAGE", "stored_instants", "write_results", "read_results"]
+__all__ = ["FORMAT", "STUDY_STORAGE", "read_results", "stored_instants", "write_results"]
 
 #: Value of the global attribute ``format``.
 FORMAT = "quadsmc-results-2"
@@ -64,8 +63,8 @@ _REF_UNITS = "m, m, m, rad for channel x, y, z, psi"
 _CHANNELS = ("x", "y", "z", "psi")
 #: Known controller signals: name → (units, long name, component names).
 _SIGNALS = {
-    "att_ref": ("rad", "attitude command after the command filter (SPEC §4 step 5), what the "
-                "inner loop tracks", ("phi", "theta", "psi")),
+    "att_ref": ("rad", ("attitude command after the command filter (SPEC §4 step 5), what the "
+                        "inner loop tracks"), ("phi", "theta", "psi")),
     "att_ref_raw": ("rad", "attitude command of SPEC eq. (9) before the command filter",
                     ("phi", "theta", "psi")),
     "tilt_limited": ("1", "the tilt limit scaled the position loop's output (SPEC §4), 0/1", ()),
@@ -74,7 +73,7 @@ _SIGNALS = {
 }
 _SIG_COMPONENTS = {4: ("z", "phi", "theta", "psi"), 2: ("x", "y")}
 _META_SCALARS = ("seed", "batch", "quadsmc_version", "git_commit")
-_COMPRESS = dict(compression="gzip", compression_opts=4, shuffle=True)
+_COMPRESS = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 
 #: How the studies store their runs (``quadsmc paper``, ``paper-rotors``): float32, every
 #: 4th control instant (250 Hz of the paper's 1 kHz; the figures draw at most 2500 points a
@@ -189,9 +188,9 @@ def write_results(result, path, *, float32: bool = False, stride: int = 1,
                          "reference as the scenario wrote it (before any prefilter)"))
         for name, arr, what in refs:
             suffix = {"ref": "", "ref_dot": " s-1", "ref_ddot": " s-2", "ref_written": ""}[name]
-            var(name, ref_dims, np.transpose(np.asarray(arr)[keep], ref_layout), _REF_UNITS + (f", each per{suffix.strip()}" if suffix else ""),
-                what)
-        flags = dict(flag_values=np.array([0, 1], np.int8), flag_meanings="no yes")
+            units = _REF_UNITS + (f", each per{suffix.strip()}" if suffix else "")
+            var(name, ref_dims, np.transpose(np.asarray(arr)[keep], ref_layout), units, what)
+        flags = {"flag_values": np.array([0, 1], np.int8), "flag_meanings": "no yes"}
         var("infeasible", ("member", "interval"), result.infeasible[:, steps].astype(np.int8),
             "1", "the command needed a negative squared rotor speed (SPEC §2)", **flags)
         var("saturated", ("member", "interval"), result.saturated[:, steps].astype(np.int8), "1",
@@ -306,7 +305,7 @@ def read_results(path) -> dict:
 
     with h5netcdf.File(path, "r") as f:
         v = f.variables
-        get = lambda name: v[name][...].astype(np.float64)  # noqa: E731
+        get = lambda name: v[name][...].astype(np.float64)
         x = np.stack([get(name) for name, _, _ in _STATES], axis=-1)
         u = np.stack([get(name) for name, _, _ in _INPUTS], axis=-1)
         u_cmd = (u.copy() if text(f.attrs.get("u_cmd_equals_u", "no")) == "yes" else
@@ -333,12 +332,13 @@ def read_results(path) -> dict:
                     text(val) if isinstance(val, (bytes, str)) else val)
             else:
                 meta[key] = json.loads(text(a["controller_config" if key == "controller" else key]))
-        return dict(t=v["time"][...], x=x, u=u, u_cmd=u_cmd, ref=ref,
-                    ref_written=(ref.r.copy() if text(a.get("ref_written_equals_ref", "no")) == "yes"
-                                 else get_ref("ref_written")), signals=signals,
-                    infeasible=v["infeasible"][...].astype(bool),
-                    saturated=v["saturated"][...].astype(bool),
-                    diverged=v["diverged"][...].astype(bool), diverged_at=get("diverged_at"),
-                    diverged_reason=[text(s) for s in v["diverged_reason"][...]],
-                    status=text(a["status"]), message=text(a["message"]),
-                    controller=text(a["controller"]), meta=meta)
+        written = (ref.r.copy() if text(a.get("ref_written_equals_ref", "no")) == "yes"
+                   else get_ref("ref_written"))
+        return {"t": v["time"][...], "x": x, "u": u, "u_cmd": u_cmd, "ref": ref,
+                "ref_written": written, "signals": signals,
+                "infeasible": v["infeasible"][...].astype(bool),
+                "saturated": v["saturated"][...].astype(bool),
+                "diverged": v["diverged"][...].astype(bool), "diverged_at": get("diverged_at"),
+                "diverged_reason": [text(s) for s in v["diverged_reason"][...]],
+                "status": text(a["status"]), "message": text(a["message"]),
+                "controller": text(a["controller"]), "meta": meta}

@@ -33,14 +33,38 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from quadsmc.integrity import current_run, writes_folder
-from quadsmc.report.claims import (PAIRINGS, PROPOSED, ClaimResult, ClaimRules, claims_markdown,
-                            evaluate_claims)
+from quadsmc.report.claims import (
+    PAIRINGS,
+    PROPOSED,
+    ClaimResult,
+    ClaimRules,
+    claims_markdown,
+    evaluate_claims,
+)
 from quadsmc.report.tables import headline_tables, tables_markdown
-from quadsmc.studies.paper_setup import (GAIN_MODES, VARIANTS, _with_controller, gain_sources, study_scenarios, tuned_gains, unavailable_pairings)
+from quadsmc.studies.paper_setup import (
+    GAIN_MODES,
+    VARIANTS,
+    _with_controller,
+    gain_sources,
+    study_scenarios,
+    tuned_gains,
+    unavailable_pairings,
+)
 
-__all__ = ["VARIANTS", "ESTIMATION_PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
-           "study_scenarios", "unavailable_pairings", "gain_sources", "tuned_gains", "run_study",
-           "provenance"]
+__all__ = [
+    "ESTIMATION_PAIRINGS",
+    "GAIN_MODES",
+    "QUICK_DURATION",
+    "VARIANTS",
+    "StudyResult",
+    "gain_sources",
+    "provenance",
+    "run_study",
+    "study_scenarios",
+    "tuned_gains",
+    "unavailable_pairings",
+]
 
 #: Pairings run beside the study for Fig. 7 and the est_* metrics only (not in the claims or
 #: the headline tables): the ESO baseline of SPEC §14.4.
@@ -356,8 +380,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
 
 def provenance(study: StudyResult) -> dict[str, str]:
     """Version, commit, gains and run settings of a study, for the reports."""
-    from quadsmc._version import __version__
-    from quadsmc._version import git_commit
+    from quadsmc._version import __version__, git_commit
 
     return {
         "quadsmc version": __version__,
