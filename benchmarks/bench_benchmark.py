@@ -1,10 +1,13 @@
-"""Time of ``quadsmc benchmark`` (issue 13): ``--quick`` by default, the full run with ``--full``.
+"""Time of ``quadsmc benchmark`` (issue 13): ``--quick`` by default, against its 60 s target.
 
-Prints the wall time, the CPU time of the worker processes (children, counted after the
-cluster has shut down) and that CPU time over the worker count — the wall time the run would
-take with the cores to itself — and the load average, since on a shared machine the wall
-time stretches. ``--plants`` / ``--seeds`` / ``--tasks`` / ``--controllers`` narrow the run
-(e.g. one RotorPy cell, to extrapolate the full RotorPy part).
+Runs the command as a user does (``quadsmc benchmark --quick --out TMP``, a fresh process:
+imports, the Dask cluster's start, the cells, the leaderboard) and prints its wall time beside
+the target, the CPU time of the command and all its processes (workers included), that CPU
+time over the cores — what the wall time would be with the 2 cores to itself, if the work
+spread evenly — and the load average before and after, since other jobs stretch the wall
+time on a shared machine. ``--full`` runs all tasks × all plants × 10 seeds (hours: RotorPy);
+``--plants`` / ``--seeds`` / ``--tasks`` / ``--controllers`` narrow the run, to measure the
+per-run cost of one plant (docs/benchmark.md, "Time").
 """
 
 from __future__ import annotations
@@ -12,41 +15,49 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 
+#: The issue's target for ``--quick``, s of wall time on an idle 2-core machine.
+QUICK_TARGET = 60.0
+
 
 def main(argv=None):
-    from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="10 seeds, 20 s tasks, all plants")
     ap.add_argument("--plants", default=None)
     ap.add_argument("--tasks", default=None)
     ap.add_argument("--controllers", default=None)
     ap.add_argument("--seeds", type=int, default=None)
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     a = ap.parse_args(argv)
-    split = lambda s, d: tuple(s.split(",")) if s else d  # noqa: E731
-    quick = not a.full
-    plants = split(a.plants, ("quadsmc",) if quick else PLANTS)
-    seeds = a.seeds or (1 if quick else 10)
-    tasks, ctrls = split(a.tasks, TASKS), split(a.controllers, DEFAULT_CONTROLLERS)
+    cmd = [sys.executable, "-c", "from quadsmc.cli import main; main()", "benchmark"]
+    cmd += [] if a.full else ["--quick"]
+    if a.full and not a.plants:
+        cmd += ["--plants", "quadsmc,hummingbird,crazyflie"]
+    for flag in ("plants", "tasks", "controllers", "seeds"):
+        if getattr(a, flag) is not None:
+            cmd += [f"--{flag}", str(getattr(a, flag))]
+    cores = os.cpu_count() or 1
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        res = run_benchmark(out, tasks=tasks, plants=plants, controllers=ctrls, seeds=seeds,
-                            quick=quick, workers=a.workers)
+        proc = subprocess.run([*cmd, "--out", os.path.join(out, "b")], capture_output=True,
+                              text=True)
         wall = time.perf_counter() - t0
-    cpu = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = cpu.ru_utime + cpu.ru_stime
-    sims = len(res.runs)
-    print(f"benchmark.mode: {'quick' if quick else 'full'} ({len(tasks)} tasks, {len(ctrls)} "
-          f"controllers, {len(plants)} plants, {seeds} seeds: {sims} runs)")
-    print(f"benchmark.wall: {wall:.1f} s")
-    print(f"benchmark.worker_cpu: {cpu:.1f} s")
-    print(f"benchmark.wall_if_idle: {cpu / a.workers:.1f} s ({a.workers} workers)")
-    print(f"benchmark.load_average: {load0:.1f} at start, {os.getloadavg()[0]:.1f} at end")
+    if proc.returncode != 0:
+        sys.exit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr[-2000:]}")
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = ru.ru_utime + ru.ru_stime
+    mode = "full" if a.full else "quick"
+    print(f"benchmark.command: quadsmc {' '.join(cmd[3:])}")
+    target = f" (target ≤ {QUICK_TARGET:.0f} s on an idle 2-core machine)" if mode == "quick" and \
+        not (a.plants or a.tasks or a.controllers or a.seeds) else ""
+    print(f"benchmark.{mode}.wall: {wall:.1f} s{target}")
+    print(f"benchmark.{mode}.cpu: {cpu:.1f} s (the command and its worker processes)")
+    print(f"benchmark.{mode}.cpu_over_cores: {cpu / cores:.1f} s ({cores} cores)")
+    print(f"benchmark.load_average: {load0:.2f} before, {os.getloadavg()[0]:.2f} after")
 
 
 if __name__ == "__main__":

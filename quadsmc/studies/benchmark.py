@@ -387,7 +387,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
             plans.append((cell, plan_campaign(cell.scenario, cell.controllers, runs=seeds,
                                               out=out / "cells" / cell.task / cell.plant,
                                               seed=0, chunk=seeds, scheduler=scheduler or "-",
-                                              resume=resume)))
+                                              resume=resume, plots=False,
+                                              check_controllers=False)))  # plan_cells built them
         except CampaignError as exc:
             raise BenchmarkError(f"{cell.name}: {exc}") from None
     def fly(cell, plan, address):

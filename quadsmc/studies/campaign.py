@@ -759,6 +759,8 @@ class CampaignPlan:
     workers : int or None
     stored : dict or None
         The manifest being resumed.
+    plots : bool
+        Draw ``plots/`` after the run (the benchmark, which draws its own figures, does not).
     """
 
     scenario: Scenario
@@ -771,6 +773,7 @@ class CampaignPlan:
     scheduler: str | None
     workers: int | None
     stored: dict | None
+    plots: bool = True
 
     @property
     def ranges(self) -> list[range]:
@@ -872,7 +875,8 @@ class CampaignPlan:
         result = CampaignResult(out=out, runs=read_csv(out / "runs.csv"),
                                 summary=read_csv(out / "summary.csv"), draws=draws,
                                 manifest=manifest)
-        result.plot()
+        if self.plots:
+            result.plot()
         made = {"/".join(p.relative_to(out).parts): run_id
                 for p in [*(out / f"{n}.{ext}" for n in ("runs", "summary", "draws")
                             for ext in ("csv", "parquet")),
@@ -883,7 +887,8 @@ class CampaignPlan:
                         recomputed_chunks=recomputed,
                         wall_time_s=round(time.perf_counter() - t0, 3), failures=result.failures,
                         files=["runs.csv", "summary.csv", "draws.csv", "runs.parquet",
-                               "summary.parquet", "draws.parquet", "plots/", "chunks/"],
+                               "summary.parquet", "draws.parquet",
+                               *(["plots/"] if self.plots else []), "chunks/"],
                         checksums={name: {"sha256": sha256_file(out / name), "run": made[name]}
                                    for name in sorted(made)})
         _write_json(out / "manifest.json", manifest)
@@ -963,10 +968,13 @@ def _check_folder(out: Path):
 def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, out,
                   seed: int | None = None, chunk: int | None = None,
                   scheduler: str | None = None, workers: int | None = None,
-                  resume: bool = False) -> CampaignPlan:
+                  resume: bool = False, plots: bool = True,
+                  check_controllers: bool = True) -> CampaignPlan:
     """Validate a campaign's options against its scenario and its folder.
 
-    Parameters are those of :func:`run_campaign`.
+    Parameters are those of :func:`run_campaign`, and ``plots`` (:attr:`CampaignPlan.plots`)
+    and ``check_controllers`` (build each controller once here, so that a bad name or gains
+    fail before any worker starts; False when the caller has just done so, as the benchmark).
 
     Raises
     ------
@@ -996,7 +1004,7 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
     if not all(controllers) or len(set(map(_slug, controllers))) != len(controllers):
         raise CampaignError(f"--controller = {','.join(controllers)!r}: expected distinct, "
                             "non-empty names")
-    for name in controllers:
+    for name in controllers if check_controllers else ():
         build_controller(scenario, name)  # unknown names and bad gains fail here, not on a worker
     out = Path(out)
     mpath = out / "manifest.json"
@@ -1017,7 +1025,7 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
     _check_folder(out)
     plan = CampaignPlan(scenario=scenario, config=cfg, controllers=controllers, runs=runs,
                         seed=seed, chunk=chunk, out=out, scheduler=scheduler, workers=workers,
-                        stored=stored)
+                        stored=stored, plots=plots)
     if stored is not None:
         _check_manifest(stored, plan.manifest(), mpath)
     return plan
