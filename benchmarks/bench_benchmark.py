@@ -44,7 +44,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         proc = subprocess.run([*cmd, "--out", os.path.join(out, "b")], capture_output=True,
-                              text=True)
+                              text=True, check=False)
         wall = time.perf_counter() - t0
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)}: exit {proc.returncode}\n{proc.stderr[-2000:]}")

@@ -537,8 +537,11 @@ def _names(text, default):
               help="Instead of the leaderboard: each controller's failure point per "
                    "disturbance kind (comma-separated kinds, or all) and delay margin, by "
                    "bisection: limits.csv, limits.md, limits.png.")
+@click.option("--gains", type=click.Choice(["auto", "tuned"]), default="auto", show_default=True,
+              help="auto: every controller on the vehicle-scaled rule; tuned: each on its "
+                   "shipped quadsmc/gains file (same tuner and budget for all), over that rule.")
 def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume,
-              limits):
+              limits, gains):
     """The robust-control benchmark: tasks x controllers x plants x seeds (docs/benchmark.md)."""
     from rich.console import Console
     from rich.table import Table
@@ -551,6 +554,10 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     done = set()
     if limits:
         from quadsmc.studies.margins import KINDS, limits_study
+
+        if gains != "auto":
+            raise UsageFailure(f"--gains {gains} with --limits: the limits use auto gains only; "
+                               "expected --gains auto")
 
         with user_input():
             try:
@@ -573,7 +580,7 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
             res = run_benchmark(out_dir, tasks=_names(tasks, TASKS), plants=plants,
                                 controllers=_names(controllers, DEFAULT_CONTROLLERS),
                                 seeds=seeds, quick=quick, scheduler=scheduler, workers=workers,
-                                resume=resume, progress=progress)
+                                resume=resume, gains=gains, progress=progress)
         except CampaignError as exc:
             raise UsageFailure(str(exc)) from None
     console = Console()

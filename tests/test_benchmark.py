@@ -151,3 +151,31 @@ def test_leaderboard_html_renders_in_chromium(tiny, tmp_path):
     m = re.search(r"images loaded: (\d+) of (\d+)", r.stdout)
     assert m and m.group(1) == m.group(2) == "2"          # one figure per task, decoded
     assert r.stdout.count('onclick="quadsmcSort(this)"') > 10
+
+
+def test_tuned_gains_give_each_controller_its_file_over_the_auto_base():
+    """--gains tuned: each controller's campaign scenario carries the gains of its shipped
+    file (read here with tomllib, not through the study), and the built controller uses them."""
+    import tomllib
+    from importlib import resources
+
+    from quadsmc.simulation.loop import build_controller
+
+    gains = resources.files("quadsmc").joinpath("gains")
+    (cell,) = bm.plan_cells(["step"], ["quadsmc"], ["se3", "nn-bftsmc+nn-fismc"], quick=True,
+                            gains="tuned")
+    se3 = tomllib.loads(gains.joinpath("se3.toml").read_text())["controller"]["gains"]
+    att = tomllib.loads(gains.joinpath("nn-fismc.toml").read_text())["controller"]["attitude"]
+    assert cell.own["se3"].controller.gains == se3
+    assert cell.own["nn-bftsmc+nn-fismc"].controller.attitude == att
+    built = build_controller(cell.own["se3"], "se3")
+    auto = build_controller(cell.scenario, "se3")
+    assert np.allclose(np.ravel(built.gains.kx), np.ravel(se3["kx"]))
+    assert not np.allclose(np.ravel(auto.gains.kx), np.ravel(se3["kx"]))
+    folders = [f for _, _, f in cell.campaigns(bm.Path("o"))]
+    assert [f.relative_to("o/cells-tuned").parts for f in folders] == [("step", "quadsmc", "se3"),
+                                              ("step", "quadsmc", "nn-bftsmc_nn-fismc")]
+    with pytest.raises(bm.BenchmarkError, match="user's class"):
+        bm.plan_cells(["step"], ["quadsmc"], ["mylaw:Mine"], gains="tuned")
+    with pytest.raises(bm.BenchmarkError, match="--gains 'best'"):
+        bm.plan_cells(["step"], ["quadsmc"], ["se3"], gains="best")

@@ -16,8 +16,14 @@ import pandas as pd
 from quadsmc.integrity import atomic_write
 from quadsmc.report.html import _CSS, _SCRIPT, _e
 
-__all__ = ["write_leaderboard", "leaderboard_markdown", "render_leaderboard", "task_figure",
-           "write_limits", "limits_figure"]
+__all__ = [
+    "leaderboard_markdown",
+    "limits_figure",
+    "render_leaderboard",
+    "task_figure",
+    "write_leaderboard",
+    "write_limits",
+]
 
 _SORT = """
 function quadsmcSort(th) {
@@ -82,13 +88,13 @@ def leaderboard_markdown(result, *, quick: bool, seeds: int, bound: float) -> st
     """The text of ``leaderboard.md``."""
     w = _wide(result.leaderboard)
     ref = result.score["reference"].iloc[0] if len(result.score) else "—"
-    parts = [f"# quadsmc benchmark — leaderboard\n",
-             f"{seeds} seed(s) per cell{', quick (5 s tasks)' if quick else ''}; "
-             f"wall time {result.wall_time:.1f} s.\n",
+    parts = ["# quadsmc benchmark — leaderboard\n",
+             (f"{seeds} seed(s) per cell{', quick (5 s tasks)' if quick else ''}; "
+              f"gains {getattr(result, 'gains', 'auto')}; wall time {result.wall_time:.1f} s.\n"),
              "## Score\n", _SCORE_NOTE.format(ref=ref, bound=bound) + "\n",
              _md_table(_SCORE_HEADER, _score_rows(result.score)) + "\n",
-             "## Per task\n", "Position RMSE and peak error after 2 s (m) over the runs that "
-             "did not fail; failures of runs.\n"]
+             "## Per task\n", ("Position RMSE and peak error after 2 s (m) over the runs that "
+                                "did not fail; failures of runs.\n")]
     for task, g in w.groupby("task", sort=False):
         parts.append(f"### {task}\n")
         parts.append(_md_table(list(g.columns[1:]), g.iloc[:, 1:].itertuples(index=False)) + "\n")
@@ -152,8 +158,9 @@ def render_leaderboard(result, *, quick: bool, seeds: int, bound: float) -> str:
              f"<style>{_CSS} th {{ cursor: pointer; }}</style></head><body>",
              "<h1>quadsmc benchmark — leaderboard</h1>",
              '<p id="img-status">images loaded: (script did not run)</p>',
-             f"<p>{seeds} seed(s) per cell{', quick (5 s tasks)' if quick else ''}; wall time "
-             f"{result.wall_time:.1f} s. Click a column header to sort.</p>",
+             (f"<p>{seeds} seed(s) per cell{', quick (5 s tasks)' if quick else ''}; gains "
+              f"{_e(getattr(result, 'gains', 'auto'))}; wall time {result.wall_time:.1f} s. "
+              "Click a column header to sort.</p>"),
              '<section id="score"><h2>Score</h2>',
              f"<p>{_e(_SCORE_NOTE.format(ref=ref, bound=bound))}</p>",
              _html_table(_SCORE_HEADER, _score_rows(result.score)), "</section>",
@@ -233,9 +240,9 @@ def write_limits(table: pd.DataFrame, out, *, bound: float, seeds: int) -> list[
     rows = [[c, *wide.loc[c].tolist()] for c in wide.index]
     text = "\n".join([
         "# quadsmc benchmark — failure points\n",
-        f"Smallest intensity at which more than half of {seeds} seeds fail (diverge, or a "
-        f"position error above {bound} m on some axis after 2 s), by bisection; '>x': the "
-        "whole range up to x was survived.\n", _md_table(header, rows) + "\n",
+        (f"Smallest intensity at which more than half of {seeds} seeds fail (diverge, or a "
+         f"position error above {bound} m on some axis after 2 s), by bisection; '>x': the "
+         "whole range up to x was survived.\n"), _md_table(header, rows) + "\n",
         "Delay margin (largest measurement delay survived, s): "
         + ", ".join(f"{c} {_fmt(v)}" for c, v in delay.items()) + "\n"])
     return [

@@ -34,21 +34,35 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from concurrent.futures import ThreadPoolExecutor
 import time
 import tomllib
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
 
 from quadsmc.scenario.files import Scenario, ScenarioError, scenario_from_dict
 
-__all__ = ["TASKS", "PLANTS", "DEFAULT_CONTROLLERS", "FAIL_BOUND", "QUICK_DURATION",
-           "BenchmarkError", "BenchmarkResult", "load_task", "random_primitives",
-           "plan_cells", "run_benchmark", "leaderboard", "score", "REFERENCE_CONTROLLER"]
+__all__ = [
+    "DEFAULT_CONTROLLERS",
+    "FAIL_BOUND",
+    "GAINS",
+    "PLANTS",
+    "QUICK_DURATION",
+    "REFERENCE_CONTROLLER",
+    "TASKS",
+    "BenchmarkError",
+    "BenchmarkResult",
+    "leaderboard",
+    "load_task",
+    "plan_cells",
+    "random_primitives",
+    "run_benchmark",
+    "score",
+]
 
 #: Plants a task can be flown on.
 PLANTS = ("quadsmc", "hummingbird", "crazyflie")
@@ -61,6 +75,10 @@ DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "nn-bftsmc+nn-fismc", "nn-bftsmc+
 REFERENCE_CONTROLLER = "se3"
 #: A run whose position error exceeds this on some axis after its first 2 s has failed, m.
 FAIL_BOUND = 1.0
+#: ``--gains``: ``auto``, every controller on the vehicle-scaled rule of
+#: :mod:`quadsmc.model.autogains`; ``tuned``, each on its shipped file ``quadsmc/gains/<part>.toml``
+#: (the same tuner, budget and seed for every controller, docs/tuning.md) over that base.
+GAINS = ("auto", "tuned")
 #: Task length with ``quick``, s (fault times scaled alike).
 QUICK_DURATION = 5.0
 _CONCURRENT_CELLS = 4   # campaigns in flight at once on the shared cluster
@@ -97,7 +115,7 @@ def random_primitives(seed: int, duration: float, start, segment: float = _RANDO
     ['x', 'y', 'z']
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
-    n = max(1, int(math.ceil(duration / segment - 1e-9)))
+    n = max(1, math.ceil(duration / segment - 1e-9))
     T = segment
     A = np.array([[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 2, 0, 0, 0],
                   [1, T, T**2, T**3, T**4, T**5], [0, 1, 2 * T, 3 * T**2, 4 * T**3, 5 * T**4],
@@ -181,17 +199,51 @@ def load_task(task: str, plant: str, *, quick: bool = False) -> Scenario:
 
 @dataclasses.dataclass(frozen=True)
 class Cell:
-    """One (task, plant): its scenario, the controllers that fly it and why the others cannot."""
+    """One (task, plant): its scenario, the controllers that fly it and why the others cannot;
+    with tuned gains, ``own`` gives each controller its scenario (its gains in ``[controller]``)."""
 
     task: str
     plant: str
     scenario: Scenario
     controllers: tuple
     cannot: dict
+    own: dict = dataclasses.field(default_factory=dict)
 
     @property
     def name(self) -> str:
         return f"{self.task}/{self.plant}"
+
+    def campaigns(self, out: Path) -> list[tuple[tuple, Scenario, Path]]:
+        """``(controllers, scenario, folder)`` of the cell's campaigns: one for all its
+        controllers, or with tuned gains one per controller (``OUT/cells-tuned/…/<name>``);
+        every campaign draws the same seeds, so the comparison stays paired."""
+        if not self.own:
+            return [(self.controllers, self.scenario, out / "cells" / self.task / self.plant)]
+        from quadsmc.studies.campaign import _slug
+
+        return [((c,), self.own[c], out / "cells-tuned" / self.task / self.plant / _slug(c))
+                for c in self.controllers]
+
+
+def _with_tuned_gains(sc: Scenario, controller: str) -> Scenario:
+    """``sc`` flown by ``controller`` on its tuned gains (:data:`GAINS`)."""
+    from quadsmc.studies.paper_setup import tuned_gains
+
+    if ":" in controller:
+        raise BenchmarkError(f"--gains tuned: {controller!r} is a user's class, which has no "
+                             "tuned gains file; expected registered names (or fly it with "
+                             "--gains auto)")
+    try:
+        if "+" in controller:
+            pos, att = controller.split("+")
+            upd = {"gains": {}, "position": tuned_gains(pos, "position")[0],
+                   "attitude": tuned_gains(att, "attitude")[0]}
+        else:
+            upd = {"gains": tuned_gains(controller, "gains")[0], "position": {}, "attitude": {}}
+    except ValueError as exc:
+        raise BenchmarkError(str(exc)) from None
+    return sc.model_copy(update={"controller": sc.controller.model_copy(
+        update={"name": controller, **upd})})
 
 
 def _task_key(task: str) -> str:
@@ -199,11 +251,12 @@ def _task_key(task: str) -> str:
 
 
 def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequence[str], *,
-               quick: bool = False) -> list[Cell]:
+               quick: bool = False, gains: str = "auto") -> list[Cell]:
     """Validate every task, plant and controller and list the cells (no simulation).
 
     A controller that cannot fly a task (``multirate`` needs a position half) is recorded in
-    :attr:`Cell.cannot` with the reason; an unknown name is an error.
+    :attr:`Cell.cannot` with the reason; an unknown name is an error. ``gains``: one of
+    :data:`GAINS`.
 
     Raises
     ------
@@ -212,6 +265,8 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
     from quadsmc.controllers.registry import ControllerSpecError
     from quadsmc.simulation.loop import build_controller
 
+    if gains not in GAINS:
+        raise BenchmarkError(f"--gains {gains!r}: expected one of {', '.join(GAINS)}")
     if not tasks or not plants or not controllers:
         raise BenchmarkError("--tasks, --plants and --controllers: expected at least one name each")
     for c in controllers:
@@ -222,10 +277,11 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
     for task in tasks:
         for plant in plants:
             sc = load_task(task, plant, quick=quick)
-            ok, cannot = [], {}
+            ok, cannot, own = [], {}, {}
             for c in controllers:
+                mine = own[c] = _with_tuned_gains(sc, c) if gains == "tuned" else sc
                 try:
-                    probe = sc.model_copy(update={"rotorpy": sc.rotorpy.model_copy(
+                    probe = mine.model_copy(update={"rotorpy": mine.rotorpy.model_copy(
                         update={"fly": False})})
                     build_controller(probe, c)
                 except ControllerSpecError as exc:
@@ -234,7 +290,8 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
                     cannot[c] = str(exc)
                     continue
                 ok.append(c)
-            cells.append(Cell(_task_key(task), plant, sc, tuple(ok), cannot))
+            cells.append(Cell(_task_key(task), plant, sc, tuple(ok), cannot,
+                              {c: own[c] for c in ok} if gains == "tuned" else {}))
     return cells
 
 
@@ -255,6 +312,8 @@ class BenchmarkResult:
     wall_time : float
         s.
     files : list of Path
+    gains : str
+        One of :data:`GAINS`.
     """
 
     out: Path
@@ -264,6 +323,7 @@ class BenchmarkResult:
     cannot: dict
     wall_time: float
     files: list
+    gains: str = "auto"
 
 
 def _per_run(table: pd.DataFrame) -> pd.DataFrame:
@@ -307,7 +367,7 @@ def leaderboard(runs: pd.DataFrame) -> pd.DataFrame:
             for stat, f in (("median", np.median), ("p95", lambda a: np.quantile(a, 0.95))):
                 rows.append((task, plant, ctrl, metric, stat, float(f(v)) if v.size else math.nan))
         rows.append((task, plant, ctrl, "failures", "count", int(g["failed"].sum())))
-        rows.append((task, plant, ctrl, "runs", "count", int(len(g))))
+        rows.append((task, plant, ctrl, "runs", "count", len(g)))
     return pd.DataFrame(rows, columns=["task", "plant", "controller", "metric", "statistic", "value"])
 
 
@@ -343,7 +403,7 @@ def score(board: pd.DataFrame, reference: str | None = None) -> pd.DataFrame:
 def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = ("quadsmc",),
                   controllers: Sequence[str] = DEFAULT_CONTROLLERS, seeds: int = 10,
                   quick: bool = False, scheduler: str | None = None, workers: int | None = None,
-                  resume: bool = False,
+                  resume: bool = False, gains: str = "auto",
                   progress: Callable[[str, int, int], None] | None = None) -> BenchmarkResult:
     """Fly the benchmark and write ``leaderboard.csv``, ``leaderboard.md``, ``leaderboard.html``.
 
@@ -362,6 +422,9 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         Address of a running Dask scheduler; default an embedded LocalCluster of ``workers``.
     resume : bool
         Continue the campaigns already in ``out``.
+    gains : str
+        :data:`GAINS`: ``auto`` (default) or ``tuned`` (each controller's shipped tuned
+        gains, one campaign per controller and cell in ``out/cells-tuned/``).
     progress : callable, optional
         ``progress(cell, done, total)`` per finished chunk.
 
@@ -371,26 +434,24 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         Bad names, a task a plant cannot fly, ``seeds < 1``, an ``out`` holding a benchmark
         without ``resume`` (as :func:`quadsmc.studies.campaign.plan_campaign` says).
     """
-    from quadsmc.studies.campaign import CampaignError, _dask_client, plan_campaign
     from quadsmc.report.leaderboard import write_leaderboard
+    from quadsmc.studies.campaign import CampaignError, _dask_client, plan_campaign
 
     if not (isinstance(seeds, int) and seeds >= 1):
         raise BenchmarkError(f"--seeds {seeds!r}: expected an integer >= 1")
     t0 = time.perf_counter()
     out = Path(out)
-    cells = plan_cells(tasks, plants, controllers, quick=quick)
+    cells = plan_cells(tasks, plants, controllers, quick=quick, gains=gains)
     plans = []
     for cell in cells:
-        if not cell.controllers:
-            continue
-        try:
-            plans.append((cell, plan_campaign(cell.scenario, cell.controllers, runs=seeds,
-                                              out=out / "cells" / cell.task / cell.plant,
-                                              seed=0, chunk=seeds, scheduler=scheduler or "-",
-                                              resume=resume, plots=False,
-                                              check_controllers=False)))  # plan_cells built them
-        except CampaignError as exc:
-            raise BenchmarkError(f"{cell.name}: {exc}") from None
+        for ctrls, sc, folder in cell.campaigns(out) if cell.controllers else ():
+            try:
+                plans.append((cell, plan_campaign(sc, ctrls, runs=seeds, out=folder, seed=0,
+                                                  chunk=seeds, scheduler=scheduler or "-",
+                                                  resume=resume, plots=False,
+                                                  check_controllers=False)))  # plan_cells did
+            except CampaignError as exc:
+                raise BenchmarkError(f"{cell.name}: {exc}") from None
     def fly(cell, plan, address):
         plan = dataclasses.replace(plan, scheduler=address)
         cb = None if progress is None else (lambda d, t, f: progress(cell.name, d, t))
@@ -410,6 +471,6 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     sc = score(board) if len(board) else pd.DataFrame()
     cannot = {(c.task, c.plant, k): v for c in cells for k, v in c.cannot.items()}
     result = BenchmarkResult(out=out, runs=runs, leaderboard=board, score=sc, cannot=cannot,
-                             wall_time=time.perf_counter() - t0, files=[])
+                             wall_time=time.perf_counter() - t0, files=[], gains=gains)
     result.files = write_leaderboard(result, out, quick=quick, seeds=seeds, bound=FAIL_BOUND)
     return result
