@@ -122,6 +122,7 @@ def test_tiny_benchmark_writes_the_long_leaderboard(tiny):
     md = (out / "leaderboard.md").read_text()
     assert "## Score" in md and "### step" in md and "multirate / quadsmc / se3" in md
     # The runs behind the table: pos_rmse is the 3-axis RMSE of the campaign's metrics.
+    assert not (out / "cells" / "step" / "quadsmc" / "plots").exists()  # the leaderboard draws
     cell = pd.read_csv(out / "cells" / "step" / "quadsmc" / "runs.csv")
     x = cell.query("controller == 'pid' and run == 0 and metric == 'rmse'").set_index("channel")
     expected = np.sqrt(sum(x.loc[c, "value"] ** 2 for c in "xyz"))
