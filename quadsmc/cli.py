@@ -550,6 +550,7 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     from quadsmc.studies.campaign import CampaignError
 
     seeds = seeds if seeds is not None else (1 if quick else 10)
+    limit_plants = _names(plants, ("quadsmc",))  # --limits: our plant unless named (RotorPy: slow)
     plants = _names(plants, ("quadsmc",) if quick else PLANTS)
     done = set()
     if limits:
@@ -564,7 +565,7 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
                 table = limits_study(out_dir, _names(controllers, DEFAULT_CONTROLLERS),
                                      tuple(KINDS) if limits == "all" else _names(limits, ()),
                                      seeds=seeds, quick=quick, scheduler=scheduler,
-                                     workers=workers)
+                                     workers=workers, plants=limit_plants)
             except CampaignError as exc:
                 raise UsageFailure(str(exc)) from None
         click.echo((Path(out_dir) / "limits.md").read_text())

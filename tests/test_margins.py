@@ -54,3 +54,30 @@ def test_pid_falls_at_the_thrust_ceiling():
     base = load_task("payload", "quadsmc")
     assert not limits.fails(limits.limit_scenario(base, "payload", 3.0, 4.0), "pid", 3, FAIL_BOUND)
     assert limits.fails(limits.limit_scenario(base, "payload", 9.0, 4.0), "pid", 3, FAIL_BOUND)
+
+
+def test_on_rotorpy_pid_falls_at_the_hummingbirds_thrust_ceiling():
+    """The limits fly RotorPy's plant when the base does: the hummingbird's rotors (k_eta
+    5.57e-6 N s², up to 1500 rad/s, 0.5 kg) give T/W = 4·k_eta·1500²/(m g) = 10.2, so Δm = 3
+    is held and Δm = 20 cannot be (± the 20 % draws of m)."""
+    pytest.importorskip("rotorpy")
+    base = load_task("payload", "hummingbird")
+    assert base.rotorpy.fly and base.rotorpy.vehicle == "hummingbird"
+    assert not limits.fails(limits.limit_scenario(base, "payload", 3.0, 3.0), "pid", 1, FAIL_BOUND)
+    assert limits.fails(limits.limit_scenario(base, "payload", 20.0, 3.0), "pid", 1, FAIL_BOUND)
+
+
+def test_the_limits_table_names_the_plant(tmp_path):
+    """write_limits with two plants: one row per (plant, controller), the delay margin per plant."""
+    import pandas as pd
+
+    from quadsmc.report.leaderboard import write_limits
+
+    rows = [dict(plant=p, controller="pid", kind=k, unit=limits.KINDS[k][0], failure_point=f,
+                 survived=s, bracket_high=h, evaluations=3)
+            for p, f, s, h in (("quadsmc", 0.125, 0.1, 0.125), ("hummingbird", math.nan, 0.2, 0.2))
+            for k in ("delay",)]
+    write_limits(pd.DataFrame(rows), tmp_path, bound=FAIL_BOUND, seeds=2)
+    md = (tmp_path / "limits.md").read_text()
+    assert "| quadsmc | pid | 0.125 |" in md and "| hummingbird | pid | >0.2 |" in md
+    assert "pid on quadsmc 0.1" in md and "pid on hummingbird 0.2" in md

@@ -208,6 +208,7 @@ def limits_figure(table: pd.DataFrame) -> bytes:
     import matplotlib.pyplot as plt
 
     kinds = list(dict.fromkeys(table["kind"]))
+    several = "plant" in table and table["plant"].nunique() > 1
     fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 4), squeeze=False)
     for ax, kind in zip(axes[0], kinds):
         g = table[table["kind"] == kind]
@@ -218,7 +219,9 @@ def limits_figure(table: pd.DataFrame) -> bytes:
         for b, s in zip(bars, survived):
             if s:
                 b.set_hatch("//")
-        ax.set_xticks(pos, list(g["controller"]), rotation=70, ha="right", fontsize=7)
+        names = ([f"{c} ({p})" for c, p in zip(g["controller"], g["plant"])] if several
+                 else list(g["controller"]))
+        ax.set_xticks(pos, names, rotation=70, ha="right", fontsize=7)
         ax.set_title(f"{kind} ({g['unit'].iloc[0]})", fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
@@ -232,19 +235,23 @@ def write_limits(table: pd.DataFrame, out, *, bound: float, seeds: int) -> list[
     """``limits.csv``, ``limits.md`` (failure point per controller and kind, delay margin)
     and ``limits.png`` into ``out``."""
     out = Path(out)
+    if "plant" not in table:
+        table = table.assign(plant="quadsmc")
     piv = table.assign(shown=[(">" + _fmt(h)) if not math.isfinite(f) else _fmt(f)
                               for f, h in zip(table["failure_point"], table["bracket_high"])])
-    wide = piv.pivot(index="controller", columns="kind", values="shown")
-    delay = table[table["kind"] == "delay"].set_index("controller")["survived"]
-    header = ["controller", *[f"{k} ({table[table.kind == k].unit.iloc[0]})" for k in wide.columns]]
-    rows = [[c, *wide.loc[c].tolist()] for c in wide.index]
+    wide = piv.pivot(index=["plant", "controller"], columns="kind", values="shown")
+    wide = wide.reindex(pd.MultiIndex.from_frame(table[["plant", "controller"]].drop_duplicates()))
+    delay = table[table["kind"] == "delay"].set_index(["plant", "controller"])["survived"]
+    header = ["plant", "controller",
+              *[f"{k} ({table[table.kind == k].unit.iloc[0]})" for k in wide.columns]]
+    rows = [[p, c, *wide.loc[(p, c)].tolist()] for p, c in wide.index]
     text = "\n".join([
         "# quadsmc benchmark — failure points\n",
         (f"Smallest intensity at which more than half of {seeds} seeds fail (diverge, or a "
          f"position error above {bound} m on some axis after 2 s), by bisection; '>x': the "
          "whole range up to x was survived.\n"), _md_table(header, rows) + "\n",
         "Delay margin (largest measurement delay survived, s): "
-        + ", ".join(f"{c} {_fmt(v)}" for c, v in delay.items()) + "\n"])
+        + ", ".join(f"{c} on {p} {_fmt(v)}" for (p, c), v in delay.items()) + "\n"])
     return [
         atomic_write(out / "limits.csv",
                      lambda p: table.to_csv(p, index=False, float_format="%.17g")),

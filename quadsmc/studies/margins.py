@@ -9,8 +9,9 @@ is monotone in the intensity; ``> high`` when the top of the range is survived).
 margin** is the largest measurement delay survived: the lower end of the delay bracket.
 
 Each evaluation flies the ``hover`` base (the benchmark vehicle hovering at 1 m, a 20 %
-uniform parameter draw per seed) with one kind set to the intensity, all seeds as one batch
-on our plant. Per kind:
+uniform parameter draw per seed) with one kind set to the intensity, all seeds as one batch,
+on our plant or on RotorPy's (a base with ``[rotorpy] fly``: the same kinds act there through
+its wind and the SPEC §14.6 faults; :func:`quadsmc.plants.rotorpy.simulate_rotorpy`). Per kind:
 
 ==============  ============================================  ==========  ===========
 kind            what the intensity sets                        unit        range
@@ -82,11 +83,16 @@ def limit_scenario(base: Scenario, kind: str, intensity: float, duration: float)
 
 def fails(scenario: Scenario, controller: str, seeds: int, bound: float) -> bool:
     """Whether more than half of ``seeds`` runs fail (diverge, or exceed ``bound`` on some axis
-    after the first 2 s), flown as one batch."""
-    from quadsmc.simulation.loop import simulate
+    after the first 2 s), flown as one batch (on RotorPy when ``[rotorpy] fly``)."""
+    rng = np.random.default_rng(scenario.simulation.seed)
+    if scenario.rotorpy.fly:
+        from quadsmc.plants.rotorpy import simulate_rotorpy
 
-    res = simulate(scenario, controller, batch=seeds, log_signals=False,
-                   rng=np.random.default_rng(scenario.simulation.seed))
+        res = simulate_rotorpy(scenario, controller, batch=seeds, log_signals=False, rng=rng)
+    else:
+        from quadsmc.simulation.loop import simulate
+
+        res = simulate(scenario, controller, batch=seeds, log_signals=False, rng=rng)
     late = res.t >= 2.0
     err = np.abs(res.x[:, late, :3] - res.ref.r[None, late, :3])
     peak = np.where(np.isfinite(err), err, np.inf).max(axis=(1, 2))
@@ -162,9 +168,11 @@ def run_limits(base: Scenario, controllers, kinds=tuple(KINDS), *, seeds: int, b
 
 
 def limits_study(out, controllers, kinds=tuple(KINDS), *, seeds: int = 10, quick: bool = False,
-                 scheduler: str | None = None, workers: int | None = None) -> pd.DataFrame:
+                 scheduler: str | None = None, workers: int | None = None,
+                 plants=("quadsmc",)) -> pd.DataFrame:
     """``quadsmc benchmark --limits``: :func:`run_limits` on the benchmark vehicle (``quick``:
-    3 bisection steps of 5 s flights) on a Dask cluster; writes ``limits.csv``,
+    3 bisection steps of 5 s flights) on a Dask cluster, per plant of
+    :data:`quadsmc.studies.benchmark.PLANTS` (a ``plant`` column first); writes ``limits.csv``,
     ``limits.md`` and ``limits.png`` into ``out``."""
     from quadsmc.studies.benchmark import FAIL_BOUND, BenchmarkError, load_task, plan_cells
     from quadsmc.studies.campaign import _dask_client
@@ -173,11 +181,15 @@ def limits_study(out, controllers, kinds=tuple(KINDS), *, seeds: int = 10, quick
     bad = [k for k in kinds if k not in KINDS]
     if bad:
         raise BenchmarkError(f"--limits {bad[0]!r}: unknown kind; expected {', '.join(KINDS)}")
-    plan_cells(["payload"], ["quadsmc"], controllers, quick=quick)  # names checked here
-    base = load_task("payload", "quadsmc")
-    kw = dict(seeds=seeds, bound=FAIL_BOUND, iterations=3 if quick else 6,
-              duration=5.0 if quick else _BASE_DURATION)
+    plan_cells(["payload"], plants, controllers, quick=quick)  # names checked here
+    kw = {"seeds": seeds, "bound": FAIL_BOUND, "iterations": 3 if quick else 6,
+          "duration": 5.0 if quick else _BASE_DURATION}
+    tables = []
     with _dask_client(scheduler, workers) as (client, _):
-        table = run_limits(base, controllers, kinds, client=client, **kw)
+        for plant in plants:
+            t = run_limits(load_task("payload", plant), controllers, kinds, client=client, **kw)
+            t.insert(0, "plant", plant)
+            tables.append(t)
+    table = pd.concat(tables, ignore_index=True)
     write_limits(table, out, bound=FAIL_BOUND, seeds=seeds)
     return table
