@@ -40,7 +40,7 @@ import pandas as pd
 
 from quadsmc.scenario.files import Scenario, scenario_from_dict
 
-__all__ = ["KINDS", "limit_scenario", "fails", "failure_point", "run_limits", "limits_study"]
+__all__ = ["KINDS", "fails", "failure_point", "limit_scenario", "limits_study", "run_limits"]
 
 #: kind → (unit, high end of the bisection range).
 KINDS = {"wind": ("m/s", 20.0), "force": ("N", 10.0), "torque": ("N·m", 1.0),
@@ -174,9 +174,14 @@ def limits_study(out, controllers, kinds=tuple(KINDS), *, seeds: int = 10, quick
     3 bisection steps of 5 s flights) on a Dask cluster, per plant of
     :data:`quadsmc.studies.benchmark.PLANTS` (a ``plant`` column first); writes ``limits.csv``,
     ``limits.md`` and ``limits.png`` into ``out``."""
-    from quadsmc.studies.benchmark import FAIL_BOUND, BenchmarkError, load_task, plan_cells
-    from quadsmc.studies.campaign import _dask_client
     from quadsmc.report.leaderboard import write_limits
+    from quadsmc.studies.benchmark import (
+        FAIL_BOUND,
+        BenchmarkError,
+        load_task,
+        plan_cells,
+    )
+    from quadsmc.studies.campaign import _dask_client
 
     bad = [k for k in kinds if k not in KINDS]
     if bad:
