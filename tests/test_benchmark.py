@@ -180,3 +180,14 @@ def test_tuned_gains_give_each_controller_its_file_over_the_auto_base():
         bm.plan_cells(["step"], ["quadsmc"], ["mylaw:Mine"], gains="tuned")
     with pytest.raises(bm.BenchmarkError, match="--gains 'best'"):
         bm.plan_cells(["step"], ["quadsmc"], ["se3"], gains="best")
+
+
+def test_a_cell_whose_runs_all_diverged_counts_them_failed():
+    """Every run diverged: the metrics are NaN, the pivot drops their columns; each run is
+    still a failure (it crashed before)."""
+    rows = [(r, "se3", ch, m, np.nan) for r in (0, 1) for ch in "xyz"
+            for m in ("rmse", "peak_after_2s")]
+    rows += [(r, "se3", "all", "diverged", 1.0) for r in (0, 1)]
+    table = pd.DataFrame(rows, columns=["run", "controller", "channel", "metric", "value"])
+    per = bm._per_run(table)
+    assert per["failed"].all() and per["diverged"].all() and per["pos_peak"].isna().all()

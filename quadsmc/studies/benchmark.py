@@ -331,8 +331,9 @@ def _per_run(table: pd.DataFrame) -> pd.DataFrame:
     wide = table.pivot_table(index=["controller", "run"], columns=["channel", "metric"],
                              values="value", aggfunc="first")
 
-    def col(ch, m):
-        return wide[(ch, m)].astype(float) if (ch, m) in wide.columns else np.nan
+    def col(ch, m):  # a metric NaN in every run (all diverged) has no column after the pivot
+        return (wide[(ch, m)].astype(float) if (ch, m) in wide.columns
+                else pd.Series(np.nan, index=wide.index))
 
     rmse = np.sqrt(sum(col(c, "rmse") ** 2 for c in "xyz"))
     peak = np.maximum.reduce([col(c, "peak_after_2s").to_numpy() for c in "xyz"])
