@@ -1,6 +1,7 @@
 """Results files as NetCDF-4: labelled for xarray and h5py, round trip through load_results."""
 
 import json
+import warnings
 
 import h5py
 import numpy as np
@@ -146,6 +147,11 @@ def test_study_storage_keeps_every_stride_th_instant_and_says_so(tmp_path):
                                    atol=1e-30, err_msg=k)
     np.testing.assert_allclose(back.ref.r, res.ref.r[keep], rtol=2 ** -23, atol=1e-30)
     assert np.isnan(back.ref.dr).all() and np.isnan(back.ref.ddr).all()
+    with pytest.warns(UserWarning, match="one control instant in 4"):
+        back.metrics()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_results(res.save(tmp_path / "full.nc")).metrics()  # a full-rate file: no warning
     with xr.open_dataset(path) as ds:
         assert ds.attrs["time_stride"] == 4 and ds.attrs["ref_derivatives_stored"] == "no"
         assert ds.attrs["control_dt"] == pytest.approx(res.t[1] - res.t[0])

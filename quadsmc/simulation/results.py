@@ -10,6 +10,7 @@ a crash never leaves a half-written file.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -178,6 +179,11 @@ class SimResult:
         the estimation metrics ``est_*`` of every estimate the controller declared
         (:mod:`quadsmc.simulation.estimation`, SPEC §14.3).
         """
+        stride = self.meta.get("time_stride", 1)
+        if stride > 1:
+            warnings.warn(f"run of {self.controller!r} was stored at one control instant in "
+                          f"{stride}: its metrics approximate the full-rate ones (effort, "
+                          "chattering, peaks and fractions most)", UserWarning, stacklevel=2)
         t = self.t
         members = range(self.batch) if member is None else [member]
         bad = self.diverged

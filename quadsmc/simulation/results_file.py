@@ -332,6 +332,8 @@ def read_results(path) -> dict:
                     text(val) if isinstance(val, (bytes, str)) else val)
             else:
                 meta[key] = json.loads(text(a["controller_config" if key == "controller" else key]))
+        if int(a.get("time_stride", 1)) > 1:  # SimResult.metrics says its figures approximate
+            meta["time_stride"] = int(a["time_stride"])
         written = (ref.r.copy() if text(a.get("ref_written_equals_ref", "no")) == "yes"
                    else get_ref("ref_written"))
         return {"t": v["time"][...], "x": x, "u": u, "u_cmd": u_cmd, "ref": ref,
