@@ -104,3 +104,57 @@ def test_off_by_default_on_in_rotors_mode():
 def test_unknown_scheme_names_the_gain(name, value):
     with pytest.raises(ValueError, match="anti_windup"):
         make_controller(f"pid-pos+{name}", P, 1e-3, attitude_gains={"anti_windup": value})
+
+
+def _climb_fast(name, aw, gains=None):
+    """The 3 m climb at thrust-to-weight 1.3 for the laws whose internal model takes the
+    input (ADRC's observer, INDI's input filter, L1's predictor): ``gains`` are those of the
+    part that has the option (the attitude half of a pairing, or l1-se3 itself)."""
+    table = "gains" if "+" not in name else "attitude"
+    ctrl = {"name": name, "gains": "paper", table: {**(gains or {}), "anti_windup": aw}}
+    sc = quadsmc.scenario_from_dict({
+        "name": "climb", "simulation": {"duration": 5.0, "dt": 0.002},
+        "vehicle": {"preset": "labbadi", "omega_max": 1.15 * 246.6},
+        "actuators": {"mode": "rotors"}, "reference": {"z": "3"}, "controller": ctrl})
+    return quadsmc.simulate(sc, log_signals=False)
+
+
+# l1-se3 with se3's z loop at 6 rad/s (kx = ω², kv = 2ω): its default 4 rad/s saturates too
+# briefly to wind the adaptive loop up.
+@pytest.mark.parametrize("name, gains", [("adrc-pos+adrc", None), ("pid-pos+indi", None),
+                                         ("l1-se3", {"kx": [4, 4, 36], "kv": [4, 4, 12]})])
+def test_input_driven_laws_wind_up_on_the_command_not_on_the_applied_input(name, gains):
+    off, on = _climb_fast(name, "off", gains), _climb_fast(name, "applied", gains)
+    assert off.success and on.success
+    # measured: adrc peak 4.91 m, ends at -0.74 m (off) vs 3.00 / 3.00 (applied); indi 5.79,
+    # ends at -10.3 m vs 3.00 / 3.00; l1-se3 3.45 vs 3.00
+    assert off.x[0, :, 2].max() > 3.3
+    assert on.x[0, :, 2].max() < 3.05
+    assert abs(on.x[0, -1, 2] - 3.0) < 0.02
+
+
+@pytest.mark.parametrize("name, part", [("adrc-pos+adrc", "attitude"), ("pid-pos+indi", "attitude"),
+                                        ("l1-se3", "gains")])
+def test_applied_input_changes_nothing_on_ideal_actuators(name, part):
+    """On ideal actuators the applied input is the command: both settings fly the same run,
+    bit for bit (the paper reproduction is unchanged)."""
+    runs = []
+    for aw in ("off", "applied"):
+        sc = quadsmc.scenario_from_dict({
+            "name": "ideal", "simulation": {"duration": 1.0, "dt": 0.002},
+            "vehicle": {"preset": "labbadi"}, "reference": {"x": "1", "z": "1 + 0.2*sin(t)"},
+            "controller": {"name": name, part: {"anti_windup": aw}}})
+        runs.append(quadsmc.simulate(sc, log_signals=False))
+    assert np.array_equal(runs[0].x, runs[1].x) and np.array_equal(runs[0].u, runs[1].u)
+
+
+def test_input_driven_laws_switch_on_in_rotors_mode():
+    build_controller = importlib.import_module("quadsmc.simulation.loop").build_controller
+    for name in ("adrc-pos+adrc", "pid-pos+indi", "l1-se3"):
+        sc = quadsmc.load_scenario("paper-shaped")
+        sc = sc.model_copy(update={"controller": sc.controller.model_copy(update={"name": name})})
+        parts = lambda c: [c] if "+" not in name else [c.attitude] + (
+            [c.position] if name.startswith("adrc") else [])
+        assert all(p.gains.anti_windup == "off" for p in parts(build_controller(sc)))
+        rot = sc.model_copy(update={"actuators": sc.actuators.model_copy(update={"mode": "rotors"})})
+        assert all(p.gains.anti_windup == "applied" for p in parts(build_controller(rot)))

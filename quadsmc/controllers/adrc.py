@@ -18,6 +18,15 @@ once per gain set (:func:`eso_matrices`). So the observer's own poles are exactl
 at any ω_o dt (forward Euler would leave the unit circle at ω_o dt ≥ 2). u_k is computed from
 z_k (the estimate before y_k is used), then the observer advances with u_k and y_k.
 
+**Anti-windup (SPEC §14.2): the observer sees the applied input.** With the gain
+``anti_windup = "applied"`` (switched on in ``rotors`` mode and on RotorPy) the observer's
+input b0 u is what the rotor limits let through, not the command — the standard ADRC practice
+(Gao 2003; Herbst 2013): fed the command, the ESO books the unapplied part of it as total
+disturbance, z3 then asks for still more input, and the loop winds up like an integrator.
+The kernel advances z with the command; :meth:`ADRC.applied` adds the exact ZOH difference
+``Γ[:, 0] b0 (u_applied − u_used)``, so the result is the observer driven by u_applied
+(``off``, the default, changes nothing: the paper reproduction is bit-identical).
+
 Choices SPEC leaves open (``docs/baselines.md``): the observer starts at z = [y0, ẏ0, 0]
 (the measured rate is available; f starts unknown); the yaw innovation and error are wrapped
 to (−π, π]; the z channel's b0 = cos φ cos θ / m0 is floored at q_factor/m0 as the other
@@ -47,8 +56,9 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, PositionController, Track
-from quadsmc.controllers.cascade import _limit_tilt_row
+from quadsmc.controllers.cascade import _limit_tilt_row, limit_tilt
 
 __all__ = ["ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains", "eso_matrices"]
 
@@ -156,11 +166,26 @@ def _adrc_law(ch0, y, dy, r, dr, ddr, b0, wc, Phi, Gam, z, started, wrap_last, s
 _SIGNALS = ("e", "z1", "z2", "z3")
 
 
+#: Values of the ``anti_windup`` gain of both ADRC halves (SPEC §14.2).
+_AW = ("off", "applied")
+
+
 class _ADRCMixin:
     """Gains, observer matrices and the kernel call shared by both halves."""
 
     member_gains = True
     n_ch = 4
+    anti_windup_scheme = "applied"
+
+    def applied(self, u_cmd, u_applied, state):
+        """With ``anti_windup = "applied"``: re-base the last observer step on the applied
+        input, ``z ← z + Γ[:, 0] b0 (u_applied − u_used)`` (exact: the ZOH step is linear in
+        b0 u). ``u_used`` is what the kernel fed the observer (the command; on x, y after the
+        observer's own tilt limit)."""
+        if self.gains.anti_windup == "off" or state.b0 is None:
+            return
+        gam = self.Gam[:, :, :, 0]
+        state.eso += gam * (state.b0 * (np.asarray(u_applied, float) - state.u_used))[:, :, None]
 
     def _setup_adrc(self):
         gn = self.gains
@@ -197,14 +222,18 @@ class ADRCGains(Gains):
     omega_c : controller bandwidth, rad/s (double closed-loop pole at −ω_c).
     omega_o : observer bandwidth, rad/s (triple observer pole at −ω_o).
     q_factor : floor of the z input gain, b0_z ≥ q_factor / m0.
+    anti_windup : ``off`` or ``applied`` (SPEC §14.2): the observer is driven by the applied
+        input instead of the command.
     """
 
     omega_c: float | tuple = (4.0, 15.0, 15.0, 8.0)
     omega_o: float | tuple = (16.0, 60.0, 60.0, 32.0)
     q_factor: float = 0.1
+    anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("omega_c", "omega_o", "q_factor")
+        check_anti_windup(self.anti_windup, _AW, "adrc")
 
 
 class ADRC(_ADRCMixin, ChannelAttitudeController):
@@ -245,7 +274,7 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
         check_members(batch, self.g_arr, self.name)
         return ControllerState(z=ControllerState(), att=ControllerState(),
                                eso=np.zeros((batch, 4, 3)), started=np.zeros(4, bool),
-                               sig_buf=None)
+                               sig_buf=None, b0=None, u_used=None)
 
     def estimates(self) -> dict[str, str]:
         """z3 targets the total disturbance ÿ − b0 u (SPEC §14.3)."""
@@ -264,6 +293,10 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
         started = bool(state.started[sl.start])
         u = self._run(sl.start, y, dy, ref, b0, state.eso, started, True, 0.0, state.sig_buf)
         state.started[sl] = True
+        if self.gains.anti_windup != "off":
+            if sl.start == 0:
+                state.b0, state.u_used = np.empty((batch, 4)), np.empty((batch, 4))
+            state.b0[:, sl], state.u_used[:, sl] = b0, u
         return u
 
 
@@ -276,16 +309,20 @@ class ADRCPositionGains(Gains):
     omega_c : controller bandwidth, rad/s (default 1.5, the PID position loop's).
     omega_o : observer bandwidth, rad/s (default 4 ω_c).
     tilt_max : tilt limit the observer applies to its command, rad (the cascade's default).
+    anti_windup : ``off`` or ``applied`` (SPEC §14.2): the observer is driven by the applied
+        ``[u_x, u_y]`` the cascade hands back (tilt-limited, scaled by the applied thrust).
     """
 
     omega_c: float | tuple = 1.5
     omega_o: float | tuple = 6.0
     tilt_max: float = float(np.deg2rad(45.0))
+    anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("omega_c", "omega_o")
         if not 0 < self.tilt_max < np.pi / 2:
             raise ValueError(f"gain tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
+        check_anti_windup(self.anti_windup, _AW, "adrc-pos")
 
 
 class ADRCPosition(_ADRCMixin, PositionController):
@@ -319,7 +356,8 @@ class ADRCPosition(_ADRCMixin, PositionController):
 
     def init(self, batch: int) -> ControllerState:
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(eso=np.zeros((batch, 2, 3)), started=False)
+        return ControllerState(eso=np.zeros((batch, 2, 3)), started=False, b0=None,
+                               u_used=None)
 
     def estimates(self) -> dict[str, str]:
         """z3 targets the total disturbance ÿ − (u1/m0) u_xy (SPEC §14.3)."""
@@ -333,6 +371,8 @@ class ADRCPosition(_ADRCMixin, PositionController):
         u = self._run(0, x[:, 0:2], x[:, 6:8], ref, b0, state.eso, state.started, False,
                       self.smax, buf)
         state.started = True
+        if self.gains.anti_windup != "off":
+            state.b0, state.u_used = b0, limit_tilt(u, self.gains.tilt_max)[0]
         for k, name in enumerate(_SIGNALS):
             state.signals[name] = buf[k]
         return u, state

@@ -11,7 +11,10 @@ for more than it got). The loop hands each controller the applied input after ev
   the applied input would bias what they estimate;
 - ``backcalc`` — add ``(u_applied − u_cmd) / (T_t · ∂u/∂I)`` to the integrator's rate
   (Åström & Hägglund), for plain integrals that enter u linearly with a known gain (the PID
-  integrators, the RISE integral).
+  integrators, the RISE integral);
+- ``applied`` — for laws whose internal model takes the input (ADRC's extended-state
+  observer, INDI's input filter, L1's state predictor): that model is driven by the applied
+  input instead of the command; they have no separate integrator to hold (their own modules).
 
 ``off`` (default of every controller, the paper's reproduction) changes nothing; scenarios in
 ``rotors`` mode and on RotorPy switch each controller to its own scheme (its class attribute

@@ -20,6 +20,13 @@ vehicle's τ_m; exact ZOH) before H, as Smeur et al. synchronize with their actu
 Without it, a 20 ms lag makes the increment inconsistent and the loop unstable at the
 vehicle-scaled gains (tests/test_indi.py).
 
+**Anti-windup (SPEC §14.2) is the law itself.** SPEC §14.5 filters the *applied* input: the
+increment is then added to what the rotors delivered, so a saturated channel does not
+accumulate. Fed the command instead, ``u_k = H[u_cmd] + …`` sums the unmet increments like an
+integrator and winds up. The gain ``anti_windup`` says which the filter takes: ``applied``
+(SPEC §14.5; switched on in ``rotors`` mode and on RotorPy) or ``off`` (the command, the
+default of every law; on ideal actuators the two are the same input, bit for bit).
+
 **Discretization.** Both filters are the exact zero-order-hold discretization of H
 (:func:`lowpass_matrices`), so they are stable at any ω_f·dt. At step k the rate filter takes
 the measured ẏ_k and the input filter the input applied over the last step, u_{k−1} (handed
@@ -46,6 +53,7 @@ import numpy as np
 from numba import njit
 
 from quadsmc.model.plant import subsystem_terms
+from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track, channel_gain
 
 __all__ = ["INDI", "INDIGains", "lowpass_matrices"]
@@ -127,6 +135,8 @@ class INDIGains(Gains):
     q_factor : floor of the z input gain, g_z,0 ≥ q_factor / m0 (as the other laws).
     tau_act : time constant of the actuator model, s (default: the nominal vehicle's τ_m;
         0: the applied input acts at once).
+    anti_windup : ``off`` (the input filter takes the command) or ``applied`` (what the
+        actuators let through, SPEC §14.5; the scheme switched on in rotors mode).
     """
 
     omega: float | tuple = (4.0, 15.0, 15.0, 8.0)
@@ -134,11 +144,13 @@ class INDIGains(Gains):
     zeta_f: float = 0.7
     q_factor: float = 0.1
     tau_act: float | None = None
+    anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("omega", "omega_f", "zeta_f", "q_factor")
         if self.tau_act is not None:
             self.check_positive("tau_act", strict=False)
+        check_anti_windup(self.anti_windup, ("off", "applied"), "indi")
 
 
 class INDI(ChannelAttitudeController):
@@ -146,8 +158,9 @@ class INDI(ChannelAttitudeController):
 
     The only model is g_i,0 of SPEC §3 (cos φ cos θ / m0 floored at q_factor/m0, l/I_x,
     l/I_y, 1/I_z); the nominal drift F_0 is used once, to start the input filter at
-    equilibrium. :meth:`applied` feeds the input filter with what the actuators let through,
-    so rotor saturation is seen by the law (INDI needs no separate anti-windup).
+    equilibrium. With ``anti_windup = "applied"`` :meth:`applied` feeds the input filter with
+    what the actuators let through, so rotor saturation is seen by the law (no separate
+    anti-windup is needed).
 
     Logged signals (each ``(B, 4)`` over ``[z, φ, θ, ψ]``): ``e`` (y − y_d), ``ddy_f``
     (H[ÿ]), ``u_f`` (H[u_applied]).
@@ -168,6 +181,7 @@ class INDI(ChannelAttitudeController):
     name = "indi"
     summary = "INDI (Smeur et al. 2016): increment on filtered acceleration and applied input"
     Gains = INDIGains
+    anti_windup_scheme = "applied"
 
     def _setup(self):
         gn, p = self.gains, self.params
@@ -186,8 +200,10 @@ class INDI(ChannelAttitudeController):
                                u_prev=None, started=np.zeros(4, bool), sig_buf=None)
 
     def applied(self, u_cmd, u_applied, state):
-        """The input filter's next sample: what the actuators applied (SPEC §14.2, §14.5)."""
-        state.u_prev = np.array(u_applied, dtype=float)
+        """The input filter's next sample: what the actuators applied (SPEC §14.2, §14.5),
+        with ``anti_windup = "applied"``; else it keeps the command."""
+        if self.gains.anti_windup == "applied":
+            state.u_prev = np.array(u_applied, dtype=float)
 
     def _law(self, t, x, ref: Track, sl: slice, sub, state):
         batch, n = x.shape[0], sl.stop - sl.start

@@ -18,9 +18,17 @@ so on x, y, z the compensation enters se3's desired force, i.e. its virtual inpu
 (u_xy with g2,0 = u1/m0, and u1), which is SPEC §14.7's u − C[σ̂] in acceleration units.
 The predictor is advanced exactly over T with its input held (``v̂ ← e^{a_s T} v̂ +
 (e^{a_s T} − 1)/a_s · (a0 + σ̂_a − a_s v)``), with the input the loop says was applied
-(:meth:`L1SE3.applied`), and the filter by its exact ZOH step; both are the kernel
+(:meth:`L1SE3.applied`, gain ``anti_windup = "applied"``), and the filter by its exact ZOH
+step; both are the kernel
 :func:`_l1_law`. With the exact predictor step the law makes v̂ − v vanish at the next
 sample for a constant σ, which is what "piecewise-constant adaptation" means.
+
+**Anti-windup (SPEC §14.2).** Fed the command, the predictor expects the acceleration of
+input the rotors did not deliver; σ̂ books the shortfall as uncertainty, the compensation
+−C[σ̂] asks for more, and the adaptive loop winds up. With ``anti_windup = "applied"`` (on in
+``rotors`` mode and on RotorPy) the predictor takes the applied input, as L1 theory's
+u(t) is the plant's input; ``off`` (default) keeps the command, the same input on ideal
+actuators, bit for bit.
 
 Examples
 --------
@@ -44,6 +52,7 @@ import numpy as np
 from numba import njit
 
 from quadsmc.model.plant import quad_rhs, subsystem_terms
+from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ControllerState, Track, channel_gain
 from quadsmc.controllers.se3 import SE3, SE3Gains
 
@@ -85,16 +94,20 @@ class L1SE3Gains(SE3Gains):
     omega_l1 : cut-off ω_c of C(s) per channel ``[x, y, z, φ, θ, ψ]``, rad/s (SPEC §14.7
         defaults: 5 on x, y; 20 on z and the attitude).
     predictor : a_s / ω_c, the predictor pole relative to the filter (SPEC default −5).
+    anti_windup : ``off`` (the predictor takes the command) or ``applied`` (what the actuators
+        let through; the scheme switched on in rotors mode).
     """
 
     omega_l1: float | tuple = (5.0, 5.0, 20.0, 20.0, 20.0, 20.0)
     predictor: float = -5.0
+    anti_windup: str = "off"
 
     def __post_init__(self):
         super().__post_init__()
         self.check_positive("omega_l1")
         if not (np.isfinite(self.predictor) and self.predictor < 0):
             raise ValueError(f"gain predictor = {self.predictor!r}: expected a number < 0")
+        check_anti_windup(self.anti_windup, ("off", "applied"), "l1-se3")
 
 
 class L1SE3(SE3):
@@ -110,6 +123,7 @@ class L1SE3(SE3):
     summary = "se3 with L1-adaptive augmentation (Wu et al. 2023): predictor, fast law, low-pass"
     Gains = L1SE3Gains
     member_gains = False
+    anti_windup_scheme = "applied"
 
     def _setup(self):
         super()._setup()
@@ -126,8 +140,9 @@ class L1SE3(SE3):
 
     def applied(self, u_cmd, u_applied, state):
         """The predictor's input over the last step: the nominal acceleration under what the
-        actuators applied (SPEC §14.2)."""
-        self._predict_input(state.l1.x, u_applied, state.l1)
+        actuators applied (SPEC §14.2), with ``anti_windup = "applied"``."""
+        if self.gains.anti_windup == "applied":
+            self._predict_input(state.l1.x, u_applied, state.l1)
 
     def _predict_input(self, x, u, l1):
         a = quad_rhs(0.0, x, u, np.zeros(x.shape[0]), np.zeros((1, 6)), self.params)
