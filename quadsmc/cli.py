@@ -471,8 +471,9 @@ def verify(folder):
 @click.option("--doc", "doc", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("docs/actuators.md"), show_default=True,
               help="Markdown file whose generated sections are rewritten.")
-@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis"]), default="all",
-              show_default=True, help="Which table to make.")
+@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie"]),
+              default="all", show_default=True,
+              help="Which table to make (crazyflie: the diagnosis of the crazyflie's failures).")
 @click.option("--plant", "plants", multiple=True,
               type=click.Choice(["quadsmc", "hummingbird", "crazyflie"]),
               help="Plants of the acceptance table (repeatable; default all three).")
@@ -485,8 +486,9 @@ def verify(folder):
 def actuators(doc, part, plants, duration, rotorpy_dt):
     """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
     ablation, written into DOC (docs/actuators.md)."""
-    from quadsmc.studies.actuators import (PLANTS, acceptance, acceptance_markdown, diagnosis,
-                                  diagnosis_markdown, write_doc)
+    from quadsmc.studies.actuators import (PLANTS, acceptance, acceptance_markdown,
+                                           crazyflie_diagnosis, crazyflie_markdown, diagnosis,
+                                           diagnosis_markdown, write_doc)
 
     plants = plants or PLANTS
     cmd = "quadsmc actuators" + (f" --part {part}" if part != "all" else "") + "".join(
@@ -499,6 +501,9 @@ def actuators(doc, part, plants, duration, rotorpy_dt):
     if part in ("all", "diagnosis"):
         rows = diagnosis(duration=duration, progress=say)
         write_doc(doc, "diagnosis", diagnosis_markdown(rows, cmd))
+    if part in ("all", "crazyflie"):
+        rise, pid = crazyflie_diagnosis(progress=say)
+        write_doc(doc, "diagnosis-crazyflie", crazyflie_markdown(rise, pid, cmd))
     if part in ("all", "acceptance"):
         with user_input():
             cells = acceptance(plants=plants, duration=duration, progress=say,

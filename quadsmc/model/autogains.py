@@ -22,8 +22,16 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
 - sliding laws with S = ė + λe (+ fractional term) and Ṡ = −ηS (NN-FISMC, FSMC): λ = η = ω,
   the fractional weight Λ = 0.1 ω^(units) (a tenth of the proportional term at ω); NN-FISMC
   also gets the nominal drift as feedforward (the model-based baselines all use it);
-- backstepping and PD surfaces of the position laws (NN-BFTSMC, NN-PD-SMC, ABFTSMC): c = K = ω_pos;
-- RISE: α1 = ω, k_s + 1 = 2ω, α2 = ω/2 (ë2 ≈ −(k_s+1)(ė2 + α2 e2): double pole at −ω);
+- PD surface of NN-PD-SMC (ρ̈ + (c + K) ρ̇ + cK ρ = 0): c = K = ω_pos;
+- backstepping laws NN-BFTSMC and ABFTSMC, whose −ρ term adds 1 to the stiffness
+  (ρ̈ + (c + K) ρ̇ + (1 + cK) ρ = 0): c = ω_pos − 1, K = ω_pos + 1 (c floored at 0.1 ω_pos
+  below 1.11 rad/s, K = 2ω_pos − c); the earlier c = K = ω_pos left ζ = ω/√(ω² + 1) = 0.91
+  at 2.21 rad/s and a 2.6 % overshoot on the raw 1 m step (docs/actuators.md);
+- RISE: α1 = α2 = ω/3, k_s + 1 = 9ω/4: its linear closed loop s³ + k s² + k(α1 + α2) s +
+  k α1 α2 is then (s + ω)² (s + ω/4), the double pole at −ω with the fastest integral pole
+  real α1, α2 allow (an earlier mapping, α1 = ω, k = 2ω, α2 = ω/2, put the poles at −0.43ω
+  and −0.78ω ± 1.31jω, and its higher crossover left 5° of phase margin to the crazyflie's
+  72 ms motor lag: docs/actuators.md);
 - PID: ω of each loop (triple pole, :func:`quadsmc.controllers.pid_gains`);
 - ADRC (Gao's bandwidth parameterization): ω_c = ω of the loop, observer ω_o = 4 ω_c.
 - INDI: ω of each channel (k_p = ω², k_d = 2ω on the incremental double integrator);
@@ -157,8 +165,12 @@ def _fsmc(bw, sigma=0.2):
 
 
 def _rise(bw):
+    """RISE's closed loop is ``s³ + k s² + k(α1 + α2) s + k α1 α2`` (k = k_s + 1, ideal
+    cancellation): a double pole at −ω and the integral's pole at −rω needs real α1, α2,
+    i.e. r ≤ 1/4; r = 1/4 (the fastest integral action) gives α1 = α2 = ω/3, k = 9ω/4."""
     w = bw.channels()
-    return {"alpha1": w, "ks": [max(2 * x - 1, 0.1) for x in w], "alpha2": [x / 2 for x in w]}
+    return {"alpha1": [x / 3 for x in w], "ks": [max(2.25 * x - 1, 0.1) for x in w],
+            "alpha2": [x / 3 for x in w]}
 
 
 def _se3(bw):
@@ -169,7 +181,17 @@ def _se3(bw):
 
 
 def _surface(bw):
+    """NN-PD-SMC: ρ̈ + (c + K) ρ̇ + cK ρ = 0, a double pole at −ω for c = K = ω."""
     return {"c": bw.pos, "K": bw.pos}
+
+
+def _backstepping(bw):
+    """NN-BFTSMC, ABFTSMC: the backstepping's −ρ term (SPEC §8) makes the linear loop
+    ρ̈ + (c + K) ρ̇ + (1 + cK) ρ = 0; c + K = 2ω and 1 + cK = ω² give the double pole at −ω:
+    c = ω − 1, K = ω + 1 (the surface takes the slower root, the reaching law the faster).
+    Below ω = 1.11 rad/s that would leave c ≤ 0.1 ω; c is floored there and K = 2ω − c."""
+    c = max(bw.pos - 1.0, 0.1 * bw.pos)
+    return {"c": c, "K": 2.0 * bw.pos - c}
 
 
 def _adrc(w):
@@ -183,9 +205,9 @@ def _adrc(w):
 AUTO_RULES = {
     "pid-pos": ("position", lambda bw: {"omega": bw.pos}),
     "pid-att": ("attitude", lambda bw: {"omega": bw.channels()}),
-    "nn-bftsmc": ("position", _surface),
+    "nn-bftsmc": ("position", _backstepping),
     "nn-pd-smc": ("position", _surface),
-    "abftsmc": ("position", _surface),
+    "abftsmc": ("position", _backstepping),
     "nn-fismc": ("attitude", _nn_fismc),
     "fsmc": ("attitude", _fsmc),
     "rise": ("attitude", _rise),
@@ -220,8 +242,8 @@ def auto_gains(name: str, p: QuadParams, dt_c: float, tilt_max: float = float(np
     --------
     >>> from quadsmc.model.vehicles import preset
     >>> g = auto_gains("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3)
-    >>> sorted(g), round(g["position_gains"]["c"], 2)
-    (['attitude_gains', 'position_gains'], 2.21)
+    >>> sorted(g), round(g["position_gains"]["c"], 2), round(g["position_gains"]["K"], 2)
+    (['attitude_gains', 'position_gains'], 1.21, 3.21)
     """
     bw = loop_bandwidths(p, dt_c, tilt_max, bandwidth)
     if "+" in name:

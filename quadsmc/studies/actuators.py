@@ -11,6 +11,8 @@ prefiltered, ``hover-gusts``, ``circle``) with each built-in vehicle controller 
 
 :func:`diagnosis` is the ablation of item 1: from the issue's failing configuration
 (``paper-shaped`` on rotors with τ_m = 20 ms and the paper's gains), one factor switched at a
+:func:`crazyflie_diagnosis` takes the crazyflie's failures (RISE everywhere, PID on
+``paper-rotors``) apart the same way.
 :func:`paper_on_rotors` is the "on real actuators" section of ``quadsmc paper`` (item 7).
 :func:`write_doc` puts both tables into ``docs/actuators.md`` between markers; the
 command is ``quadsmc actuators``.
@@ -28,7 +30,8 @@ import numpy as np
 
 __all__ = ["CONTROLLERS", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cell", "fly", "acceptance",
            "judge", "diagnosis", "ABLATION", "acceptance_markdown", "diagnosis_markdown",
-           "write_doc", "RotorsSection", "paper_on_rotors"]
+           "write_doc", "RotorsSection", "paper_on_rotors", "CRAZYFLIE_ROWS",
+           "crazyflie_diagnosis", "crazyflie_markdown"]
 
 #: The vehicle controllers that cover the ten registered ones: the paper's pair, the two
 #: other attitude laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID
@@ -47,7 +50,9 @@ MAX_GUST_RATIO = 1.25
 @dataclasses.dataclass
 class Cell:
     """One flight's figures: ``saturated`` fraction of steps, ``settling`` time of x (s, NaN
-    never), ``pos_rmse`` (m, RMS of the 3-D position error), the auto-gain ``limits``."""
+    never), ``pos_rmse`` (m, RMS of the 3-D position error), the auto-gain ``limits``,
+    ``last_saturated`` the start of the last saturated step (s, NaN: none), ``flown`` the
+    flight's length (s) and ``rotorpy_dt`` RotorPy's step when it was set."""
 
     scenario: str
     controller: str
@@ -59,6 +64,9 @@ class Cell:
     settling: float
     pos_rmse: float
     limits: str = ""
+    last_saturated: float = math.nan
+    flown: float = math.nan
+    rotorpy_dt: float | None = None
 
 
 def _shorten(sc, duration):
@@ -108,7 +116,6 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
             sc = _regrid(sc, rotorpy_dt)
         res = simulate_rotorpy(sc, controller, vehicle=plant, log_signals=True)
         flown = rotorpy_scenario(sc, plant)
-    m = res.metrics().set_index(["channel", "metric"])["value"]
     limits = ""
     if flown.gain_mode() == "auto":
         bw = loop_bandwidths(flown.nominal_params(),
@@ -116,10 +123,20 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
                              float(np.deg2rad(flown.actuators.tilt_max_deg)),
                              flown.controller.bandwidth)
         limits = (f"att {bw.att:.1f} ({bw.why['att']}), pos {bw.pos:.2f} ({bw.why['pos']}) rad/s")
+    cell = _cell(sc.name, controller, plant, res, limits)
+    cell.rotorpy_dt = rotorpy_dt if plant != "quadsmc" else None
+    return cell
+
+
+def _cell(scenario: str, controller: str, plant: str, res, limits: str = "") -> Cell:
+    m = res.metrics().set_index(["channel", "metric"])["value"]
     rmse = math.sqrt(sum(float(m[(c, "rmse")]) ** 2 for c in ("x", "y", "z")))
-    return Cell(sc.name, controller, plant, bool(res.diverged[0]), float(res.diverged_at[0]),
+    sat = np.flatnonzero(np.asarray(res.saturated)[0])
+    last = float(res.t[sat[-1]]) if sat.size else math.nan
+    return Cell(scenario, controller, plant, bool(res.diverged[0]), float(res.diverged_at[0]),
                 res.diverged_reason[0], float(res.saturated.mean()),
-                float(m.get(("x", "settling_time"), np.nan)), rmse, limits)
+                float(m.get(("x", "settling_time"), np.nan)), rmse, limits, last,
+                float(res.t[-1] - res.t[0]))
 
 
 def acceptance(scenarios=SCENARIOS, controllers=CONTROLLERS, plants=PLANTS,
@@ -259,11 +276,7 @@ def diagnosis(controllers=CONTROLLERS, rows=ABLATION, duration: float | None = N
         for name in controllers:
             ctrl = _ablation_controller(sc, name, change)
             res = sim.simulate(sc, ctrl, log_signals=("att_ref", "tilt_limited"))
-            m = res.metrics().set_index(["channel", "metric"])["value"]
-            rmse = math.sqrt(sum(float(m[(c, "rmse")]) ** 2 for c in ("x", "y", "z")))
-            cell = Cell(sc.name, name, "quadsmc", bool(res.diverged[0]), float(res.diverged_at[0]),
-                        res.diverged_reason[0], float(res.saturated.mean()),
-                        float(m.get(("x", "settling_time"), np.nan)), rmse)
+            cell = _cell(sc.name, name, "quadsmc", res)
             out.append((label, cell))
             if progress is not None:
                 progress(cell)
@@ -287,6 +300,117 @@ def diagnosis_markdown(rows: list[tuple[str, Cell]], command: str) -> str:
             cells.append(f"div {c.diverged_at:.2f}" if c.diverged else
                          f"{c.pos_rmse:.3f} / {100 * c.saturated:.0f} %")
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+#: The crazyflie's failures (RISE, and PID on ``paper-rotors``), one factor at a time: RISE
+#: with the rule's earlier mapping (α1 = ω, k_s + 1 = 2ω, α2 = ω/2) and each change.
+CRAZYFLIE_ROWS = (
+    ("RISE with the rule's earlier mapping (alpha1 = w, ks + 1 = 2w, alpha2 = w/2)", {}),
+    ("motor lag off in the plant (tau_m = 0; gains unchanged)", {"actuators": {"tau_m": 0.0}}),
+    ("rotor limits widened to [0, 10 omega_max] (lag kept; gains unchanged)",
+     {"actuators": {"omega_min": 0.0, "omega_max": "10x"}}),
+    ("sign term off (beta = 0)", {"attitude": {"beta": 0.0}}),
+    ("anti-windup off", {"attitude": {"anti_windup": "off"}}),
+    ("control step doubled (sign term integrated at half the rate)",
+     {"simulation": {"control_every": "2x"}}),
+    ("the rule's RISE mapping (alpha1 = alpha2 = w/3, ks + 1 = 9w/4)", {"mapping": "rule"}),
+)
+CRAZYFLIE_SCENARIOS = ("circle", "step-1m", "step-1m-prefiltered", "paper-rotors")
+
+
+def _earlier_rise_mapping(sc) -> dict:
+    """The auto rule's RISE gains before this diagnosis: α1 = ω, k_s + 1 = 2ω, α2 = ω/2."""
+    from quadsmc.model.autogains import loop_bandwidths
+
+    w = loop_bandwidths(sc.nominal_params(), sc.simulation.dt * sc.simulation.control_every,
+                        float(np.deg2rad(sc.actuators.tilt_max_deg)),
+                        sc.controller.bandwidth).channels()
+    return {"alpha1": w, "ks": [max(2 * x - 1, 0.1) for x in w], "alpha2": [x / 2 for x in w]}
+
+
+def _crazyflie_case(scenario: str, change: dict):
+    """``scenario`` on our plant with RotorPy's crazyflie (its parameters, limits and 72 ms
+    lag as :func:`~quadsmc.plants.rotorpy.rotorpy_scenario` maps them; no wind), flown by
+    ``nn-bftsmc+rise`` with ``auto`` gains and the row's ``change``."""
+    from quadsmc.plants.rotorpy import rotorpy_scenario
+    from quadsmc.scenario.files import load_scenario, scenario_from_dict
+
+    base = rotorpy_scenario(load_scenario(scenario), "crazyflie")
+    data = base.to_dict()
+    data["include"] = []
+    data["controller"] = {**data["controller"], "name": "nn-bftsmc+rise", "position": {},
+                          "attitude": {} if change.get("mapping") == "rule"
+                          else _earlier_rise_mapping(base)}
+    for key, val in change.items():
+        if key == "attitude":
+            data["controller"]["attitude"] = {**data["controller"]["attitude"], **val}
+        elif key in ("actuators", "simulation"):
+            scale = {"10x": 10 * data["vehicle"]["omega_max"],
+                     "2x": 2 * data["simulation"]["control_every"]}
+            val = {k: scale.get(v, v) if isinstance(v, str) else v for k, v in val.items()}
+            data[key] = {**data[key], **val}
+    return scenario_from_dict(data, source=f"crazyflie diagnosis of {scenario}")
+
+
+def crazyflie_diagnosis(rows=CRAZYFLIE_ROWS, scenarios=CRAZYFLIE_SCENARIOS,
+                        pid_durations=(6.0, None), rotorpy_dt: float | None = 0.002,
+                        progress=None):
+    """The crazyflie's two undiagnosed failures (docs/actuators.md), one factor at a time.
+
+    RISE: ``(row, Cell)`` per row of :data:`CRAZYFLIE_ROWS` and scenario, flown on our plant
+    with the crazyflie's parameters (so lag, limits and gains can be switched one by one).
+    PID on ``paper-rotors``: two RotorPy crazyflie flights, ``pid_durations`` (s; ``None``
+    = the scenario's 20 s; the short one at RotorPy step ``rotorpy_dt``, as the earlier table
+    was made), to compare the saturated share with the saturated time.
+
+    Returns
+    -------
+    (list of (str, Cell), list of Cell)
+    """
+    import importlib
+
+    sim = importlib.import_module("quadsmc.simulation.loop")
+    rise = []
+    for label, change in rows:
+        for scn in scenarios:
+            res = sim.simulate(_crazyflie_case(scn, change), log_signals=False)
+            rise.append((label, _cell(scn, "nn-bftsmc+rise", "quadsmc (crazyflie)", res)))
+            if progress is not None:
+                progress(rise[-1][1])
+    pid = []
+    for d in pid_durations:
+        pid.append(fly("paper-rotors", "pid", "crazyflie", d, rotorpy_dt if d else None))
+        if progress is not None:
+            progress(pid[-1])
+    return rise, pid
+
+
+def crazyflie_markdown(rise, pid, command: str) -> str:
+    """The crazyflie diagnosis as Markdown: the RISE ablation (rows factors, columns
+    scenarios) and the PID's two flights."""
+    scns = list(dict.fromkeys(c.scenario for _, c in rise))
+    labels = list(dict.fromkeys(r for r, _ in rise))
+    table = {(r, c.scenario): c for r, c in rise}
+    lines = [f"Made by `{command}`. RISE (under NN-BFTSMC, `auto` gains) on our plant with "
+             "RotorPy's crazyflie parameters (72 ms lag, its rotor limits, no wind). Cell: "
+             "`div T` = diverged at T s; otherwise position RMSE (m) / share of steps "
+             "saturated.", "",
+             "| factor switched | " + " | ".join(scns) + " |", "|---|" + "---|" * len(scns)]
+    for r in labels:
+        cells = [f"div {c.diverged_at:.2f}" if c.diverged else
+                 f"{c.pos_rmse:.3f} / {100 * c.saturated:.1f} %"
+                 for c in (table[(r, s)] for s in scns)]
+        lines.append(f"| {r} | " + " | ".join(cells) + " |")
+    lines += ["", "PID on `paper-rotors`, RotorPy crazyflie (`auto` gains):", "",
+              "| flight | saturated % | saturated time s | last saturated step at s | verdict |",
+              "|---|---|---|---|---|"]
+    for c, bad in judge(pid):
+        step = "" if c.rotorpy_dt is None else f" at a {1e3 * c.rotorpy_dt:g} ms RotorPy step"
+        lines.append(f"| {c.flown:g} s{step} | "
+                     f"{100 * c.saturated:.2f} | {c.saturated * c.flown:.2f} | "
+                     f"{_fmt(c.last_saturated, '.2f')} | "
+                     f"{'pass' if not bad else 'FAIL: ' + '; '.join(bad)} |")
     return "\n".join(lines)
 
 
