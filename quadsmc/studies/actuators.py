@@ -392,10 +392,10 @@ def crazyflie_markdown(rise, pid, command: str) -> str:
     scns = list(dict.fromkeys(c.scenario for _, c in rise))
     labels = list(dict.fromkeys(r for r, _ in rise))
     table = {(r, c.scenario): c for r, c in rise}
-    lines = [f"Made by `{command}`. RISE (under NN-BFTSMC, `auto` gains) on our plant with "
-             "RotorPy's crazyflie parameters (72 ms lag, its rotor limits, no wind). Cell: "
-             "`div T` = diverged at T s; otherwise position RMSE (m) / share of steps "
-             "saturated.", "",
+    lines = [(f"Made by `{command}`. RISE (under NN-BFTSMC, `auto` gains) on our plant with "
+              "RotorPy's crazyflie parameters (72 ms lag, its rotor limits, no wind). Cell: "
+              "`div T` = diverged at T s; otherwise position RMSE (m) / share of steps "
+              "saturated."), "",
              "| factor switched | " + " | ".join(scns) + " |", "|---|" + "---|" * len(scns)]
     for r in labels:
         cells = [f"div {c.diverged_at:.2f}" if c.diverged else
