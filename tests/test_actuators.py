@@ -110,3 +110,46 @@ def test_paper_section_on_rotors(tmp_path):
     m = sec.metrics
     assert set(m["controller"]) == {"nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"}
     assert not m.query("metric == 'saturated_fraction'").empty   # rotors-mode metrics present
+
+
+def test_rise_auto_gains_place_a_double_pole_and_the_integral_pole():
+    """RISE's linear closed loop s³ + k s² + k(α1 + α2) s + k α1 α2 (k = k_s + 1) is
+    (s + ω)² (s + ω/4) under the rule, on every channel."""
+    bw = loop_bandwidths(preset("labbadi"), 1e-3)
+    g = auto_gains("pid-pos+rise", preset("labbadi"), 1e-3)["attitude_gains"]
+    for i, w in enumerate(bw.channels()):
+        k, a1, a2 = g["ks"][i] + 1, g["alpha1"][i], g["alpha2"][i]
+        poles = np.sort(np.roots([1, k, k * (a1 + a2), k * a1 * a2]).real)
+        assert poles == pytest.approx([-w, -w, -w / 4], rel=1e-5)
+
+
+@pytest.mark.parametrize("pos", ["nn-bftsmc", "abftsmc"])
+def test_backstepping_auto_gains_place_the_double_pole(pos):
+    """With the backstepping's −ρ term the loop is ρ̈ + (c + K) ρ̇ + (1 + cK) ρ = 0: the rule's
+    c, K make it (s + ω_pos)²."""
+    bw = loop_bandwidths(preset("labbadi"), 1e-3)
+    g = auto_gains(f"{pos}+nn-fismc", preset("labbadi"), 1e-3)["position_gains"]
+    poles = np.roots([1, g["c"] + g["K"], 1 + g["c"] * g["K"]])
+    assert poles.real == pytest.approx([-bw.pos, -bw.pos], rel=1e-5)
+    assert np.abs(poles.imag).max() < 1e-3 * bw.pos
+
+
+def test_paper_pair_settles_raw_step_on_rotors():
+    c = fly("step-1m", PAPER_PAIR)
+    assert not c.diverged and c.saturated < MAX_SATURATED
+    assert c.settling <= MAX_SETTLING                 # measured 2.25 s (3.13 s with c = K = ω)
+
+
+@pytest.mark.rotorpy
+def test_rise_flies_the_crazyflie_circle_under_the_rule():
+    """Our plant with the crazyflie's parameters (72 ms lag): the rule's RISE mapping flies
+    the circle unsaturated; the earlier mapping (α1 = ω, k_s + 1 = 2ω, α2 = ω/2) does not."""
+    pytest.importorskip("rotorpy")
+    from quadsmc.studies.actuators import CRAZYFLIE_ROWS, _crazyflie_case
+
+    sim = quadsmc.simulate
+    rule = sim(_crazyflie_case("circle", CRAZYFLIE_ROWS[-1][1]), log_signals=False)
+    earlier = sim(_crazyflie_case("circle", CRAZYFLIE_ROWS[0][1]), log_signals=False)
+    assert rule.success and not rule.diverged[0] and rule.saturated.mean() < MAX_SATURATED
+    # measured: 0.0 % saturated (rule) vs 53.9 % (earlier mapping)
+    assert earlier.diverged[0] or earlier.saturated.mean() > 0.2
