@@ -17,7 +17,7 @@ from quadsmc.model.vehicles import preset
 def test_paper_pair_settles_prefiltered_step_on_rotors():
     c = fly("step-1m-prefiltered", PAPER_PAIR)
     assert not c.diverged and c.saturated < MAX_SATURATED
-    assert c.settling <= MAX_SETTLING                 # measured 2.73 s
+    assert c.settling <= MAX_SETTLING                 # measured 2.65 s
 
 
 def test_paper_pair_in_gusts_within_ratio_of_se3():
@@ -25,7 +25,7 @@ def test_paper_pair_in_gusts_within_ratio_of_se3():
     se3 = fly("hover-gusts", "se3", duration=6.0)
     assert not pair.diverged and not se3.diverged
     assert pair.saturated < MAX_SATURATED and se3.saturated < MAX_SATURATED
-    assert pair.pos_rmse <= MAX_GUST_RATIO * se3.pos_rmse   # measured 0.44 x over 10 s
+    assert pair.pos_rmse <= MAX_GUST_RATIO * se3.pos_rmse   # measured 0.62 x over 10 s
 
 
 @pytest.mark.parametrize("name", ["nn-bftsmc+rise", "pid", "se3"])
@@ -39,7 +39,7 @@ def test_paper_pair_settles_on_rotorpy_hummingbird():
     pytest.importorskip("rotorpy")
     c = fly("step-1m-prefiltered", PAPER_PAIR, "hummingbird", duration=3.5)
     assert not c.diverged and c.saturated < MAX_SATURATED
-    assert c.settling <= MAX_SETTLING                 # measured 2.58 s over the full 6 s
+    assert c.settling <= MAX_SETTLING                 # measured 2.52 s over the full 6 s
 
 
 def test_every_registered_controller_has_a_rule():
