@@ -118,3 +118,39 @@ def test_estimates_declared_and_scored():
 def test_bad_gains(cls, gains):
     with pytest.raises(ValueError, match=next(iter(gains))):
         cls(P, DT, **gains)
+
+
+@pytest.mark.parametrize("half", ["attitude", "position"])
+def test_applied_input_drives_the_observer_exactly(half):
+    """anti_windup = "applied" (SPEC §14.2): after ``applied()`` the observer state is the
+    ZOH step z⁺ = Φ z + Γ [b0 u_applied, y] of SPEC §14.4, not the step with the command."""
+    x = np.zeros((1, 12))
+    x[0, :3] = [0.3, -0.2, 0.5]
+    x[0, 6:9] = [0.1, 0.05, -0.2]
+    if half == "attitude":
+        ctrl = ADRC(P, DT, anti_windup="applied")
+        st = ctrl.init(1)
+        ref = Track(np.array([[2.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+        u1, st = ctrl.thrust(0.0, x, ref, st)
+        z0 = np.array([x[0, 2], x[0, 8], 0.0])       # the observer's start: [y, ẏ, 0]
+        u = np.array([[u1[0], 0.0, 0.0, 0.0]])
+        att_ref = Track(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+        u[0, 1:], st = ctrl.moments(0.0, x, att_ref, st)
+        u_app = u.copy()
+        u_app[0, 0] = 0.6 * u[0, 0]
+        ctrl.applied(u, u_app, st)
+        col, y = 0, x[0, 2]
+        bu = u_app[0, 0] / P.m                        # b0 = cos φ cos θ / m0 = 1/m0 here
+    else:
+        ctrl = ADRCPosition(P, DT, anti_windup="applied")
+        st = ctrl.init(1)
+        ref = Track(np.array([[3.0, 0.0]]), np.zeros((1, 2)), np.zeros((1, 2)))
+        u1 = np.array([P.m * P.g])
+        u, st = ctrl.step(0.0, x, ref, u1, st)
+        z0 = np.array([x[0, 0], x[0, 6], 0.0])
+        u_app = 0.5 * u
+        ctrl.applied(u, u_app, st)
+        col, y = 0, x[0, 0]
+        bu = u1[0] / P.m * u_app[0, 0]
+    Phi, Gam = ctrl.Phi[0, col], ctrl.Gam[0, col]
+    np.testing.assert_allclose(st.eso[0, col], Phi @ z0 + Gam @ [bu, y], rtol=1e-12, atol=1e-12)
