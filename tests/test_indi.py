@@ -88,3 +88,17 @@ def test_without_the_actuator_model_the_lagged_loop_fails():
     res = simulate(scenario_from_dict(data), log_signals=False)
     assert res.status == "partial" or res.status == "failed" or \
         np.abs(res.x[0, -1, :3] - res.ref.r[-1, :3]).max() > 1.0
+
+
+def test_the_lag_written_under_actuators_reaches_the_actuator_model():
+    """step-1m as shipped states τ_m = 20 ms under [actuators]: the controllers know it (their
+    nominal vehicle), so INDI's model matches the rotors and the step is flown unsaturated
+    (with τ_act = 0 it was saturated on 94 % of the steps)."""
+    sc = load_scenario("step-1m")
+    assert sc.nominal_params().tau_m == sc.actuators.tau_m == 0.02
+    data = sc.to_dict()
+    data["include"] = []
+    data["simulation"]["duration"] = 4.0
+    res = simulate(scenario_from_dict(data), "pid-pos+indi", log_signals=False)
+    assert res.status == "finished" and res.saturated.mean() < 0.02
+    assert np.abs(res.x[0, -1, :3] - res.ref.r[-1, :3]).max() < 0.02

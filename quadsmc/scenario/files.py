@@ -392,8 +392,13 @@ class Scenario(_Strict):
         return "auto" if self.actuators.mode == "rotors" else "paper"
 
     def nominal_params(self) -> QuadParams:
-        """The parameters the controllers know."""
-        return self.vehicle.params()
+        """The parameters the controllers know: the vehicle's, with the rotor limits and motor
+        time constant ``[actuators]`` sets in their place (what the vehicle flies with)."""
+        p = self.vehicle.params()
+        a = self.actuators
+        given = {k: getattr(a, k) for k in ("omega_min", "omega_max", "tau_m")
+                 if getattr(a, k) is not None}
+        return p.replace(**given) if given else p
 
     def true_params(self, batch: int = 1, rng: np.random.Generator | None = None) -> QuadParams:
         """The plant's parameters after uncertainty (SPEC §10); ``(B,)`` arrays for ``uniform``."""
