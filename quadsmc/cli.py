@@ -471,8 +471,9 @@ def verify(folder):
 @click.option("--doc", "doc", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("docs/actuators.md"), show_default=True,
               help="Markdown file whose generated sections are rewritten.")
-@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis"]), default="all",
-              show_default=True, help="Which table to make.")
+@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie"]),
+              default="all", show_default=True,
+              help="Which table to make (crazyflie: the diagnosis of the crazyflie's failures).")
 @click.option("--plant", "plants", multiple=True,
               type=click.Choice(["quadsmc", "hummingbird", "crazyflie"]),
               help="Plants of the acceptance table (repeatable; default all three).")
@@ -485,8 +486,9 @@ def verify(folder):
 def actuators(doc, part, plants, duration, rotorpy_dt):
     """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
     ablation, written into DOC (docs/actuators.md)."""
-    from quadsmc.studies.actuators import (PLANTS, acceptance, acceptance_markdown, diagnosis,
-                                  diagnosis_markdown, write_doc)
+    from quadsmc.studies.actuators import (PLANTS, acceptance, acceptance_markdown,
+                                           crazyflie_diagnosis, crazyflie_markdown, diagnosis,
+                                           diagnosis_markdown, write_doc)
 
     plants = plants or PLANTS
     cmd = "quadsmc actuators" + (f" --part {part}" if part != "all" else "") + "".join(
@@ -499,6 +501,9 @@ def actuators(doc, part, plants, duration, rotorpy_dt):
     if part in ("all", "diagnosis"):
         rows = diagnosis(duration=duration, progress=say)
         write_doc(doc, "diagnosis", diagnosis_markdown(rows, cmd))
+    if part in ("all", "crazyflie"):
+        rise, pid = crazyflie_diagnosis(progress=say)
+        write_doc(doc, "diagnosis-crazyflie", crazyflie_markdown(rise, pid, cmd))
     if part in ("all", "acceptance"):
         with user_input():
             cells = acceptance(plants=plants, duration=duration, progress=say,
@@ -537,8 +542,11 @@ def _names(text, default):
               help="Instead of the leaderboard: each controller's failure point per "
                    "disturbance kind (comma-separated kinds, or all) and delay margin, by "
                    "bisection: limits.csv, limits.md, limits.png.")
+@click.option("--gains", type=click.Choice(["auto", "tuned"]), default="auto", show_default=True,
+              help="auto: every controller on the vehicle-scaled rule; tuned: each on its "
+                   "shipped quadsmc/gains file (same tuner and budget for all), over that rule.")
 def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume,
-              limits):
+              limits, gains):
     """The robust-control benchmark: tasks x controllers x plants x seeds (docs/benchmark.md)."""
     from rich.console import Console
     from rich.table import Table
@@ -547,17 +555,22 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     from quadsmc.studies.campaign import CampaignError
 
     seeds = seeds if seeds is not None else (1 if quick else 10)
+    limit_plants = _names(plants, ("quadsmc",))  # --limits: our plant unless named (RotorPy: slow)
     plants = _names(plants, ("quadsmc",) if quick else PLANTS)
     done = set()
     if limits:
         from quadsmc.studies.margins import KINDS, limits_study
+
+        if gains != "auto":
+            raise UsageFailure(f"--gains {gains} with --limits: the limits use auto gains only; "
+                               "expected --gains auto")
 
         with user_input():
             try:
                 limits_study(out_dir, _names(controllers, DEFAULT_CONTROLLERS),
                                      tuple(KINDS) if limits == "all" else _names(limits, ()),
                                      seeds=seeds, quick=quick, scheduler=scheduler,
-                                     workers=workers)
+                                     workers=workers, plants=limit_plants)
             except CampaignError as exc:
                 raise UsageFailure(str(exc)) from None
         click.echo((Path(out_dir) / "limits.md").read_text())
@@ -573,7 +586,7 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
             res = run_benchmark(out_dir, tasks=_names(tasks, TASKS), plants=plants,
                                 controllers=_names(controllers, DEFAULT_CONTROLLERS),
                                 seeds=seeds, quick=quick, scheduler=scheduler, workers=workers,
-                                resume=resume, progress=progress)
+                                resume=resume, gains=gains, progress=progress)
         except CampaignError as exc:
             raise UsageFailure(str(exc)) from None
     console = Console()

@@ -17,7 +17,7 @@ from quadsmc.model.vehicles import preset
 def test_paper_pair_settles_prefiltered_step_on_rotors():
     c = fly("step-1m-prefiltered", PAPER_PAIR)
     assert not c.diverged and c.saturated < MAX_SATURATED
-    assert c.settling <= MAX_SETTLING                 # measured 2.73 s
+    assert c.settling <= MAX_SETTLING                 # measured 2.65 s
 
 
 def test_paper_pair_in_gusts_within_ratio_of_se3():
@@ -25,7 +25,7 @@ def test_paper_pair_in_gusts_within_ratio_of_se3():
     se3 = fly("hover-gusts", "se3", duration=6.0)
     assert not pair.diverged and not se3.diverged
     assert pair.saturated < MAX_SATURATED and se3.saturated < MAX_SATURATED
-    assert pair.pos_rmse <= MAX_GUST_RATIO * se3.pos_rmse   # measured 0.44 x over 10 s
+    assert pair.pos_rmse <= MAX_GUST_RATIO * se3.pos_rmse   # measured 0.62 x over 10 s
 
 
 @pytest.mark.parametrize("name", ["nn-bftsmc+rise", "pid", "se3"])
@@ -39,7 +39,7 @@ def test_paper_pair_settles_on_rotorpy_hummingbird():
     pytest.importorskip("rotorpy")
     c = fly("step-1m-prefiltered", PAPER_PAIR, "hummingbird", duration=3.5)
     assert not c.diverged and c.saturated < MAX_SATURATED
-    assert c.settling <= MAX_SETTLING                 # measured 2.58 s over the full 6 s
+    assert c.settling <= MAX_SETTLING                 # measured 2.52 s over the full 6 s
 
 
 def test_every_registered_controller_has_a_rule():
@@ -107,6 +107,53 @@ def test_paper_section_on_rotors(tmp_path):
     assert sec.variant == "paper-rotors" and "# On real actuators" in sec.markdown
     assert {c.claim for c in sec.claims} == {"a", "b", "c", "d"}
     assert (tmp_path / "paper-rotors" / "metrics.csv").stat().st_size > 0
+    import h5py
+
+    with h5py.File(tmp_path / "paper-rotors" / "nn-bftsmc+fsmc.nc") as f:  # STUDY_STORAGE
+        assert f["x"].dtype == "float32" and f.attrs["time_stride"] == 4
     m = sec.metrics
     assert set(m["controller"]) == {"nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"}
     assert not m.query("metric == 'saturated_fraction'").empty   # rotors-mode metrics present
+
+
+def test_rise_auto_gains_place_a_double_pole_and_the_integral_pole():
+    """RISE's linear closed loop s³ + k s² + k(α1 + α2) s + k α1 α2 (k = k_s + 1) is
+    (s + ω)² (s + ω/4) under the rule, on every channel."""
+    bw = loop_bandwidths(preset("labbadi"), 1e-3)
+    g = auto_gains("pid-pos+rise", preset("labbadi"), 1e-3)["attitude_gains"]
+    for i, w in enumerate(bw.channels()):
+        k, a1, a2 = g["ks"][i] + 1, g["alpha1"][i], g["alpha2"][i]
+        poles = np.sort(np.roots([1, k, k * (a1 + a2), k * a1 * a2]).real)
+        assert poles == pytest.approx([-w, -w, -w / 4], rel=1e-5)
+
+
+@pytest.mark.parametrize("pos", ["nn-bftsmc", "abftsmc"])
+def test_backstepping_auto_gains_place_the_double_pole(pos):
+    """With the backstepping's −ρ term the loop is ρ̈ + (c + K) ρ̇ + (1 + cK) ρ = 0: the rule's
+    c, K make it (s + ω_pos)²."""
+    bw = loop_bandwidths(preset("labbadi"), 1e-3)
+    g = auto_gains(f"{pos}+nn-fismc", preset("labbadi"), 1e-3)["position_gains"]
+    poles = np.roots([1, g["c"] + g["K"], 1 + g["c"] * g["K"]])
+    assert poles.real == pytest.approx([-bw.pos, -bw.pos], rel=1e-5)
+    assert np.abs(poles.imag).max() < 1e-3 * bw.pos
+
+
+def test_paper_pair_settles_raw_step_on_rotors():
+    c = fly("step-1m", PAPER_PAIR)
+    assert not c.diverged and c.saturated < MAX_SATURATED
+    assert c.settling <= MAX_SETTLING                 # measured 2.25 s (3.13 s with c = K = ω)
+
+
+@pytest.mark.rotorpy
+def test_rise_flies_the_crazyflie_circle_under_the_rule():
+    """Our plant with the crazyflie's parameters (72 ms lag): the rule's RISE mapping flies
+    the circle unsaturated; the earlier mapping (α1 = ω, k_s + 1 = 2ω, α2 = ω/2) does not."""
+    pytest.importorskip("rotorpy")
+    from quadsmc.studies.actuators import CRAZYFLIE_ROWS, _crazyflie_case
+
+    sim = quadsmc.simulate
+    rule = sim(_crazyflie_case("circle", CRAZYFLIE_ROWS[-1][1]), log_signals=False)
+    earlier = sim(_crazyflie_case("circle", CRAZYFLIE_ROWS[0][1]), log_signals=False)
+    assert rule.success and not rule.diverged[0] and rule.saturated.mean() < MAX_SATURATED
+    # measured: 0.0 % saturated (rule) vs 53.9 % (earlier mapping)
+    assert earlier.diverged[0] or earlier.saturated.mean() > 0.2

@@ -122,6 +122,7 @@ def test_tiny_benchmark_writes_the_long_leaderboard(tiny):
     md = (out / "leaderboard.md").read_text()
     assert "## Score" in md and "### step" in md and "multirate / quadsmc / se3" in md
     # The runs behind the table: pos_rmse is the 3-axis RMSE of the campaign's metrics.
+    assert not (out / "cells" / "step" / "quadsmc" / "plots").exists()  # the leaderboard draws
     cell = pd.read_csv(out / "cells" / "step" / "quadsmc" / "runs.csv")
     x = cell.query("controller == 'pid' and run == 0 and metric == 'rmse'").set_index("channel")
     expected = np.sqrt(sum(x.loc[c, "value"] ** 2 for c in "xyz"))
@@ -151,3 +152,42 @@ def test_leaderboard_html_renders_in_chromium(tiny, tmp_path):
     m = re.search(r"images loaded: (\d+) of (\d+)", r.stdout)
     assert m and m.group(1) == m.group(2) == "2"          # one figure per task, decoded
     assert r.stdout.count('onclick="quadsmcSort(this)"') > 10
+
+
+def test_tuned_gains_give_each_controller_its_file_over_the_auto_base():
+    """--gains tuned: each controller's campaign scenario carries the gains of its shipped
+    file (read here with tomllib, not through the study), and the built controller uses them."""
+    import tomllib
+    from importlib import resources
+
+    from quadsmc.simulation.loop import build_controller
+
+    gains = resources.files("quadsmc").joinpath("gains")
+    (cell,) = bm.plan_cells(["step"], ["quadsmc"], ["se3", "nn-bftsmc+nn-fismc"], quick=True,
+                            gains="tuned")
+    se3 = tomllib.loads(gains.joinpath("se3.toml").read_text())["controller"]["gains"]
+    att = tomllib.loads(gains.joinpath("nn-fismc.toml").read_text())["controller"]["attitude"]
+    assert cell.own["se3"].controller.gains == se3
+    assert cell.own["nn-bftsmc+nn-fismc"].controller.attitude == att
+    built = build_controller(cell.own["se3"], "se3")
+    auto = build_controller(cell.scenario, "se3")
+    assert np.allclose(np.ravel(built.gains.kx), np.ravel(se3["kx"]))
+    assert not np.allclose(np.ravel(auto.gains.kx), np.ravel(se3["kx"]))
+    folders = [f for _, _, f in cell.campaigns(bm.Path("o"))]
+    assert [f.relative_to("o/cells-tuned").parts for f in folders] == [("step", "quadsmc", "se3"),
+                                              ("step", "quadsmc", "nn-bftsmc_nn-fismc")]
+    with pytest.raises(bm.BenchmarkError, match="user's class"):
+        bm.plan_cells(["step"], ["quadsmc"], ["mylaw:Mine"], gains="tuned")
+    with pytest.raises(bm.BenchmarkError, match="--gains 'best'"):
+        bm.plan_cells(["step"], ["quadsmc"], ["se3"], gains="best")
+
+
+def test_a_cell_whose_runs_all_diverged_counts_them_failed():
+    """Every run diverged: the metrics are NaN, the pivot drops their columns; each run is
+    still a failure (it crashed before)."""
+    rows = [(r, "se3", ch, m, np.nan) for r in (0, 1) for ch in "xyz"
+            for m in ("rmse", "peak_after_2s")]
+    rows += [(r, "se3", "all", "diverged", 1.0) for r in (0, 1)]
+    table = pd.DataFrame(rows, columns=["run", "controller", "channel", "metric", "value"])
+    per = bm._per_run(table)
+    assert per["failed"].all() and per["diverged"].all() and per["pos_peak"].isna().all()

@@ -10,6 +10,7 @@ a crash never leaves a half-written file.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -178,6 +179,11 @@ class SimResult:
         the estimation metrics ``est_*`` of every estimate the controller declared
         (:mod:`quadsmc.simulation.estimation`, SPEC §14.3).
         """
+        stride = self.meta.get("time_stride", 1)
+        if stride > 1:
+            warnings.warn(f"run of {self.controller!r} was stored at one control instant in "
+                          f"{stride}: its metrics approximate the full-rate ones (effort, "
+                          "chattering, peaks and fractions most)", UserWarning, stacklevel=2)
         t = self.t
         members = range(self.batch) if member is None else [member]
         bad = self.diverged
@@ -269,17 +275,22 @@ class SimResult:
         return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
 
     # -- files ----------------------------------------------------------------------------
-    def save(self, path, *, float32: bool = False) -> Path:
+    def save(self, path, *, float32: bool = False, stride: int = 1,
+             ref_derivatives: bool = True) -> Path:
         """Write the NetCDF-4 results file (:mod:`quadsmc.simulation.results_file`) atomically, and its
         SHA-256 sidecar (:func:`quadsmc.integrity.write_checksum`).
 
-        ``float32=True`` stores the floating-point arrays in single precision (half the size).
+        ``float32=True`` stores the floating-point arrays in single precision (half the size);
+        ``stride=s`` stores one control instant in ``s`` (and the last), the file's attributes
+        saying so; ``ref_derivatives=False`` leaves out ``ref_dot`` and ``ref_ddot`` (read back
+        as NaN). :data:`quadsmc.simulation.results_file.STUDY_STORAGE` is what the studies use.
         Returns the path.
         """
         from quadsmc.integrity import write_checksum
         from quadsmc.simulation.results_file import write_results
 
-        path = atomic_write(Path(path), lambda tmp: write_results(self, tmp, float32=float32))
+        path = atomic_write(Path(path), lambda tmp: write_results(
+            self, tmp, float32=float32, stride=stride, ref_derivatives=ref_derivatives))
         write_checksum(path)
         return path
 

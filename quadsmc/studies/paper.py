@@ -8,7 +8,8 @@ variant), the pairings spread over a process pool; the ESO baseline ``adrc-pos+a
 (:data:`ESTIMATION_PAIRINGS`) runs beside them for Fig. 7 and its est_* metrics, outside the
 claims and headline tables. :func:`run_study` writes, per variant,
 ``DIR/<variant>/``: ``fig2`` … ``fig7`` and ``trajectory3d`` (PNG and SVG), ``metrics.csv``,
-``metrics.md`` and one results file per pairing (``<pairing>.nc``, float32 NetCDF-4); at the top, ``claims.md``
+``metrics.md`` and one results file per pairing (``<pairing>.nc``, float32 NetCDF-4, one
+control instant in 4: the metrics are computed at the full rate first); at the top, ``claims.md``
 (:mod:`quadsmc.report.claims`), ``metrics.csv`` (all variants) and ``report.html``
 (:mod:`quadsmc.report.html`). ``docs/paper.md`` describes the study.
 
@@ -32,14 +33,38 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from quadsmc.integrity import current_run, writes_folder
-from quadsmc.report.claims import (PAIRINGS, PROPOSED, ClaimResult, ClaimRules, claims_markdown,
-                            evaluate_claims)
+from quadsmc.report.claims import (
+    PAIRINGS,
+    PROPOSED,
+    ClaimResult,
+    ClaimRules,
+    claims_markdown,
+    evaluate_claims,
+)
 from quadsmc.report.tables import headline_tables, tables_markdown
-from quadsmc.studies.paper_setup import (GAIN_MODES, VARIANTS, _with_controller, gain_sources, study_scenarios, tuned_gains, unavailable_pairings)
+from quadsmc.studies.paper_setup import (
+    GAIN_MODES,
+    VARIANTS,
+    _with_controller,
+    gain_sources,
+    study_scenarios,
+    tuned_gains,
+    unavailable_pairings,
+)
 
-__all__ = ["VARIANTS", "ESTIMATION_PAIRINGS", "QUICK_DURATION", "GAIN_MODES", "StudyResult",
-           "study_scenarios", "unavailable_pairings", "gain_sources", "tuned_gains", "run_study",
-           "provenance"]
+__all__ = [
+    "ESTIMATION_PAIRINGS",
+    "GAIN_MODES",
+    "QUICK_DURATION",
+    "VARIANTS",
+    "StudyResult",
+    "gain_sources",
+    "provenance",
+    "run_study",
+    "study_scenarios",
+    "tuned_gains",
+    "unavailable_pairings",
+]
 
 #: Pairings run beside the study for Fig. 7 and the est_* metrics only (not in the claims or
 #: the headline tables): the ESO baseline of SPEC §14.4.
@@ -49,11 +74,15 @@ QUICK_DURATION = 4.0
 
 
 def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None, full: bool = False):
-    """Worker: the variants of one pairing as one batch; saves results (float32) and returns
-    them (they hold only the signals the metrics and figures read, simulate's default).
+    """Worker: the variants of one pairing as one batch; saves results (as
+    :data:`~quadsmc.simulation.results_file.STUDY_STORAGE`: float32, one control instant in 4)
+    and returns them at the full rate (they hold only the signals the metrics and figures
+    read, simulate's default), from which the metrics and figures are made.
 
-    ``full``: every signal, saved in float64 (what :mod:`quadsmc.analysis.theory` replays)."""
+    ``full``: every signal, saved in float64 at the full rate with the reference derivatives
+    (what :mod:`quadsmc.analysis.theory` replays)."""
     from quadsmc.simulation.loop import simulate_scenarios
+    from quadsmc.simulation.results_file import STUDY_STORAGE
 
     def progress(k, n):
         if queue is not None:
@@ -62,7 +91,7 @@ def _run_pairing(pairing: str, scenarios, out_dir: Path, queue=None, full: bool 
     t0 = time.perf_counter()
     results = simulate_scenarios(scenarios, progress=progress, log_signals=True if full else None)
     for sc, res in zip(scenarios, results):
-        res.save(Path(out_dir) / sc.name / f"{pairing}.nc", float32=not full)
+        res.save(Path(out_dir) / sc.name / f"{pairing}.nc", **({} if full else STUDY_STORAGE))
     return results, time.perf_counter() - t0
 
 
@@ -351,8 +380,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
 
 def provenance(study: StudyResult) -> dict[str, str]:
     """Version, commit, gains and run settings of a study, for the reports."""
-    from quadsmc._version import __version__
-    from quadsmc._version import git_commit
+    from quadsmc._version import __version__, git_commit
 
     return {
         "quadsmc version": __version__,
