@@ -94,7 +94,6 @@ def _run(kind, args):
             xm = xm + noise[k - k0] * noise_std
         cascade_step(kind, xm, ref_r[k], ref_dr[k], ref_ddr[k], cs, cp, u_cmd, fsig, bsig,
                      halves)
-        Ucmd[k] = u_cmd
         for j in range(n_sub):
             x_new, P, dj = _native_step(tk + j * dt, x, u_cmd, omega, d[(k - k0) * n_sub + j],
                                         KC, G, M, lim, ideal, priority, A, bw, c, dt, faults,
@@ -122,15 +121,18 @@ def _run(kind, args):
                 delay_i[0] += 1
                 delay_buf[delay_i[0] % (tau + 1)] = x
         cascade_applied(kind, u_cmd, u_alloc, cs, cp)
-        U[k] = u_app
-        X[k + 1] = x
         if plant_sig:
             for b in range(B):
                 for i in range(4):
                     fsig[b, plant_f + i] = omega[b, i]
                     fsig[b, plant_f + 4 + i] = u_alloc[b, i]
                     bsig[b, plant_b + i] = rsat[b, i]
-        for b in range(B):
+        for b in range(B):  # the logs, member by member (one pass over this step's rows)
+            for i in range(4):
+                Ucmd[k, b, i] = u_cmd[b, i]
+                U[k, b, i] = u_app[b, i]
+            for i in range(12):
+                X[k + 1, b, i] = x[b, i]
             for j in range(fcols.shape[0]):
                 flog[k, b, j] = fsig[b, fcols[j]]
             for j in range(bcols.shape[0]):
