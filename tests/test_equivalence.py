@@ -237,6 +237,8 @@ def test_every_affected_law_flies_as_before_the_fold(scenario, name, attitude_ga
           else {"gains": {"tilt_max": tilt}})
     if attitude_gains:
         kw["attitude_gains"] = attitude_gains
+    if name == "se3":  # recorded before se3's feedforward moved to the reference (2026-12-16)
+        kw["gains"]["feedforward"] = "feedback"
     ctrl = make_controller(name, sc.nominal_params(), dt,
                            anti_windup=sc.actuators.mode == "rotors", **kw)
     res = simulate(sc, ctrl)

@@ -35,13 +35,14 @@ def test_sigma_hat_converges_to_the_constant_matched_uncertainty():
 
 
 def test_augmentation_removes_most_of_se3s_steady_error():
-    """se3 (a PD) leaves σ/k_p; L1 leaves (1 − e^{a_s T}) of it."""
-    sc = _hover({"x": 0.5})
+    """se3 (a PD) leaves σ/k_p; L1 leaves (1 − e^{a_s T}) of it (steady state: 8 s, as the
+    feedforward attitude does not follow the compensation, docs/benchmark.md)."""
+    sc = _hover({"x": 0.5}, duration=8.0)
     base, l1 = (simulate(sc, c, log_signals=False) for c in ("se3", "l1-se3"))
     e_b = abs(base.x[0, -1, 0] - base.ref.r[-1, 0])
     e_l1 = abs(l1.x[0, -1, 0] - l1.ref.r[-1, 0])
     factor = 1 - np.exp(-25.0 * 1e-3)
-    assert e_l1 == pytest.approx(factor * e_b, rel=0.1)
+    assert e_l1 == pytest.approx(factor * e_b, rel=0.01)
 
 
 def test_no_uncertainty_is_se3():

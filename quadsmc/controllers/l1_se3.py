@@ -16,6 +16,8 @@ T::
 
 so on x, y, z the compensation enters se3's desired force, i.e. its virtual input
 (u_xy with g2,0 = u1/m0, and u1), which is SPEC §14.7's u − C[σ̂] in acceleration units.
+se3's feedforward attitude is built from the uncompensated p̈_d: differencing C[σ̂] twice
+over the control step made l1-se3 diverge at the jerk jumps of the ``random`` task.
 The predictor is advanced exactly over T with its input held (``v̂ ← e^{a_s T} v̂ +
 (e^{a_s T} − 1)/a_s · (a0 + σ̂_a − a_s v)``), with the input the loop says was applied
 (:meth:`L1SE3.applied`, gain ``anti_windup = "applied"``), and the filter by its exact ZOH
@@ -157,7 +159,7 @@ class L1SE3(SE3):
         batch = x.shape[0]
         ddr = np.array(np.broadcast_to(ref.ddr, (batch, 4)), dtype=float)
         ddr[:, :3] -= l1.c[:, :3]
-        u, state = super().step(t, x, Track(ref.r, ref.dr, ddr), state)
+        u, state = super().step(t, x, Track(ref.r, ref.dr, ddr), state, ddr_ff=ref.ddr)
         _, g0, _ = subsystem_terms(x, self.params)
         u[:, 1:] -= l1.c[:, 3:] / g0[:, 1:]
         l1.x, l1.v, l1.started = np.array(x, dtype=float), v.copy(), True

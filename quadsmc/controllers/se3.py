@@ -30,8 +30,12 @@ and up to 0.7–1.9 N·m (median 30–40 %) above 20°. On a true rigid body (Ro
 therefore flies this mapping, not Lee's law. Thrust needs no mapping: R e3 is the thrust
 direction of (4)–(6).
 
-Feedforward Ω_d, Ω̇_d (optional) are backward differences of R_d and Ω_d over the control
-step (the jerk of the reference is not available to the controller).
+Feedforward Ω_d, Ω̇_d (optional) are backward differences over the control step of the
+reference's own desired attitude R_d,ff, built as R_d from F_ff = m0 (p̈_d − a0(v_d)) (no
+feedback, drift at the reference velocity), and of its Ω_d (the jerk of the reference is not
+available to the controller). Differencing the R_d of the feedback instead would difference
+the measurement noise twice: with 0.05 m/s of velocity noise Ω̇_d had a standard deviation of
+~1.4·10⁴ rad/s² at a 2 ms step and se3 diverged (docs/benchmark.md, "Why some cells fail").
 
 The law is one compiled kernel, :func:`_se3_law`, looping over members; the kinematics
 (R, W, Ẇη̇, the ZYX angles of R_d) are compiled row functions that the public helpers
@@ -59,6 +63,9 @@ __all__ = ["SE3", "SE3Gains", "euler_to_rotation", "rotation_to_euler", "euler_r
 MEMBER_GAINS = ("kx", "kv", "kR", "kOmega")
 #: Float signals of :class:`SE3`, each ``(B, 3)``, in the order of the kernel's buffer.
 _SIGNALS = ("att_ref", "e", "e_R", "e_Omega", "alpha_d")
+#: The ``feedforward`` gain's values, as the kernel's codes.
+FEEDFORWARD = {"off": 0, "reference": 1, "feedback": 2}
+_FF_OFF, _FF_REFERENCE, _FF_FEEDBACK = 0, 1, 2
 
 
 # -- row functions (compiled): the kinematics, written once --------------------------------
@@ -129,6 +136,25 @@ def _normalize_row(v):
     n = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     for i in range(3):
         v[i] /= n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _desired_rotation_row(Rd, F, psi_d, b1, b2, b3, b2c):
+    """``R_d = [b1d b2d b3d]`` of the force ``F`` (3,) and yaw ``ψ_d``: b3d = F/‖F‖,
+    b1d ∝ b2c × b3d, b2d = b3d × b1d (``b1, b2, b3, b2c`` 3-vector scratch)."""
+    n = np.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
+    for i in range(3):
+        b3[i] = F[i] / n
+    b2c[0] = -np.sin(psi_d)
+    b2c[1] = np.cos(psi_d)
+    b2c[2] = 0.0
+    _cross_row(b1, b2c, b3)
+    _normalize_row(b1)
+    _cross_row(b2, b3, b1)
+    for i in range(3):
+        Rd[i, 0] = b1[i]
+        Rd[i, 1] = b2[i]
+        Rd[i, 2] = b3[i]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -227,7 +253,7 @@ def euler_rate_matrix(phi, theta):
 
 # -- the law (compiled) ---------------------------------------------------------------------
 @njit(cache=True, nogil=True, error_model="numpy")
-def _se3_law(x, r, dr, ddr, G, P, g_in, u1_min, tan_tilt, dt, feedforward, history,
+def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforward, history,
              Rd_prev, Wd_prev, u, sig, f_out, limited):
     """The SE(3) law of the module docstring for every member (compiled).
 
@@ -238,20 +264,26 @@ def _se3_law(x, r, dr, ddr, G, P, g_in, u1_min, tan_tilt, dt, feedforward, histo
     - F_d = m0 (−k_x e_x − k_v e_v + p̈_d − a0), vertical part floored at ``u1_min``,
       horizontal part scaled to ≤ tan(tilt_max) F_z (``limited``)
     - b3d, b1d ∝ b2c × b3d, b2d = b3d × b1d, R_d = [b1d b2d b3d]; f = max(F_d · R e3, 0)
-    - feedforward (``history`` previous R_d / Ω_d available: 0, 1 or 2):
-      Ω_d = (½(A − Aᵀ))^∨/dt with A = R_d,prevᵀ R_d, Ω̇_d = (Ω_d − Ω_d,prev)/dt
+    - feedforward (``feedforward`` a code of :data:`FEEDFORWARD`; ``history`` previous
+      R_d,ff / Ω_d available: 0, 1 or 2): R_d,ff as R_d from F_ff = m0 (p̈_ff − a0(v_d)),
+      p̈_ff = ``ddr_ff``, a0 at the reference velocity ("reference"), or R_d itself ("feedback");
+      Ω_d = (½(A − Aᵀ))^∨/dt with A = R_d,ff,prevᵀ R_d,ff, Ω̇_d = (Ω_d − Ω_d,prev)/dt
     - e_R = ½(R_dᵀR − RᵀR_d)^∨, e_Ω = Ω − RᵀR_d Ω_d, Ω = W η̇
     - α_d = −k_R e_R − k_Ω e_Ω − Ω × RᵀR_d Ω_d + RᵀR_d Ω̇_d
     - η̈_d = W⁻¹(α_d − Ẇη̇), u_{2..4} = (η̈_d − F0) / g0
 
     Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, 4); ``G`` (B or 1, 4, 3) gains in the
-    order :data:`MEMBER_GAINS`; ``P`` (B or 1, 13) packed nominal parameters; ``g_in``
+    order :data:`MEMBER_GAINS`; ``ddr_ff`` like ``ddr``; ``P`` (B or 1, 13) packed nominal parameters; ``g_in``
     (B or 1, 4) nominal input gains; ``u1_min`` (B or 1,); ``Rd_prev`` (B, 3, 3) and
     ``Wd_prev`` (B, 3), updated in place. Outputs: ``u`` (B, 4), ``sig`` (5, B, 3) in the
     order of ``_SIGNALS``, ``f_out`` (B,), ``limited`` (B,) bool.
     """
     B = x.shape[0]
     drift = np.empty(12)
+    drift_ff = np.empty(12)
+    xr = np.empty(12)
+    F_ff = np.empty(3)
+    Rd_ff = np.empty((3, 3))
     u0 = np.zeros(4)
     d0 = np.zeros(6)
     F = np.empty(3)
@@ -279,52 +311,61 @@ def _se3_law(x, r, dr, ddr, G, P, g_in, u1_min, tan_tilt, dt, feedforward, histo
         rb = b if r.shape[0] > 1 else 0
         drb = b if dr.shape[0] > 1 else 0
         ddrb = b if ddr.shape[0] > 1 else 0
+        ffb = b if ddr_ff.shape[0] > 1 else 0
         xb = x[b]
         _rhs_row(drift, xb, u0, 0.0, d0, Pb)
         m0 = Pb[0]
+        u1m = u1_min[b if u1_min.shape[0] > 1 else 0]
         for i in range(3):
             ex, ev = tracking_error_row(xb, i, r[rb, i], dr[drb, i])
             sig[1, b, i] = ex
             F[i] = m0 * (-gb[0, i] * ex - gb[1, i] * ev + ddr[ddrb, i] - drift[6 + i])
         # Tilt limit: vertical part floored, horizontal part scaled to ≤ tan(tilt_max)·F_z
         # (the cascade's u1 floor and tilt limit, SPEC §4 steps 2–3, on the force vector).
-        F[2] = floor_row(F[2], u1_min[b if u1_min.shape[0] > 1 else 0])
+        F[2] = floor_row(F[2], u1m)
         limited[b] = _limit_tilt_row(F, tan_tilt * F[2])
-
-        n = np.sqrt(F[0] * F[0] + F[1] * F[1] + F[2] * F[2])
-        for i in range(3):
-            b3[i] = F[i] / n
         psi_d = r[rb, 3]
-        b2c[0] = -np.sin(psi_d)
-        b2c[1] = np.cos(psi_d)
-        b2c[2] = 0.0
-        _cross_row(b1, b2c, b3)
-        _normalize_row(b1)
-        _cross_row(b2, b3, b1)
-        for i in range(3):
-            Rd[i, 0] = b1[i]
-            Rd[i, 1] = b2[i]
-            Rd[i, 2] = b3[i]
+        _desired_rotation_row(Rd, F, psi_d, b1, b2, b3, b2c)
+
+        if feedforward == _FF_FEEDBACK:  # the R_d of the feedback, as before (noise and all)
+            for i in range(3):
+                for k in range(3):
+                    Rd_ff[i, k] = Rd[i, k]
+        elif feedforward == _FF_REFERENCE:
+            # The reference's own attitude: no measured state in it but the (noise-free at
+            # u = 0) attitude terms of the drift, so its differences carry no sensor noise.
+            for i in range(12):
+                xr[i] = xb[i]
+            for i in range(3):
+                xr[6 + i] = dr[drb, i]
+            _rhs_row(drift_ff, xr, u0, 0.0, d0, Pb)
+            for i in range(3):
+                F_ff[i] = m0 * (ddr_ff[ffb, i] - drift_ff[6 + i])
+            F_ff[2] = floor_row(F_ff[2], u1m)
+            _limit_tilt_row(F_ff, tan_tilt * F_ff[2])
+            _desired_rotation_row(Rd_ff, F_ff, psi_d, b1, b2, b3, b2c)
 
         _rotation_row(R, xb[3], xb[4], xb[5])
         f = F[0] * R[0, 2] + F[1] * R[1, 2] + F[2] * R[2, 2]
         if f < 0.0:
             f = 0.0
 
-        if feedforward and history >= 1:
+        if feedforward != _FF_OFF and history >= 1:
             A = Rd_prev[b]
             for i in range(3):
                 for k in range(3):
-                    M[i, k] = A[0, i] * Rd[0, k] + A[1, i] * Rd[1, k] + A[2, i] * Rd[2, k]
+                    M[i, k] = (A[0, i] * Rd_ff[0, k] + A[1, i] * Rd_ff[1, k]
+                               + A[2, i] * Rd_ff[2, k])
             Wd[0] = 0.5 * (M[2, 1] - M[1, 2]) / dt
             Wd[1] = 0.5 * (M[0, 2] - M[2, 0]) / dt
             Wd[2] = 0.5 * (M[1, 0] - M[0, 1]) / dt
             for i in range(3):
                 dWd[i] = (Wd[i] - Wd_prev[b, i]) / dt if history >= 2 else 0.0
                 Wd_prev[b, i] = Wd[i]
-        for i in range(3):
-            for k in range(3):
-                Rd_prev[b, i, k] = Rd[i, k]
+        if feedforward != _FF_OFF:
+            for i in range(3):
+                for k in range(3):
+                    Rd_prev[b, i, k] = Rd_ff[i, k]
 
         # M = RᵀR_d
         for i in range(3):
@@ -373,7 +414,10 @@ class SE3Gains(Gains):
         (:func:`quadsmc.simulation.loop.build_controller`), it is the scenario's
         ``actuators.tilt_max_deg`` unless the scenario's gains set it.
     u1_min_factor : the vertical component of F_d is floored at u1_min_factor · m0 · g.
-    feedforward : use Ω_d, Ω̇_d from backward differences of R_d (default True).
+    feedforward : Ω_d, Ω̇_d from backward differences of the reference's desired attitude
+        R_d,ff (``"reference"``, default; ``true`` means it too), of the feedback's R_d
+        (``"feedback"``, what se3 did before 2026-12-16: it differences the measurement noise
+        twice), or none (``"off"``, ``false``).
     """
 
     kx: float | tuple = (4.0, 4.0, 16.0)
@@ -382,14 +426,17 @@ class SE3Gains(Gains):
     kOmega: float | tuple = (30.0, 30.0, 16.0)
     tilt_max: float = float(np.deg2rad(45.0))
     u1_min_factor: float = 0.1
-    feedforward: bool = True
+    feedforward: bool | str = "reference"
 
     def __post_init__(self):
         self.check_positive("kx", "kv", "kR", "kOmega", "u1_min_factor")
         if not 0 < self.tilt_max < np.pi / 2:
             raise ValueError(f"gain tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
-        if not isinstance(self.feedforward, (bool, np.bool_)):
-            raise ValueError(f"gain feedforward = {self.feedforward!r}: expected true or false")
+        if isinstance(self.feedforward, (bool, np.bool_)):
+            object.__setattr__(self, "feedforward", "reference" if self.feedforward else "off")
+        if self.feedforward not in FEEDFORWARD:
+            raise ValueError(f"gain feedforward = {self.feedforward!r}: expected one of "
+                             f"{', '.join(map(repr, FEEDFORWARD))}, true or false")
 
 
 class SE3(VehicleController):
@@ -457,17 +504,22 @@ class SE3(VehicleController):
         return ControllerState(Rd_prev=np.zeros((batch, 3, 3)), Wd_prev=np.zeros((batch, 3)),
                                history=0)
 
-    def step(self, t, x, ref: Track, state: ControllerState):
-        """One control step of the law (:func:`_se3_law`); returns u, shape ``(B, 4)``."""
+    def step(self, t, x, ref: Track, state: ControllerState, *, ddr_ff=None):
+        """One control step of the law (:func:`_se3_law`); returns u, shape ``(B, 4)``.
+
+        ``ddr_ff`` (default ``ref.ddr``): the reference acceleration the feedforward attitude
+        R_d,ff is built from (l1-se3 passes the one before its compensation).
+        """
         batch = x.shape[0]
         f = np.ascontiguousarray
         u = np.empty((batch, 4))
         buf = np.empty((len(_SIGNALS), batch, 3))
         thrust = np.empty(batch)
         limited = np.empty(batch, dtype=np.bool_)
-        ff = bool(self.gains.feedforward)
+        ff = FEEDFORWARD[self.gains.feedforward]
         _se3_law(f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
-                 f(ref.ddr, dtype=float), self._G, self._P, self._g_in, self._u1_min,
+                 f(ref.ddr, dtype=float), f(ref.ddr if ddr_ff is None else ddr_ff, dtype=float),
+                 self._G, self._P, self._g_in, self._u1_min,
                  self.tan_tilt, self.dt, ff, state.history, state.Rd_prev, state.Wd_prev,
                  u, buf, thrust, limited)
         if ff:
