@@ -44,13 +44,18 @@ from numba.extending import overload
 
 from quadsmc.controllers.antiwindup import saturation_rows
 from quadsmc.controllers.cascade import Cascade, _shape_commands
+from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.fractional import _backward_difference, _oustaloup_step
+from quadsmc.controllers.guards import floor_row
 from quadsmc.controllers.nn_bftsmc import NNBFTSMC, _bftsmc_law
 from quadsmc.controllers.nn_fismc import NNFISMC, _fismc_law
-from quadsmc.controllers.pid import (PIDAttitude, PIDPosition, _nominal_drift, _pid_attitude_law,
-                                    _pid_position_law)
-from quadsmc.controllers.errors import tracking_error_row
-from quadsmc.controllers.guards import floor_row
+from quadsmc.controllers.pid import (
+    PIDAttitude,
+    PIDPosition,
+    _nominal_drift,
+    _pid_attitude_law,
+    _pid_position_law,
+)
 from quadsmc.model.plant import _unmix_row, rotor_spin_row
 
 __all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "PAPER", "PID",
