@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import ast
 import cmath
+import functools
 import operator
 from collections.abc import Mapping
 
@@ -420,6 +421,13 @@ def _restore(source: str, field: str, order: int) -> Expression:
     return Expression.parse(source, field).derivative(order)
 
 
+@functools.lru_cache(maxsize=512)
+def _lambdify(expr: sympy.Expr):
+    """The NumPy function of a validated tree in ``t``; memoized, since every simulation of a
+    scenario re-builds its references and disturbances and code generation is most of that."""
+    return sympy.lambdify((_T,), expr, modules="numpy")
+
+
 class Expression:
     """A validated expression in the time ``t``, evaluated with NumPy.
 
@@ -466,7 +474,7 @@ class Expression:
         self._order = order
         if expr.free_symbols:
             self._value = None
-            self._func = sympy.lambdify((_T,), expr, modules="numpy")
+            self._func = _lambdify(expr)
         else:
             self._value = float(expr)
             self._func = None
