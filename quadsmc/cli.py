@@ -483,18 +483,34 @@ def verify(folder):
 @click.option("--rotorpy-dt", "rotorpy_dt", type=click.FloatRange(min=1e-4), default=None,
               help="RotorPy's plant step, s (default the scenario's; the control step is kept "
                    "where it is a multiple).")
-def actuators(doc, part, plants, duration, rotorpy_dt):
+@click.option("--controllers", "controllers", default=None,
+              help="Comma-separated controllers of the acceptance table (names or "
+                   "POSITION+ATTITUDE); default the ten of quadsmc.studies.actuators.CONTROLLERS.")
+@click.option("--merge", is_flag=True,
+              help="Acceptance: re-run only the named controllers and plants and merge their "
+                   "rows into DOC's table (the other rows kept as printed, every line judged "
+                   "again).")
+def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
     """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
     ablation, written into DOC (docs/actuators.md)."""
-    from quadsmc.studies.actuators import (PLANTS, acceptance, acceptance_markdown,
-                                           crazyflie_diagnosis, crazyflie_markdown, diagnosis,
-                                           diagnosis_markdown, write_doc)
+    from quadsmc.studies.actuators import (CONTROLLERS, PLANTS, acceptance, acceptance_markdown,
+                                           check_controllers, crazyflie_diagnosis,
+                                           crazyflie_markdown, diagnosis, diagnosis_markdown,
+                                           merged_acceptance, write_doc)
 
     plants = plants or PLANTS
+    with user_input():
+        names = (CONTROLLERS if controllers is None
+                 else check_controllers(controllers.split(",")))
+    if (merge or controllers is not None) and part != "acceptance":
+        raise UsageFailure(f"--part {part}: --controllers and --merge are options of the "
+                           "acceptance table; expected --part acceptance")
     cmd = "quadsmc actuators" + (f" --part {part}" if part != "all" else "") + "".join(
         f" --plant {p}" for p in plants if tuple(plants) != PLANTS) + (
         f" --duration {duration}" if duration else "") + (
-        f" --rotorpy-dt {rotorpy_dt}" if rotorpy_dt else "")
+        f" --rotorpy-dt {rotorpy_dt}" if rotorpy_dt else "") + (
+        f" --controllers {','.join(names)}" if names != CONTROLLERS else "") + (
+        " --merge" if merge else "")
     say = lambda c: click.echo(f"{c.plant} {c.scenario} {c.controller}: "  # noqa: E731
                                f"{'diverged at %.2f s' % c.diverged_at if c.diverged else 'flew'}, "
                                f"saturated {100 * c.saturated:.2f} %", err=True)
@@ -506,10 +522,16 @@ def actuators(doc, part, plants, duration, rotorpy_dt):
         write_doc(doc, "diagnosis-crazyflie", crazyflie_markdown(rise, pid, cmd))
     if part in ("all", "acceptance"):
         with user_input():
-            cells = acceptance(plants=plants, duration=duration, progress=say,
-                               rotorpy_dt=rotorpy_dt)
-        section = "acceptance" + ("" if tuple(plants) == PLANTS else "-" + "-".join(plants))
-        write_doc(doc, section, acceptance_markdown(cells, cmd))
+            if merge:  # refuse a missing table before the flights
+                merged_acceptance(doc, [], cmd)
+            cells = acceptance(controllers=names, plants=plants, duration=duration,
+                               progress=say, rotorpy_dt=rotorpy_dt)
+            if merge:
+                write_doc(doc, "acceptance", merged_acceptance(doc, cells, cmd))
+            else:
+                section = "acceptance" + "".join(f"-{'-'.join(v)}" for v, full in (
+                    (plants, PLANTS), (names, CONTROLLERS)) if tuple(v) != full)
+                write_doc(doc, section, acceptance_markdown(cells, cmd))
     click.echo(f"wrote {doc}")
 
 

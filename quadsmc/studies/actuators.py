@@ -28,16 +28,21 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CONTROLLERS", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cell", "fly", "acceptance",
+__all__ = ["CONTROLLERS", "DIAGNOSED", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cell", "fly", "acceptance",
            "judge", "diagnosis", "ABLATION", "acceptance_markdown", "diagnosis_markdown",
-           "write_doc", "RotorsSection", "paper_on_rotors", "CRAZYFLIE_ROWS",
+           "write_doc", "read_section", "check_controllers", "parse_acceptance", "merge_cells",
+           "merged_acceptance", "RotorsSection", "paper_on_rotors", "CRAZYFLIE_ROWS",
            "crazyflie_diagnosis", "crazyflie_markdown"]
 
-#: The vehicle controllers that cover the ten registered ones: the paper's pair, the two
-#: other attitude laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID
-#: cascade (pid-pos over pid-att) and SE3.
+#: The ten vehicle controllers of the acceptance: the paper's pair, the two other attitude
+#: laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID cascade (pid-pos
+#: over pid-att), SE3, and the practitioners' three as the benchmark flies them: ADRC on both
+#: halves, INDI under the PID position loop, L1-adaptive SE3. Together they cover every
+#: registered whole-vehicle controller and every registered law.
 CONTROLLERS = ("nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc", "nn-bftsmc+rise", "nn-pd-smc+nn-fismc",
-               "abftsmc+nn-fismc", "pid", "se3")
+               "abftsmc+nn-fismc", "pid", "se3", "adrc-pos+adrc", "pid-pos+indi", "l1-se3")
+#: The controllers the diagnosis ablation and its tables were made with (the issue's seven).
+DIAGNOSED = CONTROLLERS[:7]
 PAPER_PAIR = "nn-bftsmc+nn-fismc"
 SCENARIOS = ("paper-rotors", "step-1m", "step-1m-prefiltered", "hover-gusts", "circle")
 PLANTS = ("quadsmc", "hummingbird", "crazyflie")
@@ -179,10 +184,11 @@ def _fmt(v, spec):
     return "never" if not np.isfinite(v) else format(v, spec)
 
 
-def acceptance_markdown(cells: list[Cell], command: str) -> str:
-    """The acceptance table as Markdown: one row per cell, the failed lines spelled out."""
+def acceptance_markdown(cells: list[Cell], command: str, made_by: str | None = None) -> str:
+    """The acceptance table as Markdown: one row per cell, the failed lines spelled out;
+    ``made_by`` replaces the opening "Made by `command`." (a merged table's provenance)."""
     se3 = {(c.scenario, c.plant): c.pos_rmse for c in cells if c.controller == "se3"}
-    lines = [f"Made by `{command}`.", "",
+    lines = [made_by or f"Made by `{command}`.", "",
              "| plant | scenario | controller | diverged | saturated % | x settling s | "
              "pos RMSE m | ÷ se3 | verdict |", "|---|---|---|---|---|---|---|---|---|"]
     for c, bad in judge(cells):
@@ -199,6 +205,111 @@ def acceptance_markdown(cells: list[Cell], command: str) -> str:
     fails = sum(bool(b) for _, b in judge(cells))
     lines += ["", f"{len(cells) - fails} of {len(cells)} cells pass every line."]
     return "\n".join(lines)
+
+
+def check_controllers(names) -> tuple[str, ...]:
+    """``names`` if each is a vehicle controller or ``POSITION+ATTITUDE`` pairing that builds
+    on the acceptance's scenarios; otherwise ``ValueError`` naming ``--controllers``.
+
+    >>> check_controllers(["se3", "pid-pos+indi"])
+    ('se3', 'pid-pos+indi')
+    """
+    from quadsmc.scenario.files import load_scenario
+    from quadsmc.simulation.loop import build_controller
+
+    names = tuple(n.strip() for n in names)
+    if not names or not all(names):
+        raise ValueError(f"--controllers {','.join(names)!r}: expected one or more "
+                         "comma-separated controller names")
+    sc = load_scenario(SCENARIOS[1])
+    for n in names:
+        try:
+            build_controller(sc, n)
+        except ValueError as exc:
+            raise ValueError(f"--controllers {n!r}: {exc}") from None
+    return names
+
+
+def _parse_float(text: str) -> float:
+    return math.inf if text == "never" else float(text)
+
+
+def parse_acceptance(text: str) -> tuple[list[Cell], str]:
+    """The cells and the provenance sentence of an acceptance section written by
+    :func:`acceptance_markdown` (the figures at the table's printed precision; the auto
+    rule's bandwidths back in ``Cell.limits``).
+
+    Returns
+    -------
+    (list of Cell, str)
+    """
+    import re
+
+    made_by, cells, limits = "", [], {}
+    for line in text.splitlines():
+        if line.startswith("Made by "):
+            made_by = line
+        elif line.startswith("| ") and not line.startswith("| plant "):
+            f = [x.strip() for x in line.strip("|").split("|")]
+            plant, scn, ctrl, div, sat, settle, rmse, _, verdict = f
+            why = re.search(r"diverged at [0-9.]+ s \(([^)]*)\)", verdict)
+            cells.append(Cell(scn, ctrl, plant, div != "no",
+                              float(div.split()[1]) if div != "no" else math.nan,
+                              why.group(1) if why else "ran to the end", float(sat) / 100,
+                              _parse_float(settle), _parse_float(rmse)))
+        elif line.startswith("- ") and ": " in line and ", " in line.split(": ", 1)[0]:
+            where, what = line[2:].split(": ", 1)
+            limits[tuple(where.split(", ", 1))] = what
+    for c in cells:
+        c.limits = limits.get((c.plant, c.scenario), "")
+    return cells, made_by
+
+
+def merge_cells(old: list[Cell], new: list[Cell]) -> list[Cell]:
+    """``old`` with each cell of the same (plant, scenario, controller) replaced by the one in
+    ``new`` and the others of ``new`` added; ordered by plant, scenario and controller as in
+    :data:`PLANTS`, :data:`SCENARIOS`, :data:`CONTROLLERS` (others after them)."""
+    key = lambda c: (c.plant, c.scenario, c.controller)  # noqa: E731
+    merged = {key(c): c for c in old}
+    merged.update({key(c): c for c in new})
+    rank = lambda seq, v: seq.index(v) if v in seq else len(seq)  # noqa: E731
+    return sorted(merged.values(), key=lambda c: (rank(PLANTS, c.plant),
+                                                  rank(SCENARIOS, c.scenario),
+                                                  rank(CONTROLLERS, c.controller)))
+
+
+def read_section(path: Path, section: str) -> str | None:
+    """The text between the markers of ``section`` in ``path`` (see :func:`write_doc`), or
+    ``None`` when the file or the markers are missing."""
+    path = Path(path)
+    doc = path.read_text() if path.exists() else ""
+    begin, end = f"<!-- begin {section} -->", f"<!-- end {section} -->"
+    if begin not in doc or end not in doc:
+        return None
+    return doc[doc.index(begin) + len(begin):doc.index(end)].strip("\n")
+
+
+def merged_acceptance(doc: Path, cells: list[Cell], command: str) -> str:
+    """The acceptance section of ``doc`` with ``cells`` merged in (:func:`merge_cells`),
+    every line judged again over the merged table (the gust line against se3's row, re-run
+    or kept), its provenance extended by ``command``.
+
+    Raises
+    ------
+    ValueError
+        ``doc`` has no acceptance table to merge into.
+    """
+    text = read_section(doc, "acceptance")
+    if text is None:
+        raise ValueError(f"--merge: {doc} has no acceptance section to merge into; expected "
+                         "one written by `quadsmc actuators --part acceptance`")
+    old, made_by = parse_acceptance(text)
+    ctrls = ", ".join(dict.fromkeys(c.controller for c in cells))
+    plants = ", ".join(dict.fromkeys(c.plant for c in cells))
+    made_by = (made_by.rstrip(".") if made_by else "Made by an earlier run") + (
+        f"; the rows of {ctrls} on {plants} by `{command}` (the other rows kept as printed)."
+        if cells else ".")
+    return acceptance_markdown(merge_cells(old, cells), command, made_by)
 
 
 #: The ablation of issue 11 item 1: the failing configuration (name, change from
@@ -263,7 +374,7 @@ def _ablation_controller(sc, name: str, change: dict):
     return make_controller(name, sc.nominal_params(), dt_c, **kw)
 
 
-def diagnosis(controllers=CONTROLLERS, rows=ABLATION, duration: float | None = None,
+def diagnosis(controllers=DIAGNOSED, rows=ABLATION, duration: float | None = None,
               progress=None) -> list[tuple[str, Cell]]:
     """The ablation table of issue 11 item 1 on our plant: ``(row, Cell)`` for every row and
     controller."""
