@@ -471,9 +471,11 @@ def verify(folder):
 @click.option("--doc", "doc", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("docs/actuators.md"), show_default=True,
               help="Markdown file whose generated sections are rewritten.")
-@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie"]),
+@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie",
+                                           "adrc", "l1"]),
               default="all", show_default=True,
-              help="Which table to make (crazyflie: the diagnosis of the crazyflie's failures).")
+              help="Which table to make (crazyflie, adrc, l1: the diagnosis of the crazyflie's, "
+                   "ADRC's and L1-se3's failures).")
 @click.option("--plant", "plants", multiple=True,
               type=click.Choice(["quadsmc", "hummingbird", "crazyflie"]),
               help="Plants of the acceptance table (repeatable; default all three).")
@@ -494,8 +496,9 @@ def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
     """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
     ablation, written into DOC (docs/actuators.md)."""
     from quadsmc.studies.actuators import (CONTROLLERS, PLANTS, acceptance, acceptance_markdown,
-                                           check_controllers, crazyflie_diagnosis,
-                                           crazyflie_markdown, diagnosis, diagnosis_markdown,
+                                           adrc_diagnosis, check_controllers,
+                                           crazyflie_diagnosis, crazyflie_markdown, diagnosis,
+                                           diagnosis_markdown, factor_markdown, l1_diagnosis,
                                            merged_acceptance, write_doc)
 
     plants = plants or PLANTS
@@ -520,6 +523,21 @@ def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
     if part in ("all", "crazyflie"):
         rise, pid = crazyflie_diagnosis(progress=say)
         write_doc(doc, "diagnosis-crazyflie", crazyflie_markdown(rise, pid, cmd))
+    if part in ("all", "adrc"):
+        ours, crazyflie = adrc_diagnosis(progress=say)
+        write_doc(doc, "diagnosis-adrc", factor_markdown(
+            ours, cmd, "`adrc-pos+adrc` (`auto` gains, anti-windup on) on our plant (rotors, "
+            "20 ms lag).") + "\n\n" + factor_markdown(
+            crazyflie, cmd, "`adrc-pos+adrc` on RotorPy's crazyflie, then on our plant with "
+            "its parameters, limits and 72 ms lag."))
+    if part in ("all", "l1"):
+        hummingbird, crazyflie, rotorpy = l1_diagnosis(progress=say)
+        write_doc(doc, "diagnosis-l1", "\n\n".join([*(factor_markdown(
+            rows, cmd, f"`l1-se3` (`auto` gains, anti-windup on) with SPEC 14.7's filter "
+            f"defaults on RotorPy's {v}, then on our plant with its parameters, limits and lag.")
+            for v, rows in (("hummingbird", hummingbird), ("crazyflie", crazyflie))),
+            factor_markdown(rotorpy, cmd, "`l1-se3` with the rule's filters on RotorPy's "
+                            "hummingbird.")]))
     if part in ("all", "acceptance"):
         with user_input():
             if merge:  # refuse a missing table before the flights

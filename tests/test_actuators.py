@@ -1,6 +1,7 @@
 """Issue 11 on real actuators: representative acceptance cells (the whole table is
 ``quadsmc actuators``, docs/actuators.md), the auto-gain rule, wind drag and bad input."""
 
+import math
 import subprocess
 import sys
 
@@ -157,3 +158,63 @@ def test_rise_flies_the_crazyflie_circle_under_the_rule():
     assert rule.success and not rule.diverged[0] and rule.saturated.mean() < MAX_SATURATED
     # measured: 0.0 % saturated (rule) vs 53.9 % (earlier mapping)
     assert earlier.diverged[0] or earlier.saturated.mean() > 0.2
+
+
+def test_acceptance_covers_every_registered_vehicle_controller_and_law():
+    from quadsmc.studies.actuators import CONTROLLERS
+
+    parts = {p for c in CONTROLLERS for p in c.split("+")} | {"pid-pos", "pid-att"}  # pid = both
+    assert {n for n, _, _ in registered()} <= parts | {"l1-se3", "se3"}
+    assert {n for n, k, _ in registered("vehicle")} <= set(CONTROLLERS)
+
+
+def test_merged_table_round_trips_and_replaces_only_the_rerun_rows(tmp_path):
+    """A table read back prints the same; merging a re-run row replaces that row alone and
+    the gust line is judged again against the merged se3 row."""
+    from quadsmc.studies.actuators import (Cell, acceptance_markdown, merged_acceptance,
+                                           parse_acceptance, write_doc)
+
+    def cell(ctrl, scn, rmse, sat=0.0, div=False):
+        return Cell(scn, ctrl, "quadsmc", div, 1.5 if div else math.nan,
+                    "tilt past 90 deg" if div else "ran to the end", sat, math.inf, rmse,
+                    "att 16.1 (rotor authority), pos 2.21 (tilt limit) rad/s")
+
+    old = [cell(PAPER_PAIR, "hover-gusts", 0.089), cell("se3", "hover-gusts", 0.144),
+           cell("pid", "hover-gusts", 0.014, sat=0.0153), cell("pid", "circle", 0.2, div=True)]
+    text = acceptance_markdown(old, "quadsmc actuators")
+    cells, made_by = parse_acceptance(text)
+    assert acceptance_markdown(cells, "quadsmc actuators", made_by) == text
+    assert "diverged at 1.50 s (tilt past 90 deg)" in text
+    doc = write_doc(tmp_path / "a.md", "acceptance", text)
+    merged = merged_acceptance(doc, [cell("se3", "hover-gusts", 0.05)], "X --merge")
+    rows = {r.split("|")[3].strip(): r for r in merged.splitlines() if "| hover-gusts |" in r}
+    assert "FAIL: gust RMSE 1.78 x se3's" in rows[PAPER_PAIR]   # 0.089 / 0.05
+    assert "| pid | no | 1.53 | never | 0.014 | 0.28 | pass |" in rows["pid"]  # ratio: new se3
+    circle = next(r for r in text.splitlines() if "| circle |" in r)
+    assert circle in merged.splitlines()                           # another scenario: as printed
+    assert "3 of 4 cells" in text and "2 of 4 cells" in merged and "by `X --merge`" in merged
+
+
+def test_actuators_controllers_bad_name_exits_2_naming_the_field():
+    r = run("actuators", "--part", "acceptance", "--controllers", "se3,nope", "--merge")
+    assert r.returncode == 2 and "--controllers 'nope'" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_adrc_step_saturation_is_the_observer_start():
+    """ADRC's z observer starts at z3 = 0 (no gravity known): the first ~0.25 s of the 1 m
+    step saturate the rotors; started at the hover value z3 = −g they do not."""
+    from quadsmc.studies.actuators import ADRC_ROWS, one_factor
+
+    rows = one_factor("adrc-pos+adrc", ADRC_ROWS[:2], ("step-1m",), duration=1.0)
+    (_, rule), (_, hover) = rows
+    assert not rule.diverged and not hover.diverged
+    assert rule.saturated > 0.1 and rule.last_saturated < 0.5   # measured 0.25 s over 10 s
+    assert hover.saturated == 0.0
+
+
+def test_l1_auto_filters_follow_the_loops():
+    bw = loop_bandwidths(preset("labbadi"), 1e-3)
+    g = auto_gains("l1-se3", preset("labbadi"), 1e-3)["gains"]
+    assert g["omega_l1"] == pytest.approx([bw.pos, bw.pos, *bw.channels()])
+    assert g["kx"] == auto_gains("se3", preset("labbadi"), 1e-3)["gains"]["kx"]

@@ -11,8 +11,11 @@ prefiltered, ``hover-gusts``, ``circle``) with each built-in vehicle controller 
 
 :func:`diagnosis` is the ablation of item 1: from the issue's failing configuration
 (``paper-shaped`` on rotors with τ_m = 20 ms and the paper's gains), one factor switched at a
+time.
 :func:`crazyflie_diagnosis` takes the crazyflie's failures (RISE everywhere, PID on
-``paper-rotors``) apart the same way.
+``paper-rotors``) apart the same way, :func:`adrc_diagnosis` and :func:`l1_diagnosis` those of
+ADRC and L1-se3 (:func:`one_factor`). :func:`merged_acceptance` re-judges a table with some
+rows re-run (``quadsmc actuators --part acceptance --controllers … --merge``).
 :func:`paper_on_rotors` is the "on real actuators" section of ``quadsmc paper`` (item 7).
 :func:`write_doc` puts both tables into ``docs/actuators.md`` between markers; the
 command is ``quadsmc actuators``.
@@ -32,7 +35,9 @@ __all__ = ["CONTROLLERS", "DIAGNOSED", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cel
            "judge", "diagnosis", "ABLATION", "acceptance_markdown", "diagnosis_markdown",
            "write_doc", "read_section", "check_controllers", "parse_acceptance", "merge_cells",
            "merged_acceptance", "RotorsSection", "paper_on_rotors", "CRAZYFLIE_ROWS",
-           "crazyflie_diagnosis", "crazyflie_markdown"]
+           "crazyflie_diagnosis", "crazyflie_markdown", "ADRC_ROWS", "adrc_diagnosis",
+           "one_factor", "factor_markdown",
+           "L1_ROWS", "L1_ROTORPY_ROWS", "l1_diagnosis"]
 
 #: The ten vehicle controllers of the acceptance: the paper's pair, the two other attitude
 #: laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID cascade (pid-pos
@@ -180,6 +185,11 @@ def judge(cells: list[Cell]) -> list[tuple[Cell, list[str]]]:
     return out
 
 
+def _escape(text: str) -> str:
+    """``text`` with its ``|`` escaped for a Markdown table cell."""
+    return text.replace("|", "\\|")
+
+
 def _fmt(v, spec):
     return "never" if not np.isfinite(v) else format(v, spec)
 
@@ -197,7 +207,7 @@ def acceptance_markdown(cells: list[Cell], command: str, made_by: str | None = N
         lines.append(f"| {c.plant} | {c.scenario} | {c.controller} | {div} | "
                      f"{100 * c.saturated:.2f} | {_fmt(c.settling, '.2f')} | "
                      f"{_fmt(c.pos_rmse, '.3f')} | {_fmt(ratio, '.2f')} | "
-                     f"{'pass' if not bad else 'FAIL: ' + '; '.join(bad)} |")
+                     f"{'pass' if not bad else 'FAIL: ' + _escape('; '.join(bad))} |")
     limits = {(c.plant, c.scenario): c.limits for c in cells if c.limits}
     lines += ["", "Loop bandwidths the `auto` rule chose, and what limited them:", ""]
     for (plant, scn), text in limits.items():
@@ -250,9 +260,10 @@ def parse_acceptance(text: str) -> tuple[list[Cell], str]:
         if line.startswith("Made by "):
             made_by = line
         elif line.startswith("| ") and not line.startswith("| plant "):
-            f = [x.strip() for x in line.strip("|").split("|")]
-            plant, scn, ctrl, div, sat, settle, rmse, _, verdict = f
-            why = re.search(r"diverged at [0-9.]+ s \(([^)]*)\)", verdict)
+            f = re.split(r"(?<!\\)\|", line.strip()[1:-1])
+            plant, scn, ctrl, div, sat, settle, rmse, _ = (x.strip() for x in f[:8])
+            verdict = "|".join(f[8:]).strip().replace("\\|", "|")  # unescaped | in a reason
+            why = re.search(r"diverged at [0-9.]+ s \((.*?)\)(;|$)", verdict)
             cells.append(Cell(scn, ctrl, plant, div != "no",
                               float(div.split()[1]) if div != "no" else math.nan,
                               why.group(1) if why else "ran to the end", float(sat) / 100,
@@ -522,6 +533,228 @@ def crazyflie_markdown(rise, pid, command: str) -> str:
                      f"{100 * c.saturated:.2f} | {c.saturated * c.flown:.2f} | "
                      f"{_fmt(c.last_saturated, '.2f')} | "
                      f"{'pass' if not bad else 'FAIL: ' + '; '.join(bad)} |")
+    return "\n".join(lines)
+
+
+#: ADRC's failures on our plant (``adrc-pos+adrc``, the rule's gains, anti-windup on), one
+#: factor at a time (the keys of :func:`one_factor`).
+ADRC_ROWS = (
+    ("the rule's ADRC (observer starts at z = [y0, dy0, 0])", {}),
+    ("z observer started at the hover total disturbance (z3 = -g)", {"hover_start": True}),
+    ("motor lag off in the plant (tau_m = 0; gains unchanged)", {"actuators": {"tau_m": 0.0}}),
+    ("anti-windup off (both halves)", {"controller": {"position": {"anti_windup": "off"},
+                                                      "attitude": {"anti_windup": "off"}}}),
+    ("position half PID (pid-pos+adrc)", {"name": "pid-pos+adrc"}),
+    ("attitude half PID (adrc-pos+pid-att)", {"name": "adrc-pos+pid-att"}),
+    ("observers at 2 w_c (from 4 w_c, both halves)", {"observer": 2.0}),
+    ("observers fed the applied input through the actuator model 1/(tau_m s + 1)",
+     {"lag_model": True}),
+    ("both: z observer started at hover and the actuator model (two factors)",
+     {"hover_start": True, "lag_model": True}),
+)
+ADRC_SCENARIOS = ("step-1m", "step-1m-prefiltered", "paper-rotors", "circle")
+#: ADRC on the crazyflie (divergence on ``paper-rotors``): RotorPy, then our plant with its
+#: parameters, and the rows of :data:`ADRC_ROWS`.
+ADRC_CRAZYFLIE_ROWS = (("on RotorPy's crazyflie (the acceptance cell)", {"rotorpy": True}),
+                       ("our plant with the crazyflie's parameters, limits and lag", {}),
+                       *ADRC_ROWS[1:])
+
+
+def _hover_start(ctrl, x0, g: float):
+    """``ctrl`` (a cascade over :class:`~quadsmc.controllers.adrc.ADRC`) with the z observer
+    started at ``[z0, ż0, −g]``, the total disturbance of hover (z̈ = f + b0 u1, b0 u1 = g),
+    instead of the law's ``[z0, ż0, 0]``."""
+    att = ctrl.attitude
+    init = att.init
+
+    def started_at_hover(batch):
+        st = init(batch)
+        st.eso[:, 0] = (x0[2], x0[8], -g)
+        st.started[0] = True
+        return st
+
+    att.init = started_at_hover
+    return ctrl
+
+
+def _lag_model(ctrl, tau_m: float, dt_c: float):
+    """``ctrl`` whose ``applied`` input is passed through the nominal actuator model
+    1/(τ_m s + 1) (exact ZOH step, started at the first applied input) before the law sees
+    it: what INDI's input filter does (docs/controllers.md), tried on the other laws whose
+    internal model takes the input."""
+    applied = ctrl.applied
+    k = 1.0 - math.exp(-dt_c / tau_m)
+    held = {}
+
+    def lagged(u_cmd, u_applied, state):
+        u = np.asarray(u_applied, float)
+        held["u"] = u.copy() if "u" not in held else held["u"] + k * (u - held["u"])
+        applied(u_cmd, held["u"].copy(), state)
+
+    ctrl.applied = lagged
+    return ctrl
+
+
+def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=None,
+               base: dict | None = None, duration: float | None = None):
+    """``name`` (``auto`` gains, anti-windup on) on each scenario, one factor of ``rows``
+    switched at a time: ``(row, Cell)`` per row and scenario.
+
+    ``vehicle`` ``None`` flies our plant; a RotorPy vehicle flies our plant with that
+    vehicle's parameters, limits and lag (:func:`~quadsmc.plants.rotorpy.rotorpy_scenario`,
+    no wind), so that lag and limits can be switched. A row's change may hold ``name`` (another
+    controller), ``controller`` (gain tables over the rule's), ``hover_start``
+    (:func:`_hover_start`), ``lag_model`` (:func:`_lag_model`), ``observer`` (ADRC's
+    ω_o = ratio × ω_c on both halves),
+    ``l1_at_loops`` (L1's filters at the rule's loop bandwidths), ``l1_off`` (those L1
+    channels' filters shut), ``actuators`` or
+    ``uncertainty`` (the plant only: the controller is built as without them) and ``rotorpy``
+    (fly RotorPy's ``vehicle`` itself). ``base`` holds gain tables under every row's own
+    (``{"controller": {...}}``); ``duration`` shortens every flight.
+    """
+    import importlib
+
+    from quadsmc.model.autogains import loop_bandwidths
+    from quadsmc.plants.rotorpy import rotorpy_scenario, simulate_rotorpy
+    from quadsmc.scenario.files import load_scenario, scenario_from_dict
+    from quadsmc.simulation.loop import build_controller
+
+    sim = importlib.import_module("quadsmc.simulation.loop")
+    out = []
+    for label, change in rows:
+        for scn in scenarios:
+            flown = _shorten(load_scenario(scn), duration)
+            start = flown if vehicle is None else rotorpy_scenario(flown, vehicle)
+            data = start.to_dict()
+            data["include"] = []
+            who = change.get("name", name)
+            # the scenario's gain tables apply to the controller it names: name the one flown
+            data["controller"] = {**data["controller"], "name": who, "gains": {},
+                                  "position": {}, "attitude": {}}
+            # the base's tables belong to ``name``, not to a controller a row swaps in
+            tables = {} if "name" in change else dict((base or {}).get("controller", {}))
+            for key, val in change.get("controller", {}).items():
+                tables[key] = {**tables.get(key, {}), **val}
+            data["controller"].update(tables)
+            bw = loop_bandwidths(start.nominal_params(),
+                                 start.simulation.dt * start.simulation.control_every,
+                                 float(np.deg2rad(start.actuators.tilt_max_deg)),
+                                 start.controller.bandwidth)
+            if "observer" in change:   # ADRC: ω_o = ratio × ω_c on both halves
+                k = change["observer"]
+                data["controller"]["position"] = {"omega_o": k * bw.pos}
+                data["controller"]["attitude"] = {"omega_o": [k * w for w in bw.channels()]}
+            if change.get("l1_at_loops"):
+                data["controller"]["gains"] = {**data["controller"].get("gains", {}),
+                                               "omega_l1": [bw.pos] * 2 + list(bw.channels())}
+            if "l1_off" in change:   # those L1 channels' filters shut (the rest as set)
+                gains = data["controller"].get("gains", {})
+                w = list(gains.get("omega_l1", [bw.pos] * 2 + list(bw.channels())))
+                for i in change["l1_off"]:
+                    w[i] = _OFF
+                data["controller"]["gains"] = {**gains, "omega_l1": w}
+            build = scenario_from_dict(data, source=f"diagnosis of {name} on {scn}")
+            ctrl = build_controller(build, who)
+            if change.get("hover_start"):
+                ctrl = _hover_start(ctrl, np.asarray(build.initial.state, float),
+                                    build.nominal_params().g)
+            if change.get("lag_model"):
+                ctrl = _lag_model(ctrl, build.nominal_params().tau_m,
+                                  build.simulation.dt * build.simulation.control_every)
+            for key in ("actuators", "uncertainty"):
+                if key in change:
+                    data[key] = {**data[key], **change[key]}
+            fly_sc = scenario_from_dict(data, source=f"diagnosis of {name} on {scn}")
+            if change.get("rotorpy"):
+                res = simulate_rotorpy(flown, ctrl, vehicle=vehicle, log_signals=False)
+            else:
+                res = sim.simulate(fly_sc, ctrl, log_signals=False)
+            plant = (vehicle if change.get("rotorpy") else
+                     "quadsmc" if vehicle is None else f"quadsmc ({vehicle})")
+            out.append((label, _cell(scn, who, plant, res)))
+            if progress is not None:
+                progress(out[-1][1])
+    return out
+
+
+_OFF = 1e-6   # an L1 filter cut-off that lets no compensation through in 20 s, rad/s
+#: L1's filter cut-offs before the rule set them (SPEC §14.7's defaults), rad/s.
+L1_DEFAULT_FILTERS = [5.0, 5.0, 20.0, 20.0, 20.0, 20.0]
+#: l1-se3's failures on RotorPy with SPEC §14.7's filter defaults (the rule's gains
+#: otherwise), one factor at a time: on RotorPy, then on our plant with the vehicle's
+#: parameters (the keys of :func:`one_factor`); the last row is the rule's filters.
+L1_ROWS = (
+    ("on RotorPy's hummingbird (the acceptance cell, SPEC 14.7 filter defaults)",
+     {"rotorpy": True}),
+    ("our plant with the hummingbird's parameters, limits and lag", {}),
+    ("L1 off on every channel (se3)", {"name": "se3"}),
+    ("L1 off on x, y, z (omega_l1 -> 0 there)",
+     {"controller": {"gains": {"omega_l1": [_OFF] * 3 + [20.0] * 3}}}),
+    ("L1 off on roll, pitch", {"controller": {"gains": {"omega_l1": [5.0, 5.0, 20.0, _OFF,
+                                                                     _OFF, 20.0]}}}),
+    ("L1 off on yaw", {"controller": {"gains": {"omega_l1": [5.0, 5.0, 20.0, 20.0, 20.0, _OFF]}}}),
+    ("uncertainty off in the plant (gains unchanged)", {"uncertainty": {"delta": 0.0}}),
+    ("motor lag off in the plant (gains unchanged)", {"actuators": {"tau_m": 0.0}}),
+    ("anti-windup off", {"controller": {"gains": {"anti_windup": "off"}}}),
+    ("predictor fed the applied input through the actuator model 1/(tau_m s + 1)",
+     {"lag_model": True}),
+    ("L1 filters at the loop bandwidths (omega_l1 = w_pos, w_pos, w_z, w_att, w_att, w_psi; "
+     "the rule now)", {"l1_at_loops": True}),
+)
+
+
+#: The hummingbird's circle with the rule's filters, on RotorPy itself (our plant with its
+#: parameters flies it: 0.38 %), one factor at a time.
+L1_ROTORPY_ROWS = (
+    ("the rule's l1-se3 on RotorPy's hummingbird (the acceptance cell)", {"rotorpy": True}),
+    ("L1 off on every channel (se3)", {"rotorpy": True, "name": "se3"}),
+    ("L1 off on x, y, z", {"rotorpy": True, "l1_off": [0, 1, 2]}),
+    ("L1 off on roll, pitch", {"rotorpy": True, "l1_off": [3, 4]}),
+    ("L1 off on yaw", {"rotorpy": True, "l1_off": [5]}),
+    ("predictor fed the applied input through the actuator model 1/(tau_m s + 1)",
+     {"rotorpy": True, "lag_model": True}),
+    ("anti-windup off", {"rotorpy": True, "controller": {"gains": {"anti_windup": "off"}}}),
+)
+
+
+def l1_diagnosis(progress=None):
+    """l1-se3's failed cells taken apart (:data:`L1_ROWS`): the hummingbird's ``paper-rotors``
+    and ``circle``, the crazyflie's ``paper-rotors`` (filter defaults); the hummingbird's
+    circle on RotorPy with the rule's filters (:data:`L1_ROTORPY_ROWS`)."""
+    crazyflie = (("on RotorPy's crazyflie (the acceptance cell, SPEC 14.7 filter defaults)",
+                  {"rotorpy": True}),
+                 ("our plant with the crazyflie's parameters, limits and lag", {}), *L1_ROWS[2:])
+    base = {"controller": {"gains": {"omega_l1": L1_DEFAULT_FILTERS}}}
+    return (one_factor("l1-se3", L1_ROWS, ("paper-rotors", "circle"), vehicle="hummingbird",
+                       progress=progress, base=base),
+            one_factor("l1-se3", crazyflie, ("paper-rotors",), vehicle="crazyflie",
+                       progress=progress, base=base),
+            one_factor("l1-se3", L1_ROTORPY_ROWS, ("circle",), vehicle="hummingbird",
+                       progress=progress))
+
+
+def adrc_diagnosis(progress=None):
+    """ADRC's failed cells taken apart: on our plant (:data:`ADRC_ROWS`), and on the
+    crazyflie's ``paper-rotors`` (:data:`ADRC_CRAZYFLIE_ROWS`)."""
+    return (one_factor("adrc-pos+adrc", ADRC_ROWS, ADRC_SCENARIOS, progress=progress),
+            one_factor("adrc-pos+adrc", ADRC_CRAZYFLIE_ROWS, ("step-1m", "paper-rotors"),
+                       vehicle="crazyflie", progress=progress))
+
+
+def factor_markdown(rows, command: str, what: str) -> str:
+    """A one-factor table as Markdown: rows factors, columns scenarios; a cell is ``div T``
+    or position RMSE / saturated share / start of the last saturated step."""
+    scns = list(dict.fromkeys(c.scenario for _, c in rows))
+    labels = list(dict.fromkeys(r for r, _ in rows))
+    table = {(r, c.scenario): c for r, c in rows}
+    lines = [(f"Made by `{command}`. {what} Cell: `div T` = diverged at T s; otherwise "
+              "position RMSE (m) / share of steps saturated / last saturated step at s."), "",
+             "| factor switched | " + " | ".join(scns) + " |", "|---|" + "---|" * len(scns)]
+    for r in labels:
+        cells = [f"div {c.diverged_at:.2f}" if c.diverged else
+                 f"{c.pos_rmse:.3f} / {100 * c.saturated:.2f} % / {_fmt(c.last_saturated, '.2f')}"
+                 for c in (table[(r, s)] for s in scns)]
+        lines.append(f"| {r} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
