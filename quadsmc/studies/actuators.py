@@ -511,19 +511,11 @@ def crazyflie_diagnosis(rows=CRAZYFLIE_ROWS, scenarios=CRAZYFLIE_SCENARIOS,
 def crazyflie_markdown(rise, pid, command: str) -> str:
     """The crazyflie diagnosis as Markdown: the RISE ablation (rows factors, columns
     scenarios) and the PID's two flights."""
-    scns = list(dict.fromkeys(c.scenario for _, c in rise))
-    labels = list(dict.fromkeys(r for r, _ in rise))
-    table = {(r, c.scenario): c for r, c in rise}
-    lines = [(f"Made by `{command}`. RISE (under NN-BFTSMC, `auto` gains) on our plant with "
-              "RotorPy's crazyflie parameters (72 ms lag, its rotor limits, no wind). Cell: "
-              "`div T` = diverged at T s; otherwise position RMSE (m) / share of steps "
-              "saturated."), "",
-             "| factor switched | " + " | ".join(scns) + " |", "|---|" + "---|" * len(scns)]
-    for r in labels:
-        cells = [f"div {c.diverged_at:.2f}" if c.diverged else
-                 f"{c.pos_rmse:.3f} / {100 * c.saturated:.1f} %"
-                 for c in (table[(r, s)] for s in scns)]
-        lines.append(f"| {r} | " + " | ".join(cells) + " |")
+    lines = [factor_markdown(
+        rise, command, "RISE (under NN-BFTSMC, `auto` gains) on our plant with RotorPy's "
+        "crazyflie parameters (72 ms lag, its rotor limits, no wind).",
+        legend="position RMSE (m) / share of steps saturated.",
+        cell=lambda c: f"{c.pos_rmse:.3f} / {100 * c.saturated:.1f} %")]
     lines += ["", "PID on `paper-rotors`, RotorPy crazyflie (`auto` gains):", "",
               "| flight | saturated % | saturated time s | last saturated step at s | verdict |",
               "|---|---|---|---|---|"]
@@ -741,18 +733,24 @@ def adrc_diagnosis(progress=None):
                        vehicle="crazyflie", progress=progress))
 
 
-def factor_markdown(rows, command: str, what: str) -> str:
+def _flown(c: Cell) -> str:
+    return (f"{c.pos_rmse:.3f} / {100 * c.saturated:.2f} % / "
+            f"{_fmt(c.last_saturated, '.2f')}")
+
+
+def factor_markdown(rows, command: str, what: str,
+                    legend: str = ("position RMSE (m) / share of steps saturated / last "
+                                   "saturated step at s."), cell=_flown) -> str:
     """A one-factor table as Markdown: rows factors, columns scenarios; a cell is ``div T``
-    or position RMSE / saturated share / start of the last saturated step."""
+    or ``cell(Cell)`` (default position RMSE / saturated share / start of the last saturated
+    step), explained by ``legend``."""
     scns = list(dict.fromkeys(c.scenario for _, c in rows))
     labels = list(dict.fromkeys(r for r, _ in rows))
     table = {(r, c.scenario): c for r, c in rows}
-    lines = [(f"Made by `{command}`. {what} Cell: `div T` = diverged at T s; otherwise "
-              "position RMSE (m) / share of steps saturated / last saturated step at s."), "",
-             "| factor switched | " + " | ".join(scns) + " |", "|---|" + "---|" * len(scns)]
+    lines = [f"Made by `{command}`. {what} Cell: `div T` = diverged at T s; otherwise {legend}",
+             "", "| factor switched | " + " | ".join(scns) + " |", "|---|" + "---|" * len(scns)]
     for r in labels:
-        cells = [f"div {c.diverged_at:.2f}" if c.diverged else
-                 f"{c.pos_rmse:.3f} / {100 * c.saturated:.2f} % / {_fmt(c.last_saturated, '.2f')}"
+        cells = [f"div {c.diverged_at:.2f}" if c.diverged else cell(c)
                  for c in (table[(r, s)] for s in scns)]
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
