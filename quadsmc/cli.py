@@ -531,13 +531,11 @@ def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
             crazyflie, cmd, "`adrc-pos+adrc` on RotorPy's crazyflie, then on our plant with "
             "its parameters, limits and 72 ms lag."))
     if part in ("all", "l1"):
-        hummingbird, crazyflie, rotorpy = l1_diagnosis(progress=say)
-        write_doc(doc, "diagnosis-l1", "\n\n".join([*(factor_markdown(
-            rows, cmd, f"`l1-se3` (`auto` gains, anti-windup on) with SPEC 14.7's filter "
-            f"defaults on RotorPy's {v}, then on our plant with its parameters, limits and lag.")
-            for v, rows in (("hummingbird", hummingbird), ("crazyflie", crazyflie))),
-            factor_markdown(rotorpy, cmd, "`l1-se3` with the rule's filters on RotorPy's "
-                            "hummingbird.")]))
+        hummingbird, crazyflie = l1_diagnosis(progress=say)
+        write_doc(doc, "diagnosis-l1", "\n\n".join(factor_markdown(
+            rows, cmd, f"`l1-se3` (`auto` gains, anti-windup on) with se3's earlier feedforward "
+            f"(`feedback`) on RotorPy's {v}, then on our plant with its parameters, limits "
+            "and lag.") for v, rows in (("hummingbird", hummingbird), ("crazyflie", crazyflie))))
     if part in ("all", "acceptance"):
         with user_input():
             if merge:  # refuse a missing table before the flights

@@ -211,10 +211,3 @@ def test_adrc_step_saturation_is_the_observer_start():
     assert not rule.diverged and not hover.diverged
     assert rule.saturated > 0.1 and rule.last_saturated < 0.5   # measured 0.25 s over 10 s
     assert hover.saturated == 0.0
-
-
-def test_l1_auto_filters_follow_the_loops():
-    bw = loop_bandwidths(preset("labbadi"), 1e-3)
-    g = auto_gains("l1-se3", preset("labbadi"), 1e-3)["gains"]
-    assert g["omega_l1"] == pytest.approx([bw.pos, bw.pos, *bw.channels()])
-    assert g["kx"] == auto_gains("se3", preset("labbadi"), 1e-3)["gains"]["kx"]

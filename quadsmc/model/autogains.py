@@ -180,14 +180,6 @@ def _se3(bw):
             "kOmega": [2 * np.sqrt(k) for k in kR]}
 
 
-def _l1_se3(bw):
-    """se3's placement, and L1's low-pass C(s) = ω/(s + ω) on each channel at that channel's
-    loop bandwidth (``omega_l1`` = ω_pos, ω_pos, ω_z, ω_att, ω_att, ω_ψ): the compensation
-    no faster than the loop it augments (SPEC §14.7's 5 / 20 rad/s defaults outrun the
-    position loop of a lagged vehicle; docs/actuators.md, L1 diagnosis)."""
-    return {**_se3(bw), "omega_l1": [bw.pos, bw.pos, *bw.channels()]}
-
-
 def _surface(bw):
     """NN-PD-SMC: ρ̈ + (c + K) ρ̇ + cK ρ = 0, a double pole at −ω for c = K = ω."""
     return {"c": bw.pos, "K": bw.pos}
@@ -223,7 +215,7 @@ AUTO_RULES = {
     "adrc-pos": ("position", lambda bw: _adrc(bw.pos)),
     "se3": ("vehicle", _se3),
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
-    "l1-se3": ("vehicle", _l1_se3),
+    "l1-se3": ("vehicle", _se3),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }

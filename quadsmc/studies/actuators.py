@@ -37,7 +37,7 @@ __all__ = ["CONTROLLERS", "DIAGNOSED", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cel
            "merged_acceptance", "RotorsSection", "paper_on_rotors", "CRAZYFLIE_ROWS",
            "crazyflie_diagnosis", "crazyflie_markdown", "ADRC_ROWS", "adrc_diagnosis",
            "one_factor", "factor_markdown",
-           "L1_ROWS", "L1_ROTORPY_ROWS", "l1_diagnosis"]
+           "L1_ROWS", "l1_diagnosis"]
 
 #: The ten vehicle controllers of the acceptance: the paper's pair, the two other attitude
 #: laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID cascade (pid-pos
@@ -670,15 +670,15 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
 
 
 _OFF = 1e-6   # an L1 filter cut-off that lets no compensation through in 20 s, rad/s
-#: L1's filter cut-offs before the rule set them (SPEC §14.7's defaults), rad/s.
-L1_DEFAULT_FILTERS = [5.0, 5.0, 20.0, 20.0, 20.0, 20.0]
-#: l1-se3's failures on RotorPy with SPEC §14.7's filter defaults (the rule's gains
-#: otherwise), one factor at a time: on RotorPy, then on our plant with the vehicle's
-#: parameters (the keys of :func:`one_factor`); the last row is the rule's filters.
+#: l1-se3's failures on RotorPy before main's se3 fix (se3's ``feedforward = "feedback"``,
+#: the R_d of the feedback differenced twice), one factor at a time: on RotorPy, then on our
+#: plant with the vehicle's parameters (the keys of :func:`one_factor`).
 L1_ROWS = (
-    ("on RotorPy's hummingbird (the acceptance cell, SPEC 14.7 filter defaults)",
+    ("on RotorPy's hummingbird (the earlier acceptance cell: se3 feedforward = feedback)",
      {"rotorpy": True}),
     ("our plant with the hummingbird's parameters, limits and lag", {}),
+    ("se3's feedforward from the reference (the fix, now the default)",
+     {"controller": {"gains": {"feedforward": "reference"}}}),
     ("L1 off on every channel (se3)", {"name": "se3"}),
     ("L1 off on x, y, z (omega_l1 -> 0 there)",
      {"controller": {"gains": {"omega_l1": [_OFF] * 3 + [20.0] * 3}}}),
@@ -690,39 +690,23 @@ L1_ROWS = (
     ("anti-windup off", {"controller": {"gains": {"anti_windup": "off"}}}),
     ("predictor fed the applied input through the actuator model 1/(tau_m s + 1)",
      {"lag_model": True}),
-    ("L1 filters at the loop bandwidths (omega_l1 = w_pos, w_pos, w_z, w_att, w_att, w_psi; "
-     "the rule now)", {"l1_at_loops": True}),
-)
-
-
-#: The hummingbird's circle with the rule's filters, on RotorPy itself (our plant with its
-#: parameters flies it: 0.38 %), one factor at a time.
-L1_ROTORPY_ROWS = (
-    ("the rule's l1-se3 on RotorPy's hummingbird (the acceptance cell)", {"rotorpy": True}),
-    ("L1 off on every channel (se3)", {"rotorpy": True, "name": "se3"}),
-    ("L1 off on x, y, z", {"rotorpy": True, "l1_off": [0, 1, 2]}),
-    ("L1 off on roll, pitch", {"rotorpy": True, "l1_off": [3, 4]}),
-    ("L1 off on yaw", {"rotorpy": True, "l1_off": [5]}),
-    ("predictor fed the applied input through the actuator model 1/(tau_m s + 1)",
-     {"rotorpy": True, "lag_model": True}),
-    ("anti-windup off", {"rotorpy": True, "controller": {"gains": {"anti_windup": "off"}}}),
+    ("L1 filters at the loop bandwidths (omega_l1 = w_pos, w_pos, w_z, w_att, w_att, w_psi)",
+     {"l1_at_loops": True}),
 )
 
 
 def l1_diagnosis(progress=None):
-    """l1-se3's failed cells taken apart (:data:`L1_ROWS`): the hummingbird's ``paper-rotors``
-    and ``circle``, the crazyflie's ``paper-rotors`` (filter defaults); the hummingbird's
-    circle on RotorPy with the rule's filters (:data:`L1_ROTORPY_ROWS`)."""
-    crazyflie = (("on RotorPy's crazyflie (the acceptance cell, SPEC 14.7 filter defaults)",
-                  {"rotorpy": True}),
+    """l1-se3's earlier failed cells taken apart (:data:`L1_ROWS`): the hummingbird's
+    ``paper-rotors`` and ``circle``, the crazyflie's ``paper-rotors``, with se3's earlier
+    feedforward (``"feedback"``) under every row that does not set it."""
+    crazyflie = (("on RotorPy's crazyflie (the earlier acceptance cell: se3 feedforward = "
+                  "feedback)", {"rotorpy": True}),
                  ("our plant with the crazyflie's parameters, limits and lag", {}), *L1_ROWS[2:])
-    base = {"controller": {"gains": {"omega_l1": L1_DEFAULT_FILTERS}}}
+    base = {"controller": {"gains": {"feedforward": "feedback"}}}
     return (one_factor("l1-se3", L1_ROWS, ("paper-rotors", "circle"), vehicle="hummingbird",
                        progress=progress, base=base),
             one_factor("l1-se3", crazyflie, ("paper-rotors",), vehicle="crazyflie",
-                       progress=progress, base=base),
-            one_factor("l1-se3", L1_ROTORPY_ROWS, ("circle",), vehicle="hummingbird",
-                       progress=progress))
+                       progress=progress, base=base))
 
 
 def adrc_diagnosis(progress=None):
