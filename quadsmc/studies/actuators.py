@@ -597,11 +597,9 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
     no wind), so that lag and limits can be switched. A row's change may hold ``name`` (another
     controller), ``controller`` (gain tables over the rule's), ``hover_start``
     (:func:`_hover_start`), ``lag_model`` (:func:`_lag_model`), ``observer`` (ADRC's
-    ω_o = ratio × ω_c on both halves),
-    ``l1_at_loops`` (L1's filters at the rule's loop bandwidths), ``l1_off`` (those L1
-    channels' filters shut), ``actuators`` or
-    ``uncertainty`` (the plant only: the controller is built as without them) and ``rotorpy``
-    (fly RotorPy's ``vehicle`` itself). ``base`` holds gain tables under every row's own
+    ω_o = ratio × ω_c on both halves), ``l1_at_loops`` (L1's filters at the rule's loop
+    bandwidths), ``actuators`` or ``uncertainty`` (the plant only: the controller is built
+    as without them) and ``rotorpy`` (fly RotorPy's ``vehicle`` itself). ``base`` holds gain tables under every row's own
     (``{"controller": {...}}``); ``duration`` shortens every flight.
     """
     import importlib
@@ -639,12 +637,6 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
             if change.get("l1_at_loops"):
                 data["controller"]["gains"] = {**data["controller"].get("gains", {}),
                                                "omega_l1": [bw.pos] * 2 + list(bw.channels())}
-            if "l1_off" in change:   # those L1 channels' filters shut (the rest as set)
-                gains = data["controller"].get("gains", {})
-                w = list(gains.get("omega_l1", [bw.pos] * 2 + list(bw.channels())))
-                for i in change["l1_off"]:
-                    w[i] = _OFF
-                data["controller"]["gains"] = {**gains, "omega_l1": w}
             build = scenario_from_dict(data, source=f"diagnosis of {name} on {scn}")
             ctrl = build_controller(build, who)
             if change.get("hover_start"):
