@@ -691,8 +691,8 @@ def l1_diagnosis(progress=None):
     """l1-se3's earlier failed cells taken apart (:data:`L1_ROWS`): the hummingbird's
     ``paper-rotors`` and ``circle``, the crazyflie's ``paper-rotors``, with se3's earlier
     feedforward (``"feedback"``) under every row that does not set it."""
-    crazyflie = (("on RotorPy's crazyflie (the earlier acceptance cell: se3 feedforward = "
-                  "feedback)", {"rotorpy": True}),
+    crazyflie = ((("on RotorPy's crazyflie (the earlier acceptance cell: se3 feedforward = "
+                   "feedback)"), {"rotorpy": True}),
                  ("our plant with the crazyflie's parameters, limits and lag", {}), *L1_ROWS[2:])
     base = {"controller": {"gains": {"feedforward": "feedback"}}}
     return (one_factor("l1-se3", L1_ROWS, ("paper-rotors", "circle"), vehicle="hummingbird",
