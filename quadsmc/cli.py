@@ -471,9 +471,11 @@ def verify(folder):
 @click.option("--doc", "doc", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("docs/actuators.md"), show_default=True,
               help="Markdown file whose generated sections are rewritten.")
-@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie"]),
+@click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie",
+                                           "adrc", "l1"]),
               default="all", show_default=True,
-              help="Which table to make (crazyflie: the diagnosis of the crazyflie's failures).")
+              help="Which table to make (crazyflie, adrc, l1: the diagnosis of the crazyflie's, "
+                   "ADRC's and L1-se3's failures).")
 @click.option("--plant", "plants", multiple=True,
               type=click.Choice(["quadsmc", "hummingbird", "crazyflie"]),
               help="Plants of the acceptance table (repeatable; default all three).")
@@ -483,18 +485,35 @@ def verify(folder):
 @click.option("--rotorpy-dt", "rotorpy_dt", type=click.FloatRange(min=1e-4), default=None,
               help="RotorPy's plant step, s (default the scenario's; the control step is kept "
                    "where it is a multiple).")
-def actuators(doc, part, plants, duration, rotorpy_dt):
+@click.option("--controllers", "controllers", default=None,
+              help="Comma-separated controllers of the acceptance table (names or "
+                   "POSITION+ATTITUDE); default the ten of quadsmc.studies.actuators.CONTROLLERS.")
+@click.option("--merge", is_flag=True,
+              help="Acceptance: re-run only the named controllers and plants and merge their "
+                   "rows into DOC's table (the other rows kept as printed, every line judged "
+                   "again).")
+def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
     """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
     ablation, written into DOC (docs/actuators.md)."""
-    from quadsmc.studies.actuators import (PLANTS, acceptance, acceptance_markdown,
+    from quadsmc.studies.actuators import (CONTROLLERS, PLANTS, acceptance, acceptance_markdown,
+                                           adrc_diagnosis, check_controllers,
                                            crazyflie_diagnosis, crazyflie_markdown, diagnosis,
-                                           diagnosis_markdown, write_doc)
+                                           diagnosis_markdown, factor_markdown, l1_diagnosis,
+                                           merged_acceptance, write_doc)
 
     plants = plants or PLANTS
+    with user_input():
+        names = (CONTROLLERS if controllers is None
+                 else check_controllers(controllers.split(",")))
+    if (merge or controllers is not None) and part != "acceptance":
+        raise UsageFailure(f"--part {part}: --controllers and --merge are options of the "
+                           "acceptance table; expected --part acceptance")
     cmd = "quadsmc actuators" + (f" --part {part}" if part != "all" else "") + "".join(
         f" --plant {p}" for p in plants if tuple(plants) != PLANTS) + (
         f" --duration {duration}" if duration else "") + (
-        f" --rotorpy-dt {rotorpy_dt}" if rotorpy_dt else "")
+        f" --rotorpy-dt {rotorpy_dt}" if rotorpy_dt else "") + (
+        f" --controllers {','.join(names)}" if names != CONTROLLERS else "") + (
+        " --merge" if merge else "")
     say = lambda c: click.echo(f"{c.plant} {c.scenario} {c.controller}: "  # noqa: E731
                                f"{'diverged at %.2f s' % c.diverged_at if c.diverged else 'flew'}, "
                                f"saturated {100 * c.saturated:.2f} %", err=True)
@@ -504,12 +523,31 @@ def actuators(doc, part, plants, duration, rotorpy_dt):
     if part in ("all", "crazyflie"):
         rise, pid = crazyflie_diagnosis(progress=say)
         write_doc(doc, "diagnosis-crazyflie", crazyflie_markdown(rise, pid, cmd))
+    if part in ("all", "adrc"):
+        ours, crazyflie = adrc_diagnosis(progress=say)
+        write_doc(doc, "diagnosis-adrc", factor_markdown(
+            ours, cmd, "`adrc-pos+adrc` (`auto` gains, anti-windup on) on our plant (rotors, "
+            "20 ms lag).") + "\n\n" + factor_markdown(
+            crazyflie, cmd, "`adrc-pos+adrc` on RotorPy's crazyflie, then on our plant with "
+            "its parameters, limits and 72 ms lag."))
+    if part in ("all", "l1"):
+        hummingbird, crazyflie = l1_diagnosis(progress=say)
+        write_doc(doc, "diagnosis-l1", "\n\n".join(factor_markdown(
+            rows, cmd, f"`l1-se3` (`auto` gains, anti-windup on) with se3's earlier feedforward "
+            f"(`feedback`) on RotorPy's {v}, then on our plant with its parameters, limits "
+            "and lag.") for v, rows in (("hummingbird", hummingbird), ("crazyflie", crazyflie))))
     if part in ("all", "acceptance"):
         with user_input():
-            cells = acceptance(plants=plants, duration=duration, progress=say,
-                               rotorpy_dt=rotorpy_dt)
-        section = "acceptance" + ("" if tuple(plants) == PLANTS else "-" + "-".join(plants))
-        write_doc(doc, section, acceptance_markdown(cells, cmd))
+            if merge:  # refuse a missing table before the flights
+                merged_acceptance(doc, [], cmd)
+            cells = acceptance(controllers=names, plants=plants, duration=duration,
+                               progress=say, rotorpy_dt=rotorpy_dt)
+            if merge:
+                write_doc(doc, "acceptance", merged_acceptance(doc, cells, cmd))
+            else:
+                section = "acceptance" + "".join(f"-{'-'.join(v)}" for v, full in (
+                    (plants, PLANTS), (names, CONTROLLERS)) if tuple(v) != full)
+                write_doc(doc, section, acceptance_markdown(cells, cmd))
     click.echo(f"wrote {doc}")
 
 
