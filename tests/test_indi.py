@@ -35,6 +35,19 @@ def _hover_roll_disturbed(d, dt=1e-3, T=1.0, t0=0.1, omega=15.0):
     return (np.arange(len(phi)) + 1) * dt, np.array(phi)
 
 
+def _step_4s(lag_under_vehicle=False, controller=None):
+    """step-1m cut to 4 s; optionally its 20 ms lag moved from [actuators] to [vehicle]."""
+    data = load_scenario("step-1m").to_dict()
+    data["include"] = []
+    data["simulation"]["duration"] = 4.0
+    if lag_under_vehicle:
+        data["actuators"]["tau_m"] = None
+        data["vehicle"]["tau_m"] = 0.02
+    if controller is not None:
+        data["controller"] = controller
+    return scenario_from_dict(data)
+
+
 def test_constant_moment_disturbance_is_rejected_with_the_filter_dynamics():
     """Linearized, ÿ = g0 u + d and u = H[u] + (ν − H[ÿ])/g0 give ÿ = ν + (1 − H)[d]: the
     error obeys ë + 2ω ė + ω² e = (1 − H)[d], so a step in d leaves a transient shaped by H
@@ -59,13 +72,7 @@ def test_lowpass_is_exact_zoh_with_unit_dc_gain():
 
 def test_indi_flies_the_step_on_lagged_rotors():
     """The actuator model (τ_act = the vehicle's τ_m) keeps the increment consistent."""
-    sc = load_scenario("step-1m")
-    data = sc.to_dict()
-    data["include"] = []
-    data["actuators"]["tau_m"] = None
-    data["vehicle"]["tau_m"] = 0.02
-    data["simulation"]["duration"] = 4.0
-    res = simulate(scenario_from_dict(data), "pid-pos+indi", log_signals=False)
+    res = simulate(_step_4s(lag_under_vehicle=True), "pid-pos+indi", log_signals=False)
     assert res.status == "finished"
     assert np.abs(res.x[0, -1, :3] - res.ref.r[-1, :3]).max() < 0.02
 
@@ -78,14 +85,9 @@ def test_bad_gains_are_named(bad):
 
 def test_without_the_actuator_model_the_lagged_loop_fails():
     """τ_act = 0 on 20 ms rotors: H[u] leads what ÿ shows, and the step is not flown."""
-    sc = load_scenario("step-1m")
-    data = sc.to_dict()
-    data["include"] = []
-    data["actuators"]["tau_m"] = None
-    data["vehicle"]["tau_m"] = 0.02
-    data["simulation"]["duration"] = 4.0
-    data["controller"] = {"name": "pid-pos+indi", "attitude": {"tau_act": 0.0}}
-    res = simulate(scenario_from_dict(data), log_signals=False)
+    sc = _step_4s(lag_under_vehicle=True,
+                  controller={"name": "pid-pos+indi", "attitude": {"tau_act": 0.0}})
+    res = simulate(sc, log_signals=False)
     assert res.status == "partial" or res.status == "failed" or \
         np.abs(res.x[0, -1, :3] - res.ref.r[-1, :3]).max() > 1.0
 
@@ -94,11 +96,8 @@ def test_the_lag_written_under_actuators_reaches_the_actuator_model():
     """step-1m as shipped states τ_m = 20 ms under [actuators]: the controllers know it (their
     nominal vehicle), so INDI's model matches the rotors and the step is flown unsaturated
     (with τ_act = 0 it was saturated on 94 % of the steps)."""
-    sc = load_scenario("step-1m")
+    sc = _step_4s()
     assert sc.nominal_params().tau_m == sc.actuators.tau_m == 0.02
-    data = sc.to_dict()
-    data["include"] = []
-    data["simulation"]["duration"] = 4.0
-    res = simulate(scenario_from_dict(data), "pid-pos+indi", log_signals=False)
+    res = simulate(sc, "pid-pos+indi", log_signals=False)
     assert res.status == "finished" and res.saturated.mean() < 0.02
     assert np.abs(res.x[0, -1, :3] - res.ref.r[-1, :3]).max() < 0.02

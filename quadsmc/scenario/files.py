@@ -395,10 +395,8 @@ class Scenario(_Strict):
         """The parameters the controllers know: the vehicle's, with the rotor limits and motor
         time constant ``[actuators]`` sets in their place (what the vehicle flies with)."""
         p = self.vehicle.params()
-        a = self.actuators
-        given = {k: getattr(a, k) for k in ("omega_min", "omega_max", "tau_m")
-                 if getattr(a, k) is not None}
-        return p.replace(**given) if given else p
+        lo, hi, tau = self.actuators.actuators().limits(p)
+        return p.replace(omega_min=lo, omega_max=hi, tau_m=tau)
 
     def true_params(self, batch: int = 1, rng: np.random.Generator | None = None) -> QuadParams:
         """The plant's parameters after uncertainty (SPEC §10); ``(B,)`` arrays for ``uniform``."""
