@@ -472,10 +472,10 @@ def verify(folder):
               default=Path("docs/actuators.md"), show_default=True,
               help="Markdown file whose generated sections are rewritten.")
 @click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie",
-                                           "adrc", "l1"]),
+                                           "adrc", "l1", "pair"]),
               default="all", show_default=True,
-              help="Which table to make (crazyflie, adrc, l1: the diagnosis of the crazyflie's, "
-                   "ADRC's and L1-se3's failures).")
+              help="Which table to make (crazyflie, adrc, l1, pair: the diagnosis of the "
+                   "crazyflie's, ADRC's, L1-se3's and the paper pair's crazyflie step failures).")
 @click.option("--plant", "plants", multiple=True,
               type=click.Choice(["quadsmc", "hummingbird", "crazyflie"]),
               help="Plants of the acceptance table (repeatable; default all three).")
@@ -499,7 +499,8 @@ def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
                                            adrc_diagnosis, check_controllers,
                                            crazyflie_diagnosis, crazyflie_markdown, diagnosis,
                                            diagnosis_markdown, factor_markdown, l1_diagnosis,
-                                           merged_acceptance, write_doc)
+                                           merged_acceptance, pair_diagnosis, pair_markdown,
+                                           write_doc)
 
     plants = plants or PLANTS
     with user_input():
@@ -536,6 +537,8 @@ def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
             rows, cmd, f"`l1-se3` (`auto` gains, anti-windup on) with se3's earlier feedforward "
             f"(`feedback`) on RotorPy's {v}, then on our plant with its parameters, limits "
             "and lag.") for v, rows in (("hummingbird", hummingbird), ("crazyflie", crazyflie))))
+    if part in ("all", "pair"):
+        write_doc(doc, "diagnosis-pair", pair_markdown(pair_diagnosis(progress=say), cmd))
     if part in ("all", "acceptance"):
         with user_input():
             if merge:  # refuse a missing table before the flights

@@ -18,7 +18,7 @@ from quadsmc.model.vehicles import preset
 def test_paper_pair_settles_prefiltered_step_on_rotors():
     c = fly("step-1m-prefiltered", PAPER_PAIR)
     assert not c.diverged and c.saturated < MAX_SATURATED
-    assert c.settling <= MAX_SETTLING                 # measured 2.65 s
+    assert c.settling <= MAX_SETTLING                 # measured 2.84 s (2.65 s before the NN-FISMC mapping of session 4)
 
 
 def test_paper_pair_in_gusts_within_ratio_of_se3():
@@ -142,7 +142,7 @@ def test_backstepping_auto_gains_place_the_double_pole(pos):
 def test_paper_pair_settles_raw_step_on_rotors():
     c = fly("step-1m", PAPER_PAIR)
     assert not c.diverged and c.saturated < MAX_SATURATED
-    assert c.settling <= MAX_SETTLING                 # measured 2.25 s (3.13 s with c = K = ω)
+    assert c.settling <= MAX_SETTLING                 # measured 2.39 s (3.13 s with c = K = ω)
 
 
 @pytest.mark.rotorpy
@@ -211,3 +211,35 @@ def test_adrc_step_saturation_is_the_observer_start():
     assert not rule.diverged and not hover.diverged
     assert rule.saturated > 0.1 and rule.last_saturated < 0.5   # measured 0.25 s over 10 s
     assert hover.saturated == 0.0
+
+
+def test_nn_fismc_auto_gains_place_the_double_pole_and_the_integral_pole():
+    """NN-FISMC's integer-order loop (s + η)(s² + λs + Λ') with Λ' = Λ ω^σ (Λ's weight at ω) is
+    (s + ω)² (s + ω/4) under the rule, on every channel; the integral pole ω_att/4 is never
+    slower than the position loop (the separation of 4). The earlier λ = η = ω,
+    Λ = 0.1 ω^(2−σ) gave −ω, −0.887ω and −0.113ω."""
+    for p in (preset("labbadi"), preset("labbadi").replace(tau_m=0.072)):
+        bw = loop_bandwidths(p, 1e-3)
+        g = auto_gains("nn-bftsmc+nn-fismc", p, 1e-3)["attitude_gains"]
+        for i, w in enumerate(bw.channels()):
+            lam, eta, Lam_int = g["lam"][i], g["eta"][i], g["Lam"][i] * w ** 0.2
+            poles = np.sort(np.roots(np.polymul([1, eta], [1, lam, Lam_int])).real)
+            assert poles == pytest.approx([-w, -w, -w / 4], rel=1e-5)
+        assert bw.att / 4 >= bw.pos - 1e-12
+
+
+def test_pair_crazyflie_prefiltered_tail_is_nn_fismc_integral_mode():
+    """Our plant with the crazyflie's parameters: under NN-FISMC's earlier mapping the pair
+    overshoots the prefiltered step by ~4 % and settles late (measured 5.39 s, 3.96 %); with
+    every integrating element off the linear loop does not overshoot (3.46 s); the rule's
+    mapping now overshoots less and settles sooner (3.70 s, 2.36 %)."""
+    from quadsmc.studies.actuators import one_factor, pair_rows
+
+    rows, base = pair_rows()
+    pick = [r for r in rows if r[0].startswith(("our plant", "all three", "NN-FISMC's mapping"))]
+    earlier, linear, now = (c for _, c in one_factor(PAPER_PAIR, pick, ("step-1m-prefiltered",),
+                                                     vehicle="crazyflie", base=base))
+    assert not (earlier.diverged or linear.diverged or now.diverged)
+    assert earlier.overshoot > 3.0 and earlier.settling > 5.0
+    assert linear.overshoot < 0.1
+    assert now.overshoot < earlier.overshoot and now.settling < earlier.settling

@@ -14,7 +14,8 @@ prefiltered, ``hover-gusts``, ``circle``) with each built-in vehicle controller 
 time.
 :func:`crazyflie_diagnosis` takes the crazyflie's failures (RISE everywhere, PID on
 ``paper-rotors``) apart the same way, :func:`adrc_diagnosis` and :func:`l1_diagnosis` those of
-ADRC and L1-se3 (:func:`one_factor`). :func:`merged_acceptance` re-judges a table with some
+ADRC and L1-se3, :func:`pair_diagnosis` the paper's pair on the crazyflie's prefiltered step
+(:func:`one_factor`). :func:`merged_acceptance` re-judges a table with some
 rows re-run (``quadsmc actuators --part acceptance --controllers … --merge``).
 :func:`paper_on_rotors` is the "on real actuators" section of ``quadsmc paper`` (item 7).
 :func:`write_doc` puts both tables into ``docs/actuators.md`` between markers; the
@@ -37,7 +38,8 @@ __all__ = ["CONTROLLERS", "DIAGNOSED", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cel
            "merged_acceptance", "RotorsSection", "paper_on_rotors", "CRAZYFLIE_ROWS",
            "crazyflie_diagnosis", "crazyflie_markdown", "ADRC_ROWS", "adrc_diagnosis",
            "one_factor", "factor_markdown",
-           "L1_ROWS", "l1_diagnosis"]
+           "L1_ROWS", "l1_diagnosis", "PAIR_SCENARIOS", "pair_rows", "pair_diagnosis",
+           "pair_markdown"]
 
 #: The ten vehicle controllers of the acceptance: the paper's pair, the two other attitude
 #: laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID cascade (pid-pos
@@ -62,7 +64,8 @@ class Cell:
     """One flight's figures: ``saturated`` fraction of steps, ``settling`` time of x (s, NaN
     never), ``pos_rmse`` (m, RMS of the 3-D position error), the auto-gain ``limits``,
     ``last_saturated`` the start of the last saturated step (s, NaN: none), ``flown`` the
-    flight's length (s) and ``rotorpy_dt`` RotorPy's step when it was set."""
+    flight's length (s), ``rotorpy_dt`` RotorPy's step when it was set, ``overshoot`` x's
+    overshoot (% of the step, NaN: no step) and ``x_final`` x − x_ref at the end (m)."""
 
     scenario: str
     controller: str
@@ -77,6 +80,8 @@ class Cell:
     last_saturated: float = math.nan
     flown: float = math.nan
     rotorpy_dt: float | None = None
+    overshoot: float = math.nan
+    x_final: float = math.nan
 
 
 def _shorten(sc, duration):
@@ -143,10 +148,13 @@ def _cell(scenario: str, controller: str, plant: str, res, limits: str = "") -> 
     rmse = math.sqrt(sum(float(m[(c, "rmse")]) ** 2 for c in ("x", "y", "z")))
     sat = np.flatnonzero(np.asarray(res.saturated)[0])
     last = float(res.t[sat[-1]]) if sat.size else math.nan
+    ref = np.asarray(res.ref_written)
+    x_ref = ref[-1, 0] if ref.ndim == 2 else ref[-1, 0, 0]
     return Cell(scenario, controller, plant, bool(res.diverged[0]), float(res.diverged_at[0]),
                 res.diverged_reason[0], float(res.saturated.mean()),
                 float(m.get(("x", "settling_time"), np.nan)), rmse, limits, last,
-                float(res.t[-1] - res.t[0]))
+                float(res.t[-1] - res.t[0]), overshoot=float(m.get(("x", "overshoot"), np.nan)),
+                x_final=float(res.x[0, -1, 0] - x_ref))
 
 
 def acceptance(scenarios=SCENARIOS, controllers=CONTROLLERS, plants=PLANTS,
@@ -707,6 +715,88 @@ def adrc_diagnosis(progress=None):
     return (one_factor("adrc-pos+adrc", ADRC_ROWS, ADRC_SCENARIOS, progress=progress),
             one_factor("adrc-pos+adrc", ADRC_CRAZYFLIE_ROWS, ("step-1m", "paper-rotors"),
                        vehicle="crazyflie", progress=progress))
+
+
+def _nn_fismc_mapping(bw, earlier: bool, sigma: float = 0.2) -> dict:
+    """NN-FISMC's ``auto`` gains at bandwidths ``bw``: the rule's (:mod:`quadsmc.model.autogains`)
+    or, ``earlier``, the mapping before this diagnosis (λ = η = ω, Λ = 0.1 ω^(2−σ))."""
+    from quadsmc.model.autogains import AUTO_RULES
+
+    if not earlier:
+        return AUTO_RULES["nn-fismc"][1](bw)
+    w = bw.channels()
+    return {"lam": w, "eta": w, "Lam": [0.1 * x ** (2 - sigma) for x in w]}
+
+
+_LAM_OFF = 1e-6  # NN-FISMC needs Λ > 0: a weight that leaves the fractional integral no effect
+#: The paper's pair on the crazyflie's steps: the scenarios of :func:`pair_diagnosis`.
+PAIR_SCENARIOS = ("step-1m-prefiltered", "step-1m")
+
+
+def pair_rows():
+    """The rows of :func:`pair_diagnosis` and their base gain tables, ``(rows, base)``: NN-FISMC's
+    earlier mapping (:func:`_nn_fismc_mapping`) under every row that does not set its own, at
+    the crazyflie's bandwidths (:func:`~quadsmc.model.autogains.loop_bandwidths`)."""
+    from quadsmc.model.autogains import loop_bandwidths
+    from quadsmc.plants.rotorpy import rotorpy_scenario
+    from quadsmc.scenario.files import load_scenario
+
+    sc = rotorpy_scenario(load_scenario(PAIR_SCENARIOS[0]), "crazyflie")
+    bw = loop_bandwidths(sc.nominal_params(), sc.simulation.dt * sc.simulation.control_every,
+                         float(np.deg2rad(sc.actuators.tilt_max_deg)), sc.controller.bandwidth)
+    earlier, now = _nn_fismc_mapping(bw, True), _nn_fismc_mapping(bw, False)
+    frozen = {"position": {"xi3": 0.0}, "attitude": {"xi1": 0.0, "xi2": 0.0, "Lam": _LAM_OFF}}
+    rows = (
+        (("on RotorPy's crazyflie (the acceptance cell; NN-FISMC's earlier mapping "
+          "lam = eta = w, Lam = 0.1 w^(2-sigma))"), {"rotorpy": True}),
+        ("our plant with the crazyflie's parameters, limits and lag", {}),
+        ("motor lag off in the plant (tau_m = 0; gains unchanged)", {"actuators": {"tau_m": 0.0}}),
+        ("position network frozen (xi3 = 0)", {"controller": {"position": {"xi3": 0.0}}}),
+        ("attitude networks frozen (xi1 = xi2 = 0)",
+         {"controller": {"attitude": {"xi1": 0.0, "xi2": 0.0}}}),
+        ("fractional integral off (Lam = 1e-6)", {"controller": {"attitude": {"Lam": _LAM_OFF}}}),
+        ("all three networks frozen and the fractional integral off (the linear loop)",
+         {"controller": frozen}),
+        ("position law ABFTSMC (abftsmc+nn-fismc)",
+         {"name": "abftsmc+nn-fismc", "controller": {"attitude": earlier}}),
+        ("position law NN-PD-SMC (nn-pd-smc+nn-fismc)",
+         {"name": "nn-pd-smc+nn-fismc", "controller": {"attitude": earlier}}),
+        ("attitude law FSMC (nn-bftsmc+fsmc, its rule)", {"name": "nn-bftsmc+fsmc"}),
+        (("NN-FISMC's mapping now: (s + w)^2 (s + w/4), lam = 1.25 w, eta = w, "
+          "Lam = w^(2-sigma)/4"), {"controller": {"attitude": now}}),
+        ("the mapping now, position network frozen (xi3 = 0)",
+         {"controller": {"attitude": now, "position": {"xi3": 0.0}}}),
+        ("the mapping now, on RotorPy's crazyflie", {"controller": {"attitude": now},
+                                                    "rotorpy": True}),
+    )
+    return rows, {"controller": {"attitude": earlier}}
+
+
+def pair_diagnosis(scenarios=PAIR_SCENARIOS, progress=None):
+    """The paper's pair on the crazyflie's prefiltered step (5.38 s against the 3 s line), one
+    factor at a time (:func:`one_factor`, vehicle ``crazyflie``, rows :func:`pair_rows`): on
+    RotorPy and on our plant with the crazyflie's parameters, each integrating element
+    switched off in turn (the three RBF networks, the fractional integral), the neighbours
+    that settle, and NN-FISMC's mapping now.
+
+    Returns
+    -------
+    list of (str, Cell)
+    """
+    rows, base = pair_rows()
+    return one_factor(PAPER_PAIR, rows, scenarios, vehicle="crazyflie", progress=progress,
+                      base=base)
+
+
+def pair_markdown(rows, command: str) -> str:
+    """:func:`pair_diagnosis` as Markdown (x's settling time, overshoot, end error, saturation)."""
+    return factor_markdown(
+        rows, command, f"`{PAPER_PAIR}` (`auto` gains, anti-windup on) on RotorPy's crazyflie, "
+        "then on our plant with its parameters, limits and 72 ms lag (no wind).",
+        legend=("x settling time (s, 2 % band) / overshoot (%) / x − x_ref at the end (m) / "
+                "share of steps saturated."),
+        cell=lambda c: (f"{_fmt(c.settling, '.2f')} / {c.overshoot:.2f} % / "
+                        f"{c.x_final:+.3f} / {100 * c.saturated:.2f} %"))
 
 
 def _flown(c: Cell) -> str:
