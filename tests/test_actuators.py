@@ -18,7 +18,7 @@ from quadsmc.model.vehicles import preset
 def test_paper_pair_settles_prefiltered_step_on_rotors():
     c = fly("step-1m-prefiltered", PAPER_PAIR)
     assert not c.diverged and c.saturated < MAX_SATURATED
-    assert c.settling <= MAX_SETTLING                 # measured 2.84 s (2.65 s before the NN-FISMC mapping of session 4)
+    assert c.settling <= MAX_SETTLING                 # measured 2.84 s (2.65 s, earlier NN-FISMC map)
 
 
 def test_paper_pair_in_gusts_within_ratio_of_se3():

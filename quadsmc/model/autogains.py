@@ -21,12 +21,15 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
 - PD-like laws (SE3 per unit mass/inertia): k_p = ω², k_d = 2ω;
 - FSMC, S = ė + λe + Λ D^σ e and Ṡ = −ηS: λ = η = ω, the fractional weight Λ = 0.1 ω^(1−σ)
   (a tenth of the proportional term at ω);
-- NN-FISMC, S = ė + λe + Λ D^(σ−1) e and Ṡ = −ηS: the fractional integral is a third state,
-  so, like the PID, a triple pole: (s + η)(s² + λs + Λ') = (s + ω)³ in the integer-order
-  loop (σ → 0, Λ' the integral weight) gives η = ω, λ = 2ω, Λ' = ω², and Λ = ω^(2−σ) has
-  the weight ω² has at ω (|Λ (jω)^(σ−1)| = Λ' / ω). An earlier λ = η = ω, Λ = 0.1 ω^(2−σ)
-  left the integral's mode at −0.11ω, below the position loop on every vehicle (−0.78 rad/s
-  on the crazyflie against ω_pos = 1.74), and a slow tail of tilt error (docs/actuators.md);
+- NN-FISMC, S = ė + λe + Λ D^(σ−1) e and Ṡ = −ηS: the fractional integral is a third state;
+  in the integer-order loop (σ → 0, Λ' = Λ ω^σ the integral weight with Λ's weight at ω,
+  |Λ (jω)^(σ−1)| = Λ'/ω) (s + η)(s² + λs + Λ') = (s + ω)² (s + ω/4), the double pole and
+  the integral pole at ω_att/4, which the separation keeps at or above ω_pos (RISE's
+  integral pole too): η = ω, λ = 1.25ω, Λ = ω^(2−σ)/4. The earlier λ = η = ω,
+  Λ = 0.1 ω^(2−σ) put the poles at −ω, −0.887ω, −0.113ω, the last below the position loop
+  (−0.78 rad/s on the crazyflie against ω_pos = 1.74) and a slow tail of tilt error; the
+  PID's triple pole (λ = 2ω, Λ = ω^(2−σ)) diverged on our plant's raw 1 m step
+  (docs/actuators.md);
   NN-FISMC also gets the nominal drift as feedforward (the model-based baselines all use it);
 - PD surface of NN-PD-SMC (ρ̈ + (c + K) ρ̇ + cK ρ = 0): c = K = ω_pos;
 - backstepping laws NN-BFTSMC and ABFTSMC, whose −ρ term adds 1 to the stiffness
@@ -161,7 +164,7 @@ def _fractional_weight(omega, exponent):
 
 
 def _nn_fismc(bw, sigma=0.2):
-    """NN-FISMC: the triple pole (s + ω)³ of the integer-order loop (module docstring)."""
+    """NN-FISMC: (s + ω)² (s + ω/4) in the integer-order loop (module docstring)."""
     w = bw.channels()
     return {"lam": [1.25 * x for x in w], "eta": w, "Lam": [0.25 * x ** (2 - sigma) for x in w],
             "feedforward": "nominal"}
