@@ -755,6 +755,8 @@ def pair_rows():
         ("attitude networks frozen (xi1 = xi2 = 0)",
          {"controller": {"attitude": {"xi1": 0.0, "xi2": 0.0}}}),
         ("fractional integral off (Lam = 1e-6)", {"controller": {"attitude": {"Lam": _LAM_OFF}}}),
+        ("fractional integral off on z only (x would settle through the thrust)",
+         {"controller": {"attitude": {"Lam": [_LAM_OFF, *earlier["Lam"][1:]]}}}),
         ("all three networks frozen and the fractional integral off (the linear loop)",
          {"controller": frozen}),
         ("position law ABFTSMC (abftsmc+nn-fismc)",
