@@ -29,7 +29,8 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
   Λ = 0.1 ω^(2−σ) put the poles at −ω, −0.887ω, −0.113ω, the last below the position loop
   (−0.78 rad/s on the crazyflie against ω_pos = 1.74) and a slow tail of tilt error; the
   PID's triple pole (λ = 2ω, Λ = ω^(2−σ)) diverged on our plant's raw 1 m step
-  (docs/actuators.md);
+  (docs/actuators.md). Its proportional gain ηλ + Λ' is 1.5ω², so a 20° error asks 75 % of
+  the authority the cap sizes at half (the earlier mapping 55 %);
   NN-FISMC also gets the nominal drift as feedforward (the model-based baselines all use it);
 - PD surface of NN-PD-SMC (ρ̈ + (c + K) ρ̇ + cK ρ = 0): c = K = ω_pos;
 - backstepping laws NN-BFTSMC and ABFTSMC, whose −ρ term adds 1 to the stiffness
