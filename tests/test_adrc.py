@@ -4,6 +4,10 @@
 - on a double integrator ÿ = f + b0 u with a constant unknown f, the ESO error follows the
   continuous closed form e(t) = exp((A − LC) t) e(0) (its poles at −ω_o set the rate), and
   the closed loop then tracks with the double pole at −ω_c;
+- the start (§14.4b of docs/baselines.md): z3 = the nominal total disturbance (−g at hover),
+  an equilibrium on the nominal model at hover, with and without the actuator model;
+- the actuator model (§14.4a): its step response is 1 − e^{−t/τ} at the samples, and the
+  kernel equals the SPEC §14.4 equations (plus the lag) stepped here by their own exact ZOH;
 - the yaw channel wraps; the position half declares its estimate; per-member gains equal
   separate controllers.
 """
@@ -63,7 +67,7 @@ def test_eso_converges_at_the_rate_of_its_poles(wo):
     t = np.arange(n) * DT
     w = wo
     Abar = np.array([[-3 * w, 1, 0], [-3 * w * w, 0, 1], [-w ** 3, 0, 0]])
-    e0 = np.array([0.0, 0.0, -f])      # z starts at [y0, ẏ0, 0]
+    e0 = np.array([0.0, 0.0, -9.81 - f])   # z starts at [y0, ẏ0, −g], the nominal model's f
     pred = np.array([(expm(Abar * tk) @ e0)[2] for tk in t])
     err = z3 - f
     # the discrete observer lags the continuous one by about one step
@@ -132,7 +136,8 @@ def test_applied_input_drives_the_observer_exactly(half):
         st = ctrl.init(1)
         ref = Track(np.array([[2.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
         u1, st = ctrl.thrust(0.0, x, ref, st)
-        z0 = np.array([x[0, 2], x[0, 8], 0.0])       # the observer's start: [y, ẏ, 0]
+        # the observer's start: [y, ẏ, f0], f0 = −g − K_z ż/m0, the nominal drift of z
+        z0 = np.array([x[0, 2], x[0, 8], -P.g - P.Kz * x[0, 8] / P.m])
         u = np.array([[u1[0], 0.0, 0.0, 0.0]])
         att_ref = Track(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
         u[0, 1:], st = ctrl.moments(0.0, x, att_ref, st)
@@ -147,10 +152,105 @@ def test_applied_input_drives_the_observer_exactly(half):
         ref = Track(np.array([[3.0, 0.0]]), np.zeros((1, 2)), np.zeros((1, 2)))
         u1 = np.array([P.m * P.g])
         u, st = ctrl.step(0.0, x, ref, u1, st)
-        z0 = np.array([x[0, 0], x[0, 6], 0.0])
+        z0 = np.array([x[0, 0], x[0, 6], -P.Kx * x[0, 6] / P.m])   # f0 = −K_x ẋ/m0
         u_app = 0.5 * u
         ctrl.applied(u, u_app, st)
         col, y = 0, x[0, 0]
         bu = u1[0] / P.m * u_app[0, 0]
     Phi, Gam = ctrl.Phi[0, col], ctrl.Gam[0, col]
     np.testing.assert_allclose(st.eso[0, col], Phi @ z0 + Gam @ [bu, y], rtol=1e-12, atol=1e-12)
+
+
+def _reference_eso(wo, dt, tau):
+    """The observer of SPEC §14.4, with ȧ = (b0 u − a)/τ on its input when τ > 0, as the
+    continuous system ż = A z + B [b0 u, y] discretized here by its own exact ZOH."""
+    A = np.array([[-3 * wo, 1, 0], [-3 * wo ** 2, 0, 1], [-wo ** 3, 0, 0]], float)
+    B = np.array([[0, 3 * wo], [1, 3 * wo ** 2], [0, wo ** 3]], float)
+    if tau > 0:   # b0 u feeds a, a feeds ż2
+        A = np.block([[A, np.array([[0], [1], [0]])], [np.zeros((1, 3)), -1 / tau]])
+        B = np.vstack([B * [0, 1], [1 / tau, 0]])
+    n = A.shape[0]
+    E = expm(np.block([[A, B], [np.zeros((2, n + 2))]]) * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def _lagged_double_integrator(ctrl, f, tau, steps):
+    """``(y, u1, z3)`` per step of ``ctrl``'s z channel on ÿ = f + a with the motor lag
+    ȧ = (b0 u − a)/τ (a = b0 u for τ = 0), exact ZOH; at rest at y = 0 with a at hover (g),
+    reference y = 1."""
+    st = ctrl.init(1)
+    ref = Track(np.array([[1.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
+    b0 = 1.0 / P.m
+    if tau > 0:   # states [y, ẏ, a], inputs [b0 u, f]
+        A = np.array([[0, 1, 0], [0, 0, 1], [0, 0, -1 / tau]])
+        B = np.array([[0, 0], [0, 1], [1 / tau, 0]])
+    else:         # states [y, ẏ]
+        A, B = np.array([[0, 1], [0, 0]]), np.array([[0, 0], [1, 1]])
+    n = A.shape[0]
+    E = expm(np.block([[A, B], [np.zeros((2, n + 2))]]) * DT)
+    s = np.array([0.0, 0.0, P.g][:n])
+    out = []
+    for k in range(steps):
+        x = np.zeros((1, 12))
+        x[0, 2], x[0, 8] = s[0], s[1]
+        u, st = ctrl.thrust(k * DT, x, ref, st)
+        out.append((s[0], u[0], st.signals["z3"][0, 0]))
+        s = E[:n, :n] @ s + E[:n, n:] @ [b0 * u[0], f]
+    return np.array(out)
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.02])
+def test_observer_starts_at_the_nominal_disturbance_an_equilibrium_at_hover(tau):
+    """At rest on its reference, on the nominal model (ÿ = −g + lag(b0 u)) with no
+    disturbance: z3 starts at −g and stays there, u1 stays m0 g."""
+    p = P.replace(tau_m=tau)
+    ctrl = ADRC(p, DT)
+    assert ctrl.Phi.shape[-1] == (4 if tau > 0 else 3)
+    st = ctrl.init(1)
+    ref = Track(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+    for k in range(500):
+        u1, st = ctrl.thrust(k * DT, np.zeros((1, 12)), ref, st)
+        assert st.signals["z3"][0, 0] == pytest.approx(-p.g, abs=1e-9)
+        assert u1[0] == pytest.approx(p.m * p.g, rel=1e-9)
+    if tau > 0:
+        assert st.eso[0, 0, 3] == pytest.approx(p.g, abs=1e-9)   # a = b0 u at hover
+
+
+def test_actuator_model_step_response_is_the_first_order_lag_at_the_samples():
+    tau, wo = 0.02, 60.0
+    Phi, Gam = eso_matrices(np.array([[wo]]), DT, tau)
+    z = np.zeros(4)
+    a = []
+    for _ in range(200):           # b0 u = 1 from t = 0, y = 0
+        a.append(z[3])
+        z = Phi[0, 0] @ z + Gam[0, 0] @ [1.0, 0.0]
+    t = np.arange(200) * DT
+    np.testing.assert_allclose(a, 1 - np.exp(-t / tau), rtol=0, atol=1e-13)
+    # its fixed point with y held: z = [y, 0, −b0u, b0u] (the lagged input is the input)
+    zf = np.linalg.solve(np.eye(4) - Phi[0, 0], Gam[0, 0] @ [1.5, 2.5])
+    np.testing.assert_allclose(zf, [2.5, 0.0, -1.5, 1.5], atol=1e-9)
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.02])
+def test_kernel_is_the_spec_observer_with_the_lag_stepped_exactly(tau):
+    """The compiled law and observer equal SPEC §14.4 (τ = 0: the three-state observer, so
+    the law is the earlier one but for the start) stepped in NumPy by an independent ZOH, on
+    a lagged double integrator with an unknown push (f = −g + 2)."""
+    wc, wo = 5.0, 40.0
+    ctrl = ADRC(P.replace(tau_m=tau), DT, omega_c=[wc, 10, 10, 10], omega_o=[wo, 40, 40, 40])
+    run = _lagged_double_integrator(ctrl, -P.g + 2.0, tau, 2000)
+    Phi, Gam = _reference_eso(wo, DT, tau)
+    z = np.array([0.0, 0.0, -P.g] + ([P.g] if tau > 0 else []))
+    for y, u, z3 in run:
+        assert z3 == pytest.approx(z[2], rel=1e-10, abs=1e-10)
+        ur = (wc ** 2 * (1.0 - z[0]) - 2 * wc * z[1] - z[2]) * P.m
+        assert u == pytest.approx(ur, rel=1e-10, abs=1e-9)
+        z = Phi @ z + Gam @ [u / P.m, y]
+    # at rest on the reference after 2 s (ω_c = 5 rad/s), z3 has found the push
+    assert run[-1, 0] == pytest.approx(1.0, abs=1e-3)
+    assert run[-1, 2] == pytest.approx(-P.g + 2.0, abs=1e-3)
+
+
+def test_actuator_model_gain_is_checked():
+    with pytest.raises(ValueError, match="tau_act"):
+        ADRC(P, DT, tau_act=-0.01)

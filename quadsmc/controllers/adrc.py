@@ -18,17 +18,35 @@ once per gain set (:func:`eso_matrices`). So the observer's own poles are exactl
 at any ω_o dt (forward Euler would leave the unit circle at ω_o dt ≥ 2). u_k is computed from
 z_k (the estimate before y_k is used), then the observer advances with u_k and y_k.
 
+**What the observer knows of the nominal vehicle (§14.4a, §14.4b of ``docs/baselines.md``:
+gaps SPEC §14.4 leaves).** The observer is a model of the channel, so it takes what the
+nominal model knows:
+
+- (§14.4a) *the actuator model.* With a nominal motor lag τ_m > 0 (the gain ``tau_act``,
+  default the nominal vehicle's τ_m, :mod:`quadsmc.controllers.actuator_model`) the vehicle
+  answers b0 u through ``1/(τ s + 1)``, so the observer does too: a fourth state a with
+  ``ȧ = (b0 u − a)/τ`` and ``ż2 = z3 + a + 3ω_o² (y − z1)``, discretized with the other
+  three by the same exact ZOH (the lag block is INDI's ``λ = e^{−dt/τ}``). Without it the
+  lag's transient is booked as total disturbance, which at the crazyflie's 72 ms against
+  ω_o = 27.6 rad/s makes the attitude loop diverge (``docs/actuators.md``). τ = 0 is the
+  three-state observer of SPEC §14.4, unchanged.
+- (§14.4b) *the start.* At t = 0 the observer is at the measured state and the nominal
+  model's total disturbance, z = [y0, ẏ0, f0] with f0 = F_0(x0) the nominal drift of SPEC §3
+  (hover: z3 = −g on z; on x, y f0 = f2,0 = −K ẋ0/m0), and a = −f0, the nominal
+  equilibrium input b0 u_eq (INDI starts its input filter the same way). Started at f = 0
+  the z law asks for no thrust at t = 0 and the rotors saturate until z3 has converged.
+
 **Anti-windup (SPEC §14.2): the observer sees the applied input.** With the gain
 ``anti_windup = "applied"`` (switched on in ``rotors`` mode and on RotorPy) the observer's
 input b0 u is what the rotor limits let through, not the command — the standard ADRC practice
 (Gao 2003; Herbst 2013): fed the command, the ESO books the unapplied part of it as total
 disturbance, z3 then asks for still more input, and the loop winds up like an integrator.
 The kernel advances z with the command; :meth:`ADRC.applied` adds the exact ZOH difference
-``Γ[:, 0] b0 (u_applied − u_used)``, so the result is the observer driven by u_applied
-(``off``, the default, changes nothing: the paper reproduction is bit-identical).
+``Γ[:, 0] b0 (u_applied − u_used)``, so the result is the observer driven by u_applied — with
+the actuator model too, since its lag state is in the same linear step (``off``, the default,
+changes nothing: on ideal actuators the applied input is the command).
 
-Choices SPEC leaves open (``docs/baselines.md``): the observer starts at z = [y0, ẏ0, 0]
-(the measured rate is available; f starts unknown); the yaw innovation and error are wrapped
+Choices SPEC leaves open (``docs/baselines.md``): the yaw innovation and error are wrapped
 to (−π, π]; the z channel's b0 = cos φ cos θ / m0 is floored at q_factor/m0 as the other
 laws do; the position half's observer sees its command after the cascade's tilt limit
 (its own ``tilt_max``, default the cascade's 45°), since that is what can act.
@@ -56,18 +74,20 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers._member import check_members, member_gain
+from quadsmc.controllers.actuator_model import actuator_tau
 from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.cascade import _limit_tilt_row, limit_tilt
 from quadsmc.controllers.errors import wrap_row as _wrap
 from quadsmc.controllers.guards import floor, input_gain_floor
-from quadsmc.model.plant import level_input_gains, thrust_gain
+from quadsmc.model.plant import level_input_gains, subsystem_terms, thrust_gain
 
 __all__ = ["ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains", "eso_matrices"]
 
 
-def eso_matrices(omega_o, dt: float):
-    """Exact ZOH discretization of the SPEC §14.4 observer for each (row, channel) of ω_o.
+def eso_matrices(omega_o, dt: float, tau: float = 0.0):
+    """Exact ZOH discretization of the SPEC §14.4 observer for each (row, channel) of ω_o,
+    with the actuator model ``1/(τ s + 1)`` on its input b0 u when τ > 0 (§14.4a).
 
     Parameters
     ----------
@@ -75,53 +95,64 @@ def eso_matrices(omega_o, dt: float):
         Observer bandwidths, rad/s.
     dt : float
         Control step, s.
+    tau : float
+        Time constant of the actuator model, s; 0: b0 u enters ż2 at once (three states).
 
     Returns
     -------
-    Phi : ndarray, shape (G, n, 3, 3)
-    Gam : ndarray, shape (G, n, 3, 2)
-        ``z_{k+1} = Phi z_k + Gam [b0 u_k, y_k]``.
+    Phi : ndarray, shape (G, n, m, m)
+    Gam : ndarray, shape (G, n, m, 2)
+        ``z_{k+1} = Phi z_k + Gam [b0 u_k, y_k]``; m = 3 (``[z1, z2, z3]``) for τ = 0, else
+        m = 4 (``[z1, z2, z3, a]``, a = the lagged b0 u, ȧ = (b0 u − a)/τ).
     """
     from scipy.linalg import expm
 
     omega_o = np.asarray(omega_o, dtype=float)
     G, n = omega_o.shape
-    Phi = np.empty((G, n, 3, 3))
-    Gam = np.empty((G, n, 3, 2))
+    m = 4 if tau > 0 else 3
+    Phi = np.empty((G, n, m, m))
+    Gam = np.empty((G, n, m, 2))
     for g in range(G):
         for i in range(n):
             w = omega_o[g, i]
             L = np.array([3 * w, 3 * w * w, w ** 3])
-            M = np.zeros((5, 5))
+            M = np.zeros((m + 2, m + 2))
             M[0, 1] = M[1, 2] = 1.0
             M[:3, 0] -= L                 # Ā = A − L C, C = [1, 0, 0]
-            M[1, 3] = 1.0                 # input b0 u enters ż2
-            M[:3, 4] = L                  # input y through L
+            M[:3, m + 1] = L              # input y through L
+            M[1, 3] = 1.0                 # column 3 (b0 u, or a when lagged) enters ż2
+            if m == 4:                    # ȧ = (b0 u − a)/τ
+                M[3, 3], M[3, 4] = -1.0 / tau, 1.0 / tau
             E = expm(M * dt)
-            Phi[g, i], Gam[g, i] = E[:3, :3], E[:3, 3:]
+            Phi[g, i], Gam[g, i] = E[:m, :m], E[:m, m:]
     return np.ascontiguousarray(Phi), np.ascontiguousarray(Gam)
 
 
 @njit(cache=True, nogil=True)
-def _adrc_law(ch0, y, dy, r, dr, ddr, b0, wc, Phi, Gam, z, started, wrap_last, smax, u, sig):
+def _adrc_law(ch0, y, dy, r, dr, ddr, b0, f0, wc, Phi, Gam, z, started, wrap_last, smax, u,
+              sig):
     """SPEC §14.4 for every member and channel ``ch0 …`` (compiled); z advanced in place.
 
     Per member b and channel i (column col = i − ch0):
 
-    - start (``started`` False): z = [y, ẏ, 0];
+    - start (``started`` False), §14.4b: z = [y, ẏ, f0] (f0 the nominal model's total
+      disturbance), and with the actuator model a = −f0 (the nominal equilibrium b0 u);
     - u = [ω_c² (r − z1) + 2ω_c (ṙ − z2) + r̈ − z3] / b0 (yaw: r − z1 wrapped when
       ``wrap_last`` and i is the last channel);
     - the observer sees v = b0 u, after the tilt limit ‖u_xy‖ ≤ ``smax`` when ``smax > 0``;
     - z ← Φ z + Γ [v, z1 + (y − z1)] (the innovation y − z1 wrapped like the error).
 
-    Shapes: ``y, dy`` (B, n) measured output and rate; ``r, dr, ddr`` (B or 1, n); ``b0``
-    (B, n); ``wc`` (G, 4|2) gains over all channels; ``Phi`` (G, 4|2, 3, 3), ``Gam``
-    (G, 4|2, 3, 2); ``z`` (B, 4|2, 3); outputs ``u`` (B, n) and ``sig`` (4, B, 4|2): the
-    columns ch0 … of e = y − r, z1, z2, z3 (z at t_k, before the update).
+    Shapes: ``y, dy`` (B, n) measured output and rate; ``r, dr, ddr`` (B or 1, n); ``b0``,
+    ``f0`` (B, n); ``wc`` (G, 4|2) gains over all channels; ``Phi`` (G, 4|2, m, m), ``Gam``
+    (G, 4|2, m, 2); ``z`` (B, 4|2, m), m = 3, or 4 with the actuator model; outputs ``u``
+    (B, n) and ``sig`` (4, B, 4|2): the columns ch0 … of e = y − r, z1, z2, z3 (z at t_k,
+    before the update).
     """
     B, n = y.shape
+    m = z.shape[2]
     last = wc.shape[1] - 1
     v = np.empty(n)
+    zk = np.empty(m)
     for b in range(B):
         g = b if wc.shape[0] > 1 else 0
         rb = b if r.shape[0] > 1 else 0
@@ -130,7 +161,9 @@ def _adrc_law(ch0, y, dy, r, dr, ddr, b0, wc, Phi, Gam, z, started, wrap_last, s
             if not started:
                 z[b, i, 0] = y[b, col]
                 z[b, i, 1] = dy[b, col]
-                z[b, i, 2] = 0.0
+                z[b, i, 2] = f0[b, col]
+                if m == 4:
+                    z[b, i, 3] = -f0[b, col]
             w = wc[g, i]
             err = r[rb, col] - z[b, i, 0]
             e_y = y[b, col] - r[rb, col]
@@ -149,16 +182,19 @@ def _adrc_law(ch0, y, dy, r, dr, ddr, b0, wc, Phi, Gam, z, started, wrap_last, s
             _limit_tilt_row(v, smax)
         for col in range(n):
             i = ch0 + col
-            z0, z1, z2 = z[b, i, 0], z[b, i, 1], z[b, i, 2]
-            innov = y[b, col] - z0
+            for q in range(m):
+                zk[q] = z[b, i, q]
+            innov = y[b, col] - zk[0]
             if wrap_last and i == last:
                 innov = _wrap(innov)
-            yk = z0 + innov
+            yk = zk[0] + innov
             bu = b0[b, col] * v[col]
             P, Gm = Phi[g, i], Gam[g, i]
-            for q in range(3):
-                z[b, i, q] = (P[q, 0] * z0 + P[q, 1] * z1 + P[q, 2] * z2
-                              + Gm[q, 0] * bu + Gm[q, 1] * yk)
+            for q in range(m):
+                acc = P[q, 0] * zk[0]
+                for j in range(1, m):
+                    acc += P[q, j] * zk[j]
+                z[b, i, q] = acc + Gm[q, 0] * bu + Gm[q, 1] * yk
 
 
 _SIGNALS = ("e", "z1", "z2", "z3")
@@ -166,6 +202,13 @@ _SIGNALS = ("e", "z1", "z2", "z3")
 
 #: Values of the ``anti_windup`` gain of both ADRC halves (SPEC §14.2).
 _AW = ("off", "applied")
+#: f0 when the observer has started (the kernel does not read it).
+_NO_F0 = np.zeros((0, 0))
+
+
+def _check_tau(gains):
+    if gains.tau_act is not None:
+        gains.check_positive("tau_act", strict=False)
 
 
 class _ADRCMixin:
@@ -190,21 +233,27 @@ class _ADRCMixin:
         n = self.n_ch
         self.g_arr = {k: member_gain(getattr(gn, k), n, k) for k in ("omega_c", "omega_o")}
         self.wc = np.ascontiguousarray(self.g_arr["omega_c"])
-        self.Phi, self.Gam = eso_matrices(self.g_arr["omega_o"], self.dt)
+        self.tau = actuator_tau(self.params, gn.tau_act)
+        self.Phi, self.Gam = eso_matrices(self.g_arr["omega_o"], self.dt, self.tau)
+        self.m = self.Phi.shape[2]
         rows = max(self.wc.shape[0], self.Phi.shape[0])
         if self.wc.shape[0] != rows:
             self.wc = np.ascontiguousarray(np.broadcast_to(self.wc, (rows, n)))
         if self.Phi.shape[0] != rows:
-            self.Phi = np.ascontiguousarray(np.broadcast_to(self.Phi, (rows, n, 3, 3)))
-            self.Gam = np.ascontiguousarray(np.broadcast_to(self.Gam, (rows, n, 3, 2)))
+            m = self.m
+            self.Phi = np.ascontiguousarray(np.broadcast_to(self.Phi, (rows, n, m, m)))
+            self.Gam = np.ascontiguousarray(np.broadcast_to(self.Gam, (rows, n, m, 2)))
 
-    def _run(self, ch0, y, dy, ref, b0, z_state, started, wrap_last, smax, sig_buf):
+    def _run(self, ch0, y, dy, ref, b0, f0, z_state, started, wrap_last, smax, sig_buf):
+        """The kernel on channels ``ch0 …``; ``f0`` (B, n) the start of z3 (read only when
+        ``started`` is False)."""
         f = np.ascontiguousarray
         batch, n = y.shape
         u = np.empty((batch, n))
         _adrc_law(ch0, f(y, dtype=float), f(dy, dtype=float), f(ref.r, dtype=float),
                   f(ref.dr, dtype=float), f(ref.ddr, dtype=float), f(b0, dtype=float),
-                  self.wc, self.Phi, self.Gam, z_state, started, wrap_last, smax, u, sig_buf)
+                  f(f0, dtype=float), self.wc, self.Phi, self.Gam, z_state, started,
+                  wrap_last, smax, u, sig_buf)
         return u
 
 
@@ -220,6 +269,8 @@ class ADRCGains(Gains):
     omega_c : controller bandwidth, rad/s (double closed-loop pole at −ω_c).
     omega_o : observer bandwidth, rad/s (triple observer pole at −ω_o).
     q_factor : floor of the z input gain, b0_z ≥ q_factor / m0.
+    tau_act : time constant of the observer's actuator model (§14.4a), s (default: the
+        nominal vehicle's τ_m; 0: b0 u acts at once).
     anti_windup : ``off`` or ``applied`` (SPEC §14.2): the observer is driven by the applied
         input instead of the command.
     """
@@ -227,10 +278,12 @@ class ADRCGains(Gains):
     omega_c: float | tuple = (4.0, 15.0, 15.0, 8.0)
     omega_o: float | tuple = (16.0, 60.0, 60.0, 32.0)
     q_factor: float = 0.1
+    tau_act: float | None = None
     anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("omega_c", "omega_o", "q_factor")
+        _check_tau(self)
         check_anti_windup(self.anti_windup, _AW, "adrc")
 
 
@@ -254,8 +307,8 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
     >>> st = ctrl.init(1)
     >>> ref = Track(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
     >>> u1, st = ctrl.thrust(0.0, np.zeros((1, 12)), ref, st)
-    >>> float(u1[0])   # z3 starts at 0: no gravity compensation yet
-    0.0
+    >>> round(float(u1[0]) / (p.m * p.g), 9)   # z3 starts at −g (§14.4b): hover thrust
+    1.0
     """
 
     name = "adrc"
@@ -271,7 +324,7 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
     def init(self, batch: int) -> ControllerState:
         check_members(batch, self.g_arr, self.name)
         return ControllerState(z=ControllerState(), att=ControllerState(),
-                               eso=np.zeros((batch, 4, 3)), started=np.zeros(4, bool),
+                               eso=np.zeros((batch, 4, self.m)), started=np.zeros(4, bool),
                                sig_buf=None, b0=None, u_used=None)
 
     def estimates(self) -> dict[str, str]:
@@ -289,7 +342,9 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
             for k, name in enumerate(_SIGNALS):
                 state.signals[name] = state.sig_buf[k]
         started = bool(state.started[sl.start])
-        u = self._run(sl.start, y, dy, ref, b0, state.eso, started, True, 0.0, state.sig_buf)
+        f0 = _NO_F0 if started else subsystem_terms(x, self.params)[0][:, sl]
+        u = self._run(sl.start, y, dy, ref, b0, f0, state.eso, started, True, 0.0,
+                      state.sig_buf)
         state.started[sl] = True
         if self.gains.anti_windup != "off":
             if sl.start == 0:
@@ -307,6 +362,8 @@ class ADRCPositionGains(Gains):
     omega_c : controller bandwidth, rad/s (default 1.5, the PID position loop's).
     omega_o : observer bandwidth, rad/s (default 4 ω_c).
     tilt_max : tilt limit the observer applies to its command, rad (the cascade's default).
+    tau_act : time constant of the observer's actuator model (§14.4a), s (default: the
+        nominal vehicle's τ_m, the lag of the thrust that u_xy scales; 0: none).
     anti_windup : ``off`` or ``applied`` (SPEC §14.2): the observer is driven by the applied
         ``[u_x, u_y]`` the cascade hands back (tilt-limited, scaled by the applied thrust).
     """
@@ -314,10 +371,12 @@ class ADRCPositionGains(Gains):
     omega_c: float | tuple = 1.5
     omega_o: float | tuple = 6.0
     tilt_max: float = float(np.deg2rad(45.0))
+    tau_act: float | None = None
     anti_windup: str = "off"
 
     def __post_init__(self):
         self.check_positive("omega_c", "omega_o")
+        _check_tau(self)
         if not 0 < self.tilt_max < np.pi / 2:
             raise ValueError(f"gain tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
         check_anti_windup(self.anti_windup, _AW, "adrc-pos")
@@ -354,7 +413,7 @@ class ADRCPosition(_ADRCMixin, PositionController):
 
     def init(self, batch: int) -> ControllerState:
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(eso=np.zeros((batch, 2, 3)), started=False, b0=None,
+        return ControllerState(eso=np.zeros((batch, 2, self.m)), started=False, b0=None,
                                u_used=None)
 
     def estimates(self) -> dict[str, str]:
@@ -366,7 +425,8 @@ class ADRCPosition(_ADRCMixin, PositionController):
         batch = x.shape[0]
         b0 = np.repeat((np.asarray(u1, dtype=float) / self.params.m)[:, None], 2, axis=1)
         buf = np.empty((len(_SIGNALS), batch, 2))
-        u = self._run(0, x[:, 0:2], x[:, 6:8], ref, b0, state.eso, state.started, False,
+        f0 = _NO_F0 if state.started else subsystem_terms(x, self.params)[2]
+        u = self._run(0, x[:, 0:2], x[:, 6:8], ref, b0, f0, state.eso, state.started, False,
                       self.smax, buf)
         state.started = True
         if self.gains.anti_windup != "off":

@@ -16,7 +16,8 @@ dynamics and no integrator.
 **Actuator model.** ÿ responds to what the rotors deliver, which with a motor lag τ_m is the
 applied input through that lag; the input filter therefore takes the applied input through
 the first-order model ``1/(τ s + 1)`` (τ = the gain ``tau_act``, default the nominal
-vehicle's τ_m; exact ZOH) before H, as Smeur et al. synchronize with their actuator model.
+vehicle's τ_m; exact ZOH, :mod:`quadsmc.controllers.actuator_model`) before H, as Smeur
+et al. synchronize with their actuator model.
 Without it, a 20 ms lag makes the increment inconsistent and the loop unstable at the
 vehicle-scaled gains (tests/test_indi.py).
 
@@ -53,6 +54,7 @@ import numpy as np
 from numba import njit
 
 from quadsmc.model.plant import level_input_gains, subsystem_terms
+from quadsmc.controllers.actuator_model import actuator_tau, lag_factor
 from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.errors import wrap_row as _wrap
 from quadsmc.controllers.guards import floor, input_gain_floor
@@ -187,8 +189,7 @@ class INDI(ChannelAttitudeController):
         self.Phi, self.Gam = lowpass_matrices(gn.omega_f, gn.zeta_f, self.dt)
         self.g_level = level_input_gains(p)
         self.q = input_gain_floor(gn.q_factor, p)[0]
-        tau = float(np.asarray(p.tau_m if gn.tau_act is None else gn.tau_act).ravel()[0])
-        self.lag = float(np.exp(-self.dt / tau)) if tau > 0 else 0.0
+        self.lag = lag_factor(actuator_tau(p, gn.tau_act), self.dt)
 
     def init(self, batch: int) -> ControllerState:
         return ControllerState(z=ControllerState(), att=ControllerState(),

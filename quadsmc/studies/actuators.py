@@ -528,44 +528,51 @@ def crazyflie_markdown(rise, pid, command: str) -> str:
     return "\n".join(lines)
 
 
-#: ADRC's failures on our plant (``adrc-pos+adrc``, the rule's gains, anti-windup on), one
-#: factor at a time (the keys of :func:`one_factor`).
+#: ADRC on our plant (``adrc-pos+adrc``, the rule's gains, anti-windup on), one factor at a
+#: time (the keys of :func:`one_factor`): the law as built (observer started at the nominal
+#: total disturbance, actuator model, ``docs/baselines.md`` §14.4a–b), then each remedy taken
+#: back, then the other elements.
+_NO_LAG_MODEL = {"position": {"tau_act": 0.0}, "attitude": {"tau_act": 0.0}}
 ADRC_ROWS = (
-    ("the rule's ADRC (observer starts at z = [y0, dy0, 0])", {}),
-    ("z observer started at the hover total disturbance (z3 = -g)", {"hover_start": True}),
-    ("motor lag off in the plant (tau_m = 0; gains unchanged)", {"actuators": {"tau_m": 0.0}}),
+    ("ADRC as built (observer started at the nominal disturbance, actuator model)", {}),
+    ("observer started at z = [y0, dy0, 0] (the earlier start: no gravity)",
+     {"zero_start": True}),
+    ("no actuator model in the observers (tau_act = 0, both halves)",
+     {"controller": _NO_LAG_MODEL}),
+    ("actuator model on the attitude half only (tau_act = 0 on x, y)",
+     {"controller": {"position": {"tau_act": 0.0}}}),
+    ("the earlier ADRC: both remedies taken back (two factors)",
+     {"zero_start": True, "controller": _NO_LAG_MODEL}),
+    ("motor lag off in the plant (tau_m = 0; controller unchanged)", {"actuators": {"tau_m": 0.0}}),
     ("anti-windup off (both halves)", {"controller": {"position": {"anti_windup": "off"},
                                                       "attitude": {"anti_windup": "off"}}}),
     ("position half PID (pid-pos+adrc)", {"name": "pid-pos+adrc"}),
     ("attitude half PID (adrc-pos+pid-att)", {"name": "adrc-pos+pid-att"}),
     ("observers at 2 w_c (from 4 w_c, both halves)", {"observer": 2.0}),
-    ("observers fed the applied input through the actuator model 1/(tau_m s + 1)",
-     {"lag_model": True}),
-    ("both: z observer started at hover and the actuator model (two factors)",
-     {"hover_start": True, "lag_model": True}),
 )
 ADRC_SCENARIOS = ("step-1m", "step-1m-prefiltered", "paper-rotors", "circle")
-#: ADRC on the crazyflie (divergence on ``paper-rotors``): RotorPy, then our plant with its
-#: parameters, and the rows of :data:`ADRC_ROWS`.
+#: ADRC on the crazyflie: RotorPy, then our plant with its parameters, and the rows of
+#: :data:`ADRC_ROWS`.
 ADRC_CRAZYFLIE_ROWS = (("on RotorPy's crazyflie (the acceptance cell)", {"rotorpy": True}),
                        ("our plant with the crazyflie's parameters, limits and lag", {}),
                        *ADRC_ROWS[1:])
 
 
-def _hover_start(ctrl, x0, g: float):
+def _zero_start(ctrl, x0):
     """``ctrl`` (a cascade over :class:`~quadsmc.controllers.adrc.ADRC`) with the z observer
-    started at ``[z0, ż0, −g]``, the total disturbance of hover (z̈ = f + b0 u1, b0 u1 = g),
-    instead of the law's ``[z0, ż0, 0]``."""
+    started at ``[z0, ż0, 0]`` (and the actuator model's state at 0), the law's start before
+    §14.4b, instead of the nominal total disturbance ``[z0, ż0, −g]``."""
     att = ctrl.attitude
     init = att.init
 
-    def started_at_hover(batch):
+    def started_at_zero(batch):
         st = init(batch)
-        st.eso[:, 0] = (x0[2], x0[8], -g)
+        st.eso[:, 0] = 0.0
+        st.eso[:, 0, :2] = (x0[2], x0[8])
         st.started[0] = True
         return st
 
-    att.init = started_at_hover
+    att.init = started_at_zero
     return ctrl
 
 
@@ -595,8 +602,8 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
     ``vehicle`` ``None`` flies our plant; a RotorPy vehicle flies our plant with that
     vehicle's parameters, limits and lag (:func:`~quadsmc.plants.rotorpy.rotorpy_scenario`,
     no wind), so that lag and limits can be switched. A row's change may hold ``name`` (another
-    controller), ``controller`` (gain tables over the rule's), ``hover_start``
-    (:func:`_hover_start`), ``lag_model`` (:func:`_lag_model`), ``observer`` (ADRC's
+    controller), ``controller`` (gain tables over the rule's), ``zero_start``
+    (:func:`_zero_start`), ``lag_model`` (:func:`_lag_model`), ``observer`` (ADRC's
     ω_o = ratio × ω_c on both halves), ``l1_at_loops`` (L1's filters at the rule's loop
     bandwidths), ``actuators`` or ``uncertainty`` (the plant only: the controller is built
     as without them) and ``rotorpy`` (fly RotorPy's ``vehicle`` itself). ``base`` holds gain tables under every row's own
@@ -639,9 +646,8 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
                                                "omega_l1": [bw.pos] * 2 + list(bw.channels())}
             build = scenario_from_dict(data, source=f"diagnosis of {name} on {scn}")
             ctrl = build_controller(build, who)
-            if change.get("hover_start"):
-                ctrl = _hover_start(ctrl, np.asarray(build.initial.state, float),
-                                    build.nominal_params().g)
+            if change.get("zero_start"):
+                ctrl = _zero_start(ctrl, np.asarray(build.initial.state, float))
             if change.get("lag_model"):
                 ctrl = _lag_model(ctrl, build.nominal_params().tau_m,
                                   build.simulation.dt * build.simulation.control_every)
