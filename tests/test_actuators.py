@@ -201,13 +201,14 @@ def test_actuators_controllers_bad_name_exits_2_naming_the_field():
     assert "Traceback" not in r.stderr
 
 
-def test_adrc_step_saturation_is_the_observer_start():
-    """ADRC's z observer starts at z3 = 0 (no gravity known): the first ~0.25 s of the 1 m
-    step saturate the rotors; started at the hover value z3 = −g they do not."""
+def test_adrc_step_saturation_was_the_observer_start():
+    """Started at the nominal total disturbance (z3 = −g, the law's start) ADRC flies the 1 m
+    step without saturating; started at z3 = 0 (its earlier start: no gravity known) the first
+    ~0.25 s saturate the rotors."""
     from quadsmc.studies.actuators import ADRC_ROWS, one_factor
 
     rows = one_factor("adrc-pos+adrc", ADRC_ROWS[:2], ("step-1m",), duration=1.0)
-    (_, rule), (_, hover) = rows
-    assert not rule.diverged and not hover.diverged
-    assert rule.saturated > 0.1 and rule.last_saturated < 0.5   # measured 0.25 s over 10 s
-    assert hover.saturated == 0.0
+    (_, built), (_, zero) = rows
+    assert not built.diverged and not zero.diverged
+    assert built.saturated == 0.0
+    assert zero.saturated > 0.1 and zero.last_saturated < 0.5

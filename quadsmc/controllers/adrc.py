@@ -76,7 +76,13 @@ from numba import njit
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.actuator_model import actuator_tau
 from quadsmc.controllers.antiwindup import check_anti_windup
-from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, PositionController, Track
+from quadsmc.controllers.base import (
+    ChannelAttitudeController,
+    ControllerState,
+    Gains,
+    PositionController,
+    Track,
+)
 from quadsmc.controllers.cascade import _limit_tilt_row, limit_tilt
 from quadsmc.controllers.errors import wrap_row as _wrap
 from quadsmc.controllers.guards import floor, input_gain_floor

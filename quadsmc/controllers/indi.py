@@ -53,12 +53,18 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from quadsmc.model.plant import level_input_gains, subsystem_terms
 from quadsmc.controllers.actuator_model import actuator_tau, lag_factor
 from quadsmc.controllers.antiwindup import check_anti_windup
+from quadsmc.controllers.base import (
+    ChannelAttitudeController,
+    ControllerState,
+    Gains,
+    Track,
+    channel_gain,
+)
 from quadsmc.controllers.errors import wrap_row as _wrap
 from quadsmc.controllers.guards import floor, input_gain_floor
-from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track, channel_gain
+from quadsmc.model.plant import level_input_gains, subsystem_terms
 
 __all__ = ["INDI", "INDIGains", "lowpass_matrices"]
 
