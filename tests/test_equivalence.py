@@ -36,6 +36,7 @@ import pytest  # noqa: E402
 from quadsmc import make_controller, simulate  # noqa: E402
 from quadsmc.controllers import Track  # noqa: E402
 from quadsmc.controllers.errors import tracking_errors, wrap_angle  # noqa: E402
+from quadsmc.studies.actuators import zero_start  # noqa: E402
 from quadsmc.controllers.guards import floor, input_gain_floor, thrust_floor  # noqa: E402
 from quadsmc.model.plant import (Actuators, level_input_gains, rotor_spin,  # noqa: E402
                                  thrust_gain)
@@ -241,6 +242,8 @@ def test_every_affected_law_flies_as_before_the_fold(scenario, name, attitude_ga
         kw["gains"]["feedforward"] = "feedback"
     ctrl = make_controller(name, sc.nominal_params(), dt,
                            anti_windup=sc.actuators.mode == "rotors", **kw)
+    if name == "adrc-pos+adrc":  # recorded before the observer started at the nominal f0
+        ctrl = zero_start(ctrl, sc.initial.state)
     res = simulate(sc, ctrl)
     now = np.concatenate([res.x[0, -1], res.u_cmd[0, -1]])
     np.testing.assert_allclose(now, before, rtol=1e-12, atol=1e-12)

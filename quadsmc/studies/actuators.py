@@ -35,7 +35,7 @@ __all__ = ["CONTROLLERS", "DIAGNOSED", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cel
            "judge", "diagnosis", "ABLATION", "acceptance_markdown", "diagnosis_markdown",
            "write_doc", "read_section", "check_controllers", "parse_acceptance", "merge_cells",
            "merged_acceptance", "RotorsSection", "paper_on_rotors", "CRAZYFLIE_ROWS",
-           "crazyflie_diagnosis", "crazyflie_markdown", "ADRC_ROWS", "adrc_diagnosis",
+           "crazyflie_diagnosis", "crazyflie_markdown", "ADRC_ROWS", "adrc_diagnosis", "zero_start",
            "one_factor", "factor_markdown",
            "L1_ROWS", "l1_diagnosis"]
 
@@ -558,21 +558,29 @@ ADRC_CRAZYFLIE_ROWS = (("on RotorPy's crazyflie (the acceptance cell)", {"rotorp
                        *ADRC_ROWS[1:])
 
 
-def _zero_start(ctrl, x0):
-    """``ctrl`` (a cascade over :class:`~quadsmc.controllers.adrc.ADRC`) with the z observer
-    started at ``[z0, ż0, 0]`` (and the actuator model's state at 0), the law's start before
-    §14.4b, instead of the nominal total disturbance ``[z0, ż0, −g]``."""
-    att = ctrl.attitude
-    init = att.init
+def zero_start(ctrl, x0):
+    """``ctrl`` (a cascade with ADRC halves) with every ADRC observer started as the law did
+    before §14.4b (``docs/baselines.md``): z = [y0, ẏ0, 0] (and the actuator model's state at
+    0), instead of the nominal total disturbance ``[y0, ẏ0, f0]`` (z3 = −g at hover)."""
+    from quadsmc.controllers.adrc import ADRC, ADRCPosition
 
-    def started_at_zero(batch):
-        st = init(batch)
-        st.eso[:, 0] = 0.0
-        st.eso[:, 0, :2] = (x0[2], x0[8])
-        st.started[0] = True
-        return st
+    x0 = np.asarray(x0, float)
+    for half, (y, dy) in ((ctrl.attitude, (slice(2, 6), slice(8, 12))),
+                          (ctrl.position, (slice(0, 2), slice(6, 8)))):
+        if not isinstance(half, (ADRC, ADRCPosition)):
+            continue
 
-    att.init = started_at_zero
+        def started_at_zero(batch, init=half.init, y=y, dy=dy):
+            st = init(batch)
+            st.eso[...] = 0.0
+            st.eso[:, :, 0], st.eso[:, :, 1] = x0[y], x0[dy]
+            if isinstance(st.started, np.ndarray):
+                st.started[:] = True
+            else:
+                st.started = True
+            return st
+
+        half.init = started_at_zero
     return ctrl
 
 
@@ -603,7 +611,7 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
     vehicle's parameters, limits and lag (:func:`~quadsmc.plants.rotorpy.rotorpy_scenario`,
     no wind), so that lag and limits can be switched. A row's change may hold ``name`` (another
     controller), ``controller`` (gain tables over the rule's), ``zero_start``
-    (:func:`_zero_start`), ``lag_model`` (:func:`_lag_model`), ``observer`` (ADRC's
+    (:func:`zero_start`), ``lag_model`` (:func:`_lag_model`), ``observer`` (ADRC's
     ω_o = ratio × ω_c on both halves), ``l1_at_loops`` (L1's filters at the rule's loop
     bandwidths), ``actuators`` or ``uncertainty`` (the plant only: the controller is built
     as without them) and ``rotorpy`` (fly RotorPy's ``vehicle`` itself). ``base`` holds gain tables under every row's own
@@ -647,7 +655,7 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
             build = scenario_from_dict(data, source=f"diagnosis of {name} on {scn}")
             ctrl = build_controller(build, who)
             if change.get("zero_start"):
-                ctrl = _zero_start(ctrl, np.asarray(build.initial.state, float))
+                ctrl = zero_start(ctrl, build.initial.state)
             if change.get("lag_model"):
                 ctrl = _lag_model(ctrl, build.nominal_params().tau_m,
                                   build.simulation.dt * build.simulation.control_every)
