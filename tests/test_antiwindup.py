@@ -126,7 +126,7 @@ def _climb_fast(name, aw, gains=None):
 def test_input_driven_laws_wind_up_on_the_command_not_on_the_applied_input(name, gains):
     off, on = _climb_fast(name, "off", gains), _climb_fast(name, "applied", gains)
     assert off.success and on.success
-    # measured: adrc peak 4.91 m, ends at -0.74 m (off) vs 3.00 / 3.00 (applied); indi 5.79,
+    # measured: adrc peak 5.17 m, ends at -2.60 m (off) vs 3.00 / 3.00 (applied); indi 5.79,
     # ends at -10.3 m vs 3.00 / 3.00; l1-se3 3.45 vs 3.00
     assert off.x[0, :, 2].max() > 3.3
     assert on.x[0, :, 2].max() < 3.05
