@@ -124,15 +124,18 @@ def test_bad_gains(cls, gains):
         cls(P, DT, **gains)
 
 
+@pytest.mark.parametrize("tau", [0.0, 0.02])
 @pytest.mark.parametrize("half", ["attitude", "position"])
-def test_applied_input_drives_the_observer_exactly(half):
+def test_applied_input_drives_the_observer_exactly(half, tau):
     """anti_windup = "applied" (SPEC §14.2): after ``applied()`` the observer state is the
-    ZOH step z⁺ = Φ z + Γ [b0 u_applied, y] of SPEC §14.4, not the step with the command."""
+    ZOH step z⁺ = Φ z + Γ [b0 u_applied, y] of SPEC §14.4, not the step with the command;
+    with the actuator model (τ > 0) the applied input goes through its lag in the same step."""
+    p = P.replace(tau_m=tau)
     x = np.zeros((1, 12))
     x[0, :3] = [0.3, -0.2, 0.5]
     x[0, 6:9] = [0.1, 0.05, -0.2]
     if half == "attitude":
-        ctrl = ADRC(P, DT, anti_windup="applied")
+        ctrl = ADRC(p, DT, anti_windup="applied")
         st = ctrl.init(1)
         ref = Track(np.array([[2.0]]), np.zeros((1, 1)), np.zeros((1, 1)))
         u1, st = ctrl.thrust(0.0, x, ref, st)
@@ -144,10 +147,10 @@ def test_applied_input_drives_the_observer_exactly(half):
         u_app = u.copy()
         u_app[0, 0] = 0.6 * u[0, 0]
         ctrl.applied(u, u_app, st)
-        col, y = 0, x[0, 2]
+        col, y, wo = 0, x[0, 2], 16.0
         bu = u_app[0, 0] / P.m                        # b0 = cos φ cos θ / m0 = 1/m0 here
     else:
-        ctrl = ADRCPosition(P, DT, anti_windup="applied")
+        ctrl = ADRCPosition(p, DT, anti_windup="applied")
         st = ctrl.init(1)
         ref = Track(np.array([[3.0, 0.0]]), np.zeros((1, 2)), np.zeros((1, 2)))
         u1 = np.array([P.m * P.g])
@@ -155,9 +158,11 @@ def test_applied_input_drives_the_observer_exactly(half):
         z0 = np.array([x[0, 0], x[0, 6], -P.Kx * x[0, 6] / P.m])   # f0 = −K_x ẋ/m0
         u_app = 0.5 * u
         ctrl.applied(u, u_app, st)
-        col, y = 0, x[0, 0]
+        col, y, wo = 0, x[0, 0], 6.0
         bu = u1[0] / P.m * u_app[0, 0]
-    Phi, Gam = ctrl.Phi[0, col], ctrl.Gam[0, col]
+    if tau > 0:
+        z0 = np.append(z0, -z0[2])                    # the lag at the nominal equilibrium
+    Phi, Gam = _reference_eso(wo, DT, tau)
     np.testing.assert_allclose(st.eso[0, col], Phi @ z0 + Gam @ [bu, y], rtol=1e-12, atol=1e-12)
 
 
@@ -249,6 +254,24 @@ def test_kernel_is_the_spec_observer_with_the_lag_stepped_exactly(tau):
     # at rest on the reference after 2 s (ω_c = 5 rad/s), z3 has found the push
     assert run[-1, 0] == pytest.approx(1.0, abs=1e-3)
     assert run[-1, 2] == pytest.approx(-P.g + 2.0, abs=1e-3)
+
+
+def test_actuator_model_follows_the_scenarios_motor_lag():
+    """The [actuators] tau_m is part of the nominal vehicle: both halves model it by default,
+    and tau_act = 0 switches the model off."""
+    from quadsmc import scenario_from_dict
+    from quadsmc.simulation.loop import build_controller
+
+    def build(att):
+        return build_controller(scenario_from_dict({
+            "name": "lag", "simulation": {"duration": 1.0, "dt": 0.002},
+            "vehicle": {"preset": "labbadi"},
+            "actuators": {"mode": "rotors", "tau_m": 0.03},
+            "controller": {"name": "adrc-pos+adrc", "attitude": att}}))
+
+    c = build({})
+    assert c.attitude.tau == c.position.tau == 0.03 and c.attitude.eso_dim == 4
+    assert build({"tau_act": 0.0}).attitude.eso_dim == 3
 
 
 def test_actuator_model_gain_is_checked():

@@ -241,12 +241,12 @@ class _ADRCMixin:
         self.wc = np.ascontiguousarray(self.g_arr["omega_c"])
         self.tau = actuator_tau(self.params, gn.tau_act)
         self.Phi, self.Gam = eso_matrices(self.g_arr["omega_o"], self.dt, self.tau)
-        self.m = self.Phi.shape[2]
+        self.eso_dim = self.Phi.shape[2]   # 3, or 4 with the actuator model
         rows = max(self.wc.shape[0], self.Phi.shape[0])
         if self.wc.shape[0] != rows:
             self.wc = np.ascontiguousarray(np.broadcast_to(self.wc, (rows, n)))
         if self.Phi.shape[0] != rows:
-            m = self.m
+            m = self.eso_dim
             self.Phi = np.ascontiguousarray(np.broadcast_to(self.Phi, (rows, n, m, m)))
             self.Gam = np.ascontiguousarray(np.broadcast_to(self.Gam, (rows, n, m, 2)))
 
@@ -330,7 +330,8 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
     def init(self, batch: int) -> ControllerState:
         check_members(batch, self.g_arr, self.name)
         return ControllerState(z=ControllerState(), att=ControllerState(),
-                               eso=np.zeros((batch, 4, self.m)), started=np.zeros(4, bool),
+                               eso=np.zeros((batch, 4, self.eso_dim)),
+                               started=np.zeros(4, bool),
                                sig_buf=None, b0=None, u_used=None)
 
     def estimates(self) -> dict[str, str]:
@@ -419,7 +420,7 @@ class ADRCPosition(_ADRCMixin, PositionController):
 
     def init(self, batch: int) -> ControllerState:
         check_members(batch, self.g_arr, self.name)
-        return ControllerState(eso=np.zeros((batch, 2, self.m)), started=False, b0=None,
+        return ControllerState(eso=np.zeros((batch, 2, self.eso_dim)), started=False, b0=None,
                                u_used=None)
 
     def estimates(self) -> dict[str, str]:
