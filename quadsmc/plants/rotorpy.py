@@ -44,6 +44,10 @@ __all__ = ["RotorPyPlant", "ROTORPY_VEHICLES", "rotorpy_vehicle", "quad_params_f
 
 #: RotorPy vehicles by name (``rotorpy.vehicles.<name>_params``).
 ROTORPY_VEHICLES = ("hummingbird", "crazyflie")
+#: How :class:`RotorPyPlant` steps RotorPy's vehicle (``[rotorpy] engine``): ``rotorpy``, each
+#: member through RotorPy's own ``Multirotor.step``; ``compiled``, all members at once through
+#: its compiled port :mod:`quadsmc.plants.rotorpy_engine` (docs/rotorpy.md, "Engines").
+ENGINES = ("rotorpy", "compiled")
 
 
 def rotorpy_vehicle(name: str) -> dict:
@@ -214,6 +218,38 @@ def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray
     return np.concatenate([state["x"], e, state["v"], euler_rates_from_body_rates(e, state["w"])])
 
 
+def states_from_rotorpy(s, psi_prev) -> np.ndarray:
+    """Our 12-states from packed RotorPy states ``s`` (B, 16 + n), batched
+    :func:`state_from_rotorpy` (the same operations, so the same bits), ψ unwrapped about
+    ``psi_prev`` (B,).
+
+    Examples
+    --------
+    >>> x = np.array([[0.1, 0.2, 1.0, 0.1, -0.2, 3.0, 0.5, 0.0, 0.1, 0.3, -0.1, 0.2]])
+    >>> s = _pack_state(rotorpy_state(x[0], np.zeros(4)))[None]
+    >>> bool(np.allclose(states_from_rotorpy(s, x[:, 5]), x))
+    True
+    """
+    s = np.asarray(s, float)
+    psi_prev = np.asarray(psi_prev, float)
+    e = euler_from_quat(s[:, 6:10])
+    e[:, 2] = psi_prev + wrap_angle(e[:, 2] - psi_prev)
+    return np.concatenate([s[:, 0:3], e, s[:, 3:6], euler_rates_from_body_rates(e, s[:, 10:13])],
+                          axis=1)
+
+
+def _pack_state(state: dict) -> np.ndarray:
+    """RotorPy's ``Multirotor._pack_state`` for any number of rotors: ``[x, v, q, w, wind,
+    rotor_speeds]``."""
+    return np.concatenate([state[k] for k in ("x", "v", "q", "w", "wind", "rotor_speeds")])
+
+
+def _unpack_state(s: np.ndarray) -> dict:
+    """RotorPy's ``Multirotor._unpack_state`` (views of ``s``)."""
+    return {"x": s[0:3], "v": s[3:6], "q": s[6:10], "w": s[10:13], "wind": s[13:16],
+            "rotor_speeds": s[16:]}
+
+
 def rotorpy_state(x, rotor_speeds, wind=(0.0, 0.0, 0.0)) -> dict:
     """A RotorPy state dict from our 12-state ``x`` and the rotor speeds (rad/s)."""
     x = np.asarray(x, float)
@@ -329,7 +365,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
                      vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
                      rng: np.random.Generator | None = None, progress=None,
                      log_signals: bool | tuple = True, factors: dict | None = None,
-                     fault_seeds=None) -> SimResult:
+                     fault_seeds=None, engine: str | None = None) -> SimResult:
     """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
 
     The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_motor_speeds``
@@ -368,6 +404,8 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     fault_seeds : sequence, optional
         SeedSequence entropy per member for the ``[faults]`` draws (SPEC §14.6); default
         ``(seed, b)`` for member b.
+    engine : {"rotorpy", "compiled"}, optional
+        :data:`ENGINES`; default the scenario's ``[rotorpy].engine`` (``rotorpy``).
 
     Returns
     -------
@@ -376,7 +414,8 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         the rotors' actual (lagged, limited) speeds at the end of each step, in our inputs;
         ``infeasible`` a negative rotor force was commanded; ``saturated`` a commanded rotor
         speed was outside the limits; signals also ``rotorpy.wind`` (B, N, 3) and
-        ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle and wind.
+        ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle, wind and
+        engine.
 
     Examples
     --------
@@ -394,6 +433,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     _require_rotorpy()
     vehicle = vehicle or scenario.rotorpy.vehicle
     wind = scenario.rotorpy.wind if wind is None else wind
+    engine = engine or scenario.rotorpy.engine
     qp = rotorpy_vehicle(vehicle)
     sc = rotorpy_scenario(scenario, vehicle)
     sim = sc.simulation
@@ -418,7 +458,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     faults = sc.faults.faults(sc.nominal_params(), fault_seeds)
     plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
                                        for b in range(batch)], winds, sc.nominal_params().l,
-                         sim.dt, faults=faults)
+                         sim.dt, faults=faults, engine=engine)
     plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
     return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
                     log_signals=log_signals, plant=plant, faults=faults)
@@ -460,14 +500,23 @@ class RotorPyPlant(Plant):
     name = "rotorpy"
 
     def __init__(self, qp: dict, vehicle: str, member_params: list, winds: list, l: float,
-                 dt: float, faults=None):
+                 dt: float, faults=None, engine: str = "rotorpy"):
         super().__init__()
+        if engine not in ENGINES:
+            raise ValueError(f"rotorpy.engine = {engine!r}: expected one of "
+                             f"{', '.join(repr(e) for e in ENGINES)}")
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
         self.member_params = member_params
+        self.engine = engine
         self.faults = faults if faults is not None and faults.active else None
-        cls = _faulty_multirotor()
-        self.vehicles = [cls(p, control_abstraction="cmd_motor_speeds", aero=True)
-                         for p in member_params]
+        if engine == "rotorpy":
+            cls = _faulty_multirotor()
+            self.vehicles = [cls(p, control_abstraction="cmd_motor_speeds", aero=True)
+                             for p in member_params]
+        else:
+            from quadsmc.plants.rotorpy_engine import pack_vehicles
+
+            self.vehicles = pack_vehicles(member_params)
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
         self._G, self._M = rotorpy_allocation_matrices(qp, l)
@@ -475,8 +524,10 @@ class RotorPyPlant(Plant):
 
     def start(self, x0):
         n_rot = self.qp["num_rotors"]
-        self.states = [rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b])))
-                       for b in range(x0.shape[0])]
+        #: RotorPy's packed states (``Multirotor._pack_state``), (B, 16 + n).
+        self.states = np.stack([
+            _pack_state(rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b]))))
+            for b in range(x0.shape[0])])
 
     def step(self, t, i, x, u_cmd, active):
         qp = self.qp
@@ -486,25 +537,54 @@ class RotorPyPlant(Plant):
         infeasible = np.any(np.einsum("ij,bj->bi", self._G[0], u_cmd) < 0, axis=1)
         saturated = rotor_sat.any(axis=1)
         w_cmd = np.sqrt(w2)
+        S = self.states
+        members = np.flatnonzero(active)
+        for b in members:  # the wind is constant over a step, as in RotorPy's simulate()
+            S[b, 13:16] = self.winds[b].update(t, S[b, 0:3].copy())
+        ok = self._step_rotorpy(t, S, w_cmd, members) if self.engine == "rotorpy" else \
+            self._step_compiled(t, S, w_cmd, active)
         x_new = x.copy()
-        if self.faults is not None:
-            self._set_faults(t)
-        for b in np.flatnonzero(active):
-            st = self.states[b]
-            try:
-                st["wind"] = np.asarray(self.winds[b].update(t, st["x"]), float)
-                st = self.vehicles[b].step(st, {"cmd_motor_speeds": w_cmd[b]}, self.dt)
-                x_new[b] = state_from_rotorpy(st, x[b, 5])
-            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-                x_new[b] = np.nan
-            self.states[b] = st
-        w_rot = np.stack([s["rotor_speeds"] for s in self.states])
+        fine = active & ok
+        x_new[fine] = states_from_rotorpy(S[fine], x[fine, 5])
+        x_new[active & ~ok] = np.nan
+        w_rot = S[:, 16:]
         TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
-        self.signals = {"rotorpy.wind": np.stack([s["wind"] for s in self.states]),
-                        "rotorpy.rotor_speeds": w_rot, "rotor_speed": w_rot,
+        self.signals = {"rotorpy.wind": S[:, 13:16].copy(),
+                        "rotorpy.rotor_speeds": w_rot.copy(), "rotor_speed": w_rot.copy(),
                         "rotor_saturated": rotor_sat,
                         "u_alloc": self.u_allocated}
         return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
+
+    def _step_rotorpy(self, t, S, w_cmd, members):
+        """Each member through its own RotorPy ``Multirotor.step``; False where it raised."""
+        if self.faults is not None:
+            self._set_faults(t)
+        ok = np.ones(S.shape[0], bool)
+        for b in members:
+            try:
+                st = self.vehicles[b].step(_unpack_state(S[b].copy()),
+                                           {"cmd_motor_speeds": w_cmd[b]}, self.dt)
+                S[b] = _pack_state(st)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                ok[b] = False
+        return ok
+
+    def _step_compiled(self, t, S, w_cmd, active):
+        """Every member at once through :func:`quadsmc.plants.rotorpy_engine.step_batch`."""
+        from quadsmc.plants.rotorpy_engine import step_batch
+
+        fault = {}
+        f = self.faults
+        if f is not None:
+            B = S.shape[0]
+            rows = lambda a: a[np.minimum(np.arange(B), a.shape[0] - 1)]  # noqa: E731
+            eff = f.efficiency(t)
+            fault = {"mass": self.vehicles.mass * f.mass_factor(t), "force": rows(f.force),
+                     "extra_moment": rows(f.torque),
+                     "rotor_scale": None if eff is None else np.sqrt(eff)}
+        s_new, ok = step_batch(self.vehicles, S, w_cmd, self.dt, active=active, **fault)
+        S[ok] = s_new[ok]  # where RotorPy would have raised, its state stays
+        return ok
 
     def _set_faults(self, t):
         """The vehicles' parameters at ``t`` under :attr:`faults` (SPEC §14.6)."""
@@ -518,6 +598,7 @@ class RotorPyPlant(Plant):
 
     def metadata(self) -> dict:
         return {"name": "rotorpy", "vehicle": self.vehicle, "wind": self.wind_spec,
+                "engine": self.engine,
                 "rotorpy_version": _version("rotorpy"),
                 "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
                                 {r: np.asarray(p).tolist() for r, p in v.items()}

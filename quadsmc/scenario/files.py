@@ -290,7 +290,7 @@ class FaultsConfig(_Strict):
 
 
 class RotorPyConfig(_Strict):
-    """``[rotorpy]``: the vehicle and wind used when the scenario flies RotorPy's plant.
+    """``[rotorpy]``: the vehicle, wind and engine used when the scenario flies RotorPy's plant.
 
     Only read with ``quadsmc simulate --plant rotorpy`` or
     :func:`quadsmc.plants.rotorpy.simulate_rotorpy` (docs/rotorpy.md); command-line options
@@ -301,6 +301,10 @@ class RotorPyConfig(_Strict):
     wind: str | None = Field(None, description="make_wind spec, e.g. constant:1,0,0")
     fly: bool = Field(False, description="campaigns (and the benchmark) fly this scenario on "
                       "RotorPy's plant")
+    engine: Literal["rotorpy", "compiled"] = Field(
+        "rotorpy", description="how RotorPy's vehicle is stepped: rotorpy, each member through "
+        "RotorPy's own Multirotor.step; compiled, all members through its compiled port "
+        "(quadsmc.plants.rotorpy_engine, docs/rotorpy.md)")
 
 
 class ControllerConfig(_Strict):
