@@ -32,15 +32,15 @@ import importlib
 
 import numpy as np
 
-from quadsmc.model.allocation import allocate
 from quadsmc.controllers.base import Track, VehicleController, wrap_angle
+from quadsmc.model.allocation import allocate
 from quadsmc.model.plant import Plant
-from quadsmc.simulation.results import SimResult
-from quadsmc.scenario.files import Scenario, scenario_from_dict
 from quadsmc.model.vehicles import QuadParams
+from quadsmc.scenario.files import Scenario, scenario_from_dict
 from quadsmc.scenario.wind import _require_rotorpy, make_wind
+from quadsmc.simulation.results import SimResult
 
-__all__ = ["RotorPyPlant", "ROTORPY_VEHICLES", "rotorpy_vehicle", "quad_params_from_rotorpy", "rotorpy_scenario", "euler_from_quat", "quat_from_euler", "body_rates_from_euler_rates", "euler_rates_from_body_rates", "state_from_rotorpy", "rotorpy_state", "ctbm_from_u", "u_from_ctbm", "allocation_matrix", "rotorpy_allocation_matrices", "RotorPyController", "ScenarioTrajectory", "simulate_rotorpy"]
+__all__ = ["ENGINES", "ROTORPY_VEHICLES", "RotorPyController", "RotorPyPlant", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "simulate_rotorpy", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
 
 #: RotorPy vehicles by name (``rotorpy.vehicles.<name>_params``).
 ROTORPY_VEHICLES = ("hummingbird", "crazyflie")
@@ -161,7 +161,8 @@ def euler_from_quat(q) -> np.ndarray:
     [0.1, -0.2, 0.3]
     """
     q = np.asarray(q, float)
-    from scipy.spatial.transform import Rotation  # here: scipy.spatial is slow to import
+    # here: scipy.spatial is slow to import
+    from scipy.spatial.transform import Rotation
 
     zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
     return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
@@ -577,7 +578,7 @@ class RotorPyPlant(Plant):
         f = self.faults
         if f is not None:
             B = S.shape[0]
-            rows = lambda a: a[np.minimum(np.arange(B), a.shape[0] - 1)]  # noqa: E731
+            rows = lambda a: a[np.minimum(np.arange(B), a.shape[0] - 1)]
             eff = f.efficiency(t)
             fault = {"mass": self.vehicles.mass * f.mass_factor(t), "force": rows(f.force),
                      "extra_moment": rows(f.torque),

@@ -56,7 +56,7 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-__all__ = ["N_STATE", "CompiledVehicles", "pack_vehicles", "hover_states", "step_batch",
+__all__ = ["N_STATE", "CompiledVehicles", "hover_states", "pack_vehicles", "step_batch",
            "step_members"]
 
 #: RotorPy's packed state: x (3), v (3), q (4, scalar last), ω (3), wind (3), rotor speeds (4).
@@ -334,21 +334,21 @@ def _rms_scaled(x, scale):
 @njit(cache=True, nogil=True)
 def _py_min(a, b):
     """Python's ``min(a, b)``: ``a`` unless ``b < a`` (so a NaN first argument stays)."""
-    return b if b < a else a
+    return b if b < a else a  # noqa: FURB136 (numba's min need not keep Python's NaN rule)
 
 
 @njit(cache=True, nogil=True)
 def _py_max(a, b):
     """Python's ``max(a, b)``: ``a`` unless ``b > a``."""
-    return b if b > a else a
+    return b if b > a else a  # noqa: FURB136
 
 
 @njit(cache=True, nogil=True)
 def _clip(x, lo, hi):
     """``numpy.clip`` of one number (a NaN stays NaN)."""
-    if x != x:
+    if np.isnan(x):
         return x
-    return lo if x < lo else (hi if x > hi else x)
+    return lo if x < lo else (hi if x > hi else x)  # noqa: FURB136
 
 
 @njit(cache=True, nogil=True)
@@ -388,15 +388,14 @@ def _rk45_interval(y, t_bound, cmd, coef, mass, weight, J, Jinv, pos, rdir, scal
     else:
         h1 = (0.01 / _py_max(d1, d2)) ** _INITIAL_EXPONENT
     h_abs = _py_min(_py_min(_py_min(100 * h0, h1), interval_length), np.inf)
-    if h_abs != h_abs:
+    if np.isnan(h_abs):
         return BAD_INPUT  # SciPy would loop for ever on a NaN step; RotorPy never returns
 
     t = 0.0
     y_new = np.empty(n)
     while True:  # OdeSolver.step until finished
         min_step = 10 * abs(np.nextafter(t, np.inf) - t)
-        if h_abs < min_step:
-            h_abs = min_step
+        h_abs = _py_max(h_abs, min_step)
         accepted = False
         rejected = False
         while not accepted:
@@ -429,7 +428,7 @@ def _rk45_interval(y, t_bound, cmd, coef, mass, weight, J, Jinv, pos, rdir, scal
                 return BAD_INPUT
             for i in range(n):
                 a, b = abs(y[i]), abs(y_new[i])
-                m = a if a != a else (b if b != b or b > a else a)  # np.maximum keeps NaN
+                m = a if np.isnan(a) else (b if np.isnan(b) or b > a else a)  # np.maximum
                 sc[i] = _ATOL + m * _RTOL
                 acc = K[0, i] * _E[0]
                 for k in range(1, 7):
