@@ -583,8 +583,12 @@ def _names(text, default):
 @click.option("--gains", type=click.Choice(["auto", "tuned"]), default="auto", show_default=True,
               help="auto: every controller on the vehicle-scaled rule; tuned: each on its "
                    "shipped quadsmc/gains file (same tuner and budget for all), over that rule.")
+@click.option("--rotorpy-engine", "rotorpy_engine", type=click.Choice(["compiled", "rotorpy"]),
+              default="compiled", show_default=True,
+              help="How the RotorPy plants are stepped: compiled, RotorPy's Multirotor ported to "
+                   "numba (agrees to rounding, docs/rotorpy.md); rotorpy, RotorPy's own step.")
 def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume,
-              limits, gains):
+              limits, gains, rotorpy_engine):
     """The robust-control benchmark: tasks x controllers x plants x seeds (docs/benchmark.md)."""
     from rich.console import Console
     from rich.table import Table
@@ -608,7 +612,8 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
                 limits_study(out_dir, _names(controllers, DEFAULT_CONTROLLERS),
                                      tuple(KINDS) if limits == "all" else _names(limits, ()),
                                      seeds=seeds, quick=quick, scheduler=scheduler,
-                                     workers=workers, plants=limit_plants)
+                                     workers=workers, plants=limit_plants,
+                                     rotorpy_engine=rotorpy_engine)
             except CampaignError as exc:
                 raise UsageFailure(str(exc)) from None
         click.echo((Path(out_dir) / "limits.md").read_text())
@@ -624,7 +629,8 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
             res = run_benchmark(out_dir, tasks=_names(tasks, TASKS), plants=plants,
                                 controllers=_names(controllers, DEFAULT_CONTROLLERS),
                                 seeds=seeds, quick=quick, scheduler=scheduler, workers=workers,
-                                resume=resume, gains=gains, progress=progress)
+                                resume=resume, gains=gains, rotorpy_engine=rotorpy_engine,
+                                progress=progress)
         except CampaignError as exc:
             raise UsageFailure(str(exc)) from None
     console = Console()

@@ -84,13 +84,20 @@ _SCORE_NOTE = ("Score: per plant, the median over tasks of the controller's medi
                "the score only a summary.")
 
 
+def _engine(result) -> str:
+    """``"; RotorPy engine NAME"`` when RotorPy's plants were flown, else empty."""
+    engine = getattr(result, "rotorpy_engine", None)
+    return f"; RotorPy engine {engine}" if engine else ""
+
+
 def leaderboard_markdown(result, *, quick: bool, seeds: int, bound: float) -> str:
     """The text of ``leaderboard.md``."""
     w = _wide(result.leaderboard)
     ref = result.score["reference"].iloc[0] if len(result.score) else "—"
     parts = ["# quadsmc benchmark — leaderboard\n",
              (f"{seeds} seed(s) per cell{', quick (5 s tasks)' if quick else ''}; "
-              f"gains {getattr(result, 'gains', 'auto')}; wall time {result.wall_time:.1f} s.\n"),
+              f"gains {getattr(result, 'gains', 'auto')}{_engine(result)}; "
+              f"wall time {result.wall_time:.1f} s.\n"),
              "## Score\n", _SCORE_NOTE.format(ref=ref, bound=bound) + "\n",
              _md_table(_SCORE_HEADER, _score_rows(result.score)) + "\n",
              "## Per task\n", ("Position RMSE and peak error after 2 s (m) over the runs that "
@@ -159,7 +166,8 @@ def render_leaderboard(result, *, quick: bool, seeds: int, bound: float) -> str:
              "<h1>quadsmc benchmark — leaderboard</h1>",
              '<p id="img-status">images loaded: (script did not run)</p>',
              (f"<p>{seeds} seed(s) per cell{', quick (5 s tasks)' if quick else ''}; gains "
-              f"{_e(getattr(result, 'gains', 'auto'))}; wall time {result.wall_time:.1f} s. "
+              f"{_e(getattr(result, 'gains', 'auto'))}{_e(_engine(result))}; "
+              f"wall time {result.wall_time:.1f} s. "
               "Click a column header to sort.</p>"),
              '<section id="score"><h2>Score</h2>',
              f"<p>{_e(_SCORE_NOTE.format(ref=ref, bound=bound))}</p>",

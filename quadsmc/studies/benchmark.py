@@ -150,12 +150,15 @@ def _read(task: str) -> tuple[dict, str]:
                          "or a scenario file (.toml)")
 
 
-def load_task(task: str, plant: str, *, quick: bool = False) -> Scenario:
+def load_task(task: str, plant: str, *, quick: bool = False,
+              rotorpy_engine: str = "compiled") -> Scenario:
     """The scenario of ``task`` as flown on ``plant``.
 
     ``quick`` shortens it to :data:`QUICK_DURATION` with its fault times scaled alike. The
     ``random`` task gets its references from :func:`random_primitives` (seeded by
-    ``[simulation] seed``). On a RotorPy plant ``[rotorpy] vehicle`` is set and ``fly`` on.
+    ``[simulation] seed``). On a RotorPy plant ``[rotorpy] vehicle`` is set, ``fly`` on and
+    ``engine`` = ``rotorpy_engine`` (the benchmark flies RotorPy's compiled port,
+    docs/rotorpy.md "Engines").
 
     Raises
     ------
@@ -190,7 +193,8 @@ def load_task(task: str, plant: str, *, quick: bool = False) -> Scenario:
                 f"{what} on {plant}: cannot be flown — its additive disturbances on "
                 f"{', '.join(additive)} act on the SPEC §2 model only (RotorPy's disturbance is "
                 "its wind: use [disturbance] wind and [rotorpy] wind)")
-        data["rotorpy"] = {**data.get("rotorpy", {}), "vehicle": plant, "fly": True}
+        data["rotorpy"] = {**data.get("rotorpy", {}), "vehicle": plant, "fly": True,
+                           "engine": rotorpy_engine}
     try:
         return scenario_from_dict(data, source=what)
     except ScenarioError as exc:
@@ -251,7 +255,8 @@ def _task_key(task: str) -> str:
 
 
 def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequence[str], *,
-               quick: bool = False, gains: str = "auto") -> list[Cell]:
+               quick: bool = False, gains: str = "auto",
+               rotorpy_engine: str = "compiled") -> list[Cell]:
     """Validate every task, plant and controller and list the cells (no simulation).
 
     A controller that cannot fly a task (``multirate`` needs a position half) is recorded in
@@ -276,7 +281,7 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
     cells = []
     for task in tasks:
         for plant in plants:
-            sc = load_task(task, plant, quick=quick)
+            sc = load_task(task, plant, quick=quick, rotorpy_engine=rotorpy_engine)
             ok, cannot, own = [], {}, {}
             for c in controllers:
                 mine = own[c] = _with_tuned_gains(sc, c) if gains == "tuned" else sc
@@ -314,6 +319,8 @@ class BenchmarkResult:
     files : list of Path
     gains : str
         One of :data:`GAINS`.
+    rotorpy_engine : str or None
+        How the RotorPy plants were stepped (``[rotorpy] engine``); ``None`` if none was flown.
     """
 
     out: Path
@@ -324,6 +331,7 @@ class BenchmarkResult:
     wall_time: float
     files: list
     gains: str = "auto"
+    rotorpy_engine: str | None = None
 
 
 def _per_run(table: pd.DataFrame) -> pd.DataFrame:
@@ -404,7 +412,7 @@ def score(board: pd.DataFrame, reference: str | None = None) -> pd.DataFrame:
 def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = ("quadsmc",),
                   controllers: Sequence[str] = DEFAULT_CONTROLLERS, seeds: int = 10,
                   quick: bool = False, scheduler: str | None = None, workers: int | None = None,
-                  resume: bool = False, gains: str = "auto",
+                  resume: bool = False, gains: str = "auto", rotorpy_engine: str = "compiled",
                   progress: Callable[[str, int, int], None] | None = None) -> BenchmarkResult:
     """Fly the benchmark and write ``leaderboard.csv``, ``leaderboard.md``, ``leaderboard.html``.
 
@@ -426,6 +434,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     gains : str
         :data:`GAINS`: ``auto`` (default) or ``tuned`` (each controller's shipped tuned
         gains, one campaign per controller and cell in ``out/cells-tuned/``).
+    rotorpy_engine : {"compiled", "rotorpy"}
+        How the RotorPy plants are stepped (``[rotorpy] engine``, docs/rotorpy.md).
     progress : callable, optional
         ``progress(cell, done, total)`` per finished chunk.
 
@@ -442,7 +452,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         raise BenchmarkError(f"--seeds {seeds!r}: expected an integer >= 1")
     t0 = time.perf_counter()
     out = Path(out)
-    cells = plan_cells(tasks, plants, controllers, quick=quick, gains=gains)
+    cells = plan_cells(tasks, plants, controllers, quick=quick, gains=gains,
+                       rotorpy_engine=rotorpy_engine)
     plans = []
     for cell in cells:
         for ctrls, sc, folder in cell.campaigns(out) if cell.controllers else ():
@@ -472,6 +483,7 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     sc = score(board) if len(board) else pd.DataFrame()
     cannot = {(c.task, c.plant, k): v for c in cells for k, v in c.cannot.items()}
     result = BenchmarkResult(out=out, runs=runs, leaderboard=board, score=sc, cannot=cannot,
-                             wall_time=time.perf_counter() - t0, files=[], gains=gains)
+                             wall_time=time.perf_counter() - t0, files=[], gains=gains,
+                             rotorpy_engine=rotorpy_engine if set(plants) - {"quadsmc"} else None)
     result.files = write_leaderboard(result, out, quick=quick, seeds=seeds, bound=FAIL_BOUND)
     return result

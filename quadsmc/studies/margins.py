@@ -169,11 +169,12 @@ def run_limits(base: Scenario, controllers, kinds=tuple(KINDS), *, seeds: int, b
 
 def limits_study(out, controllers, kinds=tuple(KINDS), *, seeds: int = 10, quick: bool = False,
                  scheduler: str | None = None, workers: int | None = None,
-                 plants=("quadsmc",)) -> pd.DataFrame:
+                 plants=("quadsmc",), rotorpy_engine: str = "compiled") -> pd.DataFrame:
     """``quadsmc benchmark --limits``: :func:`run_limits` on the benchmark vehicle (``quick``:
     3 bisection steps of 5 s flights) on a Dask cluster, per plant of
     :data:`quadsmc.studies.benchmark.PLANTS` (a ``plant`` column first); writes ``limits.csv``,
-    ``limits.md`` and ``limits.png`` into ``out``."""
+    ``limits.md`` and ``limits.png`` into ``out``; ``rotorpy_engine`` steps the RotorPy plants
+    (``[rotorpy] engine``, as in :func:`quadsmc.studies.benchmark.run_benchmark`)."""
     from quadsmc.report.leaderboard import write_limits
     from quadsmc.studies.benchmark import (
         FAIL_BOUND,
@@ -192,7 +193,7 @@ def limits_study(out, controllers, kinds=tuple(KINDS), *, seeds: int = 10, quick
     tables = []
     with _dask_client(scheduler, workers) as (client, _):
         for plant in plants:
-            t = run_limits(load_task("payload", plant), controllers, kinds, client=client, **kw)
+            t = run_limits(load_task("payload", plant, rotorpy_engine=rotorpy_engine), controllers, kinds, client=client, **kw)
             t.insert(0, "plant", plant)
             tables.append(t)
     table = pd.concat(tables, ignore_index=True)
