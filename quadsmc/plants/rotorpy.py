@@ -517,7 +517,10 @@ class RotorPyPlant(Plant):
         else:
             from quadsmc.plants.rotorpy_engine import pack_vehicles
 
-            self.vehicles = pack_vehicles(member_params)
+            v = self.vehicles = pack_vehicles(member_params)
+            # the fault-free mass, weight, rotor factor and body moment of every member
+            self._healthy = (v.mass, v.weight(v.mass), np.ones((v.batch, 4)),
+                             np.zeros((v.batch, 3)))
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
         self._G, self._M = rotorpy_allocation_matrices(qp, l)
@@ -540,14 +543,18 @@ class RotorPyPlant(Plant):
         w_cmd = np.sqrt(w2)
         S = self.states
         members = np.flatnonzero(active)
-        for b in members:  # the wind is constant over a step, as in RotorPy's simulate()
-            S[b, 13:16] = self.winds[b].update(t, S[b, 0:3].copy())
+        pos = S[:, 0:3].copy()
+        if members.size:  # the wind is constant over a step, as in RotorPy's simulate()
+            S[members, 13:16] = [self.winds[b].update(t, pos[b]) for b in members]
         ok = self._step_rotorpy(t, S, w_cmd, members) if self.engine == "rotorpy" else \
             self._step_compiled(t, S, w_cmd, active)
-        x_new = x.copy()
         fine = active & ok
-        x_new[fine] = states_from_rotorpy(S[fine], x[fine, 5])
-        x_new[active & ~ok] = np.nan
+        if fine.all():
+            x_new = states_from_rotorpy(S, x[:, 5])
+        else:
+            x_new = x.copy()
+            x_new[fine] = states_from_rotorpy(S[fine], x[fine, 5])
+            x_new[active & ~ok] = np.nan
         w_rot = S[:, 16:]
         TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
         self.signals = {"rotorpy.wind": S[:, 13:16].copy(),
@@ -571,20 +578,27 @@ class RotorPyPlant(Plant):
         return ok
 
     def _step_compiled(self, t, S, w_cmd, active):
-        """Every member at once through :func:`quadsmc.plants.rotorpy_engine.step_batch`."""
-        from quadsmc.plants.rotorpy_engine import step_batch
+        """Every member at once through :func:`quadsmc.plants.rotorpy_engine.step_members`."""
+        from quadsmc.plants.rotorpy_engine import BAD_INPUT, step_members
 
-        fault = {}
+        v, B = self.vehicles, S.shape[0]
+        mass, weight, scale, moment = self._healthy
         f = self.faults
-        if f is not None:
-            B = S.shape[0]
-            rows = lambda a: a[np.minimum(np.arange(B), a.shape[0] - 1)]
+        if f is not None:  # SPEC §14.6, as _set_faults sets them on RotorPy's vehicles
+            rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])
+            mass = v.mass * f.mass_factor(t)
+            weight = v.weight(mass) + rows(f.force)
+            moment = rows(f.torque)
             eff = f.efficiency(t)
-            fault = {"mass": self.vehicles.mass * f.mass_factor(t), "force": rows(f.force),
-                     "extra_moment": rows(f.torque),
-                     "rotor_scale": None if eff is None else np.sqrt(eff)}
-        s_new, ok = step_batch(self.vehicles, S, w_cmd, self.dt, active=active, **fault)
-        S[ok] = s_new[ok]  # where RotorPy would have raised, its state stays
+            if eff is not None:
+                scale = np.ascontiguousarray(np.broadcast_to(np.sqrt(eff), (B, 4)))
+        out = np.empty_like(S)
+        status = np.zeros(B, np.int8)
+        step_members(S, np.ascontiguousarray(w_cmd), v.coef, mass, weight, v.inertia,
+                     v.inv_inertia, v.rotor_pos, v.rotor_dir, scale, moment,
+                     np.ascontiguousarray(active), self.dt, out, status)
+        ok = status != BAD_INPUT
+        S[ok] = out[ok]  # where RotorPy would have raised, its state stays
         return ok
 
     def _set_faults(self, t):

@@ -139,20 +139,28 @@ class DrydenGust:
         alpha = np.asarray(sigma, float) * np.sqrt(2 * lengths / np.pi / V)
         beta, delta, gamma = alpha * b, 2 * c, c * c
         h = self.dt
-        self._c = (1 + 2 * delta / h + 4 * gamma / h**2, 2 - 8 * gamma / h**2,
-                   1 - 2 * delta / h + 4 * gamma / h**2, alpha + 2 * beta / h, 2 * alpha,
-                   alpha - 2 * beta / h)
-        self._u = np.zeros((2, 3))
-        self._y = np.zeros((2, 3))
+        c = np.broadcast_arrays(1 + 2 * delta / h + 4 * gamma / h**2, 2 - 8 * gamma / h**2,
+                                1 - 2 * delta / h + 4 * gamma / h**2, alpha + 2 * beta / h,
+                                2 * alpha, alpha - 2 * beta / h)
+        # Per axis, as Python floats: IEEE operations give the same bits as NumPy's, and a
+        # step of three scalars costs a fraction of NumPy's per-call overhead (called every
+        # plant step of every member).
+        self._c = [tuple(float(ci[i]) for ci in c) for i in range(3)]
+        self._mean = [float(m) for m in self.mean]
+        self._u = [[0.0, 0.0] for _ in range(3)]  # per axis: the last two inputs, outputs
+        self._y = [[0.0, 0.0] for _ in range(3)]
 
     def update(self, t, position):
         """Wind velocity in world axes, m/s (one filter step; ``t``, ``position`` unused)."""
-        C1, C2, C3, C4, C5, C6 = self._c
-        u = self.rng.uniform(-1.0, 1.0, 3)
-        y = (C4 * u + C5 * self._u[0] + C6 * self._u[1] - C2 * self._y[0] - C3 * self._y[1]) / C1
-        self._u = np.stack([u, self._u[0]])
-        self._y = np.stack([y, self._y[0]])
-        return self.mean + y
+        u = self.rng.uniform(-1.0, 1.0, 3).tolist()
+        out = []
+        for i, (C1, C2, C3, C4, C5, C6) in enumerate(self._c):
+            uu, yy = self._u[i], self._y[i]
+            y = (C4 * u[i] + C5 * uu[0] + C6 * uu[1] - C2 * yy[0] - C3 * yy[1]) / C1
+            uu[1], uu[0] = uu[0], u[i]
+            yy[1], yy[0] = yy[0], y
+            out.append(self._mean[i] + y)
+        return np.array(out)
 
 
 def _numbers(spec, body, n_allowed, what):
