@@ -2,7 +2,7 @@
 
 :class:`quadsmc.plants.rotorpy.RotorPyPlant` asks RotorPy 3.0.0 (``rotorpy/vehicles/
 multirotor.py``, class ``Multirotor``, ``cmd_motor_speeds``, ``aero=True``,
-``enable_ground=False``) for one control step per member: ``scipy.integrate.solve_ivp`` with
+``enable_ground=False``) for one plant step per member: ``scipy.integrate.solve_ivp`` with
 RK45 and its default tolerances on a Python right-hand side. This module does the same for
 every member at once in one numba kernel (:func:`step_members`):
 
@@ -241,16 +241,15 @@ def _s_dot(s, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, out):
     x, y, z, w = s[6] / qn, s[7] / qn, s[8] / qn, s[9] / qn
     x2, y2, z2, w2 = x * x, y * y, z * z, w * w
     xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
-    R = np.empty((3, 3))
-    R[0, 0] = x2 - y2 - z2 + w2
-    R[1, 0] = 2 * (xy + zw)
-    R[2, 0] = 2 * (xz - yw)
-    R[0, 1] = 2 * (xy - zw)
-    R[1, 1] = -x2 + y2 - z2 + w2
-    R[2, 1] = 2 * (yz + xw)
-    R[0, 2] = 2 * (xz + yw)
-    R[1, 2] = 2 * (yz - xw)
-    R[2, 2] = -x2 - y2 + z2 + w2
+    R00 = x2 - y2 - z2 + w2  # R[row, column], in locals: this runs 8 times per member step
+    R10 = 2 * (xy + zw)
+    R20 = 2 * (xz - yw)
+    R01 = 2 * (xy - zw)
+    R11 = -x2 + y2 - z2 + w2
+    R21 = 2 * (yz + xw)
+    R02 = 2 * (xz + yw)
+    R12 = 2 * (yz - xw)
+    R22 = -x2 - y2 + z2 + w2
 
     inv_tau = 1 / coef[_TAU]
     for j in range(_N_ROTORS):
@@ -265,12 +264,12 @@ def _s_dot(s, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, out):
     out[9] = 0.5 * -q0 * p + 0.5 * -q1 * q + 0.5 * -q2 * r
     # body airspeed R.T (v − wind)
     d0, d1, d2 = s[3] - s[13], s[4] - s[14], s[5] - s[15]
-    va0 = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
-    va1 = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
-    va2 = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
+    va0 = R00 * d0 + R10 * d1 + R20 * d2
+    va1 = R01 * d0 + R11 * d1 + R21 * d2
+    va2 = R02 * d0 + R12 * d1 + R22 * d2
 
     # compute_body_wrench at the (fault-scaled) rotor speeds
-    nrm = (va0 ** 2 + va1 ** 2 + va2 ** 2) ** 0.5
+    nrm = (va0 * va0 + va1 * va1 + va2 * va2) ** 0.5  # RotorPy's _norm: a power, not sqrt
     F0 = F1 = F2 = 0.0
     M0 = M1 = M2 = 0.0
     Y0 = Y1 = Y2 = 0.0  # Σ (M_yaw + M_flap)
@@ -281,7 +280,7 @@ def _s_dot(s, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, out):
         l0 = va0 + (-r * ry + q * rz)
         l1 = va1 + (r * rx - p * rz)
         l2 = va2 + (-q * rx + p * ry)
-        T2 = coef[_K_ETA] * om ** 2 + coef[_K_H] * (l0 ** 2 + l1 ** 2)
+        T2 = coef[_K_ETA] * (om * om) + coef[_K_H] * (l0 * l0 + l1 * l1)
         H0 = -om * (coef[_K_D] * l0)
         H1 = -om * (coef[_K_D] * l1)
         H2 = -om * (coef[_K_Z] * l2)
@@ -296,7 +295,7 @@ def _s_dot(s, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, out):
         kf = -coef[_K_FLAP] * om
         Y0 += kf * l1
         Y1 += kf * -l0
-        Y2 += rdir[j] * (coef[_K_M] * om ** 2)
+        Y2 += rdir[j] * (coef[_K_M] * (om * om))
     F0 += -nrm * coef[_CDX] * va0
     F1 += -nrm * coef[_CDY] * va1
     F2 += -nrm * coef[_CDZ] * va2
@@ -305,9 +304,9 @@ def _s_dot(s, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, out):
     M2 = (M2 + Y2) + moment[2]
 
     # v̇ = (weight + R F) / m
-    out[3] = (weight[0] + (R[0, 0] * F0 + R[0, 1] * F1 + R[0, 2] * F2)) / mass
-    out[4] = (weight[1] + (R[1, 0] * F0 + R[1, 1] * F1 + R[1, 2] * F2)) / mass
-    out[5] = (weight[2] + (R[2, 0] * F0 + R[2, 1] * F1 + R[2, 2] * F2)) / mass
+    out[3] = (weight[0] + (R00 * F0 + R01 * F1 + R02 * F2)) / mass
+    out[4] = (weight[1] + (R10 * F0 + R11 * F1 + R12 * F2)) / mass
+    out[5] = (weight[2] + (R20 * F0 + R21 * F1 + R22 * F2)) / mass
     # ω̇ = J⁻¹ (M − ω × J ω)
     h0 = J[0, 0] * p + J[0, 1] * q + J[0, 2] * r
     h1 = J[1, 0] * p + J[1, 1] * q + J[1, 2] * r
@@ -328,7 +327,7 @@ def _rms_scaled(x, scale):
     for i in range(x.shape[0]):
         v = x[i] / scale[i]
         acc += v * v
-    return np.sqrt(acc) / x.shape[0] ** 0.5
+    return np.sqrt(acc) / np.sqrt(float(x.shape[0]))  # x.size ** 0.5 (exact: sqrt(20))
 
 
 @njit(cache=True, nogil=True)
@@ -352,17 +351,15 @@ def _clip(x, lo, hi):
 
 
 @njit(cache=True, nogil=True)
-def _rk45_interval(y, t_bound, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, K):
+def _rk45_interval(y, t_bound, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, K,
+                   work):
     """``solve_ivp(fun, (0, t_bound), y, method="RK45")`` in place on ``y``: SciPy's
     ``select_initial_step`` and ``RungeKutta._step_impl`` (scipy/integrate/_ivp). ``K`` is
-    the (7, 20) stage store. Returns :data:`OK`, :data:`FAILED_STEP` (step size underflow:
-    ``y`` is the last accepted state, as ``sol.y[:, -1]``) or :data:`BAD_INPUT`."""
+    the (7, 20) stage store, ``work`` (6, 20) scratch. Returns :data:`OK`,
+    :data:`FAILED_STEP` (step size underflow: ``y`` is the last accepted state, as
+    ``sol.y[:, -1]``) or :data:`BAD_INPUT`."""
     n = y.shape[0]
-    f = np.empty(n)
-    f1 = np.empty(n)
-    ys = np.empty(n)
-    sc = np.empty(n)
-    err = np.empty(n)
+    f, f1, ys, sc, err, y_new = work[0], work[1], work[2], work[3], work[4], work[5]
     if not _s_dot(y, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, f):
         return BAD_INPUT
     # select_initial_step (common.py)
@@ -392,7 +389,6 @@ def _rk45_interval(y, t_bound, cmd, coef, mass, weight, J, Jinv, pos, rdir, scal
         return BAD_INPUT  # SciPy would loop for ever on a NaN step; RotorPy never returns
 
     t = 0.0
-    y_new = np.empty(n)
     while True:  # OdeSolver.step until finished
         min_step = 10 * abs(np.nextafter(t, np.inf) - t)
         h_abs = _py_max(h_abs, min_step)
@@ -468,6 +464,7 @@ def step_members(s, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, 
     """
     B, n = s.shape
     K = np.empty((7, n))
+    work = np.empty((6, n))
     y = np.empty(n)
     c = np.empty(_N_ROTORS)
     for b in range(B):
@@ -485,7 +482,7 @@ def step_members(s, cmd, coef, mass, weight, J, Jinv, pos, rdir, scale, moment, 
             c[j] = _clip(cmd[b, j], lo, hi)
         code = BAD_INPUT if bad else _rk45_interval(
             y, dt, c, coef[b], mass[b], weight[b], J[b], Jinv[b], pos[b], rdir[b], scale[b],
-            moment[b], K)
+            moment[b], K, work)
         status[b] = code
         if code == BAD_INPUT:
             out[b, :] = np.nan
