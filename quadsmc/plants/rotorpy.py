@@ -478,7 +478,11 @@ class RotorPyPlant(Plant):
     """RotorPy's ``Multirotor`` (``cmd_motor_speeds``, aerodynamics on) as a
     :class:`~quadsmc.model.plant.Plant`.
 
-    Each member is its own ``Multirotor`` with its own wind. Commands go through the
+    ``engine`` (:data:`ENGINES`): ``"rotorpy"``, each member its own ``Multirotor`` stepped by
+    RotorPy; ``"compiled"``, all members in one call of the compiled port
+    :mod:`quadsmc.plants.rotorpy_engine` (the same model and RK45, agreeing to rounding). The
+    states are kept packed, RotorPy's way, in :attr:`states` (B, 16 + n). Each member has its
+    own wind, evaluated in Python before each step and held over it. Commands go through the
     rotor-feasible allocation of SPEC §14.1 (:mod:`quadsmc.model.allocation`, the vehicle's own
     geometry, :func:`rotorpy_allocation_matrices`) to ``cmd_motor_speeds``; RotorPy applies its
     motor lag. The applied ``u`` is what the rotors' actual (lagged) speeds produce, in our
