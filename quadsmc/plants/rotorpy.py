@@ -32,18 +32,22 @@ import importlib
 
 import numpy as np
 
-from quadsmc.model.allocation import allocate
 from quadsmc.controllers.base import Track, VehicleController, wrap_angle
+from quadsmc.model.allocation import allocate
 from quadsmc.model.plant import Plant
-from quadsmc.simulation.results import SimResult
-from quadsmc.scenario.files import Scenario, scenario_from_dict
 from quadsmc.model.vehicles import QuadParams
+from quadsmc.scenario.files import Scenario, scenario_from_dict
 from quadsmc.scenario.wind import _require_rotorpy, make_wind
+from quadsmc.simulation.results import SimResult
 
-__all__ = ["RotorPyPlant", "ROTORPY_VEHICLES", "rotorpy_vehicle", "quad_params_from_rotorpy", "rotorpy_scenario", "euler_from_quat", "quat_from_euler", "body_rates_from_euler_rates", "euler_rates_from_body_rates", "state_from_rotorpy", "rotorpy_state", "ctbm_from_u", "u_from_ctbm", "allocation_matrix", "rotorpy_allocation_matrices", "RotorPyController", "ScenarioTrajectory", "simulate_rotorpy"]
+__all__ = ["ENGINES", "ROTORPY_VEHICLES", "RotorPyController", "RotorPyPlant", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "simulate_rotorpy", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
 
 #: RotorPy vehicles by name (``rotorpy.vehicles.<name>_params``).
 ROTORPY_VEHICLES = ("hummingbird", "crazyflie")
+#: How :class:`RotorPyPlant` steps RotorPy's vehicle (``[rotorpy] engine``): ``rotorpy``, each
+#: member through RotorPy's own ``Multirotor.step``; ``compiled``, all members at once through
+#: its compiled port :mod:`quadsmc.plants.rotorpy_engine` (docs/rotorpy.md, "Engines").
+ENGINES = ("rotorpy", "compiled")
 
 
 def rotorpy_vehicle(name: str) -> dict:
@@ -157,7 +161,8 @@ def euler_from_quat(q) -> np.ndarray:
     [0.1, -0.2, 0.3]
     """
     q = np.asarray(q, float)
-    from scipy.spatial.transform import Rotation  # here: scipy.spatial is slow to import
+    # here: scipy.spatial is slow to import
+    from scipy.spatial.transform import Rotation
 
     zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
     return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
@@ -212,6 +217,38 @@ def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray
     if psi_prev is not None:
         e[2] = psi_prev + wrap_angle(e[2] - psi_prev)
     return np.concatenate([state["x"], e, state["v"], euler_rates_from_body_rates(e, state["w"])])
+
+
+def states_from_rotorpy(s, psi_prev) -> np.ndarray:
+    """Our 12-states from packed RotorPy states ``s`` (B, 16 + n), batched
+    :func:`state_from_rotorpy` (the same operations, so the same bits), ψ unwrapped about
+    ``psi_prev`` (B,).
+
+    Examples
+    --------
+    >>> x = np.array([[0.1, 0.2, 1.0, 0.1, -0.2, 3.0, 0.5, 0.0, 0.1, 0.3, -0.1, 0.2]])
+    >>> s = _pack_state(rotorpy_state(x[0], np.zeros(4)))[None]
+    >>> bool(np.allclose(states_from_rotorpy(s, x[:, 5]), x))
+    True
+    """
+    s = np.asarray(s, float)
+    psi_prev = np.asarray(psi_prev, float)
+    e = euler_from_quat(s[:, 6:10])
+    e[:, 2] = psi_prev + wrap_angle(e[:, 2] - psi_prev)
+    return np.concatenate([s[:, 0:3], e, s[:, 3:6], euler_rates_from_body_rates(e, s[:, 10:13])],
+                          axis=1)
+
+
+def _pack_state(state: dict) -> np.ndarray:
+    """RotorPy's ``Multirotor._pack_state`` for any number of rotors: ``[x, v, q, w, wind,
+    rotor_speeds]``."""
+    return np.concatenate([state[k] for k in ("x", "v", "q", "w", "wind", "rotor_speeds")])
+
+
+def _unpack_state(s: np.ndarray) -> dict:
+    """RotorPy's ``Multirotor._unpack_state`` (views of ``s``)."""
+    return {"x": s[0:3], "v": s[3:6], "q": s[6:10], "w": s[10:13], "wind": s[13:16],
+            "rotor_speeds": s[16:]}
 
 
 def rotorpy_state(x, rotor_speeds, wind=(0.0, 0.0, 0.0)) -> dict:
@@ -329,7 +366,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
                      vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
                      rng: np.random.Generator | None = None, progress=None,
                      log_signals: bool | tuple = True, factors: dict | None = None,
-                     fault_seeds=None) -> SimResult:
+                     fault_seeds=None, engine: str | None = None) -> SimResult:
     """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
 
     The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_motor_speeds``
@@ -368,6 +405,8 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     fault_seeds : sequence, optional
         SeedSequence entropy per member for the ``[faults]`` draws (SPEC §14.6); default
         ``(seed, b)`` for member b.
+    engine : {"rotorpy", "compiled"}, optional
+        :data:`ENGINES`; default the scenario's ``[rotorpy].engine`` (``rotorpy``).
 
     Returns
     -------
@@ -376,7 +415,8 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         the rotors' actual (lagged, limited) speeds at the end of each step, in our inputs;
         ``infeasible`` a negative rotor force was commanded; ``saturated`` a commanded rotor
         speed was outside the limits; signals also ``rotorpy.wind`` (B, N, 3) and
-        ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle and wind.
+        ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle, wind and
+        engine.
 
     Examples
     --------
@@ -394,6 +434,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     _require_rotorpy()
     vehicle = vehicle or scenario.rotorpy.vehicle
     wind = scenario.rotorpy.wind if wind is None else wind
+    engine = engine or scenario.rotorpy.engine
     qp = rotorpy_vehicle(vehicle)
     sc = rotorpy_scenario(scenario, vehicle)
     sim = sc.simulation
@@ -418,7 +459,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
     faults = sc.faults.faults(sc.nominal_params(), fault_seeds)
     plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
                                        for b in range(batch)], winds, sc.nominal_params().l,
-                         sim.dt, faults=faults)
+                         sim.dt, faults=faults, engine=engine)
     plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
     return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
                     log_signals=log_signals, plant=plant, faults=faults)
@@ -437,7 +478,11 @@ class RotorPyPlant(Plant):
     """RotorPy's ``Multirotor`` (``cmd_motor_speeds``, aerodynamics on) as a
     :class:`~quadsmc.model.plant.Plant`.
 
-    Each member is its own ``Multirotor`` with its own wind. Commands go through the
+    ``engine`` (:data:`ENGINES`): ``"rotorpy"``, each member its own ``Multirotor`` stepped by
+    RotorPy; ``"compiled"``, all members in one call of the compiled port
+    :mod:`quadsmc.plants.rotorpy_engine` (the same model and RK45, agreeing to rounding). The
+    states are kept packed, RotorPy's way, in :attr:`states` (B, 16 + n). Each member has its
+    own wind, evaluated in Python before each step and held over it. Commands go through the
     rotor-feasible allocation of SPEC §14.1 (:mod:`quadsmc.model.allocation`, the vehicle's own
     geometry, :func:`rotorpy_allocation_matrices`) to ``cmd_motor_speeds``; RotorPy applies its
     motor lag. The applied ``u`` is what the rotors' actual (lagged) speeds produce, in our
@@ -460,14 +505,26 @@ class RotorPyPlant(Plant):
     name = "rotorpy"
 
     def __init__(self, qp: dict, vehicle: str, member_params: list, winds: list, l: float,
-                 dt: float, faults=None):
+                 dt: float, faults=None, engine: str = "rotorpy"):
         super().__init__()
+        if engine not in ENGINES:
+            raise ValueError(f"rotorpy.engine = {engine!r}: expected one of "
+                             f"{', '.join(repr(e) for e in ENGINES)}")
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
         self.member_params = member_params
+        self.engine = engine
         self.faults = faults if faults is not None and faults.active else None
-        cls = _faulty_multirotor()
-        self.vehicles = [cls(p, control_abstraction="cmd_motor_speeds", aero=True)
-                         for p in member_params]
+        if engine == "rotorpy":
+            cls = _faulty_multirotor()
+            self.vehicles = [cls(p, control_abstraction="cmd_motor_speeds", aero=True)
+                             for p in member_params]
+        else:
+            from quadsmc.plants.rotorpy_engine import pack_vehicles
+
+            v = self.vehicles = pack_vehicles(member_params)
+            # the fault-free mass, weight, rotor factor and body moment of every member
+            self._healthy = (v.mass, v.weight(v.mass), np.ones((v.batch, 4)),
+                             np.zeros((v.batch, 3)))
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
         self._G, self._M = rotorpy_allocation_matrices(qp, l)
@@ -475,8 +532,10 @@ class RotorPyPlant(Plant):
 
     def start(self, x0):
         n_rot = self.qp["num_rotors"]
-        self.states = [rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b])))
-                       for b in range(x0.shape[0])]
+        #: RotorPy's packed states (``Multirotor._pack_state``), (B, 16 + n).
+        self.states = np.stack([
+            _pack_state(rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b]))))
+            for b in range(x0.shape[0])])
 
     def step(self, t, i, x, u_cmd, active):
         qp = self.qp
@@ -486,25 +545,65 @@ class RotorPyPlant(Plant):
         infeasible = np.any(np.einsum("ij,bj->bi", self._G[0], u_cmd) < 0, axis=1)
         saturated = rotor_sat.any(axis=1)
         w_cmd = np.sqrt(w2)
-        x_new = x.copy()
-        if self.faults is not None:
-            self._set_faults(t)
-        for b in np.flatnonzero(active):
-            st = self.states[b]
-            try:
-                st["wind"] = np.asarray(self.winds[b].update(t, st["x"]), float)
-                st = self.vehicles[b].step(st, {"cmd_motor_speeds": w_cmd[b]}, self.dt)
-                x_new[b] = state_from_rotorpy(st, x[b, 5])
-            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
-                x_new[b] = np.nan
-            self.states[b] = st
-        w_rot = np.stack([s["rotor_speeds"] for s in self.states])
+        S = self.states
+        members = np.flatnonzero(active)
+        pos = S[:, 0:3].copy()
+        if members.size:  # the wind is constant over a step, as in RotorPy's simulate()
+            S[members, 13:16] = [self.winds[b].update(t, pos[b]) for b in members]
+        ok = self._step_rotorpy(t, S, w_cmd, members) if self.engine == "rotorpy" else \
+            self._step_compiled(t, S, w_cmd, active)
+        fine = active & ok
+        if fine.all():
+            x_new = states_from_rotorpy(S, x[:, 5])
+        else:
+            x_new = x.copy()
+            x_new[fine] = states_from_rotorpy(S[fine], x[fine, 5])
+            x_new[active & ~ok] = np.nan
+        w_rot = S[:, 16:]
         TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
-        self.signals = {"rotorpy.wind": np.stack([s["wind"] for s in self.states]),
-                        "rotorpy.rotor_speeds": w_rot, "rotor_speed": w_rot,
+        self.signals = {"rotorpy.wind": S[:, 13:16].copy(),
+                        "rotorpy.rotor_speeds": w_rot.copy(), "rotor_speed": w_rot.copy(),
                         "rotor_saturated": rotor_sat,
                         "u_alloc": self.u_allocated}
         return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
+
+    def _step_rotorpy(self, t, S, w_cmd, members):
+        """Each member through its own RotorPy ``Multirotor.step``; False where it raised."""
+        if self.faults is not None:
+            self._set_faults(t)
+        ok = np.ones(S.shape[0], bool)
+        for b in members:
+            try:
+                st = self.vehicles[b].step(_unpack_state(S[b].copy()),
+                                           {"cmd_motor_speeds": w_cmd[b]}, self.dt)
+                S[b] = _pack_state(st)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                ok[b] = False
+        return ok
+
+    def _step_compiled(self, t, S, w_cmd, active):
+        """Every member at once through :func:`quadsmc.plants.rotorpy_engine.step_members`."""
+        from quadsmc.plants.rotorpy_engine import BAD_INPUT, step_members
+
+        v, B = self.vehicles, S.shape[0]
+        mass, weight, scale, moment = self._healthy
+        f = self.faults
+        if f is not None:  # SPEC §14.6, as _set_faults sets them on RotorPy's vehicles
+            rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])
+            mass = v.mass * f.mass_factor(t)
+            weight = v.weight(mass) + rows(f.force)
+            moment = rows(f.torque)
+            eff = f.efficiency(t)
+            if eff is not None:
+                scale = np.ascontiguousarray(np.broadcast_to(np.sqrt(eff), (B, 4)))
+        out = np.empty_like(S)
+        status = np.zeros(B, np.int8)
+        step_members(S, np.ascontiguousarray(w_cmd), v.coef, mass, weight, v.inertia,
+                     v.inv_inertia, v.rotor_pos, v.rotor_dir, scale, moment,
+                     np.ascontiguousarray(active), self.dt, out, status)
+        ok = status != BAD_INPUT
+        S[ok] = out[ok]  # where RotorPy would have raised, its state stays
+        return ok
 
     def _set_faults(self, t):
         """The vehicles' parameters at ``t`` under :attr:`faults` (SPEC §14.6)."""
@@ -518,6 +617,7 @@ class RotorPyPlant(Plant):
 
     def metadata(self) -> dict:
         return {"name": "rotorpy", "vehicle": self.vehicle, "wind": self.wind_spec,
+                "engine": self.engine,
                 "rotorpy_version": _version("rotorpy"),
                 "quad_params": {k: np.asarray(v).tolist() if not isinstance(v, dict) else
                                 {r: np.asarray(p).tolist() for r, p in v.items()}
