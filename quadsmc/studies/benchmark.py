@@ -436,7 +436,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         without ``resume`` (as :func:`quadsmc.studies.campaign.plan_campaign` says).
     """
     from quadsmc.report.leaderboard import write_leaderboard
-    from quadsmc.studies.campaign import CampaignError, _dask_client, plan_campaign
+    from quadsmc.studies.campaign import (CampaignError, _chunk_path, _dask_client,
+                                          compile_once, plan_campaign)
 
     if not (isinstance(seeds, int) and seeds >= 1):
         raise BenchmarkError(f"--seeds {seeds!r}: expected an integer >= 1")
@@ -461,8 +462,13 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         per.insert(0, "task", cell.task)
         return per
 
+    # What is left to fly (all of it unless resuming): its kernels are compiled once, not once
+    # per worker, before the campaigns start.
+    pending = [(plan.scenario, c) for _, plan in plans for c in plan.controllers
+               if any(not _chunk_path(plan.out, c, k).exists() for k in range(len(plan.ranges)))]
     with _dask_client(scheduler, workers) as (client, _):
         address = scheduler or client.scheduler.address
+        compile_once(client, pending)
         # The campaigns share the cluster; run side by side so that it never idles between them.
         with ThreadPoolExecutor(max_workers=_CONCURRENT_CELLS) as pool:
             tables = list(pool.map(lambda cp: fly(*cp, address), plans))

@@ -65,7 +65,7 @@ __all__ = [
     "DEFAULT_CHUNK",
     "montecarlo_config", "run_generator", "sample_runs", "simulate_runs", "chunk_ranges",
     "quantile", "cvar", "summarize", "CampaignPlan", "plan_campaign", "run_campaign",
-    "load_campaign",
+    "load_campaign", "compile_once",
 ]
 
 #: Runs per chunk when neither ``--chunk`` nor ``montecarlo.chunk`` is given. CPU per
@@ -680,6 +680,72 @@ def _dask_client(scheduler: str | None, workers: int | None):
     with _quiet_distributed_logs(), cluster, Client(cluster) as client:
         yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
                        "dask_version": dask.__version__}
+
+
+#: Control steps of each flight of :func:`compile_once` (enough for a 100 Hz position loop at
+#: 500 Hz to run once).
+_WARM_STEPS = 10
+
+
+def _warm_flight(scenario: Scenario, controller: str) -> str | None:
+    """A flight of :data:`_WARM_STEPS` control steps of one member: Numba compiles (or loads
+    from its cache) every kernel the campaign's own flights of ``controller`` call. The result
+    is dropped; an error is returned as text, for the campaign itself to report."""
+    sim = scenario.simulation
+    short = scenario.model_copy(update={"simulation": sim.model_copy(
+        update={"duration": _WARM_STEPS * sim.dt * sim.control_every})})
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # metrics of a 20 ms flight: empty windows
+            simulate_runs(short, controller, [0], seed=0)
+    except Exception as exc:  # noqa: BLE001 - the campaign's own flight raises it properly
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def compile_once(client, flights) -> None:
+    """Compile the kernels of ``flights`` once on the cluster instead of once per worker.
+
+    Numba compiles a kernel in every process that first calls it; with ``cache=True`` a process
+    that starts later loads the compiled code from disk (docs/speed.md). Campaigns started on a
+    fresh cluster with an empty cache would have each worker compile every kernel itself, at
+    the same time. This flies one short flight (:func:`_warm_flight`) per distinct
+    ``(plant, controller)`` of ``flights``, those with a compiled loop
+    (:func:`quadsmc.controllers.compiled.compiled_form`, the longest to compile) first, one per
+    free worker, and returns when all are done: each kernel is then compiled once, and every
+    other worker loads it from the cache. With a warm cache the flights only load what the
+    campaigns would load anyway.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    flights : iterable of (Scenario, str)
+        Scenarios and controller names about to be flown.
+
+    Examples
+    --------
+    >>> compile_once(None, [])   # nothing to fly: no client needed
+    """
+    from quadsmc.controllers.compiled import compiled_form
+    from quadsmc.simulation.loop import build_controller
+
+    first: dict[tuple, tuple] = {}
+    for sc, c in flights:
+        first.setdefault((sc.rotorpy.fly, sc.rotorpy.vehicle, c), (sc, c))
+    if not first:
+        return
+
+    def looped(sc, c):
+        try:
+            return compiled_form(build_controller(sc, c), 1) is not None
+        except Exception:  # noqa: BLE001 - the flight itself reports it
+            return False
+
+    todo = sorted(first.values(), key=lambda f: not looped(*f))  # stable: given order otherwise
+    futures = [client.submit(_warm_flight, sc, c, pure=False, key=f"quadsmc-warm-{_slug(c)}-{i}",
+                             priority=len(todo) - i)
+               for i, (sc, c) in enumerate(todo)]
+    client.gather(futures)
 
 
 @contextlib.contextmanager
