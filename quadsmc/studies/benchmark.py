@@ -436,8 +436,13 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         without ``resume`` (as :func:`quadsmc.studies.campaign.plan_campaign` says).
     """
     from quadsmc.report.leaderboard import write_leaderboard
-    from quadsmc.studies.campaign import (CampaignError, _chunk_path, _dask_client,
-                                          compile_once, plan_campaign)
+    from quadsmc.studies.campaign import (
+        CampaignError,
+        _chunk_path,
+        _dask_client,
+        compile_once,
+        plan_campaign,
+    )
 
     if not (isinstance(seeds, int) and seeds >= 1):
         raise BenchmarkError(f"--seeds {seeds!r}: expected an integer >= 1")
