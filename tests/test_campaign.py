@@ -360,34 +360,25 @@ def test_progress_moves_within_a_chunk(tmp_path):
     assert inside and inside == sorted(inside)  # moved, and never backwards
 
 
-class _RecordingClient:
-    """A stand-in for a Dask client: runs each submitted task at once, in priority order."""
-
-    def __init__(self):
-        self.calls = []
-
-    def submit(self, fn, *args, priority=0, **kwargs):
-        kwargs.pop("pure", None), kwargs.pop("key", None)
-        self.calls.append((priority, fn, args, kwargs))
-        return len(self.calls) - 1
-
-    def gather(self, futures):
-        ran = sorted(futures, key=lambda i: -self.calls[i][0])
-        return [self.calls[i][1](*self.calls[i][2], **self.calls[i][3]) for i in ran]
-
-
+@pytest.mark.dask
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
 def test_compile_once_flies_each_controller_once_compiled_loops_first_and_changes_nothing():
+    from dask.distributed import Client, LocalCluster, get_task_stream
+
     from quadsmc import load_scenario
-    from quadsmc.studies.campaign import compile_once, simulate_runs
+    from quadsmc.studies import campaign
 
     sc = load_scenario("hover")
     sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 0.1})})
-    before = {c: simulate_runs(sc, c, [0, 1], seed=2) for c in ("se3", "pid")}
-    client = _RecordingClient()
-    compile_once(client, [(sc, "se3"), (sc, "pid"), (sc, "se3"), (sc, "pid")])
+    before = {c: campaign.simulate_runs(sc, c, [0, 1], seed=2) for c in ("se3", "pid")}
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client, \
+            get_task_stream(client) as stream:
+        campaign.compile_once(client, [(sc, "se3"), (sc, "pid"), (sc, "se3"), (sc, "pid")])
+    tasks = sorted(stream.data, key=lambda t: min(s["start"] for s in t["startstops"]))
+    flown = [t["key"].split("-")[2] for t in tasks]
     # one flight per controller; pid has a compiled loop (controllers.compiled), so it goes first
-    order = [args[1] for _, _, args, _ in sorted(client.calls, key=lambda c: -c[0])]
-    assert order == ["pid", "se3"]
-    assert client.gather(range(len(client.calls))) == [None, None]   # no flight failed
+    assert flown == ["pid", "se3"]
     for c, table in before.items():   # a warm flight leaves no state behind: same bits after it
-        pd.testing.assert_frame_equal(simulate_runs(sc, c, [0, 1], seed=2), table, check_exact=True)
+        pd.testing.assert_frame_equal(campaign.simulate_runs(sc, c, [0, 1], seed=2), table,
+                                      check_exact=True)

@@ -711,8 +711,8 @@ def compile_once(client, flights) -> None:
     fresh cluster with an empty cache would have each worker compile every kernel itself, at
     the same time. This flies one short flight (:func:`_warm_flight`) per distinct
     ``(plant, controller)`` of ``flights``, those with a compiled loop
-    (:func:`quadsmc.controllers.compiled.compiled_form`, the longest to compile) first, one per
-    free worker, and returns when all are done: each kernel is then compiled once, and every
+    (:func:`quadsmc.controllers.compiled.compiled_form`, the longest to compile) first, each
+    handed to the next free worker, and returns when all are done: each kernel is then compiled once, and every
     other worker loads it from the cache. With a warm cache the flights only load what the
     campaigns would load anyway.
 
@@ -742,10 +742,22 @@ def compile_once(client, flights) -> None:
             return False
 
     todo = sorted(first.values(), key=lambda f: not looped(*f))  # stable: given order otherwise
-    futures = [client.submit(_warm_flight, sc, c, pure=False, key=f"quadsmc-warm-{_slug(c)}-{i}",
-                             priority=len(todo) - i)
-               for i, (sc, c) in enumerate(todo)]
-    client.gather(futures)
+    # A queue of our own: a flight is handed out only when a worker is free, so the longest
+    # compiles start first on different workers and the short ones fill in behind them.
+    from dask.distributed import as_completed
+
+    queue = iter(enumerate(todo))
+
+    def submit():
+        i, (sc, c) = next(queue)
+        return client.submit(_warm_flight, sc, c, pure=False, key=f"quadsmc-warm-{_slug(c)}-{i}")
+
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    flying = as_completed([submit() for _ in range(min(workers, len(todo)))])
+    for fut in flying:
+        fut.result()
+        with contextlib.suppress(StopIteration):
+            flying.add(submit())
 
 
 @contextlib.contextmanager
