@@ -712,9 +712,10 @@ def compile_once(client, flights) -> None:
     the same time. This flies one short flight (:func:`_warm_flight`) per distinct
     ``(plant, controller)`` of ``flights``, those with a compiled loop
     (:func:`quadsmc.controllers.compiled.compiled_form`, the longest to compile) first, each
-    handed to the next free worker, and returns when all are done: each kernel is then compiled once, and every
-    other worker loads it from the cache. With a warm cache the flights only load what the
-    campaigns would load anyway.
+    handed to the next free worker, and returns when all are done: each kernel is then
+    compiled once, and every other worker loads it from the cache. With a warm cache the
+    flights only load what the campaigns would load anyway. A flight that fails is left to the
+    campaign to report; a lost worker or cluster ends the warm-up (the campaigns report it).
 
     Parameters
     ----------
@@ -726,6 +727,8 @@ def compile_once(client, flights) -> None:
     --------
     >>> compile_once(None, [])   # nothing to fly: no client needed
     """
+    from dask.distributed import as_completed
+
     from quadsmc.controllers.compiled import compiled_form
     from quadsmc.simulation.loop import build_controller
 
@@ -744,8 +747,6 @@ def compile_once(client, flights) -> None:
     todo = sorted(first.values(), key=lambda f: not looped(*f))  # stable: given order otherwise
     # A queue of our own: a flight is handed out only when a worker is free, so the longest
     # compiles start first on different workers and the short ones fill in behind them.
-    from dask.distributed import as_completed
-
     queue = iter(enumerate(todo))
 
     def submit():
@@ -755,7 +756,8 @@ def compile_once(client, flights) -> None:
     workers = max(1, len(client.scheduler_info().get("workers", {})))
     flying = as_completed([submit() for _ in range(min(workers, len(todo)))])
     for fut in flying:
-        fut.result()
+        if fut.status != "finished":  # a lost worker or cluster (a flight's own error is text)
+            return
         with contextlib.suppress(StopIteration):
             flying.add(submit())
 
