@@ -358,3 +358,27 @@ def test_progress_moves_within_a_chunk(tmp_path):
     assert seen[0] == (0, 2) and seen[-1] == (2, 2)
     inside = [d for d, _ in seen if 0 < d < 2]
     assert inside and inside == sorted(inside)  # moved, and never backwards
+
+
+@pytest.mark.dask
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_compile_once_flies_each_controller_once_compiled_loops_first_and_changes_nothing():
+    from dask.distributed import Client, LocalCluster, get_task_stream
+
+    from quadsmc import load_scenario
+    from quadsmc.studies import campaign
+
+    sc = load_scenario("hover")
+    sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 0.1})})
+    before = {c: campaign.simulate_runs(sc, c, [0, 1], seed=2) for c in ("se3", "pid")}
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client, \
+            get_task_stream(client) as stream:
+        campaign.compile_once(client, [(sc, "se3"), (sc, "pid"), (sc, "se3"), (sc, "pid")])
+    tasks = sorted(stream.data, key=lambda t: min(s["start"] for s in t["startstops"]))
+    flown = [t["key"].split("-")[2] for t in tasks]
+    # one flight per controller; pid has a compiled loop (controllers.compiled), so it goes first
+    assert flown == ["pid", "se3"]
+    for c, table in before.items():   # a warm flight leaves no state behind: same bits after it
+        pd.testing.assert_frame_equal(campaign.simulate_runs(sc, c, [0, 1], seed=2), table,
+                                      check_exact=True)
