@@ -345,17 +345,17 @@ def _fismc_channels(ch0, x, rr, rdr, rddr, st, cp, u):
     else:
         omega_r = np.zeros(1)
     _fismc_law(ch0, x, e, de, integral, derivative, rddr, G, g_level, P, omega_r, ff, V, W,
-               centers, niw, dt, no_ext, no_ext, False, sat, u, u_now, buf)
+               centers, niw, dt, no_ext, no_ext, np.bool_(False), sat, u, u_now, buf)
 
 
 @njit(cache=True, nogil=True)
 def _fismc_thrust(x, r, dr, ddr, st, cp, u1):
-    _fismc_channels(0, x, r, dr, ddr, st, cp, u1)
+    _fismc_channels(np.int64(0), x, r, dr, ddr, st, cp, u1)
 
 
 @njit(cache=True, nogil=True)
 def _fismc_moments(x, r, dr, ddr, st, cp, u234):
-    _fismc_channels(1, x, r, dr, ddr, st, cp, u234)
+    _fismc_channels(np.int64(1), x, r, dr, ddr, st, cp, u234)
     u_prev, u_now = st[8], st[9]  # NNFISMC.moments: this command becomes the previous one
     tmp = u_prev.copy()
     u_prev[:] = u_now
@@ -366,7 +366,7 @@ def _fismc_moments(x, r, dr, ddr, st, cp, u234):
 def _bftsmc_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
     W, sat, _, buf = st
     G, a, P, centers, niw, dt, _, no_ext = cp
-    _bftsmc_law(x, r, dr, ddr, u1_div, G, a, P, W, centers, niw, dt, no_ext, False, sat, u_xy,
+    _bftsmc_law(x, r, dr, ddr, u1_div, G, a, P, W, centers, niw, dt, no_ext, np.bool_(False), sat, u_xy,
                 buf)
 
 
@@ -405,7 +405,7 @@ def _pid_thrust(x, r, dr, ddr, st, cp, u1):
         for i in range(4):
             e_sig[b, i] = np.nan
     _nominal_drift(x, P, drift)  # the step's one evaluation, for both halves
-    _pid_attitude_law(0, x, r, dr, ddr, drift, P[0, 0], g_level, q, kp, ki, kd, dt, aw, sat,
+    _pid_attitude_law(np.int64(0), x, r, dr, ddr, drift, P[0, 0], g_level, q, kp, ki, kd, dt, aw, sat,
                       exc, ie_z, u1, e_sig)
 
 
@@ -413,7 +413,7 @@ def _pid_thrust(x, r, dr, ddr, st, cp, u1):
 def _pid_moments(x, r, dr, ddr, st, cp, u234):
     _, ie_a, sat, exc, e_sig, drift = st
     P, g_level, q, kp, ki, kd, dt, aw = cp
-    _pid_attitude_law(1, x, r, dr, ddr, drift, P[0, 0], g_level, q, kp, ki, kd, dt, aw, sat,
+    _pid_attitude_law(np.int64(1), x, r, dr, ddr, drift, P[0, 0], g_level, q, kp, ki, kd, dt, aw, sat,
                       exc, ie_a, u234, e_sig)
 
 

@@ -66,8 +66,9 @@ def _nominal_drift(x, P, out):
     F0 = ``out[:, 8:12]``."""
     u0 = np.zeros((1, 4))
     d0 = np.zeros((1, 6))
+    zero = np.int64(0)  # a runtime 0: literal 0s would compile _rhs_at once more (docs/speed.md)
     for b in range(x.shape[0]):
-        _rhs_at(out, b, x, b, u0, 0, 0.0, d0, 0, P, 0)
+        _rhs_at(out, b, x, b, u0, zero, 0.0, d0, zero, P, zero)
 
 
 @njit(cache=True, nogil=True)

@@ -133,6 +133,7 @@ def _rk_batch(x, u, omega_r, d_stages, P, h, A, bw, c):
     yi = np.empty((1, n))
     hA = np.empty((s, s))
     hb = np.empty(s)
+    zero = np.int64(0)  # a runtime 0: a literal would compile _rhs_at once more (docs/speed.md)
     for i in range(s):
         hb[i] = h * bw[i]
         for j in range(s):
@@ -147,7 +148,7 @@ def _rk_batch(x, u, omega_r, d_stages, P, h, A, bw, c):
                 a = hA[i, j]
                 for q in range(n):
                     yi[0, q] += a * k[j, q]
-            _rhs_at(k, i, yi, 0, u, b, omega_r[b], d2, i * Bd + db, P, pb)
+            _rhs_at(k, i, yi, zero, u, b, omega_r[b], d2, i * Bd + db, P, pb)
         for q in range(n):
             out[b, q] = x[b, q]
         for i in range(s):

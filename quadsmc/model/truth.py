@@ -77,15 +77,16 @@ def _truth_rows(x, u, omega_r, d, P, P0, F, g, D, f, fxy):
     zero_u = np.zeros((1, 4))
     unit_u = np.ones((1, 4))
     zero_d = np.zeros((1, 6))
+    row = np.arange(4)  # runtime row indices: literals would compile _rhs_at once per call
     ev = np.empty((4, 12))   # rows: true no input (F_i on [z, φ, θ, ψ], f2 + δ2 on [x, y]),
     drift, unit, nom0, nom1 = ev[0], ev[1], ev[2], ev[3]  # true unit input, nominal no input
     for b in range(B):       # and no disturbance (f2,0), nominal unit input (g_i,0 = b0)
         pb = b if P.shape[0] > 1 else 0
         db = b if d.shape[0] > 1 else 0
-        _rhs_at(ev, 0, x, b, zero_u, 0, omega_r[b], d, db, P, pb)
-        _rhs_at(ev, 1, x, b, unit_u, 0, omega_r[b], d, db, P, pb)
-        _rhs_at(ev, 2, x, b, zero_u, 0, 0.0, zero_d, 0, P0, 0)
-        _rhs_at(ev, 3, x, b, unit_u, 0, 0.0, zero_d, 0, P0, 0)
+        _rhs_at(ev, row[0], x, b, zero_u, row[0], omega_r[b], d, db, P, pb)
+        _rhs_at(ev, row[1], x, b, unit_u, row[0], omega_r[b], d, db, P, pb)
+        _rhs_at(ev, row[2], x, b, zero_u, row[0], 0.0, zero_d, row[0], P0, row[0])
+        _rhs_at(ev, row[3], x, b, unit_u, row[0], 0.0, zero_d, row[0], P0, row[0])
         for i in range(4):
             gi = unit[8 + i] - drift[8 + i]
             F[b, i] = drift[8 + i]
