@@ -1,0 +1,66 @@
+"""Cold compile work of ``--quick`` (issue 13): specialisations per kernel and compile CPU.
+
+In a fresh process with an empty ``NUMBA_CACHE_DIR``, flies one short warm-up flight
+(:func:`quadsmc.studies.campaign._warm_flight`) per ``--quick`` task and controller (or only
+``--controllers``), then prints the process's CPU time and, for every quadsmc dispatcher
+compiled more than once, its number of specialisations (docs/speed.md, "One specialisation per
+kernel"). One process does all of it, so the CPU figure is the compile work without a cluster.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+
+
+def _inner(controllers):
+    import time
+    import warnings
+
+    from numba.core.registry import CPUDispatcher
+
+    from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, TASKS, plan_cells
+    from quadsmc.studies.campaign import _warm_flight
+
+    chosen = controllers or DEFAULT_CONTROLLERS
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for cell in plan_cells(TASKS, ("quadsmc",), chosen, quick=True):
+            for c in cell.controllers:
+                err = _warm_flight(cell.scenario, c)
+                if err:
+                    print(f"# {cell.task} {c}: {err}")
+    print(f"compile.flights.wall: {time.perf_counter() - t0:.1f} s")
+    print(f"compile.flights.cpu: {time.process_time():.1f} s")
+    for name, mod in sorted(sys.modules.items()):
+        if not name.startswith("quadsmc"):
+            continue
+        for k, v in vars(mod).items():
+            if isinstance(v, CPUDispatcher) and v.py_func.__module__ == name \
+                    and len(v.overloads) > 1:
+                print(f"compile.specialisations.{name}.{k}: {len(v.overloads)}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controllers", default=None, help="comma-separated; default all")
+    ap.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    controllers = tuple(a.controllers.split(",")) if a.controllers else None
+    if a.inner:
+        _inner(controllers)
+        return
+    with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+        cmd = [sys.executable, __file__, "--inner"]
+        cmd += ["--controllers", a.controllers] if a.controllers else []
+        out = subprocess.run(cmd, env={**os.environ, "NUMBA_CACHE_DIR": cache},
+                             capture_output=True, text=True, check=True)
+    print(out.stdout, end="")
+
+
+if __name__ == "__main__":
+    main()
