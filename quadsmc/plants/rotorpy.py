@@ -29,10 +29,13 @@ from __future__ import annotations
 
 import copy
 import importlib
+import math
 
 import numpy as np
+from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController, wrap_angle
+from quadsmc.controllers.errors import wrap_row
 from quadsmc.model.allocation import allocate
 from quadsmc.model.plant import Plant
 from quadsmc.model.vehicles import QuadParams
@@ -141,8 +144,46 @@ def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenar
 
 
 # -- conversions ------------------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def _euler_zyx(q, unwrap, psi_prev, out):
+    """SciPy's ``Rotation.from_quat(q).as_euler("ZYX")`` reversed to ``[φ, θ, ψ]``, row by row,
+    operation by operation (so the same bits): ``from_quat`` divides by the norm
+    ``sqrt(q0² + q1² + q2² + q3²)``; ``as_euler`` is Bernardes & Viollet's (2022) quaternion
+    algorithm as SciPy's ``_compute_euler_from_quat`` runs it for the intrinsic sequence ZYX
+    (extrinsic xyz: i, j, k = 0, 1, 2, even permutation, λ = π/2). With ``unwrap`` ψ is
+    unwrapped about ``psi_prev`` (:func:`quadsmc.controllers.errors.wrap_row`)."""
+    for b in range(q.shape[0]):
+        q0, q1, q2, q3 = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
+        n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
+        a, bb, c, d = q3 - q1, q0 + q2, q1 + q3, q2 - q0
+        second = 2 * math.atan2(math.hypot(c, d), math.hypot(a, bb))
+        half_sum, half_diff = math.atan2(bb, a), math.atan2(d, c)
+        if abs(second) <= 1e-7:  # gimbal lock: SciPy sets the third angle to 0
+            first, third = 0.0, 2 * half_sum
+        elif abs(second - math.pi) <= 1e-7:
+            first, third = 0.0, 2 * half_diff
+        else:
+            first, third = half_sum - half_diff, half_sum + half_diff
+        second -= math.pi / 2
+        ang = (third, second, first)  # ZYX: ψ, θ, φ
+        for m in range(3):
+            v = ang[m]
+            if v < -math.pi:
+                v += 2 * math.pi
+            elif v > math.pi:
+                v -= 2 * math.pi
+            out[b, 2 - m] = v
+        if unwrap:
+            out[b, 2] = psi_prev[b] + wrap_row(out[b, 2] - psi_prev[b])
+
+
 def euler_from_quat(q) -> np.ndarray:
     """ZYX Euler angles ``[φ, θ, ψ]`` (SPEC §1) of scalar-last body-to-world quaternions.
+
+    The same bits as SciPy's ``Rotation.from_quat(q).as_euler("ZYX")[..., ::-1]`` (ported to
+    a compiled kernel; ``tests/test_rotorpy.py`` checks it against SciPy), without its
+    gimbal-lock warning.
 
     Parameters
     ----------
@@ -161,11 +202,10 @@ def euler_from_quat(q) -> np.ndarray:
     [0.1, -0.2, 0.3]
     """
     q = np.asarray(q, float)
-    # here: scipy.spatial is slow to import
-    from scipy.spatial.transform import Rotation
-
-    zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
-    return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    out = np.empty((flat.shape[0], 3))
+    _euler_zyx(flat, False, out[:, 0], out)
+    return out.reshape(q.shape[:-1] + (3,))
 
 
 def quat_from_euler(euler) -> np.ndarray:
@@ -219,6 +259,24 @@ def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray
     return np.concatenate([state["x"], e, state["v"], euler_rates_from_body_rates(e, state["w"])])
 
 
+@njit(cache=True, nogil=True)
+def _fill_states(s, e, tan_theta, out):
+    """``out = [x, e, v, ė]`` from packed RotorPy states ``s`` and their Euler angles ``e``:
+    :func:`euler_rates_from_body_rates` row by row, the same operations in the same order
+    (``tan θ`` comes in from NumPy's ``tan``, whose bits the compiled ``tan`` does not match)."""
+    for b in range(s.shape[0]):
+        sf, cf, ct = math.sin(e[b, 0]), math.cos(e[b, 0]), math.cos(e[b, 1])
+        w0, w1, w2 = s[b, 10], s[b, 11], s[b, 12]
+        a = sf * w1 + cf * w2
+        for k in range(3):
+            out[b, k] = s[b, k]
+            out[b, 3 + k] = e[b, k]
+            out[b, 6 + k] = s[b, 3 + k]
+        out[b, 9] = w0 + tan_theta[b] * a
+        out[b, 10] = cf * w1 - sf * w2
+        out[b, 11] = a / ct
+
+
 def states_from_rotorpy(s, psi_prev) -> np.ndarray:
     """Our 12-states from packed RotorPy states ``s`` (B, 16 + n), batched
     :func:`state_from_rotorpy` (the same operations, so the same bits), ψ unwrapped about
@@ -231,12 +289,13 @@ def states_from_rotorpy(s, psi_prev) -> np.ndarray:
     >>> bool(np.allclose(states_from_rotorpy(s, x[:, 5]), x))
     True
     """
-    s = np.asarray(s, float)
-    psi_prev = np.asarray(psi_prev, float)
-    e = euler_from_quat(s[:, 6:10])
-    e[:, 2] = psi_prev + wrap_angle(e[:, 2] - psi_prev)
-    return np.concatenate([s[:, 0:3], e, s[:, 3:6], euler_rates_from_body_rates(e, s[:, 10:13])],
-                          axis=1)
+    s = np.ascontiguousarray(s, float)
+    e = np.empty((s.shape[0], 3))
+    _euler_zyx(np.ascontiguousarray(s[:, 6:10]), True,
+               np.ascontiguousarray(psi_prev, float).reshape(-1), e)
+    out = np.empty((s.shape[0], 12))
+    _fill_states(s, e, np.tan(e[:, 1]), out)
+    return out
 
 
 def _pack_state(state: dict) -> np.ndarray:
