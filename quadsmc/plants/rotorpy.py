@@ -40,7 +40,7 @@ from quadsmc.model.allocation import allocate
 from quadsmc.model.plant import Plant
 from quadsmc.model.vehicles import QuadParams
 from quadsmc.scenario.files import Scenario, scenario_from_dict
-from quadsmc.scenario.wind import _require_rotorpy, make_wind
+from quadsmc.scenario.wind import MemberWinds, _require_rotorpy, make_wind
 from quadsmc.simulation.results import SimResult
 
 __all__ = ["ENGINES", "ROTORPY_VEHICLES", "RotorPyController", "RotorPyPlant", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "simulate_rotorpy", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
@@ -570,6 +570,7 @@ class RotorPyPlant(Plant):
             raise ValueError(f"rotorpy.engine = {engine!r}: expected one of "
                              f"{', '.join(repr(e) for e in ENGINES)}")
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
+        self._member_winds = MemberWinds(winds)
         self.member_params = member_params
         self.engine = engine
         self.faults = faults if faults is not None and faults.active else None
@@ -606,9 +607,8 @@ class RotorPyPlant(Plant):
         w_cmd = np.sqrt(w2)
         S = self.states
         members = np.flatnonzero(active)
-        pos = S[:, 0:3].copy()
         if members.size:  # the wind is constant over a step, as in RotorPy's simulate()
-            S[members, 13:16] = [self.winds[b].update(t, pos[b]) for b in members]
+            S[members, 13:16] = self._member_winds.update(t, S[:, 0:3].copy(), members)
         ok = self._step_rotorpy(t, S, w_cmd, members) if self.engine == "rotorpy" else \
             self._step_compiled(t, S, w_cmd, active)
         fine = active & ok

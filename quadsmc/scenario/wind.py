@@ -24,10 +24,11 @@ Examples
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from quadsmc.model.vehicles import QuadParams
 
-__all__ = ["WindDrag", "wind_series", "DrydenGust", "make_wind"]
+__all__ = ["WindDrag", "wind_series", "DrydenGust", "MemberWinds", "make_wind"]
 
 
 def wind_series(spec: str, dt: float, n_steps: int, batch: int, seed: int = 0):
@@ -142,25 +143,96 @@ class DrydenGust:
         c = np.broadcast_arrays(1 + 2 * delta / h + 4 * gamma / h**2, 2 - 8 * gamma / h**2,
                                 1 - 2 * delta / h + 4 * gamma / h**2, alpha + 2 * beta / h,
                                 2 * alpha, alpha - 2 * beta / h)
-        # Per axis, as Python floats: IEEE operations give the same bits as NumPy's, and a
-        # step of three scalars costs a fraction of NumPy's per-call overhead (called every
-        # plant step of every member).
-        self._c = [tuple(float(ci[i]) for ci in c) for i in range(3)]
-        self._mean = [float(m) for m in self.mean]
-        self._u = [[0.0, 0.0] for _ in range(3)]  # per axis: the last two inputs, outputs
-        self._y = [[0.0, 0.0] for _ in range(3)]
+        self._c = np.ascontiguousarray(np.stack(c, axis=-1)[None])  # (1, 3, 6): C1 … C6 per axis
+        self._mean = self.mean[None].copy()
+        self._hist = np.zeros((1, 3, 4))  # per axis: the last two inputs, the last two outputs
+        # The generator's uniforms, drawn _DRAWS steps at a time (the same stream as one draw
+        # of 3 per step); _k: the next unused row, _DRAWS when empty.
+        self._draws = np.empty((1, _DRAWS, 3))
+        self._k = np.full(1, _DRAWS)
+
+    def refill(self):
+        """Draw the next :data:`_DRAWS` steps' uniforms, if the last are used up."""
+        if self._k[0] == _DRAWS:
+            self._draws[0] = self.rng.uniform(-1.0, 1.0, (_DRAWS, 3))
+            self._k[0] = 0
 
     def update(self, t, position):
         """Wind velocity in world axes, m/s (one filter step; ``t``, ``position`` unused)."""
-        u = self.rng.uniform(-1.0, 1.0, 3).tolist()
-        out = []
-        for i, (C1, C2, C3, C4, C5, C6) in enumerate(self._c):
-            uu, yy = self._u[i], self._y[i]
-            y = (C4 * u[i] + C5 * uu[0] + C6 * uu[1] - C2 * yy[0] - C3 * yy[1]) / C1
-            uu[1], uu[0] = uu[0], u[i]
-            yy[1], yy[0] = yy[0], y
-            out.append(self._mean[i] + y)
-        return np.array(out)
+        self.refill()
+        out = np.empty((1, 3))
+        _dryden_step(self._c, self._mean, self._hist, self._draws, self._k, _ROW0, out)
+        return out[0]
+
+
+#: Filter steps of uniforms a :class:`DrydenGust` draws at a time.
+_DRAWS = 256
+_ROW0 = np.zeros(1, np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _dryden_step(c, mean, hist, draws, k, rows, out):
+    """One Dryden filter step of the gusts ``rows`` (:class:`DrydenGust`, RotorPy's
+    difference equation ``y = (C4 u + C5 u₁ + C6 u₂ − C2 y₁ − C3 y₂) / C1`` per axis), their
+    wind ``mean + y`` into ``out[r]``."""
+    for r in range(rows.size):
+        b = rows[r]
+        u = draws[b, k[b]]
+        k[b] += 1
+        for i in range(3):
+            h = hist[b, i]
+            y = (c[b, i, 3] * u[i] + c[b, i, 4] * h[0] + c[b, i, 5] * h[1]
+                 - c[b, i, 1] * h[2] - c[b, i, 2] * h[3]) / c[b, i, 0]
+            h[1], h[0], h[3], h[2] = h[0], u[i], h[2], y
+            out[r, i] = mean[b, i] + y
+
+
+class MemberWinds:
+    """The winds of a batch's members, updated together: ``update(t, positions, members)``.
+
+    When every member's wind is a :class:`DrydenGust`, one compiled call steps the members'
+    filters (their states become rows of shared arrays, so each gust's own ``update`` still
+    agrees); when every one is constant (RotorPy's ``ConstantWind``, ``NoWind``), their
+    values are read once. Otherwise each member's ``update`` is called. The arithmetic per
+    member is the same in every case, so the winds are the same bits.
+
+    Examples
+    --------
+    >>> g = [DrydenGust(0.01, [1.0, 0, 0], [0.5] * 3, 2.0, np.random.default_rng(s)) for s in (0, 1)]
+    >>> solo = DrydenGust(0.01, [1.0, 0, 0], [0.5] * 3, 2.0, np.random.default_rng(1))
+    >>> w = MemberWinds(g).update(0.0, np.zeros((2, 3)), np.arange(2))
+    >>> bool(np.array_equal(w[1], solo.update(0.0, None)))
+    True
+    """
+
+    def __init__(self, winds):
+        self.winds = list(winds)
+        self.kind = "each"
+        if self.winds and all(isinstance(w, DrydenGust) for w in self.winds):
+            self.kind = "dryden"
+            for name in ("_c", "_mean", "_hist", "_draws", "_k"):
+                shared = np.ascontiguousarray(np.concatenate([getattr(w, name) for w in self.winds]))
+                setattr(self, name, shared)
+                for b, w in enumerate(self.winds):
+                    setattr(w, name, shared[b:b + 1])
+        elif self.winds and all(type(w).__name__ in ("ConstantWind", "NoWind")
+                                for w in self.winds):
+            self.kind = "constant"
+            self._const = np.array([w.update(0.0, None) for w in self.winds], float)
+
+    def update(self, t, positions, members):
+        """The winds of ``members`` (indices, ascending) at ``t``, ``(len(members), 3)`` m/s;
+        ``positions`` (B, 3), world frame."""
+        members = np.asarray(members, np.int64)
+        if self.kind == "constant":
+            return self._const[members]
+        if self.kind == "dryden":
+            for b in members[self._k[members] == _DRAWS]:
+                self.winds[b].refill()
+            out = np.empty((members.size, 3))
+            _dryden_step(self._c, self._mean, self._hist, self._draws, self._k, members, out)
+            return out
+        return np.array([self.winds[b].update(t, positions[b]) for b in members], float)
 
 
 def _numbers(spec, body, n_allowed, what):
