@@ -329,8 +329,11 @@ def ctbm_from_u(u, l):
 def u_from_ctbm(thrust, moment, l) -> np.ndarray:
     """Our inputs ``[u1, u2, u3, u4]`` from a collective thrust and body moments, (..., 4)."""
     m = np.asarray(moment, float)
-    return np.stack([np.asarray(thrust, float) * np.ones(m.shape[:-1]),
-                     m[..., 0] / l, m[..., 1] / l, m[..., 2]], axis=-1)
+    u = np.empty(m.shape[:-1] + (4,))
+    u[..., 0] = thrust
+    u[..., 1:3] = m[..., 0:2] / l
+    u[..., 3] = m[..., 2]
+    return u
 
 
 def allocation_matrix(qp: dict) -> np.ndarray:
@@ -596,6 +599,7 @@ class RotorPyPlant(Plant):
         self.states = np.stack([
             _pack_state(rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b]))))
             for b in range(x0.shape[0])])
+        self._spare = None  # the compiled engine's output buffer
 
     def step(self, t, i, x, u_cmd, active):
         qp = self.qp
@@ -608,9 +612,10 @@ class RotorPyPlant(Plant):
         S = self.states
         members = np.flatnonzero(active)
         if members.size:  # the wind is constant over a step, as in RotorPy's simulate()
-            S[members, 13:16] = self._member_winds.update(t, S[:, 0:3].copy(), members)
+            S[members, 13:16] = self._member_winds.update(t, S[:, 0:3], members)
         ok = self._step_rotorpy(t, S, w_cmd, members) if self.engine == "rotorpy" else \
             self._step_compiled(t, S, w_cmd, active)
+        S = self.states
         fine = active & ok
         if fine.all():
             x_new = states_from_rotorpy(S, x[:, 5])
@@ -618,10 +623,10 @@ class RotorPyPlant(Plant):
             x_new = x.copy()
             x_new[fine] = states_from_rotorpy(S[fine], x[fine, 5])
             x_new[active & ~ok] = np.nan
-        w_rot = S[:, 16:]
+        w_rot = S[:, 16:].copy()
         TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
         self.signals = {"rotorpy.wind": S[:, 13:16].copy(),
-                        "rotorpy.rotor_speeds": w_rot.copy(), "rotor_speed": w_rot.copy(),
+                        "rotorpy.rotor_speeds": w_rot, "rotor_speed": w_rot,
                         "rotor_saturated": rotor_sat,
                         "u_alloc": self.u_allocated}
         return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
@@ -655,13 +660,16 @@ class RotorPyPlant(Plant):
             eff = f.efficiency(t)
             if eff is not None:
                 scale = np.ascontiguousarray(np.broadcast_to(np.sqrt(eff), (B, 4)))
-        out = np.empty_like(S)
+        out = self._spare if self._spare is not None else np.empty_like(S)
         status = np.zeros(B, np.int8)
         step_members(S, np.ascontiguousarray(w_cmd), v.coef, mass, weight, v.inertia,
                      v.inv_inertia, v.rotor_pos, v.rotor_dir, scale, moment,
                      np.ascontiguousarray(active), self.dt, out, status)
         ok = status != BAD_INPUT
-        S[ok] = out[ok]  # where RotorPy would have raised, its state stays
+        if ok.all():  # the new states become :attr:`states`, the old ones the next step's buffer
+            self.states, self._spare = out, S
+        else:
+            S[ok] = out[ok]  # where RotorPy would have raised, its state stays
         return ok
 
     def _set_faults(self, t):

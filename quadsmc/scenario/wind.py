@@ -232,6 +232,7 @@ class MemberWinds:
             out = np.empty((members.size, 3))
             _dryden_step(self._c, self._mean, self._hist, self._draws, self._k, members, out)
             return out
+        positions = np.array(positions, float)  # a wind object may keep what it is given
         return np.array([self.winds[b].update(t, positions[b]) for b in members], float)
 
 
