@@ -17,12 +17,12 @@ from hypothesis import strategies as st
 pytestmark = pytest.mark.rotorpy
 pytest.importorskip("rotorpy")
 
-from scipy.spatial.transform import Rotation  # noqa: E402
+from scipy.spatial.transform import Rotation
 
-from quadsmc.controllers.base import wrap_angle  # noqa: E402
-from quadsmc.plants import rotorpy as rp  # noqa: E402
-from quadsmc.scenario.wind import DrydenGust, MemberWinds, make_wind  # noqa: E402
-from quadsmc.studies.benchmark import load_task  # noqa: E402
+from quadsmc.controllers.base import wrap_angle
+from quadsmc.plants import rotorpy as rp
+from quadsmc.scenario.wind import DrydenGust, MemberWinds, make_wind
+from quadsmc.studies.benchmark import load_task
 
 
 # -- the glue as it was -----------------------------------------------------------------------
@@ -106,7 +106,7 @@ def _old_step_compiled(self, t, S, w_cmd, active):
     mass, weight, scale, moment = self._healthy
     f = self.faults
     if f is not None:
-        rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])  # noqa: E731
+        rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])
         mass = v.mass * f.mass_factor(t)
         weight = v.weight(mass) + rows(f.force)
         moment = rows(f.torque)

@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["ALLOCATION_MODES", "allocate", "plus_matrices"]
+__all__ = ["ALLOCATION_MODES", "Allocator", "allocate", "plus_matrices"]
 
 #: ``priority``: SPEC §14.1 (default); ``clip``: each rotor clipped on its own (SPEC §2's
 #: original ``rotors`` mode, kept for the diagnosis ablation of docs/actuators.md).
@@ -152,17 +152,40 @@ def allocate(u, G, M, w_min, w_max, mode: str = "priority"):
     ValueError
         Unknown ``mode``, or ``w_min ≥ w_max``.
     """
-    if mode not in ALLOCATION_MODES:
-        raise ValueError(f"actuators.allocation = {mode!r}: expected one of "
-                         f"{', '.join(ALLOCATION_MODES)}")
-    u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
-    G = np.ascontiguousarray(np.asarray(G, float).reshape(-1, 4, 4))
-    M = np.ascontiguousarray(np.asarray(M, float).reshape(-1, 4, 4))
-    lim = np.ascontiguousarray(np.stack(np.broadcast_arrays(
-        np.asarray(w_min, float), np.asarray(w_max, float)), -1).reshape(-1, 2))
-    if np.any(lim[:, 0] >= lim[:, 1]):
-        raise ValueError(f"w_min = {w_min!r}: expected less than w_max = {w_max!r}")
-    B = u.shape[0]
-    w, u_out, sat = np.empty((B, 4)), np.empty((B, 4)), np.empty((B, 4), bool)
-    _allocate_batch(u, G, M, lim, mode == "priority", w, u_out, sat)
-    return w, u_out, sat
+    return Allocator(G, M, w_min, w_max, mode)(u)
+
+
+class Allocator:
+    """:func:`allocate` with its matrices, limits and mode checked and packed once; calling
+    it with ``u`` (B, 4) returns ``(w, u_applied, saturated)`` as :func:`allocate` does (for
+    a plant that allocates every step).
+
+    Examples
+    --------
+    >>> from quadsmc.model.vehicles import preset
+    >>> p = preset("labbadi")
+    >>> alloc = Allocator(*plus_matrices(p.Kp, p.Cd), 0.0, p.omega_max ** 2)
+    >>> u = np.array([[p.m * p.g, 0.1, 0.0, 0.0]])
+    >>> all(np.array_equal(a, b) for a, b in zip(alloc(u), allocate(u, *plus_matrices(
+    ...     p.Kp, p.Cd), 0.0, p.omega_max ** 2)))
+    True
+    """
+
+    def __init__(self, G, M, w_min, w_max, mode: str = "priority"):
+        if mode not in ALLOCATION_MODES:
+            raise ValueError(f"actuators.allocation = {mode!r}: expected one of "
+                             f"{', '.join(ALLOCATION_MODES)}")
+        self.G = np.ascontiguousarray(np.asarray(G, float).reshape(-1, 4, 4))
+        self.M = np.ascontiguousarray(np.asarray(M, float).reshape(-1, 4, 4))
+        self.lim = np.ascontiguousarray(np.stack(np.broadcast_arrays(
+            np.asarray(w_min, float), np.asarray(w_max, float)), -1).reshape(-1, 2))
+        if np.any(self.lim[:, 0] >= self.lim[:, 1]):
+            raise ValueError(f"w_min = {w_min!r}: expected less than w_max = {w_max!r}")
+        self.priority = mode == "priority"
+
+    def __call__(self, u):
+        u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
+        B = u.shape[0]
+        w, u_out, sat = np.empty((B, 4)), np.empty((B, 4)), np.empty((B, 4), bool)
+        _allocate_batch(u, self.G, self.M, self.lim, self.priority, w, u_out, sat)
+        return w, u_out, sat

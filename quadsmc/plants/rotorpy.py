@@ -36,7 +36,7 @@ from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController, wrap_angle
 from quadsmc.controllers.errors import wrap_row
-from quadsmc.model.allocation import allocate
+from quadsmc.model.allocation import Allocator, allocate
 from quadsmc.model.plant import Plant
 from quadsmc.model.vehicles import QuadParams
 from quadsmc.scenario.files import Scenario, scenario_from_dict
@@ -591,6 +591,8 @@ class RotorPyPlant(Plant):
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
         self._G, self._M = rotorpy_allocation_matrices(qp, l)
+        self._allocate = Allocator(self._G, self._M, float(qp["rotor_speed_min"]) ** 2,
+                                   float(qp["rotor_speed_max"]) ** 2)
         self.wind_spec = None
 
     def start(self, x0):
@@ -603,9 +605,7 @@ class RotorPyPlant(Plant):
 
     def step(self, t, i, x, u_cmd, active):
         qp = self.qp
-        w2, self.u_allocated, rotor_sat = allocate(
-            u_cmd, self._G, self._M, float(qp["rotor_speed_min"]) ** 2,
-            float(qp["rotor_speed_max"]) ** 2)
+        w2, self.u_allocated, rotor_sat = self._allocate(u_cmd)
         infeasible = np.any(np.einsum("ij,bj->bi", self._G[0], u_cmd) < 0, axis=1)
         saturated = rotor_sat.any(axis=1)
         w_cmd = np.sqrt(w2)

@@ -28,7 +28,7 @@ from numba import njit
 
 from quadsmc.model.vehicles import QuadParams
 
-__all__ = ["WindDrag", "wind_series", "DrydenGust", "MemberWinds", "make_wind"]
+__all__ = ["DrydenGust", "MemberWinds", "WindDrag", "make_wind", "wind_series"]
 
 
 def wind_series(spec: str, dt: float, n_steps: int, batch: int, seed: int = 0):
@@ -39,9 +39,6 @@ def wind_series(spec: str, dt: float, n_steps: int, batch: int, seed: int = 0):
     ValueError
         Naming the spec and the expected forms.
     """
-    from quadsmc.scenario.wind import make_wind
-    from quadsmc.scenario.wind import _numbers
-
     kind, _, body = (spec or "").strip().partition(":")
     if kind.strip().lower() == "constant":
         v = _numbers(spec, body, (3,), "constant:VX,VY,VZ (three numbers, m/s)")
