@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from quadsmc.controllers.base import wrap_angle
 from quadsmc.plants import rotorpy as rp
-from quadsmc.scenario.wind import DrydenGust, MemberWinds, make_wind
+from quadsmc.scenario.wind import DrydenGust, MemberWinds, make_wind, wind_series
 from quadsmc.studies.benchmark import load_task
 
 
@@ -178,6 +178,14 @@ def test_batched_dryden_gusts_are_each_gusts_own_bits():
         want = np.array([solo[b].update(k * dt, None) for b in members])
         assert np.array_equal(got, want), k
     assert np.array_equal(gusts[2].update(0.6, None), solo[2].update(0.6, None))
+
+
+def test_the_native_plants_wind_series_is_each_gusts_own_bits():
+    spec, dt = "dryden:0,1,0,1.2,0.3,0.3", 1e-3
+    got = wind_series(spec, dt, 300, 3, seed=5)
+    for b, child in enumerate(np.random.SeedSequence(5).spawn(3)):
+        solo = _OldDryden(make_wind(spec, dt, np.random.default_rng(child)))
+        assert np.array_equal(got[:, b], [solo.update(k * dt, None) for k in range(300)])
 
 
 def test_constant_and_other_winds_batch_too():

@@ -47,10 +47,11 @@ def wind_series(spec: str, dt: float, n_steps: int, batch: int, seed: int = 0):
         raise ValueError(f"disturbance.wind = {spec!r}: expected constant:VX,VY,VZ or "
                          "dryden:MX,MY,MZ,SX,SY,SZ[,ALT]")
     out = np.empty((n_steps, batch, 3))
-    for b, child in enumerate(np.random.SeedSequence(seed).spawn(batch)):
-        gust = make_wind(spec, dt, np.random.default_rng(child))
-        for k in range(n_steps):
-            out[k, b] = gust.update(k * dt, None)
+    winds = MemberWinds([make_wind(spec, dt, np.random.default_rng(child))
+                         for child in np.random.SeedSequence(seed).spawn(batch)])
+    members = np.arange(batch)
+    for k in range(n_steps):
+        out[k] = winds.update(k * dt, None, members)
     return out
 
 
