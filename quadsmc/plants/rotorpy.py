@@ -29,15 +29,18 @@ from __future__ import annotations
 
 import copy
 import importlib
+import math
 
 import numpy as np
+from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController, wrap_angle
-from quadsmc.model.allocation import allocate
+from quadsmc.controllers.errors import wrap_row
+from quadsmc.model.allocation import Allocator, allocate
 from quadsmc.model.plant import Plant
 from quadsmc.model.vehicles import QuadParams
 from quadsmc.scenario.files import Scenario, scenario_from_dict
-from quadsmc.scenario.wind import _require_rotorpy, make_wind
+from quadsmc.scenario.wind import MemberWinds, _require_rotorpy, make_wind
 from quadsmc.simulation.results import SimResult
 
 __all__ = ["ENGINES", "ROTORPY_VEHICLES", "RotorPyController", "RotorPyPlant", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "simulate_rotorpy", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
@@ -141,8 +144,46 @@ def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenar
 
 
 # -- conversions ------------------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def _euler_zyx(q, unwrap, psi_prev, out):
+    """SciPy's ``Rotation.from_quat(q).as_euler("ZYX")`` reversed to ``[φ, θ, ψ]``, row by row,
+    operation by operation (so the same bits): ``from_quat`` divides by the norm
+    ``sqrt(q0² + q1² + q2² + q3²)``; ``as_euler`` is Bernardes & Viollet's (2022) quaternion
+    algorithm as SciPy's ``_compute_euler_from_quat`` runs it for the intrinsic sequence ZYX
+    (extrinsic xyz: i, j, k = 0, 1, 2, even permutation, λ = π/2). With ``unwrap`` ψ is
+    unwrapped about ``psi_prev`` (:func:`quadsmc.controllers.errors.wrap_row`)."""
+    for b in range(q.shape[0]):
+        q0, q1, q2, q3 = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
+        n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
+        a, bb, c, d = q3 - q1, q0 + q2, q1 + q3, q2 - q0
+        second = 2 * math.atan2(math.hypot(c, d), math.hypot(a, bb))
+        half_sum, half_diff = math.atan2(bb, a), math.atan2(d, c)
+        if abs(second) <= 1e-7:  # gimbal lock: SciPy sets the third angle to 0
+            first, third = 0.0, 2 * half_sum
+        elif abs(second - math.pi) <= 1e-7:
+            first, third = 0.0, 2 * half_diff
+        else:
+            first, third = half_sum - half_diff, half_sum + half_diff
+        second -= math.pi / 2
+        ang = (third, second, first)  # ZYX: ψ, θ, φ
+        for m in range(3):
+            v = ang[m]
+            if v < -math.pi:
+                v += 2 * math.pi
+            elif v > math.pi:
+                v -= 2 * math.pi
+            out[b, 2 - m] = v
+        if unwrap:
+            out[b, 2] = psi_prev[b] + wrap_row(out[b, 2] - psi_prev[b])
+
+
 def euler_from_quat(q) -> np.ndarray:
     """ZYX Euler angles ``[φ, θ, ψ]`` (SPEC §1) of scalar-last body-to-world quaternions.
+
+    The same bits as SciPy's ``Rotation.from_quat(q).as_euler("ZYX")[..., ::-1]`` (ported to
+    a compiled kernel; ``tests/test_rotorpy.py`` checks it against SciPy), without its
+    gimbal-lock warning.
 
     Parameters
     ----------
@@ -161,11 +202,10 @@ def euler_from_quat(q) -> np.ndarray:
     [0.1, -0.2, 0.3]
     """
     q = np.asarray(q, float)
-    # here: scipy.spatial is slow to import
-    from scipy.spatial.transform import Rotation
-
-    zyx = Rotation.from_quat(q.reshape(-1, 4)).as_euler("ZYX")
-    return zyx[:, ::-1].reshape(q.shape[:-1] + (3,))
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    out = np.empty((flat.shape[0], 3))
+    _euler_zyx(flat, False, out[:, 0], out)
+    return out.reshape(q.shape[:-1] + (3,))
 
 
 def quat_from_euler(euler) -> np.ndarray:
@@ -219,6 +259,24 @@ def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray
     return np.concatenate([state["x"], e, state["v"], euler_rates_from_body_rates(e, state["w"])])
 
 
+@njit(cache=True, nogil=True)
+def _fill_states(s, e, tan_theta, out):
+    """``out = [x, e, v, ė]`` from packed RotorPy states ``s`` and their Euler angles ``e``:
+    :func:`euler_rates_from_body_rates` row by row, the same operations in the same order
+    (``tan θ`` comes in from NumPy's ``tan``, whose bits the compiled ``tan`` does not match)."""
+    for b in range(s.shape[0]):
+        sf, cf, ct = math.sin(e[b, 0]), math.cos(e[b, 0]), math.cos(e[b, 1])
+        w0, w1, w2 = s[b, 10], s[b, 11], s[b, 12]
+        a = sf * w1 + cf * w2
+        for k in range(3):
+            out[b, k] = s[b, k]
+            out[b, 3 + k] = e[b, k]
+            out[b, 6 + k] = s[b, 3 + k]
+        out[b, 9] = w0 + tan_theta[b] * a
+        out[b, 10] = cf * w1 - sf * w2
+        out[b, 11] = a / ct
+
+
 def states_from_rotorpy(s, psi_prev) -> np.ndarray:
     """Our 12-states from packed RotorPy states ``s`` (B, 16 + n), batched
     :func:`state_from_rotorpy` (the same operations, so the same bits), ψ unwrapped about
@@ -231,12 +289,13 @@ def states_from_rotorpy(s, psi_prev) -> np.ndarray:
     >>> bool(np.allclose(states_from_rotorpy(s, x[:, 5]), x))
     True
     """
-    s = np.asarray(s, float)
-    psi_prev = np.asarray(psi_prev, float)
-    e = euler_from_quat(s[:, 6:10])
-    e[:, 2] = psi_prev + wrap_angle(e[:, 2] - psi_prev)
-    return np.concatenate([s[:, 0:3], e, s[:, 3:6], euler_rates_from_body_rates(e, s[:, 10:13])],
-                          axis=1)
+    s = np.ascontiguousarray(s, float)
+    e = np.empty((s.shape[0], 3))
+    _euler_zyx(np.ascontiguousarray(s[:, 6:10]), True,
+               np.ascontiguousarray(psi_prev, float).reshape(-1), e)
+    out = np.empty((s.shape[0], 12))
+    _fill_states(s, e, np.tan(e[:, 1]), out)
+    return out
 
 
 def _pack_state(state: dict) -> np.ndarray:
@@ -270,8 +329,11 @@ def ctbm_from_u(u, l):
 def u_from_ctbm(thrust, moment, l) -> np.ndarray:
     """Our inputs ``[u1, u2, u3, u4]`` from a collective thrust and body moments, (..., 4)."""
     m = np.asarray(moment, float)
-    return np.stack([np.asarray(thrust, float) * np.ones(m.shape[:-1]),
-                     m[..., 0] / l, m[..., 1] / l, m[..., 2]], axis=-1)
+    u = np.empty(m.shape[:-1] + (4,))
+    u[..., 0] = thrust
+    u[..., 1:3] = m[..., 0:2] / l
+    u[..., 3] = m[..., 2]
+    return u
 
 
 def allocation_matrix(qp: dict) -> np.ndarray:
@@ -511,6 +573,7 @@ class RotorPyPlant(Plant):
             raise ValueError(f"rotorpy.engine = {engine!r}: expected one of "
                              f"{', '.join(repr(e) for e in ENGINES)}")
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
+        self._member_winds = MemberWinds(winds)
         self.member_params = member_params
         self.engine = engine
         self.faults = faults if faults is not None and faults.active else None
@@ -528,6 +591,8 @@ class RotorPyPlant(Plant):
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
         self._G, self._M = rotorpy_allocation_matrices(qp, l)
+        self._allocate = Allocator(self._G, self._M, float(qp["rotor_speed_min"]) ** 2,
+                                   float(qp["rotor_speed_max"]) ** 2)
         self.wind_spec = None
 
     def start(self, x0):
@@ -536,22 +601,21 @@ class RotorPyPlant(Plant):
         self.states = np.stack([
             _pack_state(rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b]))))
             for b in range(x0.shape[0])])
+        self._spare = None  # the compiled engine's output buffer
 
     def step(self, t, i, x, u_cmd, active):
         qp = self.qp
-        w2, self.u_allocated, rotor_sat = allocate(
-            u_cmd, self._G, self._M, float(qp["rotor_speed_min"]) ** 2,
-            float(qp["rotor_speed_max"]) ** 2)
+        w2, self.u_allocated, rotor_sat = self._allocate(u_cmd)
         infeasible = np.any(np.einsum("ij,bj->bi", self._G[0], u_cmd) < 0, axis=1)
         saturated = rotor_sat.any(axis=1)
         w_cmd = np.sqrt(w2)
         S = self.states
         members = np.flatnonzero(active)
-        pos = S[:, 0:3].copy()
         if members.size:  # the wind is constant over a step, as in RotorPy's simulate()
-            S[members, 13:16] = [self.winds[b].update(t, pos[b]) for b in members]
+            S[members, 13:16] = self._member_winds.update(t, S[:, 0:3], members)
         ok = self._step_rotorpy(t, S, w_cmd, members) if self.engine == "rotorpy" else \
             self._step_compiled(t, S, w_cmd, active)
+        S = self.states
         fine = active & ok
         if fine.all():
             x_new = states_from_rotorpy(S, x[:, 5])
@@ -559,10 +623,10 @@ class RotorPyPlant(Plant):
             x_new = x.copy()
             x_new[fine] = states_from_rotorpy(S[fine], x[fine, 5])
             x_new[active & ~ok] = np.nan
-        w_rot = S[:, 16:]
+        w_rot = S[:, 16:].copy()
         TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
         self.signals = {"rotorpy.wind": S[:, 13:16].copy(),
-                        "rotorpy.rotor_speeds": w_rot.copy(), "rotor_speed": w_rot.copy(),
+                        "rotorpy.rotor_speeds": w_rot, "rotor_speed": w_rot,
                         "rotor_saturated": rotor_sat,
                         "u_alloc": self.u_allocated}
         return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
@@ -596,13 +660,16 @@ class RotorPyPlant(Plant):
             eff = f.efficiency(t)
             if eff is not None:
                 scale = np.ascontiguousarray(np.broadcast_to(np.sqrt(eff), (B, 4)))
-        out = np.empty_like(S)
+        out = self._spare if self._spare is not None else np.empty_like(S)
         status = np.zeros(B, np.int8)
         step_members(S, np.ascontiguousarray(w_cmd), v.coef, mass, weight, v.inertia,
                      v.inv_inertia, v.rotor_pos, v.rotor_dir, scale, moment,
                      np.ascontiguousarray(active), self.dt, out, status)
         ok = status != BAD_INPUT
-        S[ok] = out[ok]  # where RotorPy would have raised, its state stays
+        if ok.all():  # the new states become :attr:`states`, the old ones the next step's buffer
+            self.states, self._spare = out, S
+        else:
+            S[ok] = out[ok]  # where RotorPy would have raised, its state stays
         return ok
 
     def _set_faults(self, t):
