@@ -310,9 +310,13 @@ def test_simulate_output_records_its_run(tmp_path):
 
 # -- 5. Ctrl-C -------------------------------------------------------------------------------
 def _interrupt_when(cmd, ready, cwd):
+    # A terminal's Ctrl-C reaches a program whose SIGINT is live; a test runner started in the
+    # background of a non-interactive shell (``pytest &``) ignores SIGINT, and a child inherits
+    # that, so the child gets the default disposition back, as a shell in the foreground gives.
     proc = subprocess.Popen([sys.executable, "-m", "quadsmc.cli", *cmd], cwd=cwd,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not ready():
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
