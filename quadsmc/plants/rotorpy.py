@@ -34,7 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
-from quadsmc.controllers.base import Track, VehicleController, wrap_angle
+from quadsmc.controllers.base import Track, VehicleController
 from quadsmc.controllers.errors import wrap_row
 from quadsmc.model.allocation import Allocator, allocate
 from quadsmc.model.plant import Plant
@@ -252,11 +252,10 @@ def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray
     """Our 12-state ``[x, y, z, φ, θ, ψ, ẋ, ẏ, ż, φ̇, θ̇, ψ̇]`` from a RotorPy state dict.
 
     ``psi_prev`` (the previous yaw) unwraps ψ so that it stays continuous, as on our plant.
+    One member of :func:`states_from_rotorpy`.
     """
-    e = euler_from_quat(state["q"])
-    if psi_prev is not None:
-        e[2] = psi_prev + wrap_angle(e[2] - psi_prev)
-    return np.concatenate([state["x"], e, state["v"], euler_rates_from_body_rates(e, state["w"])])
+    return states_from_rotorpy(_pack_state(state)[None],
+                               None if psi_prev is None else [psi_prev])[0]
 
 
 @njit(cache=True, nogil=True)
@@ -277,10 +276,10 @@ def _fill_states(s, e, tan_theta, out):
         out[b, 11] = a / ct
 
 
-def states_from_rotorpy(s, psi_prev) -> np.ndarray:
-    """Our 12-states from packed RotorPy states ``s`` (B, 16 + n), batched
-    :func:`state_from_rotorpy` (the same operations, so the same bits), ψ unwrapped about
-    ``psi_prev`` (B,).
+def states_from_rotorpy(s, psi_prev=None) -> np.ndarray:
+    """Our 12-states from packed RotorPy states ``s`` (B, 16 + n): :func:`euler_from_quat` and
+    :func:`euler_rates_from_body_rates` (the same operations, so the same bits), ψ unwrapped
+    about ``psi_prev`` (B,) when given.
 
     Examples
     --------
@@ -291,8 +290,9 @@ def states_from_rotorpy(s, psi_prev) -> np.ndarray:
     """
     s = np.ascontiguousarray(s, float)
     e = np.empty((s.shape[0], 3))
-    _euler_zyx(np.ascontiguousarray(s[:, 6:10]), True,
-               np.ascontiguousarray(psi_prev, float).reshape(-1), e)
+    unwrap = psi_prev is not None
+    _euler_zyx(np.ascontiguousarray(s[:, 6:10]), unwrap,
+               np.ascontiguousarray(psi_prev if unwrap else e[:, 2], float).reshape(-1), e)
     out = np.empty((s.shape[0], 12))
     _fill_states(s, e, np.tan(e[:, 1]), out)
     return out
@@ -651,13 +651,9 @@ class RotorPyPlant(Plant):
 
         v, B = self.vehicles, S.shape[0]
         mass, weight, scale, moment = self._healthy
-        f = self.faults
-        if f is not None:  # SPEC §14.6, as _set_faults sets them on RotorPy's vehicles
-            rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])
-            mass = v.mass * f.mass_factor(t)
-            weight = v.weight(mass) + rows(f.force)
-            moment = rows(f.torque)
-            eff = f.efficiency(t)
+        if self.faults is not None:
+            mass, force, moment, eff = self._faulted(t)
+            weight = v.weight(mass) + force
             if eff is not None:
                 scale = np.ascontiguousarray(np.broadcast_to(np.sqrt(eff), (B, 4)))
         out = self._spare if self._spare is not None else np.empty_like(S)
@@ -672,14 +668,21 @@ class RotorPyPlant(Plant):
             S[ok] = out[ok]  # where RotorPy would have raised, its state stays
         return ok
 
+    def _faulted(self, t):
+        """Under :attr:`faults` at ``t`` (SPEC §14.6), per member: the mass (B,), the world
+        force (B, 3) and body torque (B, 3), and the rotors' ``1 − η`` (4,) or None."""
+        f, B = self.faults, len(self.member_params)
+        rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])
+        mass = np.array([p["mass"] for p in self.member_params], float) * f.mass_factor(t)
+        return mass, rows(f.force), rows(f.torque), f.efficiency(t)
+
     def _set_faults(self, t):
-        """The vehicles' parameters at ``t`` under :attr:`faults` (SPEC §14.6)."""
-        f = self.faults
-        eff = f.efficiency(t)
+        """The RotorPy vehicles' parameters at ``t`` under :attr:`faults` (:meth:`_faulted`)."""
+        mass, force, torque, eff = self._faulted(t)
         for b, v in enumerate(self.vehicles):
-            v.mass = self.member_params[b]["mass"] * f.mass_factor(t)
-            v.weight = np.array([0.0, 0.0, -v.mass * v.g]) + f.force[min(b, f.force.shape[0] - 1)]
-            v.extra_moment = f.torque[min(b, f.torque.shape[0] - 1)]
+            v.mass = mass[b]
+            v.weight = np.array([0.0, 0.0, -v.mass * v.g]) + force[b]
+            v.extra_moment = torque[b]
             v.rotor_scale = None if eff is None else np.sqrt(eff)
 
     def metadata(self) -> dict:
