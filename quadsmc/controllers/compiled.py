@@ -58,7 +58,7 @@ from quadsmc.controllers.pid import (
 )
 from quadsmc.model.plant import _unmix_row, rotor_spin_row
 
-__all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "PAPER", "PID",
+__all__ = ["CompiledForm", "compiled_form", "cascade_step", "cascade_applied", "copy_into", "PAPER", "PID",
            "CASCADE_COLUMNS"]
 
 
@@ -197,6 +197,16 @@ def _oustaloup_parts(pair):
     return op._kernel
 
 
+@njit(cache=True, nogil=True, inline="always")
+def copy_into(dst, src):
+    """``dst[...] = src`` for C-contiguous arrays of one size, element by element. Numba's
+    broadcasting assignment would also compile its shape-mismatch message, which is about
+    3 s of a cold compile of the loop (docs/speed.md)."""
+    d, s = dst.reshape(-1), src.reshape(-1)
+    for i in range(d.size):
+        d[i] = s[i]
+
+
 def cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig, halves):
     """:meth:`Cascade.step` (SPEC §4 steps 1–6) over the compiled halves of ``kind``; callable
     in compiled code only, with ``kind`` a compile-time constant (see :func:`_cascade_step`).
@@ -234,7 +244,7 @@ def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig, halves):
                 u1_div[b] = floor_row(u1[b, 0], u1_min)
             u_xy = np.empty((B, 2))
             position(x, r, dr, ddr, u1_div, pst, pcp, u_xy)
-            uxy_cmd[:] = u_xy
+            copy_into(uxy_cmd, u_xy)
             psi = np.empty(B)
             for b in range(B):
                 psi[b] = x[b, 5]
@@ -244,7 +254,7 @@ def _cascade_step(kind, x, r, dr, ddr, st, cp, u, fsig, bsig, halves):
             _shape_commands(u_xy, psi, smax, iarr[1] != 0, cmd_f, cmd_df, wn, zeta, pdt,
                             psi_track, held[0], held[1], held[2], raw, limited)
             iarr[1] = 1
-            uxy_lim[:] = u_xy
+            copy_into(uxy_lim, u_xy)
         iarr[0] += 1
         ar, adr, addr = held[0].copy(), held[1].copy(), held[2].copy()
         for b in range(B):
@@ -295,7 +305,7 @@ def _cascade_applied(kind, u_cmd, u_applied, st, cp):
 # -- nn-bftsmc + nn-fismc ------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _fractional_step(e_in, s, integer_state, prev, has_filter, c, rho, direct, m, dt,
                      integral, derivative):
     """:class:`FractionalPair` ``step`` in Oustaloup mode: the integral D^(σ−1) of ``e_in``
@@ -348,21 +358,21 @@ def _fismc_channels(ch0, x, rr, rdr, rddr, st, cp, u):
                centers, niw, dt, no_ext, no_ext, np.bool_(False), sat, u, u_now, buf)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _fismc_thrust(x, r, dr, ddr, st, cp, u1):
     _fismc_channels(np.int64(0), x, r, dr, ddr, st, cp, u1)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _fismc_moments(x, r, dr, ddr, st, cp, u234):
     _fismc_channels(np.int64(1), x, r, dr, ddr, st, cp, u234)
     u_prev, u_now = st[8], st[9]  # NNFISMC.moments: this command becomes the previous one
     tmp = u_prev.copy()
-    u_prev[:] = u_now
-    u_now[:] = tmp
+    copy_into(u_prev, u_now)
+    copy_into(u_now, tmp)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _bftsmc_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
     W, sat, _, buf = st
     G, a, P, centers, niw, dt, _, no_ext = cp
@@ -370,7 +380,7 @@ def _bftsmc_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
                 buf)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _paper_signals(pst, ast, fsig, col):
     pbuf, abuf = pst[3], ast[12]
     for b in range(fsig.shape[0]):
@@ -382,13 +392,13 @@ def _paper_signals(pst, ast, fsig, col):
                 fsig[b, col + 10 + 4 * s + i] = abuf[s, b, i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _fismc_applied(u_cmd, u_applied, st, cp):
     if cp[7]:
         saturation_rows(u_cmd, u_applied, st[10], st[11])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _bftsmc_applied(u_cmd, u_applied, st, cp):
     if cp[6]:
         saturation_rows(u_cmd, u_applied, st[1], st[2])
@@ -397,7 +407,7 @@ def _bftsmc_applied(u_cmd, u_applied, st, cp):
 # -- pid -----------------------------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pid_thrust(x, r, dr, ddr, st, cp, u1):
     ie_z, _, sat, exc, e_sig, drift = st
     P, g_level, q, kp, ki, kd, dt, aw = cp
@@ -409,7 +419,7 @@ def _pid_thrust(x, r, dr, ddr, st, cp, u1):
                       exc, ie_z, u1, e_sig)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pid_moments(x, r, dr, ddr, st, cp, u234):
     _, ie_a, sat, exc, e_sig, drift = st
     P, g_level, q, kp, ki, kd, dt, aw = cp
@@ -417,7 +427,7 @@ def _pid_moments(x, r, dr, ddr, st, cp, u234):
                       exc, ie_a, u234, e_sig)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pid_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
     ie, sat, exc, e_sig, drift = st
     m, kp, ki, kd, dt, aw = cp
@@ -425,7 +435,7 @@ def _pid_position(x, r, dr, ddr, u1_div, st, cp, u_xy):
                       e_sig)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pid_signals(pst, ast, fsig, col):
     pe, ae = pst[3], ast[4]
     for b in range(fsig.shape[0]):
@@ -435,13 +445,13 @@ def _pid_signals(pst, ast, fsig, col):
             fsig[b, col + 2 + i] = ae[b, i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pid_pos_applied(u_cmd, u_applied, st, cp):
     if cp[5] != 0:
         saturation_rows(u_cmd, u_applied, st[1], st[2])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pid_att_applied(u_cmd, u_applied, st, cp):
     if cp[7] != 0:
         saturation_rows(u_cmd, u_applied, st[2], st[3])

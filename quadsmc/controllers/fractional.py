@@ -548,8 +548,9 @@ def _oustaloup_step(s, c, rho, direct, has_filter, m, dt, integer_state, x, y):
     then the |m| integer-order stages (differences if m > 0, sums if m < 0); ``y`` = output."""
     if has_filter:
         _oustaloup_filter(s, c, rho, direct, x, y)
-    else:
-        y[:] = x
+    else:  # element by element: a slice assignment compiles numba's shape-error message
+        for i in range(x.shape[0]):
+            y[i] = x[i]
     if m != 0:
         _integer_stages(integer_state, m > 0, dt, y)
 

@@ -19,7 +19,7 @@ import os
 import numpy as np
 from numba import njit
 
-from quadsmc.controllers.compiled import PAPER, PID, cascade_applied, cascade_step
+from quadsmc.controllers.compiled import PAPER, PID, cascade_applied, cascade_step, copy_into
 from quadsmc.model.plant import _native_step
 from quadsmc.model.truth import _truth_rows
 
@@ -57,7 +57,7 @@ def divergence_code(x, b, u, r, rb, bound):
     return c
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _run(kind, args):
     """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate`.
 
@@ -115,11 +115,11 @@ def _run(kind, args):
             if any_frozen:
                 for b in range(B):
                     if frozen[b]:
-                        x_new[b] = x[b]
+                        copy_into(x_new[b], x[b])
             x = x_new
             if tau > 0:
                 delay_i[0] += 1
-                delay_buf[delay_i[0] % (tau + 1)] = x
+                copy_into(delay_buf[delay_i[0] % (tau + 1)], x)
         cascade_applied(kind, u_cmd, u_alloc, cs, cp)
         if plant_sig:
             for b in range(B):
@@ -142,7 +142,7 @@ def _run(kind, args):
             done = done and frozen[b]
         if done:
             for i in range(k + 2, X.shape[0]):
-                X[i] = X[k + 1]
+                copy_into(X[i], X[k + 1])
             return k + 1, x, True
     return k1, x, False
 
