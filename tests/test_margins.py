@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from quadsmc.studies import margins as limits
@@ -55,6 +56,35 @@ def test_pid_falls_at_the_thrust_ceiling():
     assert not limits.fails(limits.limit_scenario(base, "payload", 3.0, 4.0), "pid", 3, FAIL_BOUND)
     assert limits.fails(limits.limit_scenario(base, "payload", 9.0, 4.0), "pid", 3, FAIL_BOUND)
 
+
+
+def _roll_delay_margin(kp, ki, kd, tau_m, T):
+    """Closed-form delay margin of a PID roll loop on the feedback-linearised double
+    integrator: L(s) = (kd s² + kp s + ki) / (s³ (τ_m s + 1)) · e^(−sT/2) (the motor lag, half
+    a control period of zero-order hold); margin = phase margin / crossover frequency."""
+    w = np.logspace(0, 3, 200001)
+    s = 1j * w
+    L = (kd * s**2 + kp * s + ki) / (s**3 * (tau_m * s + 1)) * np.exp(-s * T / 2)
+    i = np.argmin(np.abs(np.abs(L) - 1))
+    return (np.pi + np.angle(L[i])) / w[i]
+
+
+def test_pid_delay_verdict_brackets_the_roll_loops_closed_form_margin():
+    """pid's attitude loop has a triple pole at −ω; with the 20 ms motor lag its roll loop's
+    delay margin is about 12 ms in closed form. A delay well inside it is survived and one well
+    beyond it is not: from the limits' start offset the roll mode is excited (a hover from
+    rest at the reference would leave it to grow from rounding alone, and survive)."""
+    from quadsmc.simulation.loop import build_controller
+
+    base = load_task("payload", "quadsmc")
+    att = build_controller(base, "pid").attitude
+    T = base.simulation.dt * base.simulation.control_every
+    margin = _roll_delay_margin(att.kp[1], att.ki[1], att.kd[1], base.vehicle.tau_m, T)
+    assert 0.008 < margin < 0.016
+    assert not limits.fails(limits.limit_scenario(base, "delay", 0.7 * margin, 5.0), "pid", 3,
+                            FAIL_BOUND)
+    assert limits.fails(limits.limit_scenario(base, "delay", 1.4 * margin, 5.0), "pid", 3,
+                        FAIL_BOUND)
 
 def test_on_rotorpy_pid_falls_at_the_hummingbirds_thrust_ceiling():
     """The limits fly RotorPy's plant when the base does: the hummingbird's rotors (k_eta

@@ -9,7 +9,8 @@ is monotone in the intensity; ``> high`` when the top of the range is survived).
 margin** is the largest measurement delay survived: the lower end of the delay bracket.
 
 Each evaluation flies the ``hover`` base (the benchmark vehicle hovering at 1 m, a 20 %
-uniform parameter draw per seed) with one kind set to the intensity, all seeds as one batch,
+uniform parameter draw per seed) from a start offset of :data:`START_OFFSET` (10 cm on each
+axis and 0.1 rad of yaw off the reference), with one kind set to the intensity, all seeds as one batch,
 on our plant or on RotorPy's (a base with ``[rotorpy] fly``: the same kinds act there through
 its wind and the SPEC §14.6 faults; :func:`quadsmc.plants.rotorpy.simulate_rotorpy`). Per kind:
 
@@ -40,7 +41,7 @@ import pandas as pd
 
 from quadsmc.scenario.files import Scenario, scenario_from_dict
 
-__all__ = ["KINDS", "fails", "failure_point", "limit_scenario", "limits_study", "run_limits"]
+__all__ = ["KINDS", "START_OFFSET", "fails", "failure_point", "limit_scenario", "limits_study", "run_limits"]
 
 #: kind → (unit, high end of the bisection range).
 KINDS = {"wind": ("m/s", 20.0), "force": ("N", 10.0), "torque": ("N·m", 1.0),
@@ -48,6 +49,10 @@ KINDS = {"wind": ("m/s", 20.0), "force": ("N", 10.0), "torque": ("N·m", 1.0),
          "delay": ("s", 0.2)}
 _BASE_DURATION = 8.0
 _FAULT_T = 1.0
+#: Added to the base's initial state (x, y, z, φ, θ, ψ, velocities, rates): a hover from rest at
+#: its reference excites no lateral or yaw mode, so an unstable one (a long delay) would grow
+#: only from rounding and the verdict would depend on the plant's summation order.
+START_OFFSET = (0.1, -0.1, -0.1, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def limit_scenario(base: Scenario, kind: str, intensity: float, duration: float) -> Scenario:
@@ -56,6 +61,8 @@ def limit_scenario(base: Scenario, kind: str, intensity: float, duration: float)
         raise ValueError(f"kind = {kind!r}: expected one of {', '.join(KINDS)}")
     d = base.to_dict()
     d["include"] = []
+    d["initial"] = {**d["initial"], "state": [float(a) + b for a, b in
+                                              zip(d["initial"]["state"], START_OFFSET)]}
     d["simulation"]["duration"] = duration
     d["uncertainty"] = {"delta": 0.2, "mode": "uniform"}
     d["faults"] = {}
