@@ -232,7 +232,9 @@ def body_rates_from_euler_rates(euler, deuler) -> np.ndarray:
 def euler_rates_from_body_rates(euler, w) -> np.ndarray:
     """ZYX Euler-angle rates ``[φ̇, θ̇, ψ̇]`` from body rates (the inverse kinematics), (..., 3).
 
-    Singular at ``|θ| = π/2`` (SPEC §11 counts that as diverged).
+    ``φ̇ = p + tan θ (sin φ q + cos φ r)``, ``θ̇ = cos φ q − sin φ r``,
+    ``ψ̇ = (sin φ q + cos φ r) / cos θ``; singular at ``|θ| = π/2`` (SPEC §11 counts that as
+    diverged). The rows are :func:`_euler_rates_rows`, which the RotorPy glue also uses.
 
     Examples
     --------
@@ -240,12 +242,23 @@ def euler_rates_from_body_rates(euler, w) -> np.ndarray:
     >>> bool(np.allclose(euler_rates_from_body_rates(e, body_rates_from_euler_rates(e, de)), de))
     True
     """
-    e, w = np.asarray(euler, float), np.asarray(w, float)
-    sf, cf, ct = np.sin(e[..., 0]), np.cos(e[..., 0]), np.cos(e[..., 1])
-    a = sf * w[..., 1] + cf * w[..., 2]
-    return np.stack([w[..., 0] + np.tan(e[..., 1]) * a,
-                     cf * w[..., 1] - sf * w[..., 2],
-                     a / ct], axis=-1)
+    e, w = np.broadcast_arrays(np.asarray(euler, float), np.asarray(w, float))
+    e2 = np.ascontiguousarray(e.reshape(-1, 3))
+    out = np.empty_like(e2)
+    _euler_rates_rows(e2, np.ascontiguousarray(w.reshape(-1, 3)), np.tan(e2[:, 1]), out)
+    return out.reshape(e.shape)
+
+
+@njit(cache=True, nogil=True)
+def _euler_rates_rows(e, w, tan_theta, out):
+    """:func:`euler_rates_from_body_rates` row by row into ``out`` (B, 3); ``tan θ`` comes in
+    from NumPy's ``tan``, whose bits the compiled ``tan`` does not match."""
+    for b in range(e.shape[0]):
+        sf, cf, ct = math.sin(e[b, 0]), math.cos(e[b, 0]), math.cos(e[b, 1])
+        a = sf * w[b, 1] + cf * w[b, 2]
+        out[b, 0] = w[b, 0] + tan_theta[b] * a
+        out[b, 1] = cf * w[b, 1] - sf * w[b, 2]
+        out[b, 2] = a / ct
 
 
 def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray:
@@ -260,20 +273,14 @@ def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray
 
 @njit(cache=True, nogil=True)
 def _fill_states(s, e, tan_theta, out):
-    """``out = [x, e, v, ė]`` from packed RotorPy states ``s`` and their Euler angles ``e``:
-    :func:`euler_rates_from_body_rates` row by row, the same operations in the same order
-    (``tan θ`` comes in from NumPy's ``tan``, whose bits the compiled ``tan`` does not match)."""
+    """``out = [x, e, v, ė]`` from packed RotorPy states ``s`` and their Euler angles ``e``,
+    ``ė`` by :func:`_euler_rates_rows`."""
     for b in range(s.shape[0]):
-        sf, cf, ct = math.sin(e[b, 0]), math.cos(e[b, 0]), math.cos(e[b, 1])
-        w0, w1, w2 = s[b, 10], s[b, 11], s[b, 12]
-        a = sf * w1 + cf * w2
         for k in range(3):
             out[b, k] = s[b, k]
             out[b, 3 + k] = e[b, k]
             out[b, 6 + k] = s[b, 3 + k]
-        out[b, 9] = w0 + tan_theta[b] * a
-        out[b, 10] = cf * w1 - sf * w2
-        out[b, 11] = a / ct
+    _euler_rates_rows(e, s[:, 10:13], tan_theta, out[:, 9:12])
 
 
 def states_from_rotorpy(s, psi_prev=None) -> np.ndarray:
