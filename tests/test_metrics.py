@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -269,13 +269,17 @@ def test_batch_independence(data, target, band):
 
 @settings(max_examples=60, deadline=None)
 @given(data=batches(), k=st.floats(-100.0, 100.0).filter(lambda v: abs(v) > 1e-3))
+@example(data=(np.array([0.0, 1.0]), np.array([[-1000.0, np.nextafter(-1000.0, 0.0)]])), k=3.0)
 def test_amplitude_scaling(data, k):
     t, e = data
     base, scaled = error_metrics(t, e), error_metrics(t, k * e)
     for key in ERROR_KEYS:
         np.testing.assert_allclose(scaled[key], abs(k) * base[key], rtol=1e-9, atol=1e-9)
     base_u, scaled_u = input_metrics(t, e), input_metrics(t, k * e)
-    np.testing.assert_allclose(scaled_u["chattering"], abs(k) * base_u["chattering"], rtol=1e-9)
+    # k·e is rounded to the values' own ulp, so differences of nearly equal samples are exact
+    # only to about eps·|k|·max|e| each (e = [-1000, -1000 + 1 ulp], k = 3 gave 4.5e-13 vs 3.4e-13)
+    np.testing.assert_allclose(scaled_u["chattering"], abs(k) * base_u["chattering"], rtol=1e-9,
+                               atol=1e-12 * abs(k) * np.abs(e).max())
     np.testing.assert_allclose(scaled_u["effort"], k**2 * base_u["effort"], rtol=1e-9, atol=1e-9)
 
 
