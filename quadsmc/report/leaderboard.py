@@ -208,30 +208,34 @@ def write_leaderboard(result, out, *, quick: bool, seeds: int, bound: float) -> 
 
 
 def limits_figure(table: pd.DataFrame) -> bytes:
-    """PNG: failure point per controller, one panel per disturbance kind; a hatched bar at the
-    top of the range means the whole range was survived."""
+    """PNG: failure point per controller, one panel per disturbance kind and one row of panels
+    per plant; a hatched bar at the top of the range means the whole range was survived."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     kinds = list(dict.fromkeys(table["kind"]))
-    several = "plant" in table and table["plant"].nunique() > 1
-    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 4), squeeze=False)
-    for ax, kind in zip(axes[0], kinds):
-        g = table[table["kind"] == kind]
-        pos = np.arange(len(g))
-        survived = g["failure_point"].isna().to_numpy()
-        h = np.where(survived, g["bracket_high"], g["failure_point"]).astype(float)
-        bars = ax.bar(pos, h, color=np.where(survived, "lightgray", "tab:blue"))
-        for b, s in zip(bars, survived):
-            if s:
-                b.set_hatch("//")
-        names = ([f"{c} ({p})" for c, p in zip(g["controller"], g["plant"])] if several
-                 else list(g["controller"]))
-        ax.set_xticks(pos, names, rotation=70, ha="right", fontsize=7)
-        ax.set_title(f"{kind} ({g['unit'].iloc[0]})", fontsize=9)
-        ax.grid(True, axis="y", alpha=0.3)
+    if "plant" not in table:
+        table = table.assign(plant="quadsmc")
+    plants = list(dict.fromkeys(table["plant"]))
+    fig, axes = plt.subplots(len(plants), len(kinds), figsize=(3.2 * len(kinds), 4 * len(plants)),
+                             squeeze=False)
+    for row, plant in zip(axes, plants):
+        for ax, kind in zip(row, kinds):
+            g = table[(table["kind"] == kind) & (table["plant"] == plant)]
+            pos = np.arange(len(g))
+            survived = g["failure_point"].isna().to_numpy()
+            h = np.where(survived, g["bracket_high"], g["failure_point"]).astype(float)
+            bars = ax.bar(pos, h, color=np.where(survived, "lightgray", "tab:blue"))
+            for b, s in zip(bars, survived):
+                if s:
+                    b.set_hatch("//")
+            ax.set_xticks(pos, list(g["controller"]), rotation=70, ha="right", fontsize=7)
+            ax.set_title(f"{kind} ({g['unit'].iloc[0]})" if len(g) else kind, fontsize=9)
+            ax.grid(True, axis="y", alpha=0.3)
+        if len(plants) > 1:
+            row[0].set_ylabel(plant, fontsize=10)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
