@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from quadsmc.controllers.guards import floor, thrust_floor
+from quadsmc.controllers.compiled import (CompiledLaw, attitude_moments, attitude_thrust,
+                                          copy_into, law_applied, position_step, records_of)
+from quadsmc.controllers.guards import floor, floor_row, thrust_floor
 from quadsmc.controllers.base import (AttitudeController, ControllerState, Gains, PositionController, Track,
                    VehicleController)
 
@@ -136,6 +139,122 @@ def desired_attitude(u_xy, psi):
             np.array([p[1] for p in pairs], dtype=float).reshape(-1))
 
 
+class CascadeRecord(NamedTuple):
+    """The cascade's gains record for the compiled loop: its settings, where its halves'
+    signals start, and the halves' own gains records."""
+
+    position_every: int
+    u1_min: float
+    smax: float
+    filter_omega: float
+    filter_zeta: float
+    position_dt: float
+    pos_fc: int
+    pos_bc: int
+    att_fc: int
+    att_bc: int
+    pos: tuple
+    att: tuple
+
+
+class CascadeState(NamedTuple):
+    """The cascade's state record: the step counter k and whether the command filter has
+    started (one row per member, all equal), the filter, the position half's last command,
+    its limited value and the floored thrust, the held attitude track, and the halves'
+    state records."""
+
+    k: np.ndarray
+    started: np.ndarray
+    cmd_f: np.ndarray
+    cmd_df: np.ndarray
+    uxy_cmd: np.ndarray
+    uxy_lim: np.ndarray
+    u1_div: np.ndarray
+    held_r: np.ndarray
+    held_dr: np.ndarray
+    held_ddr: np.ndarray
+    raw: np.ndarray
+    limited: np.ndarray
+    pos: tuple
+    att: tuple
+
+
+#: Float columns of the cascade's own signals (the halves' follow).
+CASCADE_COLUMNS = 9
+
+
+@njit(cache=True, nogil=True)
+def _cascade_step(t, x, r, dr, ddr, g, s, u, fsig, bsig, fc, bc):
+    """:meth:`Cascade.step` for the compiled loop, in its floating-point order: ``thrust``
+    (u1), the position half every n_p steps (floored thrust, tilt limit, (9), command filter,
+    :func:`_shape_commands`), ``moments`` on the held track with the reference's ψ_d."""
+    B = x.shape[0]
+    Br = r.shape[0]
+    rz, dz, ddz = np.empty((Br, 1)), np.empty((Br, 1)), np.empty((Br, 1))
+    for b in range(Br):
+        rz[b, 0], dz[b, 0], ddz[b, 0] = r[b, 2], dr[b, 2], ddr[b, 2]
+    u1 = np.empty((B, 1))
+    attitude_thrust(t, x, rz, dz, ddz, g.att, s.att, u1, fsig, bsig, fc + g.att_fc,
+                    bc + g.att_bc)
+    if s.k[0] % g.position_every == 0:
+        for b in range(B):
+            s.u1_div[b] = floor_row(u1[b, 0], g.u1_min)
+        u_xy = np.empty((B, 2))
+        rxy, dxy, ddxy = np.empty((Br, 2)), np.empty((Br, 2)), np.empty((Br, 2))
+        for b in range(Br):
+            for i in range(2):
+                rxy[b, i], dxy[b, i], ddxy[b, i] = r[b, i], dr[b, i], ddr[b, i]
+        position_step(t, x, rxy, dxy, ddxy, s.u1_div, g.pos, s.pos, u_xy, fsig, bsig,
+                      fc + g.pos_fc, bc + g.pos_bc)
+        copy_into(s.uxy_cmd, u_xy)
+        psi = np.empty(B)
+        for b in range(B):
+            psi[b] = x[b, 5]
+        psi_track = np.empty((3, Br))
+        for b in range(Br):
+            psi_track[0, b], psi_track[1, b], psi_track[2, b] = r[b, 3], dr[b, 3], ddr[b, 3]
+        _shape_commands(u_xy, psi, g.smax, s.started[0], s.cmd_f, s.cmd_df, g.filter_omega,
+                        g.filter_zeta, g.position_dt, psi_track, s.held_r, s.held_dr,
+                        s.held_ddr, s.raw, s.limited)
+        for b in range(B):
+            s.started[b] = True
+        copy_into(s.uxy_lim, u_xy)
+    for b in range(B):
+        s.k[b] += 1
+    ar, adr, addr = s.held_r.copy(), s.held_dr.copy(), s.held_ddr.copy()
+    for b in range(B):
+        rb = b if Br > 1 else 0
+        ar[b, 2], adr[b, 2], addr[b, 2] = r[rb, 3], dr[rb, 3], ddr[rb, 3]
+    u234 = np.empty((B, 3))
+    attitude_moments(t, x, ar, adr, addr, g.att, s.att, u234, fsig, bsig, fc + g.att_fc,
+                     bc + g.att_bc)
+    for b in range(B):
+        u[b, 0] = u1[b, 0]
+        for i in range(3):
+            u[b, 1 + i] = u234[b, i]
+            fsig[b, fc + i] = s.held_r[b, i]
+            fsig[b, fc + 3 + i] = s.raw[b, i]
+        bsig[b, bc] = s.limited[b]
+        fsig[b, fc + 6] = s.u1_div[b]
+        fsig[b, fc + 7] = s.uxy_lim[b, 0]
+        fsig[b, fc + 8] = s.uxy_lim[b, 1]
+
+
+@njit(cache=True, nogil=True)
+def _cascade_applied(g, s, u_cmd, u_applied):
+    """:meth:`Cascade.applied`: the attitude half gets ``u``; the position half, on the steps
+    it ran, its command and the tilt-limited value scaled by applied over divided-by thrust."""
+    law_applied(g.att, s.att, u_cmd, u_applied)
+    if (s.k[0] - 1) % g.position_every == 0:
+        B = u_cmd.shape[0]
+        lim = np.empty((B, 2))
+        for b in range(B):
+            ratio = u_applied[b, 0] / s.u1_div[b]
+            lim[b, 0] = s.uxy_lim[b, 0] * ratio
+            lim[b, 1] = s.uxy_lim[b, 1] * ratio
+        law_applied(g.pos, s.pos, s.uxy_cmd, lim)
+
+
 class Cascade(VehicleController):
     """A position controller over an attitude controller, in the order of SPEC §4.
 
@@ -161,6 +280,10 @@ class Cascade(VehicleController):
     """
 
     Gains = CascadeConfig
+    compiled = CompiledLaw(step=_cascade_step, applied=_cascade_applied,
+                           signals=(("att_ref", False, 3), ("att_ref_raw", False, 3),
+                                    ("tilt_limited", True, 0), ("u1_div", False, 0),
+                                    ("u_xy", False, 2)))
 
     def __init__(self, position: PositionController, attitude: AttitudeController, **config):
         if not isinstance(position, PositionController):
@@ -184,6 +307,43 @@ class Cascade(VehicleController):
         return ControllerState(pos=self.position.init(batch), att=self.attitude.init(batch),
                                cmd_f=None, cmd_df=np.zeros((batch, 2)), u_xy_cmd=None,
                                u_xy_lim=None, u1_div=None, k=0, held=None)
+
+    def compiled_records(self, state, batch):
+        """The compiled records over the halves' own (``None`` unless both halves have a
+        compiled form, :mod:`quadsmc.controllers.compiled`)."""
+        from quadsmc.controllers.compiled import _eligible
+
+        if not (_eligible(self.position) and _eligible(self.attitude)):
+            return None
+        pos = records_of(self.position, state.pos, batch)
+        att = records_of(self.attitude, state.att, batch)
+        if pos is None or att is None:
+            return None
+        pl, al = type(self.position).compiled, type(self.attitude).compiled
+        own = type(self).compiled
+        cfg = self.gains
+        gains = CascadeRecord(
+            int(cfg.position_every), float(self.u1_min), float(self.smax),
+            float(cfg.filter_omega), float(cfg.filter_zeta), float(self.position.dt),
+            own.n_float, own.n_bool, own.n_float + pl.n_float, own.n_bool + pl.n_bool,
+            pos[0], att[0])
+        z = np.zeros
+        st = CascadeState(z(batch, np.int64), z(batch, bool), z((batch, 2)), state.cmd_df,
+                          z((batch, 2)), z((batch, 2)), z(batch), z((batch, 3)), z((batch, 3)),
+                          z((batch, 3)), z((batch, 3)), z(batch, bool), pos[1], att[1])
+        return gains, st
+
+    def compiled_layout(self):
+        """The signals of the compiled form: the cascade's, then ``pos.``, then ``att.``."""
+        own = type(self).compiled
+        pl, al = type(self.position).compiled, type(self.attitude).compiled
+        out = list(own.layout)
+        for prefix, law, fo, bo in (("pos.", pl, own.n_float, own.n_bool),
+                                    ("att.", al, own.n_float + pl.n_float,
+                                     own.n_bool + pl.n_bool)):
+            out += [(prefix + n, b, c + (bo if b else fo), w) for n, b, c, w in law.layout]
+        return (tuple(out), own.n_float + pl.n_float + al.n_float,
+                own.n_bool + pl.n_bool + al.n_bool)
 
     def applied(self, u_cmd, u_applied, state):
         """SPEC §14.2, forwarded to both halves: the attitude part gets ``u`` as is; the

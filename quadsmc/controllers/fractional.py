@@ -29,6 +29,8 @@ import copy as _copy
 import math
 import numbers
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -506,8 +508,9 @@ class _OustaloupKernel:
     def reset(self):
         # Branch states, one contiguous row of 2N + 1 per sample (what the kernel walks).
         self.s = np.zeros((self.size, self.c.size)) if self.has_filter else np.zeros((0, 0))
-        # Row i: previous input of difference stage i (m > 0) or accumulator i (m < 0).
-        self.integer_state = np.zeros((abs(self.m), self.size))
+        # Column r of sample i's row: previous input of difference stage r (m > 0) or
+        # accumulator r (m < 0); one row per sample, so a member's memory is contiguous.
+        self.integer_state = np.zeros((self.size, abs(self.m)))
 
     def step(self, x, k):
         y = np.empty(self.size)
@@ -567,16 +570,49 @@ def _backward_difference(value, prev, dt, out):
 @njit(cache=True, nogil=True)
 def _integer_stages(state, difference, dt, y):
     """Exact integer-order stages in place on ``y``: backward differences (1 − z⁻¹)/dt when
-    ``difference``, else running sums dt/(1 − z⁻¹); ``state`` (stages, size)."""
-    for r in range(state.shape[0]):
-        for i in range(y.shape[0]):
+    ``difference``, else running sums dt/(1 − z⁻¹); ``state`` (size, stages)."""
+    for i in range(y.shape[0]):
+        for r in range(state.shape[1]):
             if difference:
-                d = (y[i] - state[r, i]) / dt
-                state[r, i] = y[i]
+                d = (y[i] - state[i, r]) / dt
+                state[i, r] = y[i]
                 y[i] = d
             else:
-                state[r, i] += dt * y[i]
-                y[i] = state[r, i]
+                state[i, r] += dt * y[i]
+                y[i] = state[i, r]
+
+
+class OustaloupRecord(NamedTuple):
+    """A :class:`FractionalPair` in Oustaloup mode as arrays for compiled code: the
+    realization (``has_filter``, ``c``, ``rho``, ``direct``, ``m``, ``dt``) and its memory,
+    one row per member (``s`` branch states, ``integer_state`` integer stages, ``prev`` the
+    previous integral)."""
+
+    has_filter: bool
+    c: np.ndarray
+    rho: np.ndarray
+    direct: float
+    m: int
+    dt: float
+    s: np.ndarray
+    integer_state: np.ndarray
+    prev: np.ndarray
+
+
+def oustaloup_records(pair: FractionalPair, batch: int):
+    """The :class:`OustaloupRecord` of ``pair`` (views of its memory, shaped ``(batch, …)``),
+    or ``None`` when it is not in Oustaloup mode without Caputo's correction."""
+    op = pair.integral
+    if op.memory != "oustaloup" or op.caputo:
+        return None
+    k = op._kernel
+    c = k.c if k.has_filter else np.zeros(0)
+    rho = k.rho if k.has_filter else np.zeros(0)
+    return OustaloupRecord(bool(k.has_filter), np.ascontiguousarray(c, dtype=float),
+                           np.ascontiguousarray(rho, dtype=float),
+                           float(k.direct) if k.has_filter else 0.0, int(k.m), float(k.dt),
+                           k.s.reshape(batch, -1), k.integer_state.reshape(batch, -1),
+                           pair._prev.reshape(batch, -1))
 
 
 # --- validation helpers -------------------------------------------------------------------

@@ -14,13 +14,15 @@ L̇3 = −cρᵀρ − hρᵀΦ(ρ) − KSᵀS ≤ 0 (ρΦ(ρ) ≥ 0).
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from quadsmc.model.plant import _rhs_row
 from quadsmc.controllers._member import check_members, member_gain
-from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup
+from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup, saturation_rows
+from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
@@ -94,7 +96,7 @@ def fast_terminal_phi(rho, a, tau):
 
 @njit(cache=True, nogil=True)
 def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, use_ext,
-                sat_dir, u_xy, sig):
+                sat_dir, u_xy, sig, fc):
     """The NN-BFTSMC law of SPEC §8 for every member and channel ``[x, y]`` (compiled).
 
     Per member b and channel i, with ρ = M − M_d, ρ̇ = N − Ṁ_d and X = [ρ, ρ̇]:
@@ -112,7 +114,8 @@ def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, us
     Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, 2); ``u1`` (B,); ``G`` (B or 1, 6, 2)
     gains in the order :data:`MEMBER_GAINS`; ``P`` (1, 13) packed nominal parameters;
     ``W`` (B, 2, m), updated in place; ``d_ext`` (B, 2); outputs ``u_xy`` (B, 2) and
-    ``sig`` (5, B, 2) in the order of ``_SIGNALS``.
+    the signals in the order of ``_SIGNALS``, two columns each, from column ``fc`` of
+    ``sig`` (B, ·).
     """
     B = x.shape[0]
     m = centers.shape[1]
@@ -143,11 +146,45 @@ def _bftsmc_law(x, r, dr, ddr, u1, G, a, P, W, centers, neg_inv_w, dt, d_ext, us
                  - h * dphi * drho - rho - K * S)
             u_xy[b, i] = scale * v
             rbf_adapt_row(W[b, i], zeta, 0.0 if sat_dir[b, i] * S < 0.0 else S, xi3, mu, dt)
-            sig[0, b, i] = rho
-            sig[1, b, i] = drho
-            sig[2, b, i] = S
-            sig[3, b, i] = phi
-            sig[4, b, i] = d_hat
+            sig[b, fc + i] = rho
+            sig[b, fc + 2 + i] = drho
+            sig[b, fc + 4 + i] = S
+            sig[b, fc + 6 + i] = phi
+            sig[b, fc + 8 + i] = d_hat
+
+
+class BFTSMCRecord(NamedTuple):
+    """NN-BFTSMC's gains record for the compiled loop (:func:`_bftsmc_law`'s constants)."""
+
+    G: np.ndarray
+    a: float
+    P: np.ndarray
+    centers: np.ndarray
+    neg_inv_w: np.ndarray
+    dt: float
+    anti_windup: bool
+    no_ext: np.ndarray
+    per_member = ("G",)
+
+
+class BFTSMCState(NamedTuple):
+    """NN-BFTSMC's state record: the weights Ŵ and the saturation memory."""
+
+    W: np.ndarray
+    sat_dir: np.ndarray
+    excess: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _bftsmc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
+    _bftsmc_law(x, r, dr, ddr, u1, g.G, g.a, g.P, s.W, g.centers, g.neg_inv_w, g.dt,
+                g.no_ext, np.bool_(False), s.sat_dir, u_xy, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _bftsmc_applied(g, s, u_cmd, u_applied):
+    if g.anti_windup:
+        saturation_rows(u_cmd, u_applied, s.sat_dir, s.excess)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,6 +286,8 @@ class NNBFTSMC(SaturationMemory, PositionController):
     Gains = NNBFTSMCGains
     member_gains = True
     anti_windup_scheme = "conditional"
+    compiled = CompiledLaw(step=_bftsmc_step, applied=_bftsmc_applied,
+                           signals=tuple((n, False, 2) for n in _SIGNALS))
 
     def _setup(self):
         gn = self.gains
@@ -270,6 +309,14 @@ class NNBFTSMC(SaturationMemory, PositionController):
         return ControllerState(W=self.net.initial_weights(self.gains.W0, batch, 2, "W0"),
                                sat_dir=np.zeros((batch, 2)), excess=np.zeros((batch, 2)))
 
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        f = np.ascontiguousarray
+        gains = BFTSMCRecord(self._G, float(self.a), self._P, f(self.net.centers),
+                             f(self.net._neg_inv_w), float(self.dt),
+                             self.gains.anti_windup != "off", self._no_ext)
+        return gains, BFTSMCState(state.W, state.sat_dir, state.excess)
 
     def config(self) -> dict:
         out = super().config()
@@ -296,14 +343,14 @@ class NNBFTSMC(SaturationMemory, PositionController):
         batch = x.shape[0]
         ext = self._estimate(t, x, state)
         u_xy = np.empty((batch, 2))
-        buf = np.empty((len(_SIGNALS), batch, 2))
+        buf = np.empty((batch, 2 * len(_SIGNALS)))
         f = np.ascontiguousarray
         _bftsmc_law(f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
                     f(ref.ddr, dtype=float), f(u1, dtype=float), self._G, self.a, self._P,
                     state.W, self.net.centers, self.net._neg_inv_w, self.dt,
                     self._no_ext if ext is None else f(ext, dtype=float), ext is not None,
-                    state.sat_dir, u_xy, buf)
+                    state.sat_dir, u_xy, buf, 0)
         sig = state.signals
         for k, name in enumerate(_SIGNALS):
-            sig[name] = buf[k]
+            sig[name] = buf[:, 2 * k:2 * k + 2]
         return u_xy, state

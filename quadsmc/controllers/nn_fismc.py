@@ -18,16 +18,21 @@ the order-σ GL sum, see :class:`quadsmc.controllers.fractional.FractionalPair`)
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from quadsmc.controllers.fractional import MEMORY_MODES, FractionalPair
-from quadsmc.model.plant import _rhs_row, level_input_gains, rotor_spin, thrust_gain_row, unmix
+from quadsmc.controllers.fractional import (MEMORY_MODES, FractionalPair, _backward_difference,
+                                            _oustaloup_step, oustaloup_records)
+from quadsmc.model.plant import (_rhs_row, _unmix_row, level_input_gains, rotor_spin,
+                                 rotor_spin_row, thrust_gain_row, unmix)
 from quadsmc.controllers._member import check_members, member_gain
-from quadsmc.controllers.antiwindup import SaturationMemory, check_anti_windup, deepens
+from quadsmc.controllers.antiwindup import (SaturationMemory, check_anti_windup, deepens,
+                                            saturation_rows)
+from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.base import AttitudeController, ControllerState, Gains, Track
-from quadsmc.controllers.errors import tracking_errors
+from quadsmc.controllers.errors import tracking_error_row, tracking_errors
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
@@ -57,7 +62,7 @@ MEMBER_GAINS = ("lam", "Lam", "eta", "xi1", "xi2", "mu", "q_factor")
 
 @njit(cache=True, nogil=True)
 def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r, feedforward,
-               V, W, centers, neg_inv_w, dt, F_ext, g_ext, use_ext, sat_dir, u, u_now, sig):
+               V, W, centers, neg_inv_w, dt, F_ext, g_ext, use_ext, sat_dir, u, u_now, sig, fc):
     """The NN-FISMC law of SPEC §7 for every member and the channels ``ch0 …`` (compiled).
 
     Per member b and channel i of ``[z, φ, θ, ψ]`` (i = ch0 + column), with e, ė and the
@@ -80,8 +85,9 @@ def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r,
     ``G`` (B or 1, 7, 4) gains in the order :data:`MEMBER_GAINS` (q_factor row already
     multiplied by ``g_level``, i.e. q); ``P`` (1, 13) packed nominal parameters;
     ``omega_r`` (B or 1,); ``V, W`` (B, 4, m), updated in place; ``F_ext, g_ext`` (B, n).
-    Outputs: ``u`` (B, n), ``u_now`` (B, 4) columns ch0 … written, ``sig`` (7, B, 4) in the
-    order of ``_SIGNALS``, columns ch0 … written.
+    Outputs: ``u`` (B, n), ``u_now`` (B, 4) columns ch0 … written, and the signals in the
+    order of ``_SIGNALS``, four columns each (channels ch0 … written) from column ``fc`` of
+    ``sig`` (B, ·).
     """
     B, n = e.shape
     m = centers.shape[1]
@@ -120,13 +126,121 @@ def _fismc_law(ch0, x, e, de, integral, derivative, ddr, G, g_level, P, omega_r,
             drive = 0.0 if sat_dir[b, i] * S < 0.0 else S
             rbf_adapt_row(V[b, i], zeta, drive, xi1, mu, dt)
             rbf_adapt_row(W[b, i], zeta, drive * ui, xi2, mu, dt)
-            sig[0, b, i] = ei
-            sig[1, b, i] = dei
-            sig[2, b, i] = S
-            sig[3, b, i] = F_hat
-            sig[4, b, i] = g_hat
-            sig[5, b, i] = integral[b, col]
-            sig[6, b, i] = derivative[b, col]
+            sig[b, fc + i] = ei
+            sig[b, fc + 4 + i] = dei
+            sig[b, fc + 8 + i] = S
+            sig[b, fc + 12 + i] = F_hat
+            sig[b, fc + 16 + i] = g_hat
+            sig[b, fc + 20 + i] = integral[b, col]
+            sig[b, fc + 24 + i] = derivative[b, col]
+
+
+class FISMCRecord(NamedTuple):
+    """NN-FISMC's gains record for the compiled loop: the law's constants and the Oustaloup
+    realization of D^(σ−1) (:mod:`quadsmc.controllers.fractional`)."""
+
+    G: np.ndarray
+    g_level: np.ndarray
+    P: np.ndarray
+    feedforward: bool
+    centers: np.ndarray
+    neg_inv_w: np.ndarray
+    dt: float
+    anti_windup: bool
+    has_filter: bool
+    c: np.ndarray
+    rho: np.ndarray
+    direct: float
+    m: int
+    frac_dt: float
+    has_rotors: bool
+    kc: np.ndarray
+    no_ext: np.ndarray
+    per_member = ("G",)
+
+
+class FISMCState(NamedTuple):
+    """NN-FISMC's state record: the weights, the fractional memory of z and of the attitude
+    (branch states, integer stages, previous integral), the previous and current commands
+    and the saturation memory."""
+
+    V: np.ndarray
+    W: np.ndarray
+    z_s: np.ndarray
+    z_int: np.ndarray
+    z_prev: np.ndarray
+    att_s: np.ndarray
+    att_int: np.ndarray
+    att_prev: np.ndarray
+    u_prev: np.ndarray
+    u_now: np.ndarray
+    sat_dir: np.ndarray
+    excess: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _fismc_channels(ch0, x, rr, rdr, rddr, g, s, u, fsig, fc):
+    """:meth:`NNFISMC._law` on channels ``ch0 … ch0 + n`` (n = ``u.shape[1]``): errors, the
+    conditional anti-windup of the fractional input, the fractional pair, Ω_r, the law."""
+    B, n = u.shape
+    e = np.empty((B, n))
+    de = np.empty((B, n))
+    e_in = np.empty(B * n)
+    aw = g.anti_windup
+    for b in range(B):
+        rb = b if rr.shape[0] > 1 else 0
+        drb = b if rdr.shape[0] > 1 else 0
+        xb = x[b]
+        for col in range(n):
+            i = ch0 + col
+            e[b, col], de[b, col] = tracking_error_row(xb, 2 + i, rr[rb, col], rdr[drb, col])
+            ev = e[b, col]  # conditional anti-windup: no input where it deepens saturation
+            e_in[b * n + col] = 0.0 if aw and s.sat_dir[b, i] * (-ev) > 0.0 else ev
+    integral = np.empty((B, n))
+    derivative = np.empty((B, n))
+    nb = g.c.shape[0] if g.has_filter else 0
+    if ch0 == 0:
+        fs, fi, fp = s.z_s, s.z_int, s.z_prev
+    else:
+        fs, fi, fp = s.att_s, s.att_int, s.att_prev
+    y = integral.reshape(-1)
+    _oustaloup_step(fs.reshape(B * n, nb), g.c, g.rho, g.direct, g.has_filter, g.m,
+                    g.frac_dt, fi.reshape(B * n, abs(g.m)), e_in, y)
+    _backward_difference(y, fp.reshape(-1), g.frac_dt, derivative.reshape(-1))
+    if g.feedforward and g.has_rotors:
+        omega_r = np.empty(B)
+        w2 = np.empty(4)
+        for b in range(B):
+            _unmix_row(w2, s.u_prev[b], g.kc[0], g.kc[1])
+            for j in range(4):
+                w2[j] = np.sqrt(w2[j] if not w2[j] < 0.0 else 0.0)
+            omega_r[b] = rotor_spin_row(w2)
+    else:
+        omega_r = np.zeros(1)
+    _fismc_law(ch0, x, e, de, integral, derivative, rddr, g.G, g.g_level, g.P, omega_r,
+               g.feedforward, s.V, s.W, g.centers, g.neg_inv_w, g.dt, g.no_ext, g.no_ext,
+               np.bool_(False), s.sat_dir, u, s.u_now, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _fismc_thrust(t, x, r, dr, ddr, g, s, u1, fsig, bsig, fc, bc):
+    _fismc_channels(np.int64(0), x, r, dr, ddr, g, s, u1, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _fismc_moments(t, x, r, dr, ddr, g, s, u234, fsig, bsig, fc, bc):
+    _fismc_channels(np.int64(1), x, r, dr, ddr, g, s, u234, fsig, fc)
+    for b in range(x.shape[0]):  # NNFISMC.moments: this command becomes the previous one
+        for i in range(4):
+            tmp = s.u_prev[b, i]
+            s.u_prev[b, i] = s.u_now[b, i]
+            s.u_now[b, i] = tmp
+
+
+@njit(cache=True, nogil=True)
+def _fismc_applied(g, s, u_cmd, u_applied):
+    if g.anti_windup:
+        saturation_rows(u_cmd, u_applied, s.sat_dir, s.excess)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,6 +379,8 @@ class NNFISMC(SaturationMemory, AttitudeController):
     Gains = NNFISMCGains
     member_gains = True
     anti_windup_scheme = "conditional"
+    compiled = CompiledLaw(thrust=_fismc_thrust, moments=_fismc_moments, applied=_fismc_applied,
+                           signals=tuple((n, False, 4) for n in _SIGNALS))
 
     def _setup(self):
         gn = self.gains
@@ -309,6 +425,23 @@ class NNFISMC(SaturationMemory, AttitudeController):
             excess=np.zeros((batch, 4)),
         )
 
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays; ``None`` unless the
+        fractional memory is ``oustaloup`` without Caputo (the modes with a compiled kernel)."""
+        z, a = oustaloup_records(state.frac_z, batch), oustaloup_records(state.frac_att, batch)
+        if z is None or a is None:
+            return None
+        f = np.ascontiguousarray
+        kc = (np.array([float(self.params.Kp), float(self.params.Cd)]) if self._has_rotors
+              else np.zeros(2))
+        gains = FISMCRecord(self._G, f(self.g_level), self._P, bool(self.feedforward),
+                            f(self.net.centers), f(self.net._neg_inv_w), float(self.dt),
+                            self.gains.anti_windup != "off", z.has_filter, z.c, z.rho,
+                            z.direct, z.m, z.dt, bool(self._has_rotors), kc, self._no_ext)
+        st = FISMCState(state.V, state.W, z.s, z.integer_state, z.prev, a.s, a.integer_state,
+                        a.prev, state.u_prev, state.u_now, state.sat_dir, state.excess)
+        return gains, st
 
     def config(self) -> dict:
         out = super().config()
@@ -364,9 +497,9 @@ class NNFISMC(SaturationMemory, AttitudeController):
         omega_r = self._omega_r(state) if self.feedforward else self._zero1
         sig = state.signals
         if i0 == 0 or "S" not in sig:
-            buf = np.empty((len(_SIGNALS), batch, 4))
+            buf = np.empty((batch, 4 * len(_SIGNALS)))
             for k, name in enumerate(_SIGNALS):
-                sig[name] = buf[k]
+                sig[name] = buf[:, 4 * k:4 * k + 4]
             state.sig_buf = buf
         u = np.empty((batch, i1 - i0))
         f = np.ascontiguousarray
@@ -374,7 +507,7 @@ class NNFISMC(SaturationMemory, AttitudeController):
                    self._G, self.g_level, self._P, f(omega_r, dtype=float), self.feedforward,
                    state.V, state.W, self.net.centers, self.net._neg_inv_w, self.dt,
                    f(F_ext, dtype=float), f(g_ext, dtype=float), ext is not None,
-                   state.sat_dir, u, state.u_now, state.sig_buf)
+                   state.sat_dir, u, state.u_now, state.sig_buf, 0)
         return u
 
     def thrust(self, t, x, ref: Track, state: ControllerState):

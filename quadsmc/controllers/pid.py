@@ -10,12 +10,15 @@ outer one, as cascade design asks.
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from quadsmc.model.plant import _rhs_at, level_input_gains, thrust_gain_row
-from quadsmc.controllers.antiwindup import ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup
+from quadsmc.controllers.antiwindup import (ANTI_WINDUP_MODES, SaturationMemory, check_anti_windup,
+                                            saturation_rows)
+from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
@@ -119,6 +122,77 @@ def _pid_attitude_law(ch0, x, r, dr, ddr, drift, m, g_level, q, kp, ki, kd, dt, 
             e_sig[b, i] = e
 
 
+class PIDPositionRecord(NamedTuple):
+    """:class:`PIDPosition`'s gains record for the compiled loop."""
+
+    P: np.ndarray
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    dt: float
+    aw: int
+
+
+class PIDAttitudeRecord(NamedTuple):
+    """:class:`PIDAttitude`'s gains record for the compiled loop."""
+
+    P: np.ndarray
+    g_level: np.ndarray
+    q: float
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    dt: float
+    aw: int
+
+
+class PIDState(NamedTuple):
+    """A PID half's state record: the integrals (position: x, y; attitude: z, then φ, θ, ψ),
+    the saturation memory, the nominal model's ẋ at this step and the logged error."""
+
+    ie: np.ndarray
+    ie_att: np.ndarray
+    sat_dir: np.ndarray
+    excess: np.ndarray
+    drift: np.ndarray
+    e: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _pid_position_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
+    _nominal_drift(x, g.P, s.drift)
+    _pid_position_law(x, r, dr, ddr, u1, s.drift, g.P[0, 0], g.kp, g.ki, g.kd, g.dt, g.aw,
+                      s.sat_dir, s.excess, s.ie, u_xy, s.e)
+    for b in range(x.shape[0]):
+        fsig[b, fc] = s.e[b, 0]
+        fsig[b, fc + 1] = s.e[b, 1]
+
+
+@njit(cache=True, nogil=True)
+def _pid_thrust(t, x, r, dr, ddr, g, s, u1, fsig, bsig, fc, bc):
+    for b in range(x.shape[0]):
+        for i in range(4):
+            s.e[b, i] = np.nan
+    _nominal_drift(x, g.P, s.drift)  # once per step: thrust and moments see the same x
+    _pid_attitude_law(np.int64(0), x, r, dr, ddr, s.drift, g.P[0, 0], g.g_level, g.q, g.kp,
+                      g.ki, g.kd, g.dt, g.aw, s.sat_dir, s.excess, s.ie, u1, s.e)
+
+
+@njit(cache=True, nogil=True)
+def _pid_moments(t, x, r, dr, ddr, g, s, u234, fsig, bsig, fc, bc):
+    _pid_attitude_law(np.int64(1), x, r, dr, ddr, s.drift, g.P[0, 0], g.g_level, g.q, g.kp,
+                      g.ki, g.kd, g.dt, g.aw, s.sat_dir, s.excess, s.ie_att, u234, s.e)
+    for b in range(x.shape[0]):
+        for i in range(4):
+            fsig[b, fc + i] = s.e[b, i]
+
+
+@njit(cache=True, nogil=True)
+def _pid_applied(g, s, u_cmd, u_applied):
+    if g.aw != 0:
+        saturation_rows(u_cmd, u_applied, s.sat_dir, s.excess)
+
+
 @dataclasses.dataclass(frozen=True)
 class PIDPositionGains(Gains):
     """``omega``: closed-loop bandwidth of the x and y loops, rad/s (scalar or ``[ω_x, ω_y]``);
@@ -153,6 +227,8 @@ class PIDPosition(SaturationMemory, PositionController):
     summary = "PID position loop, poles placed at -omega (triple), nominal drag compensated"
     Gains = PIDPositionGains
     anti_windup_scheme = "backcalc"
+    compiled = CompiledLaw(step=_pid_position_step, applied=_pid_applied,
+                           signals=(("e", False, 2),))
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 2, "omega"))
@@ -162,6 +238,12 @@ class PIDPosition(SaturationMemory, PositionController):
     def init(self, batch):
         return ControllerState(ie=np.zeros((batch, 2)), sat_dir=np.zeros((batch, 2)),
                                excess=np.zeros((batch, 2)))
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        gains = PIDPositionRecord(self._P, self.kp, self.ki, self.kd, float(self.dt), self._aw)
+        return gains, PIDState(state.ie, np.zeros((batch, 0)), state.sat_dir, state.excess,
+                               np.empty((batch, 12)), np.empty((batch, 2)))
 
     def step(self, t, x, ref, u1, state):
         """``u_xy`` (B, 2) by :func:`_pid_position_law` (compiled); ρ logged as ``e``."""
@@ -184,6 +266,8 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
     summary = "PID altitude and attitude loops over the nominal model (gravity, Coriolis, drag)"
     Gains = PIDAttitudeGains
     anti_windup_scheme = "backcalc"
+    compiled = CompiledLaw(thrust=_pid_thrust, moments=_pid_moments, applied=_pid_applied,
+                           signals=(("e", False, 4),))
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 4, "omega"))
@@ -197,6 +281,13 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
                                att=ControllerState(ie=np.zeros((batch, 3))),
                                nominal=None, nominal_x=None, sat_dir=np.zeros((batch, 4)),
                                excess=np.zeros((batch, 4)))
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        gains = PIDAttitudeRecord(self._P, self._g_level, float(self.q), self.kp, self.ki,
+                                  self.kd, float(self.dt), self._aw)
+        return gains, PIDState(state.z.ie, state.att.ie, state.sat_dir, state.excess,
+                               np.empty((batch, 12)), np.full((batch, 4), np.nan))
 
     def _law(self, t, x, ref, sl, sub, state):
         """``u`` on the channels ``sl`` by :func:`_pid_attitude_law` (compiled); ``e`` logged."""

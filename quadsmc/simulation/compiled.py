@@ -1,4 +1,4 @@
-"""The compiled simulation loop (issue 16): SPEC §12's loop inside one Numba function.
+"""The compiled simulation loop: SPEC §12's loop inside one Numba function.
 
 When the controller has a compiled form (:func:`quadsmc.controllers.compiled.compiled_form`)
 and the plant is the SPEC §2 model with rotor data (:meth:`NativePlant.compiled`),
@@ -19,7 +19,7 @@ import os
 import numpy as np
 from numba import njit
 
-from quadsmc.controllers.compiled import PAPER, PID, cascade_applied, cascade_step, copy_into
+from quadsmc.controllers.compiled import copy_into, law_applied, law_step
 from quadsmc.model.plant import _native_step
 from quadsmc.model.truth import _truth_rows
 
@@ -57,22 +57,22 @@ def divergence_code(x, b, u, r, rb, bound):
     return c
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _run(kind, args):
+def _run_py(gains, state, args):
     """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate`.
 
-    ``kind``: the controller's :attr:`CompiledForm.kind`, a compile-time constant (the
-    entry points below pass it; one compiled loop per kind); ``args``: the tuple
-    ``(k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd, infeasible, saturated,
+    ``gains``, ``state``: the controller's records (:class:`CompiledForm`); the loop is
+    compiled once per record types, i.e. per law or pairing; ``args``: the tuple
+    ``(k0, k1, n_sub, dt, t, plant, omega, d, x, X, U, Ucmd, infeasible, saturated,
     code, diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf,
-    delay_i, fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, halves, plant_sig, truth,
-    P0)``; ``halves``, ``plant_sig``: whether the halves' and the plant's signals are logged.
+    delay_i, fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth,
+    P0)``; ``plant_sig``: whether the plant's signals are logged.
     Returns ``(k, x, stopped)``: the next step, the state, and whether every member had
     diverged (the rest of ``X`` then holds the last state).
     """
-    (k0, k1, n_sub, dt, t, cs, cp, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
+    cs, cp = state, gains
+    (k0, k1, n_sub, dt, t, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
      diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf, delay_i,
-     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, halves, plant_sig, truth, P0) = args
+     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth, P0) = args
     KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
     B = x.shape[0]
     N = Ucmd.shape[0]
@@ -92,8 +92,7 @@ def _run(kind, args):
         xm = delay_buf[max(delay_i[0] - tau, 0) % (tau + 1)].copy() if tau > 0 else x
         if noise.shape[0] > 0:
             xm = xm + noise[k - k0] * noise_std
-        cascade_step(kind, xm, ref_r[k], ref_dr[k], ref_ddr[k], cs, cp, u_cmd, fsig, bsig,
-                     halves)
+        law_step(tk, xm, ref_r[k], ref_dr[k], ref_ddr[k], cp, cs, u_cmd, fsig, bsig, 0, 0)
         for j in range(n_sub):
             x_new, P, dj = _native_step(tk + j * dt, x, u_cmd, omega, d[(k - k0) * n_sub + j],
                                         KC, G, M, lim, ideal, priority, A, bw, c, dt, faults,
@@ -120,7 +119,7 @@ def _run(kind, args):
             if tau > 0:
                 delay_i[0] += 1
                 copy_into(delay_buf[delay_i[0] % (tau + 1)], x)
-        cascade_applied(kind, u_cmd, u_alloc, cs, cp)
+        law_applied(cp, cs, u_cmd, u_alloc)
         if plant_sig:
             for b in range(B):
                 for i in range(4):
@@ -147,19 +146,15 @@ def _run(kind, args):
     return k1, x, False
 
 
-@njit(cache=True, nogil=True)
-def _run_paper(args):
-    return _run(PAPER, args)
+#: The loop for the laws of this package, cached on disk; a law defined elsewhere runs in
+#: :data:`_run_fresh`, compiled once per process, so an edit of it is never hidden by a stale
+#: cache (Numba's cache does not see a change in a function the cached one calls).
+_run_cached = njit(cache=True, nogil=True)(_run_py)
+_run_fresh = njit(cache=False, nogil=True)(_run_py)
 
 
-@njit(cache=True, nogil=True)
-def _run_pid(args):
-    return _run(PID, args)
-
-
-_RUNS = {PAPER: _run_paper, PID: _run_pid}
-
-
-def run_chunk(kind, *args):
-    """:func:`_run` (the loop above) for the controller ``kind``; ``args`` as it lists them."""
-    return _RUNS[kind](args)
+def run_chunk(form, *args):
+    """:func:`_run_py` (the loop above) for the :class:`CompiledForm` ``form``; ``args`` as
+    it lists them."""
+    run = _run_cached if form.cache else _run_fresh
+    return run(form.gains, form.state, args)

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController
-from quadsmc.controllers.compiled import CASCADE_COLUMNS, compiled_form
+from quadsmc.controllers.compiled import compiled_form
 from quadsmc.controllers.registry import make_controller, vehicle_gain_names
 from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.model.faults import DelayLine, Faults
@@ -174,7 +174,6 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
         tlog = tuple(truth.signals.values())
         P0 = np.ascontiguousarray(np.atleast_2d(packed)[:1], dtype=float)
     kernel, omega = plant.compiled(), plant._act.omega
-    halves = bool(np.any((fcols >= CASCADE_COLUMNS) & (fcols < plant_f)))
     plant_sig = bool(np.any(fcols >= plant_f) or np.any(bcols >= plant_b))
     no_noise = np.zeros((0, batch, 12))
     std = np.ascontiguousarray(noise_std, dtype=float)
@@ -187,12 +186,11 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
         noise = no_noise if rng is None else np.stack(
             [rng.standard_normal((batch, 12)) for _ in range(end - k)])
         d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
-        k, x, stopped = run_chunk(form.kind, k, end, n_sub, plant.dt, t, form.state,
-                                  form.const, kernel, omega, d, x, X, U, Ucmd,
+        k, x, stopped = run_chunk(form, k, end, n_sub, plant.dt, t, kernel, omega, d, x, X, U, Ucmd,
                                   infeasible, saturated, code, diverged_at, frozen, *r3,
                                   float(sim.divergence_bound), noise, std, delay_buf, delay_i,
                                   fsig, bsig, fcols, bcols, flog, blog, plant_f,
-                                  plant_b, halves, plant_sig, tlog, P0)
+                                  plant_b, plant_sig, tlog, P0)
         if progress is not None and (k - 1) % every == 0:
             progress(k - 1, N)
         if stopped:
