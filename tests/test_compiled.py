@@ -129,3 +129,49 @@ def test_per_member_references_and_disturbances_are_bit_identical(monkeypatch):
         out[mode] = simulate_scenarios(scs, log_signals=True)
     for a, b in zip(out["1"], out["0"]):
         _assert_identical(a, b)
+
+
+# -- every law: compiled = Python, in every mode of our plant ------------------------------
+
+#: The pairings and whole-vehicle laws the equality matrix flies: every registered
+#: whole-vehicle law, every position half over nn-fismc, every attitude half under nn-bftsmc,
+#: and the benchmark's other pairings.
+def _matrix_controllers():
+    from quadsmc.controllers import registered
+    from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS
+
+    names = [n for n, k, _ in registered("vehicle")]
+    names += [f"{n}+nn-fismc" for n, k, _ in registered("position")]
+    names += [f"nn-bftsmc+{n}" for n, k, _ in registered("attitude")]
+    return list(dict.fromkeys(names + list(DEFAULT_CONTROLLERS)))
+
+
+MODES = {
+    "ideal": lambda: _sc("paper-shaped", 0.25, uncertainty={"mode": "uniform"}),
+    "rotors": lambda: _sc("paper-rotors", 0.25),
+    "faults-noise-delay": lambda: _sc("hover", 0.25, actuators={"mode": "rotors"},
+                                      simulation={"control_every": 2},
+                                      sensors={"noise_std": [1e-3] * 12, "delay": 0.004},
+                                      faults={"payload": 0.3, "payload_t": 0.1,
+                                              "motor_loss": [0.2, 0, 0, 0],
+                                              "motor_loss_t": 0.15, "force": [0.4, -0.2, 0.1]}),
+    "multirate": lambda: _sc("paper-rotors", 0.25, controller={"cascade": {"position_every": 3}}),
+}
+
+
+def _has_form(name, sc):
+    from quadsmc.simulation.loop import build_controller
+
+    return compiled_form(build_controller(sc, name), 2) is not None
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+@pytest.mark.parametrize("controller", _matrix_controllers())
+def test_every_law_compiled_equals_python(monkeypatch, controller, mode):
+    sc = MODES[mode]()
+    if mode == "multirate" and "+" not in controller and controller != "pid":
+        pytest.skip("a whole-vehicle law has no position half to run slower")
+    if not _has_form(controller, sc):
+        pytest.skip(f"{controller} has no compiled form (it flies the Python loop)")
+    a, b = _both(monkeypatch, sc, controller, batch=2, log_signals=True)
+    _assert_identical(a, b)
