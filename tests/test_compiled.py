@@ -175,3 +175,76 @@ def test_every_law_compiled_equals_python(monkeypatch, controller, mode):
         pytest.skip(f"{controller} has no compiled form (it flies the Python loop)")
     a, b = _both(monkeypatch, sc, controller, batch=2, log_signals=True)
     _assert_identical(a, b)
+
+
+# -- a user's law from docs/controllers.md -------------------------------------------------
+
+def _user_law(tmp_path, monkeypatch, name="mylaw"):
+    import importlib
+    import pathlib
+    import re
+    import sys
+
+    doc = (pathlib.Path(__file__).parents[1] / "docs" / "controllers.md").read_text()
+    code = re.search(r"<!-- mylaw.py -->\n```python\n(.*?)```", doc, re.S).group(1)
+    assert len([ln for ln in code.splitlines() if ln.strip()]) <= 40  # lines of code
+    (tmp_path / f"{name}.py").write_text(code)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop(name, None)
+    return importlib.import_module(name)
+
+
+def test_a_users_law_runs_compiled_bit_identical(tmp_path, monkeypatch):
+    _user_law(tmp_path, monkeypatch)
+    for mode in ("ideal", "rotors", "faults-noise-delay"):
+        a, b = _both(monkeypatch, MODES[mode](), "mylaw:Mine", batch=2, log_signals=True)
+        _assert_identical(a, b)
+        assert list(a.signals)[0] == "e"
+
+
+def test_a_users_law_holds_hover_and_reaches_a_step(tmp_path, monkeypatch):
+    """The documented law is a PD on a double integrator near hover: from rest at 0 to a
+    1 m step in x its error decays as the closed form of ë = −k_p e − k_d ė (k_p = k_d = 4,
+    critically damped: e(t) = −(1 + 2t) e^(−2t)), within the attitude loop's lag."""
+    _user_law(tmp_path, monkeypatch)
+    sc = _sc("step-1m", 4.0, actuators={"mode": "ideal"})  # nominal vehicle, still air
+    res = simulate(sc, "mylaw:Mine")
+    t = res.t
+    e = res.x[0, :, 0] - 1.0
+    closed = -(1 + 2 * t) * np.exp(-2 * t)
+    assert res.success
+    assert np.max(np.abs(e - closed)) < 0.05
+    assert abs(res.x[0, -1, 2] - res.ref.r[-1, 2]) < 1e-3
+
+
+def test_a_broken_compiled_form_is_named_before_the_run(tmp_path, monkeypatch):
+    from quadsmc.controllers.compiled import CompiledFormError
+
+    mod = _user_law(tmp_path, monkeypatch)
+    sc = MODES["ideal"]()
+
+    class NoBatch(mod.Mine):
+        def compiled_records(self, state, batch):
+            g, s = super().compiled_records(state, batch)
+            return g, mod.State(np.zeros(3))
+
+    with pytest.raises(CompiledFormError, match=r"'mine'.*state field 'e'.*leading axis"):
+        simulate(sc, NoBatch(sc.nominal_params(), sc.simulation.dt))
+
+    class Missing(mod.Mine):
+        compiled = mod.CompiledLaw(signals=(("e", False, 3),))
+
+    with pytest.raises(CompiledFormError, match=r"'mine'.*compiled.step is missing"):
+        simulate(sc, Missing(sc.nominal_params(), sc.simulation.dt))
+
+    from numba import njit
+
+    @njit
+    def bad(t, x, r, dr, ddr, g, s, u, fsig, bsig, fc, bc):
+        u[0, 0] = g.no_such_gain
+
+    class Typo(mod.Mine):
+        compiled = mod.CompiledLaw(step=bad, signals=(("e", False, 3),))
+
+    with pytest.raises(CompiledFormError, match=r"'mine'.*does not compile"):
+        simulate(sc, Typo(sc.nominal_params(), sc.simulation.dt))

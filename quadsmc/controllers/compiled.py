@@ -54,15 +54,19 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import numpy as np
 from numba import njit
 from numba.extending import overload
 
+from quadsmc.controllers.base import AttitudeController, PositionController, VehicleController
+
 __all__ = ["CompiledLaw", "CompiledForm", "compiled_form", "law_step", "position_step",
            "attitude_thrust", "attitude_moments", "law_applied", "copy_into", "slice_record",
-           "CompiledFormError"]
+           "CompiledFormError", "compile_errors", "KernelVehicleController", "KernelPositionController",
+           "KernelAttitudeController"]
 
 #: The Python methods that make a law's step; a subclass overriding one of them without
 #: declaring its own compiled form runs on the Python loop.
@@ -278,6 +282,22 @@ def compiled_form(ctrl, batch: int):
                         cache=_in_package(type(ctrl)) and _in_package_records(gains))
 
 
+@contextlib.contextmanager
+def compile_errors(name: str):
+    """Turn Numba's failure to compile a law's kernels into one :class:`CompiledFormError`
+    line naming the law (the first line of Numba's reason, without its traceback)."""
+    from numba.core.errors import NumbaError
+
+    try:
+        yield
+    except NumbaError as exc:
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        why = next((ln for ln in lines if not ln.startswith(("-", "During", "File", "raised"))),
+                   type(exc).__name__)
+        raise CompiledFormError(f"controller {name!r}: its compiled form does not compile: "
+                                f"{why}") from None
+
+
 def _in_package(cls) -> bool:
     return (cls.__module__ or "").split(".")[0] == "quadsmc"
 
@@ -407,3 +427,107 @@ def copy_into(dst, src):
     d, s = dst.reshape(-1), src.reshape(-1)
     for i in range(d.size):
         d[i] = s[i]
+
+
+# -- the Python path of a law written only as kernels --------------------------------------
+
+class _KernelPath:
+    """Shared part of the ``Kernel*`` bases: the records of a state, built once per state,
+    and the Python-side signal blocks."""
+
+    def _records(self, state):
+        recs = state.__dict__.get("_records")
+        if recs is None:
+            batch = state.__dict__.get("_batch")
+            recs = records_of(self, state, batch)
+            state._records = recs
+        return recs
+
+    def _signal_blocks(self, state, batch):
+        law = type(self).compiled
+        fsig = np.full((batch, law.n_float), np.nan)
+        bsig = np.zeros((batch, law.n_bool), bool)
+        for name, is_bool, col, width in law.layout:
+            block = bsig if is_bool else fsig
+            state.signals[name] = block[:, col:col + width] if width else block[:, col]
+        return fsig, bsig
+
+    def applied(self, u_cmd, u_applied, state):
+        fn = type(self).compiled.applied
+        if fn is not None:
+            g, s = self._records(state)
+            with compile_errors(self.name):
+                fn(g, s, _c(u_cmd), _c(u_applied))
+
+
+def _c(a):
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def _kernel_init(self, batch):
+    state = self.init_state(batch)
+    state._batch = batch
+    return state
+
+
+class KernelVehicleController(_KernelPath, VehicleController):
+    """Base for a whole-vehicle law written only as kernels: the Python path calls them.
+
+    Subclass it, declare ``compiled`` and write ``init_state(batch)`` (the Python state) and
+    ``compiled_records(state, batch)``; ``init``, ``step`` and ``applied`` come from here, so
+    the law is written once and both loops give the same bits. docs/controllers.md has a
+    worked example.
+    """
+
+    init = _kernel_init
+
+    def step(self, t, x, ref, state):
+        g, s = self._records(state)
+        batch = x.shape[0]
+        u = np.empty((batch, 4))
+        fsig, bsig = self._signal_blocks(state, batch)
+        with compile_errors(self.name):
+            type(self).compiled.step(float(t), _c(x), _c(ref.r), _c(ref.dr), _c(ref.ddr), g, s,
+                                     u, fsig, bsig, 0, 0)
+        return u, state
+
+
+class KernelPositionController(_KernelPath, PositionController):
+    """As :class:`KernelVehicleController`, for a position half."""
+
+    init = _kernel_init
+
+    def step(self, t, x, ref, u1, state):
+        g, s = self._records(state)
+        batch = x.shape[0]
+        u_xy = np.empty((batch, 2))
+        fsig, bsig = self._signal_blocks(state, batch)
+        with compile_errors(self.name):
+            type(self).compiled.step(float(t), _c(x), _c(ref.r), _c(ref.dr), _c(ref.ddr), _c(u1),
+                                     g, s, u_xy, fsig, bsig, 0, 0)
+        return u_xy, state
+
+
+class KernelAttitudeController(_KernelPath, AttitudeController):
+    """As :class:`KernelVehicleController`, for an attitude half (``thrust``, ``moments``)."""
+
+    init = _kernel_init
+
+    def thrust(self, t, x, ref, state):
+        g, s = self._records(state)
+        batch = x.shape[0]
+        u1 = np.empty((batch, 1))
+        state._blocks = self._signal_blocks(state, batch)
+        with compile_errors(self.name):
+            type(self).compiled.thrust(float(t), _c(x), _c(ref.r), _c(ref.dr), _c(ref.ddr), g,
+                                       s, u1, *state._blocks, 0, 0)
+        return u1[:, 0], state
+
+    def moments(self, t, x, ref, state):
+        g, s = self._records(state)
+        u234 = np.empty((x.shape[0], 3))
+        with compile_errors(self.name):
+            type(self).compiled.moments(float(t), _c(x), _c(ref.r), _c(ref.dr), _c(ref.ddr), g,
+                                        s, u234, *state._blocks, 0, 0)
+        return u234, state
+

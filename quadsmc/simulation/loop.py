@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController
-from quadsmc.controllers.compiled import compiled_form
+from quadsmc.controllers.compiled import compile_errors, compiled_form
 from quadsmc.controllers.registry import make_controller, vehicle_gain_names
 from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.model.faults import DelayLine, Faults
@@ -153,7 +153,7 @@ def _signal_logs(form, plant, N, batch, log_signals, wanted):
             plant_f, plant_b)
 
 
-def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
+def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
                   diverged_at, frozen, t, ref, rng, noise_std, logs, truth, packed, progress,
                   every):
     """The control loop in chunks of :func:`quadsmc.simulation.compiled.run_chunk`, at most a
@@ -186,11 +186,12 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
         noise = no_noise if rng is None else np.stack(
             [rng.standard_normal((batch, 12)) for _ in range(end - k)])
         d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
-        k, x, stopped = run_chunk(form, k, end, n_sub, plant.dt, t, kernel, omega, d, x, X, U, Ucmd,
-                                  infeasible, saturated, code, diverged_at, frozen, *r3,
-                                  float(sim.divergence_bound), noise, std, delay_buf, delay_i,
-                                  fsig, bsig, fcols, bcols, flog, blog, plant_f,
-                                  plant_b, plant_sig, tlog, P0)
+        with compile_errors(name):  # the first chunk compiles, before any step is flown
+            k, x, stopped = run_chunk(form, k, end, n_sub, plant.dt, t, kernel, omega, d, x, X,
+                                      U, Ucmd, infeasible, saturated, code, diverged_at,
+                                      frozen, *r3, float(sim.divergence_bound), noise, std,
+                                      delay_buf, delay_i, fsig, bsig, fcols, bcols, flog,
+                                      blog, plant_f, plant_b, plant_sig, tlog, P0)
         if progress is not None and (k - 1) % every == 0:
             progress(k - 1, N)
         if stopped:
@@ -370,7 +371,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         if log_signals:
             check_simulation(N, batch, per_member_reference=per_member_ref,
                              signal_bytes=truth_bytes + logs[0])
-        done = _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
+        done = _run_compiled(ctrl.name, form, plant, scenario, x, X, U, Ucmd, infeasible,
+                             saturated, code,
                              diverged_at, frozen, t, ref, rng if noisy else None, noise_std,
                              logs, truth, ctrl.params.packed, progress, every)
         signals.update(logs[1])
