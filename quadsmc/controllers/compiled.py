@@ -292,8 +292,8 @@ def compile_errors(name: str):
         yield
     except NumbaError as exc:
         lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-        why = next((ln for ln in lines if not ln.startswith(("-", "During", "File", "raised"))),
-                   type(exc).__name__)
+        skip = ("-", "During", "File", "raised", "Failed in", "<source", "^")
+        why = next((ln for ln in lines if not ln.startswith(skip)), type(exc).__name__)
         raise CompiledFormError(f"controller {name!r}: its compiled form does not compile: "
                                 f"{why}") from None
 
