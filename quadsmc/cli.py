@@ -130,6 +130,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
+    from quadsmc.controllers.compiled import CompiledFormError, compiled_form
     from quadsmc.integrity import OutputFolder, interrupted
     from quadsmc.limits import check_simulation
     from quadsmc.scenario.files import load_scenario
@@ -158,6 +159,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
             except ImportError as exc:
                 raise UsageFailure(str(exc)) from None
         ctrl = build_controller(sc, controller_name)
+        compiled_form(ctrl, batch)  # a law's compiled contract, checked before the run
         check_simulation(sc.simulation.n_steps, batch)
         params = sc.true_params(batch)
     out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
@@ -178,8 +180,11 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
             res = simulate_rotorpy(sc, ctrl, vehicle=vehicle, wind=wind, batch=batch,
                                    progress=report)
         else:
-            res = run(sc, ctrl, batch=batch, params=params, progress=report,
-                      log_signals=True if all_signals else None)
+            try:
+                res = run(sc, ctrl, batch=batch, params=params, progress=report,
+                          log_signals=True if all_signals else None)
+            except CompiledFormError as exc:  # raised as its kernels compile, before a step
+                raise UsageFailure(str(exc)) from None
         res.save(stage / "results.nc")
         table = res.metrics()
         from quadsmc.report.figures import plot_run

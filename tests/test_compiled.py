@@ -248,3 +248,37 @@ def test_a_broken_compiled_form_is_named_before_the_run(tmp_path, monkeypatch):
 
     with pytest.raises(CompiledFormError, match=r"'mine'.*does not compile"):
         simulate(sc, Typo(sc.nominal_params(), sc.simulation.dt))
+
+
+def test_the_cli_flies_a_users_law_and_names_a_broken_one(tmp_path, monkeypatch):
+    import os
+    import subprocess
+    import sys
+
+    mod = _user_law(tmp_path, monkeypatch)
+    (tmp_path / "broken.py").write_text(
+        "import numpy as np\nfrom mylaw import Mine, State\n\n"
+        "class NoBatch(Mine):\n"
+        "    def compiled_records(self, state, batch):\n"
+        "        return super().compiled_records(state, batch)[0], State(np.zeros(3))\n")
+    import pathlib
+    import re
+
+    import quadsmc
+
+    hover = (pathlib.Path(quadsmc.__file__).parent / "scenarios" / "hover.toml").read_text()
+    sc = tmp_path / "short.toml"
+    sc.write_text(re.sub(r"(?m)^duration = .*$", "duration = 0.2", hover))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    run = lambda c: subprocess.run(  # noqa: E731
+        [sys.executable, "-m", "quadsmc.cli", "simulate", str(sc), "--controller", c,
+         "--out", str(tmp_path / c.replace(":", "_"))], env=env, capture_output=True,
+        text=True, cwd=tmp_path)
+    ok = run("mylaw:Mine")
+    assert ok.returncode == 0, ok.stderr
+    bad = run("broken:NoBatch")
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines()[-1].startswith("error: controller 'mine': state")
+    assert "Traceback" not in bad.stderr
+    assert not (tmp_path / "broken_NoBatch").exists()
+    assert mod.Mine.name == "mine"

@@ -268,6 +268,7 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
     BenchmarkError
     """
     from quadsmc.controllers.registry import ControllerSpecError
+    from quadsmc.controllers.compiled import CompiledFormError, compiled_form
     from quadsmc.simulation.loop import build_controller
 
     if gains not in GAINS:
@@ -288,8 +289,8 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
                 try:
                     probe = mine.model_copy(update={"rotorpy": mine.rotorpy.model_copy(
                         update={"fly": False})})
-                    build_controller(probe, c)
-                except ControllerSpecError as exc:
+                    compiled_form(build_controller(probe, c), 1)  # its contract, before any run
+                except (ControllerSpecError, CompiledFormError) as exc:
                     raise BenchmarkError(f"--controllers {c!r}: {exc}") from None
                 except (ValueError, TypeError) as exc:
                     cannot[c] = str(exc)
