@@ -282,3 +282,55 @@ def test_the_cli_flies_a_users_law_and_names_a_broken_one(tmp_path, monkeypatch)
     assert "Traceback" not in bad.stderr
     assert not (tmp_path / "broken_NoBatch").exists()
     assert mod.Mine.name == "mine"
+
+
+# -- threads: the batch split over cores gives the same bits -------------------------------
+
+@pytest.mark.parametrize("case", ["paper-faults-noise", "pid-faults-noise", "partial",
+                                  "all-diverged"])
+def test_the_same_bits_at_any_number_of_threads(case):
+    make, controller, kw = CASES[case]
+    kw = {**kw, "batch": max(kw.get("batch", 1), 3)}
+    if "x0" in kw:
+        kw["x0"] = kw["x0"][:3]
+    runs = [simulate(make(), controller, threads=n, **kw) for n in (1, 2, 3)]
+    for other in runs[1:]:
+        _assert_identical(runs[0], other)
+
+
+def test_threads_switch_is_checked(monkeypatch):
+    from quadsmc.simulation.compiled import ENV_THREADS, default_threads, threads_for
+
+    monkeypatch.setenv(ENV_THREADS, "3")
+    assert default_threads() == 3 and threads_for(2) == 2
+    monkeypatch.setenv(ENV_THREADS, "zero")
+    with pytest.raises(ValueError, match="QUADSMC_THREADS = 'zero': expected an integer >= 1"):
+        default_threads()
+    with pytest.raises(ValueError, match="threads = 0"):
+        threads_for(4, 0)
+
+
+# -- random scenarios: both loops agree ----------------------------------------------------
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(controller=st.sampled_from(["nn-bftsmc+nn-fismc", "pid", "pid-pos+nn-fismc",
+                                   "nn-bftsmc+pid-att"]),
+       base=st.sampled_from(["paper-shaped", "paper-rotors", "hover", "circle"]),
+       delta=st.floats(0.0, 0.4), batch=st.integers(1, 4), every=st.integers(1, 3),
+       position_every=st.integers(1, 3), delay=st.integers(0, 3),
+       noise=st.sampled_from([0.0, 1e-4, 1e-3]), force=st.floats(-1.0, 1.0),
+       threads=st.integers(1, 3))
+def test_random_scenarios_compiled_equals_python(monkeypatch, controller, base, delta, batch,
+                                                 every, position_every, delay, noise, force,
+                                                 threads):
+    sc = _sc(base, 0.15, uncertainty={"mode": "uniform", "delta": delta},
+             simulation={"control_every": every, "dt": 0.001},
+             controller={"cascade": {"position_every": position_every}},
+             sensors={"noise_std": [noise] * 12, "delay": 0.001 * delay},
+             faults={"force": [force, 0.0, 0.0]})
+    monkeypatch.setenv("QUADSMC_THREADS", str(threads))
+    a, b = _both(monkeypatch, sc, controller, batch=batch, log_signals=True)
+    _assert_identical(a, b)

@@ -23,15 +23,55 @@ from quadsmc.controllers.compiled import copy_into, law_applied, law_step
 from quadsmc.model.plant import _native_step
 from quadsmc.model.truth import _truth_rows
 
-__all__ = ["ENV_COMPILED", "compiled_enabled", "divergence_code", "run_chunk"]
+__all__ = ["ENV_COMPILED", "ENV_THREADS", "compiled_enabled", "default_threads", "threads_for",
+           "divergence_code", "run_chunk"]
 
 #: Environment switch: ``0`` (or ``false``, ``no``, ``off``) forces the Python loop.
 ENV_COMPILED = "QUADSMC_COMPILED"
+#: Environment switch: how many threads the compiled loop splits a batch over.
+ENV_THREADS = "QUADSMC_THREADS"
 
 
 def compiled_enabled() -> bool:
     """False when :data:`ENV_COMPILED` says ``0``/``false``/``no``/``off``."""
     return os.environ.get(ENV_COMPILED, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def default_threads() -> int:
+    """Threads of the compiled loop: ``QUADSMC_THREADS`` if set, else 1 inside a Dask worker
+    (a campaign already runs one worker per core), else every core this process may use.
+
+    Raises
+    ------
+    ValueError
+        When ``QUADSMC_THREADS`` is not an integer >= 1.
+    """
+    raw = os.environ.get(ENV_THREADS, "").strip()
+    if raw:
+        try:
+            n = int(raw)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"{ENV_THREADS} = {raw!r}: expected an integer >= 1")
+        return n
+    try:
+        from distributed import get_worker
+
+        get_worker()
+        return 1
+    except (ImportError, ValueError):
+        pass
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def threads_for(batch: int, threads: int | None = None) -> int:
+    """Threads for a batch of ``batch`` members: ``threads`` (default :func:`default_threads`),
+    at most one per member."""
+    n = default_threads() if threads is None else threads
+    if not (isinstance(n, (int, np.integer)) and n >= 1):
+        raise ValueError(f"threads = {n!r}: expected an integer >= 1")
+    return int(min(n, batch))
 
 
 @njit(cache=True, nogil=True)
@@ -58,25 +98,35 @@ def divergence_code(x, b, u, r, rb, bound):
 
 
 def _run_py(gains, state, args):
-    """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate`.
+    """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate` for one slice
+    of the batch (all of it, or one thread's members).
 
     ``gains``, ``state``: the controller's records (:class:`CompiledForm`); the loop is
-    compiled once per record types, i.e. per law or pairing; ``args``: the tuple
-    ``(k0, k1, n_sub, dt, t, plant, omega, d, x, X, U, Ucmd, infeasible, saturated,
-    code, diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf,
-    delay_i, fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth,
-    P0)``; ``plant_sig``: whether the plant's signals are logged.
-    Returns ``(k, x, stopped)``: the next step, the state, and whether every member had
-    diverged (the rest of ``X`` then holds the last state).
+    compiled once per record types, i.e. per law or pairing. ``args``: the tuple
+    ``(k0, k1, n_sub, dt, t, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
+    diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf, delay_i,
+    fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth, has_truth, P0,
+    may_stop)``. Every array is member-major (members first): the logs ``X`` (B, N+1, 12),
+    ``U``, ``Ucmd`` (B, N, 4), ``flog``, ``blog``, ``truth`` (B, N, ·), the references
+    (1 or B, N+1, 4), ``noise`` (B, steps of the chunk or 0, 12), ``delay_buf`` (B, τ+1, 12),
+    so a thread's members are one contiguous block of each. ``plant_sig``: whether the
+    plant's signals are logged.
+
+    Returns ``(k, x, stopped, all_frozen)``: the next step, the state, whether the loop
+    stopped because every member had diverged (only when ``may_stop``; the rest of ``X`` then
+    holds the last state), and the first step at whose end every member was frozen (−1:
+    none), which a caller running several slices combines.
     """
     cs, cp = state, gains
     (k0, k1, n_sub, dt, t, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
      diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf, delay_i,
-     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth, P0) = args
+     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth, has_truth, P0,
+     may_stop) = args
     KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
     B = x.shape[0]
-    N = Ucmd.shape[0]
-    tau = delay_buf.shape[0] - 1
+    N = Ucmd.shape[1]
+    Br = ref_r.shape[0]
+    tau = delay_buf.shape[1] - 1
     u_cmd = np.empty((B, 4))
     u_app = np.empty((B, 4))
     u_alloc = np.empty((B, 4))
@@ -84,28 +134,41 @@ def _run_py(gains, state, args):
     inf = np.empty(B, np.bool_)
     sat = np.empty(B, np.bool_)
     rsat = np.empty((B, 4), np.bool_)
+    xm = np.empty((B, 12))
+    r, dr, ddr, pos_ref = (np.empty((Br, 4)), np.empty((Br, 4)), np.empty((Br, 4)),
+                           np.empty((Br, 4)))
+    tr = (np.empty((B, 4)), np.empty((B, 4)), np.empty((B, 2)), np.empty((B, 4)),
+          np.empty((B, 2)))
     any_frozen = False
     for b in range(B):
         any_frozen = any_frozen or frozen[b]
+    first = -1
     for k in range(k0, k1):
         tk = t[k]
-        xm = delay_buf[max(delay_i[0] - tau, 0) % (tau + 1)].copy() if tau > 0 else x
-        if noise.shape[0] > 0:
-            xm = xm + noise[k - k0] * noise_std
-        law_step(tk, xm, ref_r[k], ref_dr[k], ref_ddr[k], cp, cs, u_cmd, fsig, bsig, 0, 0)
+        read = max(delay_i[0] - tau, 0) % (tau + 1)
+        for b in range(B):
+            for i in range(12):
+                v = delay_buf[b, read, i] if tau > 0 else x[b, i]
+                xm[b, i] = v + noise[b, k - k0, i] * noise_std[i] if noise.shape[1] > 0 else v
+        for b in range(Br):
+            for i in range(4):
+                r[b, i], dr[b, i], ddr[b, i] = ref_r[b, k, i], ref_dr[b, k, i], ref_ddr[b, k, i]
+                pos_ref[b, i] = ref_r[b, min(k + 1, N), i]
+        law_step(tk, xm, r, dr, ddr, cp, cs, u_cmd, fsig, bsig, 0, 0)
         for j in range(n_sub):
             x_new, P, dj = _native_step(tk + j * dt, x, u_cmd, omega, d[(k - k0) * n_sub + j],
                                         KC, G, M, lim, ideal, priority, A, bw, c, dt, faults,
                                         u_app, u_alloc, omega_r, inf, sat, rsat)
-            if truth[0].shape[0] > 0 and j == 0:
-                _truth_rows(x, u_app, omega_r, dj[0], P, P0, truth[0][k], truth[1][k],
-                            truth[2][k], truth[3][k], truth[4][k])
-            pos_ref = ref_r[min(k + 1, N)]
+            if has_truth and j == 0:
+                _truth_rows(x, u_app, omega_r, dj[0], P, P0, tr[0], tr[1], tr[2], tr[3], tr[4])
+                for q in range(5):
+                    for b in range(B):
+                        for i in range(tr[q].shape[1]):
+                            truth[q][b, k, i] = tr[q][b, i]
             for b in range(B):
-                infeasible[k, b] |= inf[b]
-                saturated[k, b] |= sat[b]
-                cb = divergence_code(x_new, b, u_app, pos_ref, b if pos_ref.shape[0] > 1 else 0,
-                                     bound)
+                infeasible[b, k] |= inf[b]
+                saturated[b, k] |= sat[b]
+                cb = divergence_code(x_new, b, u_app, pos_ref, b if Br > 1 else 0, bound)
                 if cb > 0 and not frozen[b]:
                     code[b] = cb
                     diverged_at[b] = tk + (j + 1) * dt
@@ -118,7 +181,10 @@ def _run_py(gains, state, args):
             x = x_new
             if tau > 0:
                 delay_i[0] += 1
-                copy_into(delay_buf[delay_i[0] % (tau + 1)], x)
+                w = delay_i[0] % (tau + 1)
+                for b in range(B):
+                    for i in range(12):
+                        delay_buf[b, w, i] = x[b, i]
         law_applied(cp, cs, u_cmd, u_alloc)
         if plant_sig:
             for b in range(B):
@@ -126,24 +192,27 @@ def _run_py(gains, state, args):
                     fsig[b, plant_f + i] = omega[b, i]
                     fsig[b, plant_f + 4 + i] = u_alloc[b, i]
                     bsig[b, plant_b + i] = rsat[b, i]
-        for b in range(B):  # the logs, member by member (one pass over this step's rows)
+        for b in range(B):  # the logs, member by member
             for i in range(4):
-                Ucmd[k, b, i] = u_cmd[b, i]
-                U[k, b, i] = u_app[b, i]
+                Ucmd[b, k, i] = u_cmd[b, i]
+                U[b, k, i] = u_app[b, i]
             for i in range(12):
-                X[k + 1, b, i] = x[b, i]
+                X[b, k + 1, i] = x[b, i]
             for j in range(fcols.shape[0]):
-                flog[k, b, j] = fsig[b, fcols[j]]
+                flog[b, k, j] = fsig[b, fcols[j]]
             for j in range(bcols.shape[0]):
-                blog[k, b, j] = bsig[b, bcols[j]]
+                blog[b, k, j] = bsig[b, bcols[j]]
         done = True
         for b in range(B):
             done = done and frozen[b]
-        if done:
-            for i in range(k + 2, X.shape[0]):
-                copy_into(X[i], X[k + 1])
-            return k + 1, x, True
-    return k1, x, False
+        if done and first < 0:
+            first = k
+            if may_stop:
+                for b in range(B):
+                    for i in range(k + 2, X.shape[1]):
+                        copy_into(X[b, i], X[b, k + 1])
+                return k + 1, x, True, k
+    return k1, x, False, first
 
 
 #: The loop for the laws of this package, cached on disk; a law defined elsewhere runs in
@@ -153,8 +222,8 @@ _run_cached = njit(cache=True, nogil=True)(_run_py)
 _run_fresh = njit(cache=False, nogil=True)(_run_py)
 
 
-def run_chunk(form, *args):
-    """:func:`_run_py` (the loop above) for the :class:`CompiledForm` ``form``; ``args`` as
-    it lists them."""
+def run_chunk(form, gains, state, *args):
+    """:func:`_run_py` (the loop above) with the records ``gains``, ``state`` (``form``'s, or
+    one slice of them) of the :class:`CompiledForm` ``form``; ``args`` as it lists them."""
     run = _run_cached if form.cache else _run_fresh
-    return run(form.gains, form.state, args)
+    return run(gains, state, args)

@@ -11,22 +11,24 @@ from __future__ import annotations
 
 import enum
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController
-from quadsmc.controllers.compiled import compile_errors, compiled_form
+from quadsmc.controllers.compiled import compile_errors, compiled_form, slice_record
 from quadsmc.controllers.registry import make_controller, vehicle_gain_names
 from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.model.faults import DelayLine, Faults
 from quadsmc.model.integrators import METHODS
 from quadsmc.limits import check_simulation
 from quadsmc.model.plant import NativePlant, Plant
-from quadsmc.simulation.compiled import compiled_enabled, divergence_code, run_chunk
+from quadsmc.simulation.compiled import (compiled_enabled, divergence_code, run_chunk,
+                                         threads_for)
 from quadsmc.simulation.results import METRIC_SIGNALS, SimResult, run_metadata
 from quadsmc.scenario.files import Scenario
-from quadsmc.model.truth import TRUTH_SIGNALS, TruthLog
+from quadsmc.model.truth import TRUTH_CHANNELS, TRUTH_SIGNALS, TruthLog
 from quadsmc.model.vehicles import QuadParams
 
 __all__ = ["simulate", "simulate_scenarios", "build_controller", "Divergence"]
@@ -125,7 +127,7 @@ _PLANT_SIGNALS = (("rotor_speed", False, 4), ("u_alloc", False, 4), ("rotor_satu
 
 def _signal_logs(form, plant, N, batch, log_signals, wanted):
     """Logs of the compiled loop: ``(bytes per member-step, signals, flog, blog, fcols,
-    bcols, plant_f, plant_b)``; ``signals`` are views of ``flog``/``blog`` (N, B, …) in the
+    bcols, plant_f, plant_b)``; ``signals`` are views of ``flog``/``blog`` (B, N, …) in the
     order the Python loop logs them (unset: the caller fills what a stop leaves unwritten)."""
     entries = list(form.signals)
     plant_f, plant_b = form.n_float, form.n_bool
@@ -143,8 +145,8 @@ def _signal_logs(form, plant, N, batch, log_signals, wanted):
         cols = bcols if is_bool else fcols
         where.append((name, is_bool, len(cols), width))
         cols.extend(range(col, col + max(width, 1)))
-    flog = np.empty((N, batch, len(fcols)))
-    blog = np.empty((N, batch, len(bcols)), bool)
+    flog = np.empty((batch, N, len(fcols)))
+    blog = np.empty((batch, N, len(bcols)), bool)
     signals = {name: (blog if is_bool else flog)[:, :, j:j + width] if width
                else (blog if is_bool else flog)[:, :, j]
                for name, is_bool, j, width in where}
@@ -153,49 +155,108 @@ def _signal_logs(form, plant, N, batch, log_signals, wanted):
             plant_f, plant_b)
 
 
+def _rows(a, lo, hi, batch):
+    """Rows ``lo … hi − 1`` of a per-member array (``batch`` rows), else ``a`` (shared)."""
+    return a[lo:hi] if batch > 1 and a.ndim and a.shape[0] == batch else a
+
+
+def _plant_slice(kernel, lo, hi, batch):
+    """:meth:`NativePlant.compiled`'s arrays for members ``lo … hi − 1``: the per-member
+    coefficient, parameter and wrench rows (the tableau and the rotor efficiencies are
+    shared)."""
+    KC, G, M, lim, ideal, priority, A, bw, c, faults = kernel
+    P, P_post, t_pay, eff, t_loss, acc, acc_post = faults
+    r = lambda a: _rows(a, lo, hi, batch)  # noqa: E731
+    return (r(KC), r(G), r(M), r(lim), ideal, priority, A, bw, c,
+            (r(P), r(P_post), t_pay, eff, t_loss, r(acc), r(acc_post)))
+
+
 def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
                   diverged_at, frozen, t, ref, rng, noise_std, logs, truth, packed, progress,
-                  every):
+                  every, threads):
     """The control loop in chunks of :func:`quadsmc.simulation.compiled.run_chunk`, at most a
-    disturbance block long and ending where the Python loop reports progress; returns the
-    number of control steps flown (less than N when every member diverged)."""
+    disturbance block long and ending where the Python loop reports progress, the batch split
+    into ``threads`` contiguous slices of members flown in parallel (the loop releases the
+    GIL; members are independent, so the bits do not depend on the split). Arrays are
+    member-major. Returns the number of control steps flown (less than N when every member
+    diverged)."""
     sim = scenario.simulation
-    N, n_sub, batch = Ucmd.shape[0], sim.control_every, x.shape[0]
+    N, n_sub, batch = Ucmd.shape[1], sim.control_every, x.shape[0]
     tau = scenario.delay_steps()
-    delay_buf = np.repeat(np.asarray(x, float)[None], tau + 1, axis=0)  # as DelayLine
-    delay_i = np.zeros(1, np.int64)
-    r3 = [np.ascontiguousarray(a.reshape(N + 1, -1, 4), dtype=float) for a in ref]
+    r3 = [np.ascontiguousarray(a.reshape(N + 1, -1, 4).transpose(1, 0, 2), dtype=float)
+          for a in ref]
     _, _, flog, blog, fcols, bcols, plant_f, plant_b = logs
-    fsig = np.full((batch, form.n_float + 8), np.nan)
-    bsig = np.zeros((batch, form.n_bool + 4), bool)
-    if truth is None:
-        tlog, P0 = (np.zeros((0, 1, 1)),) * 5, np.zeros((1, 13))
-    else:
-        tlog = tuple(truth.signals.values())
+    has_truth = truth is not None
+    if has_truth:
+        tlog = tuple(truth.values())
         P0 = np.ascontiguousarray(np.atleast_2d(packed)[:1], dtype=float)
+    else:
+        tlog, P0 = (np.zeros((batch, 0, 1)),) * 5, np.zeros((1, 13))
     kernel, omega = plant.compiled(), plant._act.omega
     plant_sig = bool(np.any(fcols >= plant_f) or np.any(bcols >= plant_b))
-    no_noise = np.zeros((0, batch, 12))
     std = np.ascontiguousarray(noise_std, dtype=float)
+    bound = float(sim.divergence_bound)
+    edges = np.linspace(0, batch, min(threads, batch) + 1).round().astype(int)
+    parts = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        rw = lambda a, lo=lo, hi=hi: _rows(a, lo, hi, batch)  # noqa: E731
+        parts.append(dict(
+            lo=lo, hi=hi, x=x[lo:hi], first=-1, stopped=False,
+            gains=slice_record(form.gains, lo, hi, batch, state=False),
+            state=slice_record(form.state, lo, hi, batch, state=True),
+            static=(_plant_slice(kernel, lo, hi, batch), omega[lo:hi]),
+            logs=(X[lo:hi], U[lo:hi], Ucmd[lo:hi], infeasible[lo:hi], saturated[lo:hi],
+                  code[lo:hi], diverged_at[lo:hi], frozen[lo:hi], *(rw(a) for a in r3), bound),
+            delay=(np.repeat(np.asarray(x[lo:hi], float)[:, None], tau + 1, axis=1),
+                   np.zeros(1, np.int64)),  # as DelayLine
+            sig=(np.full((hi - lo, form.n_float + 8), np.nan),
+                 np.zeros((hi - lo, form.n_bool + 4), bool), fcols, bcols, flog[lo:hi],
+                 blog[lo:hi], plant_f, plant_b, plant_sig,
+                 tuple(a[lo:hi] for a in tlog), has_truth, P0, len(edges) == 2)))
     span = max(1, plant.block // n_sub)
-    k = 0
-    while k < N:
-        end = min(N, k + span, (k + every - 1) // every * every + 1)
-        # one draw per control step, as the Python loop makes (``rng`` may be any object with
-        # its ``standard_normal``, e.g. a campaign's per-run streams)
-        noise = no_noise if rng is None else np.stack(
-            [rng.standard_normal((batch, 12)) for _ in range(end - k)])
-        d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
-        with compile_errors(name):  # the first chunk compiles, before any step is flown
-            k, x, stopped = run_chunk(form, k, end, n_sub, plant.dt, t, kernel, omega, d, x, X,
-                                      U, Ucmd, infeasible, saturated, code, diverged_at,
-                                      frozen, *r3, float(sim.divergence_bound), noise, std,
-                                      delay_buf, delay_i, fsig, bsig, fcols, bcols, flog,
-                                      blog, plant_f, plant_b, plant_sig, tlog, P0)
-        if progress is not None and (k - 1) % every == 0:
-            progress(k - 1, N)
-        if stopped:
-            return k
+
+    def fly(part, k, end, noise, d):
+        if part["stopped"]:
+            return end
+        lo, hi = part["lo"], part["hi"]
+        dp = np.ascontiguousarray(d[:, :, lo:hi]) if len(parts) > 1 and d.shape[2] == batch \
+            else d
+        args = (k, end, n_sub, plant.dt, t, *part["static"], dp, part["x"], *part["logs"],
+                noise[lo:hi], std, *part["delay"], *part["sig"])
+        kn, part["x"], part["stopped"], first = run_chunk(form, part["gains"], part["state"],
+                                                          *args)
+        if part["first"] < 0:
+            part["first"] = first
+        return kn
+
+    pool = ThreadPoolExecutor(len(parts)) if len(parts) > 1 else None
+    try:
+        k = 0
+        while k < N:
+            end = min(N, k + span, (k + every - 1) // every * every + 1)
+            # one draw per control step, as the Python loop makes (``rng`` may be any object
+            # with its ``standard_normal``, e.g. a campaign's per-run streams)
+            noise = np.zeros((batch, 0, 12)) if rng is None else np.stack(
+                [rng.standard_normal((batch, 12)) for _ in range(end - k)], axis=1)
+            d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
+            with compile_errors(name):  # the first chunk compiles, before any step is flown
+                if pool is None:
+                    k = fly(parts[0], k, end, noise, d)
+                else:
+                    k = max(pool.map(lambda p, k=k, e=end: fly(p, k, e, noise, d), parts))
+            if progress is not None and (k - 1) % every == 0:
+                progress(k - 1, N)
+            if parts[0]["stopped"]:
+                return k
+            if pool is not None and all(p["first"] >= 0 for p in parts):
+                done = max(p["first"] for p in parts) + 1
+                X[:, done + 1:] = X[:, done:done + 1]
+                infeasible[:, done:] = False
+                saturated[:, done:] = False
+                return done
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return N
 
 
@@ -204,7 +265,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
              reference_written=None, rng: np.random.Generator | None = None, progress=None,
              log_signals: bool | tuple[str, ...] | None = None, plant: Plant | None = None,
-             faults: Faults | None = None) -> SimResult:
+             faults: Faults | None = None, threads: int | None = None) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
     Parameters
@@ -248,6 +309,11 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     faults : Faults, optional
         Overrides the scenario's ``[faults]`` (SPEC §14.6; member b's random directions are
         drawn from ``SeedSequence([seed, b, FAULT_STREAM])``).
+    threads : int, optional
+        Threads the compiled loop splits the batch over (members are independent, so the
+        results are the same bits for any number); default
+        :func:`~quadsmc.simulation.compiled.default_threads` (``QUADSMC_THREADS``, else every
+        core the process may use, 1 inside a Dask worker).
 
     Notes
     -----
@@ -322,19 +388,23 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             raise ValueError(f"reference_written: shape {written.shape}; expected {ref.r.shape}"
                              " (that of the reference)")
 
-    # Logged time-major, so each step writes one contiguous block; returned batch-major.
     plant.start(x)
     form = None
     if compiled_enabled() and isinstance(plant, NativePlant) and plant.compiled() is not None:
         form = compiled_form(ctrl, batch)
+    # The Python loop logs time-major, so each step writes one contiguous block; the compiled
+    # loop member-major, so each thread's members are one block. Results are batch-major.
     # The compiled loop writes every row it reaches and fills the rest after a stop, so its
     # logs need no first fill (one memory pass fewer).
-    unset = (lambda shape: np.full(shape, np.nan)) if form is None else np.empty
-    X = np.empty((N + 1, batch, 12))
-    U = unset((N, batch, 4))
-    Ucmd = unset((N, batch, 4))
-    infeasible = np.zeros((N, batch), bool)
-    saturated = np.zeros((N, batch), bool)
+    if form is None:
+        shape, unset = (lambda n, *rest: (n, batch, *rest)), (lambda s: np.full(s, np.nan))
+    else:
+        shape, unset = (lambda n, *rest: (batch, n, *rest)), np.empty
+    X = np.empty(shape(N + 1, 12))
+    U = unset(shape(N, 4))
+    Ucmd = unset(shape(N, 4))
+    infeasible = np.zeros(shape(N), bool)
+    saturated = np.zeros(shape(N), bool)
     signals: dict[str, np.ndarray] = {}
     code = np.zeros(batch, dtype=np.int8)
     diverged_at = np.full(batch, np.nan)
@@ -350,7 +420,10 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     if log_signals is True or (wanted is not None and not wanted.isdisjoint(TRUTH_SIGNALS)):
         truth_bytes = TruthLog.STEP_BYTES
         check_simulation(N, batch, per_member_reference=per_member_ref, signal_bytes=truth_bytes)
-        truth = TruthLog(N, batch, ctrl.params.packed, fill=form is None)
+        if form is None:
+            truth = TruthLog(N, batch, ctrl.params.packed)
+        else:
+            truth = {k: np.empty(shape(N, len(c))) for k, c in TRUTH_CHANNELS.items()}
 
     def log(k, sig):
         for name, val in sig.items():
@@ -364,23 +437,25 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
             arr[k] = val
 
     every = max(1, int(round(1.0 / dt_c)))  # progress once per simulated second
-    X[0] = x
     status, message = "finished", "ran to the end"
-    if form is not None:
+    if form is None:
+        X[0] = x
+    else:
+        X[:, 0] = x
         logs = _signal_logs(form, plant, N, batch, log_signals, wanted)
         if log_signals:
             check_simulation(N, batch, per_member_reference=per_member_ref,
                              signal_bytes=truth_bytes + logs[0])
         done = _run_compiled(ctrl.name, form, plant, scenario, x, X, U, Ucmd, infeasible,
-                             saturated, code,
-                             diverged_at, frozen, t, ref, rng if noisy else None, noise_std,
-                             logs, truth, ctrl.params.packed, progress, every)
+                             saturated, code, diverged_at, frozen, t, ref,
+                             rng if noisy else None, noise_std, logs, truth, ctrl.params.packed,
+                             progress, every, threads_for(batch, threads))
         signals.update(logs[1])
         if done < N:
             status, message = "failed", "every member diverged"
-            for a in (U, Ucmd, logs[2], *(truth.signals.values() if truth else ())):
-                a[done:] = np.nan
-            logs[3][done:] = True  # as np.full(…, nan, bool) in the Python loop
+            for a in (U, Ucmd, logs[2], *(truth.values() if truth else ())):
+                a[:, done:] = np.nan
+            logs[3][:, done:] = True  # as np.full(…, nan, bool) in the Python loop
     cstate = ctrl.init(batch) if form is None else None
     delay = DelayLine(scenario.delay_steps(), x) if scenario.delay_steps() else None
     with np.errstate(all="ignore"), warnings.catch_warnings():
@@ -433,14 +508,15 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     if progress is not None:
         progress(N, N)
     if truth is not None:
-        signals.update({k: v for k, v in truth.signals.items() if wanted is None or k in wanted})
+        tsig = truth.signals if form is None else truth
+        signals.update({k: v for k, v in tsig.items() if wanted is None or k in wanted})
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]
     meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
     meta["plant"] = plant.metadata()
     meta["estimates"] = dict(ctrl.estimates())
-    bm = lambda a: np.moveaxis(a, 0, 1)  # noqa: E731
+    bm = (lambda a: np.moveaxis(a, 0, 1)) if form is None else (lambda a: a)  # noqa: E731
     return SimResult(t=t, x=bm(X), u=bm(U), u_cmd=bm(Ucmd), ref=ref, ref_written=written,
                      signals={k: bm(v) for k, v in signals.items()},
                      infeasible=bm(infeasible), saturated=bm(saturated),
