@@ -170,7 +170,10 @@ def _eligible(ctrl) -> bool:
     if _declaring_class(cls, "compiled_records") is None:
         return False
     mro = cls.__mro__
-    for meth in _STEP_METHODS.get(getattr(ctrl, "kind", ""), ()):
+    kind_methods = _STEP_METHODS.get(getattr(ctrl, "kind", ""), ())
+    if any(m in vars(ctrl) for m in kind_methods):
+        return False  # a method replaced on this instance
+    for meth in kind_methods:
         c = _declaring_class(cls, meth)
         if c is not None and mro.index(c) < mro.index(owner):
             return False  # a subclass changed the step without saying how it compiles
