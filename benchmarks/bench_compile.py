@@ -1,10 +1,12 @@
-"""Cold compile work of ``--quick`` (issue 13): specialisations per kernel and compile CPU.
+"""Cold compile work of ``--quick``: compile time per kernel, specialisations and compile CPU.
 
 In a fresh process with an empty ``NUMBA_CACHE_DIR``, flies one short warm-up flight
 (:func:`quadsmc.studies.campaign._warm_flight`) per ``--quick`` task and controller (or only
-``--controllers``), then prints the process's CPU time and, for every quadsmc dispatcher
-compiled more than once, its number of specialisations (docs/speed.md, "One specialisation per
-kernel"). One process does all of it, so the CPU figure is the compile work without a cluster.
+``--controllers``), then prints the process's CPU time; the compile time of every quadsmc
+dispatcher, exclusive of the dispatchers it compiled inside it (Numba's ``numba:compile``
+events), the largest first; and, for every quadsmc dispatcher compiled more than once, its
+number of specialisations (docs/speed.md, "One specialisation per kernel"). One process does
+all of it, so the CPU figure is the compile work without a cluster.
 """
 
 from __future__ import annotations
@@ -25,9 +27,11 @@ def _inner(controllers):
     from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, TASKS, plan_cells
     from quadsmc.studies.campaign import _warm_flight
 
+    from numba.core import event
+
     chosen = controllers or DEFAULT_CONTROLLERS
     t0 = time.perf_counter()
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), event.install_recorder("numba:compile") as rec:
         warnings.simplefilter("ignore")
         for cell in plan_cells(TASKS, ("quadsmc",), chosen, quick=True):
             for c in cell.controllers:
@@ -36,6 +40,8 @@ def _inner(controllers):
                     print(f"# {cell.task} {c}: {err}")
     print(f"compile.flights.wall: {time.perf_counter() - t0:.1f} s")
     print(f"compile.flights.cpu: {time.process_time():.1f} s")
+    for name, secs in _exclusive_times(rec.buffer)[:25]:
+        print(f"compile.kernel.{name}: {secs:.2f} s")
     for name, mod in sorted(sys.modules.items()):
         if not name.startswith("quadsmc"):
             continue
@@ -43,6 +49,26 @@ def _inner(controllers):
             if isinstance(v, CPUDispatcher) and v.py_func.__module__ == name \
                     and len(v.overloads) > 1:
                 print(f"compile.specialisations.{name}.{k}: {len(v.overloads)}")
+
+
+def _exclusive_times(buffer):
+    """``[(dispatcher, seconds)]`` of compile time exclusive of nested compiles, summed over a
+    dispatcher's specialisations, the largest first (quadsmc's dispatchers only)."""
+    stack, total = [], {}
+    for ts, ev in buffer:
+        disp = ev.data.get("dispatcher")
+        name = f"{disp.py_func.__module__}.{disp.py_func.__qualname__}" if disp is not None \
+            else "?"
+        if ev.is_start:
+            stack.append([name, ts, 0.0])
+        elif stack:
+            nm, start, nested = stack.pop()
+            span = ts - start
+            total[nm] = total.get(nm, 0.0) + span - nested
+            if stack:
+                stack[-1][2] += span
+    return sorted(((k, v) for k, v in total.items() if k.startswith("quadsmc")),
+                  key=lambda kv: -kv[1])
 
 
 def main(argv=None):

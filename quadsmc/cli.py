@@ -159,8 +159,8 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
             except ImportError as exc:
                 raise UsageFailure(str(exc)) from None
         ctrl = build_controller(sc, controller_name)
-        compiled_form(ctrl, batch)  # a law's compiled contract, checked before the run
         check_simulation(sc.simulation.n_steps, batch)
+        compiled_form(ctrl, batch)  # a law's compiled contract, checked before the run
         params = sc.true_params(batch)
     out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
                           / ctrl.name.replace("+", "_").replace(":", "_"))
