@@ -103,6 +103,108 @@ def test_abftsmc_leakage_lets_the_bound_decay():
     assert np.all(st.D_hat < 2.0)
 
 
+def _random_position_step(seed, batch=5):
+    """Random states, references, thrusts and saturation memory for one position step."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(scale=0.4, size=(batch, 12))
+    ref = Track(rng.normal(size=(batch, 2)), rng.normal(size=(batch, 2)),
+                rng.normal(size=(batch, 2)))
+    u1 = rng.uniform(0.5, 1.5, batch) * P.m * P.g
+    sat_dir = rng.integers(-1, 2, size=(batch, 2)).astype(float)
+    return rng, x, ref, u1, sat_dir
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_nn_pd_smc_step_is_spec_9(seed):
+    """One step against SPEC §9 written out here in NumPy: s = ρ̇ + cρ, u = (m0/u1)[−f2,0 − Ŵᵀβ
+    + M̈_d − cρ̇ − Ks], Ŵ ← Ŵ + dt ξ (β s − μ Ŵ) with the drive zeroed where it deepens the
+    saturation; per-member gains, random weights and saturation memory."""
+    from quadsmc.controllers.nn_pd_smc import NNPDSMC
+
+    rng, x, ref, u1, sat_dir = _random_position_step(seed)
+    c, K = rng.uniform(1, 5, (5, 2)), rng.uniform(1, 5, (5, 1))
+    xi, mu = 0.7, [1e-3, 0.2]
+    ctrl = NNPDSMC(P, DT, c=c, K=K, xi=xi, mu=mu, anti_windup="conditional")
+    st = ctrl.init(5)
+    st.W[...] = rng.normal(size=st.W.shape)
+    st.sat_dir = sat_dir
+    W0 = st.W.copy()
+    u, st = ctrl.step(0.0, x, ref, u1, st)
+
+    rho, drho = x[:, :2] - ref.r, x[:, 6:8] - ref.dr
+    s = drho + c * rho
+    centers = np.array([-0.5, -0.25, 0.0, 0.25, 0.5])  # the paper's, width 1 (SPEC §5)
+    beta = np.exp(-((rho[..., None] - centers) ** 2 + (drho[..., None] - centers) ** 2))
+    d_hat = np.sum(W0 * beta, axis=-1)
+    f2 = -np.array([P.Kx, P.Ky]) * x[:, 6:8] / P.m
+    want = (P.m / u1)[:, None] * (ref.ddr - f2 - d_hat - c * drho - K * s)
+    drive = np.where(sat_dir * s < 0, 0.0, s)
+    W1 = W0 + DT * xi * (beta * drive[..., None] - np.asarray(mu)[:, None] * W0)
+    np.testing.assert_allclose(u, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(st.W, W1, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(st.signals["d_hat"], d_hat, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(st.signals["S"], st.signals["de"] + c * st.signals["e"])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_abftsmc_step_is_spec_9(seed):
+    """One step against SPEC §9 written out here in NumPy: S = ρ̇ + cρ + hΦ(ρ) with Φ of
+    SPEC §8 (C¹ Remark 2), u = (m0/u1)[−f2,0 + M̈_d − cρ̇ − hΦ'ρ̇ − ρ − KS − D̂ sat(S/ϕ)],
+    D̂ ← max(D̂ + dt γ_D (|S| − μD̂), 0) with the drive zeroed where it deepens the saturation."""
+    rng, x, ref, u1, sat_dir = _random_position_step(seed)
+    x[0, 0] = ref.r[0, 0] + 0.004      # one error inside the threshold τ of Remark 2
+    c, h, K = rng.uniform(1, 5, (5, 2)), 0.3, [2.0, 3.0]
+    gamma, mu, width = rng.uniform(0, 2, (5, 1)), 0.4, rng.uniform(0.05, 1.0, (5, 2))
+    ctrl = ABFTSMC(P, DT, c=c, h=h, K=K, gamma_D=gamma, mu=mu, phi=width, D0=1.5,
+                   anti_windup="conditional")
+    st = ctrl.init(5)
+    st.sat_dir = sat_dir
+    u, st = ctrl.step(0.0, x, ref, u1, st)
+
+    a, tau = 3.0 / 5.0, 0.01
+    rho, drho = x[:, :2] - ref.r, x[:, 6:8] - ref.dr
+    r1, r2 = (2 - a) * tau ** (a - 1), (a - 1) * tau ** (a - 2)
+    out = np.abs(rho) > tau
+    phi = np.where(out, np.sign(rho) * np.abs(rho) ** a, r1 * rho + r2 * rho * np.abs(rho))
+    dphi = np.where(out, a * np.abs(rho) ** (a - 1), r1 + 2 * r2 * np.abs(rho))
+    S = drho + c * rho + h * phi
+    f2 = -np.array([P.Kx, P.Ky]) * x[:, 6:8] / P.m
+    want = (P.m / u1)[:, None] * (ref.ddr - f2 - c * drho - h * dphi * drho - rho
+                                  - np.asarray(K) * S - 1.5 * np.clip(S / width, -1, 1))
+    drive = np.where(sat_dir * S < 0, 0.0, np.abs(S))
+    D1 = np.maximum(1.5 + DT * gamma * (drive - mu * 1.5), 0.0)
+    np.testing.assert_allclose(u, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(st.D_hat, D1, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(st.signals["Phi"], phi, rtol=1e-12, atol=1e-15)
+    assert np.all(st.signals["D_hat"] == 1.5)      # the bound used this step, before the update
+
+
+def test_an_estimate_hook_replaces_the_network_and_keeps_the_python_loop():
+    """NN-PD-SMC with Ŵᵀβ replaced by a given estimate: u moves by −(m0/u1) times it, the
+    weights still adapt, and a subclass with the hook does not fly the compiled loop."""
+    from quadsmc.controllers.compiled import compiled_form
+    from quadsmc.controllers.nn_pd_smc import NNPDSMC
+
+    class Given(NNPDSMC):
+        def _estimate(self, t, x, state):
+            return np.full((x.shape[0], 2), 0.25)
+
+    _, x, ref, u1, _ = _random_position_step(7)
+    plain, given = NNPDSMC(P, DT), Given(P, DT)
+    sp, sg = plain.init(5), given.init(5)
+    up, sp = plain.step(0.0, x, ref, u1, sp)
+    ug, sg = given.step(0.0, x, ref, u1, sg)
+    np.testing.assert_allclose(ug - up, np.repeat(-(P.m / u1)[:, None] * 0.25, 2, axis=1),
+                               rtol=1e-9, atol=1e-15)
+    assert np.all(sg.signals["d_hat"] == 0.25)
+    np.testing.assert_array_equal(sg.W, sp.W)        # zero weights: Ŵᵀβ = 0 either way
+    assert compiled_form(plain, 5) is not None and compiled_form(given, 5) is None
+    cascade = make_controller("nn-pd-smc+nn-fismc", P, DT)
+    assert compiled_form(cascade, 2) is not None
+    cascade.position.__class__ = Given
+    assert compiled_form(cascade, 2) is None
+
+
 def test_se3_recovers_from_60_degree_tilt():
     state = [0.0, 0.0, 1.0, np.deg2rad(60), 0.0, 0.0] + [0.0] * 6
     res = simulate(hover_scenario(4.0, state), "se3", log_signals=("att_ref", "tilt_limited"))
