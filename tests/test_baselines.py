@@ -5,6 +5,7 @@ import pytest
 
 from quadsmc.controllers import (ABFTSMC, RISE, SE3, PIDAttitude, Track, make_controller,
                                  pid_gains, registered)
+from quadsmc.controllers.fractional import FractionalOperator
 from quadsmc.controllers.se3 import euler_rate_matrix, euler_to_rotation, rotation_to_euler
 from quadsmc.model.integrators import METHODS
 from quadsmc.model.plant import quad_rhs, rk_quad_step, subsystem_terms
@@ -79,6 +80,105 @@ def test_rise_integral_closed_form():
     assert t[-1] < t0 + np.pi / w  # one sign change only over [0, T]
     closed = (ks + 1) * (e2 - e2[0]) + (ks + 1) * a2 * int_e2 + beta * int_sgn
     assert np.max(np.abs(mus - closed)) < 5e-3 * np.max(np.abs(closed))
+
+
+def _random_steps(rng, batch, steps):
+    """Random states and ``[z, φ, θ, ψ]`` references (ψ errors past ±π included)."""
+    for k in range(steps):
+        x = rng.normal(scale=0.4, size=(batch, 12))
+        x[:, 5] = rng.uniform(-3.0, 3.0, batch)
+        r, dr, ddr = (rng.normal(scale=0.5, size=(batch, 4)) for _ in range(3))
+        r[:, 3] = rng.uniform(-3.0, 3.0, batch)
+        yield k * DT, x, r, dr, ddr
+
+
+def _spec_errors(x, r, dr):
+    """e = y − y_d on [z, φ, θ, ψ] (ψ wrapped to (−π, π]) and ė, written out here."""
+    e = x[:, 2:6] - r
+    e[:, 3] = np.pi - np.mod(np.pi - e[:, 3], 2.0 * np.pi)
+    return e, x[:, 8:12] - dr
+
+
+def _both_phases(ctrl, st, t, x, r, dr, ddr):
+    u1, _ = ctrl.thrust(t, x, Track(r[:, :1], dr[:, :1], ddr[:, :1]), st)
+    u234, _ = ctrl.moments(t, x, Track(r[:, 1:], dr[:, 1:], ddr[:, 1:]), st)
+    return np.c_[u1, u234]
+
+
+def _nominal_g(x):
+    F0, g0, _ = subsystem_terms(x, P)
+    g0[:, 0] = np.maximum(g0[:, 0], 0.1 / P.m)  # q = 0.1 ĝ0 on z (Remark 1)
+    return F0, g0
+
+
+@pytest.mark.parametrize("memory", ["oustaloup", "full"])
+def test_fsmc_is_spec9_written_out(memory):
+    """FSMC against SPEC §9 in NumPy, three members with their own gains, four steps:
+    S = ė + λe + ΛD^σe, u = [−F0 + ÿ_d − λė − ΛD^(1+σ)e − ηS − k sat(S/ϕ)] / g0 with
+    D^(1+σ)e = 0 at the first step, the backward difference of D^σ e after."""
+    rng = np.random.default_rng(7)
+    B = 3
+    gains = {"lam": rng.uniform(1, 10, (B, 4)), "Lam": rng.uniform(0, 5, (B, 4)),
+             "eta": rng.uniform(1, 20, (B, 4)), "k": rng.uniform(0, 3, (B, 1)),
+             "phi": rng.uniform(0.05, 0.5, (B, 4))}
+    ctrl = make_controller("pid-pos+fsmc", P, DT, attitude_gains={**gains, "memory": memory})
+    ctrl = ctrl.attitude
+    st = ctrl.init(B)
+    ops = (FractionalOperator(0.2, DT, (B, 1), memory=memory),
+           FractionalOperator(0.2, DT, (B, 3), memory=memory))
+    prev = None
+    for t, x, r, dr, ddr in _random_steps(rng, B, 4):
+        u = _both_phases(ctrl, st, t, x, r, dr, ddr)
+        e, de = _spec_errors(x, r, dr)
+        frac = np.c_[ops[0].step(e[:, :1]), ops[1].step(e[:, 1:])]
+        frac_dot = np.zeros((B, 4)) if prev is None else (frac - prev) / DT
+        prev = frac
+        S = de + gains["lam"] * e + gains["Lam"] * frac
+        F0, g0 = _nominal_g(x)
+        want = (-F0 + ddr - gains["lam"] * de - gains["Lam"] * frac_dot - gains["eta"] * S
+                - gains["k"] * np.clip(S / gains["phi"], -1.0, 1.0)) / g0
+        np.testing.assert_allclose(u, want, rtol=1e-10, atol=1e-9)
+        for name, v in (("e", e), ("de", de), ("S", S), ("frac_der", frac)):
+            np.testing.assert_allclose(st.signals[name], v, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("anti_windup", ["off", "backcalc", "conditional"])
+def test_rise_is_spec9_written_out(anti_windup):
+    """RISE against SPEC §9 and §14.2 in NumPy, three members with their own gains, the
+    thrust and moments held at half their command after each step: e1 = y_d − y,
+    e2 = ė1 + α1 e1, μ = (k_s + 1)(e2 − e2(0)) + ∫, u = (μ + ÿ_d − F0) / g0,
+    ∫ ← ∫ + dt [(k_s + 1) α2 e2 + β sgn e2 (+ g0 (u_applied − u_cmd) √(α1 α2) with
+    back-calculation; 0 where it has the last saturation's sign with conditional)]."""
+    rng = np.random.default_rng(8)
+    B = 3
+    gains = {"alpha1": rng.uniform(1, 8, (B, 4)), "alpha2": rng.uniform(0.5, 4, (B, 4)),
+             "ks": rng.uniform(5, 30, (B, 1)), "beta": rng.uniform(0, 5, (B, 4))}
+    ctrl = make_controller("pid-pos+rise", P, DT,
+                           attitude_gains={**gains, "anti_windup": anti_windup}).attitude
+    st = ctrl.init(B)
+    integral = np.zeros((B, 4))
+    e2_0 = sat_dir = excess = None
+    k1 = gains["ks"] + 1.0
+    for t, x, r, dr, ddr in _random_steps(rng, B, 4):
+        u = _both_phases(ctrl, st, t, x, r, dr, ddr)
+        e, de = _spec_errors(x, r, dr)
+        e1, e2 = -e, -de - gains["alpha1"] * e
+        e2_0 = e2 if e2_0 is None else e2_0
+        mu = k1 * (e2 - e2_0) + integral
+        F0, g0 = _nominal_g(x)
+        np.testing.assert_allclose(u, (mu + ddr - F0) / g0, rtol=1e-10, atol=1e-9)
+        for name, v in (("e1", e1), ("e2", e2), ("mu", mu), ("integral", integral)):
+            np.testing.assert_allclose(st.signals[name], v, rtol=1e-10, atol=1e-12)
+        rate = k1 * gains["alpha2"] * e2 + gains["beta"] * np.sign(e2)
+        if anti_windup == "backcalc" and excess is not None:
+            rate = rate + g0 * excess * np.sqrt(gains["alpha1"] * gains["alpha2"])
+        if anti_windup == "conditional" and sat_dir is not None:
+            rate = np.where(sat_dir * rate > 0, 0.0, rate)
+        integral = integral + DT * rate
+        u_applied = 0.5 * u
+        ctrl.applied(u, u_applied, st)
+        sat_dir, excess = np.sign(u - u_applied), u_applied - u
+    np.testing.assert_allclose(st.z.integral, integral[:, :1], rtol=1e-10, atol=1e-12)
 
 
 def test_abftsmc_bound_non_decreasing_without_leakage():

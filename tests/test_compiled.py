@@ -101,10 +101,14 @@ def test_what_the_compiled_loop_does_not_know_keeps_the_python_path():
     p, dt = sc.nominal_params(), sc.simulation.dt
     assert compiled_form(make_controller("nn-bftsmc+nn-fismc", p, dt), 2) is not None
     assert compiled_form(make_controller("pid", p, dt), 2) is not None
-    # another memory mode, another pairing, a whole-vehicle law
-    full = make_controller("nn-bftsmc+nn-fismc", p, dt, attitude_gains={"memory": "full"})
-    assert compiled_form(full, 2) is None
-    assert compiled_form(make_controller("nn-bftsmc+fsmc", p, dt), 2) is None
+    assert compiled_form(make_controller("nn-bftsmc+fsmc", p, dt), 2) is not None
+    # the fractional memory modes without a compiled kernel, a whole-vehicle law
+    for law in ("fsmc", "nn-fismc"):
+        for memory in ("full", "window"):
+            other = make_controller(f"nn-bftsmc+{law}", p, dt, attitude_gains={"memory": memory})
+            assert compiled_form(other, 2) is None
+        caputo = make_controller(f"nn-bftsmc+{law}", p, dt, attitude_gains={"caputo": True})
+        assert compiled_form(caputo, 2) is None
     assert compiled_form(make_controller("se3", p, dt), 2) is None
     # a user's subclass (here an estimate hook) is not the shipped law
     cascade = make_controller("nn-bftsmc+nn-fismc", p, dt)

@@ -407,3 +407,40 @@ def test_other_validations():
         gl_weights(0.5, -1)
     assert default_band(1e-3) == (DEFAULT_OMEGA_B, math.pi / 1e-3)
     assert FractionalOperator(0.2, 1e-3, 4).shape == (4,)
+
+
+@pytest.mark.parametrize("order", [0.2, -0.8, 1.3])
+def test_oustaloup_records_are_the_operator_memory(order):
+    """The records of an operator (and of a pair) are views of its memory: stepping them
+    with the compiled step gives the operator's own outputs, and the operator then continues
+    from the memory the records left (as the compiled loop hands it back)."""
+    from quadsmc.controllers.fractional import _oustaloup_step, oustaloup_records
+
+    rng = np.random.default_rng(2)
+    B, n = 3, 2
+    op = FractionalOperator(order, 1e-3, (B, n), memory="oustaloup", n=4)
+    twin = op.copy()
+    rec = oustaloup_records(op, B)
+    assert rec.s.shape[0] == rec.integer_state.shape[0] == rec.prev.shape[0] == B
+    nb = rec.c.shape[0]
+    for _ in range(5):
+        x = rng.normal(size=(B, n))
+        y = np.empty(B * n)
+        _oustaloup_step(rec.s.reshape(B * n, nb), rec.c, rec.rho, rec.direct, rec.has_filter,
+                        rec.m, rec.dt, rec.integer_state.reshape(B * n, abs(rec.m)),
+                        x.reshape(-1), y)
+        assert np.array_equal(y.reshape(B, n), twin.step(x))
+    x = rng.normal(size=(B, n))
+    assert np.array_equal(op.step(x), twin.step(x))
+    if order < 0:
+        pair = FractionalPair(order + 1.0, 1e-3, (B, n), memory="oustaloup")
+        assert oustaloup_records(pair, B).prev.shape == (B, n)
+
+
+def test_oustaloup_records_only_for_oustaloup_without_caputo():
+    from quadsmc.controllers.fractional import oustaloup_records
+
+    for kw in ({"memory": "full"}, {"memory": "window"}, {"memory": "oustaloup", "caputo": True}):
+        assert oustaloup_records(FractionalOperator(0.2, 1e-3, (2, 1), **kw), 2) is None
+        assert oustaloup_records(FractionalPair(0.2, 1e-3, (2, 1), **kw), 2) is None
+    assert oustaloup_records(FractionalOperator(0.0, 1e-3, (2, 1), memory="oustaloup"), 2) is None

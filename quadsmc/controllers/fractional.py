@@ -583,10 +583,10 @@ def _integer_stages(state, difference, dt, y):
 
 
 class OustaloupRecord(NamedTuple):
-    """A :class:`FractionalPair` in Oustaloup mode as arrays for compiled code: the
-    realization (``has_filter``, ``c``, ``rho``, ``direct``, ``m``, ``dt``) and its memory,
-    one row per member (``s`` branch states, ``integer_state`` integer stages, ``prev`` the
-    previous integral)."""
+    """A :class:`FractionalOperator` or :class:`FractionalPair` in Oustaloup mode as arrays
+    for compiled code: the realization (``has_filter``, ``c``, ``rho``, ``direct``, ``m``,
+    ``dt``) and its memory, one row per member (``s`` branch states, ``integer_state``
+    integer stages, ``prev`` a pair's previous integral, no columns for an operator)."""
 
     has_filter: bool
     c: np.ndarray
@@ -599,20 +599,24 @@ class OustaloupRecord(NamedTuple):
     prev: np.ndarray
 
 
-def oustaloup_records(pair: FractionalPair, batch: int):
-    """The :class:`OustaloupRecord` of ``pair`` (views of its memory, shaped ``(batch, …)``),
-    or ``None`` when it is not in Oustaloup mode without Caputo's correction."""
-    op = pair.integral
-    if op.memory != "oustaloup" or op.caputo:
+def oustaloup_records(frac, batch: int):
+    """The :class:`OustaloupRecord` of ``frac``, a :class:`FractionalPair` or a
+    :class:`FractionalOperator` (views of its memory, shaped ``(batch, …)``), or ``None``
+    when it is not in Oustaloup mode without Caputo's correction."""
+    pair = isinstance(frac, FractionalPair)
+    op = frac.integral if pair else frac
+    if op.memory != "oustaloup" or op.caputo or op.order == 0.0:
         return None
     k = op._kernel
+    per = k.size // batch  # samples (channels) of one member
     c = k.c if k.has_filter else np.zeros(0)
     rho = k.rho if k.has_filter else np.zeros(0)
+    prev = frac._prev.reshape(batch, per) if pair else np.zeros((batch, 0))
     return OustaloupRecord(bool(k.has_filter), np.ascontiguousarray(c, dtype=float),
                            np.ascontiguousarray(rho, dtype=float),
                            float(k.direct) if k.has_filter else 0.0, int(k.m), float(k.dt),
-                           k.s.reshape(batch, -1), k.integer_state.reshape(batch, -1),
-                           pair._prev.reshape(batch, -1))
+                           k.s.reshape(batch, per * k.s.shape[1]),
+                           k.integer_state.reshape(batch, per * abs(k.m)), prev)
 
 
 # --- validation helpers -------------------------------------------------------------------
