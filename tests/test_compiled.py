@@ -101,11 +101,20 @@ def test_what_the_compiled_loop_does_not_know_keeps_the_python_path():
     p, dt = sc.nominal_params(), sc.simulation.dt
     assert compiled_form(make_controller("nn-bftsmc+nn-fismc", p, dt), 2) is not None
     assert compiled_form(make_controller("pid", p, dt), 2) is not None
-    # another memory mode, another pairing, a whole-vehicle law
+    assert compiled_form(make_controller("se3", p, dt), 2) is not None
+    # another memory mode, another pairing
     full = make_controller("nn-bftsmc+nn-fismc", p, dt, attitude_gains={"memory": "full"})
     assert compiled_form(full, 2) is None
     assert compiled_form(make_controller("nn-bftsmc+fsmc", p, dt), 2) is None
-    assert compiled_form(make_controller("se3", p, dt), 2) is None
+    # a whole-vehicle law over se3's step, as l1-se3 is: its step is not se3's kernel
+    se3 = make_controller("se3", p, dt)
+
+    class Augmented(type(se3)):
+        def step(self, t, x, ref, state):
+            return super().step(t, x, ref, state)
+
+    se3.__class__ = Augmented
+    assert compiled_form(se3, 2) is None
     # a user's subclass (here an estimate hook) is not the shipped law
     cascade = make_controller("nn-bftsmc+nn-fismc", p, dt)
 

@@ -69,6 +69,7 @@ True
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -83,10 +84,11 @@ from quadsmc.controllers.base import (
     PositionController,
     Track,
 )
-from quadsmc.controllers.cascade import _limit_tilt_row, limit_tilt
+from quadsmc.controllers.cascade import _limit_tilt_row
+from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import wrap_row as _wrap
-from quadsmc.controllers.guards import floor, input_gain_floor
-from quadsmc.model.plant import level_input_gains, subsystem_terms, thrust_gain
+from quadsmc.controllers.guards import floor_row, input_gain_floor
+from quadsmc.model.plant import _rhs_row, level_input_gains, pack_params, thrust_gain_row
 
 __all__ = ["ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains", "eso_matrices"]
 
@@ -135,72 +137,117 @@ def eso_matrices(omega_o, dt: float, tau: float = 0.0):
 
 
 @njit(cache=True, nogil=True)
-def _adrc_law(ch0, y, dy, r, dr, ddr, b0, f0, wc, Phi, Gam, z, started, wrap_last, smax, u,
-              sig):
+def _adrc_law(ch0, pos, x, r, dr, ddr, u1, P, g_level, q, wc, Phi, Gam, smax, z, started, b0,
+              u_used, u, fsig, fc):
     """SPEC §14.4 for every member and channel ``ch0 …`` (compiled); z advanced in place.
 
-    Per member b and channel i (column col = i − ch0):
+    The channels are ``[z, φ, θ, ψ]`` (attitude half) or, with ``pos``, ``[x, y]``. Per member
+    b and channel i (column col = i − ch0), with y, ẏ the measured output and rate:
 
-    - start (``started`` False), §14.4b: z = [y, ẏ, f0] (f0 the nominal model's total
-      disturbance), and with the actuator model a = −f0 (the nominal equilibrium b0 u);
-    - u = [ω_c² (r − z1) + 2ω_c (ṙ − z2) + r̈ − z3] / b0 (yaw: r − z1 wrapped when
-      ``wrap_last`` and i is the last channel);
-    - the observer sees v = b0 u, after the tilt limit ‖u_xy‖ ≤ ``smax`` when ``smax > 0``;
+    - b0 (SPEC §3): cos φ cos θ / m0 floored at ``q`` on z, ``g_level[i]`` on φ, θ, ψ;
+      u1/m0 on x, y (``u1`` (B,) the floored thrust); kept in ``b0`` (B, 4|2);
+    - start (``started[b, i]`` False), §14.4b: z = [y, ẏ, f0], f0 the nominal model's total
+      disturbance (the drift of :func:`quadsmc.model.plant._rhs_row` with zero input and
+      disturbance, as :func:`quadsmc.model.plant.subsystem_terms`: F0 on ``[z, φ, θ, ψ]``,
+      f2,0 on ``[x, y]``), and with the actuator model a = −f0 (the nominal equilibrium b0 u);
+    - u = [ω_c² (r − z1) + 2ω_c (ṙ − z2) + r̈ − z3] / b0 (ψ: r − z1 wrapped);
+    - the observer sees v = b0 u, after the tilt limit ‖u_xy‖ ≤ ``smax`` when ``smax > 0``
+      (``u_used`` (B, 4|2) keeps that u, for :func:`_adrc_rebase`);
     - z ← Φ z + Γ [v, z1 + (y − z1)] (the innovation y − z1 wrapped like the error).
 
-    Shapes: ``y, dy`` (B, n) measured output and rate; ``r, dr, ddr`` (B or 1, n); ``b0``,
-    ``f0`` (B, n); ``wc`` (G, 4|2) gains over all channels; ``Phi`` (G, 4|2, m, m), ``Gam``
-    (G, 4|2, m, 2); ``z`` (B, 4|2, m), m = 3, or 4 with the actuator model; outputs ``u``
-    (B, n) and ``sig`` (4, B, 4|2): the columns ch0 … of e = y − r, z1, z2, z3 (z at t_k,
-    before the update).
+    Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, n); ``P`` (B or 1, 13) packed nominal
+    parameters; ``wc`` (G, 4|2) gains over all channels; ``Phi`` (G, 4|2, m, m), ``Gam``
+    (G, 4|2, m, 2); ``z`` (B, 4|2, m), m = 3, or 4 with the actuator model; ``started``
+    (B, 4|2) bool. Outputs: ``u`` (B, n) and the signals e = y − r, z1, z2, z3 (z at t_k,
+    before the update), 4|2 columns each (channels ch0 … written) from column ``fc`` of
+    ``fsig`` (B, ·).
     """
-    B, n = y.shape
+    B, n = u.shape
     m = z.shape[2]
-    last = wc.shape[1] - 1
+    nch = wc.shape[1]
+    last = nch - 1
+    out0 = 0 if pos else 2   # y of channel i is x[:, out0 + i], ẏ is x[:, out0 + 6 + i]
     v = np.empty(n)
     zk = np.empty(m)
+    drift = np.empty(12)
+    u0 = np.zeros(4)
+    d0 = np.zeros(6)
     for b in range(B):
         g = b if wc.shape[0] > 1 else 0
+        pb = b if P.shape[0] > 1 else 0
         rb = b if r.shape[0] > 1 else 0
+        drb = b if dr.shape[0] > 1 else 0
+        ddrb = b if ddr.shape[0] > 1 else 0
+        m0 = P[pb, 0]
+        fresh = False
+        for col in range(n):
+            fresh = fresh or not started[b, ch0 + col]
+        if fresh:
+            _rhs_row(drift, x[b], u0, 0.0, d0, P[pb])
         for col in range(n):
             i = ch0 + col
-            if not started:
-                z[b, i, 0] = y[b, col]
-                z[b, i, 1] = dy[b, col]
-                z[b, i, 2] = f0[b, col]
+            yi, dyi = x[b, out0 + i], x[b, out0 + 6 + i]
+            if pos:
+                bi = u1[b] / m0
+            elif i == 0:
+                bi = floor_row(thrust_gain_row(x[b, 3], x[b, 4], m0), q)
+            else:
+                bi = g_level[i]
+            b0[b, i] = bi
+            if not started[b, i]:
+                f0 = drift[6 + out0 + i]
+                z[b, i, 0] = yi
+                z[b, i, 1] = dyi
+                z[b, i, 2] = f0
                 if m == 4:
-                    z[b, i, 3] = -f0[b, col]
+                    z[b, i, 3] = -f0
+                started[b, i] = True
             w = wc[g, i]
             err = r[rb, col] - z[b, i, 0]
-            e_y = y[b, col] - r[rb, col]
-            if wrap_last and i == last:
+            e_y = yi - r[rb, col]
+            if not pos and i == last:
                 err = _wrap(err)
                 e_y = _wrap(e_y)
-            ui = (w * w * err + 2.0 * w * (dr[rb, col] - z[b, i, 1]) + ddr[rb, col]
-                  - z[b, i, 2]) / b0[b, col]
+            ui = (w * w * err + 2.0 * w * (dr[drb, col] - z[b, i, 1]) + ddr[ddrb, col]
+                  - z[b, i, 2]) / bi
             u[b, col] = ui
             v[col] = ui
-            sig[0, b, i] = e_y
-            sig[1, b, i] = z[b, i, 0]
-            sig[2, b, i] = z[b, i, 1]
-            sig[3, b, i] = z[b, i, 2]
+            fsig[b, fc + i] = e_y
+            fsig[b, fc + nch + i] = z[b, i, 0]
+            fsig[b, fc + 2 * nch + i] = z[b, i, 1]
+            fsig[b, fc + 3 * nch + i] = z[b, i, 2]
         if smax > 0.0:
             _limit_tilt_row(v, smax)
         for col in range(n):
             i = ch0 + col
-            for q in range(m):
-                zk[q] = z[b, i, q]
-            innov = y[b, col] - zk[0]
-            if wrap_last and i == last:
+            u_used[b, i] = v[col]
+            for k in range(m):
+                zk[k] = z[b, i, k]
+            innov = x[b, out0 + i] - zk[0]
+            if not pos and i == last:
                 innov = _wrap(innov)
             yk = zk[0] + innov
-            bu = b0[b, col] * v[col]
-            P, Gm = Phi[g, i], Gam[g, i]
-            for q in range(m):
-                acc = P[q, 0] * zk[0]
+            bu = b0[b, i] * v[col]
+            Pm, Gm = Phi[g, i], Gam[g, i]
+            for k in range(m):
+                acc = Pm[k, 0] * zk[0]
                 for j in range(1, m):
-                    acc += P[q, j] * zk[j]
-                z[b, i, q] = acc + Gm[q, 0] * bu + Gm[q, 1] * yk
+                    acc += Pm[k, j] * zk[j]
+                z[b, i, k] = acc + Gm[k, 0] * bu + Gm[k, 1] * yk
+
+
+@njit(cache=True, nogil=True)
+def _adrc_rebase(Gam, z, b0, u_used, u_applied):
+    """The last observer step re-based on the applied input (SPEC §14.2, exact: the ZOH step
+    is linear in b0 u): ``z ← z + Γ[:, 0] b0 (u_applied − u_used)`` for every member and
+    channel of ``z`` (B, 4|2, m)."""
+    B, nch, m = z.shape
+    for b in range(B):
+        g = b if Gam.shape[0] > 1 else 0
+        for i in range(nch):
+            dv = b0[b, i] * (u_applied[b, i] - u_used[b, i])
+            for k in range(m):
+                z[b, i, k] += Gam[g, i, k, 0] * dv
 
 
 _SIGNALS = ("e", "z1", "z2", "z3")
@@ -208,8 +255,67 @@ _SIGNALS = ("e", "z1", "z2", "z3")
 
 #: Values of the ``anti_windup`` gain of both ADRC halves (SPEC §14.2).
 _AW = ("off", "applied")
-#: f0 when the observer has started (the kernel does not read it).
-_NO_F0 = np.zeros((0, 0))
+
+
+class ADRCRecord(NamedTuple):
+    """:class:`ADRC`'s gains record for the compiled loop (:func:`_adrc_law`'s constants)."""
+
+    P: np.ndarray
+    g_level: np.ndarray
+    q: float
+    wc: np.ndarray
+    Phi: np.ndarray
+    Gam: np.ndarray
+    anti_windup: bool
+    no_u1: np.ndarray
+    per_member = ("P", "wc", "Phi", "Gam")
+
+
+class ADRCPositionRecord(NamedTuple):
+    """:class:`ADRCPosition`'s gains record for the compiled loop."""
+
+    P: np.ndarray
+    wc: np.ndarray
+    Phi: np.ndarray
+    Gam: np.ndarray
+    smax: float
+    anti_windup: bool
+    no_g_level: np.ndarray
+    per_member = ("P", "wc", "Phi", "Gam")
+
+
+class ADRCState(NamedTuple):
+    """An ADRC half's state record: the observer, whether it has started, and b0 and the
+    input it was fed at the last step."""
+
+    eso: np.ndarray
+    started: np.ndarray
+    b0: np.ndarray
+    u_used: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _adrc_thrust(t, x, r, dr, ddr, g, s, u1, fsig, bsig, fc, bc):
+    _adrc_law(np.int64(0), False, x, r, dr, ddr, g.no_u1, g.P, g.g_level, g.q, g.wc, g.Phi,
+              g.Gam, 0.0, s.eso, s.started, s.b0, s.u_used, u1, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _adrc_moments(t, x, r, dr, ddr, g, s, u234, fsig, bsig, fc, bc):
+    _adrc_law(np.int64(1), False, x, r, dr, ddr, g.no_u1, g.P, g.g_level, g.q, g.wc, g.Phi,
+              g.Gam, 0.0, s.eso, s.started, s.b0, s.u_used, u234, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _adrc_position_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
+    _adrc_law(np.int64(0), True, x, r, dr, ddr, u1, g.P, g.no_g_level, 0.0, g.wc, g.Phi,
+              g.Gam, g.smax, s.eso, s.started, s.b0, s.u_used, u_xy, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _adrc_applied(g, s, u_cmd, u_applied):
+    if g.anti_windup:
+        _adrc_rebase(g.Gam, s.eso, s.b0, s.u_used, u_applied)
 
 
 def _check_tau(gains):
@@ -218,7 +324,7 @@ def _check_tau(gains):
 
 
 class _ADRCMixin:
-    """Gains, observer matrices and the kernel call shared by both halves."""
+    """Gains, observer matrices, state and the applied input shared by both halves."""
 
     member_gains = True
     n_ch = 4
@@ -226,13 +332,13 @@ class _ADRCMixin:
 
     def applied(self, u_cmd, u_applied, state):
         """With ``anti_windup = "applied"``: re-base the last observer step on the applied
-        input, ``z ← z + Γ[:, 0] b0 (u_applied − u_used)`` (exact: the ZOH step is linear in
-        b0 u). ``u_used`` is what the kernel fed the observer (the command; on x, y after the
-        observer's own tilt limit)."""
-        if self.gains.anti_windup == "off" or state.b0 is None:
+        input, ``z ← z + Γ[:, 0] b0 (u_applied − u_used)`` (:func:`_adrc_rebase`). ``u_used``
+        is what the kernel fed the observer (the command; on x, y after the observer's own
+        tilt limit)."""
+        if self.gains.anti_windup == "off":
             return
-        gam = self.Gam[:, :, :, 0]
-        state.eso += gam * (state.b0 * (np.asarray(u_applied, float) - state.u_used))[:, :, None]
+        _adrc_rebase(self.Gam, state.eso, state.b0, state.u_used,
+                     np.ascontiguousarray(u_applied, dtype=float))
 
     def _setup_adrc(self):
         gn = self.gains
@@ -249,18 +355,20 @@ class _ADRCMixin:
             m = self.eso_dim
             self.Phi = np.ascontiguousarray(np.broadcast_to(self.Phi, (rows, n, m, m)))
             self.Gam = np.ascontiguousarray(np.broadcast_to(self.Gam, (rows, n, m, 2)))
+        self._P = self.params.packed
 
-    def _run(self, ch0, y, dy, ref, b0, f0, z_state, started, wrap_last, smax, sig_buf):
-        """The kernel on channels ``ch0 …``; ``f0`` (B, n) the start of z3 (read only when
-        ``started`` is False)."""
-        f = np.ascontiguousarray
-        batch, n = y.shape
-        u = np.empty((batch, n))
-        _adrc_law(ch0, f(y, dtype=float), f(dy, dtype=float), f(ref.r, dtype=float),
-                  f(ref.dr, dtype=float), f(ref.ddr, dtype=float), f(b0, dtype=float),
-                  f(f0, dtype=float), self.wc, self.Phi, self.Gam, z_state, started,
-                  wrap_last, smax, u, sig_buf)
-        return u
+    def init(self, batch: int) -> ControllerState:
+        """The observer not started (it starts at the first step, §14.4b)."""
+        check_members(batch, self.g_arr, self.name)
+        pack_params(self.params, batch)
+        n = self.n_ch
+        return ControllerState(z=ControllerState(), att=ControllerState(),
+                               eso=np.zeros((batch, n, self.eso_dim)),
+                               started=np.zeros((batch, n), bool), b0=np.zeros((batch, n)),
+                               u_used=np.zeros((batch, n)), sig_buf=None)
+
+    def _state_record(self, state):
+        return ADRCState(state.eso, state.started, state.b0, state.u_used)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -297,8 +405,9 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
     """Linear ADRC on the fully-actuated subsystem ``[z, φ, θ, ψ]``, SPEC §14.4.
 
     The law and observer are the compiled kernel :func:`_adrc_law` (see the module docstring
-    for the equations and the exact ZOH discretization). b0 = g_i,0 of SPEC §3 from the
-    nominal parameters: cos φ cos θ / m0 (floored at q_factor/m0), l/I_x, l/I_y, 1/I_z.
+    for the equations and the exact ZOH discretization), on the Python path and in the
+    compiled loop (:attr:`compiled`) alike. b0 = g_i,0 of SPEC §3 from the nominal
+    parameters: cos φ cos θ / m0 (floored at q_factor/m0), l/I_x, l/I_y, 1/I_z.
 
     Logged signals (each ``(B, 4)`` over ``[z, φ, θ, ψ]``): ``e`` (y − r), ``z1``, ``z2``,
     ``z3`` (the total-disturbance estimate, declared against ``truth.adrc``).
@@ -320,43 +429,40 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
     name = "adrc"
     summary = "linear ADRC (Gao 2003): extended state observer cancels the total disturbance"
     Gains = ADRCGains
+    compiled = CompiledLaw(thrust=_adrc_thrust, moments=_adrc_moments, applied=_adrc_applied,
+                           signals=tuple((n, False, 4) for n in _SIGNALS))
 
     def _setup(self):
         self._setup_adrc()
         p = self.params
-        self.g_level = level_input_gains(p)
+        self.g_level = np.ascontiguousarray(level_input_gains(p))
         self.q = input_gain_floor(self.gains.q_factor, p)[0]
+        self._no_u1 = np.zeros(1)   # the attitude half has no thrust input
 
-    def init(self, batch: int) -> ControllerState:
-        check_members(batch, self.g_arr, self.name)
-        return ControllerState(z=ControllerState(), att=ControllerState(),
-                               eso=np.zeros((batch, 4, self.eso_dim)),
-                               started=np.zeros(4, bool),
-                               sig_buf=None, b0=None, u_used=None)
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        gains = ADRCRecord(self._P, self.g_level, float(self.q), self.wc, self.Phi, self.Gam,
+                           self.gains.anti_windup != "off", self._no_u1)
+        return gains, self._state_record(state)
 
     def estimates(self) -> dict[str, str]:
         """z3 targets the total disturbance ÿ − b0 u (SPEC §14.3)."""
         return {"truth.adrc": "z3"}
 
     def _law(self, t, x, ref: Track, sl: slice, sub, state):
+        """:func:`_adrc_law` on the channels ``sl``; the signals of ``[z, φ, θ, ψ]`` start
+        afresh (NaN) with the altitude phase."""
         batch = x.shape[0]
-        y = x[:, 2 + sl.start:2 + sl.stop]
-        dy = x[:, 8 + sl.start:8 + sl.stop]
-        b0 = np.broadcast_to(self.g_level[sl], (batch, sl.stop - sl.start)).copy()
-        if sl.start == 0:
-            b0[:, 0] = floor(thrust_gain(x, self.params.m), self.q)
-            state.sig_buf = np.full((len(_SIGNALS), batch, 4), np.nan)
+        if sl.start == 0 or state.sig_buf is None:
+            state.sig_buf = np.full((batch, 4 * len(_SIGNALS)), np.nan)
             for k, name in enumerate(_SIGNALS):
-                state.signals[name] = state.sig_buf[k]
-        started = bool(state.started[sl.start])
-        f0 = _NO_F0 if started else subsystem_terms(x, self.params)[0][:, sl]
-        u = self._run(sl.start, y, dy, ref, b0, f0, state.eso, started, True, 0.0,
-                      state.sig_buf)
-        state.started[sl] = True
-        if self.gains.anti_windup != "off":
-            if sl.start == 0:
-                state.b0, state.u_used = np.empty((batch, 4)), np.empty((batch, 4))
-            state.b0[:, sl], state.u_used[:, sl] = b0, u
+                state.signals[name] = state.sig_buf[:, 4 * k:4 * k + 4]
+        u = np.empty((batch, sl.stop - sl.start))
+        f = np.ascontiguousarray
+        _adrc_law(sl.start, False, f(x, dtype=float), f(ref.r, dtype=float),
+                  f(ref.dr, dtype=float), f(ref.ddr, dtype=float), self._no_u1, self._P,
+                  self.g_level, float(self.q), self.wc, self.Phi, self.Gam, 0.0, state.eso,
+                  state.started, state.b0, state.u_used, u, state.sig_buf, 0)
         return u
 
 
@@ -413,31 +519,34 @@ class ADRCPosition(_ADRCMixin, PositionController):
     summary = "linear ADRC (Gao 2003) on x, y: extended state observer, b0 = u1/m0"
     Gains = ADRCPositionGains
     n_ch = 2
+    compiled = CompiledLaw(step=_adrc_position_step, applied=_adrc_applied,
+                           signals=tuple((n, False, 2) for n in _SIGNALS))
 
     def _setup(self):
         self._setup_adrc()
         self.smax = float(np.sin(self.gains.tilt_max))
+        self._no_g_level = np.zeros(2)   # b0 = u1/m0 on x, y
 
-    def init(self, batch: int) -> ControllerState:
-        check_members(batch, self.g_arr, self.name)
-        return ControllerState(eso=np.zeros((batch, 2, self.eso_dim)), started=False, b0=None,
-                               u_used=None)
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        gains = ADRCPositionRecord(self._P, self.wc, self.Phi, self.Gam, self.smax,
+                                   self.gains.anti_windup != "off", self._no_g_level)
+        return gains, self._state_record(state)
 
     def estimates(self) -> dict[str, str]:
         """z3 targets the total disturbance ÿ − (u1/m0) u_xy (SPEC §14.3)."""
         return {"truth.adrc_xy": "z3"}
 
     def step(self, t, x, ref: Track, u1, state: ControllerState):
-        """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,)."""
+        """``u_xy`` (B, 2) from the floored thrust ``u1`` (B,) (:func:`_adrc_law`)."""
         batch = x.shape[0]
-        b0 = np.repeat((np.asarray(u1, dtype=float) / self.params.m)[:, None], 2, axis=1)
-        buf = np.empty((len(_SIGNALS), batch, 2))
-        f0 = _NO_F0 if state.started else subsystem_terms(x, self.params)[2]
-        u = self._run(0, x[:, 0:2], x[:, 6:8], ref, b0, f0, state.eso, state.started, False,
-                      self.smax, buf)
-        state.started = True
-        if self.gains.anti_windup != "off":
-            state.b0, state.u_used = b0, limit_tilt(u, self.gains.tilt_max)[0]
+        buf = np.empty((batch, 2 * len(_SIGNALS)))
+        u = np.empty((batch, 2))
+        f = np.ascontiguousarray
+        _adrc_law(0, True, f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                  f(ref.ddr, dtype=float), f(u1, dtype=float), self._P, self._no_g_level, 0.0,
+                  self.wc, self.Phi, self.Gam, self.smax, state.eso, state.started, state.b0,
+                  state.u_used, u, buf, 0)
         for k, name in enumerate(_SIGNALS):
-            state.signals[name] = buf[k]
+            state.signals[name] = buf[:, 2 * k:2 * k + 2]
         return u, state

@@ -49,6 +49,7 @@ True
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -62,9 +63,10 @@ from quadsmc.controllers.base import (
     Track,
     channel_gain,
 )
+from quadsmc.controllers.compiled import CompiledLaw, copy_into
 from quadsmc.controllers.errors import wrap_row as _wrap
-from quadsmc.controllers.guards import floor, input_gain_floor
-from quadsmc.model.plant import level_input_gains, subsystem_terms
+from quadsmc.controllers.guards import floor_row, input_gain_floor
+from quadsmc.model.plant import _rhs_row, level_input_gains, pack_params, thrust_gain_row
 
 __all__ = ["INDI", "INDIGains", "lowpass_matrices"]
 
@@ -85,46 +87,122 @@ def lowpass_matrices(omega_f: float, zeta_f: float, dt: float):
 
 
 @njit(cache=True, nogil=True)
-def _indi_law(y, dy, r, dr, ddr, g0, u_eq, kp, kd, Phi, Gam, lag, hr, hu, ua, u_prev, started,
-              wrap_last, u, sig):
-    """SPEC §14.5 for every member and channel (compiled); filter states advanced in place.
+def _indi_law(ch0, x, r, dr, ddr, P, g_level, q, kp, kd, Phi, Gam, lag, hr, hu, ua, u_prev,
+              started, u, fsig, fc):
+    """SPEC §14.5 for every member and channel ``ch0 …`` of ``[z, φ, θ, ψ]`` (compiled);
+    filter states advanced in place.
 
-    Per member b and channel i:
+    Per member b and channel i (column col = i − ch0), y = x[:, 2 + i], ẏ = x[:, 8 + i]:
 
-    - start (``started`` False): ``hr = [ẏ, 0]``, ``hu = [u_eq, 0]``, ``ua = u_eq``; else
+    - g0 (SPEC §3): cos φ cos θ / m0 floored at ``q`` on z, ``g_level[i]`` on φ, θ, ψ;
+    - start (``started[b, i]`` False): ``hr = [ẏ, 0]``, ``hu = [u_eq, 0]``, ``ua = u_eq``,
+      u_eq = −F0/g0 the nominal equilibrium input (F0 the drift of
+      :func:`quadsmc.model.plant._rhs_row` with zero input and disturbance, as
+      :func:`quadsmc.model.plant.subsystem_terms`); else
       ``ua ← u_{k−1} + (ua − u_{k−1}) lag`` (the actuator model, ``lag = e^{−dt/τ}``, 0 for
-      none), ``hr ← Φ hr + Γ ẏ_k`` and ``hu ← Φ hu + Γ ua``;
-    - ν = ÿ_d − k_d (ẏ − ẏ_d) − k_p (y − y_d)  (yaw error wrapped when ``wrap_last``);
-    - u = hu[0] + (ν − hr[1]) / g0,  hr[1] = H[ÿ], hu[0] = H[u_applied].
+      none; u_{k−1} = ``u_prev``), ``hr ← Φ hr + Γ ẏ_k`` and ``hu ← Φ hu + Γ ua``;
+    - ν = ÿ_d − k_d (ẏ − ẏ_d) − k_p (y − y_d)  (ψ error wrapped);
+    - u = hu[0] + (ν − hr[1]) / g0,  hr[1] = H[ÿ], hu[0] = H[u_applied]; ``u_prev`` ← u
+      (until :func:`_indi_applied` says what was applied).
 
-    Shapes: ``y, dy, g0, u_eq, u_prev, u`` (B, n); ``r, dr, ddr`` (B or 1, n); ``kp, kd`` (n,);
-    ``hr, hu`` (B, n, 2); ``ua`` (B, n); ``sig`` (3, B, n): e = y − y_d, H[ÿ], H[u_applied].
+    Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, n); ``P`` (B or 1, 13) packed nominal
+    parameters; ``kp, kd`` (4,); ``hr, hu`` (B, 4, 2); ``ua, u_prev`` (B, 4); ``started``
+    (B, 4) bool. Outputs: ``u`` (B, n) and the signals e = y − y_d, H[ÿ], H[u_applied], four
+    columns each (channels ch0 … written) from column ``fc`` of ``fsig`` (B, ·).
     """
-    B, n = y.shape
+    B, n = u.shape
+    drift = np.empty(12)
+    u0 = np.zeros(4)
+    d0 = np.zeros(6)
     for b in range(B):
+        pb = b if P.shape[0] > 1 else 0
         rb = b if r.shape[0] > 1 else 0
-        for i in range(n):
-            if not started:
-                hr[b, i, 0], hr[b, i, 1] = dy[b, i], 0.0
-                hu[b, i, 0], hu[b, i, 1] = u_eq[b, i], 0.0
-                ua[b, i] = u_eq[b, i]
+        drb = b if dr.shape[0] > 1 else 0
+        ddrb = b if ddr.shape[0] > 1 else 0
+        fresh = False
+        for col in range(n):
+            fresh = fresh or not started[b, ch0 + col]
+        if fresh:
+            _rhs_row(drift, x[b], u0, 0.0, d0, P[pb])
+        for col in range(n):
+            i = ch0 + col
+            yi, dyi = x[b, 2 + i], x[b, 8 + i]
+            if i == 0:
+                g0 = floor_row(thrust_gain_row(x[b, 3], x[b, 4], P[pb, 0]), q)
+            else:
+                g0 = g_level[i]
+            if not started[b, i]:
+                u_eq = -drift[8 + i] / g0
+                hr[b, i, 0], hr[b, i, 1] = dyi, 0.0
+                hu[b, i, 0], hu[b, i, 1] = u_eq, 0.0
+                ua[b, i] = u_eq
+                started[b, i] = True
             else:
                 ua[b, i] = u_prev[b, i] + (ua[b, i] - u_prev[b, i]) * lag
                 a0, a1 = hr[b, i, 0], hr[b, i, 1]
-                hr[b, i, 0] = Phi[0, 0] * a0 + Phi[0, 1] * a1 + Gam[0] * dy[b, i]
-                hr[b, i, 1] = Phi[1, 0] * a0 + Phi[1, 1] * a1 + Gam[1] * dy[b, i]
+                hr[b, i, 0] = Phi[0, 0] * a0 + Phi[0, 1] * a1 + Gam[0] * dyi
+                hr[b, i, 1] = Phi[1, 0] * a0 + Phi[1, 1] * a1 + Gam[1] * dyi
                 c0, c1 = hu[b, i, 0], hu[b, i, 1]
                 hu[b, i, 0] = Phi[0, 0] * c0 + Phi[0, 1] * c1 + Gam[0] * ua[b, i]
                 hu[b, i, 1] = Phi[1, 0] * c0 + Phi[1, 1] * c1 + Gam[1] * ua[b, i]
-            e = y[b, i] - r[rb, i]
-            if wrap_last and i == n - 1:
+            e = yi - r[rb, col]
+            if i == 3:
                 e = _wrap(e)
-            nu = ddr[rb, i] - kd[i] * (dy[b, i] - dr[rb, i]) - kp[i] * e
-            u[b, i] = hu[b, i, 0] + (nu - hr[b, i, 1]) / g0[b, i]
-            sig[0, b, i], sig[1, b, i], sig[2, b, i] = e, hr[b, i, 1], hu[b, i, 0]
+            nu = ddr[ddrb, col] - kd[i] * (dyi - dr[drb, col]) - kp[i] * e
+            ui = hu[b, i, 0] + (nu - hr[b, i, 1]) / g0
+            u[b, col] = ui
+            u_prev[b, i] = ui
+            fsig[b, fc + i] = e
+            fsig[b, fc + 4 + i] = hr[b, i, 1]
+            fsig[b, fc + 8 + i] = hu[b, i, 0]
 
 
 _SIGNALS = ("e", "ddy_f", "u_f")
+
+
+class INDIRecord(NamedTuple):
+    """:class:`INDI`'s gains record for the compiled loop (:func:`_indi_law`'s constants)."""
+
+    P: np.ndarray
+    g_level: np.ndarray
+    q: float
+    kp: np.ndarray
+    kd: np.ndarray
+    Phi: np.ndarray
+    Gam: np.ndarray
+    lag: float
+    anti_windup: bool
+    per_member = ("P",)
+
+
+class INDIState(NamedTuple):
+    """:class:`INDI`'s state record: the rate and input filters, the actuator model's
+    sample, the last input and whether each channel has started."""
+
+    hr: np.ndarray
+    hu: np.ndarray
+    ua: np.ndarray
+    u_prev: np.ndarray
+    started: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _indi_thrust(t, x, r, dr, ddr, g, s, u1, fsig, bsig, fc, bc):
+    _indi_law(np.int64(0), x, r, dr, ddr, g.P, g.g_level, g.q, g.kp, g.kd, g.Phi, g.Gam, g.lag,
+              s.hr, s.hu, s.ua, s.u_prev, s.started, u1, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _indi_moments(t, x, r, dr, ddr, g, s, u234, fsig, bsig, fc, bc):
+    _indi_law(np.int64(1), x, r, dr, ddr, g.P, g.g_level, g.q, g.kp, g.kd, g.Phi, g.Gam, g.lag,
+              s.hr, s.hu, s.ua, s.u_prev, s.started, u234, fsig, fc)
+
+
+@njit(cache=True, nogil=True)
+def _indi_applied(g, s, u_cmd, u_applied):
+    """The input filter's next sample is what was applied (``anti_windup = "applied"``)."""
+    if g.anti_windup:
+        copy_into(s.u_prev, u_applied)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,51 +265,51 @@ class INDI(ChannelAttitudeController):
     summary = "INDI (Smeur et al. 2016): increment on filtered acceleration and applied input"
     Gains = INDIGains
     anti_windup_scheme = "applied"
+    compiled = CompiledLaw(thrust=_indi_thrust, moments=_indi_moments, applied=_indi_applied,
+                           signals=tuple((n, False, 4) for n in _SIGNALS))
 
     def _setup(self):
         gn, p = self.gains, self.params
         w = channel_gain(gn.omega, 4, "omega")
         self.kp, self.kd = np.ascontiguousarray(w * w), np.ascontiguousarray(2.0 * w)
         self.Phi, self.Gam = lowpass_matrices(gn.omega_f, gn.zeta_f, self.dt)
-        self.g_level = level_input_gains(p)
+        self.g_level = np.ascontiguousarray(level_input_gains(p))
         self.q = input_gain_floor(gn.q_factor, p)[0]
         self.lag = lag_factor(actuator_tau(p, gn.tau_act), self.dt)
+        self._P = p.packed
 
     def init(self, batch: int) -> ControllerState:
+        """Filters not started (they start at the first step, at equilibrium)."""
+        pack_params(self.params, batch)
         return ControllerState(z=ControllerState(), att=ControllerState(),
                                hr=np.zeros((batch, 4, 2)), hu=np.zeros((batch, 4, 2)),
-                               ua=np.zeros((batch, 4)),
-                               u_prev=None, started=np.zeros(4, bool), sig_buf=None)
+                               ua=np.zeros((batch, 4)), u_prev=np.full((batch, 4), np.nan),
+                               started=np.zeros((batch, 4), bool), sig_buf=None)
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        gains = INDIRecord(self._P, self.g_level, float(self.q), self.kp, self.kd, self.Phi,
+                           self.Gam, float(self.lag), self.gains.anti_windup == "applied")
+        return gains, INDIState(state.hr, state.hu, state.ua, state.u_prev, state.started)
 
     def applied(self, u_cmd, u_applied, state):
         """The input filter's next sample: what the actuators applied (SPEC §14.2, §14.5),
         with ``anti_windup = "applied"``; else it keeps the command."""
         if self.gains.anti_windup == "applied":
-            state.u_prev = np.array(u_applied, dtype=float)
+            state.u_prev[...] = u_applied
 
     def _law(self, t, x, ref: Track, sl: slice, sub, state):
-        batch, n = x.shape[0], sl.stop - sl.start
-        f = np.ascontiguousarray
-        y, dy = f(x[:, 2 + sl.start:2 + sl.stop]), f(x[:, 8 + sl.start:8 + sl.stop])
-        F0, g_all, _ = subsystem_terms(x, self.params)
-        g0 = np.broadcast_to(self.g_level[sl], (batch, n)).copy()
-        if sl.start == 0:
-            g0[:, 0] = floor(g_all[:, 0], self.q)
-            state.sig_buf = np.full((len(_SIGNALS), batch, 4), np.nan)
+        """:func:`_indi_law` on the channels ``sl``; the signals of ``[z, φ, θ, ψ]`` start
+        afresh (NaN) with the altitude phase."""
+        batch = x.shape[0]
+        if sl.start == 0 or state.sig_buf is None:
+            state.sig_buf = np.full((batch, 4 * len(_SIGNALS)), np.nan)
             for k, name in enumerate(_SIGNALS):
-                state.signals[name] = state.sig_buf[k]
-        started = bool(state.started[sl.start])
-        if state.u_prev is None:
-            state.u_prev = np.full((batch, 4), np.nan)
-        u_eq = f(-F0[:, sl] / g0)
-        hr, hu, ua = f(state.hr[:, sl]), f(state.hu[:, sl]), f(state.ua[:, sl])
-        sig = np.empty((len(_SIGNALS), batch, n))
-        u = np.empty((batch, n))
-        _indi_law(y, dy, f(ref.r, dtype=float), f(ref.dr, dtype=float), f(ref.ddr, dtype=float),
-                  g0, u_eq, self.kp[sl], self.kd[sl], self.Phi, self.Gam, self.lag, hr, hu, ua,
-                  f(state.u_prev[:, sl]), started, sl.stop == 4, u, sig)
-        state.hr[:, sl], state.hu[:, sl], state.ua[:, sl] = hr, hu, ua
-        state.u_prev[:, sl] = u  # until the loop says what was applied (applied())
-        state.sig_buf[:, :, sl] = sig
-        state.started[sl] = True
+                state.signals[name] = state.sig_buf[:, 4 * k:4 * k + 4]
+        u = np.empty((batch, sl.stop - sl.start))
+        f = np.ascontiguousarray
+        _indi_law(sl.start, f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                  f(ref.ddr, dtype=float), self._P, self.g_level, float(self.q), self.kp,
+                  self.kd, self.Phi, self.Gam, self.lag, state.hr, state.hu, state.ua,
+                  state.u_prev, state.started, u, state.sig_buf, 0)
         return u

@@ -46,6 +46,7 @@ Divisions follow NumPy (inf/NaN, no exception), as the NumPy law this replaced d
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -54,6 +55,7 @@ from quadsmc.model.plant import _rhs_row, level_input_gains, pack_params
 from quadsmc.controllers._member import check_members, member_gain
 from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController
 from quadsmc.controllers.cascade import _limit_tilt_row
+from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.guards import floor_row, thrust_floor
 
@@ -61,8 +63,10 @@ __all__ = ["SE3", "SE3Gains", "euler_to_rotation", "rotation_to_euler", "euler_r
 
 #: Per-member gains of :class:`SE3`, in the row order of its packed gain array.
 MEMBER_GAINS = ("kx", "kv", "kR", "kOmega")
-#: Float signals of :class:`SE3`, each ``(B, 3)``, in the order of the kernel's buffer.
+#: Float signals of :class:`SE3`, each ``(B, 3)``, in the order of the kernel's columns.
 _SIGNALS = ("att_ref", "e", "e_R", "e_Omega", "alpha_d")
+#: Columns of the float signals: the five above, then the thrust ``f``.
+_N_FLOAT = 3 * len(_SIGNALS) + 1
 #: The ``feedforward`` gain's values, as the kernel's codes.
 FEEDFORWARD = {"off": 0, "reference": 1, "feedback": 2}
 _FF_OFF, _FF_REFERENCE, _FF_FEEDBACK = 0, 1, 2
@@ -254,7 +258,7 @@ def euler_rate_matrix(phi, theta):
 # -- the law (compiled) ---------------------------------------------------------------------
 @njit(cache=True, nogil=True, error_model="numpy")
 def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforward, history,
-             Rd_prev, Wd_prev, u, sig, f_out, limited):
+             Rd_prev, Wd_prev, u, fsig, bsig, fc, bc):
     """The SE(3) law of the module docstring for every member (compiled).
 
     Per member b (gain row, parameter row and reference row b, or 0 when shared):
@@ -262,10 +266,11 @@ def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforwar
     - drift from :func:`quadsmc.model.plant._rhs_row` with zero input, disturbance and rotor spin,
       as :func:`quadsmc.model.plant.subsystem_terms` does: a0 = ẍ, ÿ, z̈ drift, F0 = η̈ drift
     - F_d = m0 (−k_x e_x − k_v e_v + p̈_d − a0), vertical part floored at ``u1_min``,
-      horizontal part scaled to ≤ tan(tilt_max) F_z (``limited``)
+      horizontal part scaled to ≤ tan(tilt_max) F_z (``tilt_limited``)
     - b3d, b1d ∝ b2c × b3d, b2d = b3d × b1d, R_d = [b1d b2d b3d]; f = max(F_d · R e3, 0)
-    - feedforward (``feedforward`` a code of :data:`FEEDFORWARD`; ``history`` previous
-      R_d,ff / Ω_d available: 0, 1 or 2): R_d,ff as R_d from F_ff = m0 (p̈_ff − a0(v_d)),
+    - feedforward (``feedforward`` a code of :data:`FEEDFORWARD`; ``history[b]`` previous
+      R_d,ff / Ω_d available: 0, 1 or 2, counted up here): R_d,ff as R_d from
+      F_ff = m0 (p̈_ff − a0(v_d)),
       p̈_ff = ``ddr_ff``, a0 at the reference velocity ("reference"), or R_d itself ("feedback");
       Ω_d = (½(A − Aᵀ))^∨/dt with A = R_d,ff,prevᵀ R_d,ff, Ω̇_d = (Ω_d − Ω_d,prev)/dt
     - e_R = ½(R_dᵀR − RᵀR_d)^∨, e_Ω = Ω − RᵀR_d Ω_d, Ω = W η̇
@@ -274,9 +279,10 @@ def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforwar
 
     Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, 4); ``G`` (B or 1, 4, 3) gains in the
     order :data:`MEMBER_GAINS`; ``ddr_ff`` like ``ddr``; ``P`` (B or 1, 13) packed nominal parameters; ``g_in``
-    (B or 1, 4) nominal input gains; ``u1_min`` (B or 1,); ``Rd_prev`` (B, 3, 3) and
-    ``Wd_prev`` (B, 3), updated in place. Outputs: ``u`` (B, 4), ``sig`` (5, B, 3) in the
-    order of ``_SIGNALS``, ``f_out`` (B,), ``limited`` (B,) bool.
+    (B or 1, 4) nominal input gains; ``u1_min`` (B or 1,); ``Rd_prev`` (B, 3, 3),
+    ``Wd_prev`` (B, 3) and ``history`` (B,) int, updated in place. Outputs: ``u`` (B, 4) and
+    the signals of :attr:`SE3.compiled` (:data:`_SIGNALS`, three columns each, then ``f``)
+    from column ``fc`` of ``fsig`` (B, ·), ``tilt_limited`` at column ``bc`` of ``bsig``.
     """
     B = x.shape[0]
     drift = np.empty(12)
@@ -304,6 +310,7 @@ def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforwar
     rhs = np.empty(3)
     wde = np.empty(3)
     dde = np.empty(3)
+    ang = np.empty(3)
     for b in range(B):
         gb = G[b if G.shape[0] > 1 else 0]
         Pb = P[b if P.shape[0] > 1 else 0]
@@ -318,12 +325,12 @@ def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforwar
         u1m = u1_min[b if u1_min.shape[0] > 1 else 0]
         for i in range(3):
             ex, ev = tracking_error_row(xb, i, r[rb, i], dr[drb, i])
-            sig[1, b, i] = ex
+            fsig[b, fc + 3 + i] = ex
             F[i] = m0 * (-gb[0, i] * ex - gb[1, i] * ev + ddr[ddrb, i] - drift[6 + i])
         # Tilt limit: vertical part floored, horizontal part scaled to ≤ tan(tilt_max)·F_z
         # (the cascade's u1 floor and tilt limit, SPEC §4 steps 2–3, on the force vector).
         F[2] = floor_row(F[2], u1m)
-        limited[b] = _limit_tilt_row(F, tan_tilt * F[2])
+        bsig[b, bc] = _limit_tilt_row(F, tan_tilt * F[2])
         psi_d = r[rb, 3]
         _desired_rotation_row(Rd, F, psi_d, b1, b2, b3, b2c)
 
@@ -350,7 +357,8 @@ def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforwar
         if f < 0.0:
             f = 0.0
 
-        if feedforward != _FF_OFF and history >= 1:
+        hist = history[b]
+        if feedforward != _FF_OFF and hist >= 1:
             A = Rd_prev[b]
             for i in range(3):
                 for k in range(3):
@@ -360,12 +368,13 @@ def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforwar
             Wd[1] = 0.5 * (M[0, 2] - M[2, 0]) / dt
             Wd[2] = 0.5 * (M[1, 0] - M[0, 1]) / dt
             for i in range(3):
-                dWd[i] = (Wd[i] - Wd_prev[b, i]) / dt if history >= 2 else 0.0
+                dWd[i] = (Wd[i] - Wd_prev[b, i]) / dt if hist >= 2 else 0.0
                 Wd_prev[b, i] = Wd[i]
         if feedforward != _FF_OFF:
             for i in range(3):
                 for k in range(3):
                     Rd_prev[b, i, k] = Rd_ff[i, k]
+            history[b] = min(hist + 1, 2)
 
         # M = RᵀR_d
         for i in range(3):
@@ -384,16 +393,45 @@ def _se3_law(x, r, dr, ddr, ddr_ff, G, P, g_in, u1_min, tan_tilt, dt, feedforwar
             alpha = (-gb[2, i] * e_R - gb[3, i] * e_W - cr[i]
                      + (M[i, 0] * dWd[0] + M[i, 1] * dWd[1] + M[i, 2] * dWd[2]))
             rhs[i] = alpha - wde[i]
-            sig[2, b, i] = e_R
-            sig[3, b, i] = e_W
-            sig[4, b, i] = alpha
+            fsig[b, fc + 6 + i] = e_R
+            fsig[b, fc + 9 + i] = e_W
+            fsig[b, fc + 12 + i] = alpha
         _solve3_row(dde, W, rhs, LU)
 
         u[b, 0] = f
         for i in range(3):
             u[b, 1 + i] = (dde[i] - drift[9 + i]) / gi[1 + i]
-        f_out[b] = f
-        _euler_row(sig[0, b], Rd)
+        fsig[b, fc + 15] = f
+        _euler_row(ang, Rd)
+        for i in range(3):
+            fsig[b, fc + i] = ang[i]
+
+
+class SE3Record(NamedTuple):
+    """:class:`SE3`'s gains record for the compiled loop (:func:`_se3_law`'s constants)."""
+
+    G: np.ndarray
+    P: np.ndarray
+    g_in: np.ndarray
+    u1_min: np.ndarray
+    tan_tilt: float
+    dt: float
+    feedforward: int
+    per_member = ("G", "P", "g_in", "u1_min")
+
+
+class SE3State(NamedTuple):
+    """:class:`SE3`'s state record: the previous R_d,ff and Ω_d and how many are set."""
+
+    Rd_prev: np.ndarray
+    Wd_prev: np.ndarray
+    history: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _se3_step(t, x, r, dr, ddr, g, s, u, fsig, bsig, fc, bc):
+    _se3_law(x, r, dr, ddr, ddr, g.G, g.P, g.g_in, g.u1_min, g.tan_tilt, g.dt, g.feedforward,
+             s.history, s.Rd_prev, s.Wd_prev, u, fsig, bsig, fc, bc)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -453,9 +491,10 @@ class SE3(VehicleController):
 
     Notes
     -----
-    The law runs in the compiled kernel :func:`_se3_law`; the state holds the previous R_d
-    ``(B, 3, 3)`` and Ω_d ``(B, 3)`` (updated in place) and ``history``, how many of them
-    are set (0, 1 or 2).
+    The law runs in the compiled kernel :func:`_se3_law`, on the Python path (:meth:`step`)
+    and in the compiled loop (:attr:`compiled`) alike; the state holds the previous R_d,ff
+    ``(B, 3, 3)`` and Ω_d ``(B, 3)`` and ``history`` ``(B,)``, how many of them are set
+    (0, 1 or 2), all updated in place.
 
     Logged signals: ``att_ref`` (B, 3) the ZYX angles [φ_d, θ_d, ψ_d] of R_d (what the
     attitude loop tracks, for the attitude metrics), ``tilt_limited`` (B,) bool, ``e`` (B, 3)
@@ -480,6 +519,8 @@ class SE3(VehicleController):
     summary = "geometric SE(3) tracking (Lee, Leok, McClamroch 2010), Euler-rate mapping"
     Gains = SE3Gains
     member_gains = True
+    compiled = CompiledLaw(step=_se3_step, signals=(
+        *((n, False, 3) for n in _SIGNALS), ("tilt_limited", True, 0), ("f", False, 0)))
 
     def _setup(self):
         gn = self.gains
@@ -502,7 +543,13 @@ class SE3(VehicleController):
         check_members(batch, self.g_arr, self.name)
         pack_params(self.params, batch)
         return ControllerState(Rd_prev=np.zeros((batch, 3, 3)), Wd_prev=np.zeros((batch, 3)),
-                               history=0)
+                               history=np.zeros(batch, np.int64))
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        gains = SE3Record(self._G, self._P, self._g_in, self._u1_min, float(self.tan_tilt),
+                          float(self.dt), FEEDFORWARD[self.gains.feedforward])
+        return gains, SE3State(state.Rd_prev, state.Wd_prev, state.history)
 
     def step(self, t, x, ref: Track, state: ControllerState, *, ddr_ff=None):
         """One control step of the law (:func:`_se3_law`); returns u, shape ``(B, 4)``.
@@ -513,22 +560,18 @@ class SE3(VehicleController):
         batch = x.shape[0]
         f = np.ascontiguousarray
         u = np.empty((batch, 4))
-        buf = np.empty((len(_SIGNALS), batch, 3))
-        thrust = np.empty(batch)
-        limited = np.empty(batch, dtype=np.bool_)
-        ff = FEEDFORWARD[self.gains.feedforward]
+        fsig = np.empty((batch, _N_FLOAT))
+        bsig = np.empty((batch, 1), dtype=np.bool_)
         _se3_law(f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
                  f(ref.ddr, dtype=float), f(ref.ddr if ddr_ff is None else ddr_ff, dtype=float),
-                 self._G, self._P, self._g_in, self._u1_min,
-                 self.tan_tilt, self.dt, ff, state.history, state.Rd_prev, state.Wd_prev,
-                 u, buf, thrust, limited)
-        if ff:
-            state.history = min(state.history + 1, 2)
+                 self._G, self._P, self._g_in, self._u1_min, self.tan_tilt, self.dt,
+                 FEEDFORWARD[self.gains.feedforward], state.history, state.Rd_prev,
+                 state.Wd_prev, u, fsig, bsig, 0, 0)
         sig = state.signals
         for k, name in enumerate(_SIGNALS):
-            sig[name] = buf[k]
-        sig["tilt_limited"] = limited
-        sig["f"] = thrust
+            sig[name] = fsig[:, 3 * k:3 * k + 3]
+        sig["tilt_limited"] = bsig[:, 0]
+        sig["f"] = fsig[:, _N_FLOAT - 1]
         return u, state
 
     @staticmethod
