@@ -184,3 +184,32 @@ def test_every_law_compiled_equals_python(monkeypatch, controller, mode):
         pytest.skip(f"{controller} has no compiled form (it flies the Python loop)")
     a, b = _both(monkeypatch, sc, controller, batch=2, log_signals=True)
     _assert_identical(a, b)
+
+
+def test_per_member_gains_and_a_state_set_before_the_run_are_bit_identical(monkeypatch):
+    """Gain rows per member (se3, both ADRC halves) and the observer started by hand through
+    an instance's ``init`` (the study's zero start) reach the compiled loop as they reach the
+    Python one."""
+    from quadsmc.studies.actuators import zero_start
+
+    sc = MODES["rotors"]()
+    p, dt = sc.nominal_params(), sc.simulation.dt
+    se3 = make_controller("se3", p, dt, gains={"kx": [[4, 4, 16], [6, 6, 25]],
+                                                "kOmega": [[30, 30, 16], [20, 20, 12]]})
+    adrc = make_controller("adrc-pos+adrc", p, dt, anti_windup=True,
+                           position_gains={"omega_o": [[6.0], [9.0]]},
+                           attitude_gains={"omega_c": [[4, 15, 15, 8], [5, 12, 12, 6]]})
+    started = zero_start(make_controller("adrc-pos+adrc", p, dt, anti_windup=True),
+                         sc.initial.state)
+    runs = {}
+    for name, ctrl in (("se3", se3), ("adrc", adrc), ("started", started)):
+        assert compiled_form(ctrl, 2) is not None
+        runs[name], b = _both(monkeypatch, sc, ctrl, batch=2, log_signals=True)
+        _assert_identical(runs[name], b)
+    for name in ("se3", "adrc"):   # the rows are used: the two members fly differently
+        assert not np.array_equal(runs[name].u_cmd[0], runs[name].u_cmd[1])
+    # the hand-set start is used: z3 = 0, not −g, so the first thrust is m0 g lower
+    # (u1 = (… − z3)/b0, b0 = 1/m0 level)
+    default = simulate(sc, make_controller("adrc-pos+adrc", p, dt, anti_windup=True), batch=2)
+    drop = default.u_cmd[:, 0, 0] - runs["started"].u_cmd[:, 0, 0]
+    np.testing.assert_allclose(drop, p.m * p.g, rtol=1e-12)

@@ -582,10 +582,7 @@ def zero_start(ctrl, x0):
             st = init(batch)
             st.eso[...] = 0.0
             st.eso[:, :, 0], st.eso[:, :, 1] = x0[y], x0[dy]
-            if isinstance(st.started, np.ndarray):
-                st.started[:] = True
-            else:
-                st.started = True
+            st.started[:] = True
             return st
 
         half.init = started_at_zero
