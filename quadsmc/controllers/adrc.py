@@ -362,10 +362,9 @@ class _ADRCMixin:
         check_members(batch, self.g_arr, self.name)
         pack_params(self.params, batch)
         n = self.n_ch
-        return ControllerState(z=ControllerState(), att=ControllerState(),
-                               eso=np.zeros((batch, n, self.eso_dim)),
+        return ControllerState(eso=np.zeros((batch, n, self.eso_dim)),
                                started=np.zeros((batch, n), bool), b0=np.zeros((batch, n)),
-                               u_used=np.zeros((batch, n)), sig_buf=None)
+                               u_used=np.zeros((batch, n)))
 
     def _state_record(self, state):
         return ADRCState(state.eso, state.started, state.b0, state.u_used)
@@ -438,6 +437,12 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
         self.g_level = np.ascontiguousarray(level_input_gains(p))
         self.q = input_gain_floor(self.gains.q_factor, p)[0]
         self._no_u1 = np.zeros(1)   # the attitude half has no thrust input
+
+    def init(self, batch: int) -> ControllerState:
+        """The observer not started, and the phases' sub-states and signal buffer."""
+        st = super().init(batch)
+        st.z, st.att, st.sig_buf = ControllerState(), ControllerState(), None
+        return st
 
     def compiled_records(self, state, batch):
         """The records of the compiled loop over ``state``'s arrays."""
