@@ -102,14 +102,23 @@ def test_what_the_compiled_loop_does_not_know_keeps_the_python_path():
     assert compiled_form(make_controller("nn-bftsmc+nn-fismc", p, dt), 2) is not None
     assert compiled_form(make_controller("pid", p, dt), 2) is not None
     assert compiled_form(make_controller("nn-bftsmc+fsmc", p, dt), 2) is not None
-    # the fractional memory modes without a compiled kernel, a whole-vehicle law
+    assert compiled_form(make_controller("se3", p, dt), 2) is not None
+    # the fractional memory modes without a compiled kernel
     for law in ("fsmc", "nn-fismc"):
         for memory in ("full", "window"):
             other = make_controller(f"nn-bftsmc+{law}", p, dt, attitude_gains={"memory": memory})
             assert compiled_form(other, 2) is None
         caputo = make_controller(f"nn-bftsmc+{law}", p, dt, attitude_gains={"caputo": True})
         assert compiled_form(caputo, 2) is None
-    assert compiled_form(make_controller("se3", p, dt), 2) is None
+    # a whole-vehicle law over se3's step, as l1-se3 is: its step is not se3's kernel
+    se3 = make_controller("se3", p, dt)
+
+    class Augmented(type(se3)):
+        def step(self, t, x, ref, state):
+            return super().step(t, x, ref, state)
+
+    se3.__class__ = Augmented
+    assert compiled_form(se3, 2) is None
     # a user's subclass (here an estimate hook) is not the shipped law
     cascade = make_controller("nn-bftsmc+nn-fismc", p, dt)
 
@@ -338,3 +347,32 @@ def test_random_scenarios_compiled_equals_python(monkeypatch, controller, base, 
     monkeypatch.setenv("QUADSMC_THREADS", str(threads))
     a, b = _both(monkeypatch, sc, controller, batch=batch, log_signals=True)
     _assert_identical(a, b)
+
+
+def test_per_member_gains_and_a_state_set_before_the_run_are_bit_identical(monkeypatch):
+    """Gain rows per member (se3, both ADRC halves) and the observer started by hand through
+    an instance's ``init`` (the study's zero start) reach the compiled loop as they reach the
+    Python one."""
+    from quadsmc.studies.actuators import zero_start
+
+    sc = MODES["rotors"]()
+    p, dt = sc.nominal_params(), sc.simulation.dt
+    se3 = make_controller("se3", p, dt, gains={"kx": [[4, 4, 16], [6, 6, 25]],
+                                                "kOmega": [[30, 30, 16], [20, 20, 12]]})
+    adrc = make_controller("adrc-pos+adrc", p, dt, anti_windup=True,
+                           position_gains={"omega_o": [[6.0], [9.0]]},
+                           attitude_gains={"omega_c": [[4, 15, 15, 8], [5, 12, 12, 6]]})
+    started = zero_start(make_controller("adrc-pos+adrc", p, dt, anti_windup=True),
+                         sc.initial.state)
+    runs = {}
+    for name, ctrl in (("se3", se3), ("adrc", adrc), ("started", started)):
+        assert compiled_form(ctrl, 2) is not None
+        runs[name], b = _both(monkeypatch, sc, ctrl, batch=2, log_signals=True)
+        _assert_identical(runs[name], b)
+    for name in ("se3", "adrc"):   # the rows are used: the two members fly differently
+        assert not np.array_equal(runs[name].u_cmd[0], runs[name].u_cmd[1])
+    # the hand-set start is used: z3 = 0, not −g, so the first thrust is m0 g lower
+    # (u1 = (… − z3)/b0, b0 = 1/m0 level)
+    default = simulate(sc, make_controller("adrc-pos+adrc", p, dt, anti_windup=True), batch=2)
+    drop = default.u_cmd[:, 0, 0] - runs["started"].u_cmd[:, 0, 0]
+    np.testing.assert_allclose(drop, p.m * p.g, rtol=1e-12)
