@@ -376,3 +376,38 @@ def test_per_member_gains_and_a_state_set_before_the_run_are_bit_identical(monke
     default = simulate(sc, make_controller("adrc-pos+adrc", p, dt, anti_windup=True), batch=2)
     drop = default.u_cmd[:, 0, 0] - runs["started"].u_cmd[:, 0, 0]
     np.testing.assert_allclose(drop, p.m * p.g, rtol=1e-12)
+
+
+def test_two_laws_with_records_of_one_layout_each_fly_their_own(tmp_path, monkeypatch):
+    """Numba's call-time type cache sees only a tuple's elements: the loop must still tell two
+    record classes with the same fields apart (the second law here adds 1 N of thrust)."""
+    from typing import NamedTuple
+
+    from numba import njit
+
+    mod = _user_law(tmp_path, monkeypatch)
+
+    class Gains2(NamedTuple):
+        m: float; g: float; l: float; I: np.ndarray; kp: float; kd: float; ka: float; kw: float  # noqa: E702
+
+    class State2(NamedTuple):
+        e: np.ndarray
+
+    @njit
+    def step2(t, x, r, dr, ddr, g, s, u, fsig, bsig, fc, bc):
+        mod.step(t, x, r, dr, ddr, g, s, u, fsig, bsig, fc, bc)
+        for b in range(x.shape[0]):
+            u[b, 0] += 1.0
+
+    class Other(mod.Mine):
+        compiled = mod.CompiledLaw(step=step2, signals=(("e", False, 3),))
+
+        def compiled_records(self, state, batch):
+            g, s = super().compiled_records(state, batch)
+            return Gains2(*g), State2(*s)
+
+    sc = MODES["ideal"]()
+    p, dt = sc.nominal_params(), sc.simulation.dt
+    a = simulate(sc, mod.Mine(p, dt))
+    b = simulate(sc, Other(p, dt))
+    np.testing.assert_allclose(b.u_cmd[0, 0, 0] - a.u_cmd[0, 0, 0], 1.0, rtol=1e-12)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from numba import njit
+from numba import njit, typeof
 
 from quadsmc.controllers.compiled import copy_into, law_applied, law_step
 from quadsmc.model.plant import _native_step
@@ -224,6 +224,16 @@ _run_fresh = njit(cache=False, nogil=True)(_run_py)
 
 def run_chunk(form, gains, state, *args):
     """:func:`_run_py` (the loop above) with the records ``gains``, ``state`` (``form``'s, or
-    one slice of them) of the :class:`CompiledForm` ``form``; ``args`` as it lists them."""
+    one slice of them) of the :class:`CompiledForm` ``form``; ``args`` as it lists them.
+
+    The specialisation is chosen by the arguments' full Numba types, the records' classes
+    included: Numba's call-time type cache tells tuples apart by their elements only, so two
+    laws whose records hold the same kinds of arrays would otherwise share one compiled loop.
+    """
     run = _run_cached if form.cache else _run_fresh
-    return run(gains, state, args)
+    sig = (typeof(gains), typeof(state), typeof(args))
+    compiled = run.overloads.get(sig)
+    if compiled is None:
+        run.compile(sig)
+        compiled = run.overloads[sig]
+    return compiled.entry_point(gains, state, args)
