@@ -13,15 +13,29 @@ Scaramuzza, RA-L 2017, §IV; PX4's sequential desaturation, ``ControlAllocationS
 which also moves along the columns of the allocation matrix):
 
 1. scaling ``u2, u3`` by one factor when the spread of ``w_rp`` exceeds ``w_max − w_min``
-   (the direction of the tilt moment is kept);
-2. the common offset ``s`` closest to the commanded ``G[0, 0] u1`` that keeps
-   ``w_min ≤ s + w_rp,i ≤ w_max`` for every rotor;
-3. the largest ``k ∈ [0, 1]`` with ``w_min ≤ s + w_rp,i + k w_y,i ≤ w_max`` for every rotor.
+   (the direction of the tilt moment is kept). No yaw narrows that spread: rotors opposite
+   each other carry the same yaw and opposite roll/pitch parts;
+2. the common offset ``s`` closest to the commanded ``G[0, 0] u1`` for which some share
+   ``k ∈ [0, 1]`` of the yaw part keeps ``w_min ≤ s + w_rp,i + k w_y,i ≤ w_max`` for every
+   rotor;
+3. the largest such ``k`` at that ``s``.
 
 The applied squared speeds are ``w = s + w_rp + k w_y`` and the applied inputs ``M w``. A
-feasible command passes unchanged (up to rounding). The same kernel serves the SPEC §2 plant
+feasible command passes unchanged (``k = 1`` at the commanded offset), and ``w`` is a
+continuous, piecewise-linear function of ``u``. The same kernel serves the SPEC §2 plant
 (plus configuration, :func:`plus_matrices`) and RotorPy's vehicles (any symmetric layout,
-given its matrices).
+given its matrices: a uniform thrust column, a yaw column of one magnitude, two rotors of
+each sign).
+
+**Step 2 reads SPEC §14.1 differently.** SPEC fits the offset with the yaw part left out
+(``w_min ≤ s + w_rp,i ≤ w_max``). Where the commanded yaw is what keeps a rotor inside its
+band, that lowers or raises the thrust of a feasible command for nothing (by up to half);
+and skipping the steps for feasible commands, so that they pass, makes the thrust jump
+where the yaw moment brings a command back inside (7 % of u1 for a 10⁻⁶ change of u3). No
+continuous law passes feasible commands and agrees with SPEC's step 2 on every infeasible
+one. Here the commanded yaw may make room for the thrust first, which is SPEC's own priority
+(yaw is given up before thrust): roll/pitch are SPEC's, the thrust error is never larger
+than with SPEC's step 2, and only yaw is traded for thrust.
 
 Examples
 --------
@@ -51,7 +65,9 @@ def _allocate_row(u, G, M, w_min, w_max, priority, w, u_out, sat):
     """SPEC §14.1 for one vehicle: fill ``w`` (4,), ``u_out = M w`` (4,) and ``sat`` (4,) bool.
 
     ``sat[i]``: rotor i's unconstrained request ``(G u)_i`` lay outside ``[w_min, w_max]``.
-    ``priority`` False clips each rotor on its own instead (SPEC §2's original mode).
+    A request within the limits is the priorities' answer already and is returned as it is
+    (bit for bit). ``priority`` False clips each rotor on its own instead (SPEC §2's
+    original mode).
     """
     n = 4
     rp = np.empty(n)
@@ -76,21 +92,30 @@ def _allocate_row(u, G, M, w_min, w_max, priority, w, u_out, sat):
             f = band / (hi - lo)
             for i in range(n):
                 rp[i] *= f
-            lo *= f
-            hi *= f
-        # 2. thrust: the feasible common offset closest to the commanded one
-        s = min(max(G[0, 0] * u[0], w_min - lo), w_max - hi)
-        # 3. yaw: the largest feasible fraction of the yaw part
-        k = 1.0
+        # 2, 3 in the yaw offset t = k·Y, +t on the rotors with a positive yaw column and −t
+        # on the others (one magnitude, symmetric vehicle): the limits bound s + t to
+        # [pl, ph] and s − t to [nl, nh], and yaw may be given up (|t| < |Y|) to keep thrust.
+        pl, ph, nl, nh, Y = -np.inf, np.inf, -np.inf, np.inf, 0.0
         for i in range(n):
-            base = s + rp[i]
-            if yw[i] > 0.0:
-                k = min(k, (w_max - base) / yw[i])
-            elif yw[i] < 0.0:
-                k = min(k, (w_min - base) / yw[i])
-        k = max(k, 0.0)
+            if G[i, 3] > 0.0:
+                pl, ph = max(pl, w_min - rp[i]), min(ph, w_max - rp[i])
+                Y += 0.25 * yw[i]
+            else:
+                nl, nh = max(nl, w_min - rp[i]), min(nh, w_max - rp[i])
+                Y -= 0.25 * yw[i]
+        t0 = max(min(0.0, Y), 0.5 * (pl - nh))  # the t for which some s is feasible
+        t1 = min(max(0.0, Y), 0.5 * (ph - nl))  # (0 among them, after step 1)
+        # 2. thrust: the common offset closest to the commanded one that some yaw share in
+        # [0, 1] makes feasible; the bounds of that set are the peaks of min(ph − t, nh + t)
+        # and max(pl − t, nl + t) over [t0, t1]
+        tp = min(max(0.5 * (ph - nh), t0), t1)
+        tv = min(max(0.5 * (pl - nl), t0), t1)
+        s = min(max(G[0, 0] * u[0], max(pl - tv, nl + tv)), min(ph - tp, nh + tp))
+        # 3. yaw: the largest feasible share at that offset
+        t = min(max(Y, max(t0, pl - s, s - nh)), min(t1, ph - s, s - nl))
         for i in range(n):
-            w[i] = min(max(s + rp[i] + k * yw[i], w_min), w_max)  # rounding only
+            wi = s + rp[i] + (t if G[i, 3] > 0.0 else -t)
+            w[i] = min(max(wi, w_min), w_max)  # rounding only
     for j in range(n):
         acc = 0.0
         for i in range(n):
@@ -182,6 +207,14 @@ class Allocator:
         if np.any(self.lim[:, 0] >= self.lim[:, 1]):
             raise ValueError(f"w_min = {w_min!r}: expected less than w_max = {w_max!r}")
         self.priority = mode == "priority"
+        thrust, yaw = self.G[:, :, 0], self.G[:, :, 3]
+        if self.priority and not (
+                np.allclose(thrust, thrust[:, :1], rtol=1e-9, atol=0.0)
+                and np.allclose(np.abs(yaw), np.abs(yaw[:, :1]), rtol=1e-9, atol=0.0)
+                and np.all(np.sum(yaw > 0, axis=1) == 2) and np.all(np.sum(yaw < 0, axis=1) == 2)):
+            raise ValueError(f"G = {self.G.tolist()!r}: expected a symmetric quadrotor's inverse "
+                             "mixer (uniform thrust column; yaw column of one magnitude, two "
+                             "rotors of each sign)")
 
     def __call__(self, u):
         u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
