@@ -18,12 +18,25 @@ so on x, y, z the compensation enters se3's desired force, i.e. its virtual inpu
 (u_xy with g2,0 = u1/m0, and u1), which is SPEC §14.7's u − C[σ̂] in acceleration units.
 se3's feedforward attitude is built from the uncompensated p̈_d: differencing C[σ̂] twice
 over the control step made l1-se3 diverge at the jerk jumps of the ``random`` task.
-The predictor is advanced exactly over T with its input held (``v̂ ← e^{a_s T} v̂ +
-(e^{a_s T} − 1)/a_s · (a0 + σ̂_a − a_s v)``), with the input the loop says was applied
-(:meth:`L1SE3.applied`, gain ``anti_windup = "applied"``), and the filter by its exact ZOH
-step; both are the kernel
-:func:`_l1_law`. With the exact predictor step the law makes v̂ − v vanish at the next
-sample for a constant σ, which is what "piecewise-constant adaptation" means.
+The predictor is advanced exactly over T with its input held (a0 and σ̂_a, with the input
+the loop says was applied, :meth:`L1SE3.applied`, gain ``anti_windup = "applied"``) and the
+measured v taken linear between its samples, i.e. the vehicle's acceleration constant over
+the step, as it is under a held input (e = e^{a_s T}, Φ = (e − 1)/a_s)::
+
+    v̂_k = e v̂_{k−1} + Φ (a0_{k−1} + σ̂_a,{k−1} − a_s v_{k−1}) + (1 − Φ/T)(v_k − v_{k−1})
+
+and the filter by its exact ZOH step; both are the kernel :func:`_l1_law`. The error
+ṽ = v̂ − v then follows SPEC's ṽ̇ = a_s ṽ + σ̂_a − σ_a exactly, ṽ_k = e ṽ_{k−1} +
+Φ (σ̂_a,{k−1} − σ_a); the law cancels e ṽ_{k−1}, so ṽ_k = −Φ σ_a and σ̂_a,k = e σ_a (the
+uncertainty one step late, which is what "piecewise-constant adaptation" means), and zero for
+a vehicle on the nominal model whatever its acceleration (exactly when it is constant over
+the step; what it changes within the step is the sample's own lag). Predictor and law are
+σ̂_a,k = e ((v_k − v_{k−1})/T − a0_{k−1}), the measured mean acceleration of the last step less
+the nominal one. SPEC §14.7 leaves the predictor's discretisation open: holding v at v_{k−1}
+(a zero-order hold on the measurement) puts Φ for T in that difference and books e (T/Φ − 1)
+≈ −a_s T/2 of the vehicle's own acceleration as uncertainty (at SPEC's defaults 4.6 % on z
+and the attitude, 1.2 % on x, y); a forward-Euler predictor (AdaptiveQuadBench's L1Quad) has
+no such term either, but is not deadbeat with SPEC's gain.
 
 **Anti-windup (SPEC §14.2).** Fed the command, the predictor expects the acceleration of
 input the rotors did not deliver; σ̂ books the shortfall as uncertainty, the compensation
@@ -66,8 +79,9 @@ def _l1_law(v, vhat, a0_prev, v_prev, sig_prev, a_s, omega_c, T, started, sigma,
     """SPEC §14.7 predictor, adaptation law and filter for every member and channel (compiled).
 
     Per member b and channel i: when ``started``, advance the predictor from the previous
-    step, ``v̂ ← e^{a_s T} v̂ + (e^{a_s T} − 1)/a_s (a0_prev + σ̂_prev − a_s v_prev)``; else
-    start it at the measured v. Then σ̂ = −a_s e^{a_s T}/(e^{a_s T} − 1) (v̂ − v) and
+    step, ``v̂ ← e v̂ + Φ (a0_prev + σ̂_prev − a_s v_prev) + (1 − Φ/T)(v − v_prev)``
+    (e = e^{a_s T}, Φ = (e − 1)/a_s: the exact step with v linear between the samples); else
+    start it at the measured v. Then σ̂ = −(e/Φ)(v̂ − v) and
     ``c ← c + (1 − e^{−ω_c T}) (σ̂ − c)``.
 
     Shapes: ``v, vhat, a0_prev, v_prev, sig_prev, sigma, c`` (B, 6); ``a_s, omega_c`` (6,).
@@ -75,12 +89,15 @@ def _l1_law(v, vhat, a0_prev, v_prev, sig_prev, a_s, omega_c, T, started, sigma,
     B, n = v.shape
     for i in range(n):
         ea = np.exp(a_s[i] * T)
-        gain = -a_s[i] * ea / (ea - 1.0)
+        phi = (ea - 1.0) / a_s[i]
+        gain = -ea / phi
+        ramp = 1.0 - phi / T
         ec = 1.0 - np.exp(-omega_c[i] * T)
         for b in range(B):
             if started:
-                vhat[b, i] = ea * vhat[b, i] + (ea - 1.0) / a_s[i] * (
-                    a0_prev[b, i] + sig_prev[b, i] - a_s[i] * v_prev[b, i])
+                vhat[b, i] = ea * vhat[b, i] + phi * (
+                    a0_prev[b, i] + sig_prev[b, i] - a_s[i] * v_prev[b, i]) + ramp * (
+                    v[b, i] - v_prev[b, i])
             else:
                 vhat[b, i] = v[b, i]
             sigma[b, i] = gain * (vhat[b, i] - v[b, i])

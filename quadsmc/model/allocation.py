@@ -29,13 +29,14 @@ each sign).
 
 **Step 2 reads SPEC §14.1 differently.** SPEC fits the offset with the yaw part left out
 (``w_min ≤ s + w_rp,i ≤ w_max``). Where the commanded yaw is what keeps a rotor inside its
-band, that lowers or raises the thrust of a feasible command for nothing (by up to half);
-and skipping the steps for feasible commands, so that they pass, makes the thrust jump
-where the yaw moment brings a command back inside (7 % of u1 for a 10⁻⁶ change of u3). No
-continuous law passes feasible commands and agrees with SPEC's step 2 on every infeasible
-one. Here the commanded yaw may make room for the thrust first, which is SPEC's own priority
-(yaw is given up before thrust): roll/pitch are SPEC's, the thrust error is never larger
-than with SPEC's step 2, and only yaw is traded for thrust.
+band, that lowers or raises the thrust of a feasible command for nothing (by over half on
+some); and skipping the steps for feasible commands, so that they pass, makes the thrust
+jump where the yaw moment brings a command back inside (12.5 % of u1 for a 10⁻⁶ change of
+u3 in the closed-form case of the tests). No continuous law passes feasible commands and
+agrees with SPEC's step 2 on every infeasible one. Here the commanded yaw may make room for
+the thrust first, which is SPEC's own priority (yaw is given up before thrust): roll/pitch
+are SPEC's, the thrust error is never larger than with SPEC's step 2, and only yaw is
+traded for thrust.
 
 Examples
 --------
