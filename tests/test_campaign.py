@@ -368,18 +368,26 @@ def test_compile_once_flies_each_controller_once_compiled_loops_first_and_change
     from quadsmc import load_scenario
     from quadsmc.studies import campaign
 
-    sc = load_scenario("hover")
-    sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 0.1})})
-    # l1-se3 flies the Python loop (its step is not se3's kernel), pid the compiled one
-    before = {c: campaign.simulate_runs(sc, c, [0, 1], seed=2) for c in ("l1-se3", "pid")}
+    from quadsmc import scenario_from_dict
+
+    d = load_scenario("hover").to_dict()
+    d["simulation"]["duration"] = 0.1
+    sc = scenario_from_dict(d)
+    # the paper's pair with full fractional memory flies the Python loop, pid the compiled one
+    slow = "nn-bftsmc+nn-fismc"
+    d["controller"] = {"name": slow, "attitude": {"memory": "full"}}
+    sc_slow = scenario_from_dict(d)
+    scs = {slow: sc_slow, "pid": sc}
+    before = {c: campaign.simulate_runs(scs[c], c, [0, 1], seed=2) for c in (slow, "pid")}
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster, Client(cluster) as client, \
             get_task_stream(client) as stream:
-        campaign.compile_once(client, [(sc, "l1-se3"), (sc, "pid"), (sc, "l1-se3"), (sc, "pid")])
+        campaign.compile_once(client, [(sc_slow, slow), (sc, "pid"), (sc_slow, slow),
+                                       (sc, "pid")])
     tasks = sorted(stream.data, key=lambda t: min(s["start"] for s in t["startstops"]))
     flown = [t["key"].removeprefix("quadsmc-warm-").rsplit("-", 1)[0] for t in tasks]
     # one flight per controller; pid has a compiled loop (controllers.compiled), so it goes first
-    assert flown == ["pid", "l1-se3"]
+    assert flown == ["pid", slow.replace("+", "_")]
     for c, table in before.items():   # a warm flight leaves no state behind: same bits after it
-        pd.testing.assert_frame_equal(campaign.simulate_runs(sc, c, [0, 1], seed=2), table,
+        pd.testing.assert_frame_equal(campaign.simulate_runs(scs[c], c, [0, 1], seed=2), table,
                                       check_exact=True)

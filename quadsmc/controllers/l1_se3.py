@@ -62,14 +62,16 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from quadsmc.model.plant import quad_rhs, subsystem_terms
+from quadsmc.model.plant import _rhs_row, level_input_gains
 from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ControllerState, Track, channel_gain
-from quadsmc.controllers.se3 import SE3, SE3Gains
+from quadsmc.controllers.compiled import CompiledLaw
+from quadsmc.controllers.se3 import _N_FLOAT, SE3, SE3Gains, _se3_law
 
 __all__ = ["L1SE3", "L1SE3Gains"]
 
@@ -102,6 +104,93 @@ def _l1_law(v, vhat, a0_prev, v_prev, sig_prev, a_s, omega_c, T, started, sigma,
                 vhat[b, i] = v[b, i]
             sigma[b, i] = gain * (vhat[b, i] - v[b, i])
             c[b, i] += ec * (sigma[b, i] - c[b, i])
+
+
+class L1SE3Record(NamedTuple):
+    """:class:`L1SE3`'s gains record: se3's constants and the L1 filters'."""
+
+    G: np.ndarray
+    P: np.ndarray
+    g_in: np.ndarray
+    u1_min: np.ndarray
+    tan_tilt: float
+    dt: float
+    feedforward: int
+    a_s: np.ndarray
+    omega_c: np.ndarray
+    g_att: np.ndarray
+    applied_input: bool
+    per_member = ("G", "P", "g_in", "u1_min")
+
+
+class L1SE3State(NamedTuple):
+    """:class:`L1SE3`'s state record: se3's, then the predictor v̂, the nominal acceleration
+    a0 it is driven by, the previous measured state and rates, σ̂, C[σ̂] and whether the
+    predictor has started."""
+
+    Rd_prev: np.ndarray
+    Wd_prev: np.ndarray
+    history: np.ndarray
+    vhat: np.ndarray
+    a0: np.ndarray
+    x_prev: np.ndarray
+    v_prev: np.ndarray
+    sigma: np.ndarray
+    c: np.ndarray
+    started: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _nominal_acceleration(x, u, P, a0):
+    """The nominal model's ``[ẍ, ÿ, z̈, φ̈, θ̈, ψ̈]`` at ``x`` under ``u`` (no Ω_r, no
+    disturbance), the predictor's input: ``a0`` (B, 6)."""
+    out = np.empty(12)
+    d0 = np.zeros(6)
+    for b in range(x.shape[0]):
+        _rhs_row(out, x[b], u[b], 0.0, d0, P[0])
+        for i in range(6):
+            a0[b, i] = out[6 + i]
+
+
+@njit(cache=True, nogil=True)
+def _l1_step(t, x, r, dr, ddr, g, s, u, fsig, bsig, fc, bc):
+    """One step of :class:`L1SE3`: the L1 law (:func:`_l1_law`) on the measured rates, se3
+    (:func:`quadsmc.controllers.se3._se3_law`) on the reference acceleration less C[σ̂] on
+    x, y, z (its feedforward attitude from the uncompensated one), the moments less
+    C[σ̂]/g0 on φ, θ, ψ; the predictor's input at this command until the loop says what was
+    applied; σ̂ and C[σ̂] into the signals after se3's."""
+    B = x.shape[0]
+    v = np.empty((B, 6))
+    for b in range(B):
+        for i in range(6):
+            v[b, i] = x[b, 6 + i]
+    _l1_law(v, s.vhat, s.a0, s.v_prev, s.sigma, g.a_s, g.omega_c, g.dt, s.started[0],
+            s.sigma, s.c)
+    Br = ddr.shape[0]
+    ddr_c = np.empty((B, 4))
+    for b in range(B):
+        rb = b if Br > 1 else 0
+        for i in range(4):
+            ddr_c[b, i] = ddr[rb, i] - s.c[b, i] if i < 3 else ddr[rb, i]
+    _se3_law(x, r, dr, ddr_c, ddr, g.G, g.P, g.g_in, g.u1_min, g.tan_tilt, g.dt,
+             g.feedforward, s.history, s.Rd_prev, s.Wd_prev, u, fsig, bsig, fc, bc)
+    for b in range(B):
+        for i in range(3):
+            u[b, 1 + i] -= s.c[b, 3 + i] / g.g_att[i]
+        for i in range(12):
+            s.x_prev[b, i] = x[b, i]
+        for i in range(6):
+            s.v_prev[b, i] = v[b, i]
+            fsig[b, fc + _N_FLOAT + i] = s.sigma[b, i]
+            fsig[b, fc + _N_FLOAT + 6 + i] = s.c[b, i]
+        s.started[b] = True
+    _nominal_acceleration(x, u, g.P, s.a0)
+
+
+@njit(cache=True, nogil=True)
+def _l1_applied(g, s, u_cmd, u_applied):
+    if g.applied_input:
+        _nominal_acceleration(s.x_prev, u_applied, g.P, s.a0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,44 +232,54 @@ class L1SE3(SE3):
     Gains = L1SE3Gains
     member_gains = False
     anti_windup_scheme = "applied"
+    compiled = CompiledLaw(step=_l1_step, applied=_l1_applied, signals=(
+        *SE3.compiled.signals, ("sigma_hat", False, 6), ("sigma_f", False, 6)))
 
     def _setup(self):
         super()._setup()
         gn = self.gains
         self.omega_c = np.ascontiguousarray(channel_gain(gn.omega_l1, 6, "omega_l1"))
         self.a_s = np.ascontiguousarray(gn.predictor * self.omega_c)
+        # [l/Ix, l/Iy, 1/Iz]: the nominal input gains of φ, θ, ψ (constant, SPEC §3)
+        self._g_att = np.ascontiguousarray(level_input_gains(self.params)[1:], dtype=float)
 
     def init(self, batch: int) -> ControllerState:
         st = super().init(batch)
         z = np.zeros((batch, 6))
-        st.l1 = ControllerState(vhat=z.copy(), a0=z.copy(), v=z.copy(), sigma=z.copy(),
-                                c=z.copy(), x=None, started=False)
+        st.l1 = ControllerState(vhat=z.copy(), a0=z.copy(), x=np.zeros((batch, 12)),
+                                v=z.copy(), sigma=z.copy(), c=z.copy(),
+                                started=np.zeros(batch, bool))
         return st
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        se3_gains, se3_state = super().compiled_records(state, batch)
+        l1 = state.l1
+        gains = L1SE3Record(*se3_gains, self.a_s, self.omega_c, self._g_att,
+                            self.gains.anti_windup == "applied")
+        return gains, L1SE3State(*se3_state, l1.vhat, l1.a0, l1.x, l1.v, l1.sigma, l1.c,
+                                 l1.started)
 
     def applied(self, u_cmd, u_applied, state):
         """The predictor's input over the last step: the nominal acceleration under what the
         actuators applied (SPEC §14.2), with ``anti_windup = "applied"``."""
-        if self.gains.anti_windup == "applied":
-            self._predict_input(state.l1.x, u_applied, state.l1)
-
-    def _predict_input(self, x, u, l1):
-        a = quad_rhs(0.0, x, u, np.zeros(x.shape[0]), np.zeros((1, 6)), self.params)
-        l1.a0 = np.ascontiguousarray(a[:, 6:12])
+        g, s = self.compiled_records(state, u_cmd.shape[0])
+        _l1_applied(g, s, np.ascontiguousarray(u_cmd, dtype=float),
+                    np.ascontiguousarray(u_applied, dtype=float))
 
     def step(self, t, x, ref: Track, state: ControllerState):
-        """se3 on the compensated reference, minus C[σ̂] on the moments; ``u`` (B, 4)."""
-        l1 = state.l1
-        v = np.ascontiguousarray(x[:, 6:12], dtype=float)
-        _l1_law(v, l1.vhat, l1.a0, l1.v, l1.sigma, self.a_s, self.omega_c, self.dt,
-                l1.started, l1.sigma, l1.c)
+        """se3 on the compensated reference, minus C[σ̂] on the moments (:func:`_l1_step`);
+        ``u`` (B, 4)."""
         batch = x.shape[0]
-        ddr = np.array(np.broadcast_to(ref.ddr, (batch, 4)), dtype=float)
-        ddr[:, :3] -= l1.c[:, :3]
-        u, state = super().step(t, x, Track(ref.r, ref.dr, ddr), state, ddr_ff=ref.ddr)
-        _, g0, _ = subsystem_terms(x, self.params)
-        u[:, 1:] -= l1.c[:, 3:] / g0[:, 1:]
-        l1.x, l1.v, l1.started = np.array(x, dtype=float), v.copy(), True
-        self._predict_input(l1.x, u, l1)  # until the loop says what was applied
-        state.signals["sigma_hat"] = l1.sigma.copy()
-        state.signals["sigma_f"] = l1.c.copy()
+        f = np.ascontiguousarray
+        g, s = self.compiled_records(state, batch)
+        u = np.empty((batch, 4))
+        fsig = np.empty((batch, _N_FLOAT + 12))
+        bsig = np.empty((batch, 1), dtype=np.bool_)
+        _l1_step(float(t), f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                 f(ref.ddr, dtype=float), g, s, u, fsig, bsig, 0, 0)
+        sig = state.signals
+        for name, is_bool, col, width in type(self).compiled.layout:
+            block = bsig if is_bool else fsig
+            sig[name] = block[:, col:col + width] if width else block[:, col]
         return u, state
