@@ -103,7 +103,9 @@ def cli():
 @cli.command(short_help="Simulate one scenario; write results, metrics and a figure.")
 @click.argument("scenario")
 @click.option("--controller", "controller_name", default=None,
-              help="Controller name (see `quadsmc controllers`); default: the scenario's.")
+              help="Controller name (see `quadsmc controllers`); default: the scenario's. The "
+                   "scenario's gain tables apply where NAME flies the same law; a table it "
+                   "would drop is an error (docs/scenarios.md, \"The gains rule\").")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/SCENARIO/CONTROLLER).")
 @click.option("--batch", type=click.IntRange(min=1), default=1, show_default=True,
@@ -147,6 +149,8 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
             data["include"] = []
             data["controller"]["gains"] = gain_mode
             sc = scenario_from_dict(data, source=f"{scenario} with --gains {gain_mode}")
+        if controller_name:
+            sc = sc.with_controller(controller_name)  # the gains rule: nothing dropped silently
         vehicle = vehicle or sc.rotorpy.vehicle
         wind = wind if wind is not None else sc.rotorpy.wind
         if rotorpy:
@@ -157,7 +161,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
                 sc = rotorpy_scenario(sc, vehicle)
             except ImportError as exc:
                 raise UsageFailure(str(exc)) from None
-        ctrl = build_controller(sc, controller_name)
+        ctrl = build_controller(sc)
         check_simulation(sc.simulation.n_steps, batch)
         params = sc.true_params(batch)
     out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
@@ -413,6 +417,9 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
     with user_input():
         sc = load_scenario(scenario)
         names = [n.strip() for n in (controller_names or sc.controller.name).split(",")]
+        flown = [sc.with_controller(n) for n in names]  # the gains rule, before any run
+        if len(names) == 1:
+            sc = flown[0]
         plan = plan_campaign(sc, names, runs=runs, out=out_dir, seed=seed, chunk=chunk,
                              scheduler=scheduler, workers=workers, resume=resume)
     bar = _campaign_progress()

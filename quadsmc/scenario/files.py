@@ -421,8 +421,89 @@ class Scenario(_Strict):
         return Reference(r.x, r.y, r.z, r.psi, prefilter_omega=r.prefilter_omega,
                          prefilter_channels=tuple(r.prefilter_channels))
 
+    def with_controller(self, name: str) -> Scenario:
+        """This scenario flown by controller ``name``, under the gains rule.
+
+        A gain table is the gains of the law that the scenario's ``controller.name`` puts in
+        its place: ``[controller.gains]`` of a whole-vehicle controller, ``[controller.position]``
+        and ``[controller.attitude]`` of a pairing's two halves. ``name`` keeps every table
+        whose place it flies with the same law (a table whose place the scenario's controller
+        does not have goes to whichever law ``name`` flies there). A table it would drop is an
+        error, never a silent fall back to the law's defaults.
+
+        Parameters
+        ----------
+        name : str
+            A registered name, ``POSITION+ATTITUDE`` or ``module:Class``.
+
+        Returns
+        -------
+        Scenario
+            ``self`` with ``controller.name = name`` and every other setting unchanged.
+
+        Raises
+        ------
+        ScenarioError
+            If a gain table is for a law that ``name`` does not fly in that place; the message
+            names the table, its gains and the law they are for.
+
+        Examples
+        --------
+        >>> sc = scenario_from_dict({"name": "s", "simulation": {"duration": 1, "dt": 0.01},
+        ...     "controller": {"name": "nn-bftsmc+nn-fismc", "attitude": {"eta": 30.0}}})
+        >>> sc.with_controller("pid-pos+nn-fismc").controller.attitude
+        {'eta': 30.0}
+        >>> sc.with_controller("se3")
+        Traceback (most recent call last):
+        ...
+        quadsmc.scenario.files.ScenarioError: --controller se3 would drop [controller.attitude] (eta), ...
+        """
+        c = self.controller
+        if name.strip() == c.name.strip():
+            return self
+        ours, theirs = _controller_places(c.name), _controller_places(name)
+        dropped = []
+        for place in ("gains", "position", "attitude"):
+            table = getattr(c, place)
+            if not isinstance(table, dict) or not table:
+                continue
+            owner, what = ours.get(place), f"[controller.{place}] ({', '.join(table)})"
+            if theirs.get(place) is None:
+                dropped.append(f"{what}, the gains of {_PLACE_WORDS[place]}, which {name} "
+                               "does not have")
+            elif owner not in (None, theirs[place]):
+                dropped.append(f"{what}, the gains of {owner} ({_PLACE_WORDS[place]} of "
+                               f"{c.name}), which {name} does not fly")
+        if dropped:
+            raise ScenarioError(
+                f"--controller {name} would drop " + "; ".join(dropped) + ". Expected a "
+                "controller that flies those laws in those places, or controller.name = "
+                f"{name!r} in the scenario if the tables are its gains")
+        return self.model_copy(update={"controller": c.model_copy(update={"name": name})})
+
     def to_dict(self) -> dict:
         return self.model_dump(mode="json")
+
+
+#: The law a gain table belongs to, in words (messages of :meth:`Scenario.with_controller`).
+_PLACE_WORDS = {"gains": "a whole-vehicle controller", "position": "the position half",
+                "attitude": "the attitude half"}
+
+
+def _controller_places(name: str) -> dict[str, str]:
+    """The law a controller name flies in each gain table's place.
+
+    Examples
+    --------
+    >>> _controller_places("nn-bftsmc + nn-fismc")
+    {'position': 'nn-bftsmc', 'attitude': 'nn-fismc'}
+    >>> _controller_places("se3")
+    {'gains': 'se3'}
+    """
+    if "+" in name:
+        position, _, attitude = name.partition("+")
+        return {"position": position.strip(), "attitude": attitude.strip()}
+    return {"gains": name.strip()}
 
 
 def _format_validation(exc: ValidationError, source: str, included: dict | None = None) -> str:
