@@ -475,9 +475,10 @@ def verify(folder):
 
 
 @cli.command(short_help="Write the tables of every controller on real actuators.")
-@click.option("--doc", "doc", type=click.Path(dir_okay=False, path_type=Path),
-              default=Path("docs/actuators.md"), show_default=True,
-              help="Markdown file whose generated sections are rewritten.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("actuators-out"), show_default=True,
+              help="Output folder; its actuators.md gets one section per table made, the "
+                   "other sections kept.")
 @click.option("--part", type=click.Choice(["all", "acceptance", "diagnosis", "crazyflie",
                                            "adrc", "l1", "pair"]),
               default="all", show_default=True,
@@ -487,8 +488,8 @@ def verify(folder):
               type=click.Choice(["quadsmc", "hummingbird", "crazyflie"]),
               help="Plants of the acceptance table (repeatable; default all three).")
 @click.option("--duration", type=click.FloatRange(min=0.1), default=None,
-              help="Shorten every flight to this many seconds (a quick look; the tables in "
-                   "docs/ are made without it).")
+              help="Shorten every flight to this many seconds (a quick look; the figures "
+                   "docs/actuators.md quotes are made without it).")
 @click.option("--rotorpy-dt", "rotorpy_dt", type=click.FloatRange(min=1e-4), default=None,
               help="RotorPy's plant step, s (default the scenario's; the control step is kept "
                    "where it is a multiple).")
@@ -497,11 +498,11 @@ def verify(folder):
                    "POSITION+ATTITUDE); default the ten of quadsmc.studies.actuators.CONTROLLERS.")
 @click.option("--merge", is_flag=True,
               help="Acceptance: re-run only the named controllers and plants and merge their "
-                   "rows into DOC's table (the other rows kept as printed, every line judged "
-                   "again).")
-def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
-    """Issue 11's tables: every controller on real actuators (acceptance) and the diagnosis
-    ablation, written into DOC (docs/actuators.md)."""
+                   "rows into the table already in OUT (the other rows kept as printed, every "
+                   "line judged again).")
+def actuators(out_dir, part, plants, duration, rotorpy_dt, controllers, merge):
+    """Every controller on real actuators: the acceptance table and the diagnosis ablations,
+    written into OUT/actuators.md (docs/actuators.md says what each table shows)."""
     from quadsmc.studies.actuators import (CONTROLLERS, PLANTS, acceptance, acceptance_markdown,
                                            adrc_diagnosis, check_controllers,
                                            crazyflie_diagnosis, crazyflie_markdown, diagnosis,
@@ -509,10 +510,14 @@ def actuators(doc, part, plants, duration, rotorpy_dt, controllers, merge):
                                            merged_acceptance, pair_diagnosis, pair_markdown,
                                            write_doc)
 
+    from quadsmc.integrity import check_writable
+
     plants = plants or PLANTS
+    doc = out_dir / "actuators.md"
     with user_input():
         names = (CONTROLLERS if controllers is None
                  else check_controllers(controllers.split(",")))
+        check_writable(out_dir)  # before the flights, not after
     if (merge or controllers is not None) and part != "acceptance":
         raise UsageFailure(f"--part {part}: --controllers and --merge are options of the "
                            "acceptance table; expected --part acceptance")

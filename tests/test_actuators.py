@@ -1,5 +1,5 @@
-"""Issue 11 on real actuators: representative acceptance cells (the whole table is
-``quadsmc actuators``, docs/actuators.md), the auto-gain rule, wind drag and bad input."""
+"""Real actuators: representative acceptance cells (the whole table is ``quadsmc actuators``,
+docs/actuators.md), the auto-gain rule, wind drag and bad input."""
 
 import math
 import subprocess
@@ -193,6 +193,20 @@ def test_merged_table_round_trips_and_replaces_only_the_rerun_rows(tmp_path):
     circle = next(r for r in text.splitlines() if "| circle |" in r)
     assert circle in merged.splitlines()                           # another scenario: as printed
     assert "3 of 4 cells" in text and "2 of 4 cells" in merged and "by `X --merge`" in merged
+
+
+def test_actuators_writes_its_tables_into_its_output_folder(tmp_path):
+    """Short flights of one row: the table goes to OUT/actuators.md and nowhere else."""
+    r = subprocess.run([sys.executable, "-m", "quadsmc.cli", "actuators", "--part", "acceptance",
+                        "--controllers", "se3", "--plant", "quadsmc", "--duration", "0.2",
+                        "--out", "tables"], capture_output=True, text=True, cwd=tmp_path,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    written = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")
+                     if p.is_file())
+    assert written == ["tables/actuators.md"]
+    table = (tmp_path / "tables" / "actuators.md").read_text()
+    assert table.count("| quadsmc |") == 5 and "`quadsmc actuators --part acceptance" in table
 
 
 def test_actuators_controllers_bad_name_exits_2_naming_the_field():

@@ -1,15 +1,15 @@
-"""Issue 11's study: every controller on real actuators — acceptance table and diagnosis ablation.
+"""Every controller on real actuators: the acceptance table and the diagnosis ablations.
 
 :func:`acceptance` flies the rotor scenarios (``paper-rotors``, ``step-1m`` raw and
 prefiltered, ``hover-gusts``, ``circle``) with each built-in vehicle controller on our plant
 (rotors, 20 ms lag) and on RotorPy's hummingbird and crazyflie, with the scenarios' defaults
-(``auto`` gains, anti-windup on), and checks the lines of issue 11 item 6:
+(``auto`` gains, anti-windup on), and checks the acceptance lines:
 
 - 0 divergences and saturation on < 2 % of steps, every cell;
 - the paper's pair settles the 1 m step (x, 2 % band) within 3 s, every plant and both forms;
 - its position RMSE in gusts at most 1.25 × ``se3``'s on the same plant.
 
-:func:`diagnosis` is the ablation of item 1: from the issue's failing configuration
+:func:`diagnosis` is the first ablation: from the configuration that fails
 (``paper-shaped`` on rotors with τ_m = 20 ms and the paper's gains), one factor switched at a
 time.
 :func:`crazyflie_diagnosis` takes the crazyflie's failures (RISE everywhere, PID on
@@ -17,9 +17,9 @@ time.
 ADRC and L1-se3, :func:`pair_diagnosis` the paper's pair on the crazyflie's prefiltered step
 (:func:`one_factor`). :func:`merged_acceptance` re-judges a table with some
 rows re-run (``quadsmc actuators --part acceptance --controllers … --merge``).
-:func:`paper_on_rotors` is the "on real actuators" section of ``quadsmc paper`` (item 7).
-:func:`write_doc` puts both tables into ``docs/actuators.md`` between markers; the
-command is ``quadsmc actuators``.
+:func:`paper_on_rotors` is the "on real actuators" section of ``quadsmc paper``.
+:func:`write_doc` puts each table into its section of a Markdown file between markers; the
+command is ``quadsmc actuators``, which writes ``OUT/actuators.md``.
 
 Nothing here is tuned: each cell is one simulation with the scenario's own settings.
 """
@@ -48,7 +48,7 @@ __all__ = ["CONTROLLERS", "DIAGNOSED", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cel
 #: registered whole-vehicle controller and every registered law.
 CONTROLLERS = ("nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc", "nn-bftsmc+rise", "nn-pd-smc+nn-fismc",
                "abftsmc+nn-fismc", "pid", "se3", "adrc-pos+adrc", "pid-pos+indi", "l1-se3")
-#: The controllers the diagnosis ablation and its tables were made with (the issue's seven).
+#: The controllers the diagnosis ablation and its tables were made with (the first seven).
 DIAGNOSED = CONTROLLERS[:7]
 PAPER_PAIR = "nn-bftsmc+nn-fismc"
 SCENARIOS = ("paper-rotors", "step-1m", "step-1m-prefiltered", "hover-gusts", "circle")
@@ -160,7 +160,7 @@ def _cell(scenario: str, controller: str, plant: str, res, limits: str = "") -> 
 def acceptance(scenarios=SCENARIOS, controllers=CONTROLLERS, plants=PLANTS,
                duration: float | None = None, progress=None,
                rotorpy_dt: float | None = None) -> list[Cell]:
-    """Every cell of the acceptance table (issue 11 item 6), in the given order."""
+    """Every cell of the acceptance table, in the given order."""
     cells = []
     for plant in plants:
         for scn in scenarios:
@@ -331,10 +331,10 @@ def merged_acceptance(doc: Path, cells: list[Cell], command: str) -> str:
     return acceptance_markdown(merge_cells(old, cells), command, made_by)
 
 
-#: The ablation of issue 11 item 1: the failing configuration (name, change from
+#: The first ablation: the failing configuration (name, change from
 #: ``paper-shaped``) and one factor switched at a time.
 ABLATION = (
-    ("issue's case: paper-shaped on rotors, tau_m 20 ms, laws' own gains, no anti-windup", {}),
+    ("failing case: paper-shaped on rotors, tau_m 20 ms, laws' own gains, no anti-windup", {}),
     ("per-rotor clip instead of the SPEC 14.1 allocation", {"actuators": {"allocation": "clip"}}),
     ("rotor limits and lag off (ideal actuators)", {"actuators": {"mode": "ideal", "tau_m": None}}),
     ("motor lag off (tau_m = 0)", {"actuators": {"tau_m": 0.0}}),
@@ -395,7 +395,7 @@ def _ablation_controller(sc, name: str, change: dict):
 
 def diagnosis(controllers=DIAGNOSED, rows=ABLATION, duration: float | None = None,
               progress=None) -> list[tuple[str, Cell]]:
-    """The ablation table of issue 11 item 1 on our plant: ``(row, Cell)`` for every row and
+    """The first ablation table, on our plant: ``(row, Cell)`` for every row and
     controller."""
     import importlib
 
@@ -840,10 +840,12 @@ def factor_markdown(rows, command: str, what: str,
 
 def write_doc(path: Path, section: str, text: str) -> Path:
     """Replace the text between ``<!-- begin SECTION -->`` and ``<!-- end SECTION -->`` in
-    ``path`` (atomically); append the section when the markers are missing."""
+    ``path`` (atomically); append the section when the markers are missing, and create the
+    file and its folder when they are."""
     from quadsmc.integrity import atomic_write
 
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     doc = path.read_text() if path.exists() else ""
     begin, end = f"<!-- begin {section} -->", f"<!-- end {section} -->"
     block = f"{begin}\n{text}\n{end}"
@@ -857,7 +859,7 @@ def write_doc(path: Path, section: str, text: str) -> Path:
 
 @dataclasses.dataclass
 class RotorsSection:
-    """The "on real actuators" part of ``quadsmc paper`` (issue 11 item 7).
+    """The "on real actuators" part of ``quadsmc paper``.
 
     Attributes
     ----------
@@ -937,7 +939,7 @@ def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None
     sats = ", ".join(f"{r.controller} {100 * r.value:.2f} %" for r in sat.itertuples())
     body = claims_markdown(claims, (variant,)).split("## Summary across variants", 1)[1]
     text = "\n".join([
-        "", "# On real actuators (issue 11)", "",
+        "", "# On real actuators", "",
         f"The same comparisons on `{variant}` ({base.simulation.duration:g} s): paper-shaped on "
         "rotors with a 20 ms motor lag and the paper's disturbances scaled to the rotors, every "
         "controller with the vehicle-scaled `auto` gains and anti-windup on "
