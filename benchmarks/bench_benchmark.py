@@ -1,4 +1,4 @@
-"""Time of ``quadsmc benchmark`` (issue 13): ``--quick`` by default, against its 60 s target.
+"""Time of ``quadsmc benchmark``: ``--quick`` by default, against its 60 s target.
 
 Runs the command as a user does (``quadsmc benchmark --quick --out TMP``, a fresh process:
 imports, the Dask cluster's start, the cells, the leaderboard) and prints its wall time beside
@@ -24,7 +24,7 @@ import sys
 import tempfile
 import time
 
-#: The issue's target for ``--quick``, s of wall time on an idle 2-core machine.
+#: The target for ``--quick``, s of wall time on an idle 2-core machine.
 QUICK_TARGET = 60.0
 
 

@@ -1,4 +1,4 @@
-"""Monte Carlo campaign throughput (issue 6): runs of the paper cascade per second on Dask.
+"""Monte Carlo campaign throughput: runs of the paper cascade per second on Dask.
 
 Runs the built-in ``montecarlo`` scenario (paper-shaped, 20 s at 1 kHz, with its [montecarlo]
 draws) for ``--runs`` runs on a LocalCluster of one single-threaded process per core, once per

@@ -1,4 +1,4 @@
-"""Cold compile work of ``--quick`` (issue 13): specialisations per kernel and compile CPU.
+"""Cold compile work of ``quadsmc benchmark --quick``: specialisations per kernel and compile CPU.
 
 In a fresh process with an empty ``NUMBA_CACHE_DIR``, flies one short warm-up flight
 (:func:`quadsmc.studies.campaign._warm_flight`) per ``--quick`` task and controller (or only

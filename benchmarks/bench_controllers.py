@@ -16,7 +16,7 @@ Output lines are ``name: value unit``.
   s: with numba's on-disk cache (``cache=True``, the usual case) and with an empty cache
   directory (a cold compile of the controllers', RBF and fractional kernels); and the first
   simulated step (build, compile or load the compiled loop, run 10 ms) likewise.
-- ``target.*``: issue 16's targets beside the figures (a 20 s paper-cascade run ≤ 0.5 s;
+- ``target.*``: the speed targets beside the figures (a 20 s paper-cascade run ≤ 0.5 s;
   B = 1000 with the metrics' signals ≥ 1e6 vehicle-steps/s).
 
 Each timed figure is the best of ``--repeat`` runs (default 3).
@@ -42,7 +42,7 @@ from quadsmc.simulation.results import METRIC_SIGNALS
 
 SCENARIO = "paper-shaped"
 CONTROLLER = "nn-bftsmc+nn-fismc"
-#: Issue 16: one 20 s run at 1 kHz, s; B = 1000 with the metrics' signals, vehicle-steps/s.
+#: Targets: one 20 s run at 1 kHz, s; B = 1000 with the metrics' signals, vehicle-steps/s.
 TARGET_SINGLE_S, TARGET_B1000 = 0.5, 1e6
 
 

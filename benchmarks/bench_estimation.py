@@ -1,4 +1,4 @@
-"""Cost of logging the estimator truth (SPEC §14.3, issue 12) and of the est_* metrics.
+"""Cost of logging the estimator truth (SPEC §14.3) and of the est_* metrics.
 
 Prints, for the paper pair on a shortened paper-shaped at B = 1 and 100, the wall time with
 every signal logged (the truth included) against every controller signal but no truth, and

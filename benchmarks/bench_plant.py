@@ -1,11 +1,11 @@
-"""Plant + PID throughput (the foundation's benchmark, issue 2).
+"""Plant + PID throughput: the foundation's benchmark.
 
 Prints vehicle-steps per second of the whole loop (plant RK4 at 1 kHz, PID cascade, logging)
 for B = 1, 100, 1000 on a shortened hover (the default signals; at B = 1000 also only the
 signals the metrics need, and every signal), and the wall time of the full 20 s hover at 1 kHz
 (B = 1). Numba compiles the plant kernel on first use (cached afterwards); a warm-up run keeps
 that out of the figures. Each figure is the best of ``--repeat`` runs. The last line states
-issue 16's target for plant + PID at B = 1000 beside the figure.
+the speed target for plant + PID at B = 1000 beside the figure.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from targets import target_line
 from quadsmc import load_scenario, simulate
 from quadsmc.simulation.results import METRIC_SIGNALS
 
-#: Issue 16: plant + PID at B = 1000 (the default signals, as issue 16 measured it),
+#: Target: plant + PID at B = 1000 (the default signals, as the target was set on them),
 #: vehicle-steps/s.
 TARGET_PID_B1000 = 2e6
 
@@ -62,7 +62,7 @@ def main(argv=None):
     full = _scenario(20.0)
     wall = _best(lambda: simulate(full), args.repeat)
     print(f"hover_20s_1kHz.B1: {wall:.2f} s wall ({full.simulation.n_steps / wall:.3g} steps/s)")
-    # The target is on the figure issue 16 started from, this benchmark's default-signal
+    # The target is on the figure it was set from, this benchmark's default-signal
     # line (which earlier versions labelled "all signals logged"); every signal is above.
     print(target_line("plant+pid.B1000 default signals", rates[1000], "vehicle-steps/s",
                       TARGET_PID_B1000, at_least=True))

@@ -1,4 +1,4 @@
-"""RotorPy's plant under its two engines (issue 13): CPU per simulated second per run.
+"""RotorPy's plant under its two engines: CPU per simulated second per run.
 
 Flies a benchmark cell's scenario on RotorPy's hummingbird as the benchmark does
 (``load_task(TASK, "hummingbird")``, Dryden gusts, sensor noise and the 20 % parameter draw of

@@ -1,4 +1,4 @@
-"""Issue 16's speed targets, printed beside the figures by the benchmarks that measure them."""
+"""The speed targets, printed beside the figures by the benchmarks that measure them."""
 
 from __future__ import annotations
 

@@ -21,7 +21,7 @@ def git_commit() -> str | None:
     from something else; ``None`` when neither is known.
     """
     here = Path(__file__).resolve().parent
-    if (here.parent / ".git").exists():  # the package sits in a checkout (a worktree's .git is a file)
+    if (here.parent / ".git").exists():  # the package sits in a checkout (in a linked checkout .git is a file)
         try:
             out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
                                  text=True, timeout=5)

@@ -1,4 +1,4 @@
-"""Test-session settings.
+"""Settings for every test run.
 
 Hypothesis draws its examples from a seed fixed per test (``derandomize``), so a run of the
 suite, CI's included, fails only where every rerun fails. ``HYPOTHESIS_PROFILE=explore`` draws

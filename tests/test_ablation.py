@@ -1,4 +1,4 @@
-"""The estimator ablation (issue 12): variants do what they say; the oracle meets SPEC §7.
+"""The estimator ablation: variants do what they say; the oracle meets SPEC §7.
 
 - oracle NN-FISMC (F̂, ĝ = the truth of SPEC §14.3): Ṡ = −ηS, S_k = S_0 (1 − η dt)^k (§7);
 - frozen: F̂ ≡ 0 and ĝ ≡ ĝ0; the oracle's logged estimate is the logged truth (R² ≈ 1);

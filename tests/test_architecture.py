@@ -38,7 +38,7 @@ def layer_of(module: str) -> str:
         return head
     if head in ("cli", "__main__"):
         return "interface"
-    return "foundation"  # top-level helper modules: _version, integrity, limits, table_files
+    return "foundation"  # top-level modules: _version, integrity, limits, table_files
 
 
 def _modules():

@@ -197,7 +197,7 @@ def _free_port():
 
 
 def _stop(proc):
-    """End a process we started, and its children (it leads its own session)."""
+    """End a process we started, and its children (it leads its own process group)."""
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGTERM)
         try:

@@ -1,4 +1,4 @@
-"""The compiled loop (issue 16) gives the Python loop's results to the last bit.
+"""The compiled loop gives the Python loop's results to the last bit.
 
 Each case flies a short run twice, once compiled (the default) and once on the Python path
 (``QUADSMC_COMPILED=0``), and compares everything a result holds: states, inputs, flags,

@@ -17,7 +17,7 @@ def test_public_names_are_documented():
 
 def test_functions_with_parameters_document_them():
     """NumPy style: a public function taking arguments has a Parameters section or says what
-    it takes in its one-line summary (short helpers)."""
+    it takes in its one-line summary (short internal functions)."""
     for name in quadsmc.__all__:
         obj = getattr(quadsmc, name)
         if not inspect.isfunction(obj):

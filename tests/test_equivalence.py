@@ -1,4 +1,4 @@
-"""Equations written once (issue 16): the shared implementations reproduce what each place
+"""Equations written once: the shared implementations reproduce what each place
 computed before, to the last bit or, where the order of operations changed, to 1e-12."""
 
 import numpy as np
@@ -30,7 +30,7 @@ def _deltas(sc, delta0):
     return [cfg.uncertainty.deltas.get(k, d0) for k in UNCERTAIN_FIELDS]
 
 
-# -- issue 16 item 2: the controllers' and the plant's equations, each written once ----------
+# -- the controllers' and the plant's equations, each written once -------------------------
 import pytest  # noqa: E402
 
 from quadsmc import make_controller, simulate  # noqa: E402

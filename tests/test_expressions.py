@@ -131,7 +131,7 @@ def _close(actual, expected):
 
 @functools.cache
 def _derivatives(text):
-    """(f, f', f'') of ``text``, parsed once per test session."""
+    """(f, f', f'') of ``text``, parsed once per test run."""
     expr = Expression.parse(text)
     return expr, expr.derivative(), expr.derivative(2)
 

@@ -1,4 +1,4 @@
-"""Issue 15: bounded, fault-tolerant, honest on failure.
+"""Reliability: bounded, fault-tolerant, honest on failure.
 
 Each test reproduces one failure a hostile or careless user found (the issue's list) and
 checks what quadsmc now promises instead (docs/reliability.md): sizes checked against a

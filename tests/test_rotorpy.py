@@ -159,7 +159,7 @@ def test_pid_settles_a_1m_step_in_wind():
 def test_paper_cascade_step_saturates_and_does_not_settle():
     """The paper's gains ask for negative thrust (−21 N at 0.2 s) on a 1 m step; the SPEC §14.1
     allocation keeps the pitch moment and gives up thrust, so the vehicle swings ±46° in pitch
-    and never settles (issue 11, docs/actuators.md). What holds: no divergence, heavy
+    and never settles (docs/actuators.md). What holds: no divergence, heavy
     saturation, no settling within the 4 s."""
     res = simulate_rotorpy(_scenario(PAPER, 0.002, 4.0, 1.0), PAPER, wind="constant:1,0,0")
     assert res.success

@@ -1,4 +1,4 @@
-"""The Python glue around RotorPy's plant (issue 13): the compiled conversions and the batched
+"""The Python glue around RotorPy's plant: the compiled conversions and the batched
 winds give the same bits as SciPy and as the glue they replaced.
 
 The reference is the glue as it was before it was compiled (SciPy's ``Rotation.as_euler``,

@@ -245,7 +245,7 @@ def test_decay_fit_bad_options(kw):
 
 
 def test_exact_estimates_give_exponential_decay_at_two_eta():
-    """The oracle of the ablation (issue 12) hands NN-FISMC the truth: ε = 0 on z and ψ."""
+    """The oracle of the ablation hands NN-FISMC the truth: ε = 0 on z and ψ."""
     sc = short(duration=0.4)
     r = simulate(sc, ablation_controller("nn-fismc", "oracle", sc), log_signals=True)
     T2 = analyse_result(r).theorem2

@@ -721,7 +721,7 @@ class DecayFit:
 
 def decay_fit(t, y, *, band: float = 1e-3, alpha: float = 0.6, t_start: float | None = None
               ) -> DecayFit:
-    """Fit the decay of |y(t)| on a log scale (issue 17: finite time, measured).
+    """Fit the decay of |y(t)| on a log scale (finite time, measured).
 
     The fit uses the smallest non-increasing envelope of |y| (its running maximum from the
     end), so that zero crossings of an oscillating signal do not count as convergence: the

@@ -1,4 +1,4 @@
-"""Vehicle-scaled gains (``gains = "auto"``): one rule for every controller (issue 11, docs/actuators.md).
+"""Vehicle-scaled gains (``gains = "auto"``): one rule for every controller (docs/actuators.md).
 
 Step 1 — what the vehicle allows. From the nominal parameters the controller knows (mass m,
 arm l, inertia I, rotor coefficients K_p, C_d, rotor limits, motor time constant τ_m), the

@@ -1,5 +1,5 @@
 """Theorems 2 and 3 against the runs, drawn and tabled: Fig. 8, the theory table, the
-"finite-time convergence" claim (issue 17; computed by :mod:`quadsmc.analysis.theory`, written by
+"finite-time convergence" claim (computed by :mod:`quadsmc.analysis.theory`, written by
 :mod:`quadsmc.studies.theory`, which for a paper study writes
 
 - ``DIR/<variant>/fig8.{png,svg}``: L1 (27) and L3 (41) against their bounds over time — the
@@ -228,7 +228,7 @@ def theory_markdown(analyses, decays, claims, header: str = "", oracle=None,
     from quadsmc.analysis.theory import FINITE_TIME_RULE
 
     variants = list(analyses)
-    lines = ["# Theorems 2 and 3 checked against the runs (issue 17)", ""]
+    lines = ["# Theorems 2 and 3 checked against the runs", ""]
     if header:
         lines += [header, ""]
     lines += [f"Computed by `quadsmc/analysis/theory.py` from the runs of `{pairing}` "

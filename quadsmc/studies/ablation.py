@@ -1,4 +1,4 @@
-"""What the neural estimators buy: the ablation of issue 12 (SPEC §7–§9, §14.3).
+"""What the neural estimators buy: the ablation (SPEC §7–§9, §14.3).
 
 Each NN controller (:data:`ABLATED`: NN-FISMC under the NN-BFTSMC outer loop; NN-BFTSMC and
 NN-PD-SMC over the NN-FISMC inner loop, the pairings of SPEC §10) flies every scenario in
@@ -397,7 +397,7 @@ def adaptation_sweep(scenario="paper-shaped", rates=None, *, gain: str = "xi1",
 
     Member b flies ``nn-bftsmc+nn-fismc`` with NN-FISMC's ``gain`` (``"xi1"`` or ``"xi2"``)
     set to ``rates[b]`` on every channel, the other gains from ``attitude``/``position``
-    (default the paper's). The curve of ``docs/estimation.md`` (issue 12, item 5).
+    (default the paper's). The curve of ``docs/estimation.md``, "An estimator that learns".
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Failure points and delay margins (issue 13): how much of each disturbance a controller takes.
+"""Failure points and delay margins: how much of each disturbance a controller takes.
 
 For a controller and a disturbance kind (:data:`KINDS`: wind speed, external force, external
 torque, rotor efficiency loss, payload ratio, parameter error, measurement delay) the

@@ -1,5 +1,5 @@
 """Theorems 2 and 3 checked against runs, end to end: the study step of ``quadsmc paper --theory``
-and ``quadsmc theory RESULTS.nc`` (issue 17).
+and ``quadsmc theory RESULTS.nc``.
 
 :func:`write_theory` reads the proposed pairing's results file of each variant of a paper study
 (``DIR/<variant>/nn-bftsmc+nn-fismc.nc``, written by :func:`quadsmc.studies.paper.run_study`),
@@ -34,7 +34,7 @@ from quadsmc.analysis.theory import analyse_result
 __all__ = ["ORACLE_RUNS", "oracle_decays", "write_theory", "write_run_theory"]
 
 
-#: The exact-estimate runs of :func:`oracle_decays`: the oracle of issue 12's ablation
+#: The exact-estimate runs of :func:`oracle_decays`: the oracle of the ablation
 #: (:func:`quadsmc.studies.ablation.ablation_controller`) → the signals it isolates.
 ORACLE_RUNS = {"nn-fismc": ("S_z", "S_phi", "S_theta", "S_psi"),
                "nn-bftsmc": ("S_x", "S_y", "rho_x", "rho_y")}
