@@ -55,3 +55,31 @@ def test_a_build_outside_git_says_so(tmp_path):
     wheel = _wheel(src, tmp_path / "dist")
     info = json.loads(zipfile.ZipFile(wheel).read("quadsmc/_build.json"))
     assert info == {"git_commit": "not a git checkout"}
+
+
+def _setup_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("quadsmc_build_hooks", ROOT / "setup.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # not __main__: defines the hooks, builds nothing
+    return module
+
+
+@pytest.mark.skipif(not (ROOT / "setup.py").exists(), reason="no source tree beside the tests")
+def test_the_index_page_links_only_what_the_index_can_show():
+    """The package index has README.md's text but not its files: every image and link of the
+    long description is an address, or (without a declared Source address) plain text."""
+    import re
+
+    hooks = _setup_module()
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    targets = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
+    assert any(not t.startswith("http") for t in targets.findall(readme))  # the case exists
+    for url in (None, "https://example.org/quadsmc/blob/v0.1.0"):
+        text = hooks.package_description(readme, url)
+        assert all(t.startswith(("https://", "http://", "#")) for t in targets.findall(text))
+        assert ("docs/img/fig4-paper-shaped.png" in text) == (url is not None)
+    plain = hooks.package_description(readme, None)
+    assert "[CITATION.cff](" not in plain and "CITATION.cff" in plain  # the text is kept
+    assert "pip install . && quadsmc paper" in plain
