@@ -1,4 +1,4 @@
-"""se3's feedforward (docs/benchmark.md, "Why some cells fail"): the linearised closed form of
+"""se3's feedforward (docs/baselines.md, CHANGELOG.md): the linearised closed form of
 how velocity noise reaches the desired angular acceleration α_d, per feedforward mode."""
 
 import numpy as np

@@ -789,7 +789,7 @@ def pair_rows():
 
 
 def pair_diagnosis(scenarios=PAIR_SCENARIOS, progress=None):
-    """The paper's pair on the crazyflie's prefiltered step (5.38 s against the 3 s line), one
+    """The paper's pair on the crazyflie's prefiltered step (against the 3 s line), one
     factor at a time (:func:`one_factor`, vehicle ``crazyflie``, rows :func:`pair_rows`): on
     RotorPy and on our plant with the crazyflie's parameters, each integrating element
     switched off in turn (the three RBF networks, the fractional integral), the neighbours
