@@ -30,14 +30,7 @@ PATTERN = re.compile("|".join(f"(?P<w{i}>{p})" for i, p in enumerate(WORDS.value
 
 #: Files whose remaining lines are being rewritten where they are maintained; the test does
 #: not fail on them yet. Empty it as they are cleaned.
-NOT_YET = {
-    "docs/reliability.md",
-    "docs/speed.md",
-    "quadsmc/controllers/compiled.py",
-    "quadsmc/controllers/fractional.py",
-    "quadsmc/controllers/se3.py",
-    "quadsmc/simulation/compiled.py",
-}
+NOT_YET: set[str] = set()
 
 #: Never part of the repository's text: generated or installed trees.
 SKIP_DIRS = {".git", "__pycache__", ".pytest_cache", ".hypothesis", "build", "dist", "runs",

@@ -619,7 +619,7 @@ def oustaloup_records(frac, batch: int):
                            k.integer_state.reshape(batch, per * abs(k.m)), prev)
 
 
-# --- validation helpers -------------------------------------------------------------------
+# --- validation of the arguments -----------------------------------------------------------
 
 
 def _oustaloup_zpk(alpha, band, n):

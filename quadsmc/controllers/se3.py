@@ -35,10 +35,10 @@ reference's own desired attitude R_d,ff, built as R_d from F_ff = m0 (p̈_d − 
 feedback, drift at the reference velocity), and of its Ω_d (the jerk of the reference is not
 available to the controller). Differencing the R_d of the feedback instead would difference
 the measurement noise twice: with 0.05 m/s of velocity noise Ω̇_d had a standard deviation of
-~1.4·10⁴ rad/s² at a 2 ms step and se3 diverged (docs/benchmark.md, "Why some cells fail").
+~1.4·10⁴ rad/s² at a 2 ms step and se3 diverged (docs/baselines.md).
 
 The law is one compiled kernel, :func:`_se3_law`, looping over members; the kinematics
-(R, W, Ẇη̇, the ZYX angles of R_d) are compiled row functions that the public helpers
+(R, W, Ẇη̇, the ZYX angles of R_d) are compiled row functions that the public functions
 :func:`euler_to_rotation`, :func:`rotation_to_euler` and :func:`euler_rate_matrix` wrap.
 Divisions follow NumPy (inf/NaN, no exception), as the NumPy law this replaced did.
 """
