@@ -33,9 +33,11 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 import tomllib
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
@@ -62,6 +64,7 @@ __all__ = [
     "random_primitives",
     "run_benchmark",
     "score",
+    "with_uncertainty",
 ]
 
 #: Plants a task can be flown on.
@@ -409,6 +412,112 @@ def score(board: pd.DataFrame, reference: str | None = None) -> pd.DataFrame:
                            ignore_index=True)
 
 
+def _cube(runs: pd.DataFrame, plant: str):
+    """``(tasks, controllers, R)`` of one plant: ``R[t, c, s]`` is the position RMSE of run ``s``
+    of controller ``c`` on task ``t``, ``+inf`` where the run failed and NaN where the cell was
+    not flown; runs are aligned by their index (the same draws for every controller)."""
+    g = runs[runs["plant"] == plant]
+    tasks = list(dict.fromkeys(g["task"]))
+    ctrls = list(dict.fromkeys(g["controller"]))
+    seeds = sorted(set(g["run"]))
+    value = np.where(g["failed"].to_numpy(bool), np.inf, g["pos_rmse"].to_numpy(float))
+    R = np.full((len(tasks), len(ctrls), len(seeds)), np.nan)
+    ti = g["task"].map({t: i for i, t in enumerate(tasks)}).to_numpy()
+    ci = g["controller"].map({c: i for i, c in enumerate(ctrls)}).to_numpy()
+    si = g["run"].map({s: i for i, s in enumerate(seeds)}).to_numpy()
+    R[ti, ci, si] = value
+    return tasks, ctrls, R
+
+
+def _resampled(R: np.ndarray, idx: np.ndarray, ref: int):
+    """Cell medians and scores of the seed resamples ``idx`` (B, n) of ``R`` (:func:`_cube`),
+    computed as :func:`leaderboard` and :func:`score` compute them: shapes (T, C, B), (C, B).
+
+    A cell's median is over its runs that did not fail (``+inf`` where all did); a cell with
+    more than half its runs failed is left out of the score, as is a task the reference failed.
+    """
+    X = R[:, :, idx]                                   # (T, C, B, n)
+    flown = ~np.isnan(X[..., 0])
+    fails = np.isinf(X).sum(axis=-1)
+    failed = fails > idx.shape[-1] / 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-failed cells
+        med = np.nanmedian(np.where(np.isinf(X), np.nan, X), axis=-1)
+    med = np.where(flown & np.isnan(med), np.inf, med)
+    ok = flown & ~failed
+    refv = med[:, ref:ref + 1]
+    valid = ok & ok[:, ref:ref + 1] & (refv > 0)
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)  # no task compared
+        sc = np.nanmedian(np.where(valid, med / refv, np.nan), axis=0)
+    return med, sc
+
+
+def with_uncertainty(runs: pd.DataFrame, board: pd.DataFrame, table: pd.DataFrame, *,
+                     seed: int = 0) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The leaderboard and score with their uncertainty (docs/leaderboard.md).
+
+    - ``board`` gains rows ``pos_rmse ci95_low`` / ``ci95_high``: the paired percentile
+      bootstrap interval (:func:`quadsmc.report.statistics.paired_bootstrap`, over seeds) of
+      each cell's median; ``+inf`` as upper end when the cell's runs all fail in more than
+      2.5 % of the resamples.
+    - ``table`` (:func:`score`) gains ``relative_rmse_low`` / ``relative_rmse_high`` (the same
+      resamples: every cell and the reference recomputed on the same seeds), ``p_vs_best``
+      (two-sided Wilcoxon signed-rank test of the controller's log position RMSE against the
+      best's, paired by task and seed over the tasks both flew, a failed run worse than any
+      flight; Holm-corrected over the plant's controllers) and ``rank``
+      (:func:`quadsmc.report.statistics.tiers`: controllers whose difference is not
+      significant at 5 % share a rank).
+
+    With one seed per cell the intervals are NaN (nothing to resample); the tests still run
+    over the tasks.
+
+    Examples
+    --------
+    >>> r = pd.DataFrame({"task": "t", "plant": "p", "controller": ["a"] * 3 + ["b"] * 3,
+    ...                   "run": [0, 1, 2] * 2, "pos_rmse": [1., 2, 3, 2, 4, 6],
+    ...                   "failed": False, "pos_peak": 0.1, "diverged": False})
+    >>> lb = leaderboard(r)
+    >>> _, s = with_uncertainty(r, lb, score(lb, reference="a"))
+    >>> s[["controller", "relative_rmse", "rank"]].values.tolist()
+    [['a', 1.0, 1], ['b', 2.0, 1]]
+    """
+    from quadsmc.report.statistics import paired_bootstrap, signed_rank_p, tiers
+
+    board_rows, parts = [], []
+    for plant, sp in table.groupby("plant", sort=False):
+        tasks, ctrls, R = _cube(runs, plant)
+        ref = ctrls.index(sp["reference"].iloc[0])
+        n = R.shape[-1]
+        if n >= 2:
+            lo_c, hi_c = paired_bootstrap(lambda idx: _resampled(R, idx, ref)[0], n, seed=seed)
+            lo_s, hi_s = paired_bootstrap(lambda idx: _resampled(R, idx, ref)[1], n, seed=seed)
+        else:
+            lo_c = hi_c = np.full(R.shape[:2], np.nan)
+            lo_s = hi_s = np.full(len(ctrls), np.nan)
+        for (ti, t), (ci, c) in itertools.product(enumerate(tasks), enumerate(ctrls)):
+            if not np.isnan(R[ti, ci, 0]):
+                board_rows += [(t, plant, c, "pos_rmse", "ci95_low", float(lo_c[ti, ci])),
+                               (t, plant, c, "pos_rmse", "ci95_high", float(hi_c[ti, ci]))]
+        with np.errstate(divide="ignore"):
+            L = np.log(R)
+
+        def p(c, anchor):
+            a, b = L[:, ctrls.index(c)], L[:, ctrls.index(anchor)]
+            both = ~np.isnan(a[:, 0]) & ~np.isnan(b[:, 0])
+            return signed_rank_p(a[both].ravel(), b[both].ravel())
+
+        rank, p_best = tiers(list(sp["controller"]), p)
+        i = [ctrls.index(c) for c in sp["controller"]]
+        parts.append(sp.assign(relative_rmse_low=lo_s[i], relative_rmse_high=hi_s[i],
+                               p_vs_best=[p_best[c] for c in sp["controller"]],
+                               rank=[rank[c] for c in sp["controller"]]))
+    extra = pd.DataFrame(board_rows, columns=board.columns)
+    board = pd.concat([board, extra], ignore_index=True) if board_rows else board
+    table = pd.concat(parts, ignore_index=True) if parts else table
+    return board, table
+
+
 def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = ("quadsmc",),
                   controllers: Sequence[str] = DEFAULT_CONTROLLERS, seeds: int = 10,
                   quick: bool = False, scheduler: str | None = None, workers: int | None = None,
@@ -492,6 +601,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         columns=["task", "plant", "controller", "run", "pos_rmse", "pos_peak", "diverged", "failed"])
     board = leaderboard(runs)
     sc = score(board) if len(board) else pd.DataFrame()
+    if len(board):
+        board, sc = with_uncertainty(runs, board, sc)
     cannot = {(c.task, c.plant, k): v for c in cells for k, v in c.cannot.items()}
     result = BenchmarkResult(out=out, runs=runs, leaderboard=board, score=sc, cannot=cannot,
                              wall_time=time.perf_counter() - t0, files=[], gains=gains,

@@ -36,8 +36,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["SEARCH", "PARTNERS", "POPULATION", "BOX_DECADES", "TRACKED", "TuningProblem",
-           "TuneResult", "tuning_problem", "tracking_cost", "evaluate", "tune", "write_gains",
-           "read_record"]
+           "TuneResult", "BoxSearch", "box_search", "tuning_problem", "tracking_cost", "evaluate",
+           "tune", "write_gains", "gains_file_text", "read_record"]
 
 #: Candidates per generation (DE population size), the same for every controller.
 POPULATION = 12
@@ -310,21 +310,85 @@ def tune(scenario, controller: str, *, budget: int = 96, seed: int = 0,
     >>> r.evaluations, r.cost <= r.start_cost
     (10, True)
     """
+    problem = tuning_problem(controller)
+    t0 = time.perf_counter()
+    found = box_search(lambda Z: evaluate(problem, scenario, Z), len(problem.names),
+                       budget=budget, seed=seed, population=population, progress=progress)
+    return TuneResult(problem=problem, gains=problem.gains(found.z), z=found.z,
+                      cost=found.cost, start_cost=found.start_cost,
+                      evaluations=found.evaluations, budget=int(budget), seed=int(seed),
+                      wall_time=time.perf_counter() - t0, history=found.history,
+                      scenario=scenario.name)
+
+
+@dataclasses.dataclass
+class BoxSearch:
+    """The outcome of :func:`box_search`.
+
+    Attributes
+    ----------
+    z : ndarray, shape (n,)
+        Best log-multipliers found.
+    cost, start_cost : float
+        Their cost and the cost of ``z = 0`` (the defaults, the first candidate).
+    evaluations : int
+        Candidates evaluated.
+    history : list of float
+        Best cost after each generation.
+    """
+
+    z: np.ndarray
+    cost: float
+    start_cost: float
+    evaluations: int
+    history: list
+
+
+def box_search(cost, n: int, *, budget: int, seed: int = 0, population: int = POPULATION,
+               progress=None) -> BoxSearch:
+    """The optimizer of the fair procedure: differential evolution over the box
+    ``z ∈ [−BOX_DECADES, BOX_DECADES]^n`` of log10 gain multipliers.
+
+    SciPy's :func:`~scipy.optimize.differential_evolution` (``best1bin``, deferred updating,
+    no polishing, ``tol = 0`` so it runs every generation), a population of ``population``
+    candidates whose first member is ``z = 0`` (the defaults: DE keeps its best, so the result
+    is never worse than them), the rest a Latin hypercube.
+
+    Parameters
+    ----------
+    cost : callable
+        ``cost(Z) -> costs``: ``Z`` of shape ``(S, n)``, one generation; returns shape ``(S,)``.
+    n : int
+        Tuned gains.
+    budget : int
+        Candidates: ``population × generations`` (rounded down to whole generations, at
+        least one).
+    seed : int
+        Seeds the Latin hypercube and the mutations.
+    population : int
+        Candidates per generation (≥ 5).
+    progress : callable, optional
+        ``progress(evaluations, total, best_cost)`` after each generation.
+
+    Examples
+    --------
+    >>> r = box_search(lambda Z: ((Z - 0.5) ** 2).sum(axis=1), 2, budget=240)
+    >>> bool(np.allclose(r.z, 0.5, atol=0.05)), r.evaluations
+    (True, 240)
+    """
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
 
     if population < 5:
         raise ValueError(f"population = {population!r}: expected at least 5")
-    problem = tuning_problem(controller)
-    n = len(problem.names)
     generations = max(1, int(budget) // population)
     rng = np.random.default_rng(seed)
     init = (2.0 * qmc.LatinHypercube(d=n, rng=rng).random(population) - 1.0) * BOX_DECADES
     init[0] = 0.0  # the defaults: DE keeps its best, so tuning never ends worse than them
     state = {"evals": 0, "start": None, "best": np.inf, "history": []}
 
-    def cost(Zt):
-        costs = evaluate(problem, scenario, np.asarray(Zt).T)
+    def vectorized(Zt):
+        costs = np.asarray(cost(np.asarray(Zt).T), dtype=float)
         if state["start"] is None:
             state["start"] = float(costs[0])
         state["evals"] += len(costs)
@@ -334,14 +398,11 @@ def tune(scenario, controller: str, *, budget: int = 96, seed: int = 0,
             progress(state["evals"], generations * population, state["best"])
         return costs
 
-    t0 = time.perf_counter()
-    res = differential_evolution(cost, [(-BOX_DECADES, BOX_DECADES)] * n, init=init,
+    res = differential_evolution(vectorized, [(-BOX_DECADES, BOX_DECADES)] * n, init=init,
                                  maxiter=generations - 1, tol=0.0, atol=0.0, polish=False,
                                  vectorized=True, updating="deferred", rng=rng)
-    return TuneResult(problem=problem, gains=problem.gains(res.x), z=np.asarray(res.x),
-                      cost=float(res.fun), start_cost=state["start"], evaluations=state["evals"],
-                      budget=int(budget), seed=int(seed), wall_time=time.perf_counter() - t0,
-                      history=state["history"], scenario=scenario.name)
+    return BoxSearch(z=np.asarray(res.x), cost=float(res.fun), start_cost=state["start"],
+                     evaluations=state["evals"], history=state["history"])
 
 
 _RECORD_START = "# --- tuning record (TOML) ---"
@@ -361,32 +422,45 @@ def write_gains(result: TuneResult, path, command: str) -> Path:
     -------
     Path
     """
-    import tomli_w
-
     from quadsmc._version import __version__
     from quadsmc.integrity import atomic_write
 
     p = result.problem
     table = {"attitude": "attitude", "position": "position", "vehicle": "gains"}[p.kind]
-    record = {"tuning": {
+    record = {
         "controller": p.controller, "kind": p.kind, "partner": p.partner or "",
         "command": command, "scenario": result.scenario, "budget": result.budget,
         "seed": result.seed, "evaluations": result.evaluations, "population": POPULATION,
         "cost": result.cost, "start_cost": result.start_cost,
         "wall_time_s": round(result.wall_time, 1), "box_decades": BOX_DECADES,
         "log10_multipliers": dict(zip(p.names, np.round(result.z, 4).tolist())),
-        "quadsmc_version": __version__}}
+        "quadsmc_version": __version__}
     gains = {k: _rounded(v) for k, v in result.gains.items()}
-    lines = [f"# Tuned gains of {p.controller} ({p.kind}"
-             + (f", tuned with {p.partner} at its paper gains" if p.partner else "") + ").",
-             f"# Produced by: {command}",
-             "# Procedure: quadsmc.studies.tuning, docs/tuning.md. Include from a scenario with",
-             f'#   include = ["../gains/{Path(path).name}"]   (path relative to the scenario)',
-             _RECORD_START]
-    lines += ["# " + ln if ln else "#" for ln in tomli_w.dumps(record).splitlines()]
-    lines += [_RECORD_END, "", tomli_w.dumps({"controller": {table: gains}})]
-    text = "\n".join(lines)
+    header = [f"Tuned gains of {p.controller} ({p.kind}"
+              + (f", tuned with {p.partner} at its paper gains" if p.partner else "") + ").",
+              f"Produced by: {command}",
+              "Procedure: quadsmc.studies.tuning, docs/tuning.md. Include from a scenario with",
+              f'  include = ["../gains/{Path(path).name}"]   (path relative to the scenario)']
+    text = gains_file_text(header, record, {table: gains})
     return atomic_write(Path(path), lambda tmp: tmp.write_text(text))
+
+
+def gains_file_text(header, record: dict, controller: dict) -> str:
+    """The text of a gains file: ``header`` lines as comments, the tuning ``record`` in a
+    comment block (:func:`read_record` parses it back) and the ``[controller]`` tables.
+
+    Examples
+    --------
+    >>> text = gains_file_text(["Example."], {"budget": 12}, {"gains": {"kx": 2.0}})
+    >>> import tomllib; tomllib.loads(text)
+    {'controller': {'gains': {'kx': 2.0}}}
+    """
+    import tomli_w
+
+    lines = [f"# {h}" for h in header] + [_RECORD_START]
+    lines += ["# " + ln if ln else "#" for ln in tomli_w.dumps({"tuning": record}).splitlines()]
+    lines += [_RECORD_END, "", tomli_w.dumps({"controller": controller})]
+    return "\n".join(lines)
 
 
 def _rounded(v):
