@@ -583,15 +583,32 @@ def _names(text, default):
               help="Instead of the leaderboard: each controller's failure point per "
                    "disturbance kind (comma-separated kinds, or all) and delay margin, by "
                    "bisection: limits.csv, limits.md, limits.png.")
-@click.option("--gains", type=click.Choice(["auto", "tuned"]), default="auto", show_default=True,
+@click.option("--gains", type=click.Choice(["auto", "tuned", "benchmark-tuned"]), default="auto",
+              show_default=True,
               help="auto: every controller on the vehicle-scaled rule; tuned: each on its "
-                   "shipped quadsmc/gains file (same tuner and budget for all), over that rule.")
+                   "shipped quadsmc/gains file (same tuner and budget for all), over that rule; "
+                   "benchmark-tuned: each on the gains --tune wrote (--tuned-gains).")
 @click.option("--rotorpy-engine", "rotorpy_engine", type=click.Choice(["compiled", "rotorpy"]),
               default="compiled", show_default=True,
               help="How the RotorPy plants are stepped: compiled, RotorPy's Multirotor ported to "
                    "numba (agrees to rounding, docs/rotorpy.md); rotorpy, RotorPy's own step.")
+@click.option("--tune", "tune", type=int, default=None, metavar="BUDGET",
+              help="First tune every controller on every plant (BUDGET candidates each, at "
+                   "least 12) on the training tasks and seeds, then fly auto and the tuned gains "
+                   "side by side (docs/leaderboard.md).")
+@click.option("--tune-tasks", "tune_tasks", default=None,
+              help="With --tune: comma-separated training tasks; default hover-gusts, step, "
+                   "circle-slow, payload.")
+@click.option("--held-out", "held_out", default=None,
+              help="With --tune: comma-separated held-out tasks; default every other task.")
+@click.option("--tune-seeds", "tune_seeds", type=int, default=None,
+              help="With --tune: training runs per training task (default 3), drawn apart from "
+                   "the evaluation seeds.")
+@click.option("--tuned-gains", "tuned_gains", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="Folder of the benchmark-tuned gains files, written by --tune "
+                                 "and read by --gains benchmark-tuned (default OUT/gains).")
 def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume,
-              limits, gains, rotorpy_engine):
+              limits, gains, rotorpy_engine, tune, tune_tasks, held_out, tune_seeds, tuned_gains):
     """The robust-control benchmark: tasks x controllers x plants x seeds (docs/benchmark.md)."""
     from rich.console import Console
     from rich.table import Table
@@ -600,15 +617,18 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     from quadsmc.studies.campaign import CampaignError
 
     seeds = seeds if seeds is not None else (1 if quick else 10)
+    if tune is None and (tune_tasks or held_out or tune_seeds is not None):
+        raise UsageFailure("--tune-tasks, --held-out and --tune-seeds: given without --tune; "
+                           "expected --tune BUDGET")
     limit_plants = _names(plants, ("quadsmc",))  # --limits: our plant unless named (RotorPy: slow)
     plants = _names(plants, ("quadsmc",) if quick else PLANTS)
     done = set()
     if limits:
         from quadsmc.studies.margins import KINDS, limits_study
 
-        if gains != "auto":
-            raise UsageFailure(f"--gains {gains} with --limits: the limits use auto gains only; "
-                               "expected --gains auto")
+        if gains != "auto" or tune is not None:
+            raise UsageFailure(f"--{'tune' if tune is not None else 'gains ' + gains} with "
+                               "--limits: the limits use auto gains only; expected neither")
 
         with user_input():
             try:
@@ -627,25 +647,57 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
             done.add(cell)
             click.echo(f"{cell}: {total} runs done", err=True)
 
+    def tuned(o):
+        click.echo(f"tuned {o.problem.controller} on {o.problem.plant}: cost {o.start_cost:.3f} "
+                   f"(auto) -> {o.cost:.3f} in {o.evaluations} candidates, {o.wall_time:.0f} s",
+                   err=True)
+
+    given = click.get_current_context().params
+    command = "quadsmc benchmark" + "".join(
+        f" --{_OPTION.get(k, k).replace('_', '-')}" + ("" if v is True else f" {v}")
+        for k, v in given.items() if v not in (None, False) and k != "limits"
+        and not (k == "gains" and v == "auto") and not (k == "rotorpy_engine" and v == "compiled")
+        and not (k == "out_dir")) + f" --out {out_dir}"
     with user_input():
         try:
             res = run_benchmark(out_dir, tasks=_names(tasks, TASKS), plants=plants,
                                 controllers=_names(controllers, DEFAULT_CONTROLLERS),
                                 seeds=seeds, quick=quick, scheduler=scheduler, workers=workers,
                                 resume=resume, gains=gains, rotorpy_engine=rotorpy_engine,
-                                progress=progress)
+                                progress=progress, tune=tune,
+                                tune_tasks=_names(tune_tasks, ()) or None,
+                                held_out=None if held_out is None else _names(held_out, ()),
+                                tune_seeds=tune_seeds, tuned_gains=tuned_gains,
+                                tune_progress=tuned, command=command)
         except CampaignError as exc:
             raise UsageFailure(str(exc)) from None
     console = Console()
     t = Table(title=f"score (relative position RMSE; {seeds} seed(s), "
                     f"{res.wall_time:.1f} s)")
-    for c in ("plant", "controller", "relative RMSE", "tasks compared", "tasks failed"):
+    for c in ("plant", "controller", "relative RMSE", "95% CI", "tasks failed", "rank"):
         t.add_column(c)
     for r in res.score.itertuples():
-        t.add_row(r.plant, r.controller, f"{r.relative_rmse:.3g}", str(r.tasks_compared),
-                  str(r.tasks_failed))
+        t.add_row(r.plant, r.controller, f"{r.relative_rmse:.3g}",
+                  _ci(r.relative_rmse_low, r.relative_rmse_high), str(r.tasks_failed),
+                  str(r.rank))
     console.print(t)
+    if res.kendall is not None:
+        for r in res.kendall.itertuples():
+            console.print(f"{r.plant}, {r.split}: Kendall's tau between the auto and tuned "
+                          f"rankings {r.tau:.2f} ({r.controllers} controllers)")
+        console.print(f"wrote {out_dir}/gains/ and {out_dir}/benchmark-tuned/")
     console.print(f"wrote {out_dir}/leaderboard.csv, leaderboard.md, leaderboard.html, runs.csv")
+
+
+_OPTION = {"out_dir": "out"}
+
+
+def _ci(lo, hi) -> str:
+    import math
+
+    if not (isinstance(lo, float) and isinstance(hi, float)) or math.isnan(lo) or math.isnan(hi):
+        return "—"
+    return f"[{lo:.3g}, {'inf' if math.isinf(hi) else f'{hi:.3g}'}]"
 
 
 def main(argv=None):

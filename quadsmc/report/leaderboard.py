@@ -379,7 +379,7 @@ def _log_x(ax):
     from matplotlib.ticker import LogLocator, NullFormatter
 
     ax.set_xscale("log")
-    ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 3.0, 5.0)))
     ax.xaxis.set_major_formatter(_plain())
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.tick_params(axis="x", labelsize=7)
@@ -419,6 +419,7 @@ def scores_figure(score: pd.DataFrame) -> bytes:
         ax.set_yticks(y, labels, fontsize=7)
         ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
         _log_x(ax)
+        ax.margins(x=0.08)
         ax.set_xlabel(f"relative RMSE (× {sp['reference'].iloc[0]}'s)", fontsize=8)
         ax.set_title(f"{plant}: score and 95% interval (#rank)", fontsize=9)
         ax.grid(True, axis="x", which="both", alpha=0.3)
@@ -442,12 +443,17 @@ def comparison_figure(comparison: pd.DataFrame, kendall: pd.DataFrame) -> bytes:
         g = comparison[(comparison.plant == plant) & (comparison.split == split)]
         ctrls = list(dict.fromkeys(g[g.gains == "benchmark-tuned"]["controller"]))
         ctrls += [c for c in dict.fromkeys(g["controller"]) if c not in ctrls]
+        labels = list(ctrls)
         for k, (gains, style) in enumerate(styles.items()):
             h = g[g.gains == gains].set_index("controller").reindex(ctrls)
             y = -np.arange(len(ctrls), dtype=float) + (0.15 if k == 0 else -0.15)
             _errorbars(ax, y, h["relative_rmse"], h["relative_rmse_low"],
                        h["relative_rmse_high"], markersize=4, label=gains, **style)
-        ax.set_yticks(-np.arange(len(ctrls), dtype=float), ctrls, fontsize=7)
+            short = "auto" if gains == "auto" else "tuned"
+            labels = [lab + (f" ({short}: {int(f)} failed)" if f > 0 else "")
+                      for lab, f in zip(labels, h["tasks_failed"].fillna(0))]
+        ax.set_yticks(-np.arange(len(ctrls), dtype=float), labels, fontsize=7)
+        ax.margins(x=0.08)
         _log_x(ax)
         ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
         kt = kendall[(kendall.plant == plant) & (kendall.split == split)]

@@ -63,6 +63,8 @@ __all__ = [
     "plan_cells",
     "random_primitives",
     "run_benchmark",
+    "SPLITS",
+    "compare",
     "score",
     "with_uncertainty",
 ]
@@ -80,8 +82,12 @@ REFERENCE_CONTROLLER = "se3"
 FAIL_BOUND = 1.0
 #: ``--gains``: ``auto``, every controller on the vehicle-scaled rule of
 #: :mod:`quadsmc.model.autogains`; ``tuned``, each on its shipped file ``quadsmc/gains/<part>.toml``
-#: (the same tuner, budget and seed for every controller, docs/tuning.md) over that base.
-GAINS = ("auto", "tuned")
+#: (the same tuner, budget and seed for every controller, docs/tuning.md) over that base;
+#: ``benchmark-tuned``, each on the gains ``--tune`` found for it on each plant
+#: (:mod:`quadsmc.studies.benchmark_tuning`, docs/leaderboard.md) over that base.
+GAINS = ("auto", "tuned", "benchmark-tuned")
+#: Campaign folders of the cells per gains.
+_CELL_FOLDERS = {"auto": "cells", "tuned": "cells-tuned", "benchmark-tuned": "cells-benchmark-tuned"}
 #: Task length with ``quick``, s (fault times scaled alike).
 QUICK_DURATION = 5.0
 _CONCURRENT_CELLS = 4   # campaigns in flight at once on the shared cluster
@@ -215,21 +221,23 @@ class Cell:
     controllers: tuple
     cannot: dict
     own: dict = dataclasses.field(default_factory=dict)
+    gains: str = "auto"
 
     @property
     def name(self) -> str:
-        return f"{self.task}/{self.plant}"
+        return f"{self.task}/{self.plant}" + ("" if self.gains == "auto" else f" ({self.gains})")
 
     def campaigns(self, out: Path) -> list[tuple[tuple, Scenario, Path]]:
         """``(controllers, scenario, folder)`` of the cell's campaigns: one for all its
-        controllers, or with tuned gains one per controller (``OUT/cells-tuned/…/<name>``);
-        every campaign draws the same seeds, so the comparison stays paired."""
+        controllers, or with tuned gains one per controller (``OUT/cells-tuned/…/<name>``,
+        ``OUT/cells-benchmark-tuned/…/<name>``); every campaign draws the same seeds, so the
+        comparison stays paired."""
         if not self.own:
             return [(self.controllers, self.scenario, out / "cells" / self.task / self.plant)]
         from quadsmc.studies.campaign import _slug
 
-        return [((c,), self.own[c], out / "cells-tuned" / self.task / self.plant / _slug(c))
-                for c in self.controllers]
+        folder = out / _CELL_FOLDERS[self.gains] / self.task / self.plant
+        return [((c,), self.own[c], folder / _slug(c)) for c in self.controllers]
 
 
 def _with_tuned_gains(sc: Scenario, controller: str) -> Scenario:
@@ -253,18 +261,32 @@ def _with_tuned_gains(sc: Scenario, controller: str) -> Scenario:
         update={"name": controller, **upd})})
 
 
+def _with_benchmark_gains(sc: Scenario, controller: str, plant: str, root) -> Scenario:
+    """``sc`` flown by ``controller`` on the gains ``--tune`` wrote for it on ``plant``."""
+    from quadsmc.studies.benchmark_tuning import TuningSetupError, benchmark_gains
+
+    try:
+        tables = benchmark_gains(root, plant, controller)
+    except TuningSetupError as exc:
+        raise BenchmarkError(str(exc)) from None
+    upd = {"name": controller, **{k: tables[k] for k in ("gains", "position", "attitude")
+                                  if isinstance(tables.get(k), dict)}}
+    return sc.model_copy(update={"controller": sc.controller.model_copy(update=upd)})
+
+
 def _task_key(task: str) -> str:
     return task if task in TASKS else Path(task).stem
 
 
 def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequence[str], *,
-               quick: bool = False, gains: str = "auto",
-               rotorpy_engine: str = "compiled") -> list[Cell]:
+               quick: bool = False, gains: str = "auto", rotorpy_engine: str = "compiled",
+               tuned_gains=None) -> list[Cell]:
     """Validate every task, plant and controller and list the cells (no simulation).
 
     A controller that cannot fly a task (``multirate`` needs a position half) is recorded in
     :attr:`Cell.cannot` with the reason; an unknown name is an error. ``gains``: one of
-    :data:`GAINS`.
+    :data:`GAINS`; ``tuned_gains``: the folder of the ``benchmark-tuned`` gains files
+    (``<plant>/<controller>.toml``).
 
     Raises
     ------
@@ -287,7 +309,13 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
             sc = load_task(task, plant, quick=quick, rotorpy_engine=rotorpy_engine)
             ok, cannot, own = [], {}, {}
             for c in controllers:
-                mine = own[c] = _with_tuned_gains(sc, c) if gains == "tuned" else sc
+                if gains == "tuned":
+                    mine = _with_tuned_gains(sc, c)
+                elif gains == "benchmark-tuned":
+                    mine = _with_benchmark_gains(sc, c, plant, tuned_gains)
+                else:
+                    mine = sc
+                own[c] = mine
                 try:
                     probe = mine.model_copy(update={"rotorpy": mine.rotorpy.model_copy(
                         update={"fly": False})})
@@ -299,7 +327,7 @@ def plan_cells(tasks: Sequence[str], plants: Sequence[str], controllers: Sequenc
                     continue
                 ok.append(c)
             cells.append(Cell(_task_key(task), plant, sc, tuple(ok), cannot,
-                              {c: own[c] for c in ok} if gains == "tuned" else {}))
+                              {c: own[c] for c in ok} if gains != "auto" else {}, gains))
     return cells
 
 
@@ -315,6 +343,7 @@ class BenchmarkResult:
     leaderboard : pandas.DataFrame
         Long: task, plant, controller, metric, statistic, value.
     score : pandas.DataFrame
+        :func:`score` with :func:`with_uncertainty`'s columns.
     cannot : dict
         ``(task, plant, controller) → reason`` for the cells not flown.
     wall_time : float
@@ -324,6 +353,14 @@ class BenchmarkResult:
         One of :data:`GAINS`.
     rotorpy_engine : str or None
         How the RotorPy plants were stepped (``[rotorpy] engine``); ``None`` if none was flown.
+    comparison, kendall, tuning : pandas.DataFrame or None
+        With ``tune``: the ``auto`` and benchmark-tuned scores per plant and task group
+        (:func:`compare`), Kendall's τ between their rankings, and the tuning of each
+        controller and plant.
+    tuning_setup : dict or None
+        With ``tune``: the procedure (optimizer, budget, box, cost, tasks, seeds).
+    tuned : BenchmarkResult or None
+        With ``tune``: the benchmark-tuned leaderboard (written to ``out/benchmark-tuned/``).
     """
 
     out: Path
@@ -335,6 +372,11 @@ class BenchmarkResult:
     files: list
     gains: str = "auto"
     rotorpy_engine: str | None = None
+    comparison: pd.DataFrame | None = None
+    kendall: pd.DataFrame | None = None
+    tuning: pd.DataFrame | None = None
+    tuning_setup: dict | None = None
+    tuned: "BenchmarkResult | None" = None
 
 
 def _per_run(table: pd.DataFrame) -> pd.DataFrame:
@@ -518,11 +560,139 @@ def with_uncertainty(runs: pd.DataFrame, board: pd.DataFrame, table: pd.DataFram
     return board, table
 
 
+#: Task groups of the tuned comparison, as named in the leaderboard.
+SPLITS = ("training tasks", "held-out tasks")
+
+
+def compare(auto: pd.DataFrame, tuned: pd.DataFrame, train: Sequence[str],
+            held: Sequence[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The ``auto`` and benchmark-tuned scores side by side, per plant and task group.
+
+    ``auto`` and ``tuned`` are per-run tables (:attr:`BenchmarkResult.runs`) on the
+    evaluation seeds. Each group's score is :func:`score` over that group's tasks only, with
+    :func:`with_uncertainty`; each relative to the reference at the same gains.
+
+    Returns
+    -------
+    comparison : pandas.DataFrame
+        The score columns with ``split`` (one of :data:`SPLITS`) and ``gains``.
+    kendall : pandas.DataFrame
+        plant, split, controllers, tau, p: Kendall's τ-b between the two orders of the score
+        tables (:func:`quadsmc.report.statistics.kendall_tau`), over the controllers in both.
+    """
+    from quadsmc.report.statistics import kendall_tau
+
+    parts, taus = [], []
+    for split, subset in zip(SPLITS, (train, held)):
+        tables = {}
+        for gains, runs in (("auto", auto), ("benchmark-tuned", tuned)):
+            r = runs[runs["task"].isin(list(subset))]
+            if not len(r):
+                continue
+            board = leaderboard(r)
+            _, tables[gains] = with_uncertainty(r, board, score(board))
+            parts.append(tables[gains].assign(split=split, gains=gains))
+        if len(tables) < 2:
+            continue
+        for plant in dict.fromkeys(tables["auto"]["plant"]):
+            a, t = (list(tables[g][tables[g].plant == plant]["controller"]) for g in tables)
+            common = [c for c in a if c in t]
+            tau, pv = kendall_tau([a.index(c) for c in common], [t.index(c) for c in common])
+            taus.append((plant, split, len(common), tau, pv))
+    comparison = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+    return comparison, pd.DataFrame(taus, columns=["plant", "split", "controllers", "tau", "p"])
+
+
+def _tuning_plan(cells, train, plants, controllers, *, budget, seeds, quick, rotorpy_engine,
+                 out, resume):
+    """Validate the tuning and list its problems, one per (plant, controller); no simulation."""
+    from quadsmc.studies.benchmark_tuning import (
+        MIN_BUDGET,
+        POPULATION,
+        TuningSetupError,
+        _slug,
+        tuning_problem,
+    )
+
+    if not (isinstance(budget, int) and budget >= MIN_BUDGET):
+        raise BenchmarkError(f"--tune {budget!r}: expected an integer >= {MIN_BUDGET} (one "
+                             f"generation of the optimizer's {POPULATION} candidates)")
+    if not (isinstance(seeds, int) and seeds >= 1):
+        raise BenchmarkError(f"--tune-seeds {seeds!r}: expected an integer >= 1")
+    flies = {(c.task, c.plant): set(c.controllers) for c in cells}
+    problems = []
+    for plant in plants:
+        for c in controllers:
+            mine = [t for t in train if c in flies.get((_task_key(t), plant), ())]
+            if not mine:
+                raise BenchmarkError(f"--controllers {c!r} on {plant}: flies none of the "
+                                     f"training tasks ({', '.join(train)}); expected at least one")
+            folder = out / "tuning" / plant / _slug(c)
+            if (folder / "tuning.json").exists() and not resume:
+                raise BenchmarkError(f"{folder}: already holds a tuning; expected --resume to "
+                                     "continue it, or another --out")
+            scenarios = [load_task(t, plant, quick=quick, rotorpy_engine=rotorpy_engine)
+                         for t in mine]
+            try:
+                problems.append(tuning_problem(c, plant, scenarios, seeds))
+            except TuningSetupError as exc:
+                raise BenchmarkError(str(exc)) from None
+    return problems
+
+
+def _split(tasks, tune_tasks, held_out):
+    """Training and held-out tasks as given (names or files), checked disjoint by task name."""
+    from quadsmc.studies.benchmark_tuning import TuningSetupError, split_tasks
+
+    tasks = list(tasks)
+    key = {_task_key(t): t for t in [*tasks, *(tune_tasks or ()), *(held_out or ())]}
+    try:
+        train, held = split_tasks([_task_key(t) for t in tasks],
+                                  tune_tasks and [_task_key(t) for t in tune_tasks],
+                                  None if held_out is None else [_task_key(t) for t in held_out])
+    except TuningSetupError as exc:
+        raise BenchmarkError(str(exc)) from None
+    return tuple(key[t] for t in train), tuple(key[t] for t in held)
+
+
+def _plan(cells, out, seeds, scheduler, resume):
+    from quadsmc.studies.campaign import CampaignError, plan_campaign
+
+    plans = []
+    for cell in cells:
+        for ctrls, sc, folder in cell.campaigns(out) if cell.controllers else ():
+            try:
+                plans.append((cell, plan_campaign(sc, ctrls, runs=seeds, out=folder, seed=0,
+                                                  chunk=seeds, scheduler=scheduler or "-",
+                                                  resume=resume, plots=False,
+                                                  check_controllers=False)))  # plan_cells did
+            except CampaignError as exc:
+                raise BenchmarkError(f"{cell.name}: {exc}") from None
+    return plans
+
+
+def _result(out, cells, tables, *, gains, plants, rotorpy_engine, t0) -> BenchmarkResult:
+    runs = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(
+        columns=["task", "plant", "controller", "run", "pos_rmse", "pos_peak", "diverged", "failed"])
+    board = leaderboard(runs)
+    sc = score(board) if len(board) else pd.DataFrame()
+    if len(board):
+        board, sc = with_uncertainty(runs, board, sc)
+    cannot = {(c.task, c.plant, k): v for c in cells for k, v in c.cannot.items()}
+    return BenchmarkResult(out=out, runs=runs, leaderboard=board, score=sc, cannot=cannot,
+                           wall_time=time.perf_counter() - t0, files=[], gains=gains,
+                           rotorpy_engine=rotorpy_engine if set(plants) - {"quadsmc"} else None)
+
+
 def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = ("quadsmc",),
                   controllers: Sequence[str] = DEFAULT_CONTROLLERS, seeds: int = 10,
                   quick: bool = False, scheduler: str | None = None, workers: int | None = None,
                   resume: bool = False, gains: str = "auto", rotorpy_engine: str = "compiled",
-                  progress: Callable[[str, int, int], None] | None = None) -> BenchmarkResult:
+                  progress: Callable[[str, int, int], None] | None = None,
+                  tune: int | None = None, tune_tasks: Sequence[str] | None = None,
+                  held_out: Sequence[str] | None = None, tune_seeds: int | None = None,
+                  tuned_gains=None, tune_progress: Callable | None = None,
+                  command: str = "") -> BenchmarkResult:
     """Fly the benchmark and write ``leaderboard.csv``, ``leaderboard.md``, ``leaderboard.html``.
 
     Parameters
@@ -539,46 +709,69 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     scheduler : str, optional
         Address of a running Dask scheduler; default an embedded LocalCluster of ``workers``.
     resume : bool
-        Continue the campaigns already in ``out``.
+        Continue the campaigns (and tunings) already in ``out``.
     gains : str
-        :data:`GAINS`: ``auto`` (default) or ``tuned`` (each controller's shipped tuned
-        gains, one campaign per controller and cell in ``out/cells-tuned/``).
+        :data:`GAINS`: ``auto`` (default), ``tuned`` (each controller's shipped tuned gains,
+        one campaign per controller and cell in ``out/cells-tuned/``) or ``benchmark-tuned``
+        (the gains ``tune`` wrote, from ``tuned_gains``; ``out/cells-benchmark-tuned/``).
     rotorpy_engine : {"compiled", "rotorpy"}
         How the RotorPy plants are stepped (``[rotorpy] engine``, docs/rotorpy.md).
     progress : callable, optional
         ``progress(cell, done, total)`` per finished chunk.
+    tune : int, optional
+        Tune every controller on every plant first, with this budget of candidates
+        (:mod:`quadsmc.studies.benchmark_tuning`), then fly the leaderboard at ``auto`` and at
+        the tuned gains side by side (``gains`` must be ``auto``).
+    tune_tasks, held_out : sequence of str, optional
+        Training tasks (default :data:`~quadsmc.studies.benchmark_tuning.TRAIN_TASKS` among
+        ``tasks``) and held-out tasks (default the rest of ``tasks``); flown: both.
+    tune_seeds : int, optional
+        Training runs per training task (default
+        :data:`~quadsmc.studies.benchmark_tuning.TRAIN_SEEDS`).
+    tuned_gains : path, optional
+        Folder of the gains files: written by ``tune``, read by ``gains="benchmark-tuned"``;
+        default ``out/gains``.
+    tune_progress : callable, optional
+        ``tune_progress(outcome)`` per finished tuning
+        (:class:`~quadsmc.studies.benchmark_tuning.TuningOutcome`).
+    command : str
+        Recorded in the gains files.
 
     Raises
     ------
     BenchmarkError
         Bad names, a task a plant cannot fly, ``seeds < 1``, an ``out`` holding a benchmark
-        without ``resume`` (as :func:`quadsmc.studies.campaign.plan_campaign` says).
+        without ``resume`` (as :func:`quadsmc.studies.campaign.plan_campaign` says); with
+        ``tune``: a budget below the optimizer's minimum, a task both trained on and held
+        out, a controller without tunable gains — all before anything is flown.
     """
     from quadsmc.report.leaderboard import write_leaderboard
-    from quadsmc.studies.campaign import (
-        CampaignError,
-        _chunk_path,
-        _dask_client,
-        compile_once,
-        plan_campaign,
-    )
+    from quadsmc.studies.benchmark_tuning import TRAIN_SEEDS
+    from quadsmc.studies.campaign import _chunk_path, _dask_client, compile_once
 
     if not (isinstance(seeds, int) and seeds >= 1):
         raise BenchmarkError(f"--seeds {seeds!r}: expected an integer >= 1")
     t0 = time.perf_counter()
     out = Path(out)
-    cells = plan_cells(tasks, plants, controllers, quick=quick, gains=gains,
-                       rotorpy_engine=rotorpy_engine)
-    plans = []
-    for cell in cells:
-        for ctrls, sc, folder in cell.campaigns(out) if cell.controllers else ():
-            try:
-                plans.append((cell, plan_campaign(sc, ctrls, runs=seeds, out=folder, seed=0,
-                                                  chunk=seeds, scheduler=scheduler or "-",
-                                                  resume=resume, plots=False,
-                                                  check_controllers=False)))  # plan_cells did
-            except CampaignError as exc:
-                raise BenchmarkError(f"{cell.name}: {exc}") from None
+    tuned_gains = Path(tuned_gains) if tuned_gains is not None else out / "gains"
+    if tune is not None and gains != "auto":
+        raise BenchmarkError(f"--gains {gains} with --tune: --tune flies auto and the gains it "
+                             "finds side by side; expected --gains auto")
+    train = held = ()
+    problems = []
+    if tune is not None:
+        tune_seeds = TRAIN_SEEDS if tune_seeds is None else tune_seeds
+        train, held = _split(tasks, tune_tasks, held_out)
+        tasks = list(dict.fromkeys([*train, *held]))
+        cells = plan_cells(tasks, plants, controllers, quick=quick, rotorpy_engine=rotorpy_engine)
+        problems = _tuning_plan(cells, train, plants, controllers, budget=tune, seeds=tune_seeds,
+                                quick=quick, rotorpy_engine=rotorpy_engine, out=out,
+                                resume=resume)
+    else:
+        cells = plan_cells(tasks, plants, controllers, quick=quick, gains=gains,
+                           rotorpy_engine=rotorpy_engine, tuned_gains=tuned_gains)
+    plans = _plan(cells, out, seeds, scheduler, resume)
+
     def fly(cell, plan, address):
         plan = dataclasses.replace(plan, scheduler=address)
         cb = None if progress is None else (lambda d, t, f: progress(cell.name, d, t))
@@ -587,25 +780,90 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         per.insert(0, "task", cell.task)
         return per
 
-    # What is left to fly (all of it unless resuming): its kernels are compiled once, not once
-    # per worker, before the campaigns start.
-    pending = [(plan.scenario, c) for _, plan in plans for c in plan.controllers
-               if any(not _chunk_path(plan.out, c, k).exists() for k in range(len(plan.ranges)))]
+    def pending(plans):
+        return [(plan.scenario, c) for _, plan in plans for c in plan.controllers
+                if any(not _chunk_path(plan.out, c, k).exists() for k in range(len(plan.ranges)))]
+
+    outcomes, tuned_cells, tuned_plans = [], [], []
     with _dask_client(scheduler, workers) as (client, _):
         address = scheduler or client.scheduler.address
-        compile_once(client, pending)
+        # What is left to fly (all of it unless resuming): its kernels are compiled once, not
+        # once per worker, before the campaigns start.
+        compile_once(client, pending(plans) + [(sc, p.controller) for p in problems
+                                               for sc in p.scenarios])
+        if problems:
+            outcomes = _tune_all(client, problems, budget=tune, out=out, root=tuned_gains,
+                                 resume=resume, command=command, progress=tune_progress)
+            tuned_cells = plan_cells(tasks, plants, controllers, quick=quick,
+                                     gains="benchmark-tuned", rotorpy_engine=rotorpy_engine,
+                                     tuned_gains=tuned_gains)
+            tuned_plans = _plan(tuned_cells, out, seeds, scheduler, resume)
         # The campaigns share the cluster; run side by side so that it never idles between them.
         with ThreadPoolExecutor(max_workers=_CONCURRENT_CELLS) as pool:
-            tables = list(pool.map(lambda cp: fly(*cp, address), plans))
-    runs = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(
-        columns=["task", "plant", "controller", "run", "pos_rmse", "pos_peak", "diverged", "failed"])
-    board = leaderboard(runs)
-    sc = score(board) if len(board) else pd.DataFrame()
-    if len(board):
-        board, sc = with_uncertainty(runs, board, sc)
-    cannot = {(c.task, c.plant, k): v for c in cells for k, v in c.cannot.items()}
-    result = BenchmarkResult(out=out, runs=runs, leaderboard=board, score=sc, cannot=cannot,
-                             wall_time=time.perf_counter() - t0, files=[], gains=gains,
-                             rotorpy_engine=rotorpy_engine if set(plants) - {"quadsmc"} else None)
+            tables = list(pool.map(lambda cp: fly(*cp, address), plans + tuned_plans))
+    result = _result(out, cells, tables[:len(plans)], gains=gains, plants=plants,
+                     rotorpy_engine=rotorpy_engine, t0=t0)
+    if problems:
+        tuned = _result(out / "benchmark-tuned", tuned_cells, tables[len(plans):],
+                        gains="benchmark-tuned", plants=plants, rotorpy_engine=rotorpy_engine,
+                        t0=t0)
+        tuned.files = write_leaderboard(tuned, tuned.out, quick=quick, seeds=seeds,
+                                        bound=FAIL_BOUND)
+        result.comparison, result.kendall = compare(result.runs, tuned.runs,
+                                                    [_task_key(t) for t in train],
+                                                    [_task_key(t) for t in held])
+        result.tuning = _tuning_table(outcomes, out)
+        result.tuning_setup = _tuning_setup(tune, [_task_key(t) for t in train],
+                                            [_task_key(t) for t in held], tune_seeds)
+        result.tuned = tuned
+    result.wall_time = time.perf_counter() - t0
     result.files = write_leaderboard(result, out, quick=quick, seeds=seeds, bound=FAIL_BOUND)
     return result
+
+
+def _tune_all(client, problems, *, budget, out, root, resume, command, progress):
+    """Tune every problem at once on the cluster: one optimizer per (controller, plant) in
+    its own thread, each generation's candidates mapped over the workers."""
+    from quadsmc.studies.benchmark_tuning import candidate_cost, tune_problem
+    from quadsmc.studies.campaign import _slug
+
+    def evaluate(problem, Z):
+        futures = client.map(candidate_cost, [problem] * len(Z), list(Z), pure=False)
+        return np.asarray(client.gather(futures), dtype=float)
+
+    def one(problem):
+        outcome = tune_problem(problem, evaluate, budget=budget, seed=0,
+                               folder=out / "tuning" / problem.plant / _slug(problem.controller),
+                               gains_root=root, resume=resume, command=command)
+        if progress is not None:
+            progress(outcome)
+        return outcome
+
+    # Every optimizer waits on its own generation; enough of them in flight keep the
+    # workers busy between one's generations.
+    with ThreadPoolExecutor(max_workers=min(len(problems), 16)) as pool:
+        return list(pool.map(one, problems))
+
+
+def _tuning_table(outcomes, out: Path) -> pd.DataFrame:
+    rows = [(o.problem.plant, o.problem.controller, o.start_cost, o.cost, o.evaluations,
+             o.budget, o.wall_time, str(o.file.relative_to(out) if o.file.is_relative_to(out)
+                                       else o.file)) for o in outcomes]
+    return pd.DataFrame(rows, columns=["plant", "controller", "start_cost", "cost",
+                                       "evaluations", "budget", "wall_time_s", "file"])
+
+
+def _tuning_setup(budget, train, held, seeds) -> dict:
+    from quadsmc.studies.benchmark_tuning import (
+        FAILURE_COST,
+        SATURATION_WEIGHT,
+        TRAIN_SEED,
+    )
+    from quadsmc.studies.tuning import BOX_DECADES, POPULATION
+
+    return {"optimizer": "SciPy differential evolution, best1bin, first candidate the auto gains",
+            "budget": budget, "population": POPULATION, "box_decades": BOX_DECADES,
+            "cost": (f"mean over training runs of log10(position RMSE / 1 m) + "
+                     f"{SATURATION_WEIGHT:g} × saturated fraction; a failed run "
+                     f"{FAILURE_COST:g} + (1 − t_fail/T)"),
+            "tasks": list(train), "held_out": list(held), "seeds": seeds, "seed": TRAIN_SEED}

@@ -1,0 +1,521 @@
+"""Tuning on the benchmark itself: every controller at its best, by one procedure.
+
+``quadsmc benchmark --tune BUDGET`` tunes every controller the same way before it flies the
+leaderboard (docs/leaderboard.md):
+
+- **Split**: the training runs are drawn from campaign seed :data:`TRAIN_SEED`, the
+  evaluation runs from seed 0 (:func:`training_runs`, :func:`evaluation_runs`): a run's draws
+  come from ``SeedSequence([campaign seed, run, stream])``, so no training run shares a draw
+  with an evaluation run, whatever their numbers. Training flies a subset of the tasks
+  (:data:`TRAIN_TASKS` by default); the other tasks are held out and never seen in tuning.
+- **Box**: each tuned gain is ``g0 · 10^z``, ``z ∈ [−1, 1]``, with ``g0`` the gain the
+  benchmark would fly (the vehicle-scaled ``auto`` rule on that plant): the rule of
+  :mod:`quadsmc.studies.tuning` (the same :data:`~quadsmc.studies.tuning.SEARCH` gains per
+  law, both halves of a pairing together), centred on the benchmark's own starting point. A
+  user's class names its gains in a class attribute ``tunable`` (:func:`tunable_gains`).
+- **Optimizer**: the one of ``quadsmc tune``, :func:`quadsmc.studies.tuning.box_search`
+  (SciPy's differential evolution, 12 candidates per generation, the first the ``auto``
+  gains); the budget counts candidates, each flying every training task on every training
+  seed.
+- **Cost** (:func:`run_cost`, :func:`candidate_cost`): the mean over the training runs of
+  ``log10(position RMSE / 1 m) + 0.5 · saturated fraction``; a failed run (diverged, or a
+  position error above the benchmark's 1 m bound after 2 s) costs ``1 + (1 − t/T)`` instead,
+  more than any flight, more the earlier it diverged. The logarithm makes the cost
+  indifferent to each task's scale, as the score's ratios are: halving the error on any task
+  gains the same.
+- **Output**: one gain set per controller and plant, written as a gains file with its tuning
+  record (``DIR/gains/<plant>/<controller>.toml``, :func:`write_benchmark_gains`), which
+  ``--gains benchmark-tuned`` flies. Each candidate's cost is recorded as it arrives
+  (``DIR/tuning/<plant>/<controller>/evaluations.csv``): the optimizer is deterministic, so a
+  resumed tuning replays the recorded generations without flying them and continues.
+
+Examples
+--------
+>>> sorted(set(training_runs(3)) & set(evaluation_runs(10)))
+[]
+>>> tunable_gains("se3")
+(('gains', 'kx'), ('gains', 'kv'), ('gains', 'kR'), ('gains', 'kOmega'))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from quadsmc.studies.tuning import BOX_DECADES, POPULATION, SEARCH, box_search
+
+__all__ = [
+    "FAILURE_COST",
+    "MIN_BUDGET",
+    "SATURATION_WEIGHT",
+    "TRAIN_SEED",
+    "TRAIN_SEEDS",
+    "TRAIN_TASKS",
+    "BenchmarkTuning",
+    "TuningOutcome",
+    "benchmark_gains",
+    "candidate_cost",
+    "evaluation_runs",
+    "run_cost",
+    "split_tasks",
+    "training_runs",
+    "tunable_gains",
+    "tune_problem",
+    "tuning_problem",
+    "write_benchmark_gains",
+]
+
+#: Tasks the tuning flies unless told otherwise: broadband force rejection, saturation and
+#: transients, smooth tracking, a sudden model error. The others are held out.
+TRAIN_TASKS = ("hover-gusts", "step", "circle-slow", "payload")
+#: Campaign seed of the training draws (the evaluation's is 0).
+TRAIN_SEED = 1
+#: Training runs per training task.
+TRAIN_SEEDS = 3
+#: Smallest budget: one generation of the optimizer's population.
+MIN_BUDGET = POPULATION
+#: Cost of a failed run, in decades of position RMSE (as a 10 m RMSE), before its timing term.
+FAILURE_COST = 1.0
+#: Decades added per unit of saturated fraction (the fraction of steps the rotor allocation
+#: had to change the command, SPEC §14.1).
+SATURATION_WEIGHT = 0.5
+#: Floor of the RMSE in the cost, m (a perfect run must not cost −∞).
+_RMSE_FLOOR = 1e-6
+
+
+def training_runs(n: int) -> list[tuple[int, int]]:
+    """The ``(campaign seed, run)`` of ``n`` training runs.
+
+    Examples
+    --------
+    >>> training_runs(2)
+    [(1, 0), (1, 1)]
+    """
+    return [(TRAIN_SEED, i) for i in range(int(n))]
+
+
+def evaluation_runs(n: int) -> list[tuple[int, int]]:
+    """The ``(campaign seed, run)`` of ``n`` evaluation runs (the benchmark's cells)."""
+    return [(0, i) for i in range(int(n))]
+
+
+class TuningSetupError(ValueError):
+    """Bad tuning input: a budget below the minimum, a task both trained on and held out, a
+    controller without tunable gains."""
+
+
+def split_tasks(tasks, tune_tasks=None, held_out=None) -> tuple[tuple, tuple]:
+    """The training tasks and the held-out tasks.
+
+    Defaults: the training tasks are :data:`TRAIN_TASKS` among ``tasks``; the held-out tasks
+    are the rest of ``tasks``. Given ``held_out`` explicitly, only those are held out.
+
+    Raises
+    ------
+    TuningSetupError
+        A task named both for training and held out; no training task.
+
+    Examples
+    --------
+    >>> split_tasks(["step", "noisy", "payload"])
+    (('step', 'payload'), ('noisy',))
+    >>> split_tasks(["step", "noisy"], tune_tasks=["noisy"])
+    (('noisy',), ('step',))
+    """
+    tasks = tuple(tasks)
+    tune = tuple(tune_tasks) if tune_tasks else tuple(t for t in tasks if t in TRAIN_TASKS)
+    if not tune:
+        raise TuningSetupError(f"--tune-tasks: none of the default training tasks "
+                               f"({', '.join(TRAIN_TASKS)}) is among --tasks; expected "
+                               "--tune-tasks naming at least one")
+    if held_out is not None:
+        held = tuple(held_out)
+        both = [t for t in held if t in tune]
+        if both:
+            raise TuningSetupError(f"--held-out {both[0]!r}: also in --tune-tasks; a "
+                                   "held-out task must not be tuned on (expected disjoint lists)")
+    else:
+        held = tuple(t for t in tasks if t not in tune)
+    return tune, held
+
+
+def _part_names(part: str, obj, label: str) -> tuple:
+    """The tuned gain names of one part: :data:`SEARCH` for a registered law, the class's
+    ``tunable`` attribute for a user's."""
+    if part in SEARCH:
+        return SEARCH[part][1]
+    names = getattr(type(obj), "tunable", None)
+    if not names:
+        raise TuningSetupError(
+            f"--controllers {label!r}: {part!r} declares no tunable gains; expected a class "
+            "attribute tunable = ('gain', …) naming fields of its Gains, each tuned in "
+            f"g0·10^z, z in [−{BOX_DECADES:g}, {BOX_DECADES:g}] (docs/leaderboard.md)")
+    if isinstance(names, str) or not all(isinstance(n, str) for n in names):
+        raise TuningSetupError(f"--controllers {label!r}: {part}.tunable = {names!r}; expected "
+                               "a tuple of gain names")
+    return tuple(names)
+
+
+def tunable_gains(controller: str, built=None) -> tuple[tuple[str, str], ...]:
+    """``(table, gain)`` of every gain tuned for ``controller``: ``table`` is the
+    ``[controller]`` table it goes in (``gains`` for a whole vehicle, ``position`` and
+    ``attitude`` for the halves of a pairing), ``gain`` its name there (``position.omega``
+    for a nested gain of ``pid``).
+
+    ``built``: the controller as the benchmark builds it (needed for a user's class, whose
+    ``tunable`` attribute names its gains).
+
+    Examples
+    --------
+    >>> tunable_gains("pid-pos+indi")
+    (('position', 'omega'), ('attitude', 'omega'), ('attitude', 'omega_f'))
+    """
+    if "+" in controller:
+        pos, att = (s.strip() for s in controller.split("+"))
+        return (tuple(("position", g) for g in _part_names(pos, getattr(built, "position", None),
+                                                          controller))
+                + tuple(("attitude", g) for g in _part_names(att, getattr(built, "attitude", None),
+                                                             controller)))
+    return tuple(("gains", g) for g in _part_names(controller, built, controller))
+
+
+def _center(built, table: str, gain: str, label: str):
+    part = built if table == "gains" else getattr(built, table)
+    head, _, leaf = gain.rpartition(".")
+    if head:
+        part = getattr(part, head)
+    gains = getattr(part, "gains", None)
+    if gains is None or not hasattr(gains, leaf):
+        raise TuningSetupError(f"--controllers {label!r}: tunable gain {gain!r} is not a gain "
+                               "of the law; expected names of fields of its Gains")
+    value = getattr(gains, leaf)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array(np.nan)
+    if not (arr.size and np.all(np.isfinite(arr)) and np.all(arr != 0)):
+        raise TuningSetupError(f"--controllers {label!r}: tunable gain {gain} = {value!r}; "
+                               "expected non-zero finite numbers (the box is g0·10^z)")
+    return arr.tolist() if arr.ndim else float(arr)
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchmarkTuning:
+    """One controller on one plant, to be tuned.
+
+    Attributes
+    ----------
+    controller, plant : str
+    names : tuple of (str, str)
+        :func:`tunable_gains`.
+    centers : tuple
+        The ``auto`` value g0 of each (a number or a per-channel list).
+    scenarios : tuple of Scenario
+        The training tasks on this plant.
+    seeds : int
+        Training runs per task.
+    """
+
+    controller: str
+    plant: str
+    names: tuple
+    centers: tuple
+    scenarios: tuple
+    seeds: int
+
+    def tables(self, z) -> dict:
+        """The ``[controller]`` tables of log-multipliers ``z`` (shape ``(n,)``).
+
+        Examples
+        --------
+        >>> p = BenchmarkTuning("pid", "quadsmc", (("gains", "position.omega"),), ([2.0, 4.0],),
+        ...                     (), 1)
+        >>> p.tables([1.0])
+        {'gains': {'position': {'omega': [20.0, 40.0]}}}
+        """
+        out: dict = {}
+        for (table, gain), g0, zj in zip(self.names, self.centers, np.asarray(z, dtype=float)):
+            value = (10.0 ** zj * np.asarray(g0, dtype=float)).tolist()
+            head, _, leaf = gain.rpartition(".")
+            t = out.setdefault(table, {})
+            (t.setdefault(head, {}) if head else t)[leaf] = value
+        return out
+
+    def scenario(self, scenario, z):
+        """``scenario`` flown by this controller on the gains of ``z``."""
+        tables = self.tables(z)
+        update = {"name": self.controller, **tables}
+        return scenario.model_copy(update={"controller": scenario.controller.model_copy(
+            update=update)})
+
+
+def tuning_problem(controller: str, plant: str, scenarios, seeds: int = TRAIN_SEEDS
+                   ) -> BenchmarkTuning:
+    """The :class:`BenchmarkTuning` of ``controller`` on ``plant``'s training ``scenarios``.
+
+    Raises
+    ------
+    TuningSetupError
+        A controller with no tunable gains (a user's class without ``tunable``), a tunable
+        gain that is not one, or is zero.
+    """
+    from quadsmc.simulation.loop import build_controller
+
+    first = scenarios[0]
+    probe = first.model_copy(update={"rotorpy": first.rotorpy.model_copy(update={"fly": False})})
+    built = build_controller(probe, controller)
+    names = tunable_gains(controller, built)
+    centers = tuple(_center(built, t, g, controller) for t, g in names)
+    return BenchmarkTuning(controller, plant, names, centers, tuple(scenarios), int(seeds))
+
+
+def run_cost(per_run: pd.DataFrame, duration: float) -> np.ndarray:
+    """The tuning cost of each run (module docstring).
+
+    Parameters
+    ----------
+    per_run : pandas.DataFrame
+        Columns ``pos_rmse``, ``failed``, ``saturated_fraction``, ``diverged_at`` (NaN when
+        the run did not diverge).
+    duration : float
+        The run's horizon T, s.
+
+    Examples
+    --------
+    >>> r = pd.DataFrame({"pos_rmse": [0.01, 0.5], "failed": [False, True],
+    ...                   "saturated_fraction": [0.2, 0.0], "diverged_at": [np.nan, 5.0]})
+    >>> run_cost(r, 20.0).round(3).tolist()
+    [-1.9, 1.75]
+    """
+    rmse = np.maximum(per_run["pos_rmse"].to_numpy(float), _RMSE_FLOOR)
+    sat = np.nan_to_num(per_run["saturated_fraction"].to_numpy(float))
+    t_fail = np.nan_to_num(per_run["diverged_at"].to_numpy(float), nan=duration)
+    with np.errstate(invalid="ignore"):
+        flown = np.log10(rmse) + SATURATION_WEIGHT * sat
+    failed = per_run["failed"].to_numpy(bool) | ~np.isfinite(flown)
+    return np.where(failed, FAILURE_COST + (1.0 - np.clip(t_fail / duration, 0.0, 1.0)), flown)
+
+
+def candidate_cost(problem: BenchmarkTuning, z) -> float:
+    """The cost of one candidate: every training task on every training run (a Dask task).
+
+    Examples
+    --------
+    >>> from quadsmc.studies.benchmark import load_task
+    >>> sc = load_task("step", "quadsmc", quick=True)
+    >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
+    ...     update={"duration": 0.5})})
+    >>> p = tuning_problem("pid", "quadsmc", [sc], seeds=1)
+    >>> bool(np.isfinite(candidate_cost(p, [0.0, 0.0])))
+    True
+    """
+    from quadsmc.studies.benchmark import _per_run
+    from quadsmc.studies.campaign import simulate_runs
+
+    costs = []
+    for sc in problem.scenarios:
+        table = simulate_runs(problem.scenario(sc, z), problem.controller,
+                              range(problem.seeds), seed=TRAIN_SEED)
+        per = _per_run(table).set_index("run")
+        extra = table[table["channel"] == "all"].pivot_table(
+            index="run", columns="metric", values="value", aggfunc="first")
+        for col in ("saturated_fraction", "diverged_at"):
+            per[col] = extra[col] if col in extra.columns else np.nan
+        costs.append(run_cost(per, sc.simulation.duration))
+    return float(np.mean(np.concatenate(costs)))
+
+
+@dataclasses.dataclass
+class TuningOutcome:
+    """A finished tuning of one controller on one plant.
+
+    Attributes
+    ----------
+    problem : BenchmarkTuning
+    z : ndarray
+    cost, start_cost : float
+        Cost of the tuned gains and of the ``auto`` gains (the first candidate).
+    evaluations : int
+    budget, seed : int
+    wall_time : float
+        s (of this process: replayed generations cost nothing).
+    file : Path
+        The gains file written.
+    """
+
+    problem: BenchmarkTuning
+    z: np.ndarray
+    cost: float
+    start_cost: float
+    evaluations: int
+    budget: int
+    seed: int
+    wall_time: float
+    file: Path
+
+
+def _slug(name: str) -> str:
+    from quadsmc.studies.campaign import _slug as slug
+
+    return slug(name)
+
+
+def gains_path(root, plant: str, controller: str) -> Path:
+    """``root/<plant>/<controller>.toml``, the gains file of one controller on one plant."""
+    return Path(root) / plant / f"{_slug(controller)}.toml"
+
+
+def _identity(problem: BenchmarkTuning, budget: int, seed: int) -> dict:
+    return {"controller": problem.controller, "plant": problem.plant, "budget": int(budget),
+            "seed": int(seed), "population": POPULATION, "box_decades": BOX_DECADES,
+            "tasks": [sc.name for sc in problem.scenarios],
+            "durations": [sc.simulation.duration for sc in problem.scenarios],
+            "train_seed": TRAIN_SEED, "train_seeds": problem.seeds,
+            "names": [f"{t}.{g}" for t, g in problem.names],
+            "centers": [np.asarray(c, dtype=float).tolist() for c in problem.centers]}
+
+
+class _Ledger:
+    """The costs of the candidates evaluated so far, on disk (``evaluations.csv``) and by
+    their exact log-multipliers, so a resumed tuning replays them."""
+
+    def __init__(self, folder: Path, identity: dict, resume: bool):
+        from quadsmc.integrity import atomic_write
+
+        self.folder = folder
+        self.path = folder / "evaluations.csv"
+        self._write = atomic_write
+        self.rows: list = []
+        manifest = folder / "tuning.json"
+        if manifest.exists():
+            stored = json.loads(manifest.read_text())
+            if not resume:
+                raise TuningSetupError(f"{folder}: already holds a tuning; expected --resume "
+                                       "to continue it, or another --out")
+            if stored != identity:
+                diff = sorted(k for k in identity if stored.get(k) != identity[k])
+                raise TuningSetupError(f"{folder}: its tuning differs in {', '.join(diff)}; "
+                                       "expected the same settings to --resume it")
+            if self.path.exists():
+                self.rows = pd.read_csv(self.path).values.tolist()
+        else:
+            folder.mkdir(parents=True, exist_ok=True)
+            atomic_write(manifest, lambda p: Path(p).write_text(json.dumps(identity, indent=1)))
+        self.known = {tuple(r[:-1]): r[-1] for r in self.rows}
+
+    def add(self, Z, costs):
+        self.rows += [[*map(float, z), float(c)] for z, c in zip(Z, costs)]
+        self.known.update({tuple(map(float, z)): float(c) for z, c in zip(Z, costs)})
+        n = len(self.rows[0]) - 1
+        frame = pd.DataFrame(self.rows, columns=[f"z{j}" for j in range(n)] + ["cost"])
+        self._write(self.path, lambda p: frame.to_csv(p, index=False, float_format="%.17g"))
+
+
+def tune_problem(problem: BenchmarkTuning, evaluate, *, budget: int, seed: int, folder,
+                 gains_root, resume: bool = False, command: str = "",
+                 progress=None) -> TuningOutcome:
+    """Tune one controller on one plant and write its gains file.
+
+    Parameters
+    ----------
+    problem : BenchmarkTuning
+    evaluate : callable
+        ``evaluate(problem, Z) -> costs``: the cost of each candidate row of ``Z``
+        (``(S, n)``); the benchmark maps :func:`candidate_cost` over its Dask cluster.
+    budget, seed : int
+        Candidates (≥ :data:`MIN_BUDGET`) and the optimizer's seed.
+    folder : path
+        Where the evaluations are recorded (``evaluations.csv``, ``tuning.json``).
+    gains_root : path
+        The gains file goes to :func:`gains_path` under it.
+    resume : bool
+        Replay the recorded evaluations of ``folder`` and continue.
+    command : str
+        Recorded in the gains file.
+    progress : callable, optional
+        ``progress(evaluations, total, best)`` per generation.
+
+    Raises
+    ------
+    TuningSetupError
+        A budget below :data:`MIN_BUDGET`; ``folder`` holding another tuning, or one without
+        ``resume``.
+    """
+    if not (isinstance(budget, (int, np.integer)) and budget >= MIN_BUDGET):
+        raise TuningSetupError(f"--tune {budget!r}: expected at least {MIN_BUDGET} (one "
+                               f"generation of the optimizer's {POPULATION} candidates)")
+    ledger = _Ledger(Path(folder), _identity(problem, budget, seed), resume)
+
+    def cost(Z):
+        Z = np.asarray(Z, dtype=float)
+        todo = [i for i, z in enumerate(Z) if tuple(map(float, z)) not in ledger.known]
+        if todo:
+            ledger.add(Z[todo], evaluate(problem, Z[todo]))
+        return np.array([ledger.known[tuple(map(float, z))] for z in Z])
+
+    t0 = time.perf_counter()
+    found = box_search(cost, len(problem.names), budget=budget, seed=seed, progress=progress)
+    out = TuningOutcome(problem=problem, z=found.z, cost=found.cost, start_cost=found.start_cost,
+                        evaluations=found.evaluations, budget=int(budget), seed=int(seed),
+                        wall_time=time.perf_counter() - t0,
+                        file=gains_path(gains_root, problem.plant, problem.controller))
+    write_benchmark_gains(out, command)
+    return out
+
+
+def write_benchmark_gains(outcome: TuningOutcome, command: str) -> Path:
+    """Write the tuned gains of ``outcome`` (full precision: they are the gains the tuning
+    flew) with their tuning record (read back by :func:`quadsmc.studies.tuning.read_record`).
+    """
+    from quadsmc._version import __version__
+    from quadsmc.integrity import atomic_write
+    from quadsmc.studies.tuning import gains_file_text
+
+    p = outcome.problem
+    record = {
+        "controller": p.controller, "plant": p.plant, "procedure": "benchmark",
+        "command": command, "tasks": [sc.name for sc in p.scenarios],
+        "train_seed": TRAIN_SEED, "train_seeds": p.seeds, "budget": outcome.budget,
+        "seed": outcome.seed, "evaluations": outcome.evaluations, "population": POPULATION,
+        "cost": outcome.cost, "start_cost": outcome.start_cost,
+        "wall_time_s": round(outcome.wall_time, 1), "box_decades": BOX_DECADES,
+        "log10_multipliers": {f"{t}.{g}": round(float(z), 4) for (t, g), z in zip(p.names,
+                                                                                 outcome.z)},
+        "quadsmc_version": __version__}
+    header = [f"Gains of {p.controller} tuned on the benchmark's {p.plant} plant "
+              f"(tasks {', '.join(record['tasks'])}).",
+              f"Produced by: {command}" if command else "Produced by quadsmc benchmark --tune.",
+              "Procedure: quadsmc.studies.benchmark_tuning, docs/leaderboard.md; flown by "
+              "quadsmc benchmark --gains benchmark-tuned."]
+    text = gains_file_text(header, record, p.tables(outcome.z))
+    return atomic_write(outcome.file, lambda tmp: tmp.write_text(text))
+
+
+def benchmark_gains(root, plant: str, controller: str) -> dict:
+    """The ``[controller]`` tables of a gains file written by :func:`write_benchmark_gains`.
+
+    Raises
+    ------
+    TuningSetupError
+        The file is missing or unreadable.
+    """
+    import tomllib
+
+    path = gains_path(root, plant, controller)
+    if not path.exists():
+        raise TuningSetupError(f"--gains benchmark-tuned: {path} is missing; expected the gains "
+                               f"of {controller!r} on {plant} written by quadsmc benchmark "
+                               "--tune (same --out, or --tuned-gains DIR)")
+    try:
+        tables = tomllib.loads(path.read_text()).get("controller")
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise TuningSetupError(f"--gains benchmark-tuned: {path}: cannot read ({exc})") from None
+    if not isinstance(tables, dict) or not tables:
+        raise TuningSetupError(f"--gains benchmark-tuned: {path}: no [controller] tables; "
+                               "expected a file written by quadsmc benchmark --tune")
+    return tables
