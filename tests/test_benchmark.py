@@ -121,6 +121,14 @@ def test_tiny_benchmark_writes_the_long_leaderboard(tiny):
     assert "se3" not in set(lb[lb.task == "multirate"].controller)
     md = (out / "leaderboard.md").read_text()
     assert "## Score" in md and "### step" in md and "multirate / quadsmc / se3" in md
+    # The intervals are additions: the score and its columns keep their meaning.
+    sc = pd.read_csv(out / "score.csv")
+    assert list(sc.columns[:6]) == ["plant", "controller", "reference", "relative_rmse",
+                                    "tasks_compared", "tasks_failed"]
+    assert {"relative_rmse_low", "relative_rmse_high", "p_vs_best", "rank"} <= set(sc.columns)
+    assert "| 95% CI |" in md and "pos_rmse median 95% CI" in md
+    assert set(lb["statistic"]) == {"median", "p95", "count", "ci95_low", "ci95_high"}
+    assert (out / "leaderboard-heatmap.png").exists() and (out / "leaderboard-scores.png").exists()
     # The runs behind the table: pos_rmse is the 3-axis RMSE of the campaign's metrics.
     assert not (out / "cells" / "step" / "quadsmc" / "plots").exists()  # the leaderboard draws
     cell = pd.read_csv(out / "cells" / "step" / "quadsmc" / "runs.csv")
@@ -150,7 +158,7 @@ def test_leaderboard_html_renders_in_chromium(tiny, tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     m = re.search(r"images loaded: (\d+) of (\d+)", r.stdout)
-    assert m and m.group(1) == m.group(2) == "2"          # one figure per task, decoded
+    assert m and m.group(1) == m.group(2) == "4"  # scores, heatmap, one per task, decoded
     assert r.stdout.count('onclick="quadsmcSort(this)"') > 10
 
 

@@ -344,8 +344,7 @@ def heatmap_figure(board: pd.DataFrame, score: pd.DataFrame) -> bytes:
     fig, axes = plt.subplots(len(plants), 1, figsize=(width, sum(heights)), squeeze=False,
                              gridspec_kw={"height_ratios": heights})
     norm = LogNorm(vmin=10 ** -1.5, vmax=10 ** 1.5)
-    cmap = plt.get_cmap("RdYlGn_r").copy()
-    cmap.set_bad("white")
+    cmap = plt.get_cmap("RdYlGn_r").with_extremes(bad="white")
     for ax, plant, (ctrls, tasks, ratio, failed, flown) in zip(axes[:, 0], plants, cells):
         shown = np.clip(ratio, norm.vmin, norm.vmax)
         im = ax.imshow(np.ma.masked_invalid(shown), cmap=cmap, norm=norm, aspect="auto")

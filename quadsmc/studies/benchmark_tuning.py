@@ -58,9 +58,11 @@ __all__ = [
     "TRAIN_TASKS",
     "BenchmarkTuning",
     "TuningOutcome",
+    "TuningSetupError",
     "benchmark_gains",
     "candidate_cost",
     "evaluation_runs",
+    "gains_path",
     "run_cost",
     "split_tasks",
     "training_runs",
@@ -370,9 +372,10 @@ def gains_path(root, plant: str, controller: str) -> Path:
     return Path(root) / plant / f"{_slug(controller)}.toml"
 
 
-def _identity(problem: BenchmarkTuning, budget: int, seed: int) -> dict:
-    return {"controller": problem.controller, "plant": problem.plant, "budget": int(budget),
-            "seed": int(seed), "population": POPULATION, "box_decades": BOX_DECADES,
+def _identity(problem: BenchmarkTuning, seed: int) -> dict:
+    # Not the budget: the optimizer's first generations do not depend on how many follow, so
+    # a tuning resumed with a larger budget replays the recorded ones and goes on.
+    return {"controller": problem.controller, "plant": problem.plant, "seed": int(seed), "population": POPULATION, "box_decades": BOX_DECADES,
             "tasks": [sc.name for sc in problem.scenarios],
             "durations": [sc.simulation.duration for sc in problem.scenarios],
             "train_seed": TRAIN_SEED, "train_seeds": problem.seeds,
@@ -434,7 +437,8 @@ def tune_problem(problem: BenchmarkTuning, evaluate, *, budget: int, seed: int, 
     gains_root : path
         The gains file goes to :func:`gains_path` under it.
     resume : bool
-        Replay the recorded evaluations of ``folder`` and continue.
+        Replay the recorded evaluations of ``folder`` and continue (also with a larger
+        budget: the first generations are the same).
     command : str
         Recorded in the gains file.
     progress : callable, optional
@@ -449,7 +453,7 @@ def tune_problem(problem: BenchmarkTuning, evaluate, *, budget: int, seed: int, 
     if not (isinstance(budget, (int, np.integer)) and budget >= MIN_BUDGET):
         raise TuningSetupError(f"--tune {budget!r}: expected at least {MIN_BUDGET} (one "
                                f"generation of the optimizer's {POPULATION} candidates)")
-    ledger = _Ledger(Path(folder), _identity(problem, budget, seed), resume)
+    ledger = _Ledger(Path(folder), _identity(problem, seed), resume)
 
     def cost(Z):
         Z = np.asarray(Z, dtype=float)
