@@ -131,3 +131,20 @@ def test_tiers_share_a_rank_when_not_significant():
     # The first family is Holm over b, c, d, e against a.
     assert p_best["b"] == pytest.approx(0.20) and p_best["c"] == pytest.approx(0.004)
     assert math.isnan(p_best["a"])
+    # Tiers are contiguous in the score order: c differs from a, so d (not significantly
+    # different from a, but listed after c) starts no earlier than c's tier.
+    p = {("b", "a"): 0.5, ("c", "a"): 0.001, ("d", "a"): 0.4, ("d", "c"): 0.3}
+    rank, _ = tiers("abcd", lambda x, y: p[(x, y)])
+    assert rank == {"a": 1, "b": 1, "c": 3, "d": 3}
+    assert list(rank.values()) == sorted(rank.values())
+
+
+@given(st.integers(1, 9), st.data())
+def test_tier_ranks_never_decrease_and_the_best_ranks_first(n, data):
+    names = [f"c{i}" for i in range(n)]
+    p = {(a, b): data.draw(st.floats(0, 1)) for a in names for b in names if a != b}
+    rank, p_best = tiers(names, lambda a, b: p[(a, b)])
+    values = [rank[c] for c in names]
+    assert values[0] == 1 and values == sorted(values)
+    # A rank is one more than the number of entries ranked strictly better.
+    assert all(rank[c] == 1 + sum(r < rank[c] for r in values) for c in names)

@@ -186,10 +186,11 @@ def tiers(order: Sequence, pvalue: Callable[[object, object], float], *,
 
     ``order`` lists the entries best first (by their point scores). The first entry is the
     anchor; every remaining entry is tested against it (``pvalue(entry, anchor)``), the
-    p-values Holm-corrected together (:func:`holm`); the anchor and the entries with an
-    adjusted p-value ≥ ``alpha`` form a tier. The tier is removed and the rest tiered the
-    same way from their own best. An entry's rank is one more than the number of entries in
-    better tiers (competition ranking: 1, 1, 1, 4, …).
+    p-values Holm-corrected together (:func:`holm`); the anchor and the entries that follow
+    it with an adjusted p-value ≥ ``alpha`` form a tier, which ends at the first entry
+    significantly different from the anchor (so ranks never decrease down ``order``). The
+    tier is removed and the rest tiered the same way from their own best. An entry's rank is
+    one more than the number of entries in better tiers (competition ranking: 1, 1, 1, 4, …).
 
     Returns
     -------
@@ -214,7 +215,8 @@ def tiers(order: Sequence, pvalue: Callable[[object, object], float], *,
         adj = holm([pvalue(e, anchor) for e in rest])
         if not p_best:
             p_best = {anchor: math.nan, **dict(zip(rest, adj.tolist()))}
-        tier = [anchor] + [e for e, p in zip(rest, adj) if not p < alpha]
+        differs = [p < alpha for p in adj] + [True]
+        tier = [anchor] + rest[:differs.index(True)]
         for e in tier:
             rank[e] = len(order) - len(left) + 1
         left = [e for e in left if e not in tier]

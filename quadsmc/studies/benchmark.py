@@ -791,16 +791,20 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         # once per worker, before the campaigns start.
         compile_once(client, pending(plans) + [(sc, p.controller) for p in problems
                                                for sc in p.scenarios])
-        if problems:
-            outcomes = _tune_all(client, problems, budget=tune, out=out, root=tuned_gains,
-                                 resume=resume, command=command, progress=tune_progress)
-            tuned_cells = plan_cells(tasks, plants, controllers, quick=quick,
-                                     gains="benchmark-tuned", rotorpy_engine=rotorpy_engine,
-                                     tuned_gains=tuned_gains)
-            tuned_plans = _plan(tuned_cells, out, seeds, scheduler, resume)
-        # The campaigns share the cluster; run side by side so that it never idles between them.
+        # The campaigns share the cluster; run side by side so that it never idles between
+        # them. The auto cells need no tuning: they fly while the optimizers wait on their
+        # generations, and the tuned cells follow the tuning.
         with ThreadPoolExecutor(max_workers=_CONCURRENT_CELLS) as pool:
-            tables = list(pool.map(lambda cp: fly(*cp, address), plans + tuned_plans))
+            flying = [pool.submit(fly, *cp, address) for cp in plans]
+            if problems:
+                outcomes = _tune_all(client, problems, budget=tune, out=out, root=tuned_gains,
+                                     resume=resume, command=command, progress=tune_progress)
+                tuned_cells = plan_cells(tasks, plants, controllers, quick=quick,
+                                         gains="benchmark-tuned", rotorpy_engine=rotorpy_engine,
+                                         tuned_gains=tuned_gains)
+                tuned_plans = _plan(tuned_cells, out, seeds, scheduler, resume)
+                flying += [pool.submit(fly, *cp, address) for cp in tuned_plans]
+            tables = [f.result() for f in flying]
     result = _result(out, cells, tables[:len(plans)], gains=gains, plants=plants,
                      rotorpy_engine=rotorpy_engine, t0=t0)
     if problems:
