@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from quadsmc.studies import benchmark as bm
+from quadsmc.studies.benchmark_runs import per_run
 from quadsmc.scenario.references import Reference
 
 
@@ -197,5 +198,5 @@ def test_a_cell_whose_runs_all_diverged_counts_them_failed():
             for m in ("rmse", "peak_after_2s")]
     rows += [(r, "se3", "all", "diverged", 1.0) for r in (0, 1)]
     table = pd.DataFrame(rows, columns=["run", "controller", "channel", "metric", "value"])
-    per = bm._per_run(table)
+    per = per_run(table)
     assert per["failed"].all() and per["diverged"].all() and per["pos_peak"].isna().all()

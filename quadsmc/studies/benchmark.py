@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 
 from quadsmc.scenario.files import Scenario, ScenarioError, scenario_from_dict
+from quadsmc.studies.benchmark_runs import FAIL_BOUND, per_run
 
 __all__ = [
     "DEFAULT_CONTROLLERS",
@@ -78,8 +79,6 @@ DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "nn-bftsmc+nn-fismc", "nn-bftsmc+
                        "adrc-pos+adrc", "pid-pos+indi", "nn-bftsmc+indi")
 #: The score's reference when it is among the controllers.
 REFERENCE_CONTROLLER = "se3"
-#: A run whose position error exceeds this on some axis after its first 2 s has failed, m.
-FAIL_BOUND = 1.0
 #: ``--gains``: ``auto``, every controller on the vehicle-scaled rule of
 #: :mod:`quadsmc.model.autogains`; ``tuned``, each on its shipped file ``quadsmc/gains/<part>.toml``
 #: (the same tuner, budget and seed for every controller, docs/tuning.md) over that base;
@@ -377,24 +376,6 @@ class BenchmarkResult:
     tuning: pd.DataFrame | None = None
     tuning_setup: dict | None = None
     tuned: "BenchmarkResult | None" = None
-
-
-def _per_run(table: pd.DataFrame) -> pd.DataFrame:
-    """Per-run position metrics from a campaign's long runs table."""
-    wide = table.pivot_table(index=["controller", "run"], columns=["channel", "metric"],
-                             values="value", aggfunc="first")
-
-    def col(ch, m):  # a metric NaN in every run (all diverged) has no column after the pivot
-        return (wide[(ch, m)].astype(float) if (ch, m) in wide.columns
-                else pd.Series(np.nan, index=wide.index))
-
-    rmse = np.sqrt(sum(col(c, "rmse") ** 2 for c in "xyz"))
-    peak = np.maximum.reduce([col(c, "peak_after_2s").to_numpy() for c in "xyz"])
-    div = table[table["metric"] == "diverged"].groupby(["controller", "run"])["value"].max()
-    out = pd.DataFrame({"pos_rmse": rmse, "pos_peak": peak}).join(div.rename("diverged"))
-    out["diverged"] = out["diverged"].fillna(0).astype(bool)
-    out["failed"] = out["diverged"] | ~(out["pos_peak"] <= FAIL_BOUND)
-    return out.reset_index()
 
 
 def leaderboard(runs: pd.DataFrame) -> pd.DataFrame:
@@ -775,7 +756,7 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     def fly(cell, plan, address):
         plan = dataclasses.replace(plan, scheduler=address)
         cb = None if progress is None else (lambda d, t, f: progress(cell.name, d, t))
-        per = _per_run(plan.run(progress=cb).runs)
+        per = per_run(plan.run(progress=cb).runs)
         per.insert(0, "plant", cell.plant)
         per.insert(0, "task", cell.task)
         return per

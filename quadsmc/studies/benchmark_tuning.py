@@ -316,14 +316,14 @@ def candidate_cost(problem: BenchmarkTuning, z) -> float:
     >>> bool(np.isfinite(candidate_cost(p, [0.0, 0.0])))
     True
     """
-    from quadsmc.studies.benchmark import _per_run
+    from quadsmc.studies.benchmark_runs import per_run
     from quadsmc.studies.campaign import simulate_runs
 
     costs = []
     for sc in problem.scenarios:
         table = simulate_runs(problem.scenario(sc, z), problem.controller,
                               range(problem.seeds), seed=TRAIN_SEED)
-        per = _per_run(table).set_index("run")
+        per = per_run(table).set_index("run")
         extra = table[table["channel"] == "all"].pivot_table(
             index="run", columns="metric", values="value", aggfunc="first")
         for col in ("saturated_fraction", "diverged_at"):
