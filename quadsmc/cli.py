@@ -130,7 +130,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
     """Simulate SCENARIO (a TOML file or a built-in name) and write results, metrics and a figure."""
     from rich.console import Console
 
-    from quadsmc.integrity import OutputFolder, interrupted
+    from quadsmc.integrity import OutputFolder, check_interrupt
     from quadsmc.limits import check_simulation
     from quadsmc.scenario.files import load_scenario
     from quadsmc.simulation.loop import build_controller
@@ -170,8 +170,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
         task = bar.add_task(_fit(f"{sc.name} / {ctrl.name}"), total=sc.simulation.n_steps)
 
         def report(k, n):
-            if interrupted():  # a Ctrl-C some library swallowed: stop now, not at the end
-                raise KeyboardInterrupt
+            check_interrupt()  # also RotorPy's own loop (every simulated second)
             bar.update(task, completed=k)
 
         if rotorpy:
@@ -295,7 +294,11 @@ def tune(scenario, controller_name, budget, seed, out_file):
 @click.option("--theory", is_flag=True,
               help="Also check Theorems 2 and 3 against the proposed pair's runs: Fig. 8, "
                    "theory.md, theory.csv (docs/theory.md).")
-def paper(out_dir, quick, gains, workers, ablation, rotors, theory):
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Run length in s, over --quick (a quick look; the paper's is 20 s).")
+@click.option("--figures", "figure_names", default=None, metavar="NAMES",
+              help="Comma-separated figures to draw (fig2 ... fig7, trajectory3d); default all.")
+def paper(out_dir, quick, gains, workers, ablation, rotors, theory, duration, figure_names):
     """Reproduce the paper's simulation study (SPEC §10): Figs. 2-6, metrics, claims, report."""
     import time
 
@@ -310,8 +313,15 @@ def paper(out_dir, quick, gains, workers, ablation, rotors, theory):
 
     from quadsmc.integrity import check_writable
 
+    from quadsmc.report.paper_figures import FIGURES
+
     t0 = time.perf_counter()
+    figures = _names(figure_names, FIGURES)
     with user_input():
+        unknown = [f for f in figures if f not in FIGURES]
+        if unknown or not figures:
+            raise ValueError(f"--figures {figure_names!r}: expected names among "
+                             f"{', '.join(FIGURES)}")
         check_writable(out_dir)
         unavailable = unavailable_pairings()
         gain_sources(gains, [p for p in PAIRINGS if p not in unavailable])
@@ -326,8 +336,9 @@ def paper(out_dir, quick, gains, workers, ablation, rotors, theory):
                 click.echo(f"{task}: done ({time.perf_counter() - t0:.1f} s)", err=True)
             bar.update(tasks[task], completed=done, total=total)
 
-        study = run_study(out_dir, quick=quick, gains=gains, workers=workers, progress=progress,
-                          rotors=rotors, ablation=ablation, theory=theory)
+        study = run_study(out_dir, quick=quick, duration=duration, gains=gains, workers=workers,
+                          progress=progress, rotors=rotors, ablation=ablation, theory=theory,
+                          figures=figures)
     console = Console()
     for p, why in study.unavailable.items():
         console.print(f"[yellow]{p}: {why}[/]")
@@ -652,14 +663,22 @@ def main(argv=None):
     """Entry point of the ``quadsmc`` script.
 
     Exit status: 0 done, 1 a simulation diverged, 2 a user's mistake, 3 the cluster was lost
-    (resumable), 130 interrupted (Ctrl-C; no partial output is left).
+    or a chunk kept killing its worker (resumable), 130 interrupted (Ctrl-C; no partial
+    output is left).
+
+    Ctrl-C never raises inside whatever code runs when it comes: the handler of
+    :func:`quadsmc.integrity.catch_interrupts` notes it, the run stops at its next safe point
+    (at most one simulated second away), and :func:`quadsmc.integrity.exit_interrupted`
+    ends the process within :data:`quadsmc.integrity.GRACE_S` seconds when no safe point
+    comes (an import, a compilation, a cluster starting).
     """
     import signal
 
-    from quadsmc.integrity import interrupted, remember_interrupts
+    from quadsmc.integrity import catch_interrupts, interrupted
 
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        remember_interrupts()  # replaces the start-up handler
+        catch_interrupts()  # replaces the start-up handler
+    rc = 0
     try:
         try:
             rc = cli.main(args=argv, prog_name="quadsmc", standalone_mode=False)
@@ -667,42 +686,32 @@ def main(argv=None):
             if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
                 raise KeyboardInterrupt from None
             click.echo("aborted", err=True)
-            sys.exit(1)
+            rc = 1
         except click.ClickException as exc:
             exc.show()
-            sys.exit(exc.exit_code)
+            rc = exc.exit_code
         except click.exceptions.Exit as exc:
-            sys.exit(exc.exit_code)
+            rc = exc.exit_code
+        except SystemExit as exc:  # simulate's status 1
+            rc = exc.code
     except KeyboardInterrupt:
+        _interrupted(blank_written=True)
+    if interrupted():  # seen after the last safe point: the run still ends as interrupted
         _interrupted()
-    finally:  # the outputs are complete: a late Ctrl-C during teardown changes nothing
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if interrupted():  # a Ctrl-C that a library swallowed still ends as one
-        _interrupted()
+    # the outputs are complete: a Ctrl-C during teardown changes nothing
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if isinstance(rc, int) and rc:  # --help or a missing command
         sys.exit(rc)
 
 
-def _interrupted():
-    """Ctrl-C: say so, exit 130, and stop a second Ctrl-C from printing a traceback."""
-    import signal
-
+def _interrupted(blank_written=False):
+    """Ctrl-C: say so, leave no partial output, exit 130 (:func:`~quadsmc.integrity.exit_interrupted`)."""
     import logging
 
-    from quadsmc.integrity import abort_open_folders
+    from quadsmc.integrity import exit_interrupted
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    abort_open_folders()  # also one interrupted between creating its stage and using it
     logging.disable(logging.CRITICAL)  # e.g. asyncio's "Task exception was never retrieved"
-    click.echo("interrupted", err=True)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    # Exit now: outputs are already cleaned up, and a normal teardown can take a late
-    # signal (Python restores SIGINT's default while finalizing) and die of it instead.
-    from multiprocessing import util
-
-    util._exit_function()  # multiprocessing's own atexit: releases what pools registered
-    os._exit(130)
+    exit_interrupted(130, blank_written=blank_written)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -43,13 +43,16 @@ import shutil
 import signal
 import sys
 import threading
+import time
+import _thread
 from pathlib import Path
 
 __all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha256_file",
            "write_checksum", "read_checksum", "verify_file", "new_run_id", "current_run",
            "OutputFolder", "folder_record", "deferred_interrupts", "check_writable",
-           "writes_folder", "Ledger", "quiet_startup_interrupts", "remember_interrupts",
-           "interrupted", "verify_folder", "abort_open_folders"]
+           "writes_folder", "Ledger", "quiet_startup_interrupts", "catch_interrupts",
+           "interrupted", "check_interrupt", "Interrupted", "exit_interrupted", "stop_children",
+           "GRACE_S", "exiting", "before_exit", "temporary", "verify_folder", "abort_open_folders"]
 
 #: The record of an output folder: which run made it and every file's checksum.
 RECORD = "run.json"
@@ -176,7 +179,18 @@ def folder_record(folder) -> dict:
 
 @contextlib.contextmanager
 def deferred_interrupts():
-    """Hold back SIGINT (Ctrl-C) inside the block; one that arrived is raised at its end."""
+    """Hold back SIGINT (Ctrl-C) inside the block; one that arrived is raised at its end.
+
+    Under :func:`catch_interrupts` the block also holds off the forced exit until it ends.
+    """
+    if signal.getsignal(signal.SIGINT) is _on_sigint:
+        _held[0] += 1
+        try:
+            yield
+        finally:
+            _held[0] -= 1
+        check_interrupt()
+        return
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -245,6 +259,8 @@ class OutputFolder:
 
     def open(self) -> Path:
         """Create the staging folder and check that ``final`` can be written; returns the stage."""
+        if exiting():
+            raise Interrupted
         final = self.final
         where = f"--out {final}"
         if final.exists() and not final.is_dir():
@@ -277,9 +293,9 @@ class OutputFolder:
         from quadsmc.integrity import atomic_write
 
         stage, final = self.stage, self.final
-        if interrupted():  # a Ctrl-C some library swallowed: never publish that run
+        if interrupted():  # never publish a run that Ctrl-C stopped
             self.abort()
-            raise KeyboardInterrupt
+            raise Interrupted
         new = _files(stage)
         files = {f: {"sha256": sha256_file(stage / f), "size": (stage / f).stat().st_size,
                      "run": self.run} for f in new}
@@ -364,52 +380,186 @@ def writes_folder(fn):
     return wrapper
 
 
-_seen_interrupts: list[int] = []
+# -- Ctrl-C -------------------------------------------------------------------------------------
+#: Seconds from the first Ctrl-C to the forced exit, when no safe point was reached before.
+GRACE_S = 0.5
 
 
-def _remembering_handler(signum, frame):
-    _seen_interrupts.append(signum)
-    raise KeyboardInterrupt
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C, raised by :func:`check_interrupt` at a safe point of a long computation."""
 
 
-def remember_interrupts() -> None:
-    """Make Ctrl-C raise KeyboardInterrupt *and* remember that it happened.
+_seen_interrupts: list[float] = []  # when each Ctrl-C came (monotonic s)
+_handler = {"pid": None, "grace": GRACE_S}  # the process that installed the handler
+_held = [0]  # blocks of deferred_interrupts() running (an output folder's commit)
+_exit_lock = threading.Lock()
+_temporary: set[str] = set()  # atomic_write's files not yet renamed into place
+_before_exit: list = []  # callables run first by exit_interrupted (before_exit())
 
-    Some libraries swallow a KeyboardInterrupt raised inside their callbacks (llvmlite's
-    ctypes callbacks while numba compiles print "Exception ignored" and carry on). With this
-    handler the interrupt is not lost: :meth:`OutputFolder.commit` refuses to publish a run
-    that was interrupted, and :func:`interrupted` tells the CLI to exit 130.
+
+def _on_sigint(signum, frame):
+    """The handler of :func:`catch_interrupts`: note the interrupt, never raise."""
+    if os.getpid() != _handler["pid"]:
+        return  # a forked worker: the process that installed the handler stops it
+    _seen_interrupts.append(time.monotonic())
+    if len(_seen_interrupts) == 1:
+        # A low-level thread: threading's own locks may be held by the interrupted code.
+        _thread.start_new_thread(_watchdog, (_handler["grace"],))
+    elif not _held[0]:
+        exit_interrupted()  # a second Ctrl-C: now
+
+
+def _watchdog(grace):
+    time.sleep(grace)
+    exit_interrupted()
+
+
+def catch_interrupts(grace: float = GRACE_S) -> None:
+    """Make Ctrl-C stop this process at a safe point, never inside arbitrary code.
+
+    The handler raises nothing: a KeyboardInterrupt raised wherever the main thread happens to
+    be can land inside a library that does not expect it (numba unpickling a compiled kernel
+    turns it into a ``SystemError``; llvmlite's callbacks swallow it). It notes the interrupt;
+    long computations call :func:`check_interrupt` at their safe points (between compiled
+    chunks of at most one simulated second, between runs and campaign chunks), which raises
+    :class:`Interrupted`. When no safe point comes within ``grace`` seconds (an import, a
+    compilation, a cluster starting), or at a second Ctrl-C, :func:`exit_interrupted` ends the
+    process. A no-op outside the main thread.
     """
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, _remembering_handler)
-        default = sys.unraisablehook
-
-        def hook(unraisable):  # remembered above: no "Exception ignored" traceback for it
-            if not isinstance(unraisable.exc_value, KeyboardInterrupt):
-                default(unraisable)
-
-        sys.unraisablehook = hook
+        _handler.update(pid=os.getpid(), grace=grace)
+        signal.signal(signal.SIGINT, _on_sigint)
 
 
 def interrupted() -> bool:
-    """True once a Ctrl-C was seen by the :func:`remember_interrupts` handler."""
+    """True once a Ctrl-C was seen by the :func:`catch_interrupts` handler."""
     return bool(_seen_interrupts)
 
 
-def _exit_interrupted(*_):
+def check_interrupt() -> None:
+    """A safe point: raise :class:`Interrupted` if Ctrl-C was pressed (:func:`catch_interrupts`).
+
+    Cheap (one list test), callable from any thread; a no-op in a process that did not
+    install the handler.
+    """
+    if _seen_interrupts:
+        raise Interrupted
+
+
+def stop_children(timeout: float = 0.5) -> None:
+    """Kill (SIGKILL) every live :mod:`multiprocessing` child of this process (pool workers, a
+    manager, the workers of an embedded Dask cluster) and reap them, waiting at most
+    ``timeout`` seconds in all."""
+    import multiprocessing
+
+    children = multiprocessing.active_children()
+    for p in children:
+        with contextlib.suppress(Exception):
+            p.kill()
+    deadline = time.monotonic() + timeout
+    for p in children:
+        with contextlib.suppress(Exception):
+            p.join(timeout=max(0.0, deadline - time.monotonic()))
+
+
+@contextlib.contextmanager
+def temporary(path):
+    """Inside the block, :func:`exit_interrupted` removes ``path`` (a file or a folder)."""
+    path = os.fspath(path)
+    _temporary.add(path)
+    try:
+        yield path
+    finally:
+        _temporary.discard(path)
+
+
+@contextlib.contextmanager
+def before_exit(fn):
+    """Inside the block, :func:`exit_interrupted` calls ``fn()`` before it kills the child
+    processes (e.g. to keep a cluster's nannies from restarting the workers it kills)."""
+    _before_exit.append(fn)
+    try:
+        yield
+    finally:
+        _before_exit.remove(fn)
+
+
+def exiting() -> bool:
+    """True once :func:`exit_interrupted` has begun: nothing new may be written."""
+    return _exit_lock.locked()
+
+
+def exit_interrupted(status: int = 130, blank_written: bool = False) -> None:
+    """End the process as interrupted: ``interrupted`` on stderr, no partial output, status 130.
+
+    Waits for a commit in progress (:func:`deferred_interrupts`), kills the child processes,
+    releases what multiprocessing registered, removes every open :class:`OutputFolder`'s stage
+    and :func:`atomic_write`'s unfinished files (which refuse to start from then on), then
+    ``os._exit``: no library's teardown runs (it could take a late signal, or wait for the
+    children it just lost). Whichever thread comes first exits; a later call from the main
+    thread waits for it. ``blank_written``: a blank line already closed a terminal's ``^C``
+    echo (click writes one when KeyboardInterrupt leaves a command).
+    """
+    if not _exit_lock.acquire(blocking=False):
+        if threading.current_thread() is threading.main_thread():
+            while True:  # the other thread is ending the process
+                time.sleep(1.0)
+        return
+    while _held[0]:
+        time.sleep(0.01)
+    forced = threading.current_thread() is not threading.main_thread() or not blank_written
+    with contextlib.suppress(OSError):
+        os.write(2, (b"\n" if forced and os.isatty(2) else b"") + b"interrupted\n")
+    for fn in list(_before_exit):
+        with contextlib.suppress(Exception):
+            fn()
+    stop_children()
+    # multiprocessing's own exit hook releases its semaphores (else the resource tracker
+    # warns of leaks); bounded, in case a queue's feeder thread is stuck on a dead reader.
+    from multiprocessing import util
+
+    done = threading.Event()
+
+    def release():
+        with contextlib.suppress(Exception):
+            util._exit_function()
+        done.set()
+
+    _thread.start_new_thread(release, ())
+    done.wait(0.5)
+    # Last, so that the main thread (still running when a watchdog exits) has no time to
+    # write anything after it.
+    abort_open_folders()
+    for tmp in list(_temporary):
+        if os.path.isdir(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+    os._exit(status)
+
+
+def _exit_at_startup(*_):
     os.write(2, b"interrupted\n")
     os._exit(130)
 
 
+def _is_quadsmc_command() -> bool:
+    """True when this process is the ``quadsmc`` script or ``python -m quadsmc.cli``."""
+    main = getattr(sys.modules.get("__main__"), "__file__", None) or ""
+    if Path(main).name in ("quadsmc", "quadsmc.exe"):
+        return True
+    argv = list(getattr(sys, "orig_argv", []))
+    return any(a == "-m" and argv[i + 1:i + 2] == ["quadsmc.cli"] for i, a in enumerate(argv))
+
+
 def quiet_startup_interrupts() -> None:
     """When this process is the ``quadsmc`` command, make Ctrl-C during its imports exit
-    130 with "interrupted" instead of a traceback; :func:`quadsmc.cli.main` restores the
-    usual handling once it runs. A no-op for any other program importing quadsmc."""
-    main = getattr(sys.modules.get("__main__"), "__file__", None) or ""
-    if (Path(main).name in ("quadsmc", "quadsmc.exe")
-            and threading.current_thread() is threading.main_thread()
+    130 with "interrupted" instead of a traceback; :func:`quadsmc.cli.main` installs
+    :func:`catch_interrupts` once it runs. A no-op for any other program importing quadsmc."""
+    if (_is_quadsmc_command() and threading.current_thread() is threading.main_thread()
             and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
-        signal.signal(signal.SIGINT, _exit_interrupted)
+        signal.signal(signal.SIGINT, _exit_at_startup)
 
 
 class Ledger:
@@ -536,15 +686,18 @@ os.umask(_UMASK)
 def atomic_write(path: Path, write) -> Path:
     """Call ``write(tmp_path)`` then rename onto ``path`` (same folder, so the rename is atomic)."""
     path = Path(path)
+    if exiting():  # the process is ending on Ctrl-C: it would leave the file behind
+        raise Interrupted
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with temporary(tmp):  # an interrupt's forced exit removes it
+        try:
+            write(Path(tmp))
+            os.chmod(tmp, 0o666 & ~_UMASK)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
     return path

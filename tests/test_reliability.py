@@ -347,15 +347,12 @@ def test_ctrl_c_on_montecarlo_is_one_line_and_stops_the_workers(tmp_path):
     assert not (tmp_path / "mc" / "runs.csv").exists()
 
 
-def test_a_swallowed_ctrl_c_still_stops_publication(tmp_path, monkeypatch):
-    """What llvmlite does to a KeyboardInterrupt raised in its callback while numba compiles."""
+def test_a_ctrl_c_after_the_last_safe_point_stops_publication(tmp_path, monkeypatch):
+    """The handler only notes a Ctrl-C; one noted after the run's last safe point still
+    keeps its output folder from being published."""
     from quadsmc import integrity
 
-    monkeypatch.setattr(integrity, "_seen_interrupts", [])
-    try:
-        integrity._remembering_handler(signal.SIGINT, None)
-    except KeyboardInterrupt:
-        pass  # swallowed, "Exception ignored"
+    monkeypatch.setattr(integrity, "_seen_interrupts", [0.0])
     with pytest.raises(KeyboardInterrupt):
         with OutputFolder(tmp_path / "o") as stage:
             (stage / "results.nc").write_text("made after the interrupt")

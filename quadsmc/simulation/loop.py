@@ -20,6 +20,7 @@ from quadsmc.controllers.compiled import CASCADE_COLUMNS, compiled_form
 from quadsmc.controllers.registry import make_controller, vehicle_gain_names
 from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.model.faults import DelayLine, Faults
+from quadsmc.integrity import check_interrupt
 from quadsmc.model.integrators import METHODS
 from quadsmc.limits import check_simulation
 from quadsmc.model.plant import NativePlant, Plant
@@ -193,6 +194,7 @@ def _run_compiled(form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, c
                                   float(sim.divergence_bound), noise, std, delay_buf, delay_i,
                                   fsig, bsig, fcols, bcols, flog, blog, plant_f,
                                   plant_b, halves, plant_sig, tlog, P0)
+        check_interrupt()  # Ctrl-C stops the run here, between chunks (quadsmc.integrity)
         if progress is not None and (k - 1) % every == 0:
             progress(k - 1, N)
         if stopped:
@@ -424,6 +426,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                                          wanted, cstate.signals, plant.signals))
                 log(k, cstate.signals)
                 log(k, plant.signals)
+            check_interrupt()  # Ctrl-C stops the run here, between steps (quadsmc.integrity)
             if progress is not None and k % every == 0:
                 progress(k, N)
             if frozen.all():

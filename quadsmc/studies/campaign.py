@@ -48,7 +48,8 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from quadsmc.integrity import IntegrityError, Ledger, interrupted, new_run_id, sha256_file
+from quadsmc.integrity import (IntegrityError, Ledger, before_exit, check_interrupt,
+                               exit_interrupted, interrupted, new_run_id, sha256_file, temporary)
 from quadsmc.limits import (MAX_RUNS, MAX_TASKS, campaign_bytes, check_memory, format_size,
                      simulation_bytes)
 from quadsmc.simulation.metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
@@ -651,7 +652,7 @@ def _dask_client(scheduler: str | None, workers: int | None):
     ``workers`` single-threaded processes; yields ``(client, description)``."""
     try:
         import dask
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client
     except ImportError:
         raise CampaignError("Monte Carlo campaigns run on dask.distributed, which is not "
                             "installed; install it with: pip install 'quadsmc[dask]'") from None
@@ -665,6 +666,21 @@ def _dask_client(scheduler: str | None, workers: int | None):
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
+    with before_exit(_stop_nannies), _embedded_cluster(n) as cluster, Client(cluster) as client:
+        try:
+            yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
+                           "dask_version": dask.__version__}
+        except KeyboardInterrupt:
+            if interrupted():  # the cluster would close only once its workers end their chunks
+                exit_interrupted()
+            raise
+
+
+@contextlib.contextmanager
+def _embedded_cluster(n: int):
+    """A LocalCluster of ``n`` single-threaded worker processes that ignore Ctrl-C."""
+    from dask.distributed import LocalCluster
+
     with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_distributed_logs():
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
@@ -674,12 +690,20 @@ def _dask_client(scheduler: str | None, workers: int | None):
                                    dashboard_address=None, silence_logs=logging.CRITICAL,
                                    preload=["quadsmc.studies.supervise"])
         except Exception:
-            if interrupted():  # distributed turns a Ctrl-C during start-up into RuntimeError
-                raise KeyboardInterrupt from None
+            check_interrupt()  # a Ctrl-C during start-up can make distributed fail
             raise
-    with _quiet_distributed_logs(), cluster, Client(cluster) as client:
-        yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
-                       "dask_version": dask.__version__}
+    with _quiet_distributed_logs(), cluster:
+        yield cluster
+
+
+def _stop_nannies() -> None:
+    """Keep this process's Dask nannies from restarting the workers Ctrl-C is about to kill
+    (a restarted worker would outlive the campaign and print its own errors)."""
+    from distributed import Nanny
+    from distributed.core import Status
+
+    for nanny in list(Nanny._instances):
+        nanny.status = Status.closing
 
 
 #: Control steps of each flight of :func:`compile_once` (enough for a 100 Hz position loop at
@@ -783,7 +807,7 @@ def _workers_ignore_ctrl_c():
         yield
         return
     previous = spawn.get_executable()
-    with tempfile.TemporaryDirectory(prefix="quadsmc-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="quadsmc-") as tmp, temporary(tmp):
         launcher = Path(tmp) / "python"
         python = shlex.quote(os.fsdecode(previous))
         launcher.write_text(f"#!/bin/sh\ntrap '' INT\nexec {python} \"$@\"\n")
@@ -978,14 +1002,21 @@ class CampaignPlan:
         return result
 
     def _collect(self, client, futures: dict, n_tasks: int):
-        """Yield ``(controller, chunk, table)`` as tasks finish; a lost cluster or a task that
-        killed its workers becomes :class:`CampaignInterrupted`, with how to resume."""
+        """Yield ``(controller, chunk, table)`` as tasks finish.
+
+        A lost cluster becomes :class:`CampaignInterrupted` at once. A chunk that killed its
+        worker each time it ran (distributed's ``KilledWorker``, after
+        ``distributed.scheduler.allowed-failures`` retries) is set aside and the others go
+        on; once they are done, :class:`CampaignInterrupted` names it. Either way the message
+        says how to resume.
+        """
         from distributed import KilledWorker
 
         from quadsmc.studies.supervise import ClusterLost, lost_cluster_errors, supervised
 
         lost = lost_cluster_errors()
         saved = n_tasks - len(futures)
+        killers = []
 
         def stop(why):
             return CampaignInterrupted(
@@ -997,15 +1028,20 @@ class CampaignPlan:
                 c, k = futures.pop(fut)
                 try:
                     table = fut.result()
-                except KilledWorker:
-                    raise stop(f"chunk {k} of {c} killed its worker "
-                               "process repeatedly (out of memory? try a smaller --chunk)") from None
+                except KilledWorker as exc:
+                    killers.append((c, k, exc.allowed_failures))
+                    continue
                 except lost as exc:
                     raise stop(f"lost the Dask cluster ({type(exc).__name__})") from None
                 yield c, k, table
                 saved += 1
         except ClusterLost as exc:
             raise stop(f"lost the Dask cluster: {exc}") from None
+        if killers:
+            raise stop("; ".join(
+                f"chunk {k} of {c} (runs {self.ranges[k][0]}-{self.ranges[k][-1]}) killed its "
+                f"worker each of the {n + 1} times it ran (distributed.scheduler.allowed-failures"
+                f" = {n} retries; out of memory? try a smaller --chunk)" for c, k, n in killers))
 
 
 def _chunk_problem(path: Path, controller: str, runs: range) -> str | None:

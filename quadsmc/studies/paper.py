@@ -32,7 +32,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from quadsmc.integrity import current_run, writes_folder
+from quadsmc.integrity import check_interrupt, current_run, interrupted, stop_children, writes_folder
 from quadsmc.report.claims import (
     PAIRINGS,
     PROPOSED,
@@ -302,6 +302,9 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
             pending = set(kinds)
             while pending:
                 finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                if interrupted():  # Ctrl-C: the pool would let its running pairings finish
+                    stop_children()
+                    check_interrupt()
                 while True:
                     try:
                         item = queue.get_nowait()

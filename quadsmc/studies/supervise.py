@@ -19,11 +19,13 @@ from __future__ import annotations
 import os
 import time
 
-__all__ = ["dask_setup", "ClusterLost", "POLL_S", "ENV_PATIENCE", "DEFAULT_PATIENCE_S", "patience",
+__all__ = ["dask_setup", "ClusterLost", "POLL_S", "SLICE_S", "ENV_PATIENCE", "DEFAULT_PATIENCE_S", "patience",
            "supervised", "lost_cluster_errors"]
 
 #: Seconds between checks of the cluster while no task finishes.
 POLL_S = 1.0
+#: Longest wait for a task without a look at Ctrl-C (:func:`quadsmc.integrity.check_interrupt`).
+SLICE_S = 0.2
 #: Environment variable: seconds without any worker before a campaign gives up.
 ENV_PATIENCE = "QUADSMC_WORKER_PATIENCE"
 #: Default of :data:`ENV_PATIENCE`, s (a LocalCluster's nanny restarts a dead worker in ~2 s).
@@ -80,20 +82,24 @@ def supervised(client, futures, *, wait_s: float | None = None):
     """
     from distributed import wait
 
+    from quadsmc.integrity import check_interrupt
+
     wait_s = patience() if wait_s is None else wait_s
     pending = set(futures)
-    seen_worker = time.monotonic()
+    seen_worker = checked = time.monotonic()
     errors = lost_cluster_errors()
     while pending:
+        check_interrupt()  # a safe point for Ctrl-C, every SLICE_S at most
         try:
-            done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+            done, pending = wait(pending, timeout=SLICE_S, return_when="FIRST_COMPLETED")
         except TimeoutError:
             done = set()
         except errors as exc:
             raise ClusterLost(f"the scheduler stopped answering ({type(exc).__name__})") from None
         yield from done
-        if done or not pending:
+        if done or not pending or time.monotonic() - checked < POLL_S:
             continue
+        checked = time.monotonic()
         try:
             if client.status != "running":
                 raise OSError(f"client {client.status}")
