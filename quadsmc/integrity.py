@@ -52,7 +52,7 @@ __all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha25
            "OutputFolder", "folder_record", "deferred_interrupts", "check_writable",
            "writes_folder", "Ledger", "quiet_startup_interrupts", "catch_interrupts",
            "interrupted", "check_interrupt", "Interrupted", "exit_interrupted", "stop_children",
-           "GRACE_S", "exiting", "before_exit", "temporary", "verify_folder", "abort_open_folders"]
+           "GRACE_S", "exiting", "before_exit", "temporary", "move_files", "verify_folder", "abort_open_folders"]
 
 #: The record of an output folder: which run made it and every file's checksum.
 RECORD = "run.json"
@@ -202,6 +202,26 @@ def deferred_interrupts():
         signal.signal(signal.SIGINT, previous)
         if caught:
             raise KeyboardInterrupt
+
+
+def move_files(stage, final, last=None) -> list[Path]:
+    """Move every file under ``stage`` to the same place under ``final`` with Ctrl-C held back
+    (:func:`deferred_interrupts`), then call ``last()`` (still held: e.g. the record that says
+    the files are complete) and remove ``stage``. Returns the moved files' new paths.
+
+    For outputs that join a folder holding other files (a campaign's chunks), where
+    :class:`OutputFolder` would replace the whole folder.
+    """
+    stage, final = Path(stage), Path(final)
+    names = _files(stage)
+    with deferred_interrupts():
+        for name in names:
+            (final / name).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(stage / name, final / name)
+        if last is not None:
+            last()
+    shutil.rmtree(stage, ignore_errors=True)
+    return [final / name for name in names]
 
 
 def _remove_stale_stages(final: Path) -> None:

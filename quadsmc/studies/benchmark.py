@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -44,6 +45,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from quadsmc.integrity import move_files, new_run_id, temporary
 from quadsmc.scenario.files import Scenario, ScenarioError, scenario_from_dict
 
 __all__ = [
@@ -496,5 +498,12 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     result = BenchmarkResult(out=out, runs=runs, leaderboard=board, score=sc, cannot=cannot,
                              wall_time=time.perf_counter() - t0, files=[], gains=gains,
                              rotorpy_engine=rotorpy_engine if set(plants) - {"quadsmc"} else None)
-    result.files = write_leaderboard(result, out, quick=quick, seeds=seeds, bound=FAIL_BOUND)
+    # Staged, then moved in at once: no leaderboard without its runs.csv after a Ctrl-C.
+    stage = out / f".final-{new_run_id()}"
+    for old in out.glob(".final-*"):
+        shutil.rmtree(old, ignore_errors=True)  # left by a process killed outright
+    with temporary(stage):
+        made = write_leaderboard(result, stage, quick=quick, seeds=seeds, bound=FAIL_BOUND)
+        move_files(stage, out)
+    result.files = [out / Path(p).relative_to(stage) for p in made]
     return result

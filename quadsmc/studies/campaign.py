@@ -38,6 +38,7 @@ import json
 import logging
 import math
 import os
+import shutil
 import time
 import warnings
 from dataclasses import dataclass
@@ -49,7 +50,8 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from quadsmc.integrity import (IntegrityError, Ledger, before_exit, check_interrupt,
-                               exit_interrupted, interrupted, new_run_id, sha256_file, temporary)
+                               exit_interrupted, interrupted, move_files, new_run_id,
+                               sha256_file, temporary)
 from quadsmc.limits import (MAX_RUNS, MAX_TASKS, campaign_bytes, check_memory, format_size,
                      simulation_bytes)
 from quadsmc.simulation.metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
@@ -977,28 +979,41 @@ class CampaignPlan:
         table = table.iloc[np.lexsort((table["run"].to_numpy(), rank))].reset_index(drop=True)
         draws = sample_runs(self.scenario, np.arange(self.runs), seed=self.seed,
                             config=self.config).to_frame()
-        for name, df in (("runs", table), ("summary", summarize(table)), ("draws", draws)):
-            write_table(out / f"{name}.csv", df)  # and NAME.parquet beside it
-        result = CampaignResult(out=out, runs=read_csv(out / "runs.csv"),
-                                summary=read_csv(out / "summary.csv"), draws=draws,
-                                manifest=manifest)
-        if self.plots:
-            result.plot()
-        made = {"/".join(p.relative_to(out).parts): run_id
-                for p in [*(out / f"{n}.{ext}" for n in ("runs", "summary", "draws")
-                            for ext in ("csv", "parquet")),
-                          *sorted((out / "plots").glob("*.png"))]}
-        ours = {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix() for ck in tasks}
-        made.update({f"chunks/{k}": e["run"] for k, e in ledger.entries().items() if k in ours})
-        manifest.update(status="complete", run=run_id, resumed_chunks=len(finished),
-                        recomputed_chunks=recomputed,
-                        wall_time_s=round(time.perf_counter() - t0, 3), failures=result.failures,
-                        files=["runs.csv", "summary.csv", "draws.csv", "runs.parquet",
-                               "summary.parquet", "draws.parquet",
-                               *(["plots/"] if self.plots else []), "chunks/"],
-                        checksums={name: {"sha256": sha256_file(out / name), "run": made[name]}
-                                   for name in sorted(made)})
-        _write_json(out / "manifest.json", manifest)
+        # The tables and plots are made in a hidden stage and moved in with the manifest that
+        # says "complete", Ctrl-C held back for the move: no runs.csv of a campaign that
+        # did not finish.
+        for old in out.glob(".final-*"):
+            shutil.rmtree(old, ignore_errors=True)  # left by a process killed outright
+        stage = out / f".final-{run_id}"
+        with temporary(stage):
+            stage.mkdir()
+            for name, df in (("runs", table), ("summary", summarize(table)), ("draws", draws)):
+                write_table(stage / f"{name}.csv", df)  # and NAME.parquet beside it
+            result = CampaignResult(out=out, runs=read_csv(stage / "runs.csv"),
+                                    summary=read_csv(stage / "summary.csv"), draws=draws,
+                                    manifest=manifest)
+            if self.plots:
+                result.plot(stage / "plots")
+            made = {"/".join(p.relative_to(stage).parts): run_id
+                    for p in [*(stage / f"{n}.{ext}" for n in ("runs", "summary", "draws")
+                                for ext in ("csv", "parquet")),
+                              *sorted((stage / "plots").glob("*.png"))]}
+            checksums = {name: {"sha256": sha256_file(stage / name), "run": made[name]}
+                         for name in made}
+            ours = {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix() for ck in tasks}
+            for k, e in ledger.entries().items():
+                if k in ours:
+                    checksums[f"chunks/{k}"] = {"sha256": sha256_file(out / "chunks" / k),
+                                                "run": e["run"]}
+            manifest.update(status="complete", run=run_id, resumed_chunks=len(finished),
+                            recomputed_chunks=recomputed,
+                            wall_time_s=round(time.perf_counter() - t0, 3),
+                            failures=result.failures,
+                            files=["runs.csv", "summary.csv", "draws.csv", "runs.parquet",
+                                   "summary.parquet", "draws.parquet",
+                                   *(["plots/"] if self.plots else []), "chunks/"],
+                            checksums={name: checksums[name] for name in sorted(checksums)})
+            move_files(stage, out, last=lambda: _write_json(out / "manifest.json", manifest))
         return result
 
     def _collect(self, client, futures: dict, n_tasks: int):
