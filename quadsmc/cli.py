@@ -30,11 +30,12 @@ class UsageFailure(click.ClickException):
 
 
 @contextlib.contextmanager
-def user_input(what: str = ""):
-    """Turn a validation error raised while reading the user's input into :class:`UsageFailure`."""
+def user_input(what: str = "", only=USER_ERRORS):
+    """Turn a validation error raised while reading the user's input (or the errors ``only``
+    names) into :class:`UsageFailure`."""
     try:
         yield
-    except USER_ERRORS as exc:
+    except only as exc:
         msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
         raise UsageFailure(f"{what}{msg}") from None
 
@@ -131,7 +132,7 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
     from rich.console import Console
 
     from quadsmc.integrity import OutputFolder, check_interrupt
-    from quadsmc.limits import check_simulation
+    from quadsmc.limits import ResourceLimitError, check_simulation
     from quadsmc.scenario.files import load_scenario
     from quadsmc.simulation.loop import build_controller
     from quadsmc.simulation.loop import simulate as run
@@ -157,9 +158,11 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
                 sc = rotorpy_scenario(sc, vehicle)
             except ImportError as exc:
                 raise UsageFailure(str(exc)) from None
-        ctrl = build_controller(sc, controller_name)
+        # in simulate()'s order, so that a scenario with several mistakes is reported as
+        # the Python API reports it
         check_simulation(sc.simulation.n_steps, batch)
         params = sc.true_params(batch)
+        ctrl = build_controller(sc, controller_name)
     out_dir = out_dir or (Path("runs") / sc.name / (f"rotorpy-{vehicle}" if rotorpy else "")
                           / ctrl.name.replace("+", "_").replace(":", "_"))
     folder = OutputFolder(out_dir)
@@ -173,12 +176,13 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
             check_interrupt()  # also RotorPy's own loop (every simulated second)
             bar.update(task, completed=k)
 
-        if rotorpy:
-            res = simulate_rotorpy(sc, ctrl, vehicle=vehicle, wind=wind, batch=batch,
-                                   progress=report)
-        else:
-            res = run(sc, ctrl, batch=batch, params=params, progress=report,
-                      log_signals=True if all_signals else None)
+        with user_input(only=ResourceLimitError):  # the signals' logs, sized at the first step
+            if rotorpy:
+                res = simulate_rotorpy(sc, ctrl, vehicle=vehicle, wind=wind, batch=batch,
+                                       progress=report)
+            else:
+                res = run(sc, ctrl, batch=batch, params=params, progress=report,
+                          log_signals=True if all_signals else None)
         res.save(stage / "results.nc")
         table = res.metrics()
         from quadsmc.report.figures import plot_run

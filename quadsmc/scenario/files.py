@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -21,6 +23,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from quadsmc.arguments import shown
 from quadsmc.scenario.disturbances import Disturbance
 from quadsmc.scenario.expressions import ExpressionError
 from quadsmc.model.faults import FAULT_STREAM, Faults
@@ -493,6 +496,9 @@ def _parse_toml(path: Path, what: str) -> dict:
     except RecursionError:
         raise ScenarioError(f"{what} {str(path)!r}: nested too deeply; expected at most "
                             f"{MAX_DEPTH} levels of tables and arrays") from None
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"{source} = {shown(data)}: expected a dict of the scenario's "
+                            "tables")
     if _depth(data) > MAX_DEPTH:
         raise ScenarioError(f"{what} {str(path)!r}: nested {_depth(data)} levels deep; expected "
                             f"at most {MAX_DEPTH} levels of tables and arrays")
@@ -565,6 +571,9 @@ def scenario_from_dict(data: dict, source: str = "scenario", base_dir: Path | No
         With one message naming each bad field, its value and what was expected (values
         that come from an included file are not repeated, only the file is named).
     """
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"{source} = {shown(data)}: expected a dict of the scenario's "
+                            "tables")
     if _depth(data) > MAX_DEPTH:
         raise ScenarioError(f"{source}: nested {_depth(data)} levels deep; expected at most "
                             f"{MAX_DEPTH} levels of tables and arrays")
@@ -585,15 +594,23 @@ def builtin_scenarios() -> list[str]:
                   if p.name.endswith(".toml"))
 
 
-def load_scenario(path_or_name: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file, or a built-in scenario by name.
+def load_scenario(path_or_name: str | Path | dict) -> Scenario:
+    """Read and validate a scenario TOML file, or a built-in scenario by name, or a dict of
+    its tables (:func:`scenario_from_dict`).
 
     Raises
     ------
     ScenarioError
         File missing, unreadable, not a regular file or larger than
-        :data:`quadsmc.limits.MAX_INPUT_BYTES`; TOML syntax or nesting; invalid content.
+        :data:`quadsmc.limits.MAX_INPUT_BYTES`; TOML syntax or nesting; invalid content;
+        an argument that is none of a path, a name or a dict.
     """
+    if isinstance(path_or_name, Mapping):
+        return scenario_from_dict(path_or_name)
+    if not isinstance(path_or_name, (str, os.PathLike)):
+        raise ScenarioError(f"scenario = {shown(path_or_name)}: expected a TOML file, the name "
+                            f"of a built-in scenario ({', '.join(builtin_scenarios())}) or a "
+                            "dict of its tables")
     path = Path(path_or_name)
     if not path.exists() and path.suffix == "" and str(path_or_name) in builtin_scenarios():
         path = Path(str(resources.files("quadsmc").joinpath("scenarios", f"{path_or_name}.toml")))

@@ -21,6 +21,7 @@ from quadsmc.controllers.registry import make_controller, vehicle_gain_names
 from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.model.faults import DelayLine, Faults
 from quadsmc.integrity import check_interrupt
+from quadsmc.simulation.checks import check_simulate
 from quadsmc.model.integrators import METHODS
 from quadsmc.limits import check_simulation
 from quadsmc.model.plant import NativePlant, Plant
@@ -263,6 +264,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
 
     Raises
     ------
+    quadsmc.arguments.ArgumentError
+        An argument it cannot use (:func:`quadsmc.simulation.checks.check_simulate`).
     quadsmc.limits.ResourceLimitError
         Before anything is allocated, when the run's logs (steps × batch × signals) exceed
         the memory budget (:func:`quadsmc.limits.memory_budget`).
@@ -276,8 +279,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     >>> res.x.shape
     (1, 101, 12)
     """
-    if batch < 1:
-        raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
+    check_simulate(scenario, controller, batch=batch, params=params, disturbance=disturbance,
+                   x0=x0, reference=reference, reference_written=reference_written, rng=rng,
+                   progress=progress, log_signals=log_signals, plant=plant, faults=faults)
     sim = scenario.simulation
     dt, n_sub = sim.dt, sim.control_every
     dt_c = dt * n_sub

@@ -37,11 +37,13 @@ import contextlib
 import json
 import logging
 import math
+import numbers
 import os
 import shutil
 import time
 import warnings
 from dataclasses import dataclass
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Callable
 
@@ -49,6 +51,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from quadsmc.arguments import optional_callable, shown
 from quadsmc.integrity import (IntegrityError, Ledger, before_exit, check_interrupt,
                                exit_interrupted, interrupted, move_files, new_run_id,
                                sha256_file, temporary)
@@ -683,6 +686,7 @@ def _embedded_cluster(n: int):
     """A LocalCluster of ``n`` single-threaded worker processes that ignore Ctrl-C."""
     from dask.distributed import LocalCluster
 
+    _quiet_resource_tracker()
     with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_distributed_logs():
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
@@ -696,6 +700,28 @@ def _embedded_cluster(n: int):
             raise
     with _quiet_distributed_logs(), cluster:
         yield cluster
+
+
+def _quiet_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker (which the spawned workers share) with its
+    stderr on ``/dev/null``.
+
+    When Ctrl-C kills the workers mid-task, the tracker finds at the end the semaphores they
+    held, cleans them up and warns of each on stderr: noise after the one ``interrupted``
+    line, about helpers the run no longer needs. It still cleans them up.
+    """
+    from multiprocessing import resource_tracker
+
+    if getattr(resource_tracker._resource_tracker, "_pid", None) is not None:
+        return
+    null, saved = os.open(os.devnull, os.O_WRONLY), os.dup(2)
+    try:
+        os.dup2(null, 2)
+        resource_tracker.ensure_running()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
 
 
 def _stop_nannies() -> None:
@@ -1099,6 +1125,11 @@ def _check_folder(out: Path):
         raise CampaignError(f"--out {out}: not writable; expected a writable folder")
 
 
+def _whole(value) -> bool:
+    """An integer, and not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
 def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, out,
                   seed: int | None = None, chunk: int | None = None,
                   scheduler: str | None = None, workers: int | None = None,
@@ -1122,22 +1153,35 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
     """
     from quadsmc.simulation.loop import build_controller
 
+    if not isinstance(scenario, Scenario):
+        raise CampaignError(f"scenario = {shown(scenario)}: expected a Scenario "
+                            "(quadsmc.load_scenario)")
     cfg = montecarlo_config(scenario)
-    controllers = tuple(controllers)
+    if isinstance(controllers, str):
+        controllers = (controllers,)
+    elif isinstance(controllers, Iterable):
+        controllers = tuple(controllers)
+    if not isinstance(controllers, tuple) or not all(isinstance(c, str) for c in controllers):
+        raise CampaignError(f"--controller = {shown(controllers)}: expected controller names")
     runs = runs if runs is not None else cfg.runs
     if seed is None:
         seed = cfg.seed if cfg.seed is not None else scenario.simulation.seed
-    if runs is None or runs < 1 or runs > MAX_RUNS:
-        raise CampaignError(f"--runs = {runs!r}: expected an integer from 1 to {MAX_RUNS:,} "
-                            "(or montecarlo.runs)")
-    if seed < 0:
-        raise CampaignError(f"--seed = {seed!r}: expected an integer >= 0")
-    if workers is not None and (workers < 1 or scheduler):
-        raise CampaignError(f"--workers = {workers!r}: expected an integer >= 1, and only "
+    if not _whole(runs) or runs < 1 or runs > MAX_RUNS:
+        raise CampaignError(f"--runs = {shown(runs)}: expected an integer from 1 to "
+                            f"{MAX_RUNS:,} (or montecarlo.runs)")
+    if not _whole(seed) or seed < 0:
+        raise CampaignError(f"--seed = {shown(seed)}: expected an integer >= 0")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise CampaignError(f"--scheduler = {shown(scheduler)}: expected an address, "
+                            "tcp://host:port")
+    if workers is not None and (not _whole(workers) or workers < 1 or scheduler):
+        raise CampaignError(f"--workers = {shown(workers)}: expected an integer >= 1, and only "
                             "without --scheduler (an existing cluster has its own workers)")
     if not all(controllers) or len(set(map(_slug, controllers))) != len(controllers):
         raise CampaignError(f"--controller = {','.join(controllers)!r}: expected distinct, "
                             "non-empty names")
+    if not isinstance(out, (str, os.PathLike)):
+        raise CampaignError(f"--out = {shown(out)}: expected a folder path")
     for name in controllers if check_controllers else ():
         build_controller(scenario, name)  # unknown names and bad gains fail here, not on a worker
     out = Path(out)
@@ -1153,8 +1197,8 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
                             "cannot be checked; remove them or choose another folder")
     if chunk is None:
         chunk = cfg.chunk or (stored or {}).get("chunk") or DEFAULT_CHUNK
-    if chunk < 1:
-        raise CampaignError(f"--chunk = {chunk!r}: expected an integer >= 1")
+    if not _whole(chunk) or chunk < 1:
+        raise CampaignError(f"--chunk = {shown(chunk)}: expected an integer >= 1")
     _check_size(scenario, runs, chunk, len(controllers), None if scheduler else (workers or os.cpu_count() or 1))
     _check_folder(out)
     plan = CampaignPlan(scenario=scenario, config=cfg, controllers=controllers, runs=runs,
@@ -1208,5 +1252,6 @@ def run_campaign(scenario: Scenario, controllers, *, runs: int | None = None, ou
     CampaignError, ScenarioError, ValueError
         As :func:`plan_campaign` and :meth:`CampaignPlan.run`.
     """
+    optional_callable("progress", progress, "progress(done, total, failures)")
     return plan_campaign(scenario, controllers, runs=runs, out=out, seed=seed, chunk=chunk,
                          scheduler=scheduler, workers=workers, resume=resume).run(progress)
