@@ -981,12 +981,15 @@ class CampaignPlan:
                         running[msg["key"]] = msg["done"]
                         progress(done + sum(running.values()), total, failures)
                     client.subscribe_topic(topic, moved)
-                futures = {client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
+
+                def submit(c, k, again=""):
+                    return client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
                                          seed=self.seed, config=self.config, pure=False,
                                          progress_topic=topic,
-                                         key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}"): (c, k)
-                           for c, k in todo}
-                for c, k, table in self._collect(client, futures, len(tasks)):
+                                         key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}{again}")
+
+                futures = {submit(c, k): (c, k) for c, k in todo}
+                for c, k, table in self._collect(client, futures, len(tasks), submit):
                     ledger.append(write_csv(_chunk_path(out, c, k), table), run=run_id)
                     landed.add(f"{c}:{ranges[k][0]}")
                     running.pop(f"{c}:{ranges[k][0]}", None)
@@ -1042,14 +1045,16 @@ class CampaignPlan:
             move_files(stage, out, last=lambda: _write_json(out / "manifest.json", manifest))
         return result
 
-    def _collect(self, client, futures: dict, n_tasks: int):
+    def _collect(self, client, futures: dict, n_tasks: int, submit):
         """Yield ``(controller, chunk, table)`` as tasks finish.
 
         A lost cluster becomes :class:`CampaignInterrupted` at once. A chunk that killed its
         worker each time it ran (distributed's ``KilledWorker``, after
         ``distributed.scheduler.allowed-failures`` retries) is set aside and the others go
-        on; once they are done, :class:`CampaignInterrupted` names it. Either way the message
-        says how to resume.
+        on. Distributed also blames the chunks waiting on a worker when it dies, so once the
+        others are done each such chunk is tried again alone (``submit(c, k, again)``), as
+        many times; one that kills its worker again becomes :class:`CampaignInterrupted`,
+        named. Either way the message says how to resume.
         """
         from distributed import KilledWorker
 
@@ -1057,32 +1062,39 @@ class CampaignPlan:
 
         lost = lost_cluster_errors()
         saved = n_tasks - len(futures)
-        killers = []
+        suspects, killers = [], []
 
         def stop(why):
             return CampaignInterrupted(
                 f"{why}; {saved} of {n_tasks} chunks are saved in {self.out / 'chunks'}; run the "
                 "same command with --resume to finish the rest")
 
-        try:
-            for fut in supervised(client, list(futures)):
-                c, k = futures.pop(fut)
+        def results(pending: dict, blamed: list):
+            for fut in supervised(client, list(pending)):
+                c, k = pending.pop(fut)
                 try:
-                    table = fut.result()
+                    yield c, k, fut.result()
                 except KilledWorker as exc:
-                    killers.append((c, k, exc.allowed_failures))
-                    continue
+                    blamed.append((c, k, exc.allowed_failures))
                 except lost as exc:
                     raise stop(f"lost the Dask cluster ({type(exc).__name__})") from None
+
+        try:
+            for c, k, table in results(futures, suspects):
                 yield c, k, table
                 saved += 1
+            for c, k, _ in suspects:
+                for c, k, table in results({submit(c, k, "-alone"): (c, k)}, killers):
+                    yield c, k, table
+                    saved += 1
         except ClusterLost as exc:
             raise stop(f"lost the Dask cluster: {exc}") from None
         if killers:
             raise stop("; ".join(
                 f"chunk {k} of {c} (runs {self.ranges[k][0]}-{self.ranges[k][-1]}) killed its "
-                f"worker each of the {n + 1} times it ran (distributed.scheduler.allowed-failures"
-                f" = {n} retries; out of memory? try a smaller --chunk)" for c, k, n in killers))
+                f"worker each of the {2 * (n + 1)} times it ran ({n + 1} as "
+                f"distributed.scheduler.allowed-failures = {n} allows, then {n + 1} alone; out "
+                "of memory? try a smaller --chunk)" for c, k, n in killers))
 
 
 def _chunk_problem(path: Path, controller: str, runs: range) -> str | None:
