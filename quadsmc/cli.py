@@ -612,7 +612,7 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     from rich.table import Table
 
     from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
-    from quadsmc.studies.campaign import CampaignError
+    from quadsmc.studies.campaign import CampaignError, CampaignInterrupted
 
     seeds = seeds if seeds is not None else (1 if quick else 10)
     limit_plants = _names(plants, ("quadsmc",))  # --limits: our plant unless named (RotorPy: slow)
@@ -632,6 +632,8 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
                                      seeds=seeds, quick=quick, scheduler=scheduler,
                                      workers=workers, plants=limit_plants,
                                      rotorpy_engine=rotorpy_engine)
+            except CampaignInterrupted as exc:
+                raise RunFailure(str(exc)) from None
             except CampaignError as exc:
                 raise UsageFailure(str(exc)) from None
         click.echo((Path(out_dir) / "limits.md").read_text())
@@ -649,6 +651,8 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
                                 seeds=seeds, quick=quick, scheduler=scheduler, workers=workers,
                                 resume=resume, gains=gains, rotorpy_engine=rotorpy_engine,
                                 progress=progress)
+        except CampaignInterrupted as exc:  # lost cluster, or a chunk killing its workers
+            raise RunFailure(str(exc)) from None
         except CampaignError as exc:
             raise UsageFailure(str(exc)) from None
     console = Console()
