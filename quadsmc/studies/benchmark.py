@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import shutil
 import time
 import tomllib
 import warnings
@@ -46,6 +47,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from quadsmc.integrity import move_files, new_run_id, temporary
 from quadsmc.scenario.files import Scenario, ScenarioError, scenario_from_dict
 from quadsmc.studies.benchmark_runs import FAIL_BOUND, per_run
 
@@ -793,8 +795,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         tuned = _result(out / "benchmark-tuned", tuned_cells, tables[len(plans):],
                         gains="benchmark-tuned", plants=plants, rotorpy_engine=rotorpy_engine,
                         t0=t0)
-        tuned.files = write_leaderboard(tuned, tuned.out, quick=quick, seeds=seeds,
-                                        bound=FAIL_BOUND)
+        tuned.files = _write_staged(tuned, tuned.out, quick=quick, seeds=seeds,
+                                    bound=FAIL_BOUND)
         result.comparison, result.kendall = compare(result.runs, tuned.runs,
                                                     [_task_key(t) for t in train],
                                                     [_task_key(t) for t in held])
@@ -803,7 +805,7 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
                                             [_task_key(t) for t in held], tune_seeds)
         result.tuned = tuned
     result.wall_time = time.perf_counter() - t0
-    result.files = write_leaderboard(result, out, quick=quick, seeds=seeds, bound=FAIL_BOUND)
+    result.files = _write_staged(result, out, quick=quick, seeds=seeds, bound=FAIL_BOUND)
     return result
 
 
@@ -829,6 +831,18 @@ def _tune_all(client, problems, *, budget, out, root, resume, command, progress)
     # workers busy between one's generations.
     with ThreadPoolExecutor(max_workers=min(len(problems), 16)) as pool:
         return list(pool.map(one, problems))
+
+
+def _write_staged(result, out, **kw):
+    """:func:`write_leaderboard` into a staging folder, then moved in at once: no leaderboard
+    without its runs.csv after a Ctrl-C."""
+    stage = out / f".final-{new_run_id()}"
+    for old in out.glob(".final-*"):
+        shutil.rmtree(old, ignore_errors=True)  # left by a process killed outright
+    with temporary(stage):
+        made = write_leaderboard(result, stage, **kw)
+        move_files(stage, out)
+    return [out / Path(p).relative_to(stage) for p in made]
 
 
 def _tuning_table(outcomes, out: Path) -> pd.DataFrame:

@@ -37,10 +37,13 @@ import contextlib
 import json
 import logging
 import math
+import numbers
 import os
+import shutil
 import time
 import warnings
 from dataclasses import dataclass
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Callable
 
@@ -48,7 +51,10 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from quadsmc.integrity import IntegrityError, Ledger, interrupted, new_run_id, sha256_file
+from quadsmc.arguments import optional_callable, shown
+from quadsmc.integrity import (IntegrityError, Ledger, before_exit, check_interrupt,
+                               exit_interrupted, interrupted, move_files, new_run_id,
+                               sha256_file, temporary)
 from quadsmc.limits import (MAX_RUNS, MAX_TASKS, campaign_bytes, check_memory, format_size,
                      simulation_bytes)
 from quadsmc.simulation.metrics import ERROR_CHANNELS, INPUT_CHANNELS, METRIC_NAMES
@@ -651,7 +657,7 @@ def _dask_client(scheduler: str | None, workers: int | None):
     ``workers`` single-threaded processes; yields ``(client, description)``."""
     try:
         import dask
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client
     except ImportError:
         raise CampaignError("Monte Carlo campaigns run on dask.distributed, which is not "
                             "installed; install it with: pip install 'quadsmc[dask]'") from None
@@ -665,6 +671,22 @@ def _dask_client(scheduler: str | None, workers: int | None):
             yield client, {"scheduler": scheduler, "dask_version": dask.__version__}
         return
     n = workers or os.cpu_count() or 1
+    with before_exit(_stop_nannies), _embedded_cluster(n) as cluster, Client(cluster) as client:
+        try:
+            yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
+                           "dask_version": dask.__version__}
+        except KeyboardInterrupt:
+            if interrupted():  # the cluster would close only once its workers end their chunks
+                exit_interrupted()
+            raise
+
+
+@contextlib.contextmanager
+def _embedded_cluster(n: int):
+    """A LocalCluster of ``n`` single-threaded worker processes that ignore Ctrl-C."""
+    from dask.distributed import LocalCluster
+
+    _quiet_resource_tracker()
     with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_distributed_logs():
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
@@ -674,12 +696,42 @@ def _dask_client(scheduler: str | None, workers: int | None):
                                    dashboard_address=None, silence_logs=logging.CRITICAL,
                                    preload=["quadsmc.studies.supervise"])
         except Exception:
-            if interrupted():  # distributed turns a Ctrl-C during start-up into RuntimeError
-                raise KeyboardInterrupt from None
+            check_interrupt()  # a Ctrl-C during start-up can make distributed fail
             raise
-    with _quiet_distributed_logs(), cluster, Client(cluster) as client:
-        yield client, {"scheduler": f"LocalCluster({n} processes x 1 thread)",
-                       "dask_version": dask.__version__}
+    with _quiet_distributed_logs(), cluster:
+        yield cluster
+
+
+def _quiet_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker (which the spawned workers share) with its
+    stderr on ``/dev/null``.
+
+    When Ctrl-C kills the workers mid-task, the tracker finds at the end the semaphores they
+    held, cleans them up and warns of each on stderr: noise after the one ``interrupted``
+    line, about helpers the run no longer needs. It still cleans them up.
+    """
+    from multiprocessing import resource_tracker
+
+    if getattr(resource_tracker._resource_tracker, "_pid", None) is not None:
+        return
+    null, saved = os.open(os.devnull, os.O_WRONLY), os.dup(2)
+    try:
+        os.dup2(null, 2)
+        resource_tracker.ensure_running()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
+def _stop_nannies() -> None:
+    """Keep this process's Dask nannies from restarting the workers Ctrl-C is about to kill
+    (a restarted worker would outlive the campaign and print its own errors)."""
+    from distributed import Nanny
+    from distributed.core import Status
+
+    for nanny in list(Nanny._instances):
+        nanny.status = Status.closing
 
 
 #: Control steps of each flight of :func:`compile_once` (enough for a 100 Hz position loop at
@@ -783,7 +835,7 @@ def _workers_ignore_ctrl_c():
         yield
         return
     previous = spawn.get_executable()
-    with tempfile.TemporaryDirectory(prefix="quadsmc-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="quadsmc-") as tmp, temporary(tmp):
         launcher = Path(tmp) / "python"
         python = shlex.quote(os.fsdecode(previous))
         launcher.write_text(f"#!/bin/sh\ntrap '' INT\nexec {python} \"$@\"\n")
@@ -929,12 +981,15 @@ class CampaignPlan:
                         running[msg["key"]] = msg["done"]
                         progress(done + sum(running.values()), total, failures)
                     client.subscribe_topic(topic, moved)
-                futures = {client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
+
+                def submit(c, k, again=""):
+                    return client.submit(simulate_runs, self.scenario, c, list(ranges[k]),
                                          seed=self.seed, config=self.config, pure=False,
                                          progress_topic=topic,
-                                         key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}"): (c, k)
-                           for c, k in todo}
-                for c, k, table in self._collect(client, futures, len(tasks)):
+                                         key=f"quadsmc-mc-{_slug(c)}-{k}-{tag}{again}")
+
+                futures = {submit(c, k): (c, k) for c, k in todo}
+                for c, k, table in self._collect(client, futures, len(tasks), submit):
                     ledger.append(write_csv(_chunk_path(out, c, k), table), run=run_id)
                     landed.add(f"{c}:{ranges[k][0]}")
                     running.pop(f"{c}:{ranges[k][0]}", None)
@@ -953,59 +1008,93 @@ class CampaignPlan:
         table = table.iloc[np.lexsort((table["run"].to_numpy(), rank))].reset_index(drop=True)
         draws = sample_runs(self.scenario, np.arange(self.runs), seed=self.seed,
                             config=self.config).to_frame()
-        for name, df in (("runs", table), ("summary", summarize(table)), ("draws", draws)):
-            write_table(out / f"{name}.csv", df)  # and NAME.parquet beside it
-        result = CampaignResult(out=out, runs=read_csv(out / "runs.csv"),
-                                summary=read_csv(out / "summary.csv"), draws=draws,
-                                manifest=manifest)
-        if self.plots:
-            result.plot()
-        made = {"/".join(p.relative_to(out).parts): run_id
-                for p in [*(out / f"{n}.{ext}" for n in ("runs", "summary", "draws")
-                            for ext in ("csv", "parquet")),
-                          *sorted((out / "plots").glob("*.png"))]}
-        ours = {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix() for ck in tasks}
-        made.update({f"chunks/{k}": e["run"] for k, e in ledger.entries().items() if k in ours})
-        manifest.update(status="complete", run=run_id, resumed_chunks=len(finished),
-                        recomputed_chunks=recomputed,
-                        wall_time_s=round(time.perf_counter() - t0, 3), failures=result.failures,
-                        files=["runs.csv", "summary.csv", "draws.csv", "runs.parquet",
-                               "summary.parquet", "draws.parquet",
-                               *(["plots/"] if self.plots else []), "chunks/"],
-                        checksums={name: {"sha256": sha256_file(out / name), "run": made[name]}
-                                   for name in sorted(made)})
-        _write_json(out / "manifest.json", manifest)
+        # The tables and plots are made in a hidden stage and moved in with the manifest that
+        # says "complete", Ctrl-C held back for the move: no runs.csv of a campaign that
+        # did not finish.
+        for old in out.glob(".final-*"):
+            shutil.rmtree(old, ignore_errors=True)  # left by a process killed outright
+        stage = out / f".final-{run_id}"
+        with temporary(stage):
+            stage.mkdir()
+            for name, df in (("runs", table), ("summary", summarize(table)), ("draws", draws)):
+                write_table(stage / f"{name}.csv", df)  # and NAME.parquet beside it
+            result = CampaignResult(out=out, runs=read_csv(stage / "runs.csv"),
+                                    summary=read_csv(stage / "summary.csv"), draws=draws,
+                                    manifest=manifest)
+            if self.plots:
+                result.plot(stage / "plots")
+            made = {"/".join(p.relative_to(stage).parts): run_id
+                    for p in [*(stage / f"{n}.{ext}" for n in ("runs", "summary", "draws")
+                                for ext in ("csv", "parquet")),
+                              *sorted((stage / "plots").glob("*.png"))]}
+            checksums = {name: {"sha256": sha256_file(stage / name), "run": made[name]}
+                         for name in made}
+            ours = {_chunk_path(out, *ck).relative_to(out / "chunks").as_posix() for ck in tasks}
+            for k, e in ledger.entries().items():
+                if k in ours:
+                    checksums[f"chunks/{k}"] = {"sha256": sha256_file(out / "chunks" / k),
+                                                "run": e["run"]}
+            manifest.update(status="complete", run=run_id, resumed_chunks=len(finished),
+                            recomputed_chunks=recomputed,
+                            wall_time_s=round(time.perf_counter() - t0, 3),
+                            failures=result.failures,
+                            files=["runs.csv", "summary.csv", "draws.csv", "runs.parquet",
+                                   "summary.parquet", "draws.parquet",
+                                   *(["plots/"] if self.plots else []), "chunks/"],
+                            checksums={name: checksums[name] for name in sorted(checksums)})
+            move_files(stage, out, last=lambda: _write_json(out / "manifest.json", manifest))
         return result
 
-    def _collect(self, client, futures: dict, n_tasks: int):
-        """Yield ``(controller, chunk, table)`` as tasks finish; a lost cluster or a task that
-        killed its workers becomes :class:`CampaignInterrupted`, with how to resume."""
+    def _collect(self, client, futures: dict, n_tasks: int, submit):
+        """Yield ``(controller, chunk, table)`` as tasks finish.
+
+        A lost cluster becomes :class:`CampaignInterrupted` at once. A chunk that killed its
+        worker each time it ran (distributed's ``KilledWorker``, after
+        ``distributed.scheduler.allowed-failures`` retries) is set aside and the others go
+        on. Distributed also blames the chunks waiting on a worker when it dies, so once the
+        others are done each such chunk is tried again alone (``submit(c, k, again)``), as
+        many times; one that kills its worker again becomes :class:`CampaignInterrupted`,
+        named. Either way the message says how to resume.
+        """
         from distributed import KilledWorker
 
         from quadsmc.studies.supervise import ClusterLost, lost_cluster_errors, supervised
 
         lost = lost_cluster_errors()
         saved = n_tasks - len(futures)
+        suspects, killers = [], []
 
         def stop(why):
             return CampaignInterrupted(
                 f"{why}; {saved} of {n_tasks} chunks are saved in {self.out / 'chunks'}; run the "
                 "same command with --resume to finish the rest")
 
-        try:
-            for fut in supervised(client, list(futures)):
-                c, k = futures.pop(fut)
+        def results(pending: dict, blamed: list):
+            for fut in supervised(client, list(pending)):
+                c, k = pending.pop(fut)
                 try:
-                    table = fut.result()
-                except KilledWorker:
-                    raise stop(f"chunk {k} of {c} killed its worker "
-                               "process repeatedly (out of memory? try a smaller --chunk)") from None
+                    yield c, k, fut.result()
+                except KilledWorker as exc:
+                    blamed.append((c, k, exc.allowed_failures))
                 except lost as exc:
                     raise stop(f"lost the Dask cluster ({type(exc).__name__})") from None
+
+        try:
+            for c, k, table in results(futures, suspects):
                 yield c, k, table
                 saved += 1
+            for c, k, _ in suspects:
+                for c, k, table in results({submit(c, k, "-alone"): (c, k)}, killers):
+                    yield c, k, table
+                    saved += 1
         except ClusterLost as exc:
             raise stop(f"lost the Dask cluster: {exc}") from None
+        if killers:
+            raise stop("; ".join(
+                f"chunk {k} of {c} (runs {self.ranges[k][0]}-{self.ranges[k][-1]}) killed its "
+                f"worker each of the {2 * (n + 1)} times it ran ({n + 1} as "
+                f"distributed.scheduler.allowed-failures = {n} allows, then {n + 1} alone; out "
+                "of memory? try a smaller --chunk)" for c, k, n in killers))
 
 
 def _chunk_problem(path: Path, controller: str, runs: range) -> str | None:
@@ -1048,6 +1137,11 @@ def _check_folder(out: Path):
         raise CampaignError(f"--out {out}: not writable; expected a writable folder")
 
 
+def _whole(value) -> bool:
+    """An integer, and not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
 def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, out,
                   seed: int | None = None, chunk: int | None = None,
                   scheduler: str | None = None, workers: int | None = None,
@@ -1071,22 +1165,35 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
     """
     from quadsmc.simulation.loop import build_controller
 
+    if not isinstance(scenario, Scenario):
+        raise CampaignError(f"scenario = {shown(scenario)}: expected a Scenario "
+                            "(quadsmc.load_scenario)")
     cfg = montecarlo_config(scenario)
-    controllers = tuple(controllers)
+    if isinstance(controllers, str):
+        controllers = (controllers,)
+    elif isinstance(controllers, Iterable):
+        controllers = tuple(controllers)
+    if not isinstance(controllers, tuple) or not all(isinstance(c, str) for c in controllers):
+        raise CampaignError(f"--controller = {shown(controllers)}: expected controller names")
     runs = runs if runs is not None else cfg.runs
     if seed is None:
         seed = cfg.seed if cfg.seed is not None else scenario.simulation.seed
-    if runs is None or runs < 1 or runs > MAX_RUNS:
-        raise CampaignError(f"--runs = {runs!r}: expected an integer from 1 to {MAX_RUNS:,} "
-                            "(or montecarlo.runs)")
-    if seed < 0:
-        raise CampaignError(f"--seed = {seed!r}: expected an integer >= 0")
-    if workers is not None and (workers < 1 or scheduler):
-        raise CampaignError(f"--workers = {workers!r}: expected an integer >= 1, and only "
+    if not _whole(runs) or runs < 1 or runs > MAX_RUNS:
+        raise CampaignError(f"--runs = {shown(runs)}: expected an integer from 1 to "
+                            f"{MAX_RUNS:,} (or montecarlo.runs)")
+    if not _whole(seed) or seed < 0:
+        raise CampaignError(f"--seed = {shown(seed)}: expected an integer >= 0")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise CampaignError(f"--scheduler = {shown(scheduler)}: expected an address, "
+                            "tcp://host:port")
+    if workers is not None and (not _whole(workers) or workers < 1 or scheduler):
+        raise CampaignError(f"--workers = {shown(workers)}: expected an integer >= 1, and only "
                             "without --scheduler (an existing cluster has its own workers)")
     if not all(controllers) or len(set(map(_slug, controllers))) != len(controllers):
         raise CampaignError(f"--controller = {','.join(controllers)!r}: expected distinct, "
                             "non-empty names")
+    if not isinstance(out, (str, os.PathLike)):
+        raise CampaignError(f"--out = {shown(out)}: expected a folder path")
     for name in controllers if check_controllers else ():
         build_controller(scenario, name)  # unknown names and bad gains fail here, not on a worker
     out = Path(out)
@@ -1102,8 +1209,8 @@ def plan_campaign(scenario: Scenario, controllers, *, runs: int | None = None, o
                             "cannot be checked; remove them or choose another folder")
     if chunk is None:
         chunk = cfg.chunk or (stored or {}).get("chunk") or DEFAULT_CHUNK
-    if chunk < 1:
-        raise CampaignError(f"--chunk = {chunk!r}: expected an integer >= 1")
+    if not _whole(chunk) or chunk < 1:
+        raise CampaignError(f"--chunk = {shown(chunk)}: expected an integer >= 1")
     _check_size(scenario, runs, chunk, len(controllers), None if scheduler else (workers or os.cpu_count() or 1))
     _check_folder(out)
     plan = CampaignPlan(scenario=scenario, config=cfg, controllers=controllers, runs=runs,
@@ -1157,5 +1264,6 @@ def run_campaign(scenario: Scenario, controllers, *, runs: int | None = None, ou
     CampaignError, ScenarioError, ValueError
         As :func:`plan_campaign` and :meth:`CampaignPlan.run`.
     """
+    optional_callable("progress", progress, "progress(done, total, failures)")
     return plan_campaign(scenario, controllers, runs=runs, out=out, seed=seed, chunk=chunk,
                          scheduler=scheduler, workers=workers, resume=resume).run(progress)
