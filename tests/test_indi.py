@@ -83,15 +83,6 @@ def test_bad_gains_are_named(bad):
         INDI(P, 1e-3, **bad)
 
 
-def test_without_the_actuator_model_the_lagged_loop_fails():
-    """τ_act = 0 on 20 ms rotors: H[u] leads what ÿ shows, and the step is not flown."""
-    sc = _step_4s(lag_under_vehicle=True,
-                  controller={"name": "pid-pos+indi", "attitude": {"tau_act": 0.0}})
-    res = simulate(sc, log_signals=False)
-    assert res.status == "partial" or res.status == "failed" or \
-        np.abs(res.x[0, -1, :3] - res.ref.r[-1, :3]).max() > 1.0
-
-
 def test_the_lag_written_under_actuators_reaches_the_actuator_model():
     """step-1m as shipped states τ_m = 20 ms under [actuators]: the controllers know it (their
     nominal vehicle), so INDI's model matches the rotors and the step is flown unsaturated

@@ -708,7 +708,7 @@ def _quiet_resource_tracker() -> None:
 
     When Ctrl-C kills the workers mid-task, the tracker finds at the end the semaphores they
     held, cleans them up and warns of each on stderr: noise after the one ``interrupted``
-    line, about helpers the run no longer needs. It still cleans them up.
+    line, about semaphores the run no longer needs. It still cleans them up.
     """
     from multiprocessing import resource_tracker
 
