@@ -836,6 +836,8 @@ def _tune_all(client, problems, *, budget, out, root, resume, command, progress)
 def _write_staged(result, out, **kw):
     """:func:`write_leaderboard` into a staging folder, then moved in at once: no leaderboard
     without its runs.csv after a Ctrl-C."""
+    from quadsmc.report.leaderboard import write_leaderboard
+
     stage = out / f".final-{new_run_id()}"
     for old in out.glob(".final-*"):
         shutil.rmtree(old, ignore_errors=True)  # left by a process killed outright
