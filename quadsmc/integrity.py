@@ -419,8 +419,8 @@ _before_exit: list = []  # callables run first by exit_interrupted (before_exit(
 
 def _on_sigint(signum, frame):
     """The handler of :func:`catch_interrupts`: note the interrupt, never raise."""
-    if os.getpid() != _handler["pid"]:
-        return  # a forked worker: the process that installed the handler stops it
+    if os.getpid() != _handler["pid"] or exiting():
+        return  # a forked worker (its parent stops it), or the process is already ending
     _seen_interrupts.append(time.monotonic())
     if len(_seen_interrupts) == 1:
         # A low-level thread: threading's own locks may be held by the interrupted code.

@@ -80,24 +80,25 @@ def supervised(client, futures, *, wait_s: float | None = None):
     ClusterLost
         The scheduler stopped answering, or no worker was connected for ``wait_s`` seconds.
     """
-    from distributed import wait
+    from distributed import as_completed
 
     from quadsmc.integrity import check_interrupt
 
     wait_s = patience() if wait_s is None else wait_s
-    pending = set(futures)
+    # One as_completed for the whole wait: distributed.wait(..., timeout) called again and
+    # again adds a callback to every pending future each time, which a long campaign
+    # (hundreds of pending chunks, a call every SLICE_S) piles up to gigabytes.
+    finished = as_completed(list(futures), loop=client.loop)
     seen_worker = checked = time.monotonic()
     errors = lost_cluster_errors()
-    while pending:
+    while not finished.is_empty():
         check_interrupt()  # a safe point for Ctrl-C, every SLICE_S at most
-        try:
-            done, pending = wait(pending, timeout=SLICE_S, return_when="FIRST_COMPLETED")
-        except TimeoutError:
-            done = set()
-        except errors as exc:
-            raise ClusterLost(f"the scheduler stopped answering ({type(exc).__name__})") from None
+        if not finished.has_ready():
+            with finished.thread_condition:
+                finished.thread_condition.wait(timeout=SLICE_S)
+        done = finished.next_batch(block=False)
         yield from done
-        if done or not pending or time.monotonic() - checked < POLL_S:
+        if done or time.monotonic() - checked < POLL_S:
             continue
         checked = time.monotonic()
         try:
