@@ -6,8 +6,9 @@ on a local Dask cluster of ``--workers`` worker processes (``dask scheduler`` + 
 
 1. **undisturbed**, on a fresh cluster: its wall time and ``runs.csv``;
 2. **chaos**: the same campaign on a fresh cluster while ``--kills`` worker processes
-   (default 12) are SIGKILLed at random moments over its expected run, then the scheduler
-   once: the command exits 3 with one ``error:`` line; then a fresh cluster and ``--resume``,
+   (default 12) are SIGKILLed at random moments (each once a random share, up to 60 %, of
+   the chunks is saved, plus a random delay up to 0.2 s), then the scheduler once 70 % are:
+   the command exits 3 with one ``error:`` line; then a fresh cluster and ``--resume``,
    which must exit 0 with a ``runs.csv`` byte-identical to the undisturbed one;
 3. **a chunk that kills its worker every time** (a controller that SIGKILLs its process when
    it is given a batch of one run, the last chunk of ``--killer-runs``): the campaign must
@@ -143,6 +144,14 @@ def _montecarlo(scenario: Path, controller: str, runs: int, chunk: int, address:
                             text=True)
 
 
+def _saved(ledger: Path) -> int:
+    """Chunks a campaign has saved so far (lines of its ledger)."""
+    try:
+        return ledger.read_bytes().count(b"\n")
+    except FileNotFoundError:
+        return 0
+
+
 def _environment(folder: Path, extra_path: Path | None = None) -> dict:
     env = dict(os.environ)
     paths = [str(Path(__file__).resolve().parents[1])]
@@ -178,23 +187,31 @@ def run_chaos(folder, *, runs: int = 20000, chunk: int = 50, duration: float = 0
 
     cluster = Cluster(folder / "c1", workers, env)
     try:
-        # Kill moments spread at random over the first 70 % of the undisturbed run, the
-        # scheduler after them.
-        moments = sorted(rng.uniform(0.05, 0.7) * fig["calm_s"] for _ in range(kills))
+        # Random moments while the chunks land: each kill once a random number of them (up
+        # to 60 %) is saved, plus a random delay; the scheduler once 70 % are.
+        n_chunks = -(-runs // chunk)
+        ledger = folder / "chaos" / "chunks" / "ledger.jsonl"
+        marks = sorted(rng.uniform(0.0, 0.6) * n_chunks for _ in range(kills))
         t0 = time.perf_counter()
         p = _montecarlo(sc, "pid", runs, chunk, cluster.address, folder / "chaos", env)
         made = 0
-        for m in moments:
-            while time.perf_counter() - t0 < m and p.poll() is None:
-                time.sleep(0.02)
-            if p.poll() is not None:
+
+        def reach(mark):
+            while _saved(ledger) < mark and p.poll() is None:
+                time.sleep(0.01)
+            time.sleep(rng.uniform(0.0, 0.2))
+            return p.poll() is None
+
+        for mark in marks:
+            if not reach(mark):
                 break
-            made += cluster.kill_a_worker(rng)
-        last = time.perf_counter() - t0
-        while (time.perf_counter() - t0 < max(0.8 * fig["calm_s"], last + 0.5)
-               and p.poll() is None):
-            time.sleep(0.02)
-        scheduler_killed = p.poll() is None
+            deadline = time.monotonic() + 30  # every worker may be restarting just then
+            killed = cluster.kill_a_worker(rng)
+            while not killed and time.monotonic() < deadline:
+                time.sleep(0.05)
+                killed = cluster.kill_a_worker(rng)
+            made += killed
+        scheduler_killed = reach(0.7 * n_chunks)
         if scheduler_killed:
             cluster.kill_scheduler()
         out, err = p.communicate()
