@@ -196,10 +196,10 @@ def run_chaos(folder, *, runs: int = 20000, chunk: int = 50, duration: float = 0
         p = _montecarlo(sc, "pid", runs, chunk, cluster.address, folder / "chaos", env)
         made = 0
 
-        def reach(mark):
+        def reach(mark, delay=0.2):
             while _saved(ledger) < mark and p.poll() is None:
                 time.sleep(0.01)
-            time.sleep(rng.uniform(0.0, 0.2))
+            time.sleep(rng.uniform(0.0, delay))
             return p.poll() is None
 
         for mark in marks:
@@ -211,7 +211,7 @@ def run_chaos(folder, *, runs: int = 20000, chunk: int = 50, duration: float = 0
                 time.sleep(0.05)
                 killed = cluster.kill_a_worker(rng)
             made += killed
-        scheduler_killed = reach(0.7 * n_chunks)
+        scheduler_killed = reach(0.7 * n_chunks, delay=0.0)  # the last chunks may be quick
         if scheduler_killed:
             cluster.kill_scheduler()
         out, err = p.communicate()

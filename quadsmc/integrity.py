@@ -344,9 +344,24 @@ class OutputFolder:
         return final
 
     def abort(self):
-        """Remove the staging folder; ``final`` is left as it was."""
-        if self.stage is not None:
-            shutil.rmtree(self.stage, ignore_errors=True)
+        """Remove the staging folder; ``final`` is left as it was.
+
+        The main thread may still be writing into the stage when an interrupt's watchdog
+        aborts it, so the stage is moved aside (one atomic rename: new files can no longer
+        land in the stage) and removed until it is gone."""
+        stage = self.stage
+        for attempt in range(100) if stage is not None else ():
+            gone = stage.with_name(f"{stage.name}.aborted-{attempt}")
+            try:
+                os.rename(stage, gone)
+            except FileNotFoundError:
+                break
+            except OSError:
+                gone = stage
+            shutil.rmtree(gone, ignore_errors=True)
+            if not os.path.lexists(stage):
+                break
+            time.sleep(0.005)
         self._close()
 
     def _close(self):
@@ -530,6 +545,11 @@ def exit_interrupted(status: int = 130, blank_written: bool = False) -> None:
     forced = threading.current_thread() is not threading.main_thread() or not blank_written
     with contextlib.suppress(OSError):
         os.write(2, (b"\n" if forced and os.isatty(2) else b"") + b"interrupted\n")
+        # The last line: whatever the main thread still prints while the process ends (an
+        # error from a file it was writing when its stage was removed) goes nowhere.
+        quiet = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(quiet, 1)
+        os.dup2(quiet, 2)
     for fn in list(_before_exit):
         with contextlib.suppress(Exception):
             fn()

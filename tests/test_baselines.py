@@ -10,6 +10,7 @@ from quadsmc.controllers.se3 import euler_rate_matrix, euler_to_rotation, rotati
 from quadsmc.model.integrators import METHODS
 from quadsmc.model.plant import quad_rhs, rk_quad_step, subsystem_terms
 from quadsmc.scenario.files import load_scenario, scenario_from_dict
+from quadsmc.simulation.compiled import ENV_COMPILED
 from quadsmc.simulation.loop import simulate
 from quadsmc.model.vehicles import preset
 
@@ -29,8 +30,9 @@ OFFSET = [0.5, -0.5, 0.5, np.deg2rad(10), -np.deg2rad(10), np.deg2rad(10)] + [0.
 
 @pytest.mark.parametrize("name", ["pid", "se3", "pid-pos+fsmc", "pid-pos+rise",
                                   "nn-pd-smc+pid-att", "abftsmc+pid-att"])
-def test_hover_from_offset(name):
+def test_hover_from_offset(name, monkeypatch):
     """0.5 m and 10° off the hover point on the nominal plant: back within 2 cm and 0.5°."""
+    monkeypatch.setenv(ENV_COMPILED, "0")  # as test_every_pairing_hovers
     res = simulate(hover_scenario(6.0, OFFSET), name, log_signals=("att_ref",))
     assert res.success
     err = res.errors()
@@ -50,7 +52,10 @@ def test_pairings_cover_every_half():
 
 
 @pytest.mark.parametrize("name", PAIRINGS)
-def test_every_pairing_hovers(name):
+def test_every_pairing_hovers(name, monkeypatch):
+    # The Python loop: compiling each pairing's whole loop costs more than this flight, and
+    # the compiled loop is the same bits (tests/test_compiled.py).
+    monkeypatch.setenv(ENV_COMPILED, "0")
     res = simulate(hover_scenario(0.5, OFFSET), name, log_signals=False)
     assert res.success
     assert np.all(np.isfinite(res.u))

@@ -303,12 +303,31 @@ def test_the_cli_flies_a_users_law_and_names_a_broken_one(tmp_path, monkeypatch)
                                   "all-diverged"])
 def test_the_same_bits_at_any_number_of_threads(case):
     make, controller, kw = CASES[case]
-    kw = {**kw, "batch": max(kw.get("batch", 1), 3)}
+    kw = {**kw, "batch": max(kw.get("batch", 1), 5)}
     if "x0" in kw:
-        kw["x0"] = kw["x0"][:3]
-    runs = [simulate(make(), controller, threads=n, **kw) for n in (1, 2, 3)]
+        kw["x0"] = np.resize(kw["x0"], (5, 12))
+    runs = [simulate(make(), controller, threads=n, **kw) for n in (1, 2, 3, 4)]
     for other in runs[1:]:
         _assert_identical(runs[0], other)
+
+
+@pytest.mark.dask
+def test_the_same_bits_in_a_dask_worker_process_as_in_the_main_process():
+    """A campaign's chunk runs in a worker process (one thread there, its own Numba caches
+    loaded): the same bits as here at four threads."""
+    import os
+
+    distributed = pytest.importorskip("distributed")
+    cases = [(make(), controller, {**kw, "batch": max(kw.get("batch", 1), 4)})
+             for make, controller, kw in (CASES["paper-faults-noise"], CASES["pid-faults-noise"])]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        assert os.getpid() not in client.run(os.getpid).values()
+        there = client.gather([client.submit(simulate, sc, controller, pure=False, **kw)
+                               for sc, controller, kw in cases])
+    for (sc, controller, kw), far in zip(cases, there):
+        _assert_identical(simulate(sc, controller, threads=4, **kw), far)
 
 
 def test_threads_switch_is_checked(monkeypatch):

@@ -27,6 +27,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from quadsmc.integrity import verify_folder
@@ -69,11 +70,14 @@ SERVER = textwrap.dedent("""\
     import quadsmc.cli
     for line in sys.stdin:
         job = json.loads(line)
-        t0 = time.monotonic()
+        ready, told = os.pipe()
         pid = os.fork()
         if pid == 0:
             os.setsid()
             signal.signal(signal.SIGINT, signal.SIG_DFL)
+            os.close(ready)
+            os.write(told, b"!")  # its process group exists: a key can reach it now
+            os.close(told)
             os.chdir(job["cwd"])
             for fd, name in ((1, "stdout"), (2, "stderr")):
                 os.dup2(os.open(name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644), fd)
@@ -90,6 +94,10 @@ SERVER = textwrap.dedent("""\
             sys.stderr.flush()
             atexit._run_exitfuncs()  # what the interpreter does at a normal exit
             os._exit(rc)
+        os.close(told)
+        os.read(ready, 1)
+        os.close(ready)
+        t0 = time.monotonic()
         sent, status, moment = None, None, job["moment"]
         while moment is not None and time.monotonic() - t0 < moment:
             done, status = os.waitpid(pid, os.WNOHANG)
@@ -218,7 +226,7 @@ def test_ctrl_c_at_moments_spread_over_the_run(command, servers, tmp_path):
     # (the machine's pace varies), more moments in its first half until 20 were at work.
     moments = [0.9 * span * (i + 0.5) / MOMENTS for i in range(MOMENTS)]
     rng = random.Random(0)
-    interrupted = 0
+    interrupted, finished, stops = 0, 0, []
     while moments:
         batch, moments = moments[:2], moments[2:]
         works = [_setup(tmp_path / f"m{interrupted}-{j}-{m:.3f}") for j, m in enumerate(batch)]
@@ -229,14 +237,19 @@ def test_ctrl_c_at_moments_spread_over_the_run(command, servers, tmp_path):
             assert not _leftovers(work), (where, _leftovers(work))
             if reply["rc"] == 0:  # the key came once the work was done: outputs whole
                 assert _complete(command, work / argv[-1], ref / argv[-1]), where
+                finished += 1
                 if len(moments) < 2 * MOMENTS:
                     moments.append(rng.uniform(0.0, 0.5 * span))
                 continue
             interrupted += 1
+            stops.append(reply["stop"])
             _check_interrupted(command, reply, work, ref / argv[-1], first["stderr"])
         if interrupted >= ENOUGH and not moments:
             break
     assert interrupted >= ENOUGH, (command, interrupted)
+    # the row of docs/reliability.md's table (shown with pytest -s)
+    print(f"\n| `{command}` | {span:.1f} s | {interrupted} | {finished} | "
+          f"{np.median(stops):.2f} s | {max(stops):.2f} s |")
 
 
 @pytest.mark.parametrize("moment", [0.15, 0.4, 0.7])
