@@ -1,0 +1,235 @@
+"""The compiled environment step: one control step of SPEC §12 for every member of a batch.
+
+:func:`env_step` is the body of :func:`quadsmc.simulation.compiled.run_chunk`'s loop for one
+control step, in the same floating-point order (the plant is
+:func:`quadsmc.model.plant._native_step`, the controller's step its compiled kernel, the
+divergence check :func:`~quadsmc.simulation.compiled.divergence_code`), except that every
+member has its own clock: members start episodes at different times under autoreset, so
+each reads its own reference row, disturbance row, delay line and noise row, and the
+controller steps member by member on one-member views of its records.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from quadsmc.controllers.compiled import copy_into, law_applied, law_step
+from quadsmc.model.plant import _mix, _native_step
+from quadsmc.simulation.compiled import divergence_code
+
+__all__ = ["ROTORS", "RATES", "RESIDUAL", "env_step", "measure", "observe", "observe_rows",
+           "no_step"]
+
+#: Action modes (:mod:`quadsmc.envs.spaces`).
+ROTORS, RATES, RESIDUAL = 0, 1, 2
+
+
+@njit(cache=True, nogil=True)
+def measure(b, x, xm, delay_buf, delay_i, nbuf, n_ptr, noise_std, noisy):
+    """What the controller and the policy of member ``b`` see at its next control step: the
+    state ``τ`` plant steps old (the delay line) plus that step's sensor noise row."""
+    tau = delay_buf.shape[1] - 1
+    read = max(delay_i[b] - tau, 0) % (tau + 1)
+    for i in range(12):
+        v = delay_buf[b, read, i] if tau > 0 else x[b, i]
+        xm[b, i] = v + nbuf[b, n_ptr[b], i] * noise_std[i] if noisy else v
+    if noisy:
+        n_ptr[b] += 1
+
+
+@njit(cache=True, nogil=True)
+def _rotation(phi, theta, psi, R):
+    """``R = R_z(ψ) R_y(θ) R_x(φ)``, body to world (the attitude of SPEC eq. (4)–(6))."""
+    cf, sf, ct, st, cp, sp = (np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta),
+                              np.cos(psi), np.sin(psi))
+    R[0, 0], R[0, 1], R[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+    R[1, 0], R[1, 1], R[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+    R[2, 0], R[2, 1], R[2, 2] = -st, sf * ct, cf * ct
+
+
+@njit(cache=True, nogil=True)
+def body_rates(phi, theta, dphi, dtheta, dpsi):
+    """Body rates ``(p, q, r)`` of the Euler rates (ZYX kinematics)."""
+    sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    return dphi - st * dpsi, cf * dtheta + sf * ct * dpsi, -sf * dtheta + cf * ct * dpsi
+
+
+@njit(cache=True, nogil=True)
+def euler_rates(phi, theta, p, q, r):
+    """Euler rates ``(φ̇, θ̇, ψ̇)`` of body rates (the inverse of :func:`body_rates`)."""
+    sf, cf, ct = np.sin(phi), np.cos(phi), np.cos(theta)
+    dpsi = (sf * q + cf * r) / ct
+    return p + np.sin(theta) * dpsi, cf * q - sf * r, dpsi
+
+
+@njit(cache=True, nogil=True)
+def observe(b, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs):
+    """Observation of member ``b`` (layout in :mod:`quadsmc.envs.spaces`) from its measured
+    state ``xm[b]`` and its reference at step ``k[b]``; non-finite entries read 0 and the
+    rest are clipped to ±1e6 so that the observation stays in its space."""
+    R = np.empty((3, 3))
+    _rotation(xm[b, 3], xm[b, 4], xm[b, 5], R)
+    kb = k[b]
+    o = obs[b]
+    for i in range(3):
+        ep, ev, ea = 0.0, 0.0, 0.0
+        for j in range(3):  # R^T e: world errors in body axes
+            ep += R[j, i] * (xm[b, j] - ref_r[kb, j])
+            ev += R[j, i] * (xm[b, 6 + j] - ref_dr[kb, j])
+            ea += R[j, i] * ref_ddr[kb, j]
+        o[i], o[3 + i], o[12 + i] = ep, ev, ea
+    dpsi = xm[b, 5] - ref_r[kb, 3]
+    o[6], o[7], o[8] = xm[b, 3], xm[b, 4], np.arctan2(np.sin(dpsi), np.cos(dpsi))
+    o[9], o[10], o[11] = body_rates(xm[b, 3], xm[b, 4], xm[b, 9], xm[b, 10], xm[b, 11])
+    na = prev.shape[1]
+    for i in range(na):
+        o[15 + i] = prev[b, i]
+    if est:
+        for i in range(est_cols.shape[0]):
+            o[15 + na + i] = fsig[b, est_cols[i]]
+    for i in range(o.shape[0]):
+        v = o[i]
+        o[i] = 0.0 if not np.isfinite(v) else min(max(v, -1e6), 1e6)
+
+
+@njit(cache=True, nogil=True)
+def observe_rows(active, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs):
+    """:func:`observe` for every active member."""
+    for b in range(xm.shape[0]):
+        if active[b]:
+            observe(b, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs)
+
+
+@njit(cache=True, nogil=True)
+def no_step(t, x, r, dr, ddr, gains, state, u, fsig, bsig, fc, bc):
+    """The step of the absent controller of the ``rotors`` and ``rates`` modes (never
+    called: they compute their command from the action)."""
+
+
+@njit(cache=True, nogil=True)
+def _command(mode, b, xm, action, scale, w_lo, w_hi, KC0, rate_gain, rate_max, inertia, u):
+    """The command ``u[b]`` of a rotor-speed or thrust-and-rates action (:mod:`quadsmc.envs.spaces`)."""
+    a = action[b]
+    if mode == ROTORS:
+        w2 = np.empty(4)
+        for i in range(4):
+            w = w_lo + 0.5 * (a[i] + 1.0) * (w_hi - w_lo)
+            w2[i] = w * w
+        u[b, 0], u[b, 1], u[b, 2], u[b, 3] = _mix(w2[0], w2[1], w2[2], w2[3], KC0[0], KC0[1])
+    else:
+        u[b, 0] = 0.5 * (a[0] + 1.0) * scale[0]
+        phi, theta = xm[b, 3], xm[b, 4]
+        e = euler_rates(phi, theta, a[1] * rate_max, a[2] * rate_max, a[3] * rate_max)
+        for i in range(3):  # P loop on the rates, through the nominal input gains
+            u[b, 1 + i] = inertia[i] * rate_gain * (e[i] - xm[b, 9 + i])
+
+
+@njit(cache=True, nogil=True)
+def env_step(mode, action, active, k, t, n_sub, dt, x, xm, omega, plant, dbuf, d0, dzero,
+             ref_r, ref_dr, ref_ddr, bound, gl, sl, fsig, bsig, scale, w_lo, w_hi, KC0,
+             rate_gain, rate_max, inertia, delay_buf, delay_i, nbuf, n_ptr, noise_std, noisy,
+             u_cmd, u_app, u_alloc, code):
+    """One control step of every ``active`` member (module docstring).
+
+    ``plant`` is :meth:`NativePlant.compiled`'s tuple with one row per member; ``dbuf``
+    (B, L, s, 6) each member's stage-time disturbances from plant step ``d0[b]`` on, or
+    empty when the task has none (``dzero`` (s, 1, 6), zeros, then serves every step).
+    ``gl``, ``sl``: the controller's one-member records (residual mode). Writes ``u_cmd``,
+    ``u_app``, ``u_alloc`` and the divergence ``code`` of SPEC §11 (a diverged member is
+    frozen for the rest of the step, as the simulation loop freezes it); advances ``x``,
+    ``omega``, ``k`` and the measurement ``xm`` of each active member's next step. The
+    inactive members' rows are left for the caller to reset.
+    """
+    KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
+    P_pre, P_post, t_pay, eff, t_loss, acc_pre, acc_post = faults
+    B = x.shape[0]
+    s = dzero.shape[0]
+    n = ref_r.shape[0] - 1
+    tau = delay_buf.shape[1] - 1
+    has_d = dbuf.shape[1] > 0
+    pos_ref = np.empty((B, 4))
+    first = -1
+    for b in range(B):
+        code[b] = 0
+        if not active[b]:
+            continue
+        if first < 0:
+            first = b
+        kb = k[b]
+        if mode == RESIDUAL:
+            law_step(t[kb], xm[b:b + 1], ref_r[kb:kb + 1], ref_dr[kb:kb + 1],
+                     ref_ddr[kb:kb + 1], gl[b], sl[b], u_cmd[b:b + 1], fsig[b:b + 1],
+                     bsig[b:b + 1], 0, 0)
+            for i in range(4):
+                u_cmd[b, i] += action[b, i] * scale[i]
+        else:
+            _command(mode, b, xm, action, scale, w_lo, w_hi, KC0, rate_gain, rate_max,
+                     inertia, u_cmd)
+        for i in range(4):
+            pos_ref[b, i] = ref_r[min(kb + 1, n), i]
+    if first < 0:
+        return
+    d = np.empty((s, B if has_d else 1, 6))
+    omega_r, inf, sat = np.empty(B), np.empty(B, np.bool_), np.empty(B, np.bool_)
+    rsat = np.empty((B, 4), np.bool_)
+    for j in range(n_sub):
+        # The fault switches read the clock: one batch call when every active member is on
+        # the same side of them (always, without faults), else one call per member.
+        t0 = t[k[first]] + j * dt
+        same = True
+        for b in range(B):
+            if active[b]:
+                tb = t[k[b]] + j * dt
+                same = same and ((tb >= t_pay) == (t0 >= t_pay))
+                if eff.shape[0] > 0:
+                    same = same and ((tb >= t_loss) == (t0 >= t_loss))
+        if has_d:
+            for b in range(B):
+                row = k[b] * n_sub + j - d0[b] if active[b] else 0
+                for q in range(s):
+                    for i in range(6):
+                        d[q, b, i] = dbuf[b, row, q, i]
+        else:
+            copy_into(d, dzero)
+        if same:
+            x_new = _native_step(t0, x, u_cmd, omega, d, KC, G, M, lim, ideal, priority, A, bw,
+                                 c, dt, faults, u_app, u_alloc, omega_r, inf, sat, rsat)[0]
+        else:
+            x_new = np.empty_like(x)
+            db = np.empty((s, 1, 6))
+            for b in range(B):
+                if not active[b]:
+                    continue
+                for q in range(s):
+                    for i in range(6):
+                        db[q, 0, i] = d[q, b if has_d else 0, i]
+                fb = (P_pre[b:b + 1], P_post[b:b + 1], t_pay, eff, t_loss,
+                      acc_pre[b:b + 1] if acc_pre.shape[0] > 1 else acc_pre,
+                      acc_post[b:b + 1] if acc_post.shape[0] > 1 else acc_post)
+                xb = _native_step(t[k[b]] + j * dt, x[b:b + 1], u_cmd[b:b + 1],
+                                  omega[b:b + 1], db, KC[b:b + 1], G[b:b + 1], M[b:b + 1],
+                                  lim[b:b + 1], ideal, priority, A, bw, c, dt, fb,
+                                  u_app[b:b + 1], u_alloc[b:b + 1], omega_r[b:b + 1],
+                                  inf[b:b + 1], sat[b:b + 1], rsat[b:b + 1])[0]
+                copy_into(x_new[b], xb[0])
+        for b in range(B):
+            if not active[b]:
+                continue
+            if code[b] == 0:
+                code[b] = divergence_code(x_new, b, u_app, pos_ref, b, bound)
+            if code[b] > 0:  # frozen at its last state, as the simulation loop freezes it
+                copy_into(x_new[b], x[b])
+            copy_into(x[b], x_new[b])
+            if tau > 0:
+                delay_i[b] += 1
+                w = delay_i[b] % (tau + 1)
+                for i in range(12):
+                    delay_buf[b, w, i] = x[b, i]
+    for b in range(B):
+        if not active[b]:
+            continue
+        if mode == RESIDUAL:
+            law_applied(gl[b], sl[b], u_cmd[b:b + 1], u_alloc[b:b + 1])
+        k[b] += 1
+        measure(b, x, xm, delay_buf, delay_i, nbuf, n_ptr, noise_std, noisy)
