@@ -20,7 +20,7 @@ from quadsmc.envs.kernels import RATES, RESIDUAL, env_step, measure, no_step, ob
 from quadsmc.envs.reward import RewardWeights, reward_rows
 from quadsmc.envs.spaces import (OBS_BASE, RATE_GAIN, RATE_MAX, RESIDUAL_SCALE, input_scale,
                                  mode_code)
-from quadsmc.envs.task import EnvSetupError, member
+from quadsmc.envs.task import EnvSetupError, members
 from quadsmc.scenario.disturbances import Disturbance
 
 __all__ = ["Batch"]
@@ -54,13 +54,13 @@ def _positive(name, v):
     return float(v)
 
 
-def _copy_row(dst, src, b):
-    """Row ``b`` of every array of the state record ``dst`` from the one-member ``src``."""
+def _copy_row(dst, src, b, j):
+    """Row ``b`` of every array of the state record ``dst`` from row ``j`` of ``src``."""
     for d, s in zip(dst, src):
         if isinstance(d, tuple):
-            _copy_row(d, s, b)
+            _copy_row(d, s, b, j)
         elif isinstance(d, np.ndarray):
-            d[b] = s[0]
+            d[b] = s[j]
 
 
 class Batch:
@@ -165,7 +165,8 @@ class Batch:
         self.fsig = np.full((B, n_float + 8), np.nan)
         self.bsig = np.zeros((B, n_bool + 4), bool)
         # every member's arrays, filled by reset_member
-        m0 = member(scenario, 0, self.campaign_seed)
+        self.nominal = nominal
+        m0 = members(scenario, [0], self.campaign_seed, nominal, noise=False)[0]
         kern = m0.plant.compiled()
         KC, G, M, lim, ideal, priority, A, bw, c, f = kern
         rows = lambda a: np.repeat(a[:1], B, axis=0) if a.shape[0] else a  # noqa: E731
@@ -204,39 +205,52 @@ class Batch:
         self.ref = tuple(np.ascontiguousarray(a, dtype=float) for a in ref)
 
     # -- episodes ---------------------------------------------------------------------------
-    def reset_member(self, b: int, run: int) -> None:
-        """Member ``b`` at the start of run ``run`` (its draws, plant, noise, controller)."""
-        m = member(self.scenario, run, self.campaign_seed)
-        self.members[b], self.runs[b] = m, m.run
-        KC, G, M, lim, *_, f = m.plant.compiled()
-        for dst, src in zip(self._rows, (KC, G, M, lim)):
-            dst[b] = src[0]
-        for dst, src in zip(self._frows, (f[0], f[1], f[5], f[6])):
-            if dst.shape[0]:
-                dst[b] = src[0]
-        self.omega[b] = m.plant._act.omega[0]
-        self.x[b] = m.x0
-        self.delay_buf[b] = m.x0
-        self.delay_i[b] = 0
-        self.k[b] = 0
-        self.prev[b] = 0.0
-        self.code[b] = 0
-        if self.has_d:
-            self._refill_disturbance(b, 0)
-        if self.noisy:
-            self._refill_noise(b)
+    def reset_members(self, bs, runs) -> None:
+        """Members ``bs`` at the start of runs ``runs`` (their draws, plant, noise,
+        controller), all set up together."""
+        bs = [int(b) for b in bs]
+        if not bs:
+            return
+        group = members(self.scenario, runs, self.campaign_seed, self.nominal,
+                        noise=self.noisy)
+        KC, G, M, lim, *_, f = group[0].plant.compiled()
+        fresh = None
         if self.ctrl is not None:
-            _copy_row(self.form.state, records_of(self.ctrl, self.ctrl.init(1), 1)[1], b)
-            self.fsig[b] = np.nan
-        measure(b, self.x, self.xm, self.delay_buf, self.delay_i, self.nbuf, self.n_ptr,
-                self.noise_std, self.noisy)
+            fresh = records_of(self.ctrl, self.ctrl.init(len(bs)), len(bs))[1]
+        omega = group[0].plant._act.omega
+        for b, m in zip(bs, group):
+            j = m.row
+            self.members[b], self.runs[b] = m, m.run
+            for dst, src in zip(self._rows, (KC, G, M, lim)):
+                dst[b] = src[j if src.shape[0] > 1 else 0]
+            for dst, src in zip(self._frows, (f[0], f[1], f[5], f[6])):
+                if dst.shape[0]:
+                    dst[b] = src[j if src.shape[0] > 1 else 0]
+            self.omega[b] = omega[j]
+            self.x[b] = m.x0
+            self.delay_buf[b] = m.x0
+            self.delay_i[b] = 0
+            self.k[b] = 0
+            self.prev[b] = 0.0
+            self.code[b] = 0
+            if self.has_d:
+                self._refill_disturbance(b, 0)
+            if self.noisy:
+                self._refill_noise(b)
+            if fresh is not None:
+                _copy_row(self.form.state, fresh, b, j)
+                self.fsig[b] = np.nan
+            measure(b, self.x, self.xm, self.delay_buf, self.delay_i, self.nbuf, self.n_ptr,
+                    self.noise_std, self.noisy)
         active = np.zeros(self.num, bool)
-        active[b] = True
+        active[bs] = True
         self._observe(active)
 
     def _refill_disturbance(self, b, i0):
         self.d0[b] = i0
-        self.dbuf[b] = self.members[b].plant.disturbance_steps(int(i0), self.L)[:, :, 0, :]
+        m = self.members[b]
+        d = m.plant.disturbance_steps(int(i0), self.L)
+        self.dbuf[b] = d[:, :, m.row if d.shape[2] > 1 else 0, :]
 
     def _refill_noise(self, b):
         self.nbuf[b] = self.members[b].noise.standard_normal((_NOISE_BLOCK, 12))

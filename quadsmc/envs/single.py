@@ -88,7 +88,7 @@ class QuadEnv(gym.Env):
         run = _run_option(options)
         if run is None:
             run = int(self.np_random.integers(0, RUN_LIMIT))
-        self.batch.reset_member(0, run)
+        self.batch.reset_members([0], [run])
         self._done = False
         return self.batch.obs[0].astype(np.float32), self._info()
 

@@ -21,7 +21,7 @@ from quadsmc.model.vehicles import apply_uncertainty
 from quadsmc.scenario.files import Scenario, load_scenario
 from quadsmc.scenario.wind import MemberWinds, WindDrag, make_wind
 
-__all__ = ["EnvSetupError", "PLANTS", "Member", "load_env_scenario", "member"]
+__all__ = ["EnvSetupError", "PLANTS", "Member", "load_env_scenario", "members"]
 
 #: Plants an environment flies: ours, or ours with a RotorPy vehicle's parameters
 #: (:func:`quadsmc.plants.rotorpy.rotorpy_scenario`).
@@ -107,33 +107,46 @@ class _RunWind(WindDrag):
 
 @dataclass
 class Member:
-    """One run, ready to fly: its plant (started at ``x0``), initial state and noise stream."""
+    """One run, ready to fly: its plant (shared by the runs reset together, started at their
+    initial states; this run is row ``row``), initial state and noise stream."""
 
     run: int
     plant: NativePlant
+    row: int
     x0: np.ndarray
-    noise: np.random.Generator
+    noise: np.random.Generator | None
 
 
-def member(scenario: Scenario, run: int, campaign_seed: int) -> Member:
-    """Run ``run`` of ``scenario``'s campaign ``campaign_seed`` (module docstring), as
-    :func:`quadsmc.studies.campaign.simulate_runs` sets it up for :func:`quadsmc.simulate`."""
+def members(scenario: Scenario, runs, campaign_seed: int, nominal=None,
+            noise: bool = True) -> list[Member]:
+    """Runs ``runs`` of ``scenario``'s campaign ``campaign_seed`` (module docstring), as
+    :func:`quadsmc.studies.campaign.simulate_runs` sets them up for :func:`quadsmc.simulate`
+    (one plant for them all); ``nominal``: the scenario's nominal parameters, if at hand;
+    ``noise``: give each its sensor-noise stream."""
+    from quadsmc.scenario.disturbances import DisturbanceSet
     from quadsmc.studies.campaign import montecarlo_config, run_generator, sample_runs
 
+    runs = [int(r) for r in runs]
     sim = scenario.simulation
     cfg = montecarlo_config(scenario)
-    d = sample_runs(scenario, [run], seed=campaign_seed, config=cfg)
-    nominal = scenario.nominal_params()
+    d = sample_runs(scenario, runs, seed=campaign_seed, config=cfg)
+    nominal = scenario.nominal_params() if nominal is None else nominal
     params = apply_uncertainty(nominal, d.factors)
     dist = scenario.disturbance.disturbance()
     if cfg.disturbance.active:
         dist = dist.with_draws(scale=d.scale, shift=d.shift)
     if scenario.disturbance.wind:
-        dist = _RunWind(dist, scenario.disturbance.wind, params, sim.dt,
-                        sim.n_steps * sim.control_every, sim.seed, run)
-    faults = scenario.faults.faults(nominal, [(campaign_seed, int(run))])
+        dist = DisturbanceSet(tuple(
+            _RunWind(dist.with_draws(scale=None if dist.scale is None else dist.scale[j:j + 1],
+                                     shift=None if dist.shift is None else dist.shift[j:j + 1]),
+                     scenario.disturbance.wind,
+                     apply_uncertainty(nominal, {k: v[j:j + 1] for k, v in d.factors.items()}),
+                     sim.dt, sim.n_steps * sim.control_every, sim.seed, r)
+            for j, r in enumerate(runs)))
+    faults = scenario.faults.faults(nominal, [(campaign_seed, r) for r in runs])
     plant = NativePlant(params, scenario.actuators.actuators(), dist, sim.dt,
                         METHODS[sim.method], faults=faults)
-    x0 = np.ascontiguousarray(d.x0[:1], dtype=float)
+    x0 = np.ascontiguousarray(d.x0, dtype=float)
     plant.start(x0)
-    return Member(int(run), plant, x0[0], run_generator(campaign_seed, int(run), "sensors"))
+    return [Member(r, plant, j, x0[j], run_generator(campaign_seed, r, "sensors") if noise
+                   else None) for j, r in enumerate(runs)]

@@ -58,8 +58,8 @@ class QuadVectorEnv(VectorEnv):
                     not np.all((runs >= 0) & (runs < RUN_LIMIT)):
                 raise ValueError(f"options['runs'] = {runs.tolist()!r}: expected {B} integers "
                                  f"in [0, {RUN_LIMIT})")
-        for b in range(B):
-            self.batch.reset_member(b, int(runs[b]) if runs is not None else self._draw(b))
+        self.batch.reset_members(range(B), runs if runs is not None else
+                                 [self._draw(b) for b in range(B)])
         self._needs_reset[:] = False
         return self.batch.obs.astype(np.float32), self._info()
 
@@ -70,8 +70,8 @@ class QuadVectorEnv(VectorEnv):
         a = check_action(actions, (self.num_envs, 4), "actions")
         active = ~self._needs_reset
         term, trunc = self.batch.step(a, active)
-        for b in np.flatnonzero(self._needs_reset):
-            self.batch.reset_member(b, self._draw(b))
+        again = np.flatnonzero(self._needs_reset)
+        self.batch.reset_members(again, [self._draw(b) for b in again])
         reward = np.where(active, self.batch.reward, 0.0)
         self._needs_reset = term | trunc
         return (self.batch.obs.astype(np.float32), reward, term, trunc, self._info())
