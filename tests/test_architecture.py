@@ -24,6 +24,7 @@ LAYERS = {
     "analysis": 6,
     "report": 7,
     "studies": 8,
+    "envs": 8,
     "interface": 9,
 }
 

@@ -19,10 +19,12 @@ from quadsmc.model.plant import _mix, _native_step
 from quadsmc.simulation.compiled import divergence_code
 
 __all__ = ["ROTORS", "RATES", "RESIDUAL", "env_step", "measure", "observe", "observe_rows",
-           "no_step"]
+           "no_step", "OBS_BOUND"]
 
 #: Action modes (:mod:`quadsmc.envs.spaces`).
 ROTORS, RATES, RESIDUAL = 0, 1, 2
+#: Bound of every observation entry (entries beyond are clipped to it).
+OBS_BOUND = 1e6
 
 
 @njit(cache=True, nogil=True)
@@ -67,7 +69,7 @@ def euler_rates(phi, theta, p, q, r):
 def observe(b, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs):
     """Observation of member ``b`` (layout in :mod:`quadsmc.envs.spaces`) from its measured
     state ``xm[b]`` and its reference at step ``k[b]``; non-finite entries read 0 and the
-    rest are clipped to ±1e6 so that the observation stays in its space."""
+    rest are clipped to ±:data:`OBS_BOUND` so that the observation stays in its space."""
     R = np.empty((3, 3))
     _rotation(xm[b, 3], xm[b, 4], xm[b, 5], R)
     kb = k[b]
@@ -90,7 +92,7 @@ def observe(b, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs):
             o[15 + na + i] = fsig[b, est_cols[i]]
     for i in range(o.shape[0]):
         v = o[i]
-        o[i] = 0.0 if not np.isfinite(v) else min(max(v, -1e6), 1e6)
+        o[i] = 0.0 if not np.isfinite(v) else min(max(v, -OBS_BOUND), OBS_BOUND)
 
 
 @njit(cache=True, nogil=True)

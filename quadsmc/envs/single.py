@@ -11,6 +11,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from quadsmc.envs.kernels import OBS_BOUND
+
 from quadsmc.envs.batch import Batch
 from quadsmc.envs.task import EnvSetupError, load_env_scenario
 
@@ -37,7 +39,7 @@ def check_action(action, shape, what="action") -> np.ndarray:
     bad = ~(np.abs(a) <= 1.0 + 1e-6)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"{what}{list(idx)} = {a[idx]!r}: outside the action space "
+        raise ValueError(f"{what}{list(idx)} = {float(a[idx])!r}: outside the action space "
                          "Box(-1, 1); expected a finite number in [-1, 1]")
     return np.ascontiguousarray(np.clip(a, -1.0, 1.0))
 
@@ -78,7 +80,7 @@ class QuadEnv(gym.Env):
         self.batch = Batch(sc, 1, **options)
         self.scenario = sc
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.batch.obs_dim,),
+        self.observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.batch.obs_dim,),
                                                 np.float32)
         self._done = True
         self._active = np.ones(1, bool)

@@ -16,6 +16,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quadsmc.envs.batch import Batch
+from quadsmc.envs.kernels import OBS_BOUND
 from quadsmc.envs.single import RUN_LIMIT, check_action
 from quadsmc.envs.task import load_env_scenario
 
@@ -35,7 +36,7 @@ class QuadVectorEnv(VectorEnv):
         self.scenario = sc
         self.num_envs = self.batch.num
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
-        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (self.batch.obs_dim,),
+        self.single_observation_space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.batch.obs_dim,),
                                                        np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

@@ -1,0 +1,238 @@
+"""The Gymnasium environments (docs/envs.md): Gymnasium's own checker, seeding, the vector
+environment against single ones, the residual mode against quadsmc.simulate to the bit, the
+observation, reward and termination on hand-made states, and the errors on bad input."""
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+import quadsmc  # noqa: E402
+import quadsmc.envs  # noqa: E402,F401
+from quadsmc.envs import ENV_IDS, EnvSetupError, QuadEnv, QuadVectorEnv  # noqa: E402
+from quadsmc.envs.reward import RewardWeights, reward_rows  # noqa: E402
+from quadsmc.envs.task import load_env_scenario  # noqa: E402
+from quadsmc.model.vehicles import apply_uncertainty  # noqa: E402
+from quadsmc.studies.benchmark import TASKS  # noqa: E402
+from quadsmc.studies.campaign import _RunNoise, montecarlo_config, sample_runs  # noqa: E402
+
+
+def _short(task, seconds):
+    sc = load_env_scenario(task)
+    return sc.model_copy(update={"simulation": sc.simulation.model_copy(
+        update={"duration": seconds})})
+
+
+def _campaign_runs(sc, controller, runs, seed=0):
+    """The benchmark's runs as quadsmc.simulate flies them (campaign.simulate_runs' set-up)."""
+    cfg = montecarlo_config(sc)
+    d = sample_runs(sc, runs, seed=seed, config=cfg)
+    dist = sc.disturbance.disturbance()
+    if cfg.disturbance.active:
+        dist = dist.with_draws(scale=d.scale, shift=d.shift)
+    return quadsmc.simulate(sc, controller, batch=len(runs),
+                            params=apply_uncertainty(sc.nominal_params(), d.factors),
+                            disturbance=dist, x0=d.x0, rng=_RunNoise(seed, d.runs),
+                            log_signals=False,
+                            faults=sc.faults.faults(sc.nominal_params(),
+                                                    [(seed, r) for r in runs]))
+
+
+def test_every_task_is_registered_with_its_vector_entry_point():
+    ids = set(gym.registry)
+    assert {f"quadsmc/{t}-v0" for t in TASKS} | {"quadsmc/scenario-v0"} <= ids
+    assert set(ENV_IDS) <= ids
+    env = gym.make_vec("quadsmc/step-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                       quick=True)
+    assert isinstance(env, QuadVectorEnv) and env.num_envs == 2
+
+
+@pytest.mark.parametrize("mode", ["rotors", "rates", "residual"])
+def test_check_env_passes_in_every_mode(mode):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("quadsmc/step-v0", quick=True, mode=mode)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_a_scenario_file_by_path(tmp_path):
+    from importlib import resources
+
+    path = resources.files("quadsmc").joinpath("scenarios", "hover.toml")
+    env = gym.make("quadsmc/scenario-v0", path=str(path))
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == env.observation_space.shape
+
+
+def test_seeded_resets_are_reproducible():
+    env = QuadEnv("noisy", quick=True)
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-0.2, 0.2, (30, 4))
+    runs = []
+    for _ in range(2):
+        obs, info = env.reset(seed=7)
+        traj = [obs] + [env.step(a)[0] for a in acts]
+        runs.append((info["run"], np.array(traj)))
+    assert runs[0][0] == runs[1][0]
+    assert np.array_equal(runs[0][1], runs[1][1])
+    _, other = env.reset(seed=8)
+    assert other["run"] != runs[0][0]
+
+
+@pytest.mark.parametrize("mode,seconds", [("rotors", 1.0), ("residual", 0.04)])
+def test_vector_env_equals_single_envs_to_the_bit(mode, seconds):
+    """B members with autoreset (crashes under random rotor speeds; truncations in the short
+    residual task) against B single environments seeded seed + b, reset by hand as
+    Gymnasium's NEXT_STEP autoreset does."""
+    sc = _short("noisy", seconds)
+    B, steps, seed = 3, 120, 11
+    vec = QuadVectorEnv(B, scenario=sc, mode=mode)
+    singles = [QuadEnv(scenario=sc, mode=mode) for _ in range(B)]
+    rng = np.random.default_rng(1)
+    acts = rng.uniform(-1, 1, (steps, B, 4)).astype(np.float32)
+    if mode == "residual":
+        acts *= 0.3
+    else:  # rotors 1 and 2 fast, 3 and 4 slow: the vehicle flips within a tenth of a second
+        acts[..., :2] = np.abs(acts[..., :2])
+        acts[..., 2:] = -np.abs(acts[..., 2:])
+    obs, _ = vec.reset(seed=seed)
+    s_obs = [e.reset(seed=seed + b)[0] for b, e in enumerate(singles)]
+    assert np.array_equal(obs, np.array(s_obs))
+    done = [False] * B
+    ends = 0
+    for a in acts:
+        obs, rew, term, trunc, _ = vec.step(a)
+        for b, e in enumerate(singles):
+            if done[b]:
+                o, r, te, tr = e.reset()[0], 0.0, False, False
+            else:
+                o, r, te, tr, _ = e.step(a[b])
+            done[b] = te or tr
+            ends += done[b]
+            assert np.array_equal(o, obs[b]) and r == rew[b] and te == term[b] and tr == trunc[b]
+    assert ends >= 2  # the autoreset was exercised
+
+
+@pytest.mark.parametrize("task", ["step", "noisy", "payload", "force"])
+def test_residual_with_zero_action_is_the_controller_to_the_bit(task):
+    """The benchmark's runs 0-2, flown by pid through quadsmc.simulate and by the residual
+    environment with a zero action: every state and applied input the same bits."""
+    sc = load_env_scenario(task, quick=True)
+    runs = [0, 1, 2]
+    res = _campaign_runs(sc, "pid", runs)
+    env = QuadVectorEnv(3, scenario=sc, mode="residual", controller="pid")
+    env.reset(options={"runs": runs})
+    X, U = [env.batch.x.copy()], []
+    for _ in range(sc.simulation.n_steps):
+        env.step(np.zeros((3, 4)))
+        X.append(env.batch.x.copy())
+        U.append(env.batch.u_app.copy())
+    assert np.array_equal(np.stack(X, 1), res.x)
+    assert np.array_equal(np.stack(U, 1), res.u)
+
+
+def test_observation_is_the_error_in_body_axes():
+    """Yawed by 90°: a world +x position error is a body −y error (R_z(90°)ᵀ e)."""
+    env = QuadEnv("step", quick=True)
+    env.reset(seed=0)
+    b = env.batch
+    r = b.ref[0][0]
+    xm = np.zeros(12)
+    xm[:3] = r[:3] + [1.0, 0.0, 0.0]
+    xm[5] = r[3] + np.pi / 2
+    b.xm[0] = xm
+    b._observe(np.ones(1, bool))
+    assert np.allclose(b.obs[0, :3], [0.0, -1.0, 0.0], atol=1e-12)
+    assert np.isclose(b.obs[0, 8], np.pi / 2)
+
+
+def test_reward_on_hand_made_states():
+    w = RewardWeights(alive=1.0, pos=2.0, vel=0.5, effort=0.1, smooth=0.2, crash=50.0)
+    S = np.array([4.0, 1.0, 1.0, 0.1])
+    u_hover = np.array([4.0, 0, 0, 0])
+    ref_r = np.array([[0.0, 0.0, 1.0, 0.0]] * 2)
+    ref_dr = np.zeros((2, 4))
+    x = np.zeros((2, 12))
+    x[:, :3] = [3.0, 4.0, 1.0]  # 5 m from the reference
+    x[:, 6:9] = [0.0, 0.0, 2.0]
+    u = np.array([[6.0, 1.0, 0.0, 0.0]] * 2)
+    a = np.array([[1.0, 0, 0, 0]] * 2)
+    prev = np.zeros((2, 4))
+    out = np.zeros(2)
+    reward_rows(np.ones(2, bool), x, np.array([1, 1]), ref_r, ref_dr, u, a, prev,
+                np.array([0, 2]), S, u_hover, w.array(), out)
+    effort = ((6 - 4) / 4) ** 2 + 1.0
+    expected = 1.0 - 2.0 * 5.0 - 0.5 * 2.0 - 0.1 * effort / 4 - 0.2 * 1.0 / 4
+    assert out[0] == pytest.approx(expected)
+    assert out[1] == pytest.approx(expected - 50.0)
+
+
+@pytest.mark.parametrize("state,code", [
+    ({3: 1.6}, 2),           # roll beyond π/2
+    ({0: 50.0}, 3),          # beyond the 20 m divergence bound
+    ({6: np.nan}, 1),        # non-finite
+])
+def test_termination_on_divergence(state, code):
+    env = QuadEnv("step", quick=True)
+    env.reset(seed=0)
+    for i, v in state.items():
+        env.batch.x[0, i] = v
+    _, r, term, trunc, info = env.step(np.zeros(4))
+    assert term and not trunc and info["divergence"] == code
+    assert r <= 1.0 - RewardWeights().crash
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(4))
+
+
+def test_position_bound_terminates_earlier():
+    env = QuadEnv("step", quick=True, position_bound=0.5)
+    env.reset(seed=0)
+    env.batch.x[0, 0] = env.batch.ref[0][1, 0] + 0.6
+    assert env.step(np.zeros(4))[2]
+
+
+def test_truncation_at_the_task_duration():
+    sc = _short("step", 0.02)
+    env = QuadEnv(scenario=sc, mode="residual")
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(4))[2:4] for _ in range(sc.simulation.n_steps)]
+    assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
+
+
+def test_rotorpy_vehicle_parameters_on_our_plant():
+    pytest.importorskip("rotorpy")
+    from quadsmc.plants.rotorpy import quad_params_from_rotorpy, rotorpy_vehicle
+
+    env = QuadEnv("hover-gusts", plant="crazyflie", quick=True)
+    env.reset(seed=0)
+    p = quad_params_from_rotorpy(rotorpy_vehicle("crazyflie"), "crazyflie")
+    assert env.scenario.nominal_params().m == p.m
+    assert env.scenario.disturbance.wind  # the wind stays; our plant flies it
+    env.step(np.zeros(4))
+
+
+def test_bad_input_is_named():
+    with pytest.raises(EnvSetupError, match="task = 'nope'"):
+        QuadEnv("nope")
+    with pytest.raises(EnvSetupError, match="exactly one"):
+        QuadEnv()
+    with pytest.raises(EnvSetupError, match="plant = 'mars'"):
+        QuadEnv("step", plant="mars")
+    with pytest.raises(EnvSetupError, match="mode = 'torques'"):
+        QuadEnv("step", mode="torques")
+    with pytest.raises(EnvSetupError, match="reward.speed"):
+        QuadEnv("step", reward={"speed": 1.0})
+    with pytest.raises(EnvSetupError, match="controller = 'nope'"):
+        QuadEnv("step", mode="residual", controller="nope")
+    with pytest.raises(EnvSetupError, match="path = "):
+        QuadEnv(path="/no/such/file.toml")
+    env = QuadEnv("step", quick=True)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action\[1\] = 2.0: outside the action space"):
+        env.step(np.array([0.0, 2.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))
+    vec = QuadVectorEnv(2, task="step", quick=True)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions\[1, 0\] = nan"):
+        vec.step(np.array([[0.0] * 4, [np.nan, 0, 0, 0]]))
