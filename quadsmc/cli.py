@@ -287,6 +287,79 @@ def tune(scenario, controller_name, budget, seed, out_file):
                f"in {res.evaluations} runs, {res.wall_time:.0f} s; wrote {out_file}")
 
 
+@cli.command(short_help="Train a learned residual over a controller by CMA-ES (docs/envs.md).")
+@click.option("--base", default="pid", show_default=True,
+              help="The controller the residual is added to (a compiled vehicle controller).")
+@click.option("--tasks", default=None, help="Comma-separated training tasks (default: the "
+              "benchmark tuning's training tasks).")
+@click.option("--seeds", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Training runs per task (campaign seed 1: never a benchmark run).")
+@click.option("--hidden", type=click.IntRange(min=1), default=8, show_default=True,
+              help="Hidden units of the network.")
+@click.option("--residual-scale", type=click.FloatRange(min=0, min_open=True), default=0.1,
+              show_default=True, help="Largest residual, as a fraction of the input scales.")
+@click.option("--sigma", type=click.FloatRange(min=0, min_open=True), default=0.1,
+              show_default=True, help="CMA-ES initial step size.")
+@click.option("--generations", type=click.IntRange(min=1), default=100, show_default=True)
+@click.option("--popsize", type=click.IntRange(min=2), default=None,
+              help="CMA-ES population (default: cma's, 4 + 3 ln n).")
+@click.option("--minutes", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Stop after this wall time (after the generation in flight).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--out", "out_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Policy file to write (default runs/train/learned-BASE.npz).")
+def train(base, tasks, seeds, hidden, residual_scale, sigma, generations, popsize, minutes, seed,
+          out_file):
+    """Train a small MLP residual over --base on the benchmark's training split by CMA-ES.
+
+    Fly the written file with [controller] name = "learned-pid" and
+    [controller.gains] policy = "FILE" (docs/envs.md).
+    """
+    from quadsmc.integrity import check_writable
+    from quadsmc.studies.benchmark import TASKS
+    from quadsmc.studies.benchmark_tuning import TRAIN_SEED, TRAIN_TASKS
+    from quadsmc.studies.training import train as run_train
+
+    task_list = _names(tasks, TRAIN_TASKS)
+    unknown = [t for t in task_list if t not in TASKS]
+    if unknown:
+        raise UsageFailure(f"--tasks {unknown[0]!r}: unknown task; expected some of {', '.join(TASKS)}")
+    out_file = out_file or Path("runs") / "train" / f"learned-{base}.npz"
+    with user_input():
+        from quadsmc.simulation.loop import build_controller
+        from quadsmc.studies.benchmark import load_task
+        from quadsmc.controllers.compiled import compiled_form
+
+        if compiled_form(build_controller(load_task(task_list[0], "quadsmc", quick=True), base),
+                         1) is None:
+            raise ValueError(f"--base {base!r}: it has no compiled form; expected a compiled "
+                             "vehicle controller (the residual runs inside its kernel)")
+        out_file.parent.mkdir(parents=True, exist_ok=True)
+        check_writable(out_file.parent)
+    command = (f"quadsmc train --base {base} --tasks {','.join(task_list)} --seeds {seeds} "
+               f"--hidden {hidden} --residual-scale {residual_scale:g} --sigma {sigma:g} "
+               f"--generations {generations}" + (f" --popsize {popsize}" if popsize else "")
+               + (f" --minutes {minutes:g}" if minutes else "") + f" --seed {seed}")
+    from rich.progress import TextColumn
+
+    with _progress(None, TextColumn("{task.completed:.0f}/{task.total:.0f} · best "
+                                    "{task.fields[best]}")) as bar:
+        task = bar.add_task(_fit(f"train learned-{base}"), total=generations, best="-")
+        with user_input():
+            res = run_train(base, tasks=task_list, seeds=seeds, hidden=hidden,
+                            residual_scale=residual_scale, sigma=sigma, generations=generations,
+                            popsize=popsize, seed=seed,
+                            budget_s=None if minutes is None else 60.0 * minutes,
+                            progress=lambda g, n, best: bar.update(task, completed=g,
+                                                                   best=f"{best:.4g}"))
+    res.policy.save(out_file, command=command, seed=seed, base=base, tasks=list(task_list),
+                    seeds=seeds, campaign_seed=TRAIN_SEED, cost=res.cost,
+                    base_cost=res.base_cost, generations=res.generations,
+                    evaluations=res.evaluations, wall_time_s=round(res.wall_time, 1))
+    click.echo(f"learned-{base}: training cost {res.base_cost:.4g} ({base}) -> {res.cost:.4g} "
+               f"in {res.generations} generations, {res.wall_time:.0f} s; wrote {out_file}")
+
+
 @cli.command(short_help="Reproduce the paper's study: figures, metrics, claims, report.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("paper-out"), show_default=True, help="Output folder.")

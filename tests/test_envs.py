@@ -113,6 +113,31 @@ def test_vector_env_equals_single_envs_to_the_bit(mode, seconds):
     assert ends >= 2  # the autoreset was exercised
 
 
+def test_same_step_autoreset_keeps_the_final_observation():
+    sc = _short("step", 1.0)
+    B, seed = 2, 4
+    vec = QuadVectorEnv(B, scenario=sc, autoreset_mode="SameStep")
+    singles = [QuadEnv(scenario=sc) for _ in range(B)]
+    vec.reset(seed=seed)
+    for b, e in enumerate(singles):
+        e.reset(seed=seed + b)
+    a = np.array([[1.0, 1.0, -1.0, -1.0]] * B)  # flips within a tenth of a second
+    ended = 0
+    for _ in range(120):
+        obs, rew, term, trunc, info = vec.step(a)
+        for b, e in enumerate(singles):
+            o, r, te, tr, _ = e.step(a[b])
+            assert r == rew[b] and te == term[b] and tr == trunc[b]
+            if te or tr:
+                ended += 1
+                assert info["_final_obs"][b] and np.array_equal(info["final_obs"][b], o)
+                o = e.reset()[0]
+            assert np.array_equal(o, obs[b])
+    assert ended >= 2
+    with pytest.raises(ValueError, match="autoreset_mode = 'Later'"):
+        QuadVectorEnv(1, scenario=sc, autoreset_mode="Later")
+
+
 @pytest.mark.parametrize("task", ["step", "noisy", "payload", "force"])
 def test_residual_with_zero_action_is_the_controller_to_the_bit(task):
     """The benchmark's runs 0-2, flown by pid through quadsmc.simulate and by the residual

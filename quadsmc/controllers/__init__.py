@@ -16,6 +16,7 @@ from quadsmc.controllers.se3 import SE3, SE3Gains
 from quadsmc.controllers.adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
 from quadsmc.controllers.indi import INDI, INDIGains
 from quadsmc.controllers.l1_se3 import L1SE3, L1SE3Gains
+from quadsmc.controllers.learned import LearnedResidual, Policy, PolicyFileError, shipped_policy
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -45,6 +46,21 @@ def _pid_cascade(params, dt, *, position=None, attitude=None, cascade=None):
 _pid_cascade.parts = {"position": PIDPosition, "attitude": PIDAttitude}
 
 
+@register("learned-pid", "vehicle", "pid plus a small MLP residual trained by CMA-ES")
+def _learned_pid(params, dt, *, position=None, attitude=None, cascade=None, policy=None):
+    """``pid`` (gains as its) plus the residual of ``policy`` (a :class:`Policy` or a policy
+    file; default the shipped one, :mod:`quadsmc.controllers.learned`)."""
+    base = _pid_cascade(params, dt, position=position, attitude=attitude, cascade=cascade)
+    if policy is None:
+        policy = shipped_policy("learned-pid")
+    elif not isinstance(policy, Policy):
+        policy = Policy.load(policy)
+    return LearnedResidual(base, policy, "learned-pid")
+
+
+_learned_pid.parts = _pid_cascade.parts
+
+
 __all__ = [
     "Track", "ControllerState", "Gains", "VehicleController", "PositionController",
     "AttitudeController", "channel_gain", "wrap_angle",
@@ -54,5 +70,6 @@ __all__ = [
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
-    "INDI", "INDIGains", "L1SE3", "L1SE3Gains",
+    "INDI", "INDIGains", "L1SE3", "L1SE3Gains", "LearnedResidual", "Policy", "PolicyFileError",
+    "shipped_policy",
 ]

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers.compiled import copy_into, law_applied, law_step
+from quadsmc.controllers.learned import policy_features
 from quadsmc.model.plant import _mix, _native_step
 from quadsmc.simulation.compiled import divergence_code
 
@@ -41,23 +42,6 @@ def measure(b, x, xm, delay_buf, delay_i, nbuf, n_ptr, noise_std, noisy):
 
 
 @njit(cache=True, nogil=True)
-def _rotation(phi, theta, psi, R):
-    """``R = R_z(ψ) R_y(θ) R_x(φ)``, body to world (the attitude of SPEC eq. (4)–(6))."""
-    cf, sf, ct, st, cp, sp = (np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta),
-                              np.cos(psi), np.sin(psi))
-    R[0, 0], R[0, 1], R[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-    R[1, 0], R[1, 1], R[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-    R[2, 0], R[2, 1], R[2, 2] = -st, sf * ct, cf * ct
-
-
-@njit(cache=True, nogil=True)
-def body_rates(phi, theta, dphi, dtheta, dpsi):
-    """Body rates ``(p, q, r)`` of the Euler rates (ZYX kinematics)."""
-    sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
-    return dphi - st * dpsi, cf * dtheta + sf * ct * dpsi, -sf * dtheta + cf * ct * dpsi
-
-
-@njit(cache=True, nogil=True)
 def euler_rates(phi, theta, p, q, r):
     """Euler rates ``(φ̇, θ̇, ψ̇)`` of body rates (the inverse of :func:`body_rates`)."""
     sf, cf, ct = np.sin(phi), np.cos(phi), np.cos(theta)
@@ -68,22 +52,12 @@ def euler_rates(phi, theta, p, q, r):
 @njit(cache=True, nogil=True)
 def observe(b, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs):
     """Observation of member ``b`` (layout in :mod:`quadsmc.envs.spaces`) from its measured
-    state ``xm[b]`` and its reference at step ``k[b]``; non-finite entries read 0 and the
+    state ``xm[b]`` and its reference at step ``k[b]``: the features of the learned residual
+    (:func:`quadsmc.controllers.learned.policy_features`), then the previous action and the
+    estimates; non-finite entries read 0 and the
     rest are clipped to ±:data:`OBS_BOUND` so that the observation stays in its space."""
-    R = np.empty((3, 3))
-    _rotation(xm[b, 3], xm[b, 4], xm[b, 5], R)
-    kb = k[b]
     o = obs[b]
-    for i in range(3):
-        ep, ev, ea = 0.0, 0.0, 0.0
-        for j in range(3):  # R^T e: world errors in body axes
-            ep += R[j, i] * (xm[b, j] - ref_r[kb, j])
-            ev += R[j, i] * (xm[b, 6 + j] - ref_dr[kb, j])
-            ea += R[j, i] * ref_ddr[kb, j]
-        o[i], o[3 + i], o[12 + i] = ep, ev, ea
-    dpsi = xm[b, 5] - ref_r[kb, 3]
-    o[6], o[7], o[8] = xm[b, 3], xm[b, 4], np.arctan2(np.sin(dpsi), np.cos(dpsi))
-    o[9], o[10], o[11] = body_rates(xm[b, 3], xm[b, 4], xm[b, 9], xm[b, 10], xm[b, 11])
+    policy_features(xm, b, ref_r, ref_dr, ref_ddr, k[b], o)
     na = prev.shape[1]
     for i in range(na):
         o[15 + i] = prev[b, i]

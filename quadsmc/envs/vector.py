@@ -4,7 +4,9 @@ A native :class:`gymnasium.vector.VectorEnv` (``gymnasium.make_vec(id, num_envs=
 vectorization_mode="vector_entry_point")``) with Gymnasium's default autoreset mode,
 ``NEXT_STEP``: the step after a member's episode ended resets that member (its action is
 ignored; it returns the first observation of the new episode, reward 0, neither terminated
-nor truncated) while the others fly on. Member ``b`` is the single :class:`QuadEnv` seeded
+nor truncated) while the others fly on. With ``autoreset_mode="SameStep"`` a member that
+ends is reset in the same step: it returns the new episode's first observation, and the
+last one of the ended episode in ``info["final_obs"]`` (rows where ``info["_final_obs"]``). Member ``b`` is the single :class:`QuadEnv` seeded
 ``seed + b``, to the bit: the same runs in the same order, the same arithmetic.
 """
 
@@ -30,7 +32,17 @@ class QuadVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs=1, task=None, path=None, *, plant="quadsmc", quick=False,
-                 scenario=None, **options):
+                 scenario=None, autoreset_mode=AutoresetMode.NEXT_STEP, **options):
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: expected "
+                             f"{AutoresetMode.NEXT_STEP.value!r} or "
+                             f"{AutoresetMode.SAME_STEP.value!r}") from None
+        if mode == AutoresetMode.DISABLED:
+            raise ValueError("autoreset_mode = 'Disabled': expected 'NextStep' or 'SameStep' "
+                             "(members reset one by one)")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
         sc = scenario if scenario is not None else load_env_scenario(task, path, plant, quick)
         self.batch = Batch(sc, num_envs, **options)
         self.scenario = sc
@@ -74,8 +86,16 @@ class QuadVectorEnv(VectorEnv):
         again = np.flatnonzero(self._needs_reset)
         self.batch.reset_members(again, [self._draw(b) for b in again])
         reward = np.where(active, self.batch.reward, 0.0)
-        self._needs_reset = term | trunc
-        return (self.batch.obs.astype(np.float32), reward, term, trunc, self._info())
+        done = term | trunc
+        info = self._info()
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
+            info["final_obs"] = self.batch.obs.astype(np.float32)
+            info["_final_obs"] = done
+            ended = np.flatnonzero(done)
+            self.batch.reset_members(ended, [self._draw(b) for b in ended])
+        else:
+            self._needs_reset = done
+        return (self.batch.obs.astype(np.float32), reward, term, trunc, info)
 
     def _info(self):
         b = self.batch

@@ -231,6 +231,7 @@ AUTO_RULES = {
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }
+AUTO_RULES["learned-pid"] = AUTO_RULES["pid"]  # the residual's base is pid, on pid's gains
 
 
 def auto_gains(name: str, p: QuadParams, dt_c: float, tilt_max: float = float(np.deg2rad(45.0)),
