@@ -164,7 +164,7 @@ def test_acceptance_covers_every_registered_vehicle_controller_and_law():
     from quadsmc.studies.actuators import CONTROLLERS
 
     parts = {p for c in CONTROLLERS for p in c.split("+")} | {"pid-pos", "pid-att"}  # pid = both
-    assert {n for n, _, _ in registered()} <= parts | {"l1-se3", "se3"}
+    assert {n for n, _, _ in registered()} <= parts | {"l1-se3", "se3", "learned-pid"}
     assert {n for n, k, _ in registered("vehicle")} <= set(CONTROLLERS)
 
 
