@@ -261,3 +261,25 @@ def test_bad_input_is_named():
     vec.reset(seed=0)
     with pytest.raises(ValueError, match=r"actions\[1, 0\] = nan"):
         vec.step(np.array([[0.0] * 4, [np.nan, 0, 0, 0]]))
+
+
+def test_estimates_are_the_controllers_logged_signals():
+    """With estimates=True the observation ends with the controller's declared estimates, as
+    quadsmc.simulate logs them (ADRC's extended states z3 on both halves)."""
+    sc = _short("step", 0.02)
+    env = QuadVectorEnv(2, scenario=sc, mode="residual", controller="adrc-pos+adrc",
+                        estimates=True)
+    names = [n for n, b, _, _ in env.batch.form.signals
+             if n in set(env.batch.ctrl.estimates().values()) and not b]
+    assert sorted(names) == ["att.z3", "pos.z3"]
+    cfg = montecarlo_config(sc)
+    d = sample_runs(sc, [0, 1], seed=0, config=cfg)
+    res = quadsmc.simulate(sc, "adrc-pos+adrc", batch=2,
+                           params=apply_uncertainty(sc.nominal_params(), d.factors), x0=d.x0,
+                           rng=_RunNoise(0, d.runs), log_signals=tuple(names))
+    env.reset(options={"runs": [0, 1]})
+    for k in range(sc.simulation.n_steps - 1):
+        obs = env.step(np.zeros((2, 4)))[0]
+        want = np.concatenate([res.signals[n][:, k].reshape(2, -1) for n in names], axis=1)
+        assert obs.shape[1] == 19 + want.shape[1]
+        assert np.array_equal(obs[:, 19:], want.astype(np.float32))
