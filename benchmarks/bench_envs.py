@@ -33,7 +33,8 @@ def _steps(batch: int) -> int:
 
 def _rate(env, batch, n, seed=0):
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1, 1, (n, batch, 4)).astype(np.float32)
+    space = env.single_action_space
+    actions = rng.uniform(space.low, space.high, (n, batch, *space.shape)).astype(space.dtype)
     env.reset(seed=seed)
     for a in actions[:5]:  # compiled, warm
         env.step(a)
@@ -57,10 +58,17 @@ def ours(mode: str, batch: int) -> float:
 
 
 def crazyflow(batch: int) -> float | None:
-    try:
-        import crazyflow.gymnasium_envs  # noqa: F401  (registers its ids)
-        import gymnasium as gym
-    except ImportError:
+    import importlib
+
+    import gymnasium as gym
+
+    for module in ("crazyflow.envs", "crazyflow.gymnasium_envs"):  # newer, older releases
+        try:
+            importlib.import_module(module)  # registers its ids
+            break
+        except ImportError:
+            continue
+    else:
         return None
     env = gym.make_vec("DroneReachPos-v0", num_envs=batch, device="cpu")
     return _rate(env, batch, _steps(batch))

@@ -287,7 +287,7 @@ def tune(scenario, controller_name, budget, seed, out_file):
                f"in {res.evaluations} runs, {res.wall_time:.0f} s; wrote {out_file}")
 
 
-@cli.command(short_help="Train a learned residual over a controller by CMA-ES (docs/envs.md).")
+@cli.command(short_help="Train a learned residual over a controller by CMA-ES.")
 @click.option("--base", default="pid", show_default=True,
               help="The controller the residual is added to (a compiled vehicle controller).")
 @click.option("--tasks", default=None, help="Comma-separated training tasks (default: the "

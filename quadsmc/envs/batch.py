@@ -164,7 +164,7 @@ class Batch:
         self.obs_dim = OBS_BASE + 4 + self.est_cols.size
         self.fsig = np.full((B, n_float + 8), np.nan)
         self.bsig = np.zeros((B, n_bool + 4), bool)
-        # every member's arrays, filled by reset_member
+        # every member's arrays, filled by reset_members
         self.nominal = nominal
         m0 = members(scenario, [0], self.campaign_seed, nominal, noise=False)[0]
         kern = m0.plant.compiled()
