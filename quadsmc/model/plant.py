@@ -13,9 +13,11 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from quadsmc.model.allocation import ALLOCATION_MODES, _allocate_row, plus_matrices
 from quadsmc.model.integrators import RK4
@@ -38,6 +40,11 @@ __all__ = [
     "ActuatorState",
     "Plant",
     "NativePlant",
+    "CompiledPlant",
+    "NativeRecord",
+    "NativeFaults",
+    "plant_step",
+    "plant_signals",
 ]
 
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi",
@@ -639,6 +646,146 @@ class Actuators:
         return cache[1], cache[2], cache[3], cache[4]
 
 
+# -- the compiled plant interface -----------------------------------------------------------
+
+@dataclass(frozen=True)
+class CompiledPlant:
+    """How a plant steps inside the compiled loop (:mod:`quadsmc.simulation.compiled`),
+    declared on its record's class as ``__compiled_plant__``, as a law's kernels are found
+    through its gains record (:mod:`quadsmc.controllers.compiled`).
+
+    Parameters
+    ----------
+    step : numba dispatcher
+        ``step(plant, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated)`` →
+        ``(x_new, aux)``: one plant step of every member from ``t`` holding ``u_cmd`` (B, 4),
+        ``d`` the step's row of :meth:`Plant.disturbance_steps`, ``frozen`` (B,) the members
+        the loop has stopped; writes the applied input ``u_app``, the allocated command
+        ``u_alloc`` (B, 4) and the flags (B,). ``aux``: what :attr:`truth` needs.
+    signals : numba dispatcher
+        ``signals(plant, u_alloc, fsig, bsig, fc, bc)``: the plant's logged signals
+        (:attr:`Plant.compiled_signals`) after a control step's plant steps, float ones from
+        column ``fc`` of ``fsig``, bool ones from ``bc`` of ``bsig``.
+    truth : bool
+        Whether the plant is the SPEC §2 model, whose ``aux`` is ``(P, δ stages, Ω_r)`` for
+        the estimator truth of SPEC §14.3 (otherwise the truth is NaN).
+    """
+
+    step: object
+    signals: object
+    truth: bool = False
+
+
+def _compiled_plant(record_type):
+    cls = getattr(record_type, "instance_class", None)
+    return getattr(cls, "__compiled_plant__", None) if cls is not None else None
+
+
+def plant_step(plant, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated):
+    """A plant record's step (:class:`CompiledPlant`), from compiled code."""
+    raise TypeError("plant_step: compiled code only")
+
+
+def plant_signals(plant, u_alloc, fsig, bsig, fc, bc):
+    """A plant record's logged signals (:class:`CompiledPlant`), from compiled code."""
+    raise TypeError("plant_signals: compiled code only")
+
+
+@overload(plant_step, inline="always")
+def _plant_step(plant, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated):
+    kernels = _compiled_plant(plant)
+    if kernels is None:
+        return None
+    fn = kernels.step
+
+    def impl(plant, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated):
+        return fn(plant, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated)
+    return impl
+
+
+@overload(plant_signals, inline="always")
+def _plant_signals(plant, u_alloc, fsig, bsig, fc, bc):
+    kernels = _compiled_plant(plant)
+    if kernels is None:
+        return None
+    fn = kernels.signals
+
+    def impl(plant, u_alloc, fsig, bsig, fc, bc):
+        fn(plant, u_alloc, fsig, bsig, fc, bc)
+    return impl
+
+
+class NativeFaults(NamedTuple):
+    """The faults of SPEC §14.6 as :func:`_native_step` switches them: the packed parameters
+    before and after the payload step (1 or B rows), its time, the rotor efficiencies
+    ``1 − η`` (empty: none lost), the loss time and the wrench accelerations before and
+    after the payload step (empty: no wrench), each evaluated by
+    :class:`~quadsmc.model.faults.Faults`."""
+
+    P: np.ndarray
+    P_post: np.ndarray
+    t_pay: float
+    eff: np.ndarray
+    t_loss: float
+    acc: np.ndarray
+    acc_post: np.ndarray
+
+    per_member = ("P", "P_post", "acc", "acc_post")
+
+
+class NativeRecord(NamedTuple):
+    """:class:`NativePlant` as a compiled record: rotor coefficients ``KC`` (1|B, 2),
+    allocation matrices ``G``, ``M`` (1|B, 4, 4), limits ``lim`` (1|B, 3) (SPEC §14.1),
+    the actuator mode, the Runge–Kutta tableau ``A, bw, c``, the step ``h``, the faults, the
+    rotor speeds ``omega`` (B, 4, advanced in place) and per-step scratch (Ω_r, the per-rotor
+    saturation)."""
+
+    KC: np.ndarray
+    G: np.ndarray
+    M: np.ndarray
+    lim: np.ndarray
+    ideal: bool
+    priority: bool
+    A: np.ndarray
+    bw: np.ndarray
+    c: np.ndarray
+    h: float
+    faults: NativeFaults
+    omega: np.ndarray
+    omega_r: np.ndarray
+    rsat: np.ndarray
+
+    per_member = ("KC", "G", "M", "lim", "omega", "omega_r", "rsat")
+
+
+@njit(cache=True, nogil=True)
+def _native_record_step(plant, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated):
+    """:func:`_native_step` of a :class:`NativeRecord` (the loop's frozen members fly on:
+    the loop restores their states)."""
+    x_new, P, dj = _native_step(t, x, u_cmd, plant.omega, d, plant.KC, plant.G, plant.M,
+                                plant.lim, plant.ideal, plant.priority, plant.A, plant.bw,
+                                plant.c, plant.h, plant.faults, u_app, u_alloc, plant.omega_r,
+                                infeasible, saturated, plant.rsat)
+    return x_new, (P, dj, plant.omega_r)
+
+
+@njit(cache=True, nogil=True)
+def _native_record_signals(plant, u_alloc, fsig, bsig, fc, bc):
+    """``rotor_speed``, ``u_alloc``, ``rotor_saturated`` (``rotors`` mode)."""
+    for b in range(u_alloc.shape[0]):
+        for i in range(4):
+            fsig[b, fc + i] = plant.omega[b, i]
+            fsig[b, fc + 4 + i] = u_alloc[b, i]
+            bsig[b, bc + i] = plant.rsat[b, i]
+
+
+NativeRecord.__compiled_plant__ = CompiledPlant(_native_record_step, _native_record_signals,
+                                                truth=True)
+
+#: Signals of :class:`NativePlant` in ``rotors`` mode, in its order: (name, is_bool, width).
+NATIVE_SIGNALS = (("rotor_speed", False, 4), ("u_alloc", False, 4), ("rotor_saturated", True, 4))
+
+
 class Plant(ABC):
     """What the simulation loop integrates between control steps (SPEC §12).
 
@@ -690,6 +837,20 @@ class Plant(ABC):
     def metadata(self) -> dict:
         """What to record about the plant in the results."""
         return {"name": self.name}
+
+    def compiled(self):
+        """The plant as a compiled record (:class:`CompiledPlant`), or ``None`` when it can
+        only step in Python (the default). Call after :meth:`start`."""
+        return None
+
+    #: The signals the compiled record logs, in :attr:`signals`' order: (name, is_bool, width).
+    compiled_signals: tuple = ()
+
+    def disturbance_steps(self, i: int, n: int):
+        """What the compiled record's step reads per plant step, for steps ``i … i + n − 1``:
+        an array whose first axis is the step and whose second-to-last axis holds 1 or B
+        members (the native plant's stage-time disturbances, RotorPy's winds)."""
+        raise NotImplementedError(f"plant {self.name!r} has no compiled form")
 
     def truth_inputs(self):
         """What the estimator truth (SPEC §14.3) needs from the last :meth:`step`, or ``None``.
@@ -772,13 +933,17 @@ class NativePlant(Plant):
             i = j
         return parts[0] if len(parts) == 1 else np.ascontiguousarray(np.concatenate(parts))
 
-    def compiled(self):
-        """What :func:`_native_step` takes besides the state and command, or ``None`` when
-        this plant cannot step compiled (a vehicle without rotor data). Call after :meth:`start`.
+    @property
+    def compiled_signals(self):
+        return NATIVE_SIGNALS if self.actuators.mode == "rotors" else ()
 
-        Returns ``(KC, G, M, lim, ideal, priority, A, bw, c, faults)``; ``faults`` holds the
-        parameters, efficiencies and wrench accelerations :class:`~quadsmc.model.faults.Faults`
-        gives before and after its switching times.
+    def compiled(self):
+        """This plant as a :class:`NativeRecord` (its rotor speeds are :attr:`_act`'s, so
+        either loop advances the same arrays), or ``None`` when it cannot step compiled (a
+        vehicle without rotor data). Call after :meth:`start`.
+
+        The faults hold the parameters, efficiencies and wrench accelerations
+        :class:`~quadsmc.model.faults.Faults` gives before and after its switching times.
         """
         if not self.params.has_rotors:
             return None
@@ -788,35 +953,36 @@ class NativePlant(Plant):
         P, f = self._P, self.faults
         none = np.zeros((0, 6))
         if f is None:
-            faults = (P, P, np.inf, np.zeros(0), np.inf, none, none)
+            faults = NativeFaults(P, P, np.inf, np.zeros(0), np.inf, none, none)
         else:
             t_pay = f.payload_t if f.payload else np.inf
             P_post = f.with_mass(P, f.payload_t)
             eff = f.efficiency(np.inf)
             acc = ((f.accelerations(P, 0.0), f.accelerations(P_post, 0.0)) if f.has_wrench
                    else (none, none))
-            faults = (P, np.ascontiguousarray(P_post), float(t_pay),
-                      np.zeros(0) if eff is None else np.ascontiguousarray(eff, dtype=float),
-                      float(f.motor_loss_t), *(np.ascontiguousarray(a, dtype=float) for a in acc))
-        return (KC, G, M, lim, act.mode == "ideal", act.allocation == "priority", A, bw, c,
-                faults)
+            faults = NativeFaults(
+                P, np.ascontiguousarray(P_post), float(t_pay),
+                np.zeros(0) if eff is None else np.ascontiguousarray(eff, dtype=float),
+                float(f.motor_loss_t), *(np.ascontiguousarray(a, dtype=float) for a in acc))
+        B = self.batch
+        return NativeRecord(KC, G, M, lim, act.mode == "ideal", act.allocation == "priority",
+                            A, bw, c, self.dt, faults, self._act.omega, np.empty(B),
+                            np.empty((B, 4), bool))
 
     def step(self, t, i, x, u_cmd, active):
-        kernel = self._kernel
-        if kernel is not None:
+        rec = self._kernel
+        if rec is not None:
             B = self.batch
-            u_app, u_alloc, omega_r = np.empty((B, 4)), np.empty((B, 4)), np.empty(B)
-            inf, sat, rsat = np.empty(B, bool), np.empty(B, bool), np.empty((B, 4), bool)
-            KC, G, M, lim, ideal, priority, A, bw, c, faults = kernel
-            x_new, P, d = _native_step(float(t), _c(x), _c(u_cmd), self._act.omega,
-                                       self._disturbances(i), KC, G, M, lim, ideal, priority,
-                                       A, bw, c, self.dt, faults, u_app, u_alloc, omega_r,
-                                       inf, sat, rsat)
+            u_app, u_alloc = np.empty((B, 4)), np.empty((B, 4))
+            inf, sat = np.empty(B, bool), np.empty(B, bool)
+            x_new, (P, d, omega_r) = _native_record_step(
+                rec, float(t), _c(x), _c(u_cmd), self._disturbances(i), ~active, u_app,
+                u_alloc, inf, sat)
             self.u_allocated = u_alloc
-            if not ideal:
+            if not rec.ideal:
                 self.signals = {"rotor_speed": self._act.omega.copy(), "u_alloc": u_alloc,
-                                "rotor_saturated": rsat}
-            self._last = (P, omega_r, d)
+                                "rotor_saturated": rec.rsat.copy()}
+            self._last = (P, omega_r.copy(), d)
             return x_new, u_app, inf, sat
         u_app, info = self.actuators.apply(u_cmd, self._act, self.params, self.dt)
         self.u_allocated = info["u_alloc"]

@@ -30,20 +30,22 @@ from __future__ import annotations
 import copy
 import importlib
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from quadsmc.controllers.base import Track, VehicleController
 from quadsmc.controllers.errors import wrap_row
-from quadsmc.model.allocation import Allocator, allocate
-from quadsmc.model.plant import Plant
+from quadsmc.model.allocation import Allocator, _allocate_row, allocate
+from quadsmc.model.plant import CompiledPlant, Plant, _c
 from quadsmc.model.vehicles import QuadParams
+from quadsmc.plants.rotorpy_engine import BAD_INPUT, step_members
 from quadsmc.scenario.files import Scenario, scenario_from_dict
-from quadsmc.scenario.wind import MemberWinds, _require_rotorpy, make_wind
+from quadsmc.scenario.wind import _DRAWS, MemberWinds, _dryden_step, _require_rotorpy, make_wind
 from quadsmc.simulation.results import SimResult
 
-__all__ = ["ENGINES", "ROTORPY_VEHICLES", "RotorPyController", "RotorPyPlant", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "simulate_rotorpy", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
+__all__ = ["ENGINES", "ROTORPY_SIGNALS", "ROTORPY_VEHICLES", "RotorPyController", "RotorPyPlant", "RotorPyRecord", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "simulate_rotorpy", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
 
 #: RotorPy vehicles by name (``rotorpy.vehicles.<name>_params``).
 ROTORPY_VEHICLES = ("hummingbird", "crazyflie")
@@ -145,35 +147,44 @@ def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenar
 
 # -- conversions ------------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def _euler_zyx(q, unwrap, psi_prev, out):
-    """SciPy's ``Rotation.from_quat(q).as_euler("ZYX")`` reversed to ``[φ, θ, ψ]``, row by row,
-    operation by operation (so the same bits): ``from_quat`` divides by the norm
+def _euler_row(q0, q1, q2, q3):
+    """SciPy's ``Rotation.from_quat(q).as_euler("ZYX")`` reversed to ``(φ, θ, ψ)`` for one
+    quaternion, operation by operation (so the same bits): ``from_quat`` divides by the norm
     ``sqrt(q0² + q1² + q2² + q3²)``; ``as_euler`` is Bernardes & Viollet's (2022) quaternion
     algorithm as SciPy's ``_compute_euler_from_quat`` runs it for the intrinsic sequence ZYX
-    (extrinsic xyz: i, j, k = 0, 1, 2, even permutation, λ = π/2). With ``unwrap`` ψ is
-    unwrapped about ``psi_prev`` (:func:`quadsmc.controllers.errors.wrap_row`)."""
+    (extrinsic xyz: i, j, k = 0, 1, 2, even permutation, λ = π/2)."""
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
+    a, bb, c, d = q3 - q1, q0 + q2, q1 + q3, q2 - q0
+    second = 2 * math.atan2(math.hypot(c, d), math.hypot(a, bb))
+    half_sum, half_diff = math.atan2(bb, a), math.atan2(d, c)
+    if abs(second) <= 1e-7:  # gimbal lock: SciPy sets the third angle to 0
+        first, third = 0.0, 2 * half_sum
+    elif abs(second - math.pi) <= 1e-7:
+        first, third = 0.0, 2 * half_diff
+    else:
+        first, third = half_sum - half_diff, half_sum + half_diff
+    second -= math.pi / 2
+    return _in_pi(first), _in_pi(second), _in_pi(third)  # the ZYX angles ψ, θ, φ reversed
+
+
+@njit(cache=True, nogil=True)
+def _in_pi(v):
+    """SciPy's final wrap of an Euler angle into [−π, π]."""
+    if v < -math.pi:
+        v += 2 * math.pi
+    elif v > math.pi:
+        v -= 2 * math.pi
+    return v
+
+
+@njit(cache=True, nogil=True)
+def _euler_zyx(q, unwrap, psi_prev, out):
+    """:func:`_euler_row` of every row of ``q`` (B, 4) into ``out`` (B, 3); with ``unwrap``
+    ψ is unwrapped about ``psi_prev`` (:func:`quadsmc.controllers.errors.wrap_row`)."""
     for b in range(q.shape[0]):
-        q0, q1, q2, q3 = q[b, 0], q[b, 1], q[b, 2], q[b, 3]
-        n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        q0, q1, q2, q3 = q0 / n, q1 / n, q2 / n, q3 / n
-        a, bb, c, d = q3 - q1, q0 + q2, q1 + q3, q2 - q0
-        second = 2 * math.atan2(math.hypot(c, d), math.hypot(a, bb))
-        half_sum, half_diff = math.atan2(bb, a), math.atan2(d, c)
-        if abs(second) <= 1e-7:  # gimbal lock: SciPy sets the third angle to 0
-            first, third = 0.0, 2 * half_sum
-        elif abs(second - math.pi) <= 1e-7:
-            first, third = 0.0, 2 * half_diff
-        else:
-            first, third = half_sum - half_diff, half_sum + half_diff
-        second -= math.pi / 2
-        ang = (third, second, first)  # ZYX: ψ, θ, φ
-        for m in range(3):
-            v = ang[m]
-            if v < -math.pi:
-                v += 2 * math.pi
-            elif v > math.pi:
-                v -= 2 * math.pi
-            out[b, 2 - m] = v
+        phi, theta, psi = _euler_row(q[b, 0], q[b, 1], q[b, 2], q[b, 3])
+        out[b, 0], out[b, 1], out[b, 2] = phi, theta, psi
         if unwrap:
             out[b, 2] = psi_prev[b] + wrap_row(out[b, 2] - psi_prev[b])
 
@@ -250,15 +261,21 @@ def euler_rates_from_body_rates(euler, w) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
+def _euler_rates_row(phi, theta, p, q, r, tan_theta):
+    """:func:`euler_rates_from_body_rates` of one vehicle: ``(φ̇, θ̇, ψ̇)``."""
+    sf, cf, ct = math.sin(phi), math.cos(phi), math.cos(theta)
+    a = sf * q + cf * r
+    return p + tan_theta * a, cf * q - sf * r, a / ct
+
+
+@njit(cache=True, nogil=True)
 def _euler_rates_rows(e, w, tan_theta, out):
     """:func:`euler_rates_from_body_rates` row by row into ``out`` (B, 3); ``tan θ`` comes in
-    from NumPy's ``tan``, whose bits the compiled ``tan`` does not match."""
+    from NumPy's ``tan``, the formula's own (the compiled plant takes the compiled ``tan``,
+    the same bits on common CPUs, :func:`_rotorpy_outputs`)."""
     for b in range(e.shape[0]):
-        sf, cf, ct = math.sin(e[b, 0]), math.cos(e[b, 0]), math.cos(e[b, 1])
-        a = sf * w[b, 1] + cf * w[b, 2]
-        out[b, 0] = w[b, 0] + tan_theta[b] * a
-        out[b, 1] = cf * w[b, 1] - sf * w[b, 2]
-        out[b, 2] = a / ct
+        out[b, 0], out[b, 1], out[b, 2] = _euler_rates_row(e[b, 0], e[b, 1], w[b, 0], w[b, 1],
+                                                           w[b, 2], tan_theta[b])
 
 
 def state_from_rotorpy(state: dict, psi_prev: float | None = None) -> np.ndarray:
@@ -543,6 +560,162 @@ def rotorpy_allocation_matrices(qp: dict, l: float):
     return np.ascontiguousarray(G[None]), np.ascontiguousarray(np.linalg.inv(G)[None])
 
 
+# -- the plant's kernels: one step for both loops -----------------------------------------------
+@njit(cache=True, nogil=True)
+def _rotorpy_allocate(u_cmd, G, M, w_min, w_max, w_cmd, u_alloc, rsat, infeasible, saturated):
+    """SPEC §14.1 on a RotorPy vehicle for every member (:func:`quadsmc.model.allocation.
+    _allocate_row`, priority mode): the commanded rotor speeds ``w_cmd = sqrt(w²)``, the
+    allocated ``u_alloc``, the per-rotor ``rsat``; ``infeasible``: a rotor's unconstrained
+    request ``(G u)_i`` was negative; ``saturated``: a rotor limit was active."""
+    w2 = np.empty(4)
+    for b in range(u_cmd.shape[0]):
+        _allocate_row(u_cmd[b], G, M, w_min, w_max, True, w2, u_alloc[b], rsat[b])
+        neg = False
+        for i in range(4):
+            req = G[i, 0] * u_cmd[b, 0] + G[i, 1] * u_cmd[b, 1] + G[i, 2] * u_cmd[b, 2] \
+                + G[i, 3] * u_cmd[b, 3]
+            neg = neg or req < 0
+        infeasible[b] = neg
+        saturated[b] = rsat[b, 0] or rsat[b, 1] or rsat[b, 2] or rsat[b, 3]
+        for i in range(4):
+            w_cmd[b, i] = math.sqrt(w2[i])
+
+
+@njit(cache=True, nogil=True)
+def _rotorpy_outputs(S, x, ok, active, k_eta, f_to_TM, l, x_new, u_app):
+    """After a plant step: our 12-states of the packed RotorPy states ``S`` (B, 20) with ψ
+    unwrapped about ``x[:, 5]`` (:func:`_euler_row`, :func:`_euler_rates_row`; NaN where the
+    step failed, ``x`` kept for the members not flown) into ``x_new``, and into ``u_app`` the
+    inputs the rotors' actual speeds produce: ``[T, M_x/l, M_y/l, M_z] = f_to_TM (k_η ω²)``."""
+    for b in range(S.shape[0]):
+        if active[b] and ok[b]:
+            phi, theta, psi = _euler_row(S[b, 6], S[b, 7], S[b, 8], S[b, 9])
+            psi = x[b, 5] + wrap_row(psi - x[b, 5])
+            for k in range(3):
+                x_new[b, k] = S[b, k]
+                x_new[b, 6 + k] = S[b, 3 + k]
+            x_new[b, 3], x_new[b, 4], x_new[b, 5] = phi, theta, psi
+            x_new[b, 9], x_new[b, 10], x_new[b, 11] = _euler_rates_row(
+                phi, theta, S[b, 10], S[b, 11], S[b, 12], math.tan(theta))
+        elif active[b]:
+            for k in range(12):
+                x_new[b, k] = np.nan
+        else:
+            for k in range(12):
+                x_new[b, k] = x[b, k]
+        tm0 = tm1 = tm2 = tm3 = 0.0
+        for j in range(4):
+            w = S[b, 16 + j]
+            f = k_eta * (w * w)
+            tm0 += f_to_TM[0, j] * f
+            tm1 += f_to_TM[1, j] * f
+            tm2 += f_to_TM[2, j] * f
+            tm3 += f_to_TM[3, j] * f
+        u_app[b, 0], u_app[b, 1], u_app[b, 2], u_app[b, 3] = tm0, tm1 / l, tm2 / l, tm3
+
+
+class RotorPyRecord(NamedTuple):
+    """:class:`RotorPyPlant` on the compiled engine as a compiled record
+    (:class:`quadsmc.model.plant.CompiledPlant`): the packed states ``S`` (B, 20, advanced in
+    place) and scratch, the vehicles (:class:`quadsmc.plants.rotorpy_engine.CompiledVehicles`),
+    the faults of SPEC §14.6 before and after their switching times (mass, weight with the
+    world force, the rotors' speed factor ``sqrt(1 − η)``, the body torque), the allocation
+    (``G``, ``M``, squared speed limits) and what the applied input needs."""
+
+    S: np.ndarray
+    out: np.ndarray
+    status: np.ndarray
+    ok: np.ndarray
+    active: np.ndarray
+    w_cmd: np.ndarray
+    rsat: np.ndarray
+    coef: np.ndarray
+    inertia: np.ndarray
+    inv_inertia: np.ndarray
+    rotor_pos: np.ndarray
+    rotor_dir: np.ndarray
+    mass: np.ndarray
+    mass_post: np.ndarray
+    weight: np.ndarray
+    weight_post: np.ndarray
+    t_pay: float
+    scale: np.ndarray
+    scale_post: np.ndarray
+    t_loss: float
+    moment: np.ndarray
+    G: np.ndarray
+    M: np.ndarray
+    w_min: float
+    w_max: float
+    k_eta: float
+    f_to_TM: np.ndarray
+    l: float
+    dt: float
+
+    per_member = ("S", "out", "status", "ok", "active", "w_cmd", "rsat", "coef", "inertia",
+                  "inv_inertia", "rotor_pos", "rotor_dir", "mass", "mass_post", "weight",
+                  "weight_post", "scale", "scale_post", "moment")
+
+
+@njit(cache=True, nogil=True)
+def _rotorpy_step(p, t, x, u_cmd, wind, frozen, u_app, u_alloc, infeasible, saturated):
+    """One plant step of a :class:`RotorPyRecord`, for both loops: the allocation
+    (:func:`_rotorpy_allocate`), the step's wind ``wind`` (B, 3) into the states of the members
+    still flying (held over the step, as RotorPy's ``simulate()`` holds it), the faults of
+    ``t``, RotorPy's step (:func:`quadsmc.plants.rotorpy_engine.step_members`; where RotorPy
+    would raise, the state stays) and :func:`_rotorpy_outputs`. Returns ``(x_new, 0)``."""
+    B = x.shape[0]
+    _rotorpy_allocate(u_cmd, p.G, p.M, p.w_min, p.w_max, p.w_cmd, u_alloc, p.rsat, infeasible,
+                      saturated)
+    for b in range(B):
+        p.active[b] = not frozen[b]
+        if p.active[b]:
+            for i in range(3):
+                p.S[b, 13 + i] = wind[b, i]
+    late = t >= p.t_pay
+    step_members(p.S, p.w_cmd, p.coef, p.mass_post if late else p.mass,
+                 p.weight_post if late else p.weight, p.inertia, p.inv_inertia, p.rotor_pos,
+                 p.rotor_dir, p.scale_post if t >= p.t_loss else p.scale, p.moment, p.active,
+                 p.dt, p.out, p.status)
+    for b in range(B):
+        p.ok[b] = p.status[b] != BAD_INPUT
+        if p.ok[b]:
+            for i in range(p.S.shape[1]):
+                p.S[b, i] = p.out[b, i]
+    x_new = np.empty((B, 12))
+    _rotorpy_outputs(p.S, x, p.ok, p.active, p.k_eta, p.f_to_TM, p.l, x_new, u_app)
+    return x_new, 0
+
+
+@njit(cache=True, nogil=True)
+def _rotorpy_signals(p, u_alloc, fsig, bsig, fc, bc):
+    """:data:`ROTORPY_SIGNALS` in their order: the wind (3), the rotor speeds twice (4, 4),
+    the allocated command (4) as floats from ``fc``; the per-rotor saturation from ``bc``."""
+    for b in range(p.S.shape[0]):
+        for i in range(3):
+            fsig[b, fc + i] = p.S[b, 13 + i]
+        for i in range(4):
+            fsig[b, fc + 3 + i] = p.S[b, 16 + i]
+            fsig[b, fc + 7 + i] = p.S[b, 16 + i]
+            fsig[b, fc + 11 + i] = u_alloc[b, i]
+            bsig[b, bc + i] = p.rsat[b, i]
+
+
+RotorPyRecord.__compiled_plant__ = CompiledPlant(_rotorpy_step, _rotorpy_signals)
+
+#: The signals :class:`RotorPyPlant` logs, in its order: (name, is_bool, width).
+ROTORPY_SIGNALS = (("rotorpy.wind", False, 3), ("rotorpy.rotor_speeds", False, 4),
+                   ("rotor_speed", False, 4), ("rotor_saturated", True, 4), ("u_alloc", False, 4))
+
+
+@njit(cache=True, nogil=True)
+def _dryden_steps(c, mean, hist, draws, k, rows, out):
+    """:func:`quadsmc.scenario.wind._dryden_step` of the gusts ``rows`` for ``out.shape[0]``
+    steps in a row (within their drawn uniforms), into ``out`` (n, len(rows), 3)."""
+    for s in range(out.shape[0]):
+        _dryden_step(c, mean, hist, draws, k, rows, out[s])
+
+
 class RotorPyPlant(Plant):
     """RotorPy's ``Multirotor`` (``cmd_motor_speeds``, aerodynamics on) as a
     :class:`~quadsmc.model.plant.Plant`.
@@ -551,17 +724,23 @@ class RotorPyPlant(Plant):
     RotorPy; ``"compiled"``, all members in one call of the compiled port
     :mod:`quadsmc.plants.rotorpy_engine` (the same model and RK45, agreeing to rounding). The
     states are kept packed, RotorPy's way, in :attr:`states` (B, 16 + n). Each member has its
-    own wind, evaluated in Python before each step and held over it. Commands go through the
-    rotor-feasible allocation of SPEC §14.1 (:mod:`quadsmc.model.allocation`, the vehicle's own
-    geometry, :func:`rotorpy_allocation_matrices`) to ``cmd_motor_speeds``; RotorPy applies its
-    motor lag. The applied ``u`` is what the rotors' actual (lagged) speeds produce, in our
-    inputs; :attr:`u_allocated` the allocated command. ``infeasible``: a negative rotor force
-    was commanded; ``saturated``: a commanded rotor speed was outside the limits.
-    Logged signals: ``rotorpy.wind`` (B, 3), ``rotorpy.rotor_speeds`` (B, n) (also as
-    ``rotor_speed``, the native plant's name),
+    own wind, held over each step. Commands go through the rotor-feasible allocation of
+    SPEC §14.1 (:mod:`quadsmc.model.allocation`, the vehicle's own geometry,
+    :func:`rotorpy_allocation_matrices`) to ``cmd_motor_speeds``; RotorPy applies its motor
+    lag. The applied ``u`` is what the rotors' actual (lagged) speeds produce, in our inputs;
+    :attr:`u_allocated` the allocated command. ``infeasible``: a negative rotor force was
+    commanded; ``saturated``: a commanded rotor speed was outside the limits.
+    Logged signals (:data:`ROTORPY_SIGNALS`): ``rotorpy.wind`` (B, 3),
+    ``rotorpy.rotor_speeds`` (B, n) (also as ``rotor_speed``, the native plant's name),
     ``rotor_saturated`` (B, 4) and ``u_alloc`` (B, 4).
     An exception inside RotorPy's integrator makes the member's state non-finite, which the
     loop reports as diverged.
+
+    On the compiled engine the plant is also a compiled record (:meth:`compiled`,
+    :class:`RotorPyRecord`), stepped inside the compiled loop when the winds do not depend on
+    the vehicles' positions (Dryden gusts, constant winds, none: :meth:`disturbance_steps`
+    draws them ahead, a block at a time); the Python loop calls the same kernel
+    (:func:`_rotorpy_step`), so both loops give the same bits.
 
     Faults (SPEC §14.6, :class:`quadsmc.model.faults.Faults`) act through the vehicle's parameters,
     set at the start of every step: the payload through ``mass`` (and its weight), the world
@@ -572,14 +751,16 @@ class RotorPyPlant(Plant):
     """
 
     name = "rotorpy"
+    compiled_signals = ROTORPY_SIGNALS
 
     def __init__(self, qp: dict, vehicle: str, member_params: list, winds: list, l: float,
-                 dt: float, faults=None, engine: str = "rotorpy"):
+                 dt: float, faults=None, engine: str = "rotorpy", block: int = 512):
         super().__init__()
         if engine not in ENGINES:
             raise ValueError(f"rotorpy.engine = {engine!r}: expected one of "
                              f"{', '.join(repr(e) for e in ENGINES)}")
         self.qp, self.vehicle, self.winds, self.l, self.dt = qp, vehicle, winds, l, float(dt)
+        self.block = int(block)
         self._member_winds = MemberWinds(winds)
         self.member_params = member_params
         self.engine = engine
@@ -591,10 +772,7 @@ class RotorPyPlant(Plant):
         else:
             from quadsmc.plants.rotorpy_engine import pack_vehicles
 
-            v = self.vehicles = pack_vehicles(member_params)
-            # the fault-free mass, weight, rotor factor and body moment of every member
-            self._healthy = (v.mass, v.weight(v.mass), np.ones((v.batch, 4)),
-                             np.zeros((v.batch, 3)))
+            self.vehicles = pack_vehicles(member_params)
         self.f_to_TM = allocation_matrix(qp)
         self.TM_to_f = np.linalg.inv(self.f_to_TM)
         self._G, self._M = rotorpy_allocation_matrices(qp, l)
@@ -608,35 +786,115 @@ class RotorPyPlant(Plant):
         self.states = np.stack([
             _pack_state(rotorpy_state(x0[b], np.full(n_rot, _hover_speed(self.member_params[b]))))
             for b in range(x0.shape[0])])
-        self._spare = None  # the compiled engine's output buffer
+        self._w, self._w0 = np.zeros((0, x0.shape[0], 3)), 0  # the winds drawn ahead
+        self._rec = self._record() if self.engine == "compiled" else None
+
+    def _record(self) -> RotorPyRecord:
+        """The compiled engine's :class:`RotorPyRecord` over :attr:`states`."""
+        v, f, S = self.vehicles, self.faults, self.states
+        B = S.shape[0]
+        rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])  # noqa: E731
+        mass = np.array([p["mass"] for p in self.member_params], float)
+        if f is None:  # the fault-free mass, weight, rotor factor and body moment
+            mass_pre = mass_post = v.mass
+            weight_pre = weight_post = v.weight(v.mass)
+            scale_pre = scale_post = np.ones((B, 4))
+            moment, t_pay, t_loss = np.zeros((B, 3)), np.inf, np.inf
+        else:
+            mass_pre, mass_post = mass * f.mass_factor(-np.inf), mass * f.mass_factor(np.inf)
+            force = rows(f.force)
+            weight_pre, weight_post = v.weight(mass_pre) + force, v.weight(mass_post) + force
+            eff = f.efficiency(np.inf)
+            scale_pre = np.ones((B, 4))
+            scale_post = scale_pre if eff is None else np.ascontiguousarray(
+                np.broadcast_to(np.sqrt(eff), (B, 4)))
+            moment, t_pay, t_loss = rows(f.torque), float(f.payload_t), float(f.motor_loss_t)
+        c = np.ascontiguousarray
+        lim = self._allocate.lim[0]
+        return RotorPyRecord(
+            S, np.empty_like(S), np.zeros(B, np.int8), np.ones(B, bool), np.ones(B, bool),
+            np.empty((B, 4)), np.zeros((B, 4), bool), v.coef, v.inertia, v.inv_inertia,
+            v.rotor_pos, v.rotor_dir, c(mass_pre), c(mass_post), c(weight_pre), c(weight_post),
+            t_pay, scale_pre, scale_post, t_loss, c(moment), c(self._G[0]), c(self._M[0]),
+            float(lim[0]), float(lim[1]), float(self.qp["k_eta"]), c(self.f_to_TM, float),
+            float(self.l), self.dt)
+
+    def compiled(self):
+        """The compiled engine's :class:`RotorPyRecord` when its winds can be drawn ahead
+        (:meth:`disturbance_steps`), else ``None``. Call after :meth:`start`."""
+        return self._rec if self._member_winds.kind in ("dryden", "constant") else None
+
+    def disturbance_steps(self, i: int, n: int):
+        """The winds of plant steps ``i … i + n − 1`` for every member, ``(n, B, 3)`` m/s, from
+        blocks of :attr:`block` steps drawn in order (a Dryden gust's filter steps once per
+        plant step, whether its member still flies or not; a frozen member's wind is unused)."""
+        parts, end = [], i + n
+        while i < end:
+            self._winds_at(i)
+            j = min(end, self._w0 + self._w.shape[0])
+            parts.append(self._w[i - self._w0:j - self._w0])
+            i = j
+        return parts[0] if len(parts) == 1 else np.ascontiguousarray(np.concatenate(parts))
+
+    def _winds_at(self, i):
+        """Make the block of drawn winds hold step ``i`` (the next block when ``i`` is past it)."""
+        if self._w0 <= i < self._w0 + self._w.shape[0]:
+            return
+        if i != self._w0 + self._w.shape[0]:
+            raise ValueError(f"plant step {i}: the winds are drawn in order; expected step "
+                             f"{self._w0 + self._w.shape[0]}")
+        mw, B = self._member_winds, self.states.shape[0]
+        out = np.empty((self.block, B, 3))
+        if mw.kind == "constant":
+            out[:] = mw._const
+        else:
+            rows = np.arange(B)
+            s = 0
+            while s < self.block:
+                for b in rows[mw._k == _DRAWS]:
+                    mw.winds[b].refill()
+                m = min(self.block - s, int(np.min(_DRAWS - mw._k)))
+                _dryden_steps(mw._c, mw._mean, mw._hist, mw._draws, mw._k, rows, out[s:s + m])
+                s += m
+        self._w, self._w0 = out, i
 
     def step(self, t, i, x, u_cmd, active):
-        qp = self.qp
-        w2, self.u_allocated, rotor_sat = self._allocate(u_cmd)
-        infeasible = np.any(np.einsum("ij,bj->bi", self._G[0], u_cmd) < 0, axis=1)
-        saturated = rotor_sat.any(axis=1)
-        w_cmd = np.sqrt(w2)
         S = self.states
+        B = S.shape[0]
+        x, u_cmd = _c(x), _c(u_cmd)
+        u_app, u_alloc = np.empty((B, 4)), np.empty((B, 4))
+        inf, sat = np.empty(B, bool), np.empty(B, bool)
         members = np.flatnonzero(active)
-        if members.size:  # the wind is constant over a step, as in RotorPy's simulate()
-            S[members, 13:16] = self._member_winds.update(t, S[:, 0:3], members)
-        ok = self._step_rotorpy(t, S, w_cmd, members) if self.engine == "rotorpy" else \
-            self._step_compiled(t, S, w_cmd, active)
-        S = self.states
-        fine = active & ok
-        if fine.all():
-            x_new = states_from_rotorpy(S, x[:, 5])
+        if self.engine == "compiled":
+            rec = self._rec
+            if self.compiled() is not None:
+                self._winds_at(i)
+                wind = self._w[i - self._w0]
+            else:  # a wind that may read the positions: asked step by step
+                wind = np.zeros((B, 3))
+                if members.size:
+                    wind[members] = self._member_winds.update(t, S[:, 0:3], members)
+            x_new, _ = _rotorpy_step(rec, float(t), x, u_cmd, wind, ~active, u_app, u_alloc,
+                                     inf, sat)
+            rsat = rec.rsat.copy()
         else:
-            x_new = x.copy()
-            x_new[fine] = states_from_rotorpy(S[fine], x[fine, 5])
-            x_new[active & ~ok] = np.nan
+            w_cmd, rsat = np.empty((B, 4)), np.empty((B, 4), bool)
+            lim = self._allocate.lim[0]
+            _rotorpy_allocate(u_cmd, _c(self._G[0]), _c(self._M[0]), float(lim[0]),
+                              float(lim[1]), w_cmd, u_alloc, rsat, inf, sat)
+            if members.size:  # the wind is constant over a step, as in RotorPy's simulate()
+                S[members, 13:16] = self._member_winds.update(t, S[:, 0:3], members)
+            ok = self._step_rotorpy(t, S, w_cmd, members)
+            x_new = np.empty((B, 12))
+            _rotorpy_outputs(S, x, ok, np.ascontiguousarray(active), float(self.qp["k_eta"]),
+                             np.ascontiguousarray(self.f_to_TM, float), float(self.l), x_new,
+                             u_app)
+        self.u_allocated = u_alloc
         w_rot = S[:, 16:].copy()
-        TM = (qp["k_eta"] * w_rot**2) @ self.f_to_TM.T
         self.signals = {"rotorpy.wind": S[:, 13:16].copy(),
                         "rotorpy.rotor_speeds": w_rot, "rotor_speed": w_rot,
-                        "rotor_saturated": rotor_sat,
-                        "u_alloc": self.u_allocated}
-        return x_new, u_from_ctbm(TM[:, 0], TM[:, 1:], self.l), infeasible, saturated
+                        "rotor_saturated": rsat, "u_alloc": u_alloc}
+        return x_new, u_app, inf, sat
 
     def _step_rotorpy(self, t, S, w_cmd, members):
         """Each member through its own RotorPy ``Multirotor.step``; False where it raised."""
@@ -650,29 +908,6 @@ class RotorPyPlant(Plant):
                 S[b] = _pack_state(st)
             except (ValueError, FloatingPointError, np.linalg.LinAlgError):
                 ok[b] = False
-        return ok
-
-    def _step_compiled(self, t, S, w_cmd, active):
-        """Every member at once through :func:`quadsmc.plants.rotorpy_engine.step_members`."""
-        from quadsmc.plants.rotorpy_engine import BAD_INPUT, step_members
-
-        v, B = self.vehicles, S.shape[0]
-        mass, weight, scale, moment = self._healthy
-        if self.faults is not None:
-            mass, force, moment, eff = self._faulted(t)
-            weight = v.weight(mass) + force
-            if eff is not None:
-                scale = np.ascontiguousarray(np.broadcast_to(np.sqrt(eff), (B, 4)))
-        out = self._spare if self._spare is not None else np.empty_like(S)
-        status = np.zeros(B, np.int8)
-        step_members(S, np.ascontiguousarray(w_cmd), v.coef, mass, weight, v.inertia,
-                     v.inv_inertia, v.rotor_pos, v.rotor_dir, scale, moment,
-                     np.ascontiguousarray(active), self.dt, out, status)
-        ok = status != BAD_INPUT
-        if ok.all():  # the new states become :attr:`states`, the old ones the next step's buffer
-            self.states, self._spare = out, S
-        else:
-            S[ok] = out[ok]  # where RotorPy would have raised, its state stays
         return ok
 
     def _faulted(self, t):

@@ -1,15 +1,17 @@
 """The compiled simulation loop: SPEC §12's loop inside one Numba function.
 
 When the controller has a compiled form (:func:`quadsmc.controllers.compiled.compiled_form`)
-and the plant is the SPEC §2 model with rotor data (:meth:`NativePlant.compiled`),
-:func:`quadsmc.simulation.loop.simulate` runs the control steps here in chunks of at most one
-simulated second (so progress callbacks and Ctrl-C still work between chunks): measurement
-(delay line, pre-drawn sensor noise), the controller's compiled step, ``control_every`` plant
-steps (:func:`quadsmc.model.plant._native_step`), the divergence check of SPEC §11 and the
-freeze, the applied input of SPEC §14.2, the estimator truth of SPEC §14.3 and the logs. The
-order of every floating-point operation is that of the Python loop, so the results are
-bit-identical (``tests/test_compiled.py``). ``QUADSMC_COMPILED=0`` in the environment forces
-the Python loop.
+and the plant one too (:meth:`quadsmc.model.plant.Plant.compiled`: the SPEC §2 model with
+rotor data, or RotorPy's vehicle on the compiled engine,
+:class:`quadsmc.plants.rotorpy.RotorPyPlant`), :func:`quadsmc.simulation.loop.simulate` runs
+the control steps here in chunks of at most one simulated second (so progress callbacks and
+Ctrl-C still work between chunks): measurement (delay line, pre-drawn sensor noise), the
+controller's compiled step, ``control_every`` plant steps (the plant record's kernel through
+:func:`quadsmc.model.plant.plant_step`, as a law's kernels are found through its records),
+the divergence check of SPEC §11 and the freeze, the applied input of SPEC §14.2, the
+estimator truth of SPEC §14.3 and the logs. The order of every floating-point operation is
+that of the Python loop, so the results are bit-identical (``tests/test_compiled.py``).
+``QUADSMC_COMPILED=0`` in the environment forces the Python loop.
 """
 
 from __future__ import annotations
@@ -18,9 +20,10 @@ import os
 
 import numpy as np
 from numba import njit, typeof
+from numba.extending import overload
 
 from quadsmc.controllers.compiled import copy_into, law_applied, law_step
-from quadsmc.model.plant import _native_step
+from quadsmc.model.plant import _compiled_plant, plant_signals, plant_step
 from quadsmc.model.truth import _truth_rows
 
 __all__ = ["ENV_COMPILED", "ENV_THREADS", "compiled_enabled", "default_threads", "threads_for",
@@ -97,13 +100,38 @@ def divergence_code(x, b, u, r, rb, bound):
     return c
 
 
+def plant_truth(plant, x, u_app, aux, P0, F, g, D, f, fxy):
+    """The estimator truth of SPEC §14.3 of the step a plant record just took (``aux`` from
+    its step), into the rows ``F, g, D, f, fxy`` (B, ·); NaN on a plant that is not the
+    SPEC §2 model. Compiled code only."""
+    raise TypeError("plant_truth: compiled code only")
+
+
+@overload(plant_truth, inline="always")
+def _plant_truth(plant, x, u_app, aux, P0, F, g, D, f, fxy):
+    kernels = _compiled_plant(plant)
+    if kernels is None:
+        return None
+    if kernels.truth:
+        def impl(plant, x, u_app, aux, P0, F, g, D, f, fxy):
+            P, d, omega_r = aux
+            _truth_rows(x, u_app, omega_r, d[0], P, P0, F, g, D, f, fxy)
+    else:
+        def impl(plant, x, u_app, aux, P0, F, g, D, f, fxy):
+            for a in (F, g, D, f, fxy):
+                for b in range(a.shape[0]):
+                    for i in range(a.shape[1]):
+                        a[b, i] = np.nan
+    return impl
+
+
 def _run_py(gains, state, args):
     """Control steps ``k0 … k1 − 1`` of :func:`quadsmc.simulation.loop.simulate` for one slice
     of the batch (all of it, or one thread's members).
 
     ``gains``, ``state``: the controller's records (:class:`CompiledForm`); the loop is
-    compiled once per record types, i.e. per law or pairing. ``args``: the tuple
-    ``(k0, k1, n_sub, dt, t, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
+    compiled once per record types, i.e. per law or pairing and plant. ``args``: the tuple
+    ``(k0, k1, n_sub, dt, t, plant, d, x, X, U, Ucmd, infeasible, saturated, code,
     diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf, delay_i,
     fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth, has_truth, P0,
     may_stop)``. Every array is member-major (members first): the logs ``X`` (B, N+1, 12),
@@ -118,11 +146,10 @@ def _run_py(gains, state, args):
     none), which a caller running several slices combines.
     """
     cs, cp = state, gains
-    (k0, k1, n_sub, dt, t, plant, omega, d, x, X, U, Ucmd, infeasible, saturated, code,
+    (k0, k1, n_sub, dt, t, plant, d, x, X, U, Ucmd, infeasible, saturated, code,
      diverged_at, frozen, ref_r, ref_dr, ref_ddr, bound, noise, noise_std, delay_buf, delay_i,
      fsig, bsig, fcols, bcols, flog, blog, plant_f, plant_b, plant_sig, truth, has_truth, P0,
      may_stop) = args
-    KC, G, M, lim, ideal, priority, A, bw, c, faults = plant
     B = x.shape[0]
     N = Ucmd.shape[1]
     Br = ref_r.shape[0]
@@ -130,10 +157,8 @@ def _run_py(gains, state, args):
     u_cmd = np.empty((B, 4))
     u_app = np.empty((B, 4))
     u_alloc = np.empty((B, 4))
-    omega_r = np.empty(B)
     inf = np.empty(B, np.bool_)
     sat = np.empty(B, np.bool_)
-    rsat = np.empty((B, 4), np.bool_)
     xm = np.empty((B, 12))
     r, dr, ddr, pos_ref = (np.empty((Br, 4)), np.empty((Br, 4)), np.empty((Br, 4)),
                            np.empty((Br, 4)))
@@ -156,11 +181,10 @@ def _run_py(gains, state, args):
                 pos_ref[b, i] = ref_r[b, min(k + 1, N), i]
         law_step(tk, xm, r, dr, ddr, cp, cs, u_cmd, fsig, bsig, 0, 0)
         for j in range(n_sub):
-            x_new, P, dj = _native_step(tk + j * dt, x, u_cmd, omega, d[(k - k0) * n_sub + j],
-                                        KC, G, M, lim, ideal, priority, A, bw, c, dt, faults,
-                                        u_app, u_alloc, omega_r, inf, sat, rsat)
+            x_new, aux = plant_step(plant, tk + j * dt, x, u_cmd, d[(k - k0) * n_sub + j],
+                                    frozen, u_app, u_alloc, inf, sat)
             if has_truth and j == 0:
-                _truth_rows(x, u_app, omega_r, dj[0], P, P0, tr[0], tr[1], tr[2], tr[3], tr[4])
+                plant_truth(plant, x, u_app, aux, P0, tr[0], tr[1], tr[2], tr[3], tr[4])
                 for q in range(5):
                     for b in range(B):
                         for i in range(tr[q].shape[1]):
@@ -187,11 +211,7 @@ def _run_py(gains, state, args):
                         delay_buf[b, w, i] = x[b, i]
         law_applied(cp, cs, u_cmd, u_alloc)
         if plant_sig:
-            for b in range(B):
-                for i in range(4):
-                    fsig[b, plant_f + i] = omega[b, i]
-                    fsig[b, plant_f + 4 + i] = u_alloc[b, i]
-                    bsig[b, plant_b + i] = rsat[b, i]
+            plant_signals(plant, u_alloc, fsig, bsig, plant_f, plant_b)
         for b in range(B):  # the logs, member by member
             for i in range(4):
                 Ucmd[b, k, i] = u_cmd[b, i]

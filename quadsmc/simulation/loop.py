@@ -123,24 +123,19 @@ def _signal_bytes(wanted, *groups) -> int:
                for g in groups for name, v in g.items() if wanted is None or name in wanted)
 
 
-#: Signals of :class:`NativePlant` in ``rotors`` mode, in its order: (name, is_bool, width).
-_PLANT_SIGNALS = (("rotor_speed", False, 4), ("u_alloc", False, 4), ("rotor_saturated", True, 4))
-
-
 def _signal_logs(form, plant, N, batch, log_signals, wanted):
     """Logs of the compiled loop: ``(bytes per member-step, signals, flog, blog, fcols,
     bcols, plant_f, plant_b)``; ``signals`` are views of ``flog``/``blog`` (B, N, …) in the
     order the Python loop logs them (unset: the caller fills what a stop leaves unwritten)."""
     entries = list(form.signals)
     plant_f, plant_b = form.n_float, form.n_bool
-    if plant.actuators.mode == "rotors":
-        fc, bc = plant_f, plant_b
-        for name, is_bool, width in _PLANT_SIGNALS:
-            entries.append((name, is_bool, bc if is_bool else fc, width))
-            if is_bool:
-                bc += width
-            else:
-                fc += width
+    fc, bc = plant_f, plant_b
+    for name, is_bool, width in plant.compiled_signals:
+        entries.append((name, is_bool, bc if is_bool else fc, width))
+        if is_bool:
+            bc += max(width, 1)
+        else:
+            fc += max(width, 1)
     chosen = [e for e in entries if log_signals and (wanted is None or e[0] in wanted)]
     fcols, bcols, where = [], [], []
     for name, is_bool, col, width in chosen:
@@ -160,17 +155,6 @@ def _signal_logs(form, plant, N, batch, log_signals, wanted):
 def _rows(a, lo, hi, batch):
     """Rows ``lo … hi − 1`` of a per-member array (``batch`` rows), else ``a`` (shared)."""
     return a[lo:hi] if batch > 1 and a.ndim and a.shape[0] == batch else a
-
-
-def _plant_slice(kernel, lo, hi, batch):
-    """:meth:`NativePlant.compiled`'s arrays for members ``lo … hi − 1``: the per-member
-    coefficient, parameter and wrench rows (the tableau and the rotor efficiencies are
-    shared)."""
-    KC, G, M, lim, ideal, priority, A, bw, c, faults = kernel
-    P, P_post, t_pay, eff, t_loss, acc, acc_post = faults
-    r = lambda a: _rows(a, lo, hi, batch)  # noqa: E731
-    return (r(KC), r(G), r(M), r(lim), ideal, priority, A, bw, c,
-            (r(P), r(P_post), t_pay, eff, t_loss, r(acc), r(acc_post)))
 
 
 def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
@@ -194,7 +178,9 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
         P0 = np.ascontiguousarray(np.atleast_2d(packed)[:1], dtype=float)
     else:
         tlog, P0 = (np.zeros((batch, 0, 1)),) * 5, np.zeros((1, 13))
-    kernel, omega = plant.compiled(), plant._act.omega
+    kernel = plant.compiled()
+    n_pf = sum(max(w, 1) for _, b, w in plant.compiled_signals if not b)
+    n_pb = sum(max(w, 1) for _, b, w in plant.compiled_signals if b)
     plant_sig = bool(np.any(fcols >= plant_f) or np.any(bcols >= plant_b))
     std = np.ascontiguousarray(noise_std, dtype=float)
     bound = float(sim.divergence_bound)
@@ -206,13 +192,13 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
             lo=lo, hi=hi, x=x[lo:hi], first=-1, stopped=False,
             gains=slice_record(form.gains, lo, hi, batch, state=False),
             state=slice_record(form.state, lo, hi, batch, state=True),
-            static=(_plant_slice(kernel, lo, hi, batch), omega[lo:hi]),
+            plant=slice_record(kernel, lo, hi, batch, state=False),
             logs=(X[lo:hi], U[lo:hi], Ucmd[lo:hi], infeasible[lo:hi], saturated[lo:hi],
                   code[lo:hi], diverged_at[lo:hi], frozen[lo:hi], *(rw(a) for a in r3), bound),
             delay=(np.repeat(np.asarray(x[lo:hi], float)[:, None], tau + 1, axis=1),
                    np.zeros(1, np.int64)),  # as DelayLine
-            sig=(np.full((hi - lo, form.n_float + 8), np.nan),
-                 np.zeros((hi - lo, form.n_bool + 4), bool), fcols, bcols, flog[lo:hi],
+            sig=(np.full((hi - lo, form.n_float + n_pf), np.nan),
+                 np.zeros((hi - lo, form.n_bool + n_pb), bool), fcols, bcols, flog[lo:hi],
                  blog[lo:hi], plant_f, plant_b, plant_sig,
                  tuple(a[lo:hi] for a in tlog), has_truth, P0, len(edges) == 2)))
     span = max(1, plant.block // n_sub)
@@ -221,9 +207,9 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
         if part["stopped"]:
             return end
         lo, hi = part["lo"], part["hi"]
-        dp = np.ascontiguousarray(d[:, :, lo:hi]) if len(parts) > 1 and d.shape[2] == batch \
+        dp = np.ascontiguousarray(d[..., lo:hi, :]) if len(parts) > 1 and d.shape[-2] == batch \
             else d
-        args = (k, end, n_sub, plant.dt, t, *part["static"], dp, part["x"], *part["logs"],
+        args = (k, end, n_sub, plant.dt, t, part["plant"], dp, part["x"], *part["logs"],
                 noise[lo:hi], std, *part["delay"], *part["sig"])
         kn, part["x"], part["stopped"], first = run_chunk(form, part["gains"], part["state"],
                                                           *args)
@@ -396,7 +382,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
 
     plant.start(x)
     form = None
-    if compiled_enabled() and isinstance(plant, NativePlant) and plant.compiled() is not None:
+    if compiled_enabled() and plant.compiled() is not None:
         form = compiled_form(ctrl, batch)
     # The Python loop logs time-major, so each step writes one contiguous block; the compiled
     # loop member-major, so each thread's members are one block. Results are batch-major.
