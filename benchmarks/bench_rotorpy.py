@@ -1,11 +1,14 @@
 """Simulation speed: RotorPy's own ``simulate()`` with its SE3 controller against quadsmc's
-simulator with quadsmc's ``se3`` (``pid`` until ``se3`` is registered) on our plant.
+simulator with quadsmc's ``se3`` (``pid`` until ``se3`` is registered) on our plant, and
+quadsmc's ``se3`` on RotorPy's vehicle through the compiled engine.
 
 The same two 10 s flights at 100 Hz on RotorPy's hummingbird (quadsmc flies the mapped
 parameters of :func:`quadsmc.plants.rotorpy.quad_params_from_rotorpy`): hover at 1 m and a
 1 m-radius circle at 0.2 Hz. Printed as simulated steps per second and their ratio, plus
-quadsmc's batched throughput at B = 1000 (vehicle-steps per second). The last line is
-``speedup_vs_rotorpy: X``, the single-vehicle ratio over both flights.
+quadsmc's batched throughput at B = 1000 (vehicle-steps per second), on our plant and on
+RotorPy's compiled engine (:class:`quadsmc.plants.rotorpy.RotorPyPlant`, ``engine =
+"compiled"``, in the compiled loop), with the cost of a run on RotorPy's plant relative to
+ours. The last line is ``speedup_vs_rotorpy: X``, the single-vehicle ratio over both flights.
 
 Run: ``python benchmarks/bench_rotorpy.py [--repeat N] [--batch B]``.
 """
@@ -18,7 +21,7 @@ import time
 import numpy as np
 
 import quadsmc
-from quadsmc.plants.rotorpy import rotorpy_scenario, rotorpy_vehicle
+from quadsmc.plants.rotorpy import rotorpy_scenario, rotorpy_vehicle, simulate_rotorpy
 from quadsmc.simulation.loop import build_controller
 
 DURATION, DT = 10.0, 0.01
@@ -71,12 +74,18 @@ def _scenario(kind: str):
     return rotorpy_scenario(sc, "hummingbird")
 
 
-def _quadsmc_flight(kind: str, controller: str, batch: int = 1) -> tuple[float, bool]:
-    """Wall time per step of quadsmc's ``simulate()`` for one flight, s, and its success."""
+def _quadsmc_flight(kind: str, controller: str, batch: int = 1,
+                    plant: str = "quadsmc") -> tuple[float, bool]:
+    """Wall time per step of quadsmc's ``simulate()`` for one flight, s, and its success, on
+    our plant or (``plant = "rotorpy"``) on RotorPy's compiled engine, still air."""
     sc = _scenario(kind)
     ctrl = build_controller(sc, controller)
     t0 = time.perf_counter()
-    res = quadsmc.simulate(sc, ctrl, batch=batch)
+    if plant == "quadsmc":
+        res = quadsmc.simulate(sc, ctrl, batch=batch)
+    else:
+        res = simulate_rotorpy(sc, ctrl, vehicle="hummingbird", wind="none", batch=batch,
+                               engine="compiled", log_signals=False)
     return (time.perf_counter() - t0) / (res.t.size - 1), res.success
 
 
@@ -92,20 +101,27 @@ def main(argv=None):
     n = round(DURATION / DT)
     print(f"{DURATION:g} s at {1 / DT:g} Hz = {n} steps per flight; hummingbird; "
           f"RotorPy SE3Control vs quadsmc {controller}{note}; best of {args.repeat}")
-    _quadsmc_flight("hover", controller)  # compile and warm up
-    total_rp = total_q = 0.0
+    for plant in ("quadsmc", "rotorpy"):  # compile and warm up
+        _quadsmc_flight("hover", controller, plant=plant)
+    total_rp = total_q = total_qr = 0.0
     for kind in ("hover", "circle"):
         t_rp = min(_rotorpy_flight(kind) for _ in range(args.repeat))
         runs = [_quadsmc_flight(kind, controller) for _ in range(args.repeat)]
         t_q = min(t for t, _ in runs)
+        t_qr = min(_quadsmc_flight(kind, controller, plant="rotorpy")[0]
+                   for _ in range(args.repeat))
         total_rp += t_rp
         total_q += t_q
+        total_qr += t_qr
         print(f"{kind:<7} rotorpy {1 / t_rp:>10.0f} steps/s   quadsmc {1 / t_q:>10.0f} steps/s   "
-              f"ratio {t_rp / t_q:6.1f}x   (quadsmc flight {'ok' if runs[0][1] else 'DIVERGED'})")
-    t_b, ok = _quadsmc_flight("circle", controller, batch=args.batch)
-    print(f"batched circle B={args.batch}: {args.batch / t_b:.3g} vehicle-steps/s "
-          f"({t_b * n:.2f} s{'' if ok else ', some members diverged'}; "
-          f"{args.batch / t_b / (2 / total_rp):.0f}x RotorPy's single-vehicle rate)")
+              f"ratio {t_rp / t_q:6.1f}x   (quadsmc flight {'ok' if runs[0][1] else 'DIVERGED'})"
+              f"   quadsmc on rotorpy's plant {1 / t_qr:>10.0f} steps/s")
+    for plant in ("quadsmc", "rotorpy"):
+        t_b, ok = _quadsmc_flight("circle", controller, batch=args.batch, plant=plant)
+        print(f"batched circle B={args.batch}, {plant} plant: {args.batch / t_b:.3g} vehicle-steps/s "
+              f"({t_b * n:.2f} s{'' if ok else ', some members diverged'}; "
+              f"{args.batch / t_b / (2 / total_rp):.0f}x RotorPy's single-vehicle rate)")
+    print(f"rotorpy_plant_cost_vs_ours: {total_qr / total_q:.2f}")
     print(f"speedup_vs_rotorpy: {total_rp / total_q:.1f}")
 
 

@@ -4,7 +4,9 @@ winds give the same bits as SciPy and as the glue they replaced.
 The reference is the glue as it was before it was compiled (SciPy's ``Rotation.as_euler``,
 NumPy's Euler-rate formula, one ``update`` per member and gust in Python floats, the
 per-step ``np.stack``), kept here verbatim: a flight through it and through the plant must
-agree to the bit (``np.array_equal``) in states, inputs and every logged signal.
+agree to the bit (``np.array_equal``) in states, commands and every logged signal. The
+applied input is the one exception: the plant's kernel sums ``f_to_TM (k_η ω²)`` in index
+order where NumPy's ``@`` calls BLAS (fused multiply–adds), so it agrees to rounding.
 """
 
 import warnings
@@ -103,7 +105,7 @@ def _old_step_compiled(self, t, S, w_cmd, active):
     from quadsmc.plants.rotorpy_engine import BAD_INPUT, step_members
 
     v, B = self.vehicles, S.shape[0]
-    mass, weight, scale, moment = self._healthy
+    mass, weight, scale, moment = v.mass, v.weight(v.mass), np.ones((B, 4)), np.zeros((B, 3))
     f = self.faults
     if f is not None:
         rows = lambda a: np.ascontiguousarray(a[np.minimum(np.arange(B), a.shape[0] - 1)])
@@ -228,8 +230,10 @@ def _flight(task, vehicle, engine, duration, old, monkeypatch):
 def test_a_flight_is_the_old_glues_to_the_bit(task, vehicle, engine, duration, monkeypatch):
     new = _flight(task, vehicle, engine, duration, False, monkeypatch)
     ref = _flight(task, vehicle, engine, duration, True, monkeypatch)
-    for name in ("x", "u", "u_cmd", "infeasible", "saturated"):
+    for name in ("x", "u_cmd", "infeasible", "saturated"):
         assert np.array_equal(getattr(new, name), getattr(ref, name), equal_nan=True), name
+    # to rounding of the largest input (the moments are differences of rotor forces)
+    np.testing.assert_allclose(new.u, ref.u, rtol=0, atol=1e-14 * np.nanmax(np.abs(ref.u)))
     assert new.signals.keys() == ref.signals.keys()
     for name, v in ref.signals.items():
         assert np.array_equal(new.signals[name], v, equal_nan=True), name

@@ -452,16 +452,21 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
                      vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
                      rng: np.random.Generator | None = None, progress=None,
                      log_signals: bool | tuple = True, factors: dict | None = None,
-                     fault_seeds=None, engine: str | None = None) -> SimResult:
+                     fault_seeds=None, engine: str | None = None,
+                     threads: int | None = None) -> SimResult:
     """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
 
-    The loop is that of SPEC §12 with RotorPy's ``Multirotor.step`` (``cmd_motor_speeds``
-    abstraction, aerodynamics on, ground off, its RK45 integrator) as the plant: at each
-    control step the measured state is converted to our 12-state (plus the scenario's sensor
-    noise), the controller computes ``u``, and each of the ``control_every`` plant steps sets
-    the wind from ``wind.update(t, position)`` and advances RotorPy by ``dt`` holding the
-    command, as RotorPy's own ``simulate()`` does. Divergence follows SPEC §11 (a diverged
-    member is frozen); an exception inside RotorPy's integrator counts as non-finite.
+    It builds the RotorPy plant (:class:`RotorPyPlant`, one vehicle per member with the
+    scenario's uncertainty, winds and faults) and flies it in
+    :func:`quadsmc.simulation.loop.simulate`, the loop of SPEC §12 with RotorPy's
+    ``Multirotor.step`` (``cmd_motor_speeds`` abstraction, aerodynamics on, ground off, its
+    RK45 integrator) as the plant: at each control step the measured state is converted to
+    our 12-state (plus the scenario's sensor noise), the controller computes ``u``, and each
+    of the ``control_every`` plant steps sets the wind and advances RotorPy by ``dt`` holding
+    the command, as RotorPy's own ``simulate()`` does. Divergence follows SPEC §11 (a
+    diverged member is frozen); an exception inside RotorPy's integrator counts as
+    non-finite. On the compiled engine a law with a compiled form flies in the compiled loop
+    (:mod:`quadsmc.simulation.compiled`), with the Python loop's bits.
 
     Parameters
     ----------
@@ -493,6 +498,8 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
         ``(seed, b)`` for member b.
     engine : {"rotorpy", "compiled"}, optional
         :data:`ENGINES`; default the scenario's ``[rotorpy].engine`` (``rotorpy``).
+    threads : int, optional
+        As :func:`quadsmc.simulation.loop.simulate` (the compiled engine in the compiled loop).
 
     Returns
     -------
@@ -548,7 +555,7 @@ def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | N
                          sim.dt, faults=faults, engine=engine)
     plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
     return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
-                    log_signals=log_signals, plant=plant, faults=faults)
+                    log_signals=log_signals, plant=plant, faults=faults, threads=threads)
 
 
 def rotorpy_allocation_matrices(qp: dict, l: float):
