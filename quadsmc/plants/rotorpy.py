@@ -14,9 +14,12 @@ it to quadsmc in three pieces (see ``docs/rotorpy.md``):
   RotorPy's flat outputs; :class:`ScenarioTrajectory` is a RotorPy trajectory that returns a
   scenario's sampled references as flat outputs. Together they run in RotorPy's own
   ``simulate()``.
-- **A quadsmc run on RotorPy's plant.** :func:`simulate_rotorpy` mirrors
-  :func:`quadsmc.simulation.loop`: the scenario's references, initial state, grid, sensor noise and
-  controller, on a RotorPy vehicle with a RotorPy wind, returning a :class:`SimResult`.
+- **A quadsmc run on RotorPy's plant.** :class:`RotorPyPlant` is a
+  :class:`~quadsmc.model.plant.Plant` (and, on the compiled engine, a compiled record the
+  compiled loop steps, :class:`RotorPyRecord`); :func:`simulate_rotorpy` builds it from a
+  scenario (a RotorPy vehicle per member, a RotorPy wind, the faults) and flies it in
+  :func:`quadsmc.simulation.loop.simulate` with the scenario's references, initial state,
+  grid, sensor noise and controller, returning a :class:`SimResult`.
 
 The controller's nominal parameters come from the RotorPy vehicle
 (:func:`quad_params_from_rotorpy`). The scenario's additive disturbances δ are *not* applied:
