@@ -271,6 +271,86 @@ def test_a_wind_that_reads_positions_keeps_the_python_loop(monkeypatch):
     np.testing.assert_array_equal(res.signals["rotorpy.wind"][0, :, 0], res.x[0, :-1, 2])
 
 
+# -- a plant defined outside the package ---------------------------------------------------
+
+def test_a_plant_of_ones_own_joins_the_compiled_loop(monkeypatch):
+    """A plant written as a record and two kernels (docs/architecture.md, "a plant"): a point
+    mass in z with a per-member drag and a per-step push, flown with pid by both loops."""
+    from typing import NamedTuple
+
+    from numba import njit
+
+    from quadsmc.model.plant import CompiledPlant, Plant
+
+    class Point(NamedTuple):
+        m: float
+        g: float
+        dt: float
+        drag: np.ndarray  # (B,)
+        per_member = ("drag",)
+
+    @njit
+    def step(p, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated):
+        x_new = np.empty_like(x)
+        for b in range(x.shape[0]):
+            for i in range(12):
+                x_new[b, i] = x[b, i]
+            for i in range(4):
+                u_app[b, i] = u_cmd[b, i]
+                u_alloc[b, i] = u_cmd[b, i]
+            infeasible[b] = u_cmd[b, 0] < 0
+            saturated[b] = False
+            acc = u_cmd[b, 0] / p.m - p.g - p.drag[b] * x[b, 8] + d[b, 0]
+            x_new[b, 8] = x[b, 8] + p.dt * acc
+            x_new[b, 2] = x[b, 2] + p.dt * x_new[b, 8]
+        return x_new, 0
+
+    @njit
+    def signals(p, u_alloc, fsig, bsig, fc, bc):
+        for b in range(u_alloc.shape[0]):
+            fsig[b, fc] = u_alloc[b, 0] / p.m
+
+    Point.__compiled_plant__ = CompiledPlant(step, signals)
+
+    class PointPlant(Plant):
+        name = "point"
+        compiled_signals = (("specific_thrust", False, 0),)
+        block = 64
+
+        def __init__(self, batch, m, dt):
+            super().__init__()
+            self.rec = Point(m, 9.81, dt, np.linspace(0.1, 0.5, batch))
+            self.dt = dt
+
+        def start(self, x0):
+            pass
+
+        def compiled(self):
+            return self.rec
+
+        def disturbance_steps(self, i, n):  # a push of 0.5 m/s² from plant step 50 on
+            k = np.arange(i, i + n)[:, None, None]
+            return np.where(k >= 50, 0.5, 0.0) * np.ones((1, self.rec.drag.size, 1))
+
+        def step(self, t, i, x, u_cmd, active):
+            B = x.shape[0]
+            u_app, u_alloc = np.empty((B, 4)), np.empty((B, 4))
+            inf, sat = np.empty(B, bool), np.empty(B, bool)
+            x_new, _ = step(self.rec, t, x, u_cmd, self.disturbance_steps(i, 1)[0], ~active,
+                            u_app, u_alloc, inf, sat)
+            self.u_allocated = u_alloc
+            self.signals = {"specific_thrust": u_alloc[:, 0] / self.rec.m}
+            return x_new, u_app, inf, sat
+
+    sc = _sc("hover", 0.2)
+    p = sc.nominal_params()
+    a, b = _both(monkeypatch, sc, "pid", batch=3, log_signals=True,
+                 plant=PointPlant(3, p.m, sc.simulation.dt))
+    _assert_identical(a, b)
+    assert a.signals["specific_thrust"].shape == (3, a.u.shape[1])
+    assert not np.array_equal(a.x[0], a.x[2])  # each member its own drag
+
+
 # -- a user's law from docs/controllers.md -------------------------------------------------
 
 def _user_law(tmp_path, monkeypatch, name="mylaw"):

@@ -235,22 +235,26 @@ def _run_py(gains, state, args):
     return k1, x, False, first
 
 
-#: The loop for the laws of this package, cached on disk; a law defined elsewhere runs in
-#: :data:`_run_fresh`, compiled once per process, so an edit of it is never hidden by a stale
-#: cache (Numba's cache does not see a change in a function the cached one calls).
+#: The loop for the laws and plants of this package, cached on disk; a law or plant defined
+#: elsewhere runs in :data:`_run_fresh`, compiled once per process, so an edit of it is never
+#: hidden by a stale cache (Numba's cache does not see a change in a function the cached one
+#: calls).
 _run_cached = njit(cache=True, nogil=True)(_run_py)
 _run_fresh = njit(cache=False, nogil=True)(_run_py)
 
 
 def run_chunk(form, gains, state, *args):
     """:func:`_run_py` (the loop above) with the records ``gains``, ``state`` (``form``'s, or
-    one slice of them) of the :class:`CompiledForm` ``form``; ``args`` as it lists them.
+    one slice of them) of the :class:`CompiledForm` ``form``; ``args`` as it lists them. The
+    loop is cached on disk when both the law and the plant record are this package's.
 
     The specialisation is chosen by the arguments' full Numba types, the records' classes
     included: Numba's call-time type cache tells tuples apart by their elements only, so two
     laws whose records hold the same kinds of arrays would otherwise share one compiled loop.
     """
-    run = _run_cached if form.cache else _run_fresh
+    plant = args[5]  # a plant record defined elsewhere is not cached either
+    ours = (type(plant).__module__ or "").split(".")[0] == "quadsmc"
+    run = _run_cached if form.cache and ours else _run_fresh
     sig = (typeof(gains), typeof(state), typeof(args))
     compiled = run.overloads.get(sig)
     if compiled is None:
