@@ -25,7 +25,7 @@ def _sc(name, duration, **parts):
     return scenario_from_dict(d)
 
 
-def _both(monkeypatch, sc, controller=None, **kw):
+def _both(monkeypatch, sc, controller=None, fly=simulate, **kw):
     calls = []
     real = loop.run_chunk
     monkeypatch.setattr(loop, "run_chunk", lambda *a: calls.append(1) or real(*a))
@@ -34,8 +34,8 @@ def _both(monkeypatch, sc, controller=None, **kw):
     for mode in ("compiled", "python"):
         monkeypatch.setenv(ENV_COMPILED, "1" if mode == "compiled" else "0")
         n = len(calls)
-        out[mode] = simulate(sc, controller, progress=lambda k, N, m=mode: progress[m].append(k),
-                             **kw)
+        out[mode] = fly(sc, controller, progress=lambda k, N, m=mode: progress[m].append(k),
+                        **kw)
         assert (len(calls) > n) == (mode == "compiled"), "the path asked for was not taken"
     assert progress["compiled"] == progress["python"]
     return out["compiled"], out["python"]
@@ -188,6 +188,167 @@ def test_every_law_compiled_equals_python(monkeypatch, controller, mode):
         pytest.skip(f"{controller} has no compiled form (it flies the Python loop)")
     a, b = _both(monkeypatch, sc, controller, batch=2, log_signals=True)
     _assert_identical(a, b)
+
+
+# -- every law on RotorPy's compiled engine: compiled = Python ------------------------------
+
+def _rotorpy_sc(name, duration, vehicle, wind, **parts):
+    return _sc(name, duration, rotorpy={"fly": True, "engine": "compiled", "vehicle": vehicle,
+                                        "wind": wind}, **parts)
+
+
+#: RotorPy has its own motor lag and limits, so its "ideal" is its plain vehicle; Dryden
+#: gusts, a constant wind and still air are the winds the compiled loop draws ahead.
+ROTORPY_MODES = {
+    "plain": lambda: _rotorpy_sc("paper-shaped", 0.15, "hummingbird",
+                                 "dryden:1,0,0,0.5,0.5,0.5", uncertainty={"mode": "uniform"}),
+    "faults-noise-delay": lambda: _rotorpy_sc(
+        "hover", 0.15, "hummingbird", "constant:1,-0.5,0", simulation={"control_every": 2},
+        sensors={"noise_std": [1e-3] * 12, "delay": 0.004},
+        faults={"payload": 0.3, "payload_t": 0.05, "motor_loss": [0.2, 0, 0, 0],
+                "motor_loss_t": 0.08, "force": [0.4, -0.2, 0.1], "torque": [0.002, 0, -0.001]}),
+    "multirate": lambda: _rotorpy_sc("paper-rotors", 0.15, "crazyflie", None,
+                                     controller={"cascade": {"position_every": 3}}),
+}
+
+
+def _fly_rotorpy(sc, controller, **kw):
+    from quadsmc.plants.rotorpy import simulate_rotorpy
+
+    return simulate_rotorpy(sc, controller, **kw)
+
+
+@pytest.mark.rotorpy
+@pytest.mark.parametrize("mode", list(ROTORPY_MODES))
+@pytest.mark.parametrize("controller", _matrix_controllers())
+def test_every_law_on_rotorpy_compiled_equals_python(monkeypatch, controller, mode):
+    pytest.importorskip("rotorpy")
+    from quadsmc.plants.rotorpy import rotorpy_scenario
+
+    sc = ROTORPY_MODES[mode]()
+    if mode == "multirate" and "+" not in controller and controller != "pid":
+        pytest.skip("a whole-vehicle law has no position half to run slower")
+    if not _has_form(controller, rotorpy_scenario(sc, sc.rotorpy.vehicle)):
+        pytest.skip(f"{controller} has no compiled form (it flies the Python loop)")
+    a, b = _both(monkeypatch, sc, controller, fly=_fly_rotorpy, batch=2, log_signals=True)
+    _assert_identical(a, b)
+    assert a.meta["plant"]["engine"] == "compiled"
+
+
+@pytest.mark.rotorpy
+def test_rotorpy_the_same_bits_at_any_number_of_threads_and_a_member_frozen(monkeypatch):
+    """Four members, one tipped over at the start (frozen, its wind and rotors held), on
+    1, 2 and 4 threads and on the Python loop."""
+    pytest.importorskip("rotorpy")
+    sc = ROTORPY_MODES["faults-noise-delay"]()
+    x0 = [[0, 0, 1] + [0.0] * 9] * 4
+    x0[2] = [0, 0, 1, 1.5, 0, 0, 0, 0, 0, 40.0, 0, 0]
+    kw = dict(batch=4, x0=x0, log_signals=True)
+    runs = [_fly_rotorpy(sc, "nn-bftsmc+nn-fismc", threads=n, **kw) for n in (1, 2, 4)]
+    monkeypatch.setenv(ENV_COMPILED, "0")
+    runs.append(_fly_rotorpy(sc, "nn-bftsmc+nn-fismc", **kw))
+    assert runs[0].status == "partial" and runs[0].diverged.tolist() == [False, False, True, False]
+    for other in runs[1:]:
+        _assert_identical(runs[0], other)
+
+
+@pytest.mark.rotorpy
+def test_a_wind_that_reads_positions_keeps_the_python_loop(monkeypatch):
+    """A wind object's ``update(t, position)`` may read the position: such a run is not
+    drawn ahead, and flies the Python loop (the compiled plant's kernel, step by step)."""
+    pytest.importorskip("rotorpy")
+    from quadsmc.plants.rotorpy import simulate_rotorpy
+
+    class Shear:  # wind growing with height, 1 (m/s)/m
+        def update(self, t, position):
+            return np.array([position[2], 0.0, 0.0])
+
+    calls = []
+    real = loop.run_chunk
+    monkeypatch.setattr(loop, "run_chunk", lambda *a: calls.append(1) or real(*a))
+    res = simulate_rotorpy(ROTORPY_MODES["plain"](), "pid", wind=Shear(), log_signals=True)
+    assert not calls and res.success
+    np.testing.assert_array_equal(res.signals["rotorpy.wind"][0, :, 0], res.x[0, :-1, 2])
+
+
+# -- a plant defined outside the package ---------------------------------------------------
+
+def test_a_plant_of_ones_own_joins_the_compiled_loop(monkeypatch):
+    """A plant written as a record and two kernels (docs/architecture.md, "a plant"): a point
+    mass in z with a per-member drag and a per-step push, flown with pid by both loops."""
+    from typing import NamedTuple
+
+    from numba import njit
+
+    from quadsmc.model.plant import CompiledPlant, Plant
+
+    class Point(NamedTuple):
+        m: float
+        g: float
+        dt: float
+        drag: np.ndarray  # (B,)
+        per_member = ("drag",)
+
+    @njit
+    def step(p, t, x, u_cmd, d, frozen, u_app, u_alloc, infeasible, saturated):
+        x_new = np.empty_like(x)
+        for b in range(x.shape[0]):
+            for i in range(12):
+                x_new[b, i] = x[b, i]
+            for i in range(4):
+                u_app[b, i] = u_cmd[b, i]
+                u_alloc[b, i] = u_cmd[b, i]
+            infeasible[b] = u_cmd[b, 0] < 0
+            saturated[b] = False
+            acc = u_cmd[b, 0] / p.m - p.g - p.drag[b] * x[b, 8] + d[b, 0]
+            x_new[b, 8] = x[b, 8] + p.dt * acc
+            x_new[b, 2] = x[b, 2] + p.dt * x_new[b, 8]
+        return x_new, 0
+
+    @njit
+    def signals(p, u_alloc, fsig, bsig, fc, bc):
+        for b in range(u_alloc.shape[0]):
+            fsig[b, fc] = u_alloc[b, 0] / p.m
+
+    Point.__compiled_plant__ = CompiledPlant(step, signals)
+
+    class PointPlant(Plant):
+        name = "point"
+        compiled_signals = (("specific_thrust", False, 0),)
+        block = 64
+
+        def __init__(self, batch, m, dt):
+            super().__init__()
+            self.rec = Point(m, 9.81, dt, np.linspace(0.1, 0.5, batch))
+            self.dt = dt
+
+        def start(self, x0):
+            pass
+
+        def compiled(self):
+            return self.rec
+
+        def disturbance_steps(self, i, n):  # a push of 0.5 m/s² from plant step 50 on
+            k = np.arange(i, i + n)[:, None, None]
+            return np.where(k >= 50, 0.5, 0.0) * np.ones((1, self.rec.drag.size, 1))
+
+        def step(self, t, i, x, u_cmd, active):
+            B = x.shape[0]
+            u_app, u_alloc = np.empty((B, 4)), np.empty((B, 4))
+            inf, sat = np.empty(B, bool), np.empty(B, bool)
+            x_new, _ = step(self.rec, t, x, u_cmd, self.disturbance_steps(i, 1)[0], ~active,
+                            u_app, u_alloc, inf, sat)
+            self.u_allocated = u_alloc
+            self.signals = {"specific_thrust": u_alloc[:, 0] / self.rec.m}
+            return x_new, u_app, inf, sat
+
+    sc = _sc("hover", 0.2)
+    p = sc.nominal_params()
+    a, b = _both(monkeypatch, sc, "pid", batch=3, log_signals=True,
+                 plant=PointPlant(3, p.m, sc.simulation.dt))
+    _assert_identical(a, b)
+    assert a.signals["specific_thrust"].shape == (3, a.u.shape[1])
+    assert not np.array_equal(a.x[0], a.x[2])  # each member its own drag
 
 
 # -- a user's law from docs/controllers.md -------------------------------------------------
