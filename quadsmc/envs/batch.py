@@ -167,8 +167,9 @@ class Batch:
         # every member's arrays, filled by reset_members
         self.nominal = nominal
         m0 = members(scenario, [0], self.campaign_seed, nominal, noise=False)[0]
-        kern = m0.plant.compiled()
-        KC, G, M, lim, ideal, priority, A, bw, c, f = kern
+        rec = m0.plant.compiled()  # a NativeRecord
+        KC, G, M, lim, f = rec.KC, rec.G, rec.M, rec.lim, rec.faults
+        ideal, priority, A, bw, c = rec.ideal, rec.priority, rec.A, rec.bw, rec.c
         rows = lambda a: np.repeat(a[:1], B, axis=0) if a.shape[0] else a  # noqa: E731
         self._rows = [rows(a) for a in (KC, G, M, lim)]
         self._frows = [rows(np.ascontiguousarray(a)) for a in (f[0], f[1], f[5], f[6])]
@@ -213,7 +214,8 @@ class Batch:
             return
         group = members(self.scenario, runs, self.campaign_seed, self.nominal,
                         noise=self.noisy)
-        KC, G, M, lim, *_, f = group[0].plant.compiled()
+        rec = group[0].plant.compiled()
+        KC, G, M, lim, f = rec.KC, rec.G, rec.M, rec.lim, rec.faults
         fresh = None
         if self.ctrl is not None:
             fresh = records_of(self.ctrl, self.ctrl.init(len(bs)), len(bs))[1]
