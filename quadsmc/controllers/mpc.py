@@ -1,0 +1,635 @@
+"""Nonlinear model-predictive control of the whole vehicle by real-time iteration, ``mpc``.
+
+The prediction model is SPEC §2, eqs. (1)–(6), on the nominal parameters (Euler-angle form,
+the 12 states of SPEC §1), with Ω_r = 0 and no disturbance: the gyroscopic term needs
+√(ω²), not smooth at a stopped rotor, and J_r Ω_r is below 1 % of the moments the rotors
+make on the shipped vehicles. Its inputs are the four rotor speeds squared, normalised by
+the nominal hover speed, v_i = ω_i² / ω_h², so u = M ω_h² v (SPEC §2 mixing); the rotor
+limits ω_min² ≤ ω_i² ≤ ω_max² are hard bounds of every QP. The command handed to the loop is
+u = M ω_h² v, which the ``rotors`` allocation maps back to the same ω² unclipped.
+
+**Optimal control problem.** Over a horizon T (default 1 s) split into N nodes of step
+h = T/N (default 10, AdaptiveQuadBench's split), inputs v_k held over each node, states
+propagated by one RK4 step per node (:class:`RTISolver`)::
+
+    min  Σ_k h ‖W (x_{k+1} − x_ref,k+1)‖² + h ‖W_u (v_k − v_ref,k)‖² + ‖L (x_N − x_ref,N)‖²
+    s.t. x_{k+1} = RK4_h(x_k, v_k),  x_0 = measured,  ω_min²/ω_h² ≤ v_k ≤ ω_max²/ω_h²
+
+with the yaw error wrapped to (−π, π]. **Preview.** The loop hands the controller the
+reference and its first two derivatives at the current time only, so the preview is their
+constant-acceleration extrapolation: p_ref(t+τ) = r + ṙ τ + ½ r̈ τ², v_ref = ṙ + r̈ τ, yaw
+alike, the reference roll and pitch those of the thrust direction that makes r̈ against
+gravity and the nominal drag at v_ref (SPEC eq. (9) with ψ_ref, the tilt capped at
+``tilt_max``), zero reference body rates and the reference input the hover-like split of
+that thrust, v_ref = m0 ‖r̈ + g e3 + (K/m0) v_ref‖ / (m0 g) on every rotor.
+
+**Weights from bandwidths.** Each channel c gets the weights that give the double integrator
+c̈ = a, with input weight r_c per unit of acceleration, the LQR poles −ω_c (double):
+W_c = r_c ω_c², W_ċ = r_c √2 ω_c, and the terminal factor L from its infinite-horizon
+cost-to-go r_c² [[2ω³, ω²], [ω², 2ω]] (the continuous Riccati solution). r_c is what the
+input weight W_u = g/2 per normalised rotor input costs per unit of the channel's
+acceleration: 1 on z, √2 I_x/(l m0) on roll (√2 I_y/(l m0) pitch), K_p I_z/(C_d m0) on yaw,
+and on x (y) the attitude weight of pitch (roll) over g, the small-angle ẍ ≈ g θ. So the
+gains are the bandwidths ``omega_pos`` ([x, y, z]) and ``omega_att`` ([φ, θ, ψ]), rad/s, as
+the other laws' ``auto`` rule places them (:mod:`quadsmc.model.autogains`).
+
+**Real-time iteration (Diehl et al. 2005).** Every 1/``rate`` s (default 100 Hz) one
+Gauss–Newton SQP iteration: the previous plan shifted by the solve period (linear
+interpolation between nodes, the last node held) is rolled out from the measured state,
+CasADi gives the exact Jacobians of each RK4 step, the QP in the input increments is
+condensed (:func:`_condense`) and solved by DAQP (Arnström et al. 2022, a dual active-set
+solver for dense QPs), and the plan steps to its solution. Between solves the plan's
+current input is applied (the plan holds v_0 over its first node, at least one solve
+period). ``sqp_iterations`` > 1 repeats the linearisation and the QP, a full SQP.
+
+**Failures.** A QP that DAQP does not solve (exit flag below 1: infeasible, cycling, its
+iteration limit) or a non-finite linearisation is a failed solve: the shifted previous plan
+is flown while it lasts (one horizon of consecutive failures), then se3 (SPEC §9,
+:class:`quadsmc.controllers.se3.SE3`, run alongside on the same bandwidths so that its
+feedforward history is current) until a solve succeeds. Every failed solve is counted: the
+signals ``mpc_status`` (0 solved, 1 shifted plan, 2 se3), ``mpc_failures`` (cumulative), and
+``solve_failures`` in the controller's record of the run's metadata.
+
+CasADi and DAQP come with the ``mpc`` extra (``pip install 'quadsmc[mpc]'``); without them
+building the controller raises :class:`MissingExtraError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController, channel_gain
+from quadsmc.controllers.se3 import SE3
+
+__all__ = ["MPC", "MPCGains", "RTISolver", "MissingExtraError", "require_mpc_extra"]
+
+#: ``mpc_status`` codes.
+SOLVED, SHIFTED_PLAN, SE3_FALLBACK = 0, 1, 2
+#: Largest node count: the dense condensed QP grows as (4 N)² and its condensing as N³.
+MAX_NODES = 40
+#: Longest horizon, s.
+MAX_HORIZON = 5.0
+
+
+class MissingExtraError(ImportError, ValueError):
+    """A controller needs an optional extra that is not installed (a ``ValueError`` too, so
+    that the command line reports it as one ``error:`` line)."""
+
+
+def require_mpc_extra():
+    """Import and return ``(casadi, daqp)``, or raise :class:`MissingExtraError` in one line."""
+    try:
+        import casadi
+        import daqp
+    except ImportError as exc:
+        raise MissingExtraError(f"controller 'mpc' needs CasADi and DAQP ({exc}): "
+                                "pip install 'quadsmc[mpc]'") from None
+    return casadi, daqp
+
+
+@njit(cache=True, nogil=True)
+def _condense(A, Bm, E, Eu, h, W2, Pt, Wu2, Gam, H, g):
+    """The condensed Gauss–Newton QP of every member (compiled).
+
+    ``x_{k+1} = F(x_k, u_k)`` with ``A[b, k] = ∂F/∂x``, ``Bm[b, k] = ∂F/∂u`` at the rolled-out
+    trajectory; ``Gam[k, j] = ∂x_{k+1}/∂u_j`` (j ≤ k) by ``Γ_{j,j} = B_j``,
+    ``Γ_{k,j} = A_k Γ_{k−1,j}``. With the state residuals ``E[b, k] = x_{k+1} − x_ref`` weighted
+    ``Q_k = h_k diag(W2)`` (plus ``Pt`` at the last node) and the input residuals ``Eu`` weighted
+    ``h_k diag(Wu2)``::
+
+        H_ij = Σ_{k ≥ max(i,j)} Γ_{k,i}ᵀ Q_k Γ_{k,j} + δ_ij h_i diag(Wu2)
+        g_j  = Σ_{k ≥ j} Γ_{k,j}ᵀ Q_k E_k + h_j Wu2 ∘ Eu_j
+
+    Shapes: ``A`` (B, N, nx, nx), ``Bm`` (B, N, nx, nu), ``E`` (B, N, nx), ``Eu`` (B, N, nu),
+    ``h`` (N,), ``W2`` (nx,), ``Pt`` (nx, nx), ``Wu2`` (nu,), scratch ``Gam`` (N, N, nx, nu);
+    out ``H`` (B, N nu, N nu), ``g`` (B, N nu).
+    """
+    nb, N, nx, nu = Bm.shape
+    QG = np.empty((nx, nu))
+    for b in range(nb):
+        for j in range(N):
+            for i in range(nx):
+                for c in range(nu):
+                    Gam[j, j, i, c] = Bm[b, j, i, c]
+            for k in range(j + 1, N):
+                for i in range(nx):
+                    for c in range(nu):
+                        s = 0.0
+                        for q in range(nx):
+                            s += A[b, k, i, q] * Gam[k - 1, j, q, c]
+                        Gam[k, j, i, c] = s
+        H[b, :, :] = 0.0
+        g[b, :] = 0.0
+        for k in range(N):
+            last = k == N - 1
+            # QΓ_{k,j} for every j ≤ k, then its products with Γ_{k,i}, i ≤ j, and E_k
+            for j in range(k + 1):
+                for i in range(nx):
+                    for c in range(nu):
+                        s = h[k] * W2[i] * Gam[k, j, i, c]
+                        if last:
+                            for q in range(nx):
+                                s += Pt[i, q] * Gam[k, j, q, c]
+                        QG[i, c] = s
+                for c in range(nu):
+                    s = 0.0
+                    for i in range(nx):
+                        s += QG[i, c] * E[b, k, i]
+                    g[b, j * nu + c] += s
+                for ii in range(j + 1):
+                    for a in range(nu):
+                        for c in range(nu):
+                            s = 0.0
+                            for i in range(nx):
+                                s += Gam[k, ii, i, a] * QG[i, c]
+                            H[b, ii * nu + a, j * nu + c] += s
+        for j in range(N):
+            for c in range(nu):
+                H[b, j * nu + c, j * nu + c] += h[j] * Wu2[c]
+                g[b, j * nu + c] += h[j] * Wu2[c] * Eu[b, j, c]
+            for ii in range(j):
+                for a in range(nu):
+                    for c in range(nu):
+                        H[b, j * nu + c, ii * nu + a] = H[b, ii * nu + a, j * nu + c]
+
+
+class RTISolver:
+    """Gauss–Newton real-time-iteration SQP of a horizon of RK4 steps, condensed, with DAQP.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(x, u, p)`` on CasADi SX symbols (nx, nu, np), the continuous model ẋ.
+    nx, nu, n_params : int
+        Sizes of the state, input and model parameter vectors.
+    steps : array_like, shape (N,)
+        Node durations h_k, s.
+    W : array_like, shape (nx,)
+        Stage residual weights (diagonal).
+    terminal : array_like, shape (nx, nx)
+        Terminal cost matrix P (positive semidefinite): ``eᵀ P e`` on the last state.
+    Wu : array_like, shape (nu,)
+        Input residual weights.
+    lower, upper : array_like, shape (nu,)
+        Input bounds, every node.
+    wrap : sequence of int
+        State components whose residual is wrapped to (−π, π] (angles).
+    iterations : int
+        SQP iterations per :meth:`solve` (1: real-time iteration).
+    max_qp_iterations : int
+        DAQP's iteration limit.
+
+    Examples
+    --------
+    A double integrator to the origin (the QP of one iteration is exact for a linear model):
+
+    >>> import numpy as np
+    >>> s = RTISolver(lambda x, u, p: [x[1], u[0]], 2, 1, 0, [0.1] * 10, [1.0, 1.0],
+    ...               np.eye(2), [0.1], [-1.0], [1.0])
+    >>> U, ok, its = s.solve(np.array([[1.0, 0.0]]), np.zeros((1, 10, 1)),
+    ...                      np.zeros((1, 10, 2)), np.zeros((1, 10, 1)), np.zeros((1, 0)))
+    >>> bool(ok[0]), float(U[0, 0, 0])   # pushes back at the bound
+    (True, -1.0)
+    """
+
+    def __init__(self, rhs, nx, nu, n_params, steps, W, terminal, Wu, lower, upper, wrap=(),
+                 iterations=1, max_qp_iterations=200):
+        cs, self._daqp = require_mpc_extra()
+        self.nx, self.nu, self.n_params = int(nx), int(nu), int(n_params)
+        self.h = np.ascontiguousarray(steps, dtype=float)
+        self.N = self.h.size
+        self.W2 = np.ascontiguousarray(np.asarray(W, float) ** 2)
+        self.Pt = np.ascontiguousarray(terminal, dtype=float)
+        self.Wu2 = np.ascontiguousarray(np.asarray(Wu, float) ** 2)
+        self.lower = np.asarray(lower, float)
+        self.upper = np.asarray(upper, float)
+        self.wrap = tuple(wrap)
+        self.iterations = int(iterations)
+        self.max_qp_iterations = int(max_qp_iterations)
+        x = cs.SX.sym("x", self.nx)
+        u = cs.SX.sym("u", self.nu)
+        p = cs.SX.sym("p", self.n_params)
+        hk = cs.SX.sym("h")
+
+        def f(x_):
+            out = rhs(x_, u, p)
+            return cs.vertcat(*out) if isinstance(out, (list, tuple)) else out
+
+        k1 = f(x)
+        k2 = f(x + hk / 2 * k1)
+        k3 = f(x + hk / 2 * k2)
+        k4 = f(x + hk * k3)
+        xn = x + hk / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        step = cs.Function("rk4", [x, u, p, hk], [xn, cs.jacobian(xn, x), cs.jacobian(xn, u)])
+        # the horizon unrolled into one expression graph: one call per member per iteration
+        x0 = cs.SX.sym("x0", self.nx)
+        U = cs.SX.sym("U", self.nu, self.N)
+        xs, As, Bs, xk = [], [], [], x0
+        for k in range(self.N):
+            xk, Ak, Bk = step(xk, U[:, k], p, float(self.h[k]))
+            xs.append(xk)
+            As.append(Ak)
+            Bs.append(Bk)
+        self._roll = cs.Function("rollout", [x0, U, p],
+                                 [cs.horzcat(*xs), cs.horzcat(*As), cs.horzcat(*Bs)],
+                                 {"cse": True})
+        self._mapped = {}
+        self._gam = np.empty((self.N, self.N, self.nx, self.nu))
+
+    def _rollout(self, x0, U, p):
+        """States (B, N, nx) and Jacobians (B, N, nx, nx), (B, N, nx, nu) along the rollout."""
+        nb, N, nx, nu = x0.shape[0], self.N, self.nx, self.nu
+        f = self._mapped.get(nb)
+        if f is None:
+            f = self._mapped[nb] = self._roll.map(nb)
+        X, A, Bm = f(x0.T, U.transpose(2, 0, 1).reshape(nu, nb * N), p.T)
+        X = X.full().reshape(nx, nb, N).transpose(1, 2, 0)
+        A = A.full().reshape(nx, nb, N, nx).transpose(1, 2, 0, 3)
+        Bm = Bm.full().reshape(nx, nb, N, nu).transpose(1, 2, 0, 3)
+        return X, np.ascontiguousarray(A), np.ascontiguousarray(Bm)
+
+    def solve(self, x0, U, Xref, Uref, p):
+        """``iterations`` Gauss–Newton SQP steps from the guess ``U``.
+
+        Parameters
+        ----------
+        x0 : ndarray, shape (B, nx)
+        U : ndarray, shape (B, N, nu)
+            The guess (e.g. the shifted previous plan), within the bounds.
+        Xref : ndarray, shape (B, N, nx)
+            References of x_1 … x_N.
+        Uref : ndarray, shape (B, N, nu)
+        p : ndarray, shape (B, n_params)
+
+        Returns
+        -------
+        U : ndarray, shape (B, N, nu)
+            The new plan; a member whose solve failed keeps its guess.
+        ok : ndarray of bool, shape (B,)
+        iterations : ndarray of int, shape (B,)
+            DAQP's iterations, summed over the SQP iterations.
+        """
+        daqp = self._daqp
+        nb, N, nu = x0.shape[0], self.N, self.nu
+        U = np.array(U, dtype=float)
+        guess = U.copy()
+        ok = np.ones(nb, bool)
+        its = np.zeros(nb, np.int64)
+        H = np.empty((nb, N * nu, N * nu))
+        g = np.empty((nb, N * nu))
+        lo, hi = np.tile(self.lower, N), np.tile(self.upper, N)
+        sense = np.zeros(N * nu, dtype=np.int32)
+        A0 = np.zeros((0, N * nu))
+        for _ in range(self.iterations):
+            X, A, Bm = self._rollout(np.asarray(x0, float), U, np.asarray(p, float))
+            E = X - Xref
+            for i in self.wrap:
+                E[..., i] = (E[..., i] + np.pi) % (2 * np.pi) - np.pi
+            _condense(A, Bm, np.ascontiguousarray(E), np.ascontiguousarray(U - Uref), self.h,
+                      self.W2, self.Pt, self.Wu2, self._gam, H, g)
+            for b in range(nb):
+                if not ok[b]:
+                    continue
+                if not (np.all(np.isfinite(H[b])) and np.all(np.isfinite(g[b]))):
+                    ok[b] = False
+                    continue
+                ub = U[b].ravel()
+                dx, _, flag, info = _qp(daqp, H[b], g[b], A0, hi - ub, lo - ub, sense,
+                                        self.max_qp_iterations)
+                its[b] += info["iterations"]
+                if flag < 1 or not np.all(np.isfinite(dx)):
+                    ok[b] = False
+                    continue
+                U[b] = np.clip(ub + dx, lo, hi).reshape(N, nu)
+        U[~ok] = guess[~ok]
+        return U, ok, its
+
+
+def _qp(daqp, H, f, A, upper, lower, sense, limit):
+    """DAQP on ``min ½ xᵀHx + fᵀx, lower ≤ x ≤ upper`` (simple bounds only)."""
+    return daqp.solve(H, f, A, upper, lower, sense, iter_limit=limit)
+
+
+def shift_plan(U, steps, period):
+    """The plan ``U`` (B, N, nu) of node durations ``steps`` advanced by ``period`` seconds:
+    each node takes the plan's value at its start time plus ``period``, linearly interpolated
+    between node starts, the last node held.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> shift_plan(np.array([[[0.0], [1.0], [2.0]]]), [0.1, 0.1, 0.1], 0.05)[0, :, 0].tolist()
+    [0.5, 1.5, 2.0]
+    """
+    U = np.asarray(U, float)
+    starts = np.concatenate([[0.0], np.cumsum(steps)[:-1]])
+    out = np.empty_like(U)
+    for b in range(U.shape[0]):
+        for c in range(U.shape[2]):
+            out[b, :, c] = np.interp(starts + period, starts, U[b, :, c])
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class MPCGains(Gains):
+    """Gains of :class:`MPC` (SPEC is silent on MPC: docs/baselines.md "## mpc").
+
+    Parameters
+    ----------
+    omega_pos : bandwidths of x, y, z, rad/s (the LQR double pole each channel's weights
+        place, module docstring).
+    omega_att : bandwidths of φ, θ, ψ, rad/s.
+    input_weight : scale of the input weight W_u = g/2 per normalised rotor input (larger:
+        gentler inputs, every bandwidth lower).
+    horizon : prediction horizon T, s.
+    nodes : number of nodes N (node step T/N, at least the solve period).
+    rate : solves per second, Hz; the solve period must be a whole number of control steps.
+    sqp_iterations : Gauss–Newton SQP iterations per solve (1: real-time iteration).
+    max_qp_iterations : DAQP's iteration limit per QP (reaching it is a failed solve).
+    tilt_max : cap on the reference tilt, rad; also se3's, the fallback's.
+    """
+
+    omega_pos: float | tuple = (2.2, 2.2, 4.4)
+    omega_att: float | tuple = (16.0, 16.0, 8.0)
+    input_weight: float = 1.0
+    horizon: float = 1.0
+    nodes: int = 10
+    rate: float = 100.0
+    sqp_iterations: int = 1
+    max_qp_iterations: int = 200
+    tilt_max: float = float(np.deg2rad(45.0))
+
+    def __post_init__(self):
+        self.check_positive("omega_pos", "omega_att", "input_weight", "rate")
+        if not (np.isfinite(self.horizon) and 0 < self.horizon <= MAX_HORIZON):
+            raise ValueError(f"gain horizon = {self.horizon!r}: expected a horizon in "
+                             f"(0, {MAX_HORIZON}] s")
+        for name, hi in (("nodes", MAX_NODES), ("sqp_iterations", 10),
+                         ("max_qp_iterations", 100000)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not float(v).is_integer() or not 1 <= v <= hi:
+                raise ValueError(f"gain {name} = {v!r}: expected a whole number in [1, {hi}]"
+                                 + (" (the dense condensed QP grows as (4 nodes)²)"
+                                    if name == "nodes" else ""))
+        if not 0 < self.tilt_max < np.pi / 2:
+            raise ValueError(f"gain tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
+
+
+def _first(v) -> float:
+    return float(np.ravel(np.asarray(v, float))[0])
+
+
+class MPC(VehicleController):
+    """Nonlinear MPC of the whole vehicle by real-time iteration (module docstring).
+
+    Parameters
+    ----------
+    params : QuadParams
+        Nominal parameters (the prediction model, the rotor limits of the QPs).
+    dt : float
+        Control step, s.
+    **gains
+        Fields of :class:`MPCGains`.
+
+    Raises
+    ------
+    MissingExtraError
+        CasADi or DAQP is not installed.
+    ValueError
+        A rate that is not a whole number of control steps, a node step shorter than the
+        solve period, a vehicle without rotor data or whose rotor limits cannot hover.
+
+    Notes
+    -----
+    Logged signals: ``att_ref`` (B, 3) the reference [φ, θ, ψ] at the current time,
+    ``mpc_status`` (B,) 0 solved, 1 shifted plan, 2 se3 (of the last solve),
+    ``mpc_failures`` (B,) failed solves so far, ``qp_iterations`` (B,) DAQP's iterations this
+    step (0 between solves), ``v_plan`` (B, 4) the applied normalised rotor inputs ω²/ω_h².
+    """
+
+    name = "mpc"
+    summary = "nonlinear MPC, rotor speeds² within limits, RTI SQP (CasADi + DAQP), 1 s horizon"
+    Gains = MPCGains
+    member_gains = False
+
+    def _setup(self):
+        require_mpc_extra()
+        p, gn = self.params, self.gains
+        if not p.has_rotors:
+            raise ValueError(f"controller {self.name!r}: vehicle {p.name!r} has no rotor data "
+                             "(vehicle.Kp, vehicle.Cd); expected a vehicle with rotors")
+        self._p = {n: _first(getattr(p, n)) for n in (
+            "m", "l", "Ix", "Iy", "Iz", "Kp", "Cd", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi",
+            "g", "omega_min", "omega_max")}
+        q = self._p
+        self.every = self._solve_every(gn.rate)
+        self.period = self.every * self.dt
+        self.steps = np.full(int(gn.nodes), gn.horizon / int(gn.nodes))
+        if self.steps[0] < self.period * (1 - 1e-9):
+            raise ValueError(f"gain nodes = {gn.nodes!r}: the node step horizon/nodes = "
+                             f"{self.steps[0]:.4g} s is shorter than the solve period 1/rate = "
+                             f"{self.period:.4g} s; expected at most horizon·rate = "
+                             f"{int(gn.horizon / self.period + 1e-9)} nodes")
+        self.w2_hover = q["m"] * q["g"] / (4 * q["Kp"])
+        lo = q["omega_min"] ** 2 / self.w2_hover
+        hi = q["omega_max"] ** 2 / self.w2_hover
+        if not np.isfinite(hi):
+            raise ValueError(f"controller {self.name!r}: vehicle.omega_max = inf; expected a "
+                             "finite rotor speed limit (the hard bounds of the MPC)")
+        if not lo < 1.0 < hi:
+            raise ValueError(
+                f"controller {self.name!r}: vehicle.omega_min, omega_max = {q['omega_min']!r}, "
+                f"{q['omega_max']!r} rad/s leave no hover inside the input bounds (hover needs "
+                f"{np.sqrt(self.w2_hover):.4g} rad/s): the constraints are infeasible at start")
+        self.v_lower, self.v_upper = lo, hi
+        W, Pt = self._weights()
+        self.W, self.Pt = W, Pt
+        self.Wu = np.full(4, gn.input_weight * q["g"] / 2)
+        self.solver = RTISolver(self._model, 12, 4, self.n_params, self.steps, W, Pt, self.Wu,
+                                np.full(4, lo), np.full(4, hi), wrap=(5,),
+                                iterations=gn.sqp_iterations,
+                                max_qp_iterations=gn.max_qp_iterations)
+        op, oa = channel_gain(gn.omega_pos, 3, "omega_pos"), channel_gain(gn.omega_att, 3, "omega_att")
+        kx, kR = op ** 2, oa ** 2
+        self.fallback = SE3(p, self.dt, kx=tuple(kx), kv=tuple(2 * op), kR=tuple(kR),
+                            kOmega=tuple(2 * oa), tilt_max=gn.tilt_max)
+        self._last_failures = None
+
+    #: Model parameters (l1-mpc: the unmatched translational acceleration).
+    n_params = 0
+
+    def _solve_every(self, rate):
+        every = 1.0 / (rate * self.dt)
+        n = int(round(every))
+        if n < 1 or abs(every - n) > 1e-6 * max(1.0, every):
+            raise ValueError(f"gain rate = {rate!r} Hz: expected the control rate "
+                             f"{1 / self.dt:.6g} Hz divided by a whole number (the solve "
+                             "period is a whole number of control steps)")
+        return n
+
+    def _weights(self):
+        """Stage weights W (12,) and terminal matrix (12, 12) from the bandwidths (module
+        docstring)."""
+        q, gn = self._p, self.gains
+        op = channel_gain(gn.omega_pos, 3, "omega_pos")
+        oa = channel_gain(gn.omega_att, 3, "omega_att")
+        s = gn.input_weight
+        r_att = s * np.array([np.sqrt(2) * q["Ix"] / (q["l"] * q["m"]),
+                              np.sqrt(2) * q["Iy"] / (q["l"] * q["m"]),
+                              q["Kp"] * q["Iz"] / (q["Cd"] * q["m"])])
+        w_att = r_att * oa ** 2
+        r_pos = np.array([w_att[1] / q["g"], w_att[0] / q["g"], s])
+        r = np.concatenate([r_pos, r_att])
+        om = np.concatenate([op, oa])
+        W = np.concatenate([r * om ** 2, r * np.sqrt(2) * om])
+        Pt = np.zeros((12, 12))
+        for c in range(6):
+            Pt[c, c] = 2 * om[c] ** 3 * r[c] ** 2
+            Pt[c, c + 6] = Pt[c + 6, c] = om[c] ** 2 * r[c] ** 2
+            Pt[c + 6, c + 6] = 2 * om[c] * r[c] ** 2
+        return W, Pt
+
+    def _model(self, x, v, d):
+        """SPEC §2 (1)–(6) on CasADi symbols, inputs v = ω²/ω_h², Ω_r = 0, plus the model
+        parameters ``d`` as translational accelerations when there are any."""
+        import casadi as cs
+
+        q = self._p
+        w2 = v * self.w2_hover
+        u1 = q["Kp"] * (w2[0] + w2[1] + w2[2] + w2[3])
+        u2 = q["Kp"] * (w2[1] - w2[3])
+        u3 = q["Kp"] * (w2[2] - w2[0])
+        u4 = q["Cd"] * (w2[1] + w2[3] - w2[0] - w2[2])
+        cf, sf = cs.cos(x[3]), cs.sin(x[3])
+        ct, st = cs.cos(x[4]), cs.sin(x[4])
+        cp, sp = cs.cos(x[5]), cs.sin(x[5])
+        m, a = q["m"], u1 / q["m"]
+        dphi, dth, dpsi = x[9], x[10], x[11]
+        extra = [d[i] for i in range(3)] if self.n_params else [0.0, 0.0, 0.0]
+        return cs.vertcat(
+            x[6], x[7], x[8], x[9], x[10], x[11],
+            -(q["Kx"] / m) * x[6] + (cf * st * cp + sf * sp) * a + extra[0],
+            -(q["Ky"] / m) * x[7] + (cf * st * sp - sf * cp) * a + extra[1],
+            -(q["Kz"] / m) * x[8] - q["g"] + cf * ct * a + extra[2],
+            ((q["Iy"] - q["Iz"]) * dth * dpsi - q["Kphi"] * dphi * cs.fabs(dphi)) / q["Ix"]
+            + (q["l"] / q["Ix"]) * u2,
+            ((q["Iz"] - q["Ix"]) * dphi * dpsi - q["Ktheta"] * dth * cs.fabs(dth)) / q["Iy"]
+            + (q["l"] / q["Iy"]) * u3,
+            ((q["Ix"] - q["Iy"]) * dphi * dth - q["Kpsi"] * dpsi * cs.fabs(dpsi)) / q["Iz"]
+            + u4 / q["Iz"])
+
+    def mix(self, v):
+        """``u = M ω_h² v`` (SPEC §2 mixing) of normalised rotor inputs ``v`` (B, 4)."""
+        q = self._p
+        w2 = np.asarray(v, float) * self.w2_hover
+        return np.stack([q["Kp"] * w2.sum(axis=1), q["Kp"] * (w2[:, 1] - w2[:, 3]),
+                         q["Kp"] * (w2[:, 2] - w2[:, 0]),
+                         q["Cd"] * (w2[:, 1] + w2[:, 3] - w2[:, 0] - w2[:, 2])], axis=1)
+
+    def preview(self, ref: Track, batch: int, d=None):
+        """The references of x_1 … x_N (B, N, 12) and of the inputs (B, N, 4) (module
+        docstring), and the reference attitude [φ, θ, ψ] now (B, 3).
+
+        ``d`` (B, 3): translational accelerations the model adds (l1-mpc's unmatched part);
+        the reference thrust direction then makes r̈ − d.
+        """
+        q, gn = self._p, self.gains
+        r = np.broadcast_to(np.asarray(ref.r, float), (batch, 4))
+        dr = np.broadcast_to(np.asarray(ref.dr, float), (batch, 4))
+        ddr = np.broadcast_to(np.asarray(ref.ddr, float), (batch, 4))
+        ends = np.cumsum(self.steps)
+
+        def attitude(tau):
+            v = dr[:, None, :3] + ddr[:, None, :3] * tau[None, :, None]
+            psi = r[:, None, 3] + dr[:, None, 3] * tau + 0.5 * ddr[:, None, 3] * tau ** 2
+            drag = np.array([q["Kx"], q["Ky"], q["Kz"]]) / q["m"]
+            f = ddr[:, None, :3] + drag * v
+            f = f + np.array([0.0, 0.0, q["g"]])
+            if d is not None:
+                f = f - d[:, None, :]
+            # the tilt of the thrust direction capped at tilt_max (the vertical part kept)
+            fz = np.maximum(f[..., 2], 1e-6)
+            fh = np.hypot(f[..., 0], f[..., 1])
+            cap = fz * np.tan(gn.tilt_max)
+            scale = np.where(fh > cap, cap / np.maximum(fh, 1e-300), 1.0)
+            fx, fy = f[..., 0] * scale, f[..., 1] * scale
+            n = np.sqrt(fx ** 2 + fy ** 2 + fz ** 2)
+            ux, uy = fx / n, fy / n
+            phi = np.arcsin(np.clip(ux * np.sin(psi) - uy * np.cos(psi), -1, 1))
+            theta = np.arcsin(np.clip((ux * np.cos(psi) + uy * np.sin(psi)) / np.cos(phi), -1, 1))
+            return v, psi, phi, theta, np.linalg.norm(f, axis=-1)
+
+        N = self.steps.size
+        v, psi, phi, theta, fn = attitude(np.concatenate([ends, [0.0]]))
+        X = np.zeros((batch, N, 12))
+        X[..., :3] = r[:, None, :3] + dr[:, None, :3] * ends[None, :, None] \
+            + 0.5 * ddr[:, None, :3] * ends[None, :, None] ** 2
+        X[..., 3], X[..., 4], X[..., 5] = phi[:, :N], theta[:, :N], psi[:, :N]
+        X[..., 6:9] = v[:, :N]
+        # the input of node k is held from its start: the thrust at the start, node 0 the
+        # current one, node k > 0 the end of node k − 1
+        fs = np.concatenate([fn[:, N:], fn[:, :N - 1]], axis=1)
+        Uref = np.repeat((fs / q["g"])[..., None], 4, axis=2)
+        return X, np.clip(Uref, self.v_lower, self.v_upper), np.stack(
+            [phi[:, N], theta[:, N], psi[:, N]], axis=1)
+
+    def init(self, batch: int) -> ControllerState:
+        """A hover plan (v = 1 on every rotor, within the bounds by construction), no
+        failures, the fallback's state."""
+        st = ControllerState(
+            plan=np.ones((batch, self.steps.size, 4)), k=0,
+            status=np.zeros(batch, np.int64), failures=np.zeros(batch, np.int64),
+            run=np.zeros(batch, np.int64), att_ref=np.zeros((batch, 3)),
+            fallback=self.fallback.init(batch))
+        self._last_failures = st.failures
+        return st
+
+    def config(self) -> dict:
+        """Name, kind, gains and ``solve_failures``: the failed solves of each member in the
+        state :meth:`init` returned last (the run's, in a run's metadata)."""
+        out = super().config()
+        if self._last_failures is not None:
+            out["solve_failures"] = self._last_failures.tolist()
+        return out
+
+    def _params(self, x, ref, state):
+        """The model parameters of this solve (B, n_params); none for the MPC."""
+        return np.zeros((x.shape[0], 0))
+
+    def _plan_step(self, t, x, ref: Track, state: ControllerState, d=None):
+        """The plan's input this step ``v`` (B, 4), re-solving when a solve period starts."""
+        batch = x.shape[0]
+        u_se3, _ = self.fallback.step(t, x, ref, state.fallback)
+        its = np.zeros(batch)
+        Xref, Uref, state.att_ref = self.preview(ref, batch, d)
+        if state.k % self.every == 0:
+            guess = shift_plan(state.plan, self.steps, self.period) if state.k else state.plan
+            U, ok, n = self.solver.solve(x, guess, Xref, Uref, self._params(x, ref, state))
+            its = n.astype(float)
+            state.plan = U
+            state.failures += ~ok
+            state.run = np.where(ok, 0, state.run + 1)
+            state.status = np.where(
+                ok, SOLVED, np.where(state.run * self.period < self.gains.horizon,
+                                     SHIFTED_PLAN, SE3_FALLBACK))
+        state.k += 1
+        v = state.plan[:, 0].copy()
+        u = self.mix(v)
+        back = state.status == SE3_FALLBACK
+        u[back] = u_se3[back]
+        sig = state.signals
+        sig["att_ref"] = state.att_ref
+        sig["mpc_status"] = state.status.astype(float)
+        sig["mpc_failures"] = state.failures.astype(float)
+        sig["qp_iterations"] = its
+        sig["v_plan"] = v
+        return u
+
+    def step(self, t, x, ref: Track, state: ControllerState):
+        """One control step: the plan's input as ``u = M ω_h² v`` (B, 4), or se3's after a
+        horizon of failed solves."""
+        x = np.ascontiguousarray(x, dtype=float)
+        return self._plan_step(t, x, ref, state), state
