@@ -16,6 +16,8 @@ from quadsmc.controllers.se3 import SE3, SE3Gains
 from quadsmc.controllers.adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
 from quadsmc.controllers.indi import INDI, INDIGains
 from quadsmc.controllers.l1_se3 import L1SE3, L1SE3Gains
+from quadsmc.controllers.mpc import MPC, MPCGains
+from quadsmc.controllers.l1_mpc import L1MPC, L1MPCGains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -30,6 +32,8 @@ register("adrc", "attitude")(ADRC)
 register("adrc-pos", "position")(ADRCPosition)
 register("indi", "attitude")(INDI)
 register("l1-se3", "vehicle")(L1SE3)
+register("mpc", "vehicle")(MPC)
+register("l1-mpc", "vehicle")(L1MPC)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -54,5 +58,5 @@ __all__ = [
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
-    "INDI", "INDIGains", "L1SE3", "L1SE3Gains",
+    "INDI", "INDIGains", "L1SE3", "L1SE3Gains", "MPC", "MPCGains", "L1MPC", "L1MPCGains",
 ]

@@ -404,7 +404,7 @@ class MPC(VehicleController):
 
     Notes
     -----
-    Logged signals: ``att_ref`` (B, 3) the reference [φ, θ, ψ] at the current time,
+    Logged signals: ``att_ref`` (B, 3) the reference [φ, θ, ψ] at the last solve,
     ``mpc_status`` (B,) 0 solved, 1 shifted plan, 2 se3 (of the last solve),
     ``mpc_failures`` (B,) failed solves so far, ``qp_iterations`` (B,) DAQP's iterations this
     step (0 between solves), ``v_plan`` (B, 4) the applied normalised rotor inputs ω²/ω_h².
@@ -604,8 +604,8 @@ class MPC(VehicleController):
         batch = x.shape[0]
         u_se3, _ = self.fallback.step(t, x, ref, state.fallback)
         its = np.zeros(batch)
-        Xref, Uref, state.att_ref = self.preview(ref, batch, d)
         if state.k % self.every == 0:
+            Xref, Uref, state.att_ref = self.preview(ref, batch, d)
             guess = shift_plan(state.plan, self.steps, self.period) if state.k else state.plan
             U, ok, n = self.solver.solve(x, guess, Xref, Uref, self._params(x, ref, state))
             its = n.astype(float)
