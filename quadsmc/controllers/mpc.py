@@ -333,6 +333,53 @@ def shift_plan(U, steps, period):
     return out
 
 
+@njit(cache=True, nogil=True)
+def _thrust_attitude(f, psi, tan_tilt, out):
+    """Roll and pitch (SPEC eq. (9) with yaw ψ) of the thrust direction ``f`` (3,), its tilt
+    capped at atan(tan_tilt) keeping the vertical part: ``out[0], out[1]``."""
+    fz = max(f[2], 1e-6)
+    fh = np.sqrt(f[0] * f[0] + f[1] * f[1])
+    cap = fz * tan_tilt
+    scale = cap / fh if fh > cap else 1.0
+    fx, fy = f[0] * scale, f[1] * scale
+    n = np.sqrt(fx * fx + fy * fy + fz * fz)
+    ux, uy = fx / n, fy / n
+    out[0] = np.arcsin(min(1.0, max(-1.0, ux * np.sin(psi) - uy * np.cos(psi))))
+    out[1] = np.arcsin(min(1.0, max(-1.0, (ux * np.cos(psi) + uy * np.sin(psi))
+                                    / np.cos(out[0]))))
+
+
+@njit(cache=True, nogil=True)
+def _preview(r, dr, ddr, d, ends, drag, g, tan_tilt, lo, hi, X, Uref, att):
+    """The constant-acceleration preview of :class:`MPC` (compiled): state references ``X``
+    (B, N, 12) at the node ends, input references ``Uref`` (B, N, 4) at the node starts,
+    ``att`` (B, 3) the reference [φ, θ, ψ] now; ``d`` (B, 3) the model's extra acceleration."""
+    B, N = X.shape[0], X.shape[1]
+    f = np.empty(3)
+    ang = np.empty(2)
+    for b in range(B):
+        for k in range(-1, N):
+            tau = 0.0 if k < 0 else ends[k]
+            psi = r[b, 3] + dr[b, 3] * tau + 0.5 * ddr[b, 3] * tau * tau
+            for i in range(3):
+                v = dr[b, i] + ddr[b, i] * tau
+                f[i] = ddr[b, i] + drag[i] * v - d[b, i] + (g if i == 2 else 0.0)
+                if k >= 0:
+                    X[b, k, i] = r[b, i] + dr[b, i] * tau + 0.5 * ddr[b, i] * tau * tau
+                    X[b, k, 6 + i] = v
+            _thrust_attitude(f, psi, tan_tilt, ang)
+            # node k + 1's input is held from the end of node k (node 0's: from now)
+            w = min(hi, max(lo, np.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) / g))
+            if k < N - 1:
+                for c in range(4):
+                    Uref[b, k + 1, c] = w
+            if k < 0:
+                att[b, 0], att[b, 1], att[b, 2] = ang[0], ang[1], psi
+            else:
+                X[b, k, 3], X[b, k, 4], X[b, k, 5] = ang[0], ang[1], psi
+                X[b, k, 11] = dr[b, 3] + ddr[b, 3] * tau
+
+
 @dataclasses.dataclass(frozen=True)
 class MPCGains(Gains):
     """Gains of :class:`MPC` (SPEC is silent on MPC: docs/baselines.md "## mpc").
@@ -445,6 +492,8 @@ class MPC(VehicleController):
                 f"{q['omega_max']!r} rad/s leave no hover inside the input bounds (hover needs "
                 f"{np.sqrt(self.w2_hover):.4g} rad/s): the constraints are infeasible at start")
         self.v_lower, self.v_upper = lo, hi
+        self._ends = np.cumsum(self.steps)
+        self._drag = np.array([q["Kx"], q["Ky"], q["Kz"]]) / q["m"]
         W, Pt = self._weights()
         self.W, self.Pt = W, Pt
         self.Wu = np.full(4, gn.input_weight * q["g"] / 2)
@@ -536,45 +585,17 @@ class MPC(VehicleController):
         ``d`` (B, 3): translational accelerations the model adds (l1-mpc's unmatched part);
         the reference thrust direction then makes r̈ − d.
         """
-        q, gn = self._p, self.gains
-        r = np.broadcast_to(np.asarray(ref.r, float), (batch, 4))
-        dr = np.broadcast_to(np.asarray(ref.dr, float), (batch, 4))
-        ddr = np.broadcast_to(np.asarray(ref.ddr, float), (batch, 4))
-        ends = np.cumsum(self.steps)
-
-        def attitude(tau):
-            v = dr[:, None, :3] + ddr[:, None, :3] * tau[None, :, None]
-            psi = r[:, None, 3] + dr[:, None, 3] * tau + 0.5 * ddr[:, None, 3] * tau ** 2
-            drag = np.array([q["Kx"], q["Ky"], q["Kz"]]) / q["m"]
-            f = ddr[:, None, :3] + drag * v
-            f = f + np.array([0.0, 0.0, q["g"]])
-            if d is not None:
-                f = f - d[:, None, :]
-            # the tilt of the thrust direction capped at tilt_max (the vertical part kept)
-            fz = np.maximum(f[..., 2], 1e-6)
-            fh = np.hypot(f[..., 0], f[..., 1])
-            cap = fz * np.tan(gn.tilt_max)
-            scale = np.where(fh > cap, cap / np.maximum(fh, 1e-300), 1.0)
-            fx, fy = f[..., 0] * scale, f[..., 1] * scale
-            n = np.sqrt(fx ** 2 + fy ** 2 + fz ** 2)
-            ux, uy = fx / n, fy / n
-            phi = np.arcsin(np.clip(ux * np.sin(psi) - uy * np.cos(psi), -1, 1))
-            theta = np.arcsin(np.clip((ux * np.cos(psi) + uy * np.sin(psi)) / np.cos(phi), -1, 1))
-            return v, psi, phi, theta, np.linalg.norm(f, axis=-1)
-
+        q = self._p
+        f = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), (batch, 4)))  # noqa: E731
         N = self.steps.size
-        v, psi, phi, theta, fn = attitude(np.concatenate([ends, [0.0]]))
         X = np.zeros((batch, N, 12))
-        X[..., :3] = r[:, None, :3] + dr[:, None, :3] * ends[None, :, None] \
-            + 0.5 * ddr[:, None, :3] * ends[None, :, None] ** 2
-        X[..., 3], X[..., 4], X[..., 5] = phi[:, :N], theta[:, :N], psi[:, :N]
-        X[..., 6:9] = v[:, :N]
-        # the input of node k is held from its start: the thrust at the start, node 0 the
-        # current one, node k > 0 the end of node k − 1
-        fs = np.concatenate([fn[:, N:], fn[:, :N - 1]], axis=1)
-        Uref = np.repeat((fs / q["g"])[..., None], 4, axis=2)
-        return X, np.clip(Uref, self.v_lower, self.v_upper), np.stack(
-            [phi[:, N], theta[:, N], psi[:, N]], axis=1)
+        Uref = np.empty((batch, N, 4))
+        att = np.empty((batch, 3))
+        _preview(f(ref.r), f(ref.dr), f(ref.ddr),
+                 np.zeros((batch, 3)) if d is None else np.ascontiguousarray(d, dtype=float),
+                 self._ends, self._drag, q["g"], float(np.tan(self.gains.tilt_max)),
+                 self.v_lower, self.v_upper, X, Uref, att)
+        return X, Uref, att
 
     def init(self, batch: int) -> ControllerState:
         """A hover plan (v = 1 on every rotor, within the bounds by construction), no
