@@ -31,11 +31,11 @@ def _double_integrator(lower=-1e6, upper=1e6):
 
 
 def _cost(U, x0):
-    """The OCP's cost written out: Σ h‖W x_{k+1}‖² + h‖W_u u_k‖² + x_Nᵀ P x_N."""
+    """The OCP's cost written out: Σ ‖W x_{k+1}‖² + ‖W_u u_k‖² + x_Nᵀ P x_N."""
     x, J = np.asarray(x0, float), 0.0
     for u in U:
         x = AD @ x + BD[:, 0] * u
-        J += H * np.sum((W * x) ** 2) + H * (WU[0] * u) ** 2
+        J += np.sum((W * x) ** 2) + (WU[0] * u) ** 2
     return J + x @ PT @ x
 
 
@@ -49,9 +49,9 @@ def _solve(solver, x0):
 @pytest.mark.parametrize("x0", [[1.0, 0.0], [-0.3, 2.0], [0.05, -0.4]])
 def test_unconstrained_double_integrator_is_the_finite_horizon_lqr(x0):
     """RK4 is exact on the double integrator, so one Gauss–Newton iteration is the LQ problem:
-    its plan is the finite-horizon LQR's, by the backward Riccati recursion with Q = h diag(W²)
-    on x_1 … x_N, P added at x_N, R = h W_u²."""
-    Q, R = H * np.diag(W ** 2), H * WU[0] ** 2
+    its plan is the finite-horizon LQR's, by the backward Riccati recursion with Q = diag(W²)
+    on x_1 … x_N, P added at x_N, R = W_u²."""
+    Q, R = np.diag(W ** 2), WU[0] ** 2
     V = [None] * (N + 1)
     V[N] = Q + PT
     K = [None] * N
@@ -131,10 +131,10 @@ def test_l1_estimate_and_predictor_error_follow_their_closed_forms_on_a_step():
             assert np.allclose(c, e * sigma * (1 - beta ** (k - k0)), rtol=1e-8, atol=1e-9)
 
 
-def _short(name, duration=1.5, start=(0.5, -0.5, 0.7)):
+def _short(name, duration=1.5, start=(0.5, -0.5, 0.7), every=2):
     d = load_scenario("hover").to_dict()
     d["include"] = []
-    d["simulation"].update(duration=duration, dt=1e-3, control_every=10)
+    d["simulation"].update(duration=duration, dt=1e-3, control_every=every)
     d["disturbance"] = {}
     d["initial"] = {"state": list(start) + [0.0] * 9}
     d["controller"] = {"name": name}
@@ -142,13 +142,17 @@ def _short(name, duration=1.5, start=(0.5, -0.5, 0.7)):
 
 
 def test_no_uncertainty_l1_mpc_flies_as_mpc():
-    """On the nominal model without disturbance, σ̂ is only the vehicle's own acceleration
-    change within a control step, so l1-mpc's path stays within 2 mm of the MPC's (not to the
-    bit: that sample lag and the predictor's rounding are not exactly zero)."""
+    """On the nominal model without disturbance σ̂ is only the vehicle's own acceleration
+    change within a control step (l1-se3's closed form: zero when the acceleration is constant
+    over the step), at most that change; so l1-mpc's path stays within 1 mm of the MPC's on a
+    0.9 m manoeuvre — not to the bit, as that sample lag and rounding are not exactly zero."""
     sc = _short("mpc")
-    a, b = (simulate(sc, c, log_signals=False) for c in ("mpc", "l1-mpc"))
+    a = simulate(sc, "mpc", log_signals=False)
+    b = simulate(sc, "l1-mpc", log_signals=("sigma_hat",))
     assert a.status == b.status == "finished"
-    assert np.abs(a.x[0, :, :3] - b.x[0, :, :3]).max() < 2e-3
+    assert np.abs(a.x[0, :, :3] - b.x[0, :, :3]).max() < 1e-3
+    change = np.abs(np.diff(b.x[0, :, 6:12], n=2, axis=0)).max(axis=0) / 2e-3
+    assert np.all(np.abs(b.signals["sigma_hat"][0]).max(axis=0) <= 1.01 * change + 1e-9)
 
 
 def test_at_rest_on_the_reference_l1_mpc_is_mpc_to_rounding():
@@ -203,7 +207,8 @@ def test_failed_solves_are_counted_and_fall_back_as_documented(monkeypatch):
     ({"horizon": 0.0}, "horizon"),
     ({"horizon": 60.0}, "horizon"),
     ({"nodes": 2.5}, "nodes"),
-    ({"omega_pos": -1.0}, "omega_pos"),
+    ({"q_pos": -1.0}, "q_pos"),
+    ({"q_pos": [1.0, 2.0]}, "q_pos"),
 ])
 def test_bad_gains_are_named(gains, field):
     with pytest.raises(ValueError, match=field):

@@ -8,30 +8,28 @@ the nominal hover speed, v_i = ω_i² / ω_h², so u = M ω_h² v (SPEC §2 mixi
 limits ω_min² ≤ ω_i² ≤ ω_max² are hard bounds of every QP. The command handed to the loop is
 u = M ω_h² v, which the ``rotors`` allocation maps back to the same ω² unclipped.
 
-**Optimal control problem.** Over a horizon T (default 1 s) split into N nodes of step
-h = T/N (default 10, AdaptiveQuadBench's split), inputs v_k held over each node, states
-propagated by one RK4 step per node (:class:`RTISolver`)::
+**Optimal control problem (SPEC §15.4).** Over a horizon T (default 1 s) split into N nodes
+of step h = T/N (default 20), inputs v_k held over each node, states propagated by one RK4
+step per node (:class:`RTISolver`)::
 
-    min  Σ_k h ‖W (x_{k+1} − x_ref,k+1)‖² + h ‖W_u (v_k − v_ref,k)‖² + ‖L (x_N − x_ref,N)‖²
+    min  Σ_{k=1..N} ℓ(x_k, v_{k−1}) + 10 ‖x_N − x_ref,N‖²_stage
+    ℓ = ‖p − p_d‖²_Q + ‖ṗ − ṗ_d‖²_R + ‖v − 1‖²_S         (v = 1: hover)
     s.t. x_{k+1} = RK4_h(x_k, v_k),  x_0 = measured,  ω_min²/ω_h² ≤ v_k ≤ ω_max²/ω_h²
 
-with the yaw error wrapped to (−π, π]. **Preview.** The loop hands the controller the
-reference and its first two derivatives at the current time only, so the preview is their
-constant-acceleration extrapolation: p_ref(t+τ) = r + ṙ τ + ½ r̈ τ², v_ref = ṙ + r̈ τ, yaw
-alike, the reference roll and pitch those of the thrust direction that makes r̈ against
-gravity and the nominal drag at v_ref (SPEC eq. (9) with ψ_ref, the tilt capped at
-``tilt_max``), zero reference body rates and the reference input the hover-like split of
-that thrust, v_ref = m0 ‖r̈ + g e3 + (K/m0) v_ref‖ / (m0 g) on every rotor.
+with p = [x, y, z, ψ], the reference's four channels (SPEC's "p − p_d" read with the yaw the
+reference carries; the yaw error wrapped to (−π, π]), Q = 10·I, R = 1·I, S = 0.1·I and the
+terminal weight 10× the stage's (gains ``q_pos``, ``q_vel``, ``s_input``, ``terminal``).
+Roll, pitch and their rates carry no cost by default (``q_tilt``, ``q_tilt_rate`` add
+‖φ − φ_ref‖², ‖θ − θ_ref‖² and ‖φ̇‖², ‖θ̇‖² against the preview's thrust direction).
+The weights are SPEC's fixed conventions, the same on every vehicle: the vehicle enters
+through the input, normalised by its hover ω², and its rotor limits (``auto`` keeps them).
 
-**Weights from bandwidths.** Each channel c gets the weights that give the double integrator
-c̈ = a, with input weight r_c per unit of acceleration, the LQR poles −ω_c (double):
-W_c = r_c ω_c², W_ċ = r_c √2 ω_c, and the terminal factor L from its infinite-horizon
-cost-to-go r_c² [[2ω³, ω²], [ω², 2ω]] (the continuous Riccati solution). r_c is what the
-input weight W_u = g/2 per normalised rotor input costs per unit of the channel's
-acceleration: 1 on z, √2 I_x/(l m0) on roll (√2 I_y/(l m0) pitch), K_p I_z/(C_d m0) on yaw,
-and on x (y) the attitude weight of pitch (roll) over g, the small-angle ẍ ≈ g θ. So the
-gains are the bandwidths ``omega_pos`` ([x, y, z]) and ``omega_att`` ([φ, θ, ψ]), rad/s, as
-the other laws' ``auto`` rule places them (:mod:`quadsmc.model.autogains`).
+**Preview.** The loop hands the controller the reference and its first two derivatives at
+the current time only, so the preview is their constant-acceleration extrapolation:
+p_ref(t+τ) = r + ṙ τ + ½ r̈ τ², ṗ_ref = ṙ + r̈ τ (the yaw alike), and the reference roll and
+pitch (logged as ``att_ref``, costed only with ``q_tilt``) those of the thrust direction that
+makes r̈ against gravity and the nominal drag (SPEC eq. (9) with ψ_ref, the tilt capped at
+``tilt_max``).
 
 **Real-time iteration (Diehl et al. 2005).** Every 1/``rate`` s (default 100 Hz) one
 Gauss–Newton SQP iteration: the previous plan shifted by the solve period (linear
@@ -45,8 +43,8 @@ period). ``sqp_iterations`` > 1 repeats the linearisation and the QP, a full SQP
 **Failures.** A QP that DAQP does not solve (exit flag below 1: infeasible, cycling, its
 iteration limit) or a non-finite linearisation is a failed solve: the shifted previous plan
 is flown while it lasts (one horizon of consecutive failures), then se3 (SPEC §9,
-:class:`quadsmc.controllers.se3.SE3`, run alongside on the same bandwidths so that its
-feedforward history is current) until a solve succeeds. Every failed solve is counted: the
+:class:`quadsmc.controllers.se3.SE3`, on its vehicle-scaled ``auto`` gains, run alongside so
+that its feedforward history is current) until a solve succeeds. Every failed solve is counted: the
 signals ``mpc_status`` (0 solved, 1 shifted plan, 2 se3), ``mpc_failures`` (cumulative), and
 ``solve_failures`` in the controller's record of the run's metadata.
 
@@ -91,20 +89,20 @@ def require_mpc_extra():
 
 
 @njit(cache=True, nogil=True)
-def _condense(A, Bm, E, Eu, h, W2, Pt, Wu2, Gam, H, g):
+def _condense(A, Bm, E, Eu, W2, Pt, Wu2, Gam, H, g):
     """The condensed Gauss–Newton QP of every member (compiled).
 
     ``x_{k+1} = F(x_k, u_k)`` with ``A[b, k] = ∂F/∂x``, ``Bm[b, k] = ∂F/∂u`` at the rolled-out
     trajectory; ``Gam[k, j] = ∂x_{k+1}/∂u_j`` (j ≤ k) by ``Γ_{j,j} = B_j``,
     ``Γ_{k,j} = A_k Γ_{k−1,j}``. With the state residuals ``E[b, k] = x_{k+1} − x_ref`` weighted
-    ``Q_k = h_k diag(W2)`` (plus ``Pt`` at the last node) and the input residuals ``Eu`` weighted
-    ``h_k diag(Wu2)``::
+    ``Q_k = diag(W2)`` (plus ``Pt`` at the last node) and the input residuals ``Eu`` weighted
+    ``diag(Wu2)``::
 
-        H_ij = Σ_{k ≥ max(i,j)} Γ_{k,i}ᵀ Q_k Γ_{k,j} + δ_ij h_i diag(Wu2)
-        g_j  = Σ_{k ≥ j} Γ_{k,j}ᵀ Q_k E_k + h_j Wu2 ∘ Eu_j
+        H_ij = Σ_{k ≥ max(i,j)} Γ_{k,i}ᵀ Q_k Γ_{k,j} + δ_ij diag(Wu2)
+        g_j  = Σ_{k ≥ j} Γ_{k,j}ᵀ Q_k E_k + Wu2 ∘ Eu_j
 
     Shapes: ``A`` (B, N, nx, nx), ``Bm`` (B, N, nx, nu), ``E`` (B, N, nx), ``Eu`` (B, N, nu),
-    ``h`` (N,), ``W2`` (nx,), ``Pt`` (nx, nx), ``Wu2`` (nu,), scratch ``Gam`` (N, N, nx, nu);
+    ``W2`` (nx,), ``Pt`` (nx, nx), ``Wu2`` (nu,), scratch ``Gam`` (N, N, nx, nu);
     out ``H`` (B, N nu, N nu), ``g`` (B, N nu).
     """
     nb, N, nx, nu = Bm.shape
@@ -129,7 +127,7 @@ def _condense(A, Bm, E, Eu, h, W2, Pt, Wu2, Gam, H, g):
             for j in range(k + 1):
                 for i in range(nx):
                     for c in range(nu):
-                        s = h[k] * W2[i] * Gam[k, j, i, c]
+                        s = W2[i] * Gam[k, j, i, c]
                         if last:
                             for q in range(nx):
                                 s += Pt[i, q] * Gam[k, j, q, c]
@@ -148,8 +146,8 @@ def _condense(A, Bm, E, Eu, h, W2, Pt, Wu2, Gam, H, g):
                             H[b, ii * nu + a, j * nu + c] += s
         for j in range(N):
             for c in range(nu):
-                H[b, j * nu + c, j * nu + c] += h[j] * Wu2[c]
-                g[b, j * nu + c] += h[j] * Wu2[c] * Eu[b, j, c]
+                H[b, j * nu + c, j * nu + c] += Wu2[c]
+                g[b, j * nu + c] += Wu2[c] * Eu[b, j, c]
             for ii in range(j):
                 for a in range(nu):
                     for c in range(nu):
@@ -158,6 +156,9 @@ def _condense(A, Bm, E, Eu, h, W2, Pt, Wu2, Gam, H, g):
 
 class RTISolver:
     """Gauss–Newton real-time-iteration SQP of a horizon of RK4 steps, condensed, with DAQP.
+
+    The cost is ``Σ_k ‖W (x_{k+1} − x_ref)‖² + ‖W_u (u_k − u_ref)‖² + e_Nᵀ P e_N`` over the
+    nodes k = 0 … N−1 (no time scaling).
 
     Parameters
     ----------
@@ -168,7 +169,7 @@ class RTISolver:
     steps : array_like, shape (N,)
         Node durations h_k, s.
     W : array_like, shape (nx,)
-        Stage residual weights (diagonal).
+        Stage residual weights (diagonal): ``W²`` weights the squared errors.
     terminal : array_like, shape (nx, nx)
         Terminal cost matrix P (positive semidefinite): ``eᵀ P e`` on the last state.
     Wu : array_like, shape (nu,)
@@ -288,8 +289,8 @@ class RTISolver:
             E = X - Xref
             for i in self.wrap:
                 E[..., i] = (E[..., i] + np.pi) % (2 * np.pi) - np.pi
-            _condense(A, Bm, np.ascontiguousarray(E), np.ascontiguousarray(U - Uref), self.h,
-                      self.W2, self.Pt, self.Wu2, self._gam, H, g)
+            _condense(A, Bm, np.ascontiguousarray(E), np.ascontiguousarray(U - Uref), self.W2,
+                      self.Pt, self.Wu2, self._gam, H, g)
             for b in range(nb):
                 if not ok[b]:
                     continue
@@ -350,10 +351,10 @@ def _thrust_attitude(f, psi, tan_tilt, out):
 
 
 @njit(cache=True, nogil=True)
-def _preview(r, dr, ddr, d, ends, drag, g, tan_tilt, lo, hi, X, Uref, att):
+def _preview(r, dr, ddr, d, ends, drag, g, tan_tilt, X, att):
     """The constant-acceleration preview of :class:`MPC` (compiled): state references ``X``
-    (B, N, 12) at the node ends, input references ``Uref`` (B, N, 4) at the node starts,
-    ``att`` (B, 3) the reference [φ, θ, ψ] now; ``d`` (B, 3) the model's extra acceleration."""
+    (B, N, 12) at the node ends, ``att`` (B, 3) the reference [φ, θ, ψ] now; ``d`` (B, 3)
+    the model's extra acceleration."""
     B, N = X.shape[0], X.shape[1]
     f = np.empty(3)
     ang = np.empty(2)
@@ -368,11 +369,6 @@ def _preview(r, dr, ddr, d, ends, drag, g, tan_tilt, lo, hi, X, Uref, att):
                     X[b, k, i] = r[b, i] + dr[b, i] * tau + 0.5 * ddr[b, i] * tau * tau
                     X[b, k, 6 + i] = v
             _thrust_attitude(f, psi, tan_tilt, ang)
-            # node k + 1's input is held from the end of node k (node 0's: from now)
-            w = min(hi, max(lo, np.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) / g))
-            if k < N - 1:
-                for c in range(4):
-                    Uref[b, k + 1, c] = w
             if k < 0:
                 att[b, 0], att[b, 1], att[b, 2] = ang[0], ang[1], psi
             else:
@@ -382,15 +378,17 @@ def _preview(r, dr, ddr, d, ends, drag, g, tan_tilt, lo, hi, X, Uref, att):
 
 @dataclasses.dataclass(frozen=True)
 class MPCGains(Gains):
-    """Gains of :class:`MPC` (SPEC is silent on MPC: docs/baselines.md "## mpc").
+    """Gains of :class:`MPC`, defaults SPEC §15.4 (docs/baselines.md "## mpc").
 
     Parameters
     ----------
-    omega_pos : bandwidths of x, y, z, rad/s (the LQR double pole each channel's weights
-        place, module docstring).
-    omega_att : bandwidths of φ, θ, ψ, rad/s.
-    input_weight : scale of the input weight W_u = g/2 per normalised rotor input (larger:
-        gentler inputs, every bandwidth lower).
+    q_pos : weight Q of the squared errors of [x, y, z, ψ] (a number or four), 1/m², 1/rad².
+    q_vel : weight R of the squared errors of [ẋ, ẏ, ż, ψ̇].
+    s_input : weight S of the squared normalised rotor inputs' departure from hover
+        (ω²/ω_h² − 1).
+    terminal : the terminal weight as a multiple of the stage's.
+    q_tilt, q_tilt_rate : weights of roll and pitch against the preview's thrust direction and
+        of their rates (SPEC's cost has none: 0).
     horizon : prediction horizon T, s.
     nodes : number of nodes N (node step T/N, at least the solve period).
     rate : solves per second, Hz; the solve period must be a whole number of control steps.
@@ -399,18 +397,22 @@ class MPCGains(Gains):
     tilt_max : cap on the reference tilt, rad; also se3's, the fallback's.
     """
 
-    omega_pos: float | tuple = (2.2, 2.2, 4.4)
-    omega_att: float | tuple = (16.0, 16.0, 8.0)
-    input_weight: float = 1.0
+    q_pos: float | tuple = 10.0
+    q_vel: float | tuple = 1.0
+    s_input: float = 0.1
+    terminal: float = 10.0
+    q_tilt: float = 0.0
+    q_tilt_rate: float = 0.0
     horizon: float = 1.0
-    nodes: int = 10
+    nodes: int = 20
     rate: float = 100.0
     sqp_iterations: int = 1
     max_qp_iterations: int = 200
     tilt_max: float = float(np.deg2rad(45.0))
 
     def __post_init__(self):
-        self.check_positive("omega_pos", "omega_att", "input_weight", "rate")
+        self.check_positive("q_pos", "q_vel", "s_input", "terminal", "rate")
+        self.check_positive("q_tilt", "q_tilt_rate", strict=False)
         if not (np.isfinite(self.horizon) and 0 < self.horizon <= MAX_HORIZON):
             raise ValueError(f"gain horizon = {self.horizon!r}: expected a horizon in "
                              f"(0, {MAX_HORIZON}] s")
@@ -494,17 +496,21 @@ class MPC(VehicleController):
         self.v_lower, self.v_upper = lo, hi
         self._ends = np.cumsum(self.steps)
         self._drag = np.array([q["Kx"], q["Ky"], q["Kz"]]) / q["m"]
-        W, Pt = self._weights()
-        self.W, self.Pt = W, Pt
-        self.Wu = np.full(4, gn.input_weight * q["g"] / 2)
-        self.solver = RTISolver(self._model, 12, 4, self.n_params, self.steps, W, Pt, self.Wu,
-                                np.full(4, lo), np.full(4, hi), wrap=(5,),
+        gn = self.gains
+        W = np.zeros(12)
+        W[[0, 1, 2, 5]] = np.sqrt(channel_gain(gn.q_pos, 4, "q_pos"))
+        W[[6, 7, 8, 11]] = np.sqrt(channel_gain(gn.q_vel, 4, "q_vel"))
+        W[[3, 4]] = np.sqrt(gn.q_tilt)
+        W[[9, 10]] = np.sqrt(gn.q_tilt_rate)
+        self.W, self.Pt = W, np.diag(gn.terminal * W ** 2)
+        self.Wu = np.full(4, np.sqrt(gn.s_input))
+        self.solver = RTISolver(self._model, 12, 4, self.n_params, self.steps, W, self.Pt,
+                                self.Wu, np.full(4, lo), np.full(4, hi), wrap=(5,),
                                 iterations=gn.sqp_iterations,
                                 max_qp_iterations=gn.max_qp_iterations)
-        op, oa = channel_gain(gn.omega_pos, 3, "omega_pos"), channel_gain(gn.omega_att, 3, "omega_att")
-        kx, kR = op ** 2, oa ** 2
-        self.fallback = SE3(p, self.dt, kx=tuple(kx), kv=tuple(2 * op), kR=tuple(kR),
-                            kOmega=tuple(2 * oa), tilt_max=gn.tilt_max)
+        from quadsmc.model.autogains import auto_gains
+        se3 = auto_gains("se3", p, self.dt, gn.tilt_max)["gains"]
+        self.fallback = SE3(p, self.dt, **se3, tilt_max=gn.tilt_max)
         self._last_failures = None
 
     #: Model parameters (l1-mpc: the unmatched translational acceleration).
@@ -518,28 +524,6 @@ class MPC(VehicleController):
                              f"{1 / self.dt:.6g} Hz divided by a whole number (the solve "
                              "period is a whole number of control steps)")
         return n
-
-    def _weights(self):
-        """Stage weights W (12,) and terminal matrix (12, 12) from the bandwidths (module
-        docstring)."""
-        q, gn = self._p, self.gains
-        op = channel_gain(gn.omega_pos, 3, "omega_pos")
-        oa = channel_gain(gn.omega_att, 3, "omega_att")
-        s = gn.input_weight
-        r_att = s * np.array([np.sqrt(2) * q["Ix"] / (q["l"] * q["m"]),
-                              np.sqrt(2) * q["Iy"] / (q["l"] * q["m"]),
-                              q["Kp"] * q["Iz"] / (q["Cd"] * q["m"])])
-        w_att = r_att * oa ** 2
-        r_pos = np.array([w_att[1] / q["g"], w_att[0] / q["g"], s])
-        r = np.concatenate([r_pos, r_att])
-        om = np.concatenate([op, oa])
-        W = np.concatenate([r * om ** 2, r * np.sqrt(2) * om])
-        Pt = np.zeros((12, 12))
-        for c in range(6):
-            Pt[c, c] = 2 * om[c] ** 3 * r[c] ** 2
-            Pt[c, c + 6] = Pt[c + 6, c] = om[c] ** 2 * r[c] ** 2
-            Pt[c + 6, c + 6] = 2 * om[c] * r[c] ** 2
-        return W, Pt
 
     def _model(self, x, v, d):
         """SPEC §2 (1)–(6) on CasADi symbols, inputs v = ω²/ω_h², Ω_r = 0, plus the model
@@ -579,8 +563,8 @@ class MPC(VehicleController):
                          q["Cd"] * (w2[:, 1] + w2[:, 3] - w2[:, 0] - w2[:, 2])], axis=1)
 
     def preview(self, ref: Track, batch: int, d=None):
-        """The references of x_1 … x_N (B, N, 12) and of the inputs (B, N, 4) (module
-        docstring), and the reference attitude [φ, θ, ψ] now (B, 3).
+        """The references of x_1 … x_N (B, N, 12) and of the inputs (B, N, 4): hover, 1 on every
+        rotor (module docstring), and the reference attitude [φ, θ, ψ] now (B, 3).
 
         ``d`` (B, 3): translational accelerations the model adds (l1-mpc's unmatched part);
         the reference thrust direction then makes r̈ − d.
@@ -589,13 +573,11 @@ class MPC(VehicleController):
         f = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), (batch, 4)))  # noqa: E731
         N = self.steps.size
         X = np.zeros((batch, N, 12))
-        Uref = np.empty((batch, N, 4))
         att = np.empty((batch, 3))
         _preview(f(ref.r), f(ref.dr), f(ref.ddr),
                  np.zeros((batch, 3)) if d is None else np.ascontiguousarray(d, dtype=float),
-                 self._ends, self._drag, q["g"], float(np.tan(self.gains.tilt_max)),
-                 self.v_lower, self.v_upper, X, Uref, att)
-        return X, Uref, att
+                 self._ends, self._drag, q["g"], float(np.tan(self.gains.tilt_max)), X, att)
+        return X, np.ones((batch, N, 4)), att
 
     def init(self, batch: int) -> ControllerState:
         """A hover plan (v = 1 on every rotor, within the bounds by construction), no

@@ -46,10 +46,9 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
 - ADRC (Gao's bandwidth parameterization): ω_c = ω of the loop, observer ω_o = 4 ω_c.
 - INDI: ω of each channel (k_p = ω², k_d = 2ω on the incremental double integrator);
 - L1-SE3: se3's gains; the L1 filters keep their defaults (SPEC §14.7).
-- MPC, L1-MPC: the bandwidths themselves (``omega_pos`` = [ω_pos, ω_pos, ω_z],
-  ``omega_att`` = [ω_att, ω_att, ω_ψ]); the law turns them into weights whose LQR poles are
-  the same double poles, from the vehicle's mass, inertia and rotor coefficients
-  (:mod:`quadsmc.controllers.mpc`).
+- MPC, L1-MPC: SPEC §15.4's weights, fixed for comparability; the vehicle enters through
+  the law's input (rotor speeds squared normalised by hover) and its rotor bounds
+  (:mod:`quadsmc.controllers.mpc`). The L1 filters keep their defaults.
 
 Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
 the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
@@ -210,11 +209,6 @@ def _backstepping(bw):
     return {"c": c, "K": 2.0 * bw.pos - c}
 
 
-def _mpc(bw):
-    """MPC, L1-MPC: each channel's bandwidth (the law places its weights' LQR poles there)."""
-    return {"omega_pos": [bw.pos, bw.pos, bw.z], "omega_att": [bw.att, bw.att, bw.psi]}
-
-
 def _adrc(w):
     """ADRC's bandwidth parametrization (SPEC §14.4): controller at ω, observer at 4ω."""
     w = np.atleast_1d(np.asarray(w, float))
@@ -237,8 +231,8 @@ AUTO_RULES = {
     "se3": ("vehicle", _se3),
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
     "l1-se3": ("vehicle", _se3),
-    "mpc": ("vehicle", _mpc),
-    "l1-mpc": ("vehicle", _mpc),
+    "mpc": ("vehicle", lambda bw: {}),
+    "l1-mpc": ("vehicle", lambda bw: {}),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }

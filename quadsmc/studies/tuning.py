@@ -60,8 +60,8 @@ SEARCH = {
     "adrc-pos": ("position", ("omega_c", "omega_o")),
     "indi": ("attitude", ("omega", "omega_f")),
     "l1-se3": ("vehicle", ("kx", "kv", "kR", "kOmega", "omega_l1")),
-    "mpc": ("vehicle", ("omega_pos", "omega_att", "input_weight")),
-    "l1-mpc": ("vehicle", ("omega_pos", "omega_att", "input_weight", "omega_l1")),
+    "mpc": ("vehicle", ("q_pos", "q_vel", "s_input")),
+    "l1-mpc": ("vehicle", ("q_pos", "q_vel", "s_input", "omega_l1")),
 }
 
 #: The fixed loop a half is tuned with, at its default (the paper's) gains.
