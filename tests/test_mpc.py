@@ -91,6 +91,20 @@ def test_rotor_bounds_hold_on_every_node():
     assert np.isclose(w2.max(), p.omega_max ** 2)
 
 
+def test_lag_model_follows_the_plants_rotors():
+    """With a 20 ms motor lag the MPC predicts from rotor speeds it carries as states, moved by
+    the exact ZOH of the lag under what the allocation let through: on the nominal vehicle they
+    are the plant's own rotor speeds (logged after each step) to 1e-8 of their size."""
+    d = load_scenario("step-1m").to_dict()
+    d["include"] = []
+    d["simulation"]["duration"] = 1.0
+    d["controller"] = {"name": "mpc"}
+    res = simulate(scenario_from_dict(d), "mpc", log_signals=("rotor_speed", "rotor_speed_model"))
+    model, plant = res.signals["rotor_speed_model"][0], res.signals["rotor_speed"][0]
+    assert np.abs(model[1:] - plant[:-1]).max() <= 1e-8 * plant.max()
+    assert np.ptp(plant, axis=0).min() > 10.0     # the rotors did move
+
+
 def _fly_l1(sigma, onset, steps, dt=0.01):
     """l1-mpc on a vehicle whose acceleration over step k is SPEC §2's nominal one under the
     command (constant over the step, as under a held input) plus σ from step ``onset`` on."""

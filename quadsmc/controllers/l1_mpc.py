@@ -111,7 +111,9 @@ class L1MPC(MPC):
 
     def applied(self, u_cmd, u_applied, state):
         """The predictor's input over the last step: the nominal acceleration under what the
-        actuators applied (SPEC §14.2), with ``anti_windup = "applied"``."""
+        actuators applied (SPEC §14.2), with ``anti_windup = "applied"``; the MPC's lag model
+        too."""
+        super().applied(u_cmd, u_applied, state)
         if self.gains.anti_windup == "applied":
             _nominal_acceleration(state.l1.x, np.ascontiguousarray(u_applied, dtype=float),
                                   self._P, state.l1.a0)
@@ -137,6 +139,7 @@ class L1MPC(MPC):
         l1.x[:] = x
         l1.v[:] = v
         l1.started[:] = True
+        self._commanded(u, state)
         _nominal_acceleration(x, np.ascontiguousarray(u), self._P, l1.a0)
         state.signals["sigma_hat"] = l1.sigma.copy()
         state.signals["sigma_f"] = c.copy()

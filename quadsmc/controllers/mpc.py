@@ -59,8 +59,10 @@ import dataclasses
 import numpy as np
 from numba import njit
 
+from quadsmc.controllers.actuator_model import actuator_tau, lag_factor
 from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController, channel_gain
 from quadsmc.controllers.se3 import SE3
+from quadsmc.model.plant import unmix
 
 __all__ = ["MPC", "MPCGains", "RTISolver", "MissingExtraError", "require_mpc_extra"]
 
@@ -395,6 +397,8 @@ class MPCGains(Gains):
     sqp_iterations : Gauss–Newton SQP iterations per solve (1: real-time iteration).
     max_qp_iterations : DAQP's iteration limit per QP (reaching it is a failed solve).
     tilt_max : cap on the reference tilt, rad; also se3's, the fallback's.
+    tau_act : the motor lag of the prediction model, s (default: the nominal vehicle's τ_m;
+        0: no lag).
     """
 
     q_pos: float | tuple = 10.0
@@ -409,9 +413,12 @@ class MPCGains(Gains):
     sqp_iterations: int = 1
     max_qp_iterations: int = 200
     tilt_max: float = float(np.deg2rad(45.0))
+    tau_act: float | None = None
 
     def __post_init__(self):
         self.check_positive("q_pos", "q_vel", "s_input", "terminal", "rate")
+        if self.tau_act is not None:
+            self.check_positive("tau_act", strict=False)
         self.check_positive("q_tilt", "q_tilt_rate", strict=False)
         if not (np.isfinite(self.horizon) and 0 < self.horizon <= MAX_HORIZON):
             raise ValueError(f"gain horizon = {self.horizon!r}: expected a horizon in "
@@ -456,7 +463,8 @@ class MPC(VehicleController):
     Logged signals: ``att_ref`` (B, 3) the reference [φ, θ, ψ] at the last solve,
     ``mpc_status`` (B,) 0 solved, 1 shifted plan, 2 se3 (of the last solve),
     ``mpc_failures`` (B,) failed solves so far, ``qp_iterations`` (B,) DAQP's iterations this
-    step (0 between solves), ``v_plan`` (B, 4) the applied normalised rotor inputs ω²/ω_h².
+    step (0 between solves), ``v_plan`` (B, 4) the plan's normalised rotor inputs ω²/ω_h²,
+    ``rotor_speed_model`` (B, 4) the lag model's rotor speeds at the step's start, rad/s.
     """
 
     name = "mpc"
@@ -497,14 +505,17 @@ class MPC(VehicleController):
         self._ends = np.cumsum(self.steps)
         self._drag = np.array([q["Kx"], q["Ky"], q["Kz"]]) / q["m"]
         gn = self.gains
-        W = np.zeros(12)
+        self.tau = actuator_tau(p, gn.tau_act)
+        self.lag = lag_factor(self.tau, self.dt)
+        self.nx = 16 if self.tau > 0 else 12
+        W = np.zeros(self.nx)
         W[[0, 1, 2, 5]] = np.sqrt(channel_gain(gn.q_pos, 4, "q_pos"))
         W[[6, 7, 8, 11]] = np.sqrt(channel_gain(gn.q_vel, 4, "q_vel"))
         W[[3, 4]] = np.sqrt(gn.q_tilt)
         W[[9, 10]] = np.sqrt(gn.q_tilt_rate)
         self.W, self.Pt = W, np.diag(gn.terminal * W ** 2)
         self.Wu = np.full(4, np.sqrt(gn.s_input))
-        self.solver = RTISolver(self._model, 12, 4, self.n_params, self.steps, W, self.Pt,
+        self.solver = RTISolver(self._model, self.nx, 4, self.n_params, self.steps, W, self.Pt,
                                 self.Wu, np.full(4, lo), np.full(4, hi), wrap=(5,),
                                 iterations=gn.sqp_iterations,
                                 max_qp_iterations=gn.max_qp_iterations)
@@ -527,11 +538,13 @@ class MPC(VehicleController):
 
     def _model(self, x, v, d):
         """SPEC §2 (1)–(6) on CasADi symbols, inputs v = ω²/ω_h², Ω_r = 0, plus the model
-        parameters ``d`` as translational accelerations when there are any."""
+        parameters ``d`` as translational accelerations when there are any; with a motor lag
+        the rotors' ω²/ω_h² are the states 12–15, lagged behind v (module docstring)."""
         import casadi as cs
 
         q = self._p
-        w2 = v * self.w2_hover
+        w = x[12:16] if self.nx == 16 else v
+        w2 = w * self.w2_hover
         u1 = q["Kp"] * (w2[0] + w2[1] + w2[2] + w2[3])
         u2 = q["Kp"] * (w2[1] - w2[3])
         u3 = q["Kp"] * (w2[2] - w2[0])
@@ -552,7 +565,7 @@ class MPC(VehicleController):
             ((q["Iz"] - q["Ix"]) * dphi * dpsi - q["Ktheta"] * dth * cs.fabs(dth)) / q["Iy"]
             + (q["l"] / q["Iy"]) * u3,
             ((q["Ix"] - q["Iy"]) * dphi * dth - q["Kpsi"] * dpsi * cs.fabs(dpsi)) / q["Iz"]
-            + u4 / q["Iz"])
+            + u4 / q["Iz"], *([(v - w) / self.tau] if self.nx == 16 else []))
 
     def mix(self, v):
         """``u = M ω_h² v`` (SPEC §2 mixing) of normalised rotor inputs ``v`` (B, 4)."""
@@ -572,7 +585,7 @@ class MPC(VehicleController):
         q = self._p
         f = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), (batch, 4)))  # noqa: E731
         N = self.steps.size
-        X = np.zeros((batch, N, 12))
+        X = np.zeros((batch, N, self.nx))
         att = np.empty((batch, 3))
         _preview(f(ref.r), f(ref.dr), f(ref.ddr),
                  np.zeros((batch, 3)) if d is None else np.ascontiguousarray(d, dtype=float),
@@ -580,10 +593,11 @@ class MPC(VehicleController):
         return X, np.ones((batch, N, 4)), att
 
     def init(self, batch: int) -> ControllerState:
-        """A hover plan (v = 1 on every rotor, within the bounds by construction), no
-        failures, the fallback's state."""
+        """A hover plan (v = 1 on every rotor, within the bounds by construction), the rotors
+        at hover speed (as the plant starts them), no failures, the fallback's state."""
         st = ControllerState(
             plan=np.ones((batch, self.steps.size, 4)), k=0,
+            speed=np.ones((batch, 4)), speed_cmd=np.ones((batch, 4)),
             status=np.zeros(batch, np.int64), failures=np.zeros(batch, np.int64),
             run=np.zeros(batch, np.int64), att_ref=np.zeros((batch, 3)),
             fallback=self.fallback.init(batch))
@@ -607,10 +621,13 @@ class MPC(VehicleController):
         batch = x.shape[0]
         u_se3, _ = self.fallback.step(t, x, ref, state.fallback)
         its = np.zeros(batch)
+        if state.k:  # the rotors' speeds after the last step's command, exact ZOH of the lag
+            state.speed = state.speed_cmd + (state.speed - state.speed_cmd) * self.lag
         if state.k % self.every == 0:
             Xref, Uref, state.att_ref = self.preview(ref, batch, d)
             guess = shift_plan(state.plan, self.steps, self.period) if state.k else state.plan
-            U, ok, n = self.solver.solve(x, guess, Xref, Uref, self._params(x, ref, state))
+            x0 = np.concatenate([x, state.speed ** 2], axis=1) if self.nx == 16 else x
+            U, ok, n = self.solver.solve(x0, guess, Xref, Uref, self._params(x, ref, state))
             its = n.astype(float)
             state.plan = U
             state.failures += ~ok
@@ -629,10 +646,23 @@ class MPC(VehicleController):
         sig["mpc_failures"] = state.failures.astype(float)
         sig["qp_iterations"] = its
         sig["v_plan"] = v
+        sig["rotor_speed_model"] = state.speed * np.sqrt(self.w2_hover)
         return u
+
+    def _commanded(self, u, state):
+        """Remember the rotor speeds ``u`` (B, 4) asks for, within the limits: what the lag
+        model moves toward until :meth:`applied` says what the actuators let through."""
+        w2 = unmix(np.asarray(u, float), self.params) / self.w2_hover
+        state.speed_cmd = np.sqrt(np.clip(w2, self.v_lower, self.v_upper))
+
+    def applied(self, u_cmd, u_applied, state):
+        """The rotor speeds the allocation let through (before the lag), for the lag model."""
+        self._commanded(u_applied, state)
 
     def step(self, t, x, ref: Track, state: ControllerState):
         """One control step: the plan's input as ``u = M ω_h² v`` (B, 4), or se3's after a
         horizon of failed solves."""
         x = np.ascontiguousarray(x, dtype=float)
-        return self._plan_step(t, x, ref, state), state
+        u = self._plan_step(t, x, ref, state)
+        self._commanded(u, state)
+        return u, state
