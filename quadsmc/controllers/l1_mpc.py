@@ -14,10 +14,9 @@ uncertainty is what the thrust along the body z axis b3 = R e3 and the moments c
 
 The unmatched part, which no input of this instant cancels, enters the prediction model of the
 next solve as a constant translational acceleration over the horizon (and the reference
-thrust direction makes r̈ − d), so that the MPC tilts against it; L1Quad on a geometric
-controller drops it, AdaptiveQuadBench's L1-MPC feeds the L1 estimate to the MPC the same way
-(the acados model parameter). The compensation acts at the control rate, between the MPC's
-solves. Anti-windup (SPEC §14.2) as l1-se3: with ``anti_windup = "applied"`` (rotors mode,
+thrust direction makes r̈ − d), so that the MPC tilts against it; L1Quad (and
+AdaptiveQuadBench's port of it on the geometric controller) estimates it and leaves it
+uncompensated. The compensation acts at the control rate, between the MPC's solves. Anti-windup (SPEC §14.2) as l1-se3: with ``anti_windup = "applied"`` (rotors mode,
 RotorPy) the predictor takes the applied input.
 
 With no uncertainty the estimate is the nominal model's own acceleration change within a
@@ -85,7 +84,7 @@ class L1MPC(MPC):
     """
 
     name = "l1-mpc"
-    summary = "mpc with L1-adaptive augmentation (L1Quad's matched split), as AdaptiveQuadBench"
+    summary = "mpc with L1-adaptive augmentation (Wu et al. 2023, L1Quad's matched split)"
     Gains = L1MPCGains
     anti_windup_scheme = "applied"
     n_params = 3

@@ -1,12 +1,22 @@
 """Nonlinear model-predictive control of the whole vehicle by real-time iteration, ``mpc``.
 
 The prediction model is SPEC §2, eqs. (1)–(6), on the nominal parameters (Euler-angle form,
-the 12 states of SPEC §1), with Ω_r = 0 and no disturbance: the gyroscopic term needs
-√(ω²), not smooth at a stopped rotor, and J_r Ω_r is below 1 % of the moments the rotors
-make on the shipped vehicles. Its inputs are the four rotor speeds squared, normalised by
-the nominal hover speed, v_i = ω_i² / ω_h², so u = M ω_h² v (SPEC §2 mixing); the rotor
-limits ω_min² ≤ ω_i² ≤ ω_max² are hard bounds of every QP. The command handed to the loop is
-u = M ω_h² v, which the ``rotors`` allocation maps back to the same ω² unclipped.
+the 12 states of SPEC §1), with Ω_r = 0 and no disturbance, as every law's nominal terms
+(the gyroscopic term would need √(ω²), not smooth at a stopped rotor). Its inputs are the
+four rotor speeds squared, normalised by the nominal hover speed, v_i = ω_i² / ω_h², so
+u = M ω_h² v (SPEC §2 mixing); the rotor limits ω_min² ≤ ω_i² ≤ ω_max² are hard bounds of
+every QP. The command handed to the loop is u = M ω_h² v, which the ``rotors`` allocation
+maps back to the same ω².
+
+**Motor lag.** With a nominal motor time constant τ_m > 0 (gain ``tau_act``, default the
+vehicle's, as INDI's and ADRC's actuator model, :mod:`quadsmc.controllers.actuator_model`)
+the model carries the rotors' w_i = ω_i²/ω_h² as four more states, ẇ = (v − w)/τ_m, the
+lag of SPEC §2's ``rotors`` mode (which acts on ω) linearised about equal speeds
+(d(ω²)/dt = 2ω ω̇ ≈ (ω_c² − ω²)/τ_m), smooth where ω → 0. Their value at each solve is not
+measured: the controller moves its rotor speeds by the lag's exact zero-order hold on ω
+under what the allocation let through (:meth:`MPC.applied`), from hover at the start, as the
+plant starts them. Without it the MPC, planning moments the rotors deliver 20 ms late,
+diverged within 0.6 s on ``paper-rotors`` even on the nominal vehicle.
 
 **Optimal control problem (SPEC §15.4).** Over a horizon T (default 1 s) split into N nodes
 of step h = T/N (default 20), inputs v_k held over each node, states propagated by one RK4
@@ -14,7 +24,8 @@ step per node (:class:`RTISolver`)::
 
     min  Σ_{k=1..N} ℓ(x_k, v_{k−1}) + 10 ‖x_N − x_ref,N‖²_stage
     ℓ = ‖p − p_d‖²_Q + ‖ṗ − ṗ_d‖²_R + ‖v − 1‖²_S         (v = 1: hover)
-    s.t. x_{k+1} = RK4_h(x_k, v_k),  x_0 = measured,  ω_min²/ω_h² ≤ v_k ≤ ω_max²/ω_h²
+    s.t. x_{k+1} = RK4_h(x_k, v_k),  x_0 = measured (and the rotors' model),
+         ω_min²/ω_h² ≤ v_k ≤ ω_max²/ω_h²
 
 with p = [x, y, z, ψ], the reference's four channels (SPEC's "p − p_d" read with the yaw the
 reference carries; the yaw error wrapped to (−π, π]), Q = 10·I, R = 1·I, S = 0.1·I and the
@@ -194,7 +205,7 @@ class RTISolver:
     ...               np.eye(2), [0.1], [-1.0], [1.0])
     >>> U, ok, its = s.solve(np.array([[1.0, 0.0]]), np.zeros((1, 10, 1)),
     ...                      np.zeros((1, 10, 2)), np.zeros((1, 10, 1)), np.zeros((1, 0)))
-    >>> bool(ok[0]), float(U[0, 0, 0])   # pushes back at the bound
+    >>> bool(ok[0]), round(float(U[0, 0, 0]), 9)   # pushes back at the bound
     (True, -1.0)
     """
 
@@ -324,7 +335,7 @@ def shift_plan(U, steps, period):
     Examples
     --------
     >>> import numpy as np
-    >>> shift_plan(np.array([[[0.0], [1.0], [2.0]]]), [0.1, 0.1, 0.1], 0.05)[0, :, 0].tolist()
+    >>> shift_plan(np.array([[[0.0], [1.0], [2.0]]]), [0.1, 0.1, 0.1], 0.05)[0, :, 0].round(9).tolist()
     [0.5, 1.5, 2.0]
     """
     U = np.asarray(U, float)
