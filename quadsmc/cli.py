@@ -515,7 +515,7 @@ def verify(folder):
                    "where it is a multiple).")
 @click.option("--controllers", "controllers", default=None,
               help="Comma-separated controllers of the acceptance table (names or "
-                   "POSITION+ATTITUDE); default the ten of quadsmc.studies.actuators.CONTROLLERS.")
+                   "POSITION+ATTITUDE); default those of quadsmc.studies.actuators.CONTROLLERS.")
 @click.option("--merge", is_flag=True,
               help="Acceptance: re-run only the named controllers and plants and merge their "
                    "rows into the table already in OUT (the other rows kept as printed, every "
