@@ -30,8 +30,12 @@ step per node (:class:`RTISolver`)::
 with p = [x, y, z, ψ], the reference's four channels (SPEC's "p − p_d" read with the yaw the
 reference carries; the yaw error wrapped to (−π, π]), Q = 10·I, R = 1·I, S = 0.1·I and the
 terminal weight 10× the stage's (gains ``q_pos``, ``q_vel``, ``s_input``, ``terminal``).
-Roll, pitch and their rates carry no cost by default (``q_tilt``, ``q_tilt_rate`` add
-‖φ − φ_ref‖², ‖θ − θ_ref‖² and ‖φ̇‖², ‖θ̇‖² against the preview's thrust direction).
+SPEC's cost names no attitude term; one is added, ``q_tilt_rate`` = 0.1 on ‖φ̇‖² + ‖θ̇‖²
+(1 % of Q): without it the single Gauss–Newton step planned tilts past 50° on the benchmark's
+``step`` task (1 m in x, y, z at once, 20 ms motor lag) and the vehicle diverged at 0.39 s; with
+it, or with ``sqp_iterations = 2`` at twice the cost, it flies. ``q_tilt`` (0) weights
+‖φ − φ_ref‖² + ‖θ − θ_ref‖² against the preview's thrust direction; ``q_tilt_rate = 0`` is
+SPEC's cost exactly.
 The weights are SPEC's fixed conventions, the same on every vehicle: the vehicle enters
 through the input, normalised by its hover ω², and its rotor limits (``auto`` keeps them).
 
@@ -401,7 +405,7 @@ class MPCGains(Gains):
         (ω²/ω_h² − 1).
     terminal : the terminal weight as a multiple of the stage's.
     q_tilt, q_tilt_rate : weights of roll and pitch against the preview's thrust direction and
-        of their rates (SPEC's cost has none: 0).
+        of their rates (SPEC's cost names neither; 0 and 0.1, module docstring).
     horizon : prediction horizon T, s.
     nodes : number of nodes N (node step T/N, at least the solve period).
     rate : solves per second, Hz; the solve period must be a whole number of control steps.
@@ -417,7 +421,7 @@ class MPCGains(Gains):
     s_input: float = 0.1
     terminal: float = 10.0
     q_tilt: float = 0.0
-    q_tilt_rate: float = 0.0
+    q_tilt_rate: float = 0.1
     horizon: float = 1.0
     nodes: int = 20
     rate: float = 100.0
