@@ -450,6 +450,7 @@ class MPCGains(Gains):
 
 
 def _first(v) -> float:
+    """The first member's value of a (possibly per-member) nominal parameter."""
     return float(np.ravel(np.asarray(v, float))[0])
 
 
@@ -519,7 +520,6 @@ class MPC(VehicleController):
         self.v_lower, self.v_upper = lo, hi
         self._ends = np.cumsum(self.steps)
         self._drag = np.array([q["Kx"], q["Ky"], q["Kz"]]) / q["m"]
-        gn = self.gains
         self.tau = actuator_tau(p, gn.tau_act)
         self.lag = lag_factor(self.tau, self.dt)
         self.nx = 16 if self.tau > 0 else 12

@@ -74,8 +74,10 @@ __all__ = [
 
 #: Plants a task can be flown on.
 PLANTS = ("quadsmc", "hummingbird", "crazyflie")
-#: Every registered whole-vehicle controller, the paper's pairings and INDI under two
-#: position laws (the default ``--controllers``).
+#: Every registered whole-vehicle controller but the two MPCs, the paper's pairings and INDI
+#: under two position laws (the default ``--controllers``). ``mpc`` and ``l1-mpc`` solve a QP
+#: per member at 100 Hz on the Python loop, each costing more than the eleven laws here
+#: together (CHANGELOG.md): name them to fly them.
 DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc",
                        "nn-bftsmc+rise", "nn-pd-smc+nn-fismc", "abftsmc+nn-fismc",
                        "adrc-pos+adrc", "pid-pos+indi", "nn-bftsmc+indi")
