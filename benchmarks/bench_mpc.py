@@ -7,16 +7,18 @@ The controllers fly the benchmark's ``circle-fast`` task (1 m circle at 0.5 Hz, 
 rotor drag and a 20 ms motor lag, real rotors) at a 100 Hz control step, so that every call is
 a solve (one real-time iteration: CasADi's rollout and exact Jacobians, the condensing, one
 DAQP QP). Each call of ``step`` is timed on the Python loop of :func:`quadsmc.simulate`
-(wall clock, ``time.perf_counter``), the first 10 calls (CasADi's map and Numba's first call)
-left out:
+in CPU time of the calling thread (``time.thread_time``: what a call costs when it has the
+core, whatever else the machine runs) and in wall-clock time, the first 10 calls (CasADi's
+map and Numba's first call) left out:
 
-- ``<name>.solve``: median and 95th percentile per call, ms;
+- ``<name>.solve_median``, ``solve_p95``: CPU time per call, median and 95th percentile, ms;
+  ``solve_wall_median``, ``solve_wall_p95``: the same in wall-clock time;
 - ``<name>.parts``: the same call split into the rollout with its Jacobians (CasADi), the
   condensing (Numba), the QP (DAQP) and the rest (preview, the se3 fallback run alongside,
-  mixing), medians in ms;
+  mixing, the lag model), CPU-time medians in ms;
 - ``<name>.qp_iterations``: DAQP's iterations per QP, median and maximum;
 - ``<name>.failures``: failed solves over the run;
-- ``target.<name>.solve_p95``: the target of ≤ 2 ms per call at 100 Hz.
+- ``target.<name>.solve_p95``: the target of ≤ 2 ms per call at 100 Hz, on the CPU time.
 
 Figures are wall-clock measurements on the machine at hand, CPU shared or not: rerun them.
 """
@@ -38,15 +40,17 @@ WARMUP = 10
 
 
 class _Timed:
-    """Wall time of a callable's calls, appended to ``self.times`` (s)."""
+    """CPU time of this thread (``self.times``) and wall time (``self.wall``) of a callable's
+    calls, s."""
 
     def __init__(self, fn):
-        self.fn, self.times = fn, []
+        self.fn, self.times, self.wall = fn, [], []
 
     def __call__(self, *args, **kwargs):
-        t0 = time.perf_counter()
+        t0, w0 = time.thread_time(), time.perf_counter()
         out = self.fn(*args, **kwargs)
-        self.times.append(time.perf_counter() - t0)
+        self.times.append(time.thread_time() - t0)
+        self.wall.append(time.perf_counter() - w0)
         return out
 
 
@@ -74,6 +78,7 @@ def measure(name, duration):
         mpc_module._condense, mpc_module._qp = saved
     parts = {k: np.array(v.times[WARMUP:]) for k, v in
              (("call", step), ("rollout", roll), ("condense", cond), ("qp", qp))}
+    parts["wall"] = np.array(step.wall[WARMUP:])
     return parts, res
 
 
@@ -92,6 +97,8 @@ def main(argv=None):
         print(f"{name}.calls: {call.size} calls ({res.status}, {duration:g} s at 100 Hz)")
         print(f"{name}.solve_median: {np.median(call):.3f} ms")
         print(f"{name}.solve_p95: {np.percentile(call, 95):.3f} ms")
+        print(f"{name}.solve_wall_median: {np.median(ms['wall']):.3f} ms")
+        print(f"{name}.solve_wall_p95: {np.percentile(ms['wall'], 95):.3f} ms")
         for part in ("rollout", "condense", "qp"):
             print(f"{name}.parts.{part}: {np.median(ms[part]):.3f} ms")
         print(f"{name}.parts.rest: {np.median(rest):.3f} ms")
