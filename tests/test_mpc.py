@@ -105,6 +105,26 @@ def test_lag_model_follows_the_plants_rotors():
     assert np.ptp(plant, axis=0).min() > 10.0     # the rotors did move
 
 
+def test_lag_states_follow_the_closed_form_even_for_nodes_ten_lags_long():
+    """A node 10 τ long (RotorPy's hummingbird: τ = 5 ms, 50 ms nodes), where RK4 on the lag
+    would amplify by 291 per node: the rolled-out lag state is u + (w0 − u) e^{−h/τ}; the other
+    states see w at each RK4 stage (here ẏ = w), so their error is Simpson's on a transient
+    shorter than the node, below τ |w0 − u|."""
+    tau, h = 0.005, 0.05
+    s = RTISolver(lambda x, u, p: [x[1], (u[0] - x[1]) / tau], 2, 1, 0, [h] * 3, [1.0, 0.0],
+                  np.zeros((2, 2)), [1.0], [-10.0], [10.0], lag=tau)
+    U = np.array([[[2.0], [-1.0], [0.5]]])
+    X, _, _ = s._rollout(np.array([[0.0, 1.0]]), U, np.zeros((1, 0)))
+    w = 1.0
+    for k in range(3):
+        u = U[0, k, 0]
+        y_node = X[0, k - 1, 0] if k else 0.0
+        exact = y_node + u * h + (w - u) * tau * (1 - np.exp(-h / tau))    # ∫ w dt
+        assert abs(X[0, k, 0] - exact) < tau * abs(w - u)
+        w = u + (w - u) * np.exp(-h / tau)
+        assert X[0, k, 1] == pytest.approx(w, rel=1e-12)
+
+
 def _fly_l1(sigma, onset, steps, dt=0.01):
     """l1-mpc on a vehicle whose acceleration over step k is SPEC §2's nominal one under the
     command (constant over the step, as under a held input) plus σ from step ``onset`` on."""

@@ -12,7 +12,9 @@ maps back to the same ω².
 vehicle's, as INDI's and ADRC's actuator model, :mod:`quadsmc.controllers.actuator_model`)
 the model carries the rotors' w_i = ω_i²/ω_h² as four more states, ẇ = (v − w)/τ_m, the
 lag of SPEC §2's ``rotors`` mode (which acts on ω) linearised about equal speeds
-(d(ω²)/dt = 2ω ω̇ ≈ (ω_c² − ω²)/τ_m), smooth where ω → 0. Their value at each solve is not
+(d(ω²)/dt = 2ω ω̇ ≈ (ω_c² − ω²)/τ_m), smooth where ω → 0, integrated exactly over each node
+(RK4 on it is unstable for node steps beyond 2.8 τ_m: with RotorPy's hummingbird, τ_m = 5 ms
+against 50 ms nodes, every QP came out non-convex and se3 flew the whole run). Their value at each solve is not
 measured: the controller moves its rotor speeds by the lag's exact zero-order hold on ω
 under what the allocation let through (:meth:`MPC.applied`), from hover at the start, as the
 plant starts them. Without it the MPC, planning moments the rotors deliver 20 ms late,
@@ -199,6 +201,10 @@ class RTISolver:
         SQP iterations per :meth:`solve` (1: real-time iteration).
     max_qp_iterations : int
         DAQP's iteration limit.
+    lag : float
+        τ > 0: the last ``nu`` states are the inputs through a first-order lag, ẇ = (u − w)/τ,
+        integrated exactly over each node (the other states by RK4, each stage seeing w at
+        its time); 0: none.
 
     Examples
     --------
@@ -214,7 +220,7 @@ class RTISolver:
     """
 
     def __init__(self, rhs, nx, nu, n_params, steps, W, terminal, Wu, lower, upper, wrap=(),
-                 iterations=1, max_qp_iterations=200):
+                 iterations=1, max_qp_iterations=200, lag=0.0):
         cs, self._daqp = require_mpc_extra()
         self.nx, self.nu, self.n_params = int(nx), int(nu), int(n_params)
         self.h = np.ascontiguousarray(steps, dtype=float)
@@ -236,11 +242,22 @@ class RTISolver:
             out = rhs(x_, u, p)
             return cs.vertcat(*out) if isinstance(out, (list, tuple)) else out
 
+        if lag > 0:
+            # the last nu states follow u through the lag exactly (an explicit step of
+            # ẇ = (u − w)/τ is unstable for h > 2.8 τ): each stage sees w at its own time
+            n = self.nx - self.nu
+
+            def at(x_, frac):
+                w = u + (x[n:] - u) * cs.exp(-frac * hk / lag)
+                return cs.vertcat(x_[:n], w)
+        else:
+            def at(x_, frac):
+                return x_
         k1 = f(x)
-        k2 = f(x + hk / 2 * k1)
-        k3 = f(x + hk / 2 * k2)
-        k4 = f(x + hk * k3)
-        xn = x + hk / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k2 = f(at(x + hk / 2 * k1, 0.5))
+        k3 = f(at(x + hk / 2 * k2, 0.5))
+        k4 = f(at(x + hk * k3, 1.0))
+        xn = at(x + hk / 6 * (k1 + 2 * k2 + 2 * k3 + k4), 1.0)
         step = cs.Function("rk4", [x, u, p, hk], [xn, cs.jacobian(xn, x), cs.jacobian(xn, u)])
         # the horizon unrolled into one expression graph: one call per member per iteration
         x0 = cs.SX.sym("x0", self.nx)
@@ -533,7 +550,7 @@ class MPC(VehicleController):
         self.solver = RTISolver(self._model, self.nx, 4, self.n_params, self.steps, W, self.Pt,
                                 self.Wu, np.full(4, lo), np.full(4, hi), wrap=(5,),
                                 iterations=gn.sqp_iterations,
-                                max_qp_iterations=gn.max_qp_iterations)
+                                max_qp_iterations=gn.max_qp_iterations, lag=self.tau)
         from quadsmc.model.autogains import auto_gains
         se3 = auto_gains("se3", p, self.dt, gn.tilt_max)["gains"]
         self.fallback = SE3(p, self.dt, **se3, tilt_max=gn.tilt_max)
