@@ -17,6 +17,8 @@ from quadsmc.controllers.adrc import ADRC, ADRCGains, ADRCPosition, ADRCPosition
 from quadsmc.controllers.indi import INDI, INDIGains
 from quadsmc.controllers.l1_se3 import L1SE3, L1SE3Gains
 from quadsmc.controllers.learned import LearnedResidual, Policy, PolicyFileError, shipped_policy
+from quadsmc.controllers.mpc import MPC, MPCGains
+from quadsmc.controllers.l1_mpc import L1MPC, L1MPCGains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -31,6 +33,8 @@ register("adrc", "attitude")(ADRC)
 register("adrc-pos", "position")(ADRCPosition)
 register("indi", "attitude")(INDI)
 register("l1-se3", "vehicle")(L1SE3)
+register("mpc", "vehicle")(MPC)
+register("l1-mpc", "vehicle")(L1MPC)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -71,5 +75,5 @@ __all__ = [
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
     "INDI", "INDIGains", "L1SE3", "L1SE3Gains", "LearnedResidual", "Policy", "PolicyFileError",
-    "shipped_policy",
+    "shipped_policy", "MPC", "MPCGains", "L1MPC", "L1MPCGains",
 ]

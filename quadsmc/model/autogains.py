@@ -46,6 +46,9 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
 - ADRC (Gao's bandwidth parameterization): ω_c = ω of the loop, observer ω_o = 4 ω_c.
 - INDI: ω of each channel (k_p = ω², k_d = 2ω on the incremental double integrator);
 - L1-SE3: se3's gains; the L1 filters keep their defaults (SPEC §14.7).
+- MPC, L1-MPC: SPEC §15.4's weights, fixed for comparability; the vehicle enters through
+  the law's input (rotor speeds squared normalised by hover) and its rotor bounds
+  (:mod:`quadsmc.controllers.mpc`). The L1 filters keep their defaults.
 
 Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
 the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
@@ -228,6 +231,8 @@ AUTO_RULES = {
     "se3": ("vehicle", _se3),
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
     "l1-se3": ("vehicle", _se3),
+    "mpc": ("vehicle", lambda bw: {}),
+    "l1-mpc": ("vehicle", lambda bw: {}),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }
