@@ -4,7 +4,7 @@ without uncertainty, the failure fallback and its count, bad input."""
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
+from scipy.optimize import lsq_linear, minimize
 
 from quadsmc import load_scenario, simulate
 from quadsmc.controllers import L1MPC, MPC, Track, make_controller
@@ -65,17 +65,31 @@ def test_unconstrained_double_integrator_is_the_finite_horizon_lqr(x0):
     assert np.allclose(_solve(_double_integrator(), x0), lqr, rtol=1e-8, atol=1e-10)
 
 
+def _residuals(U, x0):
+    """The cost as a sum of squares, ``_cost(U) = ‖r(U)‖²``, r affine in U."""
+    x, r = np.asarray(x0, float), []
+    L = np.linalg.cholesky(PT)
+    for u in U:
+        x = AD @ x + BD[:, 0] * u
+        r += [*(W * x), WU[0] * u]
+    return np.array([*r, *(L.T @ x)])
+
+
 def test_active_input_bound_equals_an_independent_qp():
-    """|u| ≤ 1 binds from 2 m away: the plan equals SLSQP's minimum of the written-out cost
-    within the same bounds."""
+    """|u| ≤ 1 binds from 2 m away: the plan equals the bounded least-squares minimum of the
+    written-out cost (SciPy's BVLS, an exact active-set method) and SLSQP's, within the same
+    bounds."""
     x0 = [2.0, 0.0]
     plan = _solve(_double_integrator(-1.0, 1.0), x0)
+    r0 = _residuals(np.zeros(N), x0)
+    J = np.stack([_residuals(e, x0) - r0 for e in np.eye(N)], axis=1)
+    exact = lsq_linear(J, -r0, bounds=(-1.0, 1.0), method="bvls", tol=1e-15)
+    assert exact.success and np.isclose(_cost(exact.x, x0), 2 * exact.cost)
+    assert np.any(np.isclose(np.abs(plan), 1.0))
+    assert np.allclose(plan, exact.x, atol=1e-9)
     ref = minimize(_cost, np.zeros(N), args=(x0,), method="SLSQP", bounds=[(-1, 1)] * N,
                    options={"ftol": 1e-14, "maxiter": 500})
-    assert ref.success
-    assert np.any(np.isclose(np.abs(plan), 1.0))
-    assert np.allclose(plan, ref.x, atol=1e-6)
-    assert _cost(plan, x0) <= ref.fun + 1e-10
+    assert ref.success and _cost(plan, x0) <= ref.fun + 1e-10
 
 
 def test_rotor_bounds_hold_on_every_node():
