@@ -16,6 +16,7 @@ from quadsmc.controllers.se3 import SE3, SE3Gains
 from quadsmc.controllers.adrc import ADRC, ADRCGains, ADRCPosition, ADRCPositionGains
 from quadsmc.controllers.indi import INDI, INDIGains
 from quadsmc.controllers.l1_se3 import L1SE3, L1SE3Gains
+from quadsmc.controllers.geo_a import GeoA, GeoAGains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -30,6 +31,7 @@ register("adrc", "attitude")(ADRC)
 register("adrc-pos", "position")(ADRCPosition)
 register("indi", "attitude")(INDI)
 register("l1-se3", "vehicle")(L1SE3)
+register("geo-a", "vehicle")(GeoA)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -54,5 +56,5 @@ __all__ = [
     "RBFNetwork", "NNFISMC", "NNFISMCGains", "NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi",
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
-    "INDI", "INDIGains", "L1SE3", "L1SE3Gains",
+    "INDI", "INDIGains", "L1SE3", "L1SE3Gains", "GeoA", "GeoAGains",
 ]

@@ -46,6 +46,9 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
 - ADRC (Gao's bandwidth parameterization): ω_c = ω of the loop, observer ω_o = 4 ω_c.
 - INDI: ω of each channel (k_p = ω², k_d = 2ω on the incremental double integrator);
 - L1-SE3: se3's gains; the L1 filters keep their defaults (SPEC §14.7).
+- geo-a: se3's gains, adaptation rates Γ = ω²/2 and weights c = ω/2 per channel (the
+  adaptive pole near −ω/4); its projection bounds from the vehicle's tilt limit, thrust margin
+  and rotor authority (:mod:`quadsmc.controllers.geo_a`).
 
 Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
 the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
@@ -192,6 +195,16 @@ def _se3(bw):
             "kOmega": [2 * np.sqrt(k) for k in kR]}
 
 
+def _geo_a(bw):
+    """geo-a: se3's gains; per axis Γ = ω²/2 and c = ω/2 put the loop
+    e⃛ + 2ω ë + (ω² + Γ) ė + Γ c e = 0 at −0.23ω and −0.89ω ± 0.56jω (c < ω, the paper's
+    condition); the bounds come from the vehicle in the law itself."""
+    out = _se3(bw)
+    out.update({"gamma_x": [k / 2 for k in out["kx"]], "c1": [np.sqrt(k) / 2 for k in out["kx"]],
+                "gamma_R": [k / 2 for k in out["kR"]], "c2": [np.sqrt(k) / 2 for k in out["kR"]]})
+    return out
+
+
 def _surface(bw):
     """NN-PD-SMC: ρ̈ + (c + K) ρ̇ + cK ρ = 0, a double pole at −ω for c = K = ω."""
     return {"c": bw.pos, "K": bw.pos}
@@ -228,6 +241,7 @@ AUTO_RULES = {
     "se3": ("vehicle", _se3),
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
     "l1-se3": ("vehicle", _se3),
+    "geo-a": ("vehicle", _geo_a),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }

@@ -60,6 +60,7 @@ SEARCH = {
     "adrc-pos": ("position", ("omega_c", "omega_o")),
     "indi": ("attitude", ("omega", "omega_f")),
     "l1-se3": ("vehicle", ("kx", "kv", "kR", "kOmega", "omega_l1")),
+    "geo-a": ("vehicle", ("kx", "kv", "kR", "kOmega", "gamma_x", "gamma_R")),
 }
 
 #: The fixed loop a half is tuned with, at its default (the paper's) gains.
@@ -209,7 +210,7 @@ def _build(problem: TuningProblem, scenario, gains: dict):
     dt_c = scenario.simulation.dt * scenario.simulation.control_every
     tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
     if problem.kind == "vehicle":
-        if problem.controller in ("se3", "l1-se3"):  # no cascade: the tilt limit is a gain
+        if problem.controller in ("se3", "l1-se3", "geo-a"):  # no cascade: the tilt limit is a gain
             return make_controller(problem.controller, scenario.nominal_params(), dt_c,
                                    gains={**gains, "tilt_max": tilt})
         return make_controller(problem.controller, scenario.nominal_params(), dt_c, gains=gains,
