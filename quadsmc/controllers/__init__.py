@@ -17,6 +17,7 @@ from quadsmc.controllers.adrc import ADRC, ADRCGains, ADRCPosition, ADRCPosition
 from quadsmc.controllers.indi import INDI, INDIGains
 from quadsmc.controllers.l1_se3 import L1SE3, L1SE3Gains
 from quadsmc.controllers.geo_a import GeoA, GeoAGains
+from quadsmc.controllers.mpc_pos import MPCPosition, MPCPositionGains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -32,6 +33,7 @@ register("adrc-pos", "position")(ADRCPosition)
 register("indi", "attitude")(INDI)
 register("l1-se3", "vehicle")(L1SE3)
 register("geo-a", "vehicle")(GeoA)
+register("mpc-pos", "position")(MPCPosition)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -57,4 +59,5 @@ __all__ = [
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
     "INDI", "INDIGains", "L1SE3", "L1SE3Gains", "GeoA", "GeoAGains",
+    "MPCPosition", "MPCPositionGains",
 ]

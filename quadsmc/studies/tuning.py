@@ -61,6 +61,7 @@ SEARCH = {
     "indi": ("attitude", ("omega", "omega_f")),
     "l1-se3": ("vehicle", ("kx", "kv", "kR", "kOmega", "omega_l1")),
     "geo-a": ("vehicle", ("kx", "kv", "kR", "kOmega", "gamma_x", "gamma_R")),
+    "mpc-pos": ("position", ("q_pos", "q_vel")),
 }
 
 #: The fixed loop a half is tuned with, at its default (the paper's) gains.

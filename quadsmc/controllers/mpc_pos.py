@@ -1,0 +1,475 @@
+"""Linear MPC of the horizontal position (``mpc-pos``), solved by TinyMPC's ADMM in a kernel.
+
+Model. Channels ``[x, y]`` of SPEC §3's subsystem (8), p̈ = (u1/m0) u_xy + f2,0, taken as a
+double integrator on the desired acceleration a = p̈ (the law then inverts the nominal model,
+u_xy = (m0/u1)(a − f2,0), as pid-pos does). Over the MPC step h = horizon/N, exactly (ZOH)::
+
+    ξ = [p − r(t), v],   ξ_{k+1} = A ξ_k + B a_k,   A = [[I, hI], [0, I]],  B = [[h²/2 I], [hI]]
+
+Problem, solved at every control step from the measured ξ_0::
+
+    min  Σ_{k<N} (ξ_k − ξ̄_k)ᵀQ(ξ_k − ξ̄_k) + (a_k − ā_k)ᵀR(a_k − ā_k) + (ξ_N − ξ̄_N)ᵀP∞(ξ_N − ξ̄_N)
+    s.t. ‖a_k‖ ≤ a_max                     (the tilt cone at hover thrust, see below)
+
+Q = diag(q_pos, q_pos, q_vel, q_vel), R = r_acc I; P∞ the terminal weight of TinyMPC's cache
+(below). The applied command is a_0, the first input of the slack (feasible) sequence.
+
+Preview. A position half receives r, ṙ, r̈ at the current time only (SPEC §4; the loop samples
+the reference, it does not hand the controller its future). The preview over the horizon is
+the reference extrapolated at constant acceleration: ξ̄_k = [ṙ τ + r̈ τ²/2, ṙ + r̈ τ] with
+τ = k h, ā_k = r̈. That preview is itself a trajectory of the model, so the unconstrained MPC is
+the finite-horizon LQR on the tracking error; what the MPC adds is the constraint over the
+horizon. A reference whose acceleration changes within the horizon is previewed wrong by
+about the jerk times τ²/2.
+
+Constraint. a_max = min(g tan(tilt_max), √((T_max/m0)² − g²)): the horizontal acceleration
+the tilt limit allows while the thrust holds the weight, and what the rotors' full thrust
+allows (T_max = 4 K_p ω_max²; the vehicle's K_p, ω_max; only the tilt term without rotor data).
+A disc, not a box: the tilt limit bounds ‖u_xy‖, not each axis. The cascade's tilt limit
+still clips ‖u_xy‖ ≤ sin(tilt_max) after the law; the half cannot see the cascade's setting,
+hence its own ``tilt_max`` gain (45°, the cascade's and the scenarios' default).
+
+Solver: TinyMPC (Nguyen et al., "TinyMPC: Model-predictive control on resource-constrained
+microcontrollers", ICRA 2024), the ADMM of its ``admm.cpp`` with input constraints only.
+Cache, once: K∞, P∞ of the stationary Riccati equation with R + ρI (SciPy's
+``solve_discrete_are``), C1 = (R + ρI + BᵀP∞B)⁻¹, C2 = (A − BK∞)ᵀ. Per iteration::
+
+    r_k = −R ā_k + ρ (y_k − z_k),  p_N = −P∞ ξ̄_N
+    d_k = C1 (Bᵀ p_{k+1} + r_k),    p_k = −Q ξ̄_k + C2 p_{k+1} − K∞ᵀ r_k        (backward)
+    a_k = −K∞ ξ_k − d_k,            ξ_{k+1} = A ξ_k + B a_k                       (forward)
+    z_k ← Π(a_k + y_k),             y_k ← y_k + a_k − z_k                          (slack, dual)
+
+stopped when max|a − z| and ρ max|z − z_prev| are both below ``tol``, or after ``max_iter``
+iterations. Warm start: z and y of the previous control step (the problem one control step
+later is nearly the same; they are not shifted, since h spans many control steps). A solve
+that stops at ``max_iter`` is not a failure that holds the last command: z_0 is still a
+feasible command, and the signal ``mpc_converged`` records it (``mpc_iters`` the
+iterations), so a run's count of unconverged solves is ``(~signals["mpc_converged"]).sum()``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+from quadsmc.controllers.base import ControllerState, Gains, PositionController
+from quadsmc.controllers.compiled import CompiledLaw
+from quadsmc.controllers.pid import _nominal_drift
+
+__all__ = ["MPCPosition", "MPCPositionGains", "TinyCache", "tiny_cache", "admm_solve",
+           "double_integrator", "acceleration_bound"]
+
+
+class TinyCache(NamedTuple):
+    """TinyMPC's precomputed Riccati cache for ``(A, B, Q, R, ρ)`` (module docstring)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    rho: float
+    Kinf: np.ndarray
+    Pinf: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+
+
+def double_integrator(h: float, axes: int = 2):
+    """``(A, B)`` of the exact ZOH step h of ``axes`` double integrators, ξ = [p, v].
+
+    Examples
+    --------
+    >>> A, B = double_integrator(0.5, 1)
+    >>> A.tolist(), B.ravel().tolist()
+    ([[1.0, 0.5], [0.0, 1.0]], [0.125, 0.5])
+    """
+    eye = np.eye(axes)
+    A = np.block([[eye, h * eye], [np.zeros((axes, axes)), eye]])
+    B = np.vstack([0.5 * h * h * eye, h * eye])
+    return A, B
+
+
+def tiny_cache(A, B, Q, R, rho: float) -> TinyCache:
+    """The cache of the module docstring: K∞, P∞ of the stationary Riccati equation with
+    R + ρI, C1 = (R + ρI + BᵀP∞B)⁻¹, C2 = (A − BK∞)ᵀ; all C-contiguous floats."""
+    f = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+    A, B, Q, R = f(A), f(B), f(Q), f(R)
+    R1 = R + rho * np.eye(R.shape[0])
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R1)
+    C1 = np.linalg.inv(R1 + B.T @ P @ B)
+    K = C1 @ B.T @ P @ A
+    return TinyCache(A, B, Q, R, float(rho), f(K), f(P), f(C1), f((A - B @ K).T))
+
+
+@njit(cache=True, nogil=True)
+def _project(w, out, umin, umax, unorm):
+    """Π of the slack: the box [umin, umax] (per input), then the ball ‖·‖ ≤ ``unorm``;
+    exact when only one of them is finite (the wrappers allow no other case)."""
+    n2 = 0.0
+    for i in range(w.shape[0]):
+        out[i] = min(max(w[i], umin[i]), umax[i])
+        n2 += out[i] * out[i]
+    if n2 > unorm * unorm:
+        s = unorm / np.sqrt(n2)
+        for i in range(w.shape[0]):
+            out[i] *= s
+
+
+@njit(cache=True, nogil=True)
+def _admm(x0, Xr, Ur, A, B, Q, R, Kinf, Pinf, C1, C2, rho, umin, umax, unorm, max_iter, tol,
+          X, U, Z, Y, d, p, rk, tmp, zn):
+    """TinyMPC's ADMM (module docstring) for one problem, warm-started from ``Z``, ``Y``.
+
+    Shapes: ``x0`` (nx,); ``Xr`` (N+1, nx) and ``Ur`` (N, nu) the references; ``X`` (N+1, nx),
+    ``U, Z, Y, d`` (N, nu), ``p`` (N+1, nx) workspace, ``Z``, ``Y`` updated in place;
+    ``rk, tmp, zn`` (nu,) scratch. Returns ``(iterations, converged)``.
+    """
+    N, nu = U.shape
+    nx = x0.shape[0]
+    for it in range(max_iter):
+        for i in range(nx):
+            s = 0.0
+            for j in range(nx):
+                s -= Pinf[i, j] * Xr[N, j]
+            p[N, i] = s
+        for k in range(N - 1, -1, -1):
+            for i in range(nu):
+                s = rho * (Y[k, i] - Z[k, i])
+                for j in range(nu):
+                    s -= R[i, j] * Ur[k, j]
+                rk[i] = s
+            for i in range(nu):
+                s = rk[i]
+                for j in range(nx):
+                    s += B[j, i] * p[k + 1, j]
+                tmp[i] = s
+            for i in range(nu):
+                s = 0.0
+                for j in range(nu):
+                    s += C1[i, j] * tmp[j]
+                d[k, i] = s
+            for i in range(nx):
+                s = 0.0
+                for j in range(nx):
+                    s += C2[i, j] * p[k + 1, j] - Q[i, j] * Xr[k, j]
+                for j in range(nu):
+                    s -= Kinf[j, i] * rk[j]
+                p[k, i] = s
+        for i in range(nx):
+            X[0, i] = x0[i]
+        for k in range(N):
+            for i in range(nu):
+                s = -d[k, i]
+                for j in range(nx):
+                    s -= Kinf[i, j] * X[k, j]
+                U[k, i] = s
+            for i in range(nx):
+                s = 0.0
+                for j in range(nx):
+                    s += A[i, j] * X[k, j]
+                for j in range(nu):
+                    s += B[i, j] * U[k, j]
+                X[k + 1, i] = s
+        pri = 0.0
+        dua = 0.0
+        for k in range(N):
+            for i in range(nu):
+                tmp[i] = U[k, i] + Y[k, i]
+            _project(tmp, zn, umin, umax, unorm)
+            for i in range(nu):
+                pri = max(pri, abs(U[k, i] - zn[i]))
+                dua = max(dua, rho * abs(zn[i] - Z[k, i]))
+                Y[k, i] += U[k, i] - zn[i]
+                Z[k, i] = zn[i]
+        if pri < tol and dua < tol:
+            return it + 1, True
+    return max_iter, False
+
+
+def _check_bounds(umin, umax, unorm):
+    if np.isfinite(unorm) and (np.isfinite(umin).any() or np.isfinite(umax).any()):
+        raise ValueError("bounds: a box and a norm bound at once; expected one of them "
+                         "(the slack's projection is exact for one)")
+    if not unorm > 0:
+        raise ValueError(f"bound unorm = {unorm!r}: expected a number > 0 (or inf)")
+    bad = ~(umin <= umax)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"bounds: umin[{i}] = {umin[i]!r} > umax[{i}] = {umax[i]!r}; expected "
+                         "umin <= umax (an empty box: no input is feasible)")
+
+
+def admm_solve(cache: TinyCache, x0, Xr, Ur, *, umin=None, umax=None, unorm=np.inf,
+               max_iter: int = 1000, tol: float = 1e-9, Z=None, Y=None):
+    """Solve one MPC problem of the module docstring with the kernel :func:`_admm`.
+
+    Parameters
+    ----------
+    cache : TinyCache
+        From :func:`tiny_cache`.
+    x0 : array_like, shape (nx,)
+    Xr, Ur : array_like, shapes (N+1, nx), (N, nu)
+        State and input references.
+    umin, umax : array_like, shape (nu,), optional
+        A box on every input (default unbounded).
+    unorm : float
+        A bound on ``‖a_k‖`` (default none); not together with a box.
+    max_iter, tol
+        Iteration cap and residual tolerance.
+    Z, Y : ndarray, optional
+        Warm start (slack and scaled dual, (N, nu)), updated in place when given.
+
+    Returns
+    -------
+    U, Z : ndarray, shape (N, nu)
+        The primal and the slack (feasible) inputs.
+    X : ndarray, shape (N+1, nx)
+    iterations : int
+    converged : bool
+
+    Examples
+    --------
+    >>> A, B = double_integrator(0.1, 1)
+    >>> c = tiny_cache(A, B, np.eye(2), np.eye(1), 1.0)
+    >>> U, Z, X, it, ok = admm_solve(c, [1.0, 0.0], np.zeros((11, 2)), np.zeros((10, 1)),
+    ...                              umin=[-0.5], umax=[0.5])
+    >>> ok, float(Z[0, 0])
+    (True, -0.5)
+    """
+    f = np.ascontiguousarray
+    x0, Xr, Ur = f(x0, dtype=float), f(Xr, dtype=float), f(Ur, dtype=float)
+    N, nu = Ur.shape
+    nx = x0.shape[0]
+    umin = f(np.full(nu, -np.inf) if umin is None else umin, dtype=float)
+    umax = f(np.full(nu, np.inf) if umax is None else umax, dtype=float)
+    _check_bounds(umin, umax, float(unorm))
+    Z = np.zeros((N, nu)) if Z is None else Z
+    Y = np.zeros((N, nu)) if Y is None else Y
+    X, U, d = np.empty((N + 1, nx)), np.empty((N, nu)), np.empty((N, nu))
+    p = np.empty((N + 1, nx))
+    c = cache
+    it, ok = _admm(x0, Xr, Ur, c.A, c.B, c.Q, c.R, c.Kinf, c.Pinf, c.C1, c.C2, c.rho, umin,
+                   umax, float(unorm), int(max_iter), float(tol), X, U, Z, Y, d, p,
+                   np.empty(nu), np.empty(nu), np.empty(nu))
+    return U, Z.copy(), X, int(it), bool(ok)
+
+
+def acceleration_bound(p, tilt_max: float) -> float:
+    """a_max of the module docstring for the nominal vehicle ``p``, m/s².
+
+    Raises
+    ------
+    ValueError
+        The rotors cannot hold the vehicle's weight (no acceleration is feasible at start).
+
+    Examples
+    --------
+    >>> from quadsmc.model.vehicles import preset
+    >>> round(acceleration_bound(preset("labbadi"), np.deg2rad(45.0)), 3)   # tilt-limited
+    9.81
+    """
+    first = lambda name: float(np.asarray(getattr(p, name), float).ravel()[0])  # noqa: E731
+    g = first("g")
+    a = g * np.tan(tilt_max)
+    if p.has_rotors and np.isfinite(first("omega_max")):
+        t_max = 4 * first("Kp") * first("omega_max") ** 2 / first("m")
+        if t_max <= g:
+            raise ValueError(f"mpc-pos: vehicle {p.name!r} has thrust-to-weight {t_max / g:.2f} "
+                             "(vehicle.omega_max); expected > 1: no horizontal acceleration "
+                             "is feasible while holding the weight")
+        a = min(a, np.sqrt(t_max ** 2 - g ** 2))
+    return float(a)
+
+
+class MPCRecord(NamedTuple):
+    """:class:`MPCPosition`'s gains record: the cache, the bounds and the solver settings."""
+
+    P: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    Kinf: np.ndarray
+    Pinf: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    rho: float
+    umin: np.ndarray
+    umax: np.ndarray
+    unorm: float
+    max_iter: int
+    tol: float
+    h: float
+
+
+class MPCState(NamedTuple):
+    """:class:`MPCPosition`'s state record: the warm start (Z, Y), the references and the
+    solver's workspace per member, the nominal drift, the logged error, iterations and
+    convergence."""
+
+    Z: np.ndarray
+    Y: np.ndarray
+    Xr: np.ndarray
+    Ur: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    d: np.ndarray
+    p: np.ndarray
+    scratch: np.ndarray
+    drift: np.ndarray
+    e: np.ndarray
+    iters: np.ndarray
+    converged: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
+    """One step of :class:`MPCPosition` for every member (module docstring): the preview at
+    constant reference acceleration, the ADMM from the warm start, u_xy = (m0/u1)(z_0 − f2,0);
+    signals ``e`` (2), ``a_d`` (2), ``mpc_iters``, then ``mpc_converged``."""
+    _nominal_drift(x, g.P, s.drift)
+    m = g.P[0, 0]
+    N = s.Ur.shape[1]
+    x0 = np.empty(4)
+    for b in range(x.shape[0]):
+        rb = b if r.shape[0] > 1 else 0
+        drb = b if dr.shape[0] > 1 else 0
+        ddrb = b if ddr.shape[0] > 1 else 0
+        for i in range(2):
+            x0[i] = x[b, i] - r[rb, i]
+            x0[2 + i] = x[b, 6 + i]
+            s.e[b, i] = x0[i]
+        Xr, Ur = s.Xr[b], s.Ur[b]
+        for k in range(N + 1):
+            tau = k * g.h
+            for i in range(2):
+                Xr[k, i] = dr[drb, i] * tau + 0.5 * ddr[ddrb, i] * tau * tau
+                Xr[k, 2 + i] = dr[drb, i] + ddr[ddrb, i] * tau
+                if k < N:
+                    Ur[k, i] = ddr[ddrb, i]
+        sc = s.scratch[b]
+        it, ok = _admm(x0, Xr, Ur, g.A, g.B, g.Q, g.R, g.Kinf, g.Pinf, g.C1, g.C2, g.rho,
+                       g.umin, g.umax, g.unorm, g.max_iter, g.tol, s.X[b], s.U[b], s.Z[b],
+                       s.Y[b], s.d[b], s.p[b], sc[0], sc[1], sc[2])
+        s.iters[b] = it
+        s.converged[b] = ok
+        scale = m / u1[b]
+        for i in range(2):
+            a = s.Z[b, 0, i]
+            u_xy[b, i] = scale * (a - s.drift[b, 6 + i])
+            fsig[b, fc + i] = s.e[b, i]
+            fsig[b, fc + 2 + i] = a
+        fsig[b, fc + 4] = it
+        bsig[b, bc] = ok
+
+
+@dataclasses.dataclass(frozen=True)
+class MPCPositionGains(Gains):
+    """Weights, horizon and solver settings of :class:`MPCPosition`.
+
+    Defaults: the weights of the ``auto`` rule at ω = 1.5 rad/s (q_pos = ω⁴, q_vel = 2ω²,
+    r_acc = 1, the continuous LQR's double pole at −ω).
+
+    Parameters
+    ----------
+    q_pos, q_vel : weights of the position (1/s⁴ relative to r_acc) and velocity error (1/s²).
+    r_acc : weight of the acceleration (its scale; 1).
+    horizon : prediction horizon, s.
+    steps : N, the horizon's steps (h = horizon / N).
+    rho : ADMM penalty ρ.
+    max_iter : iteration cap per solve.
+    tol : residual tolerance (primal m/s², dual ρ·m/s²).
+    tilt_max : the tilt limit the acceleration bound is derived from, rad (module docstring).
+    a_max : the bound ‖a‖ ≤ a_max, m/s²; unset: from the vehicle and ``tilt_max``.
+    """
+
+    q_pos: float = 5.0625
+    q_vel: float = 4.5
+    r_acc: float = 1.0
+    horizon: float = 1.0
+    steps: int = 20
+    rho: float = 1.0
+    max_iter: int = 50
+    tol: float = 1e-4
+    tilt_max: float = float(np.deg2rad(45.0))
+    a_max: float | None = None
+
+    def __post_init__(self):
+        self.check_positive("q_pos", "q_vel", "r_acc", "horizon", "rho", "tol")
+        for name in ("steps", "max_iter"):
+            v = getattr(self, name)
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"gain {name} = {v!r}: expected an integer >= 1")
+        if not 0 < self.tilt_max < np.pi / 2:
+            raise ValueError(f"gain tilt_max = {self.tilt_max!r}: expected an angle in (0, π/2) rad")
+        if self.a_max is not None and not (np.isscalar(self.a_max) and np.isfinite(self.a_max)
+                                           and self.a_max > 0):
+            raise ValueError(f"gain a_max = {self.a_max!r}: expected a number > 0 (m/s²) or "
+                             "unset (the vehicle's)")
+
+
+class MPCPosition(PositionController):
+    """Linear MPC on ``[x, y]`` (module docstring), TinyMPC's ADMM in a compiled kernel.
+
+    Logged signals: ``e`` (B, 2) position error, ``a_d`` (B, 2) the commanded acceleration
+    z_0, ``mpc_iters`` (B,) ADMM iterations of the solve, ``mpc_converged`` (B,) bool.
+    """
+
+    name = "mpc-pos"
+    summary = "linear MPC of x, y (double integrator, 1 s horizon), TinyMPC's ADMM, tilt cone"
+    Gains = MPCPositionGains
+    compiled = CompiledLaw(step=_mpc_step, signals=(
+        ("e", False, 2), ("a_d", False, 2), ("mpc_iters", False, 0),
+        ("mpc_converged", True, 0)))
+
+    def _setup(self):
+        gn = self.gains
+        self.h = gn.horizon / gn.steps
+        if self.h < self.dt:
+            raise ValueError(f"gain horizon = {gn.horizon!r} over steps = {gn.steps}: an MPC step "
+                             f"h = {self.h:g} s below the control step {self.dt:g} s; expected "
+                             "horizon/steps >= the control step")
+        A, B = double_integrator(self.h)
+        Q = np.diag([gn.q_pos, gn.q_pos, gn.q_vel, gn.q_vel])
+        self.cache = tiny_cache(A, B, Q, gn.r_acc * np.eye(2), gn.rho)
+        self.a_max = (float(gn.a_max) if gn.a_max is not None
+                      else acceleration_bound(self.params, gn.tilt_max))
+        self._P = np.ascontiguousarray(self.params.packed[:1])
+
+    def init(self, batch):
+        """A cold start: zero slack and dual sequences."""
+        N = self.gains.steps
+        return ControllerState(Z=np.zeros((batch, N, 2)), Y=np.zeros((batch, N, 2)))
+
+    def compiled_records(self, state, batch):
+        """The records of the compiled loop over ``state``'s arrays."""
+        c, gn, N = self.cache, self.gains, self.gains.steps
+        gains = MPCRecord(self._P, c.A, c.B, c.Q, c.R, c.Kinf, c.Pinf, c.C1, c.C2, c.rho,
+                          np.full(2, -np.inf), np.full(2, np.inf), self.a_max, int(gn.max_iter),
+                          float(gn.tol), float(self.h))
+        e = np.empty
+        return gains, MPCState(state.Z, state.Y, e((batch, N + 1, 4)), e((batch, N, 2)),
+                               e((batch, N + 1, 4)), e((batch, N, 2)), e((batch, N, 2)),
+                               e((batch, N + 1, 4)), e((batch, 3, 2)), e((batch, 12)),
+                               e((batch, 2)), np.zeros(batch, np.int64),
+                               np.zeros(batch, np.bool_))
+
+    def step(self, t, x, ref, u1, state):
+        """``u_xy`` (B, 2) by :func:`_mpc_step` (compiled)."""
+        f = np.ascontiguousarray
+        batch = x.shape[0]
+        g, s = self.compiled_records(state, batch)
+        u_xy = np.empty((batch, 2))
+        fsig = np.empty((batch, 5))
+        bsig = np.empty((batch, 1), dtype=np.bool_)
+        _mpc_step(float(t), f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
+                  f(ref.ddr, dtype=float), f(u1, dtype=float), g, s, u_xy, fsig, bsig, 0, 0)
+        sig = state.signals
+        for name, is_bool, col, width in type(self).compiled.layout:
+            block = bsig if is_bool else fsig
+            sig[name] = block[:, col:col + width] if width else block[:, col]
+        return u_xy, state
