@@ -372,7 +372,9 @@ class MPCPositionGains(Gains):
     """Weights, horizon and solver settings of :class:`MPCPosition`.
 
     Defaults: the weights of the ``auto`` rule at ω = 1.5 rad/s (q_pos = ω⁴, q_vel = 2ω²,
-    r_acc = 1, the continuous LQR's double pole at −ω).
+    r_acc = 1, the continuous LQR's double pole at −ω); ρ = 3 took the fewest iterations on a
+    6 m step riding a 2 m/s² bound (mean 5.7, cold start 62; ρ = 1: 6.3 and 137; ρ = 10:
+    12.3 and 46), and the cap of 100 covers that cold start.
 
     Parameters
     ----------
@@ -392,8 +394,8 @@ class MPCPositionGains(Gains):
     r_acc: float = 1.0
     horizon: float = 1.0
     steps: int = 20
-    rho: float = 1.0
-    max_iter: int = 50
+    rho: float = 3.0
+    max_iter: int = 100
     tol: float = 1e-4
     tilt_max: float = float(np.deg2rad(45.0))
     a_max: float | None = None
