@@ -41,13 +41,15 @@ __all__ = ["CONTROLLERS", "DIAGNOSED", "SCENARIOS", "PLANTS", "PAPER_PAIR", "Cel
            "L1_ROWS", "l1_diagnosis", "PAIR_SCENARIOS", "pair_rows", "pair_diagnosis",
            "pair_markdown"]
 
-#: The ten vehicle controllers of the acceptance: the paper's pair, the two other attitude
+#: The twelve vehicle controllers of the acceptance: the paper's pair, the two other attitude
 #: laws under NN-BFTSMC, the two other position laws over NN-FISMC, the PID cascade (pid-pos
-#: over pid-att), SE3, and the practitioners' three as the benchmark flies them: ADRC on both
-#: halves, INDI under the PID position loop, L1-adaptive SE3. Together they cover every
-#: registered whole-vehicle controller and every registered law.
+#: over pid-att), SE3, and the practitioners' five as the benchmark flies them: ADRC on both
+#: halves, INDI under the PID position loop, L1-adaptive SE3, adaptive geometric control and
+#: the position MPC over INDI. Together they cover every registered whole-vehicle controller
+#: and every registered law.
 CONTROLLERS = ("nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc", "nn-bftsmc+rise", "nn-pd-smc+nn-fismc",
-               "abftsmc+nn-fismc", "pid", "se3", "adrc-pos+adrc", "pid-pos+indi", "l1-se3")
+               "abftsmc+nn-fismc", "pid", "se3", "adrc-pos+adrc", "pid-pos+indi", "l1-se3",
+               "geo-a", "mpc-pos+indi")
 #: The controllers the diagnosis ablation and its tables were made with (the first seven).
 DIAGNOSED = CONTROLLERS[:7]
 PAPER_PAIR = "nn-bftsmc+nn-fismc"

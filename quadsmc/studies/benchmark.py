@@ -74,11 +74,12 @@ __all__ = [
 
 #: Plants a task can be flown on.
 PLANTS = ("quadsmc", "hummingbird", "crazyflie")
-#: Every registered whole-vehicle controller, the paper's pairings and INDI under two
-#: position laws (the default ``--controllers``).
-DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc",
+#: Every registered whole-vehicle controller, the paper's pairings, INDI under two position
+#: laws and the position MPC over INDI (the default ``--controllers``; the MPC costs about
+#: twice pid-pos+indi's time per run, a few ADMM iterations per control step).
+DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "geo-a", "nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc",
                        "nn-bftsmc+rise", "nn-pd-smc+nn-fismc", "abftsmc+nn-fismc",
-                       "adrc-pos+adrc", "pid-pos+indi", "nn-bftsmc+indi")
+                       "adrc-pos+adrc", "pid-pos+indi", "nn-bftsmc+indi", "mpc-pos+indi")
 #: The score's reference when it is among the controllers.
 REFERENCE_CONTROLLER = "se3"
 #: ``--gains``: ``auto``, every controller on the vehicle-scaled rule of
