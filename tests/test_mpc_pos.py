@@ -188,3 +188,22 @@ def test_an_empty_box_is_named():
     c = tiny_cache(A, B, np.eye(2), np.eye(1), 1.0)
     with pytest.raises(ValueError, match="umin"):
         admm_solve(c, [0.0, 0.0], np.zeros((4, 2)), np.zeros((3, 1)), umin=[1.0], umax=[-1.0])
+
+
+def test_constant_force_is_estimated_and_leaves_no_offset():
+    """A constant acceleration d on x and y: the observer's equilibrium is d̂ = d (v = v̂
+    constant needs a + d̂ = a + d), and with it the planned a' = 0 holds the reference: no
+    offset, where the nominal MPC (ω_o = 0) keeps one."""
+    d = load_scenario("hover").to_dict()
+    d["include"] = []
+    d["simulation"].update(duration=8.0, dt=1e-3)
+    d["disturbance"] = {"x": "0.8", "y": "-0.5"}
+    d["initial"] = {"state": [0.0, 0.0, 1.0] + [0.0] * 9}
+    sc = scenario_from_dict(d)
+    p = preset("labbadi")
+    res = simulate(sc, make_controller("mpc-pos+indi", p, 1e-3), log_signals=True)
+    assert np.allclose(res.signals["pos.d_hat"][0, -1], [0.8, -0.5], atol=1e-3)
+    assert np.abs(res.x[0, -1, :2] - res.ref.r[-1, :2]).max() < 1e-3
+    off = simulate(sc, make_controller("mpc-pos+indi", p, 1e-3, position_gains={"omega_d": 0.0}),
+                   log_signals=False)
+    assert np.abs(off.x[0, -1, :2] - off.ref.r[-1, :2]).max() > 0.05

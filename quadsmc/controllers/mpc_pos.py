@@ -22,6 +22,18 @@ the finite-horizon LQR on the tracking error; what the MPC adds is the constrain
 horizon. A reference whose acceleration changes within the horizon is previewed wrong by
 about the jerk times τ²/2.
 
+Disturbance (offset-free MPC, as in Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari
+2009). The double integrator has no integral action, so a constant force would leave an offset.
+An observer of a constant acceleration disturbance d on each axis, from the measured velocity
+and the last command a (forward Euler over the control step T)::
+
+    v̂ ← v̂ + T (a + d̂ + 2ω_o (v − v̂)),   d̂ ← d̂ + T ω_o² (v − v̂)      (error poles at −ω_o)
+
+and the MPC plans the vehicle's acceleration a' = a + d̂ (the model above, ā_k = r̈), with the
+command a = a' − d̂ constrained: the disc ‖a' − d̂‖ ≤ a_max is centred at d̂. The estimate also
+books what the attitude loop's lag withholds from the command; ω_o below the attitude loop
+keeps that a transient.
+
 Constraint. a_max = min(g tan(tilt_max), √((T_max/m0)² − g²)): the horizontal acceleration
 the tilt limit allows while the thrust holds the weight, and what the rotors' full thrust
 allows (T_max = 4 K_p ω_max²; the vehicle's K_p, ω_max; only the tilt term without rotor data).
@@ -106,27 +118,27 @@ def tiny_cache(A, B, Q, R, rho: float) -> TinyCache:
 
 
 @njit(cache=True, nogil=True)
-def _project(w, out, umin, umax, unorm):
-    """Π of the slack: the box [umin, umax] (per input), then the ball ‖·‖ ≤ ``unorm``;
-    exact when only one of them is finite (the wrappers allow no other case)."""
+def _project(w, out, umin, umax, unorm, center):
+    """Π of the slack: the box [umin, umax] (per input), then the ball ‖· − center‖ ≤
+    ``unorm``; exact when only one of them is finite (the wrappers allow no other case)."""
     n2 = 0.0
     for i in range(w.shape[0]):
-        out[i] = min(max(w[i], umin[i]), umax[i])
+        out[i] = min(max(w[i], umin[i]), umax[i]) - center[i]
         n2 += out[i] * out[i]
-    if n2 > unorm * unorm:
-        s = unorm / np.sqrt(n2)
-        for i in range(w.shape[0]):
-            out[i] *= s
+    s = unorm / np.sqrt(n2) if n2 > unorm * unorm else 1.0
+    for i in range(w.shape[0]):
+        out[i] = center[i] + s * out[i]
 
 
 @njit(cache=True, nogil=True)
-def _admm(x0, Xr, Ur, A, B, Q, R, Kinf, Pinf, C1, C2, rho, umin, umax, unorm, max_iter, tol,
-          X, U, Z, Y, d, p, rk, tmp, zn):
+def _admm(x0, Xr, Ur, A, B, Q, R, Kinf, Pinf, C1, C2, rho, umin, umax, unorm, center, max_iter,
+          tol, X, U, Z, Y, d, p, rk, tmp, zn):
     """TinyMPC's ADMM (module docstring) for one problem, warm-started from ``Z``, ``Y``.
 
     Shapes: ``x0`` (nx,); ``Xr`` (N+1, nx) and ``Ur`` (N, nu) the references; ``X`` (N+1, nx),
     ``U, Z, Y, d`` (N, nu), ``p`` (N+1, nx) workspace, ``Z``, ``Y`` updated in place;
-    ``rk, tmp, zn`` (nu,) scratch. Returns ``(iterations, converged)``.
+    ``rk, tmp, zn`` (nu,) scratch; ``center`` (nu,) the ball's centre. Returns
+    ``(iterations, converged)``.
     """
     N, nu = U.shape
     nx = x0.shape[0]
@@ -179,7 +191,7 @@ def _admm(x0, Xr, Ur, A, B, Q, R, Kinf, Pinf, C1, C2, rho, umin, umax, unorm, ma
         for k in range(N):
             for i in range(nu):
                 tmp[i] = U[k, i] + Y[k, i]
-            _project(tmp, zn, umin, umax, unorm)
+            _project(tmp, zn, umin, umax, unorm, center)
             for i in range(nu):
                 pri = max(pri, abs(U[k, i] - zn[i]))
                 dua = max(dua, rho * abs(zn[i] - Z[k, i]))
@@ -253,8 +265,8 @@ def admm_solve(cache: TinyCache, x0, Xr, Ur, *, umin=None, umax=None, unorm=np.i
     p = np.empty((N + 1, nx))
     c = cache
     it, ok = _admm(x0, Xr, Ur, c.A, c.B, c.Q, c.R, c.Kinf, c.Pinf, c.C1, c.C2, c.rho, umin,
-                   umax, float(unorm), int(max_iter), float(tol), X, U, Z, Y, d, p,
-                   np.empty(nu), np.empty(nu), np.empty(nu))
+                   umax, float(unorm), np.zeros(nu), int(max_iter), float(tol), X, U, Z, Y, d,
+                   p, np.empty(nu), np.empty(nu), np.empty(nu))
     return U, Z.copy(), X, int(it), bool(ok)
 
 
@@ -304,6 +316,9 @@ class MPCRecord(NamedTuple):
     max_iter: int
     tol: float
     h: float
+    l1: float
+    l2: float
+    dt: float
 
 
 class MPCState(NamedTuple):
@@ -324,17 +339,38 @@ class MPCState(NamedTuple):
     e: np.ndarray
     iters: np.ndarray
     converged: np.ndarray
+    vhat: np.ndarray
+    dhat: np.ndarray
+    a_prev: np.ndarray
+    started: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _observer(v, s, l1, l2, dt, b):
+    """The disturbance observer of the module docstring, one member, in place: started at
+    v̂ = v, d̂ = 0; then the error v − v̂ drives v̂ (with the last command a_prev and d̂) and d̂."""
+    for i in range(2):
+        if s.started[b]:
+            err = v[i] - s.vhat[b, i]
+            s.vhat[b, i] += dt * (s.a_prev[b, i] + s.dhat[b, i] + l1 * err)
+            s.dhat[b, i] += dt * l2 * err
+        else:
+            s.vhat[b, i] = v[i]
+            s.dhat[b, i] = 0.0
+    s.started[b] = True
 
 
 @njit(cache=True, nogil=True)
 def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
-    """One step of :class:`MPCPosition` for every member (module docstring): the preview at
-    constant reference acceleration, the ADMM from the warm start, u_xy = (m0/u1)(z_0 − f2,0);
-    signals ``e`` (2), ``a_d`` (2), ``mpc_iters``, then ``mpc_converged``."""
+    """One step of :class:`MPCPosition` for every member (module docstring): the observer,
+    the preview at constant reference acceleration, the ADMM from the warm start on the disc
+    centred at d̂, a = z_0 − d̂ and u_xy = (m0/u1)(a − f2,0); signals ``e``, ``a_d`` (the
+    command a), ``d_hat`` (2 each), ``mpc_iters``, then ``mpc_converged``."""
     _nominal_drift(x, g.P, s.drift)
     m = g.P[0, 0]
     N = s.Ur.shape[1]
     x0 = np.empty(4)
+    v = np.empty(2)
     for b in range(x.shape[0]):
         rb = b if r.shape[0] > 1 else 0
         drb = b if dr.shape[0] > 1 else 0
@@ -342,7 +378,10 @@ def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
         for i in range(2):
             x0[i] = x[b, i] - r[rb, i]
             x0[2 + i] = x[b, 6 + i]
+            v[i] = x[b, 6 + i]
             s.e[b, i] = x0[i]
+        if g.l2 > 0.0:
+            _observer(v, s, g.l1, g.l2, g.dt, b)
         Xr, Ur = s.Xr[b], s.Ur[b]
         for k in range(N + 1):
             tau = k * g.h
@@ -353,17 +392,19 @@ def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
                     Ur[k, i] = ddr[ddrb, i]
         sc = s.scratch[b]
         it, ok = _admm(x0, Xr, Ur, g.A, g.B, g.Q, g.R, g.Kinf, g.Pinf, g.C1, g.C2, g.rho,
-                       g.umin, g.umax, g.unorm, g.max_iter, g.tol, s.X[b], s.U[b], s.Z[b],
-                       s.Y[b], s.d[b], s.p[b], sc[0], sc[1], sc[2])
+                       g.umin, g.umax, g.unorm, s.dhat[b], g.max_iter, g.tol, s.X[b], s.U[b],
+                       s.Z[b], s.Y[b], s.d[b], s.p[b], sc[0], sc[1], sc[2])
         s.iters[b] = it
         s.converged[b] = ok
         scale = m / u1[b]
         for i in range(2):
-            a = s.Z[b, 0, i]
+            a = s.Z[b, 0, i] - s.dhat[b, i]
+            s.a_prev[b, i] = a
             u_xy[b, i] = scale * (a - s.drift[b, 6 + i])
             fsig[b, fc + i] = s.e[b, i]
             fsig[b, fc + 2 + i] = a
-        fsig[b, fc + 4] = it
+            fsig[b, fc + 4 + i] = s.dhat[b, i]
+        fsig[b, fc + 6] = it
         bsig[b, bc] = ok
 
 
@@ -387,6 +428,8 @@ class MPCPositionGains(Gains):
     tol : residual tolerance (primal m/s², dual ρ·m/s²).
     tilt_max : the tilt limit the acceleration bound is derived from, rad (module docstring).
     a_max : the bound ‖a‖ ≤ a_max, m/s²; unset: from the vehicle and ``tilt_max``.
+    omega_d : bandwidth ω_o of the disturbance observer, rad/s (``auto``: 4 ω_pos, ADRC's
+        observer-to-loop ratio); 0 switches it off (d̂ = 0, the nominal MPC).
     """
 
     q_pos: float = 5.0625
@@ -399,9 +442,11 @@ class MPCPositionGains(Gains):
     tol: float = 1e-4
     tilt_max: float = float(np.deg2rad(45.0))
     a_max: float | None = None
+    omega_d: float = 6.0
 
     def __post_init__(self):
         self.check_positive("q_pos", "q_vel", "r_acc", "horizon", "rho", "tol")
+        self.check_positive("omega_d", strict=False)
         for name in ("steps", "max_iter"):
             v = getattr(self, name)
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -418,14 +463,15 @@ class MPCPosition(PositionController):
     """Linear MPC on ``[x, y]`` (module docstring), TinyMPC's ADMM in a compiled kernel.
 
     Logged signals: ``e`` (B, 2) position error, ``a_d`` (B, 2) the commanded acceleration
-    z_0, ``mpc_iters`` (B,) ADMM iterations of the solve, ``mpc_converged`` (B,) bool.
+    z_0 − d̂, ``d_hat`` (B, 2) the disturbance estimate, ``mpc_iters`` (B,) ADMM iterations of
+    the solve, ``mpc_converged`` (B,) bool.
     """
 
     name = "mpc-pos"
     summary = "linear MPC of x, y (double integrator, 1 s horizon), TinyMPC's ADMM, tilt cone"
     Gains = MPCPositionGains
     compiled = CompiledLaw(step=_mpc_step, signals=(
-        ("e", False, 2), ("a_d", False, 2), ("mpc_iters", False, 0),
+        ("e", False, 2), ("a_d", False, 2), ("d_hat", False, 2), ("mpc_iters", False, 0),
         ("mpc_converged", True, 0)))
 
     def _setup(self):
@@ -445,20 +491,24 @@ class MPCPosition(PositionController):
     def init(self, batch):
         """A cold start: zero slack and dual sequences."""
         N = self.gains.steps
-        return ControllerState(Z=np.zeros((batch, N, 2)), Y=np.zeros((batch, N, 2)))
+        return ControllerState(Z=np.zeros((batch, N, 2)), Y=np.zeros((batch, N, 2)),
+                               vhat=np.zeros((batch, 2)), dhat=np.zeros((batch, 2)),
+                               a_prev=np.zeros((batch, 2)), started=np.zeros(batch, np.bool_))
 
     def compiled_records(self, state, batch):
         """The records of the compiled loop over ``state``'s arrays."""
         c, gn, N = self.cache, self.gains, self.gains.steps
         gains = MPCRecord(self._P, c.A, c.B, c.Q, c.R, c.Kinf, c.Pinf, c.C1, c.C2, c.rho,
                           np.full(2, -np.inf), np.full(2, np.inf), self.a_max, int(gn.max_iter),
-                          float(gn.tol), float(self.h))
+                          float(gn.tol), float(self.h), 2.0 * gn.omega_d, gn.omega_d ** 2,
+                          float(self.dt))
         e = np.empty
         return gains, MPCState(state.Z, state.Y, e((batch, N + 1, 4)), e((batch, N, 2)),
                                e((batch, N + 1, 4)), e((batch, N, 2)), e((batch, N, 2)),
                                e((batch, N + 1, 4)), e((batch, 3, 2)), e((batch, 12)),
                                e((batch, 2)), np.zeros(batch, np.int64),
-                               np.zeros(batch, np.bool_))
+                               np.zeros(batch, np.bool_), state.vhat, state.dhat, state.a_prev,
+                               state.started)
 
     def step(self, t, x, ref, u1, state):
         """``u_xy`` (B, 2) by :func:`_mpc_step` (compiled)."""
@@ -466,7 +516,7 @@ class MPCPosition(PositionController):
         batch = x.shape[0]
         g, s = self.compiled_records(state, batch)
         u_xy = np.empty((batch, 2))
-        fsig = np.empty((batch, 5))
+        fsig = np.empty((batch, 7))
         bsig = np.empty((batch, 1), dtype=np.bool_)
         _mpc_step(float(t), f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
                   f(ref.ddr, dtype=float), f(u1, dtype=float), g, s, u_xy, fsig, bsig, 0, 0)

@@ -50,7 +50,8 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
   adaptive pole near −ω/4); its projection bounds from the vehicle's tilt limit, thrust margin
   and rotor authority (:mod:`quadsmc.controllers.geo_a`).
 - mpc-pos: q_pos = ω⁴, q_vel = 2ω² (r_acc = 1), the continuous LQR of the double integrator
-  with the double pole at −ω; horizon and solver settings keep their defaults.
+  with the double pole at −ω, its disturbance observer at 4ω (ADRC's ratio); horizon and
+  solver settings keep their defaults.
 
 Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
 the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
@@ -244,7 +245,8 @@ AUTO_RULES = {
     "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
     "l1-se3": ("vehicle", _se3),
     "geo-a": ("vehicle", _geo_a),
-    "mpc-pos": ("position", lambda bw: {"q_pos": bw.pos ** 4, "q_vel": 2 * bw.pos ** 2}),
+    "mpc-pos": ("position", lambda bw: {"q_pos": bw.pos ** 4, "q_vel": 2 * bw.pos ** 2,
+                                        "omega_d": 4 * bw.pos}),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }
