@@ -1,18 +1,19 @@
 """Linear MPC of the horizontal position (``mpc-pos``), solved by TinyMPC's ADMM in a kernel.
 
 Model. Channels ``[x, y]`` of SPEC §3's subsystem (8), p̈ = (u1/m0) u_xy + f2,0, taken as a
-double integrator on the desired acceleration a = p̈ (the law then inverts the nominal model,
-u_xy = (m0/u1)(a − f2,0), as pid-pos does). Over the MPC step h = horizon/N, exactly (ZOH)::
+double integrator on the vehicle's acceleration a = p̈ (the law then inverts the nominal
+model less the disturbance estimate d̂ below, u_xy = (m0/u1)(a_0 − d̂ − f2,0), as pid-pos does
+without d̂). Over the MPC step h = horizon/N, exactly (ZOH)::
 
     ξ = [p − r(t), v],   ξ_{k+1} = A ξ_k + B a_k,   A = [[I, hI], [0, I]],  B = [[h²/2 I], [hI]]
 
 Problem, solved at every control step from the measured ξ_0::
 
     min  Σ_{k<N} (ξ_k − ξ̄_k)ᵀQ(ξ_k − ξ̄_k) + (a_k − ā_k)ᵀR(a_k − ā_k) + (ξ_N − ξ̄_N)ᵀP∞(ξ_N − ξ̄_N)
-    s.t. ‖a_k‖ ≤ a_max                     (the tilt cone at hover thrust, see below)
+    s.t. ‖a_k − d̂‖ ≤ a_max                 (the tilt cone at hover thrust, see below)
 
 Q = diag(q_pos, q_pos, q_vel, q_vel), R = r_acc I; P∞ the terminal weight of TinyMPC's cache
-(below). The applied command is a_0, the first input of the slack (feasible) sequence.
+(below). The applied a_0 is the first input of the slack (feasible) sequence.
 
 Preview. A position half receives r, ṙ, r̈ at the current time only (SPEC §4; the loop samples
 the reference, it does not hand the controller its future). The preview over the horizon is
