@@ -28,7 +28,8 @@ OFFSET = [0.5, -0.5, 0.5, np.deg2rad(10), -np.deg2rad(10), np.deg2rad(10)] + [0.
 
 
 @pytest.mark.parametrize("name", ["pid", "se3", "pid-pos+fsmc", "pid-pos+rise",
-                                  "nn-pd-smc+pid-att", "abftsmc+pid-att"])
+                                  "nn-pd-smc+pid-att", "abftsmc+pid-att", "geo-a",
+                                  "mpc-pos+pid-att"])
 def test_hover_from_offset(name):
     """0.5 m and 10° off the hover point on the nominal plant: back within 2 cm and 0.5°."""
     res = simulate(hover_scenario(6.0, OFFSET), name, log_signals=("att_ref",))
@@ -40,7 +41,8 @@ def test_hover_from_offset(name):
         assert abs(res.x[0, -1, i]) < np.deg2rad(0.5)
 
 
-PAIRINGS = [f"{p}+{a}" for p in ("pid-pos", "nn-bftsmc", "nn-pd-smc", "abftsmc", "adrc-pos")
+PAIRINGS = [f"{p}+{a}" for p in ("pid-pos", "nn-bftsmc", "nn-pd-smc", "abftsmc", "adrc-pos",
+                                  "mpc-pos")
             for a in ("pid-att", "nn-fismc", "fsmc", "rise", "adrc", "indi")]
 
 
