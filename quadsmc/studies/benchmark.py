@@ -76,7 +76,7 @@ __all__ = [
 PLANTS = ("quadsmc", "hummingbird", "crazyflie")
 #: Every registered whole-vehicle controller, the paper's pairings, INDI under two position
 #: laws and the position MPC over INDI (the default ``--controllers``; the MPC costs about
-#: twice pid-pos+indi's time per run, a few ADMM iterations per control step).
+#: 2.5 times pid-pos+indi's time per run: four ADMM iterations per control step on average).
 DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "geo-a", "nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc",
                        "nn-bftsmc+rise", "nn-pd-smc+nn-fismc", "abftsmc+nn-fismc",
                        "adrc-pos+adrc", "pid-pos+indi", "nn-bftsmc+indi", "mpc-pos+indi")
