@@ -19,6 +19,8 @@ from quadsmc.controllers.l1_se3 import L1SE3, L1SE3Gains
 from quadsmc.controllers.learned import LearnedResidual, Policy, PolicyFileError, shipped_policy
 from quadsmc.controllers.mpc import MPC, MPCGains
 from quadsmc.controllers.l1_mpc import L1MPC, L1MPCGains
+from quadsmc.controllers.geo_a import GeoA, GeoAGains
+from quadsmc.controllers.mpc_pos import MPCPosition, MPCPositionGains
 
 register("pid-pos", "position")(PIDPosition)
 register("pid-att", "attitude")(PIDAttitude)
@@ -35,6 +37,8 @@ register("indi", "attitude")(INDI)
 register("l1-se3", "vehicle")(L1SE3)
 register("mpc", "vehicle")(MPC)
 register("l1-mpc", "vehicle")(L1MPC)
+register("geo-a", "vehicle")(GeoA)
+register("mpc-pos", "position")(MPCPosition)
 
 
 @register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
@@ -75,5 +79,6 @@ __all__ = [
     "FSMC", "FSMCGains", "RISE", "RISEGains", "NNPDSMC", "NNPDSMCGains", "ABFTSMC",
     "ABFTSMCGains", "SE3", "SE3Gains", "ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains",
     "INDI", "INDIGains", "L1SE3", "L1SE3Gains", "LearnedResidual", "Policy", "PolicyFileError",
-    "shipped_policy", "MPC", "MPCGains", "L1MPC", "L1MPCGains",
+    "shipped_policy", "MPC", "MPCGains", "L1MPC", "L1MPCGains", "GeoA", "GeoAGains",
+    "MPCPosition", "MPCPositionGains",
 ]

@@ -49,6 +49,12 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
 - MPC, L1-MPC: SPEC §15.4's weights, fixed for comparability; the vehicle enters through
   the law's input (rotor speeds squared normalised by hover) and its rotor bounds
   (:mod:`quadsmc.controllers.mpc`). The L1 filters keep their defaults.
+- geo-a: se3's gains, adaptation rates Γ = ω²/2 and weights c = ω/2 per channel (the
+  adaptive pole near −ω/4); its projection bounds from the vehicle's tilt limit, thrust margin
+  and rotor authority (:mod:`quadsmc.controllers.geo_a`).
+- mpc-pos: q_pos = ω⁴, q_vel = 2ω² (r_acc = 1), the continuous LQR of the double integrator
+  with the double pole at −ω, its disturbance observer at 4ω (ADRC's ratio); horizon and
+  solver settings keep their defaults.
 
 Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
 the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
@@ -195,6 +201,16 @@ def _se3(bw):
             "kOmega": [2 * np.sqrt(k) for k in kR]}
 
 
+def _geo_a(bw):
+    """geo-a: se3's gains; per axis Γ = ω²/2 and c = ω/2 put the loop
+    e⃛ + 2ω ë + (ω² + Γ) ė + Γ c e = 0 at −0.23ω and −0.89ω ± 0.56jω (c < ω, the paper's
+    condition); the bounds come from the vehicle in the law itself."""
+    out = _se3(bw)
+    out.update({"gamma_x": [k / 2 for k in out["kx"]], "c1": [np.sqrt(k) / 2 for k in out["kx"]],
+                "gamma_R": [k / 2 for k in out["kR"]], "c2": [np.sqrt(k) / 2 for k in out["kR"]]})
+    return out
+
+
 def _surface(bw):
     """NN-PD-SMC: ρ̈ + (c + K) ρ̇ + cK ρ = 0, a double pole at −ω for c = K = ω."""
     return {"c": bw.pos, "K": bw.pos}
@@ -233,6 +249,9 @@ AUTO_RULES = {
     "l1-se3": ("vehicle", _se3),
     "mpc": ("vehicle", lambda bw: {}),
     "l1-mpc": ("vehicle", lambda bw: {}),
+    "geo-a": ("vehicle", _geo_a),
+    "mpc-pos": ("position", lambda bw: {"q_pos": bw.pos ** 4, "q_vel": 2 * bw.pos ** 2,
+                                        "omega_d": 4 * bw.pos}),
     "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
                                    "attitude": {"omega": bw.channels()}}),
 }

@@ -74,13 +74,15 @@ __all__ = [
 
 #: Plants a task can be flown on.
 PLANTS = ("quadsmc", "hummingbird", "crazyflie")
-#: Every registered whole-vehicle controller but the two MPCs, the paper's pairings and INDI
-#: under two position laws (the default ``--controllers``). ``mpc`` and ``l1-mpc`` solve a QP
-#: per member at 100 Hz on the Python loop, each costing more than the eleven laws here
-#: together (CHANGELOG.md): name them to fly them.
-DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc",
+#: Every registered whole-vehicle controller but the two nonlinear MPCs and the learned
+#: residual, the paper's pairings, INDI under two position laws and the position MPC over INDI
+#: (the default ``--controllers``; the position MPC costs about 2.5 times pid-pos+indi's time
+#: per run). ``mpc`` and ``l1-mpc`` solve a QP per member at 100 Hz on the Python loop, each
+#: costing more than the laws here together (CHANGELOG.md); ``learned-pid`` has no tuning box
+#: yet: name them to fly them.
+DEFAULT_CONTROLLERS = ("pid", "se3", "l1-se3", "geo-a", "nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc",
                        "nn-bftsmc+rise", "nn-pd-smc+nn-fismc", "abftsmc+nn-fismc",
-                       "adrc-pos+adrc", "pid-pos+indi", "nn-bftsmc+indi")
+                       "adrc-pos+adrc", "pid-pos+indi", "nn-bftsmc+indi", "mpc-pos+indi")
 #: The score's reference when it is among the controllers.
 REFERENCE_CONTROLLER = "se3"
 #: ``--gains``: ``auto``, every controller on the vehicle-scaled rule of

@@ -62,6 +62,8 @@ SEARCH = {
     "l1-se3": ("vehicle", ("kx", "kv", "kR", "kOmega", "omega_l1")),
     "mpc": ("vehicle", ("q_pos", "q_vel", "s_input")),
     "l1-mpc": ("vehicle", ("q_pos", "q_vel", "s_input", "omega_l1")),
+    "geo-a": ("vehicle", ("kx", "kv", "kR", "kOmega", "gamma_x", "gamma_R")),
+    "mpc-pos": ("position", ("q_pos", "q_vel")),
 }
 
 #: The fixed loop a half is tuned with, at its default (the paper's) gains.
@@ -211,7 +213,7 @@ def _build(problem: TuningProblem, scenario, gains: dict):
     dt_c = scenario.simulation.dt * scenario.simulation.control_every
     tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
     if problem.kind == "vehicle":
-        if problem.controller in ("se3", "l1-se3", "mpc", "l1-mpc"):  # the tilt limit is a gain
+        if problem.controller in ("se3", "l1-se3", "geo-a", "mpc", "l1-mpc"):  # the tilt limit is a gain
             return make_controller(problem.controller, scenario.nominal_params(), dt_c,
                                    gains={**gains, "tilt_max": tilt})
         return make_controller(problem.controller, scenario.nominal_params(), dt_c, gains=gains,
