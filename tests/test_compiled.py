@@ -9,49 +9,13 @@ and the freeze, status and message, and the progress calls.
 import numpy as np
 import pytest
 
-import quadsmc.simulation.loop as loop
-from quadsmc import load_scenario, scenario_from_dict, simulate
+from quadsmc import load_scenario, simulate
 from quadsmc.controllers import make_controller
 from quadsmc.controllers.compiled import compiled_form
 from quadsmc.controllers.nn_fismc import NNFISMC
 from quadsmc.simulation.compiled import ENV_COMPILED
 
-
-def _sc(name, duration, **parts):
-    d = load_scenario(name).to_dict()
-    d["simulation"]["duration"] = duration
-    for part, values in parts.items():
-        d.setdefault(part, {}).update(values)
-    return scenario_from_dict(d)
-
-
-def _both(monkeypatch, sc, controller=None, fly=simulate, **kw):
-    calls = []
-    real = loop.run_chunk
-    monkeypatch.setattr(loop, "run_chunk", lambda *a: calls.append(1) or real(*a))
-    progress = {"compiled": [], "python": []}
-    out = {}
-    for mode in ("compiled", "python"):
-        monkeypatch.setenv(ENV_COMPILED, "1" if mode == "compiled" else "0")
-        n = len(calls)
-        out[mode] = fly(sc, controller, progress=lambda k, N, m=mode: progress[m].append(k),
-                        **kw)
-        assert (len(calls) > n) == (mode == "compiled"), "the path asked for was not taken"
-    assert progress["compiled"] == progress["python"]
-    return out["compiled"], out["python"]
-
-
-def _assert_identical(a, b):
-    for name in ("x", "u", "u_cmd", "infeasible", "saturated", "diverged", "diverged_at"):
-        va, vb = getattr(a, name), getattr(b, name)
-        assert va.dtype == vb.dtype and va.shape == vb.shape, name
-        assert np.array_equal(va, vb, equal_nan=va.dtype.kind == "f"), name
-    assert (a.status, a.message, a.diverged_reason) == (b.status, b.message, b.diverged_reason)
-    assert list(a.signals) == list(b.signals)
-    for name, va in a.signals.items():
-        vb = b.signals[name]
-        assert va.dtype == vb.dtype and va.shape == vb.shape, name
-        assert np.array_equal(va, vb, equal_nan=va.dtype.kind == "f"), name
+from compiled_cases import MODES, _assert_identical, _both, _sc
 
 
 CASES = {
@@ -142,133 +106,6 @@ def test_per_member_references_and_disturbances_are_bit_identical(monkeypatch):
         out[mode] = simulate_scenarios(scs, log_signals=True)
     for a, b in zip(out["1"], out["0"]):
         _assert_identical(a, b)
-
-
-# -- every law: compiled = Python, in every mode of our plant ------------------------------
-
-#: The pairings and whole-vehicle laws the equality matrix flies: every registered
-#: whole-vehicle law, every position half over nn-fismc, every attitude half under nn-bftsmc,
-#: and the benchmark's other pairings.
-def _matrix_controllers():
-    from quadsmc.controllers import registered
-    from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS
-
-    names = [n for n, k, _ in registered("vehicle")]
-    names += [f"{n}+nn-fismc" for n, k, _ in registered("position")]
-    names += [f"nn-bftsmc+{n}" for n, k, _ in registered("attitude")]
-    return list(dict.fromkeys(names + list(DEFAULT_CONTROLLERS)))
-
-
-MODES = {
-    "ideal": lambda: _sc("paper-shaped", 0.25, uncertainty={"mode": "uniform"}),
-    "rotors": lambda: _sc("paper-rotors", 0.25),
-    "faults-noise-delay": lambda: _sc("hover", 0.25, actuators={"mode": "rotors"},
-                                      simulation={"control_every": 2},
-                                      sensors={"noise_std": [1e-3] * 12, "delay": 0.004},
-                                      faults={"payload": 0.3, "payload_t": 0.1,
-                                              "motor_loss": [0.2, 0, 0, 0],
-                                              "motor_loss_t": 0.15, "force": [0.4, -0.2, 0.1]}),
-    "multirate": lambda: _sc("paper-rotors", 0.25, controller={"cascade": {"position_every": 3}}),
-}
-
-
-def _has_form(name, sc):
-    from quadsmc.simulation.loop import build_controller
-
-    return compiled_form(build_controller(sc, name), 2) is not None
-
-
-@pytest.mark.parametrize("mode", list(MODES))
-@pytest.mark.parametrize("controller", _matrix_controllers())
-def test_every_law_compiled_equals_python(monkeypatch, controller, mode):
-    sc = MODES[mode]()
-    if mode == "multirate" and "+" not in controller and controller != "pid":
-        pytest.skip("a whole-vehicle law has no position half to run slower")
-    if not _has_form(controller, sc):
-        pytest.skip(f"{controller} has no compiled form (it flies the Python loop)")
-    a, b = _both(monkeypatch, sc, controller, batch=2, log_signals=True)
-    _assert_identical(a, b)
-
-
-# -- every law on RotorPy's compiled engine: compiled = Python ------------------------------
-
-def _rotorpy_sc(name, duration, vehicle, wind, **parts):
-    return _sc(name, duration, rotorpy={"fly": True, "engine": "compiled", "vehicle": vehicle,
-                                        "wind": wind}, **parts)
-
-
-#: RotorPy has its own motor lag and limits, so its "ideal" is its plain vehicle; Dryden
-#: gusts, a constant wind and still air are the winds the compiled loop draws ahead.
-ROTORPY_MODES = {
-    "plain": lambda: _rotorpy_sc("paper-shaped", 0.15, "hummingbird",
-                                 "dryden:1,0,0,0.5,0.5,0.5", uncertainty={"mode": "uniform"}),
-    "faults-noise-delay": lambda: _rotorpy_sc(
-        "hover", 0.15, "hummingbird", "constant:1,-0.5,0", simulation={"control_every": 2},
-        sensors={"noise_std": [1e-3] * 12, "delay": 0.004},
-        faults={"payload": 0.3, "payload_t": 0.05, "motor_loss": [0.2, 0, 0, 0],
-                "motor_loss_t": 0.08, "force": [0.4, -0.2, 0.1], "torque": [0.002, 0, -0.001]}),
-    "multirate": lambda: _rotorpy_sc("paper-rotors", 0.15, "crazyflie", None,
-                                     controller={"cascade": {"position_every": 3}}),
-}
-
-
-def _fly_rotorpy(sc, controller, **kw):
-    from quadsmc.plants.rotorpy import simulate_rotorpy
-
-    return simulate_rotorpy(sc, controller, **kw)
-
-
-@pytest.mark.rotorpy
-@pytest.mark.parametrize("mode", list(ROTORPY_MODES))
-@pytest.mark.parametrize("controller", _matrix_controllers())
-def test_every_law_on_rotorpy_compiled_equals_python(monkeypatch, controller, mode):
-    pytest.importorskip("rotorpy")
-    from quadsmc.plants.rotorpy import rotorpy_scenario
-
-    sc = ROTORPY_MODES[mode]()
-    if mode == "multirate" and "+" not in controller and controller != "pid":
-        pytest.skip("a whole-vehicle law has no position half to run slower")
-    if not _has_form(controller, rotorpy_scenario(sc, sc.rotorpy.vehicle)):
-        pytest.skip(f"{controller} has no compiled form (it flies the Python loop)")
-    a, b = _both(monkeypatch, sc, controller, fly=_fly_rotorpy, batch=2, log_signals=True)
-    _assert_identical(a, b)
-    assert a.meta["plant"]["engine"] == "compiled"
-
-
-@pytest.mark.rotorpy
-def test_rotorpy_the_same_bits_at_any_number_of_threads_and_a_member_frozen(monkeypatch):
-    """Four members, one tipped over at the start (frozen, its wind and rotors held), on
-    1, 2 and 4 threads and on the Python loop."""
-    pytest.importorskip("rotorpy")
-    sc = ROTORPY_MODES["faults-noise-delay"]()
-    x0 = [[0, 0, 1] + [0.0] * 9] * 4
-    x0[2] = [0, 0, 1, 1.5, 0, 0, 0, 0, 0, 40.0, 0, 0]
-    kw = dict(batch=4, x0=x0, log_signals=True)
-    runs = [_fly_rotorpy(sc, "nn-bftsmc+nn-fismc", threads=n, **kw) for n in (1, 2, 4)]
-    monkeypatch.setenv(ENV_COMPILED, "0")
-    runs.append(_fly_rotorpy(sc, "nn-bftsmc+nn-fismc", **kw))
-    assert runs[0].status == "partial" and runs[0].diverged.tolist() == [False, False, True, False]
-    for other in runs[1:]:
-        _assert_identical(runs[0], other)
-
-
-@pytest.mark.rotorpy
-def test_a_wind_that_reads_positions_keeps_the_python_loop(monkeypatch):
-    """A wind object's ``update(t, position)`` may read the position: such a run is not
-    drawn ahead, and flies the Python loop (the compiled plant's kernel, step by step)."""
-    pytest.importorskip("rotorpy")
-    from quadsmc.plants.rotorpy import simulate_rotorpy
-
-    class Shear:  # wind growing with height, 1 (m/s)/m
-        def update(self, t, position):
-            return np.array([position[2], 0.0, 0.0])
-
-    calls = []
-    real = loop.run_chunk
-    monkeypatch.setattr(loop, "run_chunk", lambda *a: calls.append(1) or real(*a))
-    res = simulate_rotorpy(ROTORPY_MODES["plain"](), "pid", wind=Shear(), log_signals=True)
-    assert not calls and res.success
-    np.testing.assert_array_equal(res.signals["rotorpy.wind"][0, :, 0], res.x[0, :-1, 2])
 
 
 # -- a plant defined outside the package ---------------------------------------------------

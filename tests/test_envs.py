@@ -172,7 +172,8 @@ def test_observation_is_the_error_in_body_axes():
 
 
 def test_reward_on_hand_made_states():
-    w = RewardWeights(alive=1.0, pos=2.0, vel=0.5, effort=0.1, smooth=0.2, crash=50.0)
+    """SPEC §15.5 by hand: 5 m off, 2 m/s off, a 3-4-5 body rate at zero attitude (body
+    rates = Euler rates there), an action step of 1, dt_c = 0.01; the crash once."""
     S = np.array([4.0, 1.0, 1.0, 0.1])
     u_hover = np.array([4.0, 0, 0, 0])
     ref_r = np.array([[0.0, 0.0, 1.0, 0.0]] * 2)
@@ -180,16 +181,22 @@ def test_reward_on_hand_made_states():
     x = np.zeros((2, 12))
     x[:, :3] = [3.0, 4.0, 1.0]  # 5 m from the reference
     x[:, 6:9] = [0.0, 0.0, 2.0]
+    x[:, 9:12] = [0.0, 3.0, 4.0]
     u = np.array([[6.0, 1.0, 0.0, 0.0]] * 2)
     a = np.array([[1.0, 0, 0, 0]] * 2)
     prev = np.zeros((2, 4))
     out = np.zeros(2)
     reward_rows(np.ones(2, bool), x, np.array([1, 1]), ref_r, ref_dr, u, a, prev,
-                np.array([0, 2]), S, u_hover, w.array(), out)
-    effort = ((6 - 4) / 4) ** 2 + 1.0
-    expected = 1.0 - 2.0 * 5.0 - 0.5 * 2.0 - 0.1 * effort / 4 - 0.2 * 1.0 / 4
+                np.array([0, 2]), S, u_hover, RewardWeights().array(), 0.01, out)
+    expected = -(5.0 + 0.1 * 2.0 + 0.05 * 5.0 + 0.01 * 1.0) * 0.01
     assert out[0] == pytest.approx(expected)
-    assert out[1] == pytest.approx(expected - 50.0)
+    assert out[1] == pytest.approx(expected - 10.0)
+    # the two optional terms, off by SPEC's defaults
+    w = RewardWeights(alive=1.0, effort=0.1)
+    reward_rows(np.ones(2, bool), x, np.array([1, 1]), ref_r, ref_dr, u, a, prev,
+                np.array([0, 2]), S, u_hover, w.array(), 0.01, out)
+    effort = ((6 - 4) / 4) ** 2 + 1.0
+    assert out[0] == pytest.approx(expected - (0.1 * effort / 4 - 1.0) * 0.01)
 
 
 @pytest.mark.parametrize("state,code", [
@@ -204,7 +211,7 @@ def test_termination_on_divergence(state, code):
         env.batch.x[0, i] = v
     _, r, term, trunc, info = env.step(np.zeros(4))
     assert term and not trunc and info["divergence"] == code
-    assert r <= 1.0 - RewardWeights().crash
+    assert r <= -RewardWeights().crash
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(4))
 

@@ -287,7 +287,7 @@ class Batch:
                      self.code)
         reward_rows(active, self.x, self.k, self.ref[0], self.ref[1], self.u_app, action,
                     self.prev, self.code, self.S, self.u_hover, self.weights.array(),
-                    self.reward)
+                    self.dt * self.n_sub, self.reward)
         self.prev[active] = action[active]
         self._observe(active)
         terminated = active & (self.code > 0)

@@ -52,8 +52,8 @@ OBS_BASE = 15
 RATE_MAX = 6.0
 #: Default gain of the ``rates`` mode's inner P loop, 1/s.
 RATE_GAIN = 20.0
-#: Default ``residual_scale``.
-RESIDUAL_SCALE = 0.1
+#: Default ``residual_scale``: 20 % of the hover input (SPEC §15.5).
+RESIDUAL_SCALE = 0.2
 
 
 def mode_code(mode: str) -> int:
