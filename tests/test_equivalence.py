@@ -41,6 +41,7 @@ from quadsmc.controllers.guards import floor, input_gain_floor, thrust_floor  # 
 from quadsmc.model.plant import (Actuators, level_input_gains, rotor_spin,  # noqa: E402
                                  thrust_gain)
 from quadsmc.model.vehicles import preset  # noqa: E402
+from quadsmc.simulation.compiled import ENV_COMPILED
 
 _EDGES = np.array([0.0, -0.0, np.pi, -np.pi, 2 * np.pi, -2 * np.pi, 3 * np.pi, 1e-300,
                    np.nextafter(np.pi, 4.0), np.nextafter(-np.pi, -4.0), 1e6, np.inf, np.nan])
@@ -229,7 +230,11 @@ _BEFORE = [
 
 @pytest.mark.parametrize("scenario, name, attitude_gains, before", _BEFORE,
                          ids=[f"{s}-{n}{'-ff' if g else ''}" for s, n, g, _ in _BEFORE])
-def test_every_affected_law_flies_as_before_the_fold(scenario, name, attitude_gains, before):
+def test_every_affected_law_flies_as_before_the_fold(scenario, name, attitude_gains, before,
+                                                    monkeypatch):
+    # The Python loop: a 1 s flight costs less than compiling the pairing's whole loop, and
+    # the compiled loop gives the same bits (tests/test_compiled_matrix.py).
+    monkeypatch.setenv(ENV_COMPILED, "0")
     sc = load_scenario(scenario)
     sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 1.0})})
     dt = sc.simulation.dt * sc.simulation.control_every
