@@ -55,8 +55,8 @@ PY_VALUES = st.one_of(TOML_VALUES, st.none(), st.just(object()), st.binary(max_s
                       st.dictionaries(st.integers(0, 3), st.integers(), max_size=2))
 
 
-def mutate(data, mutations):
-    data = json.loads(json.dumps(data))
+def apply_mutations(data, mutations):
+    """Set or delete, in place, the ``(path, value, delete)`` entries of ``mutations``."""
     for path, value, delete in mutations:
         table = data
         for key in path[:-1]:
@@ -66,6 +66,10 @@ def mutate(data, mutations):
         else:
             table[path[-1]] = value
     return data
+
+
+def mutate(data, mutations):
+    return apply_mutations(json.loads(json.dumps(data)), mutations)
 
 
 def assert_raised_by_quadsmc(exc: BaseException):
@@ -89,15 +93,8 @@ def api_outcome(run):
 @given(mutations=st.lists(st.tuples(st.sampled_from(PATHS), PY_VALUES, st.booleans()),
                           min_size=1, max_size=4))
 def test_scenario_dicts_give_a_scenario_or_one_scenario_error(mutations):
-    data = mutate(VALID, [])
-    for path, value, delete in mutations:  # values json cannot copy: set them in place
-        table = data
-        for key in path[:-1]:
-            table = table.setdefault(key, {}) if isinstance(table.get(key, {}), dict) else {}
-        if delete:
-            table.pop(path[-1], None)
-        else:
-            table[path[-1]] = value
+    # values json cannot copy: set them in place, on a copy of VALID
+    data = apply_mutations(mutate(VALID, []), mutations)
     kind, value = api_outcome(lambda: load_scenario(data))
     if kind == "result":
         assert value.name and value.simulation.n_steps >= 1

@@ -434,6 +434,18 @@ def copy_into(dst, src):
 
 # -- the Python path of a law written only as kernels --------------------------------------
 
+def signal_blocks(law: CompiledLaw, signals: dict, batch: int):
+    """The float and bool blocks ``(fsig, bsig)`` a kernel of ``law`` writes its signals
+    into on the Python path, each signal of :attr:`CompiledLaw.layout` set in ``signals`` as
+    a view of its columns (NaN / False until the kernel writes them)."""
+    fsig = np.full((batch, law.n_float), np.nan)
+    bsig = np.zeros((batch, law.n_bool), bool)
+    for name, is_bool, col, width in law.layout:
+        block = bsig if is_bool else fsig
+        signals[name] = block[:, col:col + width] if width else block[:, col]
+    return fsig, bsig
+
+
 class _KernelPath:
     """Shared part of the ``Kernel*`` bases: the records of a state, built once per state,
     and the Python-side signal blocks."""
@@ -447,13 +459,7 @@ class _KernelPath:
         return recs
 
     def _signal_blocks(self, state, batch):
-        law = type(self).compiled
-        fsig = np.full((batch, law.n_float), np.nan)
-        bsig = np.zeros((batch, law.n_bool), bool)
-        for name, is_bool, col, width in law.layout:
-            block = bsig if is_bool else fsig
-            state.signals[name] = block[:, col:col + width] if width else block[:, col]
-        return fsig, bsig
+        return signal_blocks(type(self).compiled, state.signals, batch)
 
     def applied(self, u_cmd, u_applied, state):
         fn = type(self).compiled.applied

@@ -56,7 +56,7 @@ import numpy as np
 from numba import njit
 
 from quadsmc.controllers.base import ControllerState, Track, channel_gain
-from quadsmc.controllers.compiled import CompiledLaw
+from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.se3 import (_N_FLOAT, SE3, SE3Gains, _rate_matrix_row, _se3_law,
                                      _solve3_row)
@@ -333,12 +333,7 @@ class GeoA(SE3):
         f = np.ascontiguousarray
         g, s = self.compiled_records(state, batch)
         u = np.empty((batch, 4))
-        fsig = np.empty((batch, _N_FLOAT + 6))
-        bsig = np.empty((batch, 3), dtype=np.bool_)
+        fsig, bsig = signal_blocks(type(self).compiled, state.signals, batch)
         _geo_a_step(float(t), f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
                     f(ref.ddr, dtype=float), g, s, u, fsig, bsig, 0, 0)
-        sig = state.signals
-        for name, is_bool, col, width in type(self).compiled.layout:
-            block = bsig if is_bool else fsig
-            sig[name] = block[:, col:col + width] if width else block[:, col]
         return u, state

@@ -43,9 +43,8 @@ import dataclasses
 
 import numpy as np
 
-from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ControllerState, Track, channel_gain
-from quadsmc.controllers.l1_se3 import _l1_law, _nominal_acceleration
+from quadsmc.controllers.l1_se3 import _l1_law, _nominal_acceleration, check_l1_gains
 from quadsmc.controllers.mpc import MPC, MPCGains
 from quadsmc.model.plant import level_input_gains
 
@@ -70,10 +69,7 @@ class L1MPCGains(MPCGains):
 
     def __post_init__(self):
         super().__post_init__()
-        self.check_positive("omega_l1")
-        if not (np.isfinite(self.predictor) and self.predictor < 0):
-            raise ValueError(f"gain predictor = {self.predictor!r}: expected a number < 0")
-        check_anti_windup(self.anti_windup, ("off", "applied"), "l1-mpc")
+        check_l1_gains(self, "l1-mpc")
 
 
 class L1MPC(MPC):

@@ -70,10 +70,10 @@ from numba import njit
 from quadsmc.model.plant import _rhs_row, level_input_gains
 from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ControllerState, Track, channel_gain
-from quadsmc.controllers.compiled import CompiledLaw
+from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.se3 import _N_FLOAT, SE3, SE3Gains, _se3_law
 
-__all__ = ["L1SE3", "L1SE3Gains"]
+__all__ = ["L1SE3", "L1SE3Gains", "check_l1_gains"]
 
 
 @njit(cache=True, nogil=True)
@@ -212,10 +212,16 @@ class L1SE3Gains(SE3Gains):
 
     def __post_init__(self):
         super().__post_init__()
-        self.check_positive("omega_l1")
-        if not (np.isfinite(self.predictor) and self.predictor < 0):
-            raise ValueError(f"gain predictor = {self.predictor!r}: expected a number < 0")
-        check_anti_windup(self.anti_windup, ("off", "applied"), "l1-se3")
+        check_l1_gains(self, "l1-se3")
+
+
+def check_l1_gains(gains, law: str) -> None:
+    """Check the L1 element's gains of SPEC §14.7 (``omega_l1``, ``predictor``,
+    ``anti_windup``) of any law that carries them; ``law`` names it in the message."""
+    gains.check_positive("omega_l1")
+    if not (np.isfinite(gains.predictor) and gains.predictor < 0):
+        raise ValueError(f"gain predictor = {gains.predictor!r}: expected a number < 0")
+    check_anti_windup(gains.anti_windup, ("off", "applied"), law)
 
 
 class L1SE3(SE3):
@@ -274,12 +280,7 @@ class L1SE3(SE3):
         f = np.ascontiguousarray
         g, s = self.compiled_records(state, batch)
         u = np.empty((batch, 4))
-        fsig = np.empty((batch, _N_FLOAT + 12))
-        bsig = np.empty((batch, 1), dtype=np.bool_)
+        fsig, bsig = signal_blocks(type(self).compiled, state.signals, batch)
         _l1_step(float(t), f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
                  f(ref.ddr, dtype=float), g, s, u, fsig, bsig, 0, 0)
-        sig = state.signals
-        for name, is_bool, col, width in type(self).compiled.layout:
-            block = bsig if is_bool else fsig
-            sig[name] = block[:, col:col + width] if width else block[:, col]
         return u, state

@@ -70,7 +70,7 @@ import scipy.linalg
 from numba import njit
 
 from quadsmc.controllers.base import ControllerState, Gains, PositionController
-from quadsmc.controllers.compiled import CompiledLaw
+from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.pid import _nominal_drift
 
 __all__ = ["MPCPosition", "MPCPositionGains", "TinyCache", "tiny_cache", "admm_solve",
@@ -517,12 +517,7 @@ class MPCPosition(PositionController):
         batch = x.shape[0]
         g, s = self.compiled_records(state, batch)
         u_xy = np.empty((batch, 2))
-        fsig = np.empty((batch, 7))
-        bsig = np.empty((batch, 1), dtype=np.bool_)
+        fsig, bsig = signal_blocks(type(self).compiled, state.signals, batch)
         _mpc_step(float(t), f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
                   f(ref.ddr, dtype=float), f(u1, dtype=float), g, s, u_xy, fsig, bsig, 0, 0)
-        sig = state.signals
-        for name, is_bool, col, width in type(self).compiled.layout:
-            block = bsig if is_bool else fsig
-            sig[name] = block[:, col:col + width] if width else block[:, col]
         return u_xy, state
