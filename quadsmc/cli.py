@@ -293,7 +293,7 @@ def tune(scenario, controller_name, budget, seed, out_file):
 @click.option("--tasks", default=None, help="Comma-separated training tasks (default: the "
               "benchmark tuning's training tasks).")
 @click.option("--seeds", type=click.IntRange(min=1), default=3, show_default=True,
-              help="Training runs per task (campaign seed 1: never a benchmark run).")
+              help="Training runs per task (runs 1000 on: never a benchmark run).")
 @click.option("--hidden", type=click.IntRange(min=1), default=8, show_default=True,
               help="Hidden units of the network.")
 @click.option("--residual-scale", type=click.FloatRange(min=0, min_open=True), default=0.1,
@@ -317,7 +317,7 @@ def train(base, tasks, seeds, hidden, residual_scale, sigma, generations, popsiz
     """
     from quadsmc.integrity import check_writable
     from quadsmc.studies.benchmark import TASKS
-    from quadsmc.studies.benchmark_tuning import TRAIN_SEED, TRAIN_TASKS
+    from quadsmc.studies.benchmark_tuning import TRAIN_SEED, TRAIN_TASKS, training_runs
     from quadsmc.studies.training import train as run_train
 
     task_list = _names(tasks, TRAIN_TASKS)
@@ -353,7 +353,8 @@ def train(base, tasks, seeds, hidden, residual_scale, sigma, generations, popsiz
                             progress=lambda g, n, best: bar.update(task, completed=g,
                                                                    best=f"{best:.4g}"))
     res.policy.save(out_file, command=command, seed=seed, base=base, tasks=list(task_list),
-                    seeds=seeds, campaign_seed=TRAIN_SEED, cost=res.cost,
+                    seeds=seeds, campaign_seed=TRAIN_SEED,
+                    runs=[r for _, r in training_runs(seeds)], cost=res.cost,
                     base_cost=res.base_cost, generations=res.generations,
                     evaluations=res.evaluations, wall_time_s=round(res.wall_time, 1))
     click.echo(f"learned-{base}: training cost {res.base_cost:.4g} ({base}) -> {res.cost:.4g} "
@@ -702,10 +703,11 @@ def _names(text, default):
                    "least 12) on the training tasks and seeds, then fly auto and the tuned gains "
                    "side by side (docs/leaderboard.md).")
 @click.option("--tune-tasks", "tune_tasks", default=None,
-              help="With --tune: comma-separated training tasks; default hover-gusts, step, "
-                   "circle-slow, payload.")
+              help="With --tune: comma-separated training tasks; default all but the "
+                   "held-out four (SPEC 15.1).")
 @click.option("--held-out", "held_out", default=None,
-              help="With --tune: comma-separated held-out tasks; default every other task.")
+              help="With --tune: comma-separated held-out tasks; default circle-fast, "
+                   "lemniscate-6, motor-loss, noisy (every task not trained on).")
 @click.option("--tune-seeds", "tune_seeds", type=int, default=None,
               help="With --tune: training runs per training task (default 3), drawn apart from "
                    "the evaluation seeds.")

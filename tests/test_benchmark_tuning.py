@@ -34,13 +34,19 @@ def test_the_split_never_shares_a_seed(n_train, n_eval):
 
 
 def test_the_split_of_tasks():
-    assert bt.split_tasks(bm.TASKS) == (tuple(sorted(bt.TRAIN_TASKS)), tuple(t for t in bm.TASKS
-                                                             if t not in bt.TRAIN_TASKS))
+    # SPEC §15.1: four held-out tasks, the other nine train.
+    assert set(bt.HELD_OUT_TASKS) == {"circle-fast", "lemniscate-6", "motor-loss", "noisy"}
+    assert set(bt.TRAIN_TASKS) == set(bm.TASKS) - set(bt.HELD_OUT_TASKS) and len(bt.TRAIN_TASKS) == 9
+    assert bt.split_tasks(bm.TASKS) == (tuple(sorted(bt.TRAIN_TASKS)), tuple(sorted(bt.HELD_OUT_TASKS)))
+    assert [r for _, r in bt.training_runs(3)] == [1000, 1001, 1002]
+    assert bt.evaluation_runs(1000)[-1] == (0, 999)
+    with pytest.raises(bt.TuningSetupError, match="--seeds 1001: expected at most 1000"):
+        bt.evaluation_runs(1001)
     assert bt.split_tasks(["step", "noisy"], held_out=["noisy"]) == (("step",), ("noisy",))
     with pytest.raises(bt.TuningSetupError, match="--held-out 'step': also in --tune-tasks"):
         bt.split_tasks(["step"], tune_tasks=["step"], held_out=["step", "noisy"])
     with pytest.raises(bt.TuningSetupError, match="none of the default training tasks"):
-        bt.split_tasks(["noisy", "random"])
+        bt.split_tasks(["noisy", "motor-loss"])
 
 
 # -- the box rule and the optimizer on a toy law --------------------------------------------
@@ -107,15 +113,28 @@ def test_the_box_is_centred_on_the_benchmark_auto_gains():
     assert np.allclose(np.ravel(flown.attitude.gains.omega), np.ravel(built.attitude.gains.omega) / 10)
 
 
-def test_the_cost_ranks_failures_below_every_flight():
-    r = pd.DataFrame({"pos_rmse": [0.9, 0.01, np.nan, 0.3], "failed": [False, False, True, True],
-                      "saturated_fraction": [1.0, 0.0, 0.0, 0.0],
-                      "diverged_at": [np.nan, np.nan, 2.0, np.nan]})
-    c = bt.run_cost(r, 20.0)
-    assert c[1] == pytest.approx(-2.0)
-    assert c[0] == pytest.approx(np.log10(0.9) + bt.SATURATION_WEIGHT)
-    assert c[2] == pytest.approx(bt.FAILURE_COST + 0.9) and c[3] == pytest.approx(bt.FAILURE_COST)
-    assert max(c[:2]) < min(c[2:])
+def test_the_cost_is_spec_15_2():
+    """c_r = RMSE / s_τ, 10 for a failed run (NaN RMSE included); the candidate's cost the mean
+    over tasks of the per-task median plus 0.5 × the saturated fraction of all runs."""
+    r = pd.DataFrame({"pos_rmse": [0.9, 0.01, np.nan, 0.3], "failed": [False, False, False, True]})
+    assert bt.run_cost(r, 0.5).tolist() == pytest.approx([1.8, 0.02, 10.0, 10.0])
+    # A median: one unlucky draw of three does not move a task's cost.
+    assert bt.tuning_cost([[0.1, 0.2, 10.0]], [0.0] * 3) == pytest.approx(0.2)
+    assert bt.tuning_cost([[0.1, 0.3], [2.0]], [0.0, 1.0, np.nan]) == pytest.approx(
+        (0.2 + 2.0) / 2 + bt.SATURATION_WEIGHT / 3)
+    assert bt.FAILED_RUN_COST == 10.0 and bt.SATURATION_WEIGHT == 0.5
+
+
+@pytest.mark.parametrize("task, scale", [
+    ("circle-slow", 1.0),  # radius 1 about its centre, whole turns in 20 s
+    ("circle-fast", 1.0),
+    ("hover-gusts", bt.SCALE_FLOOR),  # a reference that does not move
+    ("step", bt.SCALE_FLOOR),
+    # x = sin ωt, y = ½ sin 2ωt over 20 s: RMS √(½ + ⅛) up to the part period
+    ("lemniscate-6", np.sqrt(0.625)),
+])
+def test_the_task_scale_is_the_reference_rms_excursion(task, scale):
+    assert bt.task_scale(bm.load_task(task, "quadsmc")) == pytest.approx(scale, rel=0.02)
 
 
 # -- the uncertainty of the leaderboard ------------------------------------------------------
@@ -186,6 +205,7 @@ def _cli(*args, env=None):
     (["--tune", "12", "--tune-seeds", "0"], r"--tune-seeds 0: expected an integer >= 1"),
     (["--tune", "12", "--gains", "tuned"], r"--gains tuned with --tune"),
     (["--gains", "benchmark-tuned", "--tasks", "step"], r"pid.toml is missing"),
+    (["--tune", "12", "--seeds", "1001"], r"--seeds 1001: expected at most 1000 with --tune"),
 ])
 def test_bad_tuning_input_exits_2_with_one_line(args, match, tmp_path):
     r = _cli("--quick", "--out", str(tmp_path / "o"), "--controllers", "pid", *args)
@@ -242,9 +262,9 @@ def test_a_tiny_tuned_benchmark_writes_both_leaderboards(tuned):
                                                                            "benchmark-tuned"}
     assert set(comp[comp.split == "training tasks"]["tasks_compared"]) == {1}
     assert len(pd.read_csv(out / "kendall.csv")) == 2
-    # Training flew seed 1 only; the cells the evaluation seeds 0 (their manifests).
+    # Training flew run 1000 only; the cells the evaluation runs 0, 1 (their manifests).
     ident = json.loads((out / "tuning/quadsmc/se3/tuning.json").read_text())
-    assert ident["train_seed"] == bt.TRAIN_SEED and ident["tasks"] == ["step"]
+    assert ident["train_runs"] == [1000] and ident["tasks"] == ["step"]
     man = json.loads((out / "cells/step/quadsmc/manifest.json").read_text())
     assert man["seed"] == 0
     # The tuned cells fly the file's gains, and --gains benchmark-tuned reuses them.

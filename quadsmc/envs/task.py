@@ -3,9 +3,10 @@
 An episode is one run of the task's Monte Carlo campaign (:mod:`quadsmc.studies.campaign`):
 run ``i`` of campaign seed ``s`` draws its parameter factors, disturbance amplitudes and
 shifts, initial state, sensor noise and fault directions from the streams
-``SeedSequence([s, i, stream])``, exactly as the benchmark's cells do (seed 0 there; the
-tuning's training split uses seed :data:`~quadsmc.studies.benchmark_tuning.TRAIN_SEED`). So
-run ``i`` of an environment is the benchmark's run ``i``, to the bit.
+``SeedSequence([s, i, stream])``, exactly as the benchmark's cells do (seed 0, runs ``0 … N − 1``;
+the tuning's training split flies runs 1000 on,
+:func:`~quadsmc.studies.benchmark_tuning.training_runs`). So run ``i`` of an environment is
+the benchmark's run ``i``, to the bit.
 """
 
 from __future__ import annotations

@@ -193,7 +193,7 @@ def _tuning_note(result) -> str:
             f"({s['budget']} candidates of {s['population']} per generation), box (each tuned "
             f"gain g0·10^z, z in [−{s['box_decades']:g}, {s['box_decades']:g}], g0 its auto gain "
             f"on the plant) and cost ({s['cost']}), on the training tasks "
-            f"{', '.join(s['tasks'])} at {s['seeds']} training seed(s) each (drawn from "
+            f"{', '.join(s['tasks'])} at {s['seeds']} training seed(s) each (runs {s['runs']} of "
             f"campaign seed {s['seed']}, disjoint from the evaluation seeds); one gain set per "
             "controller and plant. Scores below are on the evaluation seeds: the training "
             "tasks apart from the held-out tasks "

@@ -69,6 +69,11 @@ class SimulationConfig(_Strict):
         return self
 
     @property
+    def control_dt(self) -> float:
+        """Control step, s: ``dt · control_every``."""
+        return self.dt * self.control_every
+
+    @property
     def n_steps(self) -> int:
         """Number of control steps."""
         return int(round(self.duration / (self.dt * self.control_every)))

@@ -734,7 +734,7 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         out, a controller without tunable gains — all before anything is flown.
     """
     from quadsmc.report.leaderboard import write_leaderboard
-    from quadsmc.studies.benchmark_tuning import TRAIN_SEEDS
+    from quadsmc.studies.benchmark_tuning import TRAIN_SEEDS, TuningSetupError, evaluation_runs
     from quadsmc.studies.campaign import _chunk_path, _dask_client, compile_once
 
     if not (isinstance(seeds, int) and seeds >= 1):
@@ -749,6 +749,10 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     problems = []
     if tune is not None:
         tune_seeds = TRAIN_SEEDS if tune_seeds is None else tune_seeds
+        try:
+            evaluation_runs(seeds)
+        except TuningSetupError as exc:
+            raise BenchmarkError(str(exc)) from None
         train, held = _split(tasks, tune_tasks, held_out)
         tasks = list(dict.fromkeys([*train, *held]))
         cells = plan_cells(tasks, plants, controllers, quick=quick, rotorpy_engine=rotorpy_engine)
@@ -861,15 +865,20 @@ def _tuning_table(outcomes, out: Path) -> pd.DataFrame:
 
 def _tuning_setup(budget, train, held, seeds) -> dict:
     from quadsmc.studies.benchmark_tuning import (
-        FAILURE_COST,
+        FAILED_RUN_COST,
         SATURATION_WEIGHT,
+        SCALE_FLOOR,
         TRAIN_SEED,
+        training_runs,
     )
     from quadsmc.studies.tuning import BOX_DECADES, POPULATION
 
+    runs = [r for _, r in training_runs(seeds)]
     return {"optimizer": "SciPy differential evolution, best1bin, first candidate the auto gains",
             "budget": budget, "population": POPULATION, "box_decades": BOX_DECADES,
-            "cost": (f"mean over training runs of log10(position RMSE / 1 m) + "
-                     f"{SATURATION_WEIGHT:g} × saturated fraction; a failed run "
-                     f"{FAILURE_COST:g} + (1 − t_fail/T)"),
-            "tasks": list(train), "held_out": list(held), "seeds": seeds, "seed": TRAIN_SEED}
+            "cost": (f"mean over tasks of the median over the task's training runs of position "
+                     f"RMSE / s_task (the reference's RMS excursion, at least {SCALE_FLOOR:g} m; "
+                     f"a failed run {FAILED_RUN_COST:g}), + {SATURATION_WEIGHT:g} × saturated "
+                     "fraction (SPEC 15.2)"),
+            "tasks": list(train), "held_out": list(held), "seeds": seeds, "seed": TRAIN_SEED,
+            "runs": f"{runs[0]}-{runs[-1]}"}

@@ -3,11 +3,11 @@
 ``quadsmc benchmark --tune BUDGET`` tunes every controller the same way before it flies the
 leaderboard (docs/leaderboard.md):
 
-- **Split**: the training runs are drawn from campaign seed :data:`TRAIN_SEED`, the
-  evaluation runs from seed 0 (:func:`training_runs`, :func:`evaluation_runs`): a run's draws
-  come from ``SeedSequence([campaign seed, run, stream])``, so no training run shares a draw
-  with an evaluation run, whatever their numbers. Training flies a subset of the tasks
-  (:data:`TRAIN_TASKS` by default); the other tasks are held out and never seen in tuning.
+- **Split** (SPEC §15.1): training runs are runs ``1000 + k`` of campaign seed 0, the
+  evaluation's runs ``0 … N − 1`` (:func:`training_runs`, :func:`evaluation_runs`; ``N`` at
+  most :data:`TRAIN_RUN0`): a run's draws come from ``SeedSequence([campaign seed, run,
+  stream])``, so no training run shares a draw with an evaluation run. Training flies the
+  nine tasks of :data:`TRAIN_TASKS`; :data:`HELD_OUT_TASKS` are never seen in tuning.
 - **Box**: each tuned gain is ``g0 · 10^z``, ``z ∈ [−1, 1]``, with ``g0`` the gain the
   benchmark would fly (the vehicle-scaled ``auto`` rule on that plant): the rule of
   :mod:`quadsmc.studies.tuning` (the same :data:`~quadsmc.studies.tuning.SEARCH` gains per
@@ -17,12 +17,14 @@ leaderboard (docs/leaderboard.md):
   (SciPy's differential evolution, 12 candidates per generation, the first the ``auto``
   gains); the budget counts candidates, each flying every training task on every training
   seed.
-- **Cost** (:func:`run_cost`, :func:`candidate_cost`): the mean over the training runs of
-  ``log10(position RMSE / 1 m) + 0.5 · saturated fraction``; a failed run (diverged, or a
-  position error above the benchmark's 1 m bound after 2 s) costs ``1 + (1 − t/T)`` instead,
-  more than any flight, more the earlier it diverged. The logarithm makes the cost
-  indifferent to each task's scale, as the score's ratios are: halving the error on any task
-  gains the same.
+- **Cost** (SPEC §15.2, :func:`task_scale`, :func:`run_cost`, :func:`tuning_cost`): a run
+  costs its position RMSE over its task's scale ``s_τ`` (the RMS excursion of the reference as
+  written about its mean, floored at :data:`SCALE_FLOOR`), a failed run (diverged, or a
+  position error above the benchmark's 1 m bound after 2 s) :data:`FAILED_RUN_COST`; the
+  candidate's cost is the mean over the tasks of the median over the task's training runs,
+  plus :data:`SATURATION_WEIGHT` × the saturated fraction of all its training runs. The
+  median keeps one unlucky draw from deciding a tuning; the scale puts a 1 m step and a
+  hover on terms the user can read (a cost of 1 is an RMSE as large as the task's motion).
 - **Output**: one gain set per controller and plant, written as a gains file with its tuning
   record (``DIR/gains/<plant>/<controller>.toml``, :func:`write_benchmark_gains`), which
   ``--gains benchmark-tuned`` flies. Each candidate's cost is recorded as it arrives
@@ -50,9 +52,12 @@ import pandas as pd
 from quadsmc.studies.tuning import BOX_DECADES, POPULATION, SEARCH, box_search
 
 __all__ = [
-    "FAILURE_COST",
+    "FAILED_RUN_COST",
+    "HELD_OUT_TASKS",
     "MIN_BUDGET",
     "SATURATION_WEIGHT",
+    "SCALE_FLOOR",
+    "TRAIN_RUN0",
     "TRAIN_SEED",
     "TRAIN_SEEDS",
     "TRAIN_TASKS",
@@ -65,29 +70,37 @@ __all__ = [
     "gains_path",
     "run_cost",
     "split_tasks",
+    "task_scale",
     "training_runs",
+    "tuning_cost",
     "tunable_gains",
     "tune_problem",
     "tuning_problem",
     "write_benchmark_gains",
 ]
 
-#: Tasks the tuning flies unless told otherwise: broadband force rejection, saturation and
-#: transients, smooth tracking, a sudden model error. The others are held out.
-TRAIN_TASKS = ("hover-gusts", "step", "circle-slow", "payload")
-#: Campaign seed of the training draws (the evaluation's is 0).
-TRAIN_SEED = 1
+#: Tasks no tuning or training ever flies (SPEC §15.1): a faster circle and lemniscate, a
+#: rotor fault and sensor noise, none of them like a training task in what it asks.
+HELD_OUT_TASKS = ("circle-fast", "lemniscate-6", "motor-loss", "noisy")
+#: Tasks the tuning flies unless told otherwise: every other benchmark task.
+TRAIN_TASKS = ("circle-slow", "force", "hover-gusts", "lemniscate-2", "multirate", "payload",
+               "random", "step", "torque")
+#: Campaign seed of the training draws (the evaluation's too: the runs differ).
+TRAIN_SEED = 0
+#: First training run: training run k is run ``TRAIN_RUN0 + k``; the evaluation's runs are
+#: ``0 … N − 1`` with ``N`` at most this.
+TRAIN_RUN0 = 1000
 #: Training runs per training task.
 TRAIN_SEEDS = 3
 #: Smallest budget: one generation of the optimizer's population.
 MIN_BUDGET = POPULATION
-#: Cost of a failed run, in decades of position RMSE (as a 10 m RMSE), before its timing term.
-FAILURE_COST = 1.0
-#: Decades added per unit of saturated fraction (the fraction of steps the rotor allocation
+#: Cost of a failed run, in task scales (as an RMSE ten times the task's motion).
+FAILED_RUN_COST = 10.0
+#: Cost added per unit of saturated fraction (the fraction of steps the rotor allocation
 #: had to change the command, SPEC §14.1).
 SATURATION_WEIGHT = 0.5
-#: Floor of the RMSE in the cost, m (a perfect run must not cost −∞).
-_RMSE_FLOOR = 1e-6
+#: Floor of a task's scale, m: a hover's reference does not move.
+SCALE_FLOOR = 0.1
 
 
 def training_runs(n: int) -> list[tuple[int, int]]:
@@ -96,13 +109,22 @@ def training_runs(n: int) -> list[tuple[int, int]]:
     Examples
     --------
     >>> training_runs(2)
-    [(1, 0), (1, 1)]
+    [(0, 1000), (0, 1001)]
     """
-    return [(TRAIN_SEED, i) for i in range(int(n))]
+    return [(TRAIN_SEED, TRAIN_RUN0 + i) for i in range(int(n))]
 
 
 def evaluation_runs(n: int) -> list[tuple[int, int]]:
-    """The ``(campaign seed, run)`` of ``n`` evaluation runs (the benchmark's cells)."""
+    """The ``(campaign seed, run)`` of ``n`` evaluation runs (the benchmark's cells).
+
+    Raises
+    ------
+    TuningSetupError
+        ``n`` above :data:`TRAIN_RUN0` (the evaluation would fly training draws).
+    """
+    if int(n) > TRAIN_RUN0:
+        raise TuningSetupError(f"--seeds {n}: expected at most {TRAIN_RUN0} with --tune (runs "
+                               f"{TRAIN_RUN0} on are the training draws)")
     return [(0, i) for i in range(int(n))]
 
 
@@ -276,31 +298,68 @@ def tuning_problem(controller: str, plant: str, scenarios, seeds: int = TRAIN_SE
     return BenchmarkTuning(controller, plant, names, centers, tuple(scenarios), int(seeds))
 
 
-def run_cost(per_run: pd.DataFrame, duration: float) -> np.ndarray:
-    """The tuning cost of each run (module docstring).
+def task_scale(scenario) -> float:
+    """``s_τ`` of SPEC §15.2: the RMS excursion of the scenario's reference as written
+    (``x, y, z`` on its control grid) about its mean, floored at :data:`SCALE_FLOOR`, m.
+
+    Examples
+    --------
+    >>> from quadsmc.studies.benchmark import load_task
+    >>> round(task_scale(load_task("circle-slow", "quadsmc")), 6)  # a circle of radius 1 m
+    1.0
+    >>> task_scale(load_task("hover-gusts", "quadsmc"))
+    0.1
+    """
+    sim = scenario.simulation
+    t = np.arange(sim.n_steps) * sim.control_dt
+    r = scenario.reference_model().written(t).r[:, :3]
+    excursion = float(np.sqrt(np.mean(np.sum((r - r.mean(axis=0)) ** 2, axis=1))))
+    return max(excursion, SCALE_FLOOR)
+
+
+def run_cost(per_run: pd.DataFrame, scale: float) -> np.ndarray:
+    """``c_r`` of SPEC §15.2 for each run: position RMSE over the task's ``scale``, or
+    :data:`FAILED_RUN_COST` for a failed run.
 
     Parameters
     ----------
     per_run : pandas.DataFrame
-        Columns ``pos_rmse``, ``failed``, ``saturated_fraction``, ``diverged_at`` (NaN when
-        the run did not diverge).
-    duration : float
-        The run's horizon T, s.
+        Columns ``pos_rmse`` and ``failed``.
+    scale : float
+        The task's :func:`task_scale`, m.
 
     Examples
     --------
-    >>> r = pd.DataFrame({"pos_rmse": [0.01, 0.5], "failed": [False, True],
-    ...                   "saturated_fraction": [0.2, 0.0], "diverged_at": [np.nan, 5.0]})
-    >>> run_cost(r, 20.0).round(3).tolist()
-    [-1.9, 1.75]
+    >>> r = pd.DataFrame({"pos_rmse": [0.05, 0.5, np.nan], "failed": [False, True, False]})
+    >>> run_cost(r, 0.1).tolist()
+    [0.5, 10.0, 10.0]
     """
-    rmse = np.maximum(per_run["pos_rmse"].to_numpy(float), _RMSE_FLOOR)
-    sat = np.nan_to_num(per_run["saturated_fraction"].to_numpy(float))
-    t_fail = np.nan_to_num(per_run["diverged_at"].to_numpy(float), nan=duration)
     with np.errstate(invalid="ignore"):
-        flown = np.log10(rmse) + SATURATION_WEIGHT * sat
+        flown = per_run["pos_rmse"].to_numpy(float) / float(scale)
     failed = per_run["failed"].to_numpy(bool) | ~np.isfinite(flown)
-    return np.where(failed, FAILURE_COST + (1.0 - np.clip(t_fail / duration, 0.0, 1.0)), flown)
+    return np.where(failed, FAILED_RUN_COST, flown)
+
+
+def tuning_cost(run_costs, saturated) -> float:
+    """SPEC §15.2's cost of a candidate: the mean over tasks of the median of each task's
+    :func:`run_cost`, plus :data:`SATURATION_WEIGHT` × the saturated fraction over all its
+    runs (runs without one, diverged before any step was logged, count as 0).
+
+    Parameters
+    ----------
+    run_costs : sequence of array_like
+        One array of run costs per task.
+    saturated : array_like
+        The saturated fraction of every run of every task.
+
+    Examples
+    --------
+    >>> round(tuning_cost([[0.2, 0.4, 10.0], [1.0]], [0.0, 0.2, 0.4, 0.2]), 12)
+    0.8
+    """
+    medians = [float(np.median(np.asarray(c, dtype=float))) for c in run_costs]
+    sat = np.nan_to_num(np.asarray(saturated, dtype=float))
+    return float(np.mean(medians) + SATURATION_WEIGHT * (sat.mean() if sat.size else 0.0))
 
 
 def candidate_cost(problem: BenchmarkTuning, z) -> float:
@@ -319,17 +378,16 @@ def candidate_cost(problem: BenchmarkTuning, z) -> float:
     from quadsmc.studies.benchmark_runs import per_run
     from quadsmc.studies.campaign import simulate_runs
 
-    costs = []
+    costs, saturated = [], []
+    runs = [r for _, r in training_runs(problem.seeds)]
     for sc in problem.scenarios:
-        table = simulate_runs(problem.scenario(sc, z), problem.controller,
-                              range(problem.seeds), seed=TRAIN_SEED)
+        table = simulate_runs(problem.scenario(sc, z), problem.controller, runs,
+                              seed=TRAIN_SEED)
         per = per_run(table).set_index("run")
-        extra = table[table["channel"] == "all"].pivot_table(
-            index="run", columns="metric", values="value", aggfunc="first")
-        for col in ("saturated_fraction", "diverged_at"):
-            per[col] = extra[col] if col in extra.columns else np.nan
-        costs.append(run_cost(per, sc.simulation.duration))
-    return float(np.mean(np.concatenate(costs)))
+        sat = table[(table["channel"] == "all") & (table["metric"] == "saturated_fraction")]
+        costs.append(run_cost(per, task_scale(sc)))
+        saturated.extend(sat["value"].to_numpy(float))
+    return tuning_cost(costs, saturated)
 
 
 @dataclasses.dataclass
@@ -378,8 +436,8 @@ def _identity(problem: BenchmarkTuning, seed: int) -> dict:
     return {"controller": problem.controller, "plant": problem.plant, "seed": int(seed), "population": POPULATION, "box_decades": BOX_DECADES,
             "tasks": [sc.name for sc in problem.scenarios],
             "durations": [sc.simulation.duration for sc in problem.scenarios],
-            "train_seed": TRAIN_SEED, "train_seeds": problem.seeds,
-            "names": [f"{t}.{g}" for t, g in problem.names],
+            "train_seed": TRAIN_SEED, "train_runs": [r for _, r in training_runs(problem.seeds)],
+            "cost": "SPEC 15.2", "names": [f"{t}.{g}" for t, g in problem.names],
             "centers": [np.asarray(c, dtype=float).tolist() for c in problem.centers]}
 
 
@@ -484,7 +542,8 @@ def write_benchmark_gains(outcome: TuningOutcome, command: str) -> Path:
     record = {
         "controller": p.controller, "plant": p.plant, "procedure": "benchmark",
         "command": command, "tasks": [sc.name for sc in p.scenarios],
-        "train_seed": TRAIN_SEED, "train_seeds": p.seeds, "budget": outcome.budget,
+        "train_seed": TRAIN_SEED, "train_runs": [r for _, r in training_runs(p.seeds)],
+        "budget": outcome.budget,
         "seed": outcome.seed, "evaluations": outcome.evaluations, "population": POPULATION,
         "cost": outcome.cost, "start_cost": outcome.start_cost,
         "wall_time_s": round(outcome.wall_time, 1), "box_decades": BOX_DECADES,

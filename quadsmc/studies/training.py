@@ -1,19 +1,18 @@
 """Training the learned residual (:mod:`quadsmc.controllers.learned`) by CMA-ES on the
 batched simulator (``quadsmc train``, docs/envs.md).
 
-- **Split**: the benchmark tuning's (:mod:`quadsmc.studies.benchmark_tuning`): the training
-  runs are runs ``0 … seeds − 1`` of campaign seed
-  :data:`~quadsmc.studies.benchmark_tuning.TRAIN_SEED` (the evaluation's is 0, so no training
-  run shares a draw with a benchmark run) on the training tasks
-  :data:`~quadsmc.studies.benchmark_tuning.TRAIN_TASKS`, ``--quick`` length; the other tasks
-  are held out.
+- **Split**: the benchmark tuning's (:mod:`quadsmc.studies.benchmark_tuning`, SPEC §15.1):
+  the training runs :func:`~quadsmc.studies.benchmark_tuning.training_runs` (runs 1000 on, so
+  no training run shares a draw with a benchmark run) on the training tasks
+  :data:`~quadsmc.studies.benchmark_tuning.TRAIN_TASKS`, ``--quick`` length; the held-out
+  tasks are never flown.
 - **Batch**: a generation's whole population flies as one batch per task, candidate ``p`` on
   run ``s`` as member ``p·seeds + s`` (each network a row of the controller's weights), the
   runs set up as the benchmark sets them (:func:`quadsmc.envs.task.members`), in the compiled
   loop.
-- **Cost**: the tuning's per-run cost (:func:`~quadsmc.studies.benchmark_tuning.run_cost`:
-  log10 of the position RMSE plus half the saturated fraction; a failed run 1 + the part of
-  the run it did not fly), averaged over every training task and run.
+- **Cost**: the tuning's (SPEC §15.2, :func:`~quadsmc.studies.benchmark_tuning.tuning_cost`):
+  per task the median of the runs' position RMSE over the task's scale (a failed run 10),
+  averaged over the tasks, plus half the saturated fraction.
 - **Optimizer**: CMA-ES (``cma``, Hansen's implementation) from the zero network (the base
   controller itself), step size ``sigma``, its default population unless given, seeded.
 """
@@ -26,7 +25,15 @@ import time
 import numpy as np
 import pandas as pd
 
-from quadsmc.studies.benchmark_tuning import TRAIN_SEED, TRAIN_SEEDS, TRAIN_TASKS, run_cost
+from quadsmc.studies.benchmark_tuning import (
+    TRAIN_SEED,
+    TRAIN_SEEDS,
+    TRAIN_TASKS,
+    run_cost,
+    task_scale,
+    training_runs,
+    tuning_cost,
+)
 
 __all__ = ["TrainingResult", "cma_minimize", "population_costs", "train"]
 
@@ -86,7 +93,7 @@ def cma_minimize(costs, x0, sigma: float, *, generations: int, popsize: int | No
 
 
 def _run_table(res, seconds_after: float = 2.0) -> pd.DataFrame:
-    """Per member: ``pos_rmse``, ``failed``, ``saturated_fraction``, ``diverged_at`` of a
+    """Per member: ``pos_rmse``, ``failed``, ``saturated_fraction`` of a
     result (the benchmark's definitions, :mod:`quadsmc.studies.benchmark_runs`)."""
     from quadsmc.studies.benchmark_runs import FAIL_BOUND
 
@@ -98,14 +105,13 @@ def _run_table(res, seconds_after: float = 2.0) -> pd.DataFrame:
         peak = np.abs(err[:, late]).max(axis=(1, 2))
     failed = res.diverged | ~(peak <= FAIL_BOUND)
     return pd.DataFrame({"pos_rmse": rmse, "failed": failed,
-                         "saturated_fraction": res.saturated.mean(axis=1),
-                         "diverged_at": res.diverged_at})
+                         "saturated_fraction": res.saturated.mean(axis=1)})
 
 
 def population_costs(scenarios, base: str, Z, hidden: int, residual_scale: float,
                      seeds: int = TRAIN_SEEDS, campaign_seed: int = TRAIN_SEED) -> np.ndarray:
     """The cost (module docstring) of each network of ``Z`` (P, n) over base controller
-    ``base`` on ``scenarios``, runs ``0 … seeds − 1`` of ``campaign_seed``."""
+    ``base`` on ``scenarios``, the first ``seeds`` training runs of ``campaign_seed``."""
     from quadsmc.controllers.learned import LearnedResidual, Policy
     from quadsmc.envs.task import members
     from quadsmc.simulation.loop import build_controller, simulate
@@ -113,8 +119,8 @@ def population_costs(scenarios, base: str, Z, hidden: int, residual_scale: float
 
     pop = Policy.from_vectors(Z, hidden, residual_scale)
     P = pop.W1.shape[0]
-    runs = list(range(seeds)) * P
-    total = np.zeros(P)
+    runs = [r for _, r in training_runs(seeds)] * P
+    costs, saturated = [], []
     for sc in scenarios:
         group = members(sc, runs, campaign_seed, noise=False)
         plant = group[0].plant
@@ -122,9 +128,11 @@ def population_costs(scenarios, base: str, Z, hidden: int, residual_scale: float
         res = simulate(sc, ctrl, batch=len(runs), params=plant.params, plant=plant,
                        x0=np.array([m.x0 for m in group]), rng=_RunNoise(campaign_seed, runs),
                        log_signals=False)
-        cost = run_cost(_run_table(res), sc.simulation.duration)
-        total += cost.reshape(P, seeds).mean(axis=1)
-    return total / len(scenarios)
+        table = _run_table(res)
+        costs.append(run_cost(table, task_scale(sc)).reshape(P, seeds))
+        saturated.append(table["saturated_fraction"].to_numpy(float).reshape(P, seeds))
+    return np.array([tuning_cost([c[p] for c in costs], np.concatenate([s[p] for s in saturated]))
+                     for p in range(P)])
 
 
 def train(base: str = "pid", *, tasks=TRAIN_TASKS, seeds: int = TRAIN_SEEDS, hidden: int = 8,
