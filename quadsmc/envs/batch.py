@@ -109,7 +109,7 @@ class Batch:
         self.campaign_seed = int(campaign_seed)
         sim = scenario.simulation
         self.n_sub, self.dt, self.N = sim.control_every, sim.dt, sim.n_steps
-        self.t = np.arange(self.N + 1) * (sim.dt * sim.control_every)
+        self.t = np.arange(self.N + 1) * sim.control_dt
         bound = float(sim.divergence_bound)
         if position_bound is not None:
             bound = min(bound, _positive("position_bound", position_bound))

@@ -54,18 +54,18 @@ class SimulationConfig(_Strict):
 
     @model_validator(mode="after")
     def _whole_steps(self):
-        n = self.duration / (self.dt * self.control_every)
+        n = self.duration / self.control_dt
         if not math.isfinite(n):
             raise ValueError(f"simulation.duration = {self.duration}, dt = {self.dt}: "
                              f"{n} control steps; expected a finite number")
         if round(n) < 1:
             raise ValueError(
                 f"simulation.duration = {self.duration}: shorter than one control step of "
-                f"{self.dt * self.control_every} s; expected at least one step")
+                f"{self.control_dt} s; expected at least one step")
         if abs(n - round(n)) > 1e-9 * max(1.0, n):
             raise ValueError(
                 f"simulation.duration = {self.duration}: expected a whole number of control "
-                f"steps of {self.dt * self.control_every} s")
+                f"steps of {self.control_dt} s")
         return self
 
     @property
@@ -76,7 +76,7 @@ class SimulationConfig(_Strict):
     @property
     def n_steps(self) -> int:
         """Number of control steps."""
-        return int(round(self.duration / (self.dt * self.control_every)))
+        return int(round(self.duration / self.control_dt))
 
 
 class VehicleConfig(_Strict):
@@ -370,7 +370,7 @@ class Scenario(_Strict):
             self.actuators.actuators().limits(p)
         if self.gain_mode() == "auto":
             from quadsmc.model.autogains import loop_bandwidths
-            loop_bandwidths(p, self.simulation.dt * self.simulation.control_every,
+            loop_bandwidths(p, self.simulation.control_dt,
                             bandwidth=self.controller.bandwidth)
         self.reference_model()
         self.disturbance.disturbance()

@@ -62,7 +62,7 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
     its gains set it.
     """
     c = scenario.controller
-    dt_c = scenario.simulation.dt * scenario.simulation.control_every
+    dt_c = scenario.simulation.control_dt
     tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
     cascade = {"tilt_max": tilt, **c.cascade}
     chosen = name or c.name
@@ -559,7 +559,7 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
             if a != b:
                 raise ValueError(f"scenario {sc.name!r}: [{part}] differs from {first.name!r}; "
                                  "expected the same for every scenario of one batch")
-    t = np.arange(first.simulation.n_steps + 1) * first.simulation.dt * first.simulation.control_every
+    t = np.arange(first.simulation.n_steps + 1) * first.simulation.control_dt
     models = [sc.reference_model() for sc in scenarios]
     tracks = [m.sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
               for m, sc in zip(models, scenarios)]

@@ -429,7 +429,7 @@ def adaptation_sweep(scenario="paper-shaped", rates=None, *, gain: str = "xi1",
         raise ValueError(f"gain = {gain!r}: expected 'xi1' or 'xi2'")
     rates = np.asarray(10.0 ** np.arange(-3, 4.5, 0.5) if rates is None else rates, dtype=float)
     att = {**(attitude or {}), gain: rates[:, None]}
-    dt = sc.simulation.dt * sc.simulation.control_every
+    dt = sc.simulation.control_dt
     ctrl = make_controller("nn-bftsmc+nn-fismc", sc.nominal_params(), dt, attitude_gains=att,
                            position_gains=position,
                            cascade={"tilt_max": float(np.deg2rad(sc.actuators.tilt_max_deg))})

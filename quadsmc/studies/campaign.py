@@ -745,7 +745,7 @@ def _warm_flight(scenario: Scenario, controller: str) -> str | None:
     is dropped; an error is returned as text, for the campaign itself to report."""
     sim = scenario.simulation
     short = scenario.model_copy(update={"simulation": sim.model_copy(
-        update={"duration": _WARM_STEPS * sim.dt * sim.control_every})})
+        update={"duration": _WARM_STEPS * sim.control_dt})})
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # metrics of a 20 ms flight: empty windows

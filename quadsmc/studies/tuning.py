@@ -210,7 +210,7 @@ def tracking_cost(res, kind: str) -> np.ndarray:
 def _build(problem: TuningProblem, scenario, gains: dict):
     from quadsmc.controllers import make_controller
 
-    dt_c = scenario.simulation.dt * scenario.simulation.control_every
+    dt_c = scenario.simulation.control_dt
     tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
     if problem.kind == "vehicle":
         if problem.controller in ("se3", "l1-se3", "geo-a", "mpc", "l1-mpc"):  # the tilt limit is a gain
