@@ -2,7 +2,7 @@
 and compile CPU.
 
 In a fresh process with an empty ``NUMBA_CACHE_DIR``, flies one short warm-up flight
-(:func:`quadsmc.studies.campaign._warm_flight`) per ``--quick`` task and controller (or only
+(:func:`quadsmc.studies.cluster.warm_flight`) per ``--quick`` task and controller (or only
 ``--controllers``), then prints the process's CPU time; the compile time of every quadsmc
 dispatcher, exclusive of the dispatchers it compiled inside it (Numba's ``numba:compile``
 events), the largest first; and, for every quadsmc dispatcher compiled more than once, its
@@ -26,7 +26,7 @@ def _inner(controllers):
     from numba.core.registry import CPUDispatcher
 
     from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, TASKS, plan_cells
-    from quadsmc.studies.campaign import _warm_flight
+    from quadsmc.studies.cluster import warm_flight
 
     from numba.core import event
 
@@ -36,7 +36,7 @@ def _inner(controllers):
         warnings.simplefilter("ignore")
         for cell in plan_cells(TASKS, ("quadsmc",), chosen, quick=True):
             for c in cell.controllers:
-                err = _warm_flight(cell.scenario, c)
+                err = warm_flight(cell.scenario, c)
                 if err:
                     print(f"# {cell.task} {c}: {err}")
     print(f"compile.flights.wall: {time.perf_counter() - t0:.1f} s")

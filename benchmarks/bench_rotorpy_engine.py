@@ -19,7 +19,7 @@ import os
 import time
 
 from quadsmc.studies.benchmark import load_task
-from quadsmc.studies.campaign import simulate_runs
+from quadsmc.studies.draws import simulate_runs
 
 CONTROLLER = "se3"
 

@@ -34,7 +34,8 @@ from quadsmc.scenario.files import Scenario, ScenarioError, load_scenario, scena
 from quadsmc.simulation.loop import simulate, simulate_scenarios
 from quadsmc.simulation.results import SimResult, load_results
 from quadsmc.table_files import read_table, write_table
-from quadsmc.studies.campaign import CampaignResult, load_campaign, run_campaign
+from quadsmc.studies.campaign import run_campaign
+from quadsmc.studies.campaign_store import CampaignResult, load_campaign
 from quadsmc.studies.paper import run_study
 from quadsmc.studies.tuning import tune
 from quadsmc.plants.rotorpy import simulate_rotorpy

@@ -505,7 +505,8 @@ def montecarlo(scenario, controller_names, runs, seed, out_dir, scheduler, worke
     from rich.console import Console
     from rich.table import Table
 
-    from quadsmc.studies.campaign import CampaignError, CampaignInterrupted, plan_campaign
+    from quadsmc.studies.campaign import plan_campaign
+    from quadsmc.studies.campaign_errors import CampaignError, CampaignInterrupted
     from quadsmc.scenario.files import load_scenario
 
     with user_input():
@@ -721,7 +722,7 @@ def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, work
     from rich.table import Table
 
     from quadsmc.studies.benchmark import DEFAULT_CONTROLLERS, PLANTS, TASKS, run_benchmark
-    from quadsmc.studies.campaign import CampaignError, CampaignInterrupted
+    from quadsmc.studies.campaign_errors import CampaignError, CampaignInterrupted
 
     seeds = seeds if seeds is not None else (1 if quick else 10)
     if tune is None and (tune_tasks or held_out or tune_seeds is not None):

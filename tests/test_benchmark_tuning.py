@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from quadsmc.studies import benchmark as bm
 from quadsmc.studies import benchmark_tuning as bt
-from quadsmc.studies.campaign import run_generator
+from quadsmc.studies.draws import run_generator
 from quadsmc.studies.tuning import BOX_DECADES, POPULATION, read_record
 
 

@@ -18,8 +18,10 @@ import pytest
 from click.testing import CliRunner
 
 from quadsmc import registered, scenario_from_dict
-from quadsmc.studies.campaign import (chunk_ranges, cvar, montecarlo_config, quantile, sample_runs,
-                              simulate_runs, summarize)
+from quadsmc.studies.campaign import chunk_ranges
+from quadsmc.studies.campaign_statistics import cvar, quantile, summarize
+from quadsmc.studies.draws import sample_runs, simulate_runs
+from quadsmc.studies.montecarlo_config import montecarlo_config
 from quadsmc.cli import cli
 from quadsmc.scenario.files import ScenarioError
 
@@ -366,9 +368,7 @@ def test_compile_once_flies_each_controller_once_compiled_loops_first_and_change
     from dask.distributed import Client, LocalCluster, get_task_stream
 
     from quadsmc import load_scenario
-    from quadsmc.studies import campaign
-
-    from quadsmc import scenario_from_dict
+    from quadsmc.studies.cluster import compile_once
 
     d = load_scenario("hover").to_dict()
     d["simulation"]["duration"] = 0.1
@@ -378,16 +378,15 @@ def test_compile_once_flies_each_controller_once_compiled_loops_first_and_change
     d["controller"] = {"name": slow, "attitude": {"memory": "full"}}
     sc_slow = scenario_from_dict(d)
     scs = {slow: sc_slow, "pid": sc}
-    before = {c: campaign.simulate_runs(scs[c], c, [0, 1], seed=2) for c in (slow, "pid")}
+    before = {c: simulate_runs(scs[c], c, [0, 1], seed=2) for c in (slow, "pid")}
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                       dashboard_address=None) as cluster, Client(cluster) as client, \
             get_task_stream(client) as stream:
-        campaign.compile_once(client, [(sc_slow, slow), (sc, "pid"), (sc_slow, slow),
-                                       (sc, "pid")])
+        compile_once(client, [(sc_slow, slow), (sc, "pid"), (sc_slow, slow), (sc, "pid")])
     tasks = sorted(stream.data, key=lambda t: min(s["start"] for s in t["startstops"]))
     flown = [t["key"].removeprefix("quadsmc-warm-").rsplit("-", 1)[0] for t in tasks]
     # one flight per controller; pid has a compiled loop (controllers.compiled), so it goes first
     assert flown == ["pid", slow.replace("+", "_")]
     for c, table in before.items():   # a warm flight leaves no state behind: same bits after it
-        pd.testing.assert_frame_equal(campaign.simulate_runs(scs[c], c, [0, 1], seed=2), table,
+        pd.testing.assert_frame_equal(simulate_runs(scs[c], c, [0, 1], seed=2), table,
                                       check_exact=True)

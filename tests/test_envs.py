@@ -14,7 +14,8 @@ from quadsmc.envs.reward import RewardWeights, reward_rows  # noqa: E402
 from quadsmc.envs.task import load_env_scenario  # noqa: E402
 from quadsmc.model.vehicles import apply_uncertainty  # noqa: E402
 from quadsmc.studies.benchmark import TASKS  # noqa: E402
-from quadsmc.studies.campaign import _RunNoise, montecarlo_config, sample_runs  # noqa: E402
+from quadsmc.studies.draws import RunNoise, sample_runs  # noqa: E402
+from quadsmc.studies.montecarlo_config import montecarlo_config  # noqa: E402
 
 
 def _short(task, seconds):
@@ -24,7 +25,7 @@ def _short(task, seconds):
 
 
 def _campaign_runs(sc, controller, runs, seed=0):
-    """The benchmark's runs as quadsmc.simulate flies them (campaign.simulate_runs' set-up)."""
+    """The benchmark's runs as quadsmc.simulate flies them (draws.simulate_runs' set-up)."""
     cfg = montecarlo_config(sc)
     d = sample_runs(sc, runs, seed=seed, config=cfg)
     dist = sc.disturbance.disturbance()
@@ -32,7 +33,7 @@ def _campaign_runs(sc, controller, runs, seed=0):
         dist = dist.with_draws(scale=d.scale, shift=d.shift)
     return quadsmc.simulate(sc, controller, batch=len(runs),
                             params=apply_uncertainty(sc.nominal_params(), d.factors),
-                            disturbance=dist, x0=d.x0, rng=_RunNoise(seed, d.runs),
+                            disturbance=dist, x0=d.x0, rng=RunNoise(seed, d.runs),
                             log_signals=False,
                             faults=sc.faults.faults(sc.nominal_params(),
                                                     [(seed, r) for r in runs]))
@@ -283,7 +284,7 @@ def test_estimates_are_the_controllers_logged_signals():
     d = sample_runs(sc, [0, 1], seed=0, config=cfg)
     res = quadsmc.simulate(sc, "adrc-pos+adrc", batch=2,
                            params=apply_uncertainty(sc.nominal_params(), d.factors), x0=d.x0,
-                           rng=_RunNoise(0, d.runs), log_signals=tuple(names))
+                           rng=RunNoise(0, d.runs), log_signals=tuple(names))
     env.reset(options={"runs": [0, 1]})
     for k in range(sc.simulation.n_steps - 1):
         obs = env.step(np.zeros((2, 4)))[0]

@@ -4,7 +4,7 @@ computed before, to the last bit or, where the order of operations changed, to 1
 import numpy as np
 
 from quadsmc import load_scenario
-from quadsmc.studies.campaign import run_generator, sample_runs
+from quadsmc.studies.draws import run_generator, sample_runs
 from quadsmc.model.vehicles import UNCERTAIN_FIELDS
 
 
@@ -23,7 +23,7 @@ def test_campaign_uncertainty_draws_match_the_closed_form():
 
 
 def _deltas(sc, delta0):
-    from quadsmc.studies.campaign import montecarlo_config
+    from quadsmc.studies.montecarlo_config import montecarlo_config
 
     cfg = montecarlo_config(sc)
     d0 = cfg.uncertainty.delta if cfg.uncertainty.delta is not None else delta0

@@ -24,7 +24,7 @@ from quadsmc.plants.rotorpy import (  # noqa: E402
 from quadsmc.plants.rotorpy_engine import pack_vehicles, step_batch  # noqa: E402
 from quadsmc.scenario.files import ScenarioError, scenario_from_dict  # noqa: E402
 from quadsmc.studies.benchmark import load_task  # noqa: E402
-from quadsmc.studies.campaign import simulate_runs  # noqa: E402
+from quadsmc.studies.draws import simulate_runs  # noqa: E402
 
 #: Agreement asked of one step, relative to each component (measured: ≤ 2.2e-14).
 REL = 1e-10

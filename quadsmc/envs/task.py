@@ -121,11 +121,12 @@ class Member:
 def members(scenario: Scenario, runs, campaign_seed: int, nominal=None,
             noise: bool = True) -> list[Member]:
     """Runs ``runs`` of ``scenario``'s campaign ``campaign_seed`` (module docstring), as
-    :func:`quadsmc.studies.campaign.simulate_runs` sets them up for :func:`quadsmc.simulate`
+    :func:`quadsmc.studies.draws.simulate_runs` sets them up for :func:`quadsmc.simulate`
     (one plant for them all); ``nominal``: the scenario's nominal parameters, if at hand;
     ``noise``: give each its sensor-noise stream."""
     from quadsmc.scenario.disturbances import DisturbanceSet
-    from quadsmc.studies.campaign import montecarlo_config, run_generator, sample_runs
+    from quadsmc.studies.draws import run_generator, sample_runs
+    from quadsmc.studies.montecarlo_config import montecarlo_config
 
     runs = [int(r) for r in runs]
     sim = scenario.simulation

@@ -239,10 +239,10 @@ class Cell:
         comparison stays paired."""
         if not self.own:
             return [(self.controllers, self.scenario, out / "cells" / self.task / self.plant)]
-        from quadsmc.studies.campaign import _slug
+        from quadsmc.studies.campaign_store import slug
 
         folder = out / _CELL_FOLDERS[self.gains] / self.task / self.plant
-        return [((c,), self.own[c], folder / _slug(c)) for c in self.controllers]
+        return [((c,), self.own[c], folder / slug(c)) for c in self.controllers]
 
 
 def _with_tuned_gains(sc: Scenario, controller: str) -> Scenario:
@@ -644,7 +644,8 @@ def _split(tasks, tune_tasks, held_out):
 
 
 def _plan(cells, out, seeds, scheduler, resume):
-    from quadsmc.studies.campaign import CampaignError, plan_campaign
+    from quadsmc.studies.campaign import plan_campaign
+    from quadsmc.studies.campaign_errors import CampaignError
 
     plans = []
     for cell in cells:
@@ -735,7 +736,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     """
     from quadsmc.report.leaderboard import write_leaderboard
     from quadsmc.studies.benchmark_tuning import TRAIN_SEEDS, TuningSetupError, evaluation_runs
-    from quadsmc.studies.campaign import _chunk_path, _dask_client, compile_once
+    from quadsmc.studies.campaign_store import chunk_path
+    from quadsmc.studies.cluster import compile_once, dask_client
 
     if not (isinstance(seeds, int) and seeds >= 1):
         raise BenchmarkError(f"--seeds {seeds!r}: expected an integer >= 1")
@@ -774,10 +776,10 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
 
     def pending(plans):
         return [(plan.scenario, c) for _, plan in plans for c in plan.controllers
-                if any(not _chunk_path(plan.out, c, k).exists() for k in range(len(plan.ranges)))]
+                if any(not chunk_path(plan.out, c, k).exists() for k in range(len(plan.ranges)))]
 
     outcomes, tuned_cells, tuned_plans = [], [], []
-    with _dask_client(scheduler, workers) as (client, _):
+    with dask_client(scheduler, workers) as (client, _):
         address = scheduler or client.scheduler.address
         # What is left to fly (all of it unless resuming): its kernels are compiled once, not
         # once per worker, before the campaigns start.
@@ -821,7 +823,7 @@ def _tune_all(client, problems, *, budget, out, root, resume, command, progress)
     """Tune every problem at once on the cluster: one optimizer per (controller, plant) in
     its own thread, each generation's candidates mapped over the workers."""
     from quadsmc.studies.benchmark_tuning import candidate_cost, tune_problem
-    from quadsmc.studies.campaign import _slug
+    from quadsmc.studies.campaign_store import slug
 
     def evaluate(problem, Z):
         futures = client.map(candidate_cost, [problem] * len(Z), list(Z), pure=False)
@@ -829,7 +831,7 @@ def _tune_all(client, problems, *, budget, out, root, resume, command, progress)
 
     def one(problem):
         outcome = tune_problem(problem, evaluate, budget=budget, seed=0,
-                               folder=out / "tuning" / problem.plant / _slug(problem.controller),
+                               folder=out / "tuning" / problem.plant / slug(problem.controller),
                                gains_root=root, resume=resume, command=command)
         if progress is not None:
             progress(outcome)

@@ -17,7 +17,7 @@ FAIL_BOUND = 1.0
 
 def per_run(table: pd.DataFrame) -> pd.DataFrame:
     """Per-run position metrics from a campaign's long runs table
-    (:func:`quadsmc.studies.campaign.simulate_runs`).
+    (:func:`quadsmc.studies.draws.simulate_runs`).
 
     Columns: controller, run, ``pos_rmse`` (√(rmse_x² + rmse_y² + rmse_z²), m), ``pos_peak``
     (the largest axis ``peak_after_2s``, m), ``diverged`` and ``failed`` (diverged, or

@@ -376,7 +376,7 @@ def candidate_cost(problem: BenchmarkTuning, z) -> float:
     True
     """
     from quadsmc.studies.benchmark_runs import per_run
-    from quadsmc.studies.campaign import simulate_runs
+    from quadsmc.studies.draws import simulate_runs
 
     costs, saturated = [], []
     runs = [r for _, r in training_runs(problem.seeds)]
@@ -420,7 +420,7 @@ class TuningOutcome:
 
 
 def _slug(name: str) -> str:
-    from quadsmc.studies.campaign import _slug as slug
+    from quadsmc.studies.campaign_store import slug
 
     return slug(name)
 

@@ -189,7 +189,7 @@ def limits_study(out, controllers, kinds=tuple(KINDS), *, seeds: int = 10, quick
         load_task,
         plan_cells,
     )
-    from quadsmc.studies.campaign import _dask_client
+    from quadsmc.studies.cluster import dask_client
 
     bad = [k for k in kinds if k not in KINDS]
     if bad:
@@ -198,7 +198,7 @@ def limits_study(out, controllers, kinds=tuple(KINDS), *, seeds: int = 10, quick
     kw = {"seeds": seeds, "bound": FAIL_BOUND, "iterations": 3 if quick else 6,
           "duration": 5.0 if quick else _BASE_DURATION}
     tables = []
-    with _dask_client(scheduler, workers) as (client, _):
+    with dask_client(scheduler, workers) as (client, _):
         for plant in plants:
             t = run_limits(load_task("payload", plant, rotorpy_engine=rotorpy_engine), controllers, kinds, client=client, **kw)
             t.insert(0, "plant", plant)

@@ -115,7 +115,7 @@ def population_costs(scenarios, base: str, Z, hidden: int, residual_scale: float
     from quadsmc.controllers.learned import LearnedResidual, Policy
     from quadsmc.envs.task import members
     from quadsmc.simulation.loop import build_controller, simulate
-    from quadsmc.studies.campaign import _RunNoise
+    from quadsmc.studies.draws import RunNoise
 
     pop = Policy.from_vectors(Z, hidden, residual_scale)
     P = pop.W1.shape[0]
@@ -126,7 +126,7 @@ def population_costs(scenarios, base: str, Z, hidden: int, residual_scale: float
         plant = group[0].plant
         ctrl = LearnedResidual(build_controller(sc, base), pop.repeat(seeds), f"learned-{base}")
         res = simulate(sc, ctrl, batch=len(runs), params=plant.params, plant=plant,
-                       x0=np.array([m.x0 for m in group]), rng=_RunNoise(campaign_seed, runs),
+                       x0=np.array([m.x0 for m in group]), rng=RunNoise(campaign_seed, runs),
                        log_signals=False)
         table = _run_table(res)
         costs.append(run_cost(table, task_scale(sc)).reshape(P, seeds))
