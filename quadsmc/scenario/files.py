@@ -583,8 +583,8 @@ def _parse_toml(path: Path, what: str) -> dict:
         raise ScenarioError(f"{what} {str(path)!r}: nested too deeply; expected at most "
                             f"{MAX_DEPTH} levels of tables and arrays") from None
     if not isinstance(data, Mapping):
-        raise ScenarioError(f"{source} = {shown(data)}: expected a dict of the scenario's "
-                            "tables")
+        raise ScenarioError(f"{what} {str(path)!r} = {shown(data)}: expected a dict of the "
+                            "scenario's tables")
     if _depth(data) > MAX_DEPTH:
         raise ScenarioError(f"{what} {str(path)!r}: nested {_depth(data)} levels deep; expected "
                             f"at most {MAX_DEPTH} levels of tables and arrays")

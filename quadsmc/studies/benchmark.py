@@ -734,7 +734,6 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         ``tune``: a budget below the optimizer's minimum, a task both trained on and held
         out, a controller without tunable gains — all before anything is flown.
     """
-    from quadsmc.report.leaderboard import write_leaderboard
     from quadsmc.studies.benchmark_tuning import TRAIN_SEEDS, TuningSetupError, evaluation_runs
     from quadsmc.studies.campaign_store import chunk_path
     from quadsmc.studies.cluster import compile_once, dask_client
