@@ -376,7 +376,8 @@ def train(base, tasks, seeds, hidden, residual_scale, sigma, generations, popsiz
               help="Also fly each NN controller published / networks frozen / nominal "
                    "feed-forward / oracle truth: ablation.md, ablation.csv (docs/estimation.md).")
 @click.option("--rotors/--no-rotors", default=True, show_default=True,
-              help="Also re-run the comparisons on real actuators (paper-rotors, auto gains; "
+              help="Also re-run the comparisons on real actuators (paper-rotors, auto and "
+                   "benchmark-tuned gains; "
                    "docs/actuators.md), appended to claims.md and the report.")
 @click.option("--theory", is_flag=True,
               help="Also check Theorems 2 and 3 against the proposed pair's runs: Fig. 8, "
@@ -436,10 +437,11 @@ def paper(out_dir, quick, gains, workers, ablation, rotors, theory, duration, fi
         t.add_row(*row)
     console.print(t)
     if study.rotors is not None:
-        t = Table(title="claims on real actuators (paper-rotors, auto gains)")
-        for c in ("claim", study.rotors.variant, "summary"):
+        t = Table(title="claims on real actuators (paper-rotors: auto gains; "
+                        "paper-rotors-tuned: benchmark-tuned gains)")
+        for c in ("claim", *study.rotors.variants, "summary"):
             t.add_column(c)
-        for row in summary_rows(study.rotors.claims, (study.rotors.variant,)):
+        for row in summary_rows(study.rotors.claims, study.rotors.variants):
             t.add_row(*row)
         console.print(t)
     console.print(f"wrote {out_dir}/claims.md, report.html, metrics.csv and per variant "
@@ -588,6 +590,11 @@ def verify(folder):
 @click.option("--rotorpy-dt", "rotorpy_dt", type=click.FloatRange(min=1e-4), default=None,
               help="RotorPy's plant step, s (default the scenario's; the control step is kept "
                    "where it is a multiple).")
+@click.option("--rotorpy-engine", "rotorpy_engine", type=click.Choice(["rotorpy", "compiled"]),
+              default="rotorpy", show_default=True,
+              help="Acceptance: how RotorPy's vehicles are stepped: rotorpy, RotorPy's own step "
+                   "(an independent simulator, ~1.5 ms per step and member); compiled, its "
+                   "port in numba (agrees to rounding, docs/rotorpy.md).")
 @click.option("--controllers", "controllers", default=None,
               help="Comma-separated controllers of the acceptance table (names or "
                    "POSITION+ATTITUDE); default those of quadsmc.studies.actuators.CONTROLLERS.")
@@ -595,7 +602,7 @@ def verify(folder):
               help="Acceptance: re-run only the named controllers and plants and merge their "
                    "rows into the table already in OUT (the other rows kept as printed, every "
                    "line judged again).")
-def actuators(out_dir, part, plants, duration, rotorpy_dt, controllers, merge):
+def actuators(out_dir, part, plants, duration, rotorpy_dt, rotorpy_engine, controllers, merge):
     """Every controller on real actuators: the acceptance table and the diagnosis ablations,
     written into OUT/actuators.md (docs/actuators.md says what each table shows)."""
     from quadsmc.studies.actuators import (CONTROLLERS, PLANTS, acceptance, acceptance_markdown,
@@ -620,6 +627,7 @@ def actuators(out_dir, part, plants, duration, rotorpy_dt, controllers, merge):
         f" --plant {p}" for p in plants if tuple(plants) != PLANTS) + (
         f" --duration {duration}" if duration else "") + (
         f" --rotorpy-dt {rotorpy_dt}" if rotorpy_dt else "") + (
+        f" --rotorpy-engine {rotorpy_engine}" if rotorpy_engine != "rotorpy" else "") + (
         f" --controllers {','.join(names)}" if names != CONTROLLERS else "") + (
         " --merge" if merge else "")
     say = lambda c: click.echo(f"{c.plant} {c.scenario} {c.controller}: "  # noqa: E731
@@ -651,7 +659,8 @@ def actuators(out_dir, part, plants, duration, rotorpy_dt, controllers, merge):
             if merge:  # refuse a missing table before the flights
                 merged_acceptance(doc, [], cmd)
             cells = acceptance(controllers=names, plants=plants, duration=duration,
-                               progress=say, rotorpy_dt=rotorpy_dt)
+                               progress=say, rotorpy_dt=rotorpy_dt,
+                               rotorpy_engine=rotorpy_engine)
             if merge:
                 write_doc(doc, "acceptance", merged_acceptance(doc, cells, cmd))
             else:

@@ -105,8 +105,10 @@ def test_bad_input_exits_2_naming_the_field(tmp_path, body, field):
 def test_paper_section_on_rotors(tmp_path):
     from quadsmc.studies.actuators import paper_on_rotors
     sec = paper_on_rotors(tmp_path, ["nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"], duration=0.3)
-    assert sec.variant == "paper-rotors" and "# On real actuators" in sec.markdown
-    assert {c.claim for c in sec.claims} == {"a", "b", "c", "d"}
+    assert sec.variants == ("paper-rotors", "paper-rotors-tuned")
+    assert "# On real actuators" in sec.markdown
+    assert {(c.variant, c.claim) for c in sec.claims} == {
+        (v, k) for v in sec.variants for k in "abcd"}
     assert (tmp_path / "paper-rotors" / "metrics.csv").stat().st_size > 0
     import h5py
 

@@ -142,16 +142,18 @@ def render_report(study) -> str:
         parts.append("</section>")
     if getattr(study, "rotors", None) is not None:
         sec = study.rotors
-        parts.append(f'<section class="variant" id="{_e(sec.variant)}"><h2>On real actuators '
-                     f"({_e(sec.variant)}, auto gains, anti-windup on; docs/actuators.md)</h2>")
-        for title, header, rows in headline_tables(sec.metrics):
-            parts.append(f"<h4>{_e(title)}</h4>" + _table(header, rows))
-        rows = "".join(f"<tr><td>({_e(c.claim)})</td>{_verdict_cell(c.verdict)}"
-                       f"<td>{_e(c.numbers) or '—'}</td><td>{_e(c.reason)}</td>"
-                       f"<td>{_e(c.rule)}</td></tr>" for c in sec.claims)
-        parts.append('<table class="claims"><thead><tr><th>claim</th><th>verdict</th>'
-                     "<th>measured</th><th>why</th><th>rule</th></tr></thead>"
-                     f"<tbody>{rows}</tbody></table></section>")
+        for v in sec.variants:
+            gains = "auto gains" if v == "paper-rotors" else "benchmark-tuned gains"
+            parts.append(f'<section class="variant" id="{_e(v)}"><h2>On real actuators '
+                         f"({_e(v)}, {gains}, anti-windup on; docs/actuators.md)</h2>")
+            for title, header, rows in headline_tables(sec.metrics[sec.metrics.variant == v]):
+                parts.append(f"<h4>{_e(title)}</h4>" + _table(header, rows))
+            rows = "".join(f"<tr><td>({_e(c.claim)})</td>{_verdict_cell(c.verdict)}"
+                           f"<td>{_e(c.numbers) or '—'}</td><td>{_e(c.reason)}</td>"
+                           f"<td>{_e(c.rule)}</td></tr>" for c in sec.claims if c.variant == v)
+            parts.append('<table class="claims"><thead><tr><th>claim</th><th>verdict</th>'
+                         "<th>measured</th><th>why</th><th>rule</th></tr></thead>"
+                         f"<tbody>{rows}</tbody></table></section>")
     parts.append(f"<script>{_SCRIPT}</script></body></html>")
     return "\n".join(parts)
 

@@ -97,13 +97,13 @@ def _shorten(sc, duration):
 def _regrid(sc, dt):
     """``sc`` with plant step ``dt`` and the control step kept (as near as whole steps allow)."""
     sim = sc.simulation
-    every = max(1, int(round(sim.dt * sim.control_every / dt)))
+    every = max(1, int(round(sim.control_dt / dt)))
     return sc.model_copy(update={"simulation": sim.model_copy(
         update={"dt": float(dt), "control_every": every})})
 
 
 def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | None = None,
-        rotorpy_dt: float | None = None) -> Cell:
+        rotorpy_dt: float | None = None, rotorpy_engine: str = "rotorpy") -> Cell:
     """Fly one cell and measure it (the scenario's own settings; ``duration`` shortens it).
 
     Parameters
@@ -115,6 +115,9 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
     rotorpy_dt : float, optional
         RotorPy's plant step, s (the control step kept where it is a multiple; RotorPy's
         integrator is adaptive within each step): RotorPy costs ~1.5 ms per step.
+    rotorpy_engine : {"rotorpy", "compiled"}
+        How RotorPy's vehicles are stepped: RotorPy's own ``Multirotor.step`` (the default:
+        an independent simulator), or its compiled port (agrees to rounding, docs/rotorpy.md).
     """
     import importlib
 
@@ -132,12 +135,13 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
         from quadsmc.plants.rotorpy import rotorpy_scenario, simulate_rotorpy
         if rotorpy_dt is not None:
             sc = _regrid(sc, rotorpy_dt)
-        res = simulate_rotorpy(sc, controller, vehicle=plant, log_signals=True)
+        res = simulate_rotorpy(sc, controller, vehicle=plant, log_signals=True,
+                               engine=rotorpy_engine)
         flown = rotorpy_scenario(sc, plant)
     limits = ""
     if flown.gain_mode() == "auto":
         bw = loop_bandwidths(flown.nominal_params(),
-                             flown.simulation.dt * flown.simulation.control_every,
+                             flown.simulation.control_dt,
                              float(np.deg2rad(flown.actuators.tilt_max_deg)),
                              flown.controller.bandwidth)
         limits = (f"att {bw.att:.1f} ({bw.why['att']}), pos {bw.pos:.2f} ({bw.why['pos']}) rad/s")
@@ -162,13 +166,13 @@ def _cell(scenario: str, controller: str, plant: str, res, limits: str = "") -> 
 
 def acceptance(scenarios=SCENARIOS, controllers=CONTROLLERS, plants=PLANTS,
                duration: float | None = None, progress=None,
-               rotorpy_dt: float | None = None) -> list[Cell]:
-    """Every cell of the acceptance table, in the given order."""
+               rotorpy_dt: float | None = None, rotorpy_engine: str = "rotorpy") -> list[Cell]:
+    """Every cell of the acceptance table, in the given order (``rotorpy_engine``: :func:`fly`)."""
     cells = []
     for plant in plants:
         for scn in scenarios:
             for c in controllers:
-                cells.append(fly(scn, c, plant, duration, rotorpy_dt))
+                cells.append(fly(scn, c, plant, duration, rotorpy_dt, rotorpy_engine))
                 if progress is not None:
                     progress(cells[-1])
     return cells
@@ -375,7 +379,7 @@ def _ablation_controller(sc, name: str, change: dict):
     from quadsmc.model.autogains import auto_gains
     from quadsmc.controllers import make_controller
 
-    dt_c = sc.simulation.dt * sc.simulation.control_every
+    dt_c = sc.simulation.control_dt
     tilt = float(np.deg2rad(sc.actuators.tilt_max_deg))
     kw = {"anti_windup": bool(change.get("anti_windup"))}
     if sc.gain_mode() == "auto":
@@ -456,7 +460,7 @@ def _earlier_rise_mapping(sc) -> dict:
     """The auto rule's RISE gains before this diagnosis: α1 = ω, k_s + 1 = 2ω, α2 = ω/2."""
     from quadsmc.model.autogains import loop_bandwidths
 
-    w = loop_bandwidths(sc.nominal_params(), sc.simulation.dt * sc.simulation.control_every,
+    w = loop_bandwidths(sc.nominal_params(), sc.simulation.control_dt,
                         float(np.deg2rad(sc.actuators.tilt_max_deg)),
                         sc.controller.bandwidth).channels()
     return {"alpha1": w, "ks": [max(2 * x - 1, 0.1) for x in w], "alpha2": [x / 2 for x in w]}
@@ -650,7 +654,7 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
                 tables[key] = {**tables.get(key, {}), **val}
             data["controller"].update(tables)
             bw = loop_bandwidths(start.nominal_params(),
-                                 start.simulation.dt * start.simulation.control_every,
+                                 start.simulation.control_dt,
                                  float(np.deg2rad(start.actuators.tilt_max_deg)),
                                  start.controller.bandwidth)
             if "observer" in change:   # ADRC: ω_o = ratio × ω_c on both halves
@@ -666,7 +670,7 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
                 ctrl = zero_start(ctrl, build.initial.state)
             if change.get("lag_model"):
                 ctrl = _lag_model(ctrl, build.nominal_params().tau_m,
-                                  build.simulation.dt * build.simulation.control_every)
+                                  build.simulation.control_dt)
             for key in ("actuators", "uncertainty"):
                 if key in change:
                     data[key] = {**data[key], **change[key]}
@@ -756,7 +760,7 @@ def pair_rows():
     from quadsmc.scenario.files import load_scenario
 
     sc = rotorpy_scenario(load_scenario(PAIR_SCENARIOS[0]), "crazyflie")
-    bw = loop_bandwidths(sc.nominal_params(), sc.simulation.dt * sc.simulation.control_every,
+    bw = loop_bandwidths(sc.nominal_params(), sc.simulation.control_dt,
                          float(np.deg2rad(sc.actuators.tilt_max_deg)), sc.controller.bandwidth)
     earlier, now = _nn_fismc_mapping(bw, True), _nn_fismc_mapping(bw, False)
     frozen = {"position": {"xi3": 0.0}, "attitude": {"xi1": 0.0, "xi2": 0.0, "Lam": _LAM_OFF}}
@@ -857,24 +861,32 @@ def write_doc(path: Path, section: str, text: str) -> Path:
     return path
 
 
+#: The benchmark-tuned gains ``quadsmc paper`` flies on ``paper-rotors`` beside ``auto``
+#: (``<plant>/<pairing>.toml``, written by ``quadsmc benchmark --tune``; docs/paper.md).
+BENCHMARK_GAINS = Path(__file__).resolve().parent.parent / "gains" / "benchmark"
+#: The variants of the real-actuator section: ``auto`` gains, and the benchmark-tuned ones.
+ROTORS_VARIANTS = {"paper-rotors": "auto", "paper-rotors-tuned": "benchmark-tuned"}
+
+
 @dataclasses.dataclass
 class RotorsSection:
     """The "on real actuators" part of ``quadsmc paper``.
 
     Attributes
     ----------
-    variant : str
-        ``"paper-rotors"``.
+    variants : tuple of str
+        The keys of :data:`ROTORS_VARIANTS` flown: ``paper-rotors`` (``auto`` gains) and
+        ``paper-rotors-tuned`` (the benchmark-tuned gains), as columns of the claims.
     metrics : pandas.DataFrame
         Long table with a ``variant`` column.
     claims : list of ClaimResult
-        The paper's claims re-evaluated by the same rules.
+        The paper's claims re-evaluated by the same rules, per variant.
     markdown : str
         The section appended to ``claims.md``.
     files : list of Path
     """
 
-    variant: str
+    variants: tuple
     metrics: object
     claims: list
     markdown: str
@@ -882,10 +894,11 @@ class RotorsSection:
 
 
 def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None,
-                    progress=None) -> RotorsSection:
-    """The paper's comparisons re-run on ``paper-rotors`` with ``auto`` gains (anti-windup
-    on), the claims re-evaluated by the same rules; writes ``OUT/paper-rotors/`` (one results
-    file per pairing, ``metrics.csv``, ``metrics.md``).
+                    progress=None, tuned_gains=BENCHMARK_GAINS) -> RotorsSection:
+    """The paper's comparisons re-run on ``paper-rotors`` (anti-windup on) at ``auto`` gains
+    and at the benchmark-tuned gains, the claims re-evaluated by the same rules; writes
+    ``OUT/paper-rotors/`` and ``OUT/paper-rotors-tuned/`` (one results file per pairing,
+    ``metrics.csv``, ``metrics.md``).
 
     Parameters
     ----------
@@ -896,6 +909,10 @@ def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None
     rules : ClaimRules, optional
     progress : callable, optional
         ``progress(task, done, total)``.
+    tuned_gains : path or None
+        Folder of the benchmark-tuned gains files (``quadsmc/<pairing>.toml``, the ``quadsmc``
+        plant: ``paper-rotors`` is its vehicle preset); a pairing without a file is not flown
+        tuned (and said so). ``None``: ``auto`` only.
     """
     import importlib
 
@@ -906,44 +923,77 @@ def paper_on_rotors(out_dir, pairings, duration: float | None = None, rules=None
     from quadsmc.integrity import atomic_write
     from quadsmc.scenario.files import load_scenario
     from quadsmc.simulation.results_file import STUDY_STORAGE
+    from quadsmc.studies.benchmark_tuning import benchmark_gains, gains_path
 
     sim = importlib.import_module("quadsmc.simulation.loop")
     base = _shorten(load_scenario("paper-rotors"), duration)
-    variant = base.name
-    folder = Path(out_dir) / variant
-    folder.mkdir(parents=True, exist_ok=True)
-    frames, files = [], []
     n = base.simulation.n_steps
-    for p in pairings:
-        sc = base.model_copy(update={"controller": base.controller.model_copy(
-            update={"name": p, "gains": "auto", "position": {}, "attitude": {}})})
-        if progress is not None:
-            progress(f"{p} on rotors", 0, n)
-        res = sim.simulate(sc)
-        files.append(res.save(folder / f"{p}.nc", **STUDY_STORAGE))  # metrics below: full rate
-        m = res.metrics()
-        m.insert(0, "variant", variant)
-        frames.append(m)
-        if progress is not None:
-            progress(f"{p} on rotors", n, n)
+    frames, files, claims, variants, missing = [], [], [], [], []
+    for variant, gains in ROTORS_VARIANTS.items():
+        flown = list(pairings)
+        if gains == "benchmark-tuned":
+            if tuned_gains is None:
+                continue
+            missing = [p for p in flown if not gains_path(tuned_gains, "quadsmc", p).exists()]
+            flown = [p for p in flown if p not in missing]
+            if not flown:
+                continue
+        folder = Path(out_dir) / variant
+        folder.mkdir(parents=True, exist_ok=True)
+        part = []
+        for p in flown:
+            upd = {"name": p, "gains": "auto", "position": {}, "attitude": {}}
+            if gains == "benchmark-tuned":
+                tables = benchmark_gains(tuned_gains, "quadsmc", p)
+                upd.update({k: tables[k] for k in ("gains", "position", "attitude")
+                            if isinstance(tables.get(k), dict)})
+            sc = base.model_copy(update={"name": variant, "controller":
+                                         base.controller.model_copy(update=upd)})
+            task = f"{p} on rotors" + (" (tuned)" if gains != "auto" else "")
+            if progress is not None:
+                progress(task, 0, n)
+            res = sim.simulate(sc)
+            files.append(res.save(folder / f"{p}.nc", **STUDY_STORAGE))  # metrics: full rate
+            m = res.metrics()
+            m.insert(0, "variant", variant)
+            part.append(m)
+            if progress is not None:
+                progress(task, n, n)
+        metrics = pd.concat(part, ignore_index=True)
+        claims += evaluate_claims(metrics, variant, rules)
+        files.append(atomic_write(folder / "metrics.csv",
+                                  lambda path: metrics.to_csv(path, index=False)))
+        files.append(atomic_write(folder / "metrics.md", lambda path: Path(path).write_text(
+            f"# Headline metrics — {variant}\n\n" + tables_markdown(headline_tables(metrics)))))
+        frames.append(metrics)
+        variants.append(variant)
     metrics = pd.concat(frames, ignore_index=True)
-    claims = evaluate_claims(metrics, variant, rules)
-    tables = tables_markdown(headline_tables(metrics))
-    files.append(atomic_write(folder / "metrics.csv", lambda path: metrics.to_csv(path, index=False)))
-    files.append(atomic_write(folder / "metrics.md", lambda path: Path(path).write_text(
-        f"# Headline metrics — {variant}\n\n" + tables)))
     div = metrics[(metrics["channel"] == "all") & (metrics["metric"] == "diverged")]
     sat = metrics[(metrics["channel"] == "all") & (metrics["metric"] == "saturated_fraction")]
-    flown = ", ".join(f"{r.controller} {'diverged' if r.value else 'flew'}"
-                      for r in div.itertuples())
-    sats = ", ".join(f"{r.controller} {100 * r.value:.2f} %" for r in sat.itertuples())
-    body = claims_markdown(claims, (variant,)).split("## Summary across variants", 1)[1]
+    flights = "; ".join(f"{v}: " + ", ".join(
+        f"{r.controller} {'diverged' if r.value else 'flew'}" for r in div.itertuples()
+        if r.variant == v) for v in variants)
+    sats = "; ".join(f"{v}: " + ", ".join(
+        f"{r.controller} {100 * r.value:.2f} %" for r in sat.itertuples() if r.variant == v)
+        for v in variants)
+    body = claims_markdown(claims, tuple(variants)).split("## Summary across variants", 1)[1]
+    tuned_note = ""
+    if "paper-rotors-tuned" in variants:
+        tuned_note = (" `paper-rotors-tuned` flies each pairing on the gains the benchmark's "
+                      "tuning found for it on the `quadsmc` plant (`quadsmc benchmark --tune`, "
+                      "the same optimizer, budget and cost for every law, on training tasks and "
+                      "seeds the paper's scenario is not among; docs/leaderboard.md)"
+                      + (f"; without a tuned file, not flown tuned: {', '.join(missing)}"
+                         if missing else "") + ".")
     text = "\n".join([
         "", "# On real actuators", "",
-        f"The same comparisons on `{variant}` ({base.simulation.duration:g} s): paper-shaped on "
-        "rotors with a 20 ms motor lag and the paper's disturbances scaled to the rotors, every "
-        "controller with the vehicle-scaled `auto` gains and anti-windup on "
-        "(docs/actuators.md). The claims are judged by the same rules as above.", "",
-        f"Flights: {flown}.", "", f"Steps saturated: {sats}.", "",
-        "## Summary" + body, "## Headline metrics", "", tables])
-    return RotorsSection(variant, metrics, claims, text, files)
+        f"The same comparisons on `paper-rotors` ({base.simulation.duration:g} s): paper-shaped "
+        "on rotors with a 20 ms motor lag and the paper's disturbances scaled to the rotors, "
+        "anti-windup on (docs/actuators.md). `paper-rotors` flies every controller with the "
+        "vehicle-scaled `auto` gains." + tuned_note + " The claims are judged by the same "
+        "rules as above.", "",
+        f"Flights: {flights}.", "", f"Steps saturated: {sats}.", "",
+        "## Summary" + body, "## Headline metrics", "",
+        *(f"### {v}\n\n" + tables_markdown(headline_tables(metrics[metrics.variant == v]))
+          for v in variants)])
+    return RotorsSection(tuple(variants), metrics, claims, text, files)

@@ -189,7 +189,8 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     figures : sequence of str, optional
         Names of :data:`quadsmc.report.paper_figures.FIGURES` to draw (default all).
     rotors : bool
-        Also re-run the comparisons on real actuators (``paper-rotors``, ``auto`` gains;
+        Also re-run the comparisons on real actuators (``paper-rotors``, ``auto`` and
+        benchmark-tuned gains;
         :func:`quadsmc.studies.actuators.paper_on_rotors`), appended to ``claims.md`` and the
         report. The ideal-actuator study is the same either way.
     ablation : bool
