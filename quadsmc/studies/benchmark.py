@@ -427,7 +427,10 @@ def score(board: pd.DataFrame, reference: str | None = None) -> pd.DataFrame:
     rows = []
     for plant, g in med.groupby("plant", sort=False):
         ctrls = list(dict.fromkeys(g["controller"]))
-        ref = reference or (REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in ctrls else ctrls[0])
+        # Without se3, the first name in alphabetical order: the same reference for every
+        # board of the same controllers (auto and tuned), whatever order their runs came in.
+        ref = reference or (REFERENCE_CONTROLLER if REFERENCE_CONTROLLER in ctrls
+                            else sorted(ctrls)[0])
         refv = g[g.controller == ref].set_index("task")["value"]
         for c in ctrls:
             mine = g[g.controller == c].set_index("task")["value"]
