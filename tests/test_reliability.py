@@ -437,6 +437,34 @@ def test_campaign_chunk_memory_is_checked_per_worker(tmp_path, monkeypatch):
 
 @pytest.mark.dask
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_a_finished_chunk_leaves_the_workers_memory_once_collected():
+    """A future the client still holds pins its result on a worker: over a long campaign
+    every chunk's metrics would stay there until the end (a soak measured +18 MB per 100
+    chunks per worker). supervised() must hold none of those it has yielded."""
+    import time
+
+    from dask.distributed import Client, LocalCluster
+
+    from quadsmc.studies.supervise import supervised
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        futures = [client.submit(bytes, 10_000, pure=False) for _ in range(30)]
+        client.gather(futures)  # every result now on the worker
+        stream = supervised(client, futures)
+        del futures
+        held = []
+        for k, fut in enumerate(stream):
+            fut.result()
+            del fut
+            if k == 24:
+                time.sleep(0.5)  # the releases reach the scheduler, then the worker
+                held = list(client.run(lambda dask_worker: len(dask_worker.data)).values())
+    assert held and max(held) <= 6, held  # 5 still to yield, none of the 25 done
+
+
+@pytest.mark.dask
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
 def test_every_worker_gone_is_reported_after_the_stated_wait(tmp_path, monkeypatch):
     """An external scheduler with no worker: the campaign stops after the stated wait."""
     from dask.distributed import LocalCluster

@@ -89,6 +89,9 @@ def supervised(client, futures, *, wait_s: float | None = None):
     # again adds a callback to every pending future each time, which a long campaign
     # (hundreds of pending chunks, a call every SLICE_S) piles up to gigabytes.
     finished = as_completed(list(futures), loop=client.loop)
+    # Hold no future here: a future the client holds pins its result in a worker's memory,
+    # and as_completed lets go of each one as it is yielded.
+    del futures
     seen_worker = checked = time.monotonic()
     errors = lost_cluster_errors()
     while not finished.is_empty():
@@ -97,8 +100,10 @@ def supervised(client, futures, *, wait_s: float | None = None):
             with finished.thread_condition:
                 finished.thread_condition.wait(timeout=SLICE_S)
         done = finished.next_batch(block=False)
-        yield from done
-        if done or time.monotonic() - checked < POLL_S:
+        n_done = len(done)
+        while done:  # popped as yielded: none of them kept here once the caller has it
+            yield done.pop(0)
+        if n_done or time.monotonic() - checked < POLL_S:
             continue
         checked = time.monotonic()
         try:
