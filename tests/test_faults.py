@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from quadsmc import load_scenario, simulate
-from quadsmc.controllers import PIDAttitude, PIDPosition, VehicleController, make_controller
+from quadsmc.controllers import VehicleController, make_controller
 from quadsmc.controllers.base import ControllerState
 from quadsmc.scenario.disturbances import Disturbance
 from quadsmc.model.faults import DelayLine, Faults

@@ -319,7 +319,7 @@ class Cascade(VehicleController):
         att = records_of(self.attitude, state.att, batch)
         if pos is None or att is None:
             return None
-        pl, al = type(self.position).compiled, type(self.attitude).compiled
+        pl = type(self.position).compiled
         own = type(self).compiled
         cfg = self.gains
         gains = CascadeRecord(

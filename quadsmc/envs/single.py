@@ -14,7 +14,7 @@ import numpy as np
 from quadsmc.envs.kernels import OBS_BOUND
 
 from quadsmc.envs.batch import Batch
-from quadsmc.envs.task import EnvSetupError, load_env_scenario
+from quadsmc.envs.task import load_env_scenario
 
 __all__ = ["QuadEnv", "check_action", "RUN_LIMIT"]
 
