@@ -12,7 +12,12 @@ is not importable is named in a ``#`` line and left out.
 from __future__ import annotations
 
 import argparse
+import os
 import time
+
+# crazyflow (through array-api-compat) refuses a SciPy imported without the array API switched
+# on, and quadsmc imports SciPy first; NumPy inputs are unaffected by the switch.
+os.environ.setdefault("SCIPY_ARRAY_API", "1")
 
 import numpy as np
 
