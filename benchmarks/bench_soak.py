@@ -1,14 +1,16 @@
 """Soak: a long campaign with its memory sampled; flat after warm-up, no growth per chunk.
 
 ``run_campaign`` of ``--runs`` runs of ``--duration`` simulated seconds (default 10 000 x 100 s =
-10^6 vehicle-seconds, pid at 200 Hz, chunks of 20) on a LocalCluster of ``--workers``
-single-threaded processes. Every ``--every`` seconds a sampler reads the resident memory (RSS)
-of each worker and of the campaign's own process (client and scheduler), with the number of
-chunks finished. After the warm-up (the first 10 % of the chunks) the samples are cut into 10
+10^6 vehicle-seconds, pid at 200 Hz, chunks of 20) on the embedded cluster a campaign starts
+(``--workers`` single-threaded processes, quadsmc's worker settings). Every ``--every`` seconds a
+sampler reads the resident memory (RSS) of each worker process (this process's children that
+multiprocessing spawned) and of the campaign's own process (client and scheduler), with the number
+of chunks finished. After the warm-up (the first 10 % of the chunks) the samples are cut into 10
 windows of equal chunk counts; in each, a process's floor (least RSS: between chunks) and peak
-(most: inside one) are taken. Printed per process: floor and peak of the first and last
-window, and the growth of the floor per 100 chunks from a least-squares line through the
-windows. A leak of a chunk's worth of arrays (tens of MB per chunk here) would show as
+(most: inside one) are taken. Printed per process: floor and peak of the first and last window, and
+the growth of the floor and of the peak per 100 chunks from least-squares lines through the windows
+(the floor moves with what the allocator hands back; the peak, reached in every chunk, is the
+steadier of the two). A leak of a chunk's worth of arrays (tens of MB per chunk here) would show as
 hundreds of MB per 100 chunks; allocator noise is a few MB either way.
 The final aggregation (concatenating every run's metrics) is a peak of its own, after the
 chunks, reported apart.
@@ -26,11 +28,27 @@ import time
 import numpy as np
 
 
-def _rss() -> float:
-    """Resident memory of the calling process, MB."""
+def _rss(proc=None) -> float:
+    """Resident memory of ``proc`` (default this process), MB."""
     import psutil
 
-    return psutil.Process().memory_info().rss / 2**20
+    return (proc or psutil.Process()).memory_info().rss / 2**20
+
+
+def _workers() -> list:
+    """The worker processes of the embedded cluster: spawned children, not the resource
+    tracker, in pid order."""
+    import psutil
+
+    out = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            cmd = " ".join(child.cmdline())
+        except psutil.Error:
+            continue
+        if "spawn_main" in cmd and "resource_tracker" not in cmd:
+            out.append(child)
+    return sorted(out, key=lambda p: p.pid)
 
 
 def _windows(samples, key, first, last, n=10):
@@ -45,7 +63,7 @@ def _windows(samples, key, first, last, n=10):
 
 
 def main(argv=None):
-    from dask.distributed import Client, LocalCluster
+    import psutil
 
     from quadsmc import scenario_from_dict
     from quadsmc.studies.campaign import run_campaign
@@ -70,32 +88,31 @@ def main(argv=None):
           f"{args.workers} workers on {os.cpu_count()} cores; load average "
           f"{os.getloadavg()[0]:.1f}", flush=True)
     samples, state = [], {"stop": False}
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client, \
-            tempfile.TemporaryDirectory(prefix="quadsmc-soak-") as out:
+    with tempfile.TemporaryDirectory(prefix="quadsmc-soak-") as out:
         ledger = os.path.join(out, "chunks", "ledger.jsonl")
 
         def sample():
             while not state["stop"]:
-                try:
-                    workers = client.run(_rss)
-                except Exception:  # noqa: BLE001 - a sample lost, not the soak
-                    workers = {}
+                workers = {}
+                for i, proc in enumerate(_workers()):
+                    try:
+                        workers[f"worker{i}"] = _rss(proc)
+                    except psutil.Error:  # a sample lost, not the soak
+                        pass
                 try:
                     with open(ledger) as f:
                         chunks = sum(1 for _ in f)
                 except FileNotFoundError:
                     chunks = 0
-                s = {"t": time.perf_counter(), "chunks": chunks, "client": _rss()}
-                s.update({f"worker{i}": v for i, (_, v) in enumerate(sorted(workers.items()))})
-                samples.append(s)
+                samples.append({"t": time.perf_counter(), "chunks": chunks, "client": _rss(),
+                                **workers})
                 time.sleep(args.every)
 
         sampler = threading.Thread(target=sample, daemon=True)
         t0 = time.perf_counter()
         sampler.start()
         res = run_campaign(sc, ["pid"], runs=args.runs, chunk=args.chunk, out=out,
-                           scheduler=cluster.scheduler_address)
+                           workers=args.workers)
         wall = time.perf_counter() - t0
         state["stop"] = True
         sampler.join()
@@ -115,12 +132,13 @@ def main(argv=None):
         if len(w) < 2:
             continue
         x, floor, peak = (np.array(v) for v in zip(*w))
-        slope = np.polyfit(x, floor, 1)[0] * 100
+        slope, peak_slope = (np.polyfit(x, v, 1)[0] * 100 for v in (floor, peak))
         print(f"soak.{key}.floor_first_window: {floor[0]:.0f} MB")
         print(f"soak.{key}.floor_last_window: {floor[-1]:.0f} MB")
         print(f"soak.{key}.peak_first_window: {peak[0]:.0f} MB")
         print(f"soak.{key}.peak_last_window: {peak[-1]:.0f} MB")
         print(f"soak.{key}.floor_growth: {slope:.1f} MB per 100 chunks")
+        print(f"soak.{key}.peak_growth: {peak_slope:.1f} MB per 100 chunks")
     if after:
         print(f"soak.client.aggregation_peak: {max(s['client'] for s in after):.0f} MB")
     return 0

@@ -465,6 +465,27 @@ def test_a_finished_chunk_leaves_the_workers_memory_once_collected():
 
 @pytest.mark.dask
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_the_embedded_clusters_workers_keep_no_profile_history():
+    """Dask's statistical profiler keeps 1 000 one-second cycles of stack samples per worker:
+    memory that grows with a campaign's wall time (a soak: about 15 MB per worker in its first
+    4 minutes). The workers of the cluster a campaign starts, restarted ones included, run
+    without it."""
+    from quadsmc.studies.cluster import dask_client
+
+    def profiler(dask_worker):
+        return sorted(k for k in dask_worker.periodic_callbacks if "profile" in k), \
+            len(dask_worker.profile_history)
+
+    with dask_client(None, 1) as (client, _):
+        time.sleep(2.5)  # more than two profile cycles
+        first = list(client.run(profiler).values())
+        client.restart()
+        again = list(client.run(profiler).values())
+    assert first == [([], 0)] and again == [([], 0)], (first, again)
+
+
+@pytest.mark.dask
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
 def test_every_worker_gone_is_reported_after_the_stated_wait(tmp_path, monkeypatch):
     """An external scheduler with no worker: the campaign stops after the stated wait."""
     from dask.distributed import LocalCluster

@@ -121,13 +121,21 @@ def supervised(client, futures, *, wait_s: float | None = None):
 
 
 def dask_setup(worker) -> None:
-    """Dask preload hook (``preload=["quadsmc.studies.supervise"]``): the worker ignores Ctrl-C.
+    """Dask preload hook (``preload=["quadsmc.studies.supervise"]``) of the embedded cluster's
+    workers: the worker ignores Ctrl-C and runs without Dask's statistical profiler.
 
     A terminal sends Ctrl-C to the whole process group; a worker of an embedded cluster
     would print its tracebacks, while the client already stops it (and the cluster) itself.
+    The profiler samples the worker's stacks every 10 ms and keeps the last 1 000 one-second
+    cycles, which a campaign never reads: memory that grows with the campaign's wall time
+    (about 15 MB per worker in a soak's first 4 minutes, docs/reliability.md). Dask reads its
+    setting when the worker is made; the hook runs before its periodic callbacks start.
     """
     import signal
     import threading
+
+    for name in ("profile", "profile-cycle"):
+        worker.periodic_callbacks.pop(name, None)
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
