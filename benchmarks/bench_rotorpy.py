@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 import quadsmc
-from quadsmc.plants.rotorpy import rotorpy_scenario, rotorpy_vehicle, simulate_rotorpy
+from quadsmc.plants.rotorpy import RotorPy, rotorpy_scenario, rotorpy_vehicle
 from quadsmc.simulation.loop import build_controller
 
 DURATION, DT = 10.0, 0.01
@@ -84,8 +84,8 @@ def _quadsmc_flight(kind: str, controller: str, batch: int = 1,
     if plant == "quadsmc":
         res = quadsmc.simulate(sc, ctrl, batch=batch)
     else:
-        res = simulate_rotorpy(sc, ctrl, vehicle="hummingbird", wind="none", batch=batch,
-                               engine="compiled", log_signals=False)
+        res = quadsmc.simulate(sc, ctrl, batch=batch, log_signals=False,
+                               plant=RotorPy("hummingbird", "none", "compiled"))
     return (time.perf_counter() - t0) / (res.t.size - 1), res.success
 
 

@@ -38,7 +38,8 @@ from quadsmc.studies.campaign import run_campaign
 from quadsmc.studies.campaign_store import CampaignResult, load_campaign
 from quadsmc.studies.paper import run_study
 from quadsmc.studies.tuning import tune
-from quadsmc.plants.rotorpy import simulate_rotorpy
+from quadsmc.plants.base import OurModel, PlantDescription
+from quadsmc.plants.rotorpy import RotorPy
 from quadsmc.model.allocation import allocate, plus_matrices
 from quadsmc.model.autogains import auto_gains, loop_bandwidths
 from quadsmc.scenario.wind import WindDrag
@@ -62,7 +63,8 @@ __all__ = [
     "Scenario", "ScenarioError", "load_scenario", "scenario_from_dict",
     "simulate", "simulate_scenarios", "SimResult", "load_results", "metrics", "theory",
     "write_table", "read_table",
-    "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune", "simulate_rotorpy",
+    "run_campaign", "load_campaign", "CampaignResult", "run_study", "tune",
+    "PlantDescription", "OurModel", "RotorPy",
     "ResourceLimitError", "memory_budget", "IntegrityError", "OutputFolder",
     "estimator_truth", "run_ablation", "estimation",
     "Faults", "DelayLine", "run_benchmark", "run_limits",

@@ -156,11 +156,11 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
         vehicle = vehicle or sc.rotorpy.vehicle
         wind = wind if wind is not None else sc.rotorpy.wind
         if rotorpy:
-            from quadsmc.plants.rotorpy import rotorpy_scenario, simulate_rotorpy
+            from quadsmc.plants.rotorpy import RotorPy
             from quadsmc.scenario.wind import make_wind
             try:
                 make_wind(wind, sc.simulation.dt)
-                sc = rotorpy_scenario(sc, vehicle)
+                sc = RotorPy(vehicle, wind).scenario(sc)
             except ImportError as exc:
                 raise UsageFailure(str(exc)) from None
         # in simulate()'s order, so that a scenario with several mistakes is reported as
@@ -183,15 +183,12 @@ def simulate(scenario, controller_name, out_dir, batch, plant, vehicle, wind, ga
             bar.update(task, completed=k)
 
         with user_input(only=ResourceLimitError):  # the signals' logs, sized at the first step
-            if rotorpy:
-                res = simulate_rotorpy(sc, ctrl, vehicle=vehicle, wind=wind, batch=batch,
-                                       progress=report)
-            else:
-                try:
-                    res = run(sc, ctrl, batch=batch, params=params, progress=report,
-                              log_signals=True if all_signals else None)
-                except CompiledFormError as exc:  # raised as its kernels compile, before a step
-                    raise UsageFailure(str(exc)) from None
+            try:
+                res = run(sc, ctrl, batch=batch, params=params, progress=report,
+                          log_signals=True if all_signals else None,
+                          plant=vehicle if rotorpy else "quadsmc")
+            except CompiledFormError as exc:  # raised as its kernels compile, before a step
+                raise UsageFailure(str(exc)) from None
         res.save(stage / "results.nc")
         table = res.metrics()
         from quadsmc.report.figures import plot_run

@@ -30,10 +30,11 @@ True
 """
 
 from __future__ import annotations
-import tempfile
 
+import _thread
 import contextlib
 import datetime as _dt
+import glob
 import hashlib
 import json
 import os
@@ -42,9 +43,9 @@ import secrets
 import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
-import _thread
 from pathlib import Path
 
 __all__ = ["IntegrityError", "OutputFolderError", "RECORD", "INCOMPLETE", "sha256_file",
@@ -348,7 +349,10 @@ class OutputFolder:
 
         The main thread may still be writing into the stage when an interrupt's watchdog
         aborts it, so the stage is moved aside (one atomic rename: new files can no longer
-        land in the stage) and removed until it is gone."""
+        land in the stage) and removed until it is gone. Two threads may abort the same
+        folder at once (the main thread leaving the command, the watchdog ending the
+        process): each removes every stage moved aside, so the one that ends the process
+        never leaves the other's removal half done."""
         stage = self.stage
         for attempt in range(100) if stage is not None else ():
             gone = stage.with_name(f"{stage.name}.aborted-{attempt}")
@@ -362,6 +366,9 @@ class OutputFolder:
             if not os.path.lexists(stage):
                 break
             time.sleep(0.005)
+        if stage is not None:
+            for aside in stage.parent.glob(glob.escape(stage.name) + ".aborted-*"):
+                shutil.rmtree(aside, ignore_errors=True)
         self._close()
 
     def _close(self):

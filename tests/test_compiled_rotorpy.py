@@ -31,9 +31,9 @@ ROTORPY_MODES = {
 
 
 def _fly_rotorpy(sc, controller, **kw):
-    from quadsmc.plants.rotorpy import simulate_rotorpy
+    from quadsmc.plants.rotorpy import RotorPy
 
-    return simulate_rotorpy(sc, controller, **kw)
+    return loop.simulate(sc, controller, plant=RotorPy(), **kw)
 
 
 @pytest.mark.rotorpy
@@ -75,7 +75,7 @@ def test_a_wind_that_reads_positions_keeps_the_python_loop(monkeypatch):
     """A wind object's ``update(t, position)`` may read the position: such a run is not
     drawn ahead, and flies the Python loop (the compiled plant's kernel, step by step)."""
     pytest.importorskip("rotorpy")
-    from quadsmc.plants.rotorpy import simulate_rotorpy
+    from quadsmc.plants.rotorpy import RotorPy
 
     class Shear:  # wind growing with height, 1 (m/s)/m
         def update(self, t, position):
@@ -84,7 +84,8 @@ def test_a_wind_that_reads_positions_keeps_the_python_loop(monkeypatch):
     calls = []
     real = loop.run_chunk
     monkeypatch.setattr(loop, "run_chunk", lambda *a: calls.append(1) or real(*a))
-    res = simulate_rotorpy(ROTORPY_MODES["plain"](), "pid", wind=Shear(), log_signals=True)
+    res = loop.simulate(ROTORPY_MODES["plain"](), "pid", plant=RotorPy(wind=Shear()),
+                        log_signals=True)
     assert not calls and res.success
     np.testing.assert_array_equal(res.signals["rotorpy.wind"][0, :, 0], res.x[0, :-1, 2])
 

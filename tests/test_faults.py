@@ -213,7 +213,7 @@ def test_rotorpy_faults_act_through_the_vehicle():
 @pytest.mark.rotorpy
 def test_rotorpy_payload_step_drops_the_vehicle():
     pytest.importorskip("rotorpy")
-    from quadsmc.plants.rotorpy import simulate_rotorpy
+    from quadsmc.plants.rotorpy import RotorPy
 
     sc = _short("hover", simulation={"duration": 0.05, "dt": 0.005},
                 faults={"payload": 0.3, "payload_t": 0.0}, controller={"name": "pid"})
@@ -224,6 +224,6 @@ def test_rotorpy_payload_step_drops_the_vehicle():
 
     from quadsmc.plants.rotorpy import rotorpy_scenario
     rsc = rotorpy_scenario(sc, "hummingbird")
-    res = simulate_rotorpy(sc, Hover(rsc.nominal_params(), 0.005), wind="none")
+    res = simulate(sc, Hover(rsc.nominal_params(), 0.005), plant=RotorPy("hummingbird", "none"))
     a = 9.81 / 1.3 - 9.81
     assert res.x[0, -1, 8] == pytest.approx(a * 0.05, rel=0.05)

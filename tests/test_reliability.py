@@ -267,6 +267,20 @@ def test_a_killed_runs_stage_is_removed_by_the_next_run(tmp_path):
         (stage / "a").write_text("x")
     assert not stale.exists() and live.exists()
 
+def test_an_abort_removes_the_stage_another_thread_moved_aside(tmp_path):
+    """Ctrl-C: the main thread leaves the command and aborts its folder (moves the stage
+    aside, then removes it) while the watchdog aborts it too and ends the process. The
+    watchdog's abort must not find the stage gone and stop there: the process may end before
+    the main thread's removal is done."""
+    folder = OutputFolder(tmp_path / "out")
+    stage = folder.open()
+    (stage / "sub").mkdir()
+    (stage / "sub" / "results.nc").write_text("half")
+    os.rename(stage, stage.with_name(stage.name + ".aborted-0"))  # the main thread, cut short
+    folder.abort()
+    assert list(tmp_path.iterdir()) == []
+
+
 
 def test_unwritable_out_is_refused_before_the_run(tmp_path):
     afile = write(tmp_path, "x", "afile")

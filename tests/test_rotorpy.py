@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 import quadsmc
 from quadsmc.model.plant import quad_rhs
-from quadsmc.plants.rotorpy import RotorPyController, ScenarioTrajectory, allocation_matrix, body_rates_from_euler_rates, ctbm_from_u, euler_from_quat, euler_rates_from_body_rates, quad_params_from_rotorpy, quat_from_euler, rotorpy_scenario, rotorpy_state, rotorpy_vehicle, simulate_rotorpy, state_from_rotorpy
+from quadsmc.plants.rotorpy import RotorPyController, ScenarioTrajectory, allocation_matrix, body_rates_from_euler_rates, ctbm_from_u, euler_from_quat, euler_rates_from_body_rates, quad_params_from_rotorpy, quat_from_euler, rotorpy_scenario, rotorpy_state, rotorpy_vehicle, state_from_rotorpy, RotorPy
 from quadsmc.scenario.wind import make_wind
 
 pytestmark = pytest.mark.rotorpy
@@ -138,7 +138,8 @@ def _final_error(res, seconds=1.0):
 
 @pytest.mark.parametrize("name, dt", [("pid", 0.005), (PAPER, 0.002)])
 def test_hover_in_constant_wind(name, dt):
-    res = simulate_rotorpy(_scenario(name, dt, 4.0, 0.0), name, wind="constant:1,0,0")
+    res = quadsmc.simulate(_scenario(name, dt, 4.0, 0.0), name,
+                           plant=RotorPy(wind="constant:1,0,0"))
     assert res.success
     err = np.abs(res.x[0, :, :3] - res.ref.r[:, :3]).max(axis=0)
     assert np.all(err < [0.08, 0.01, 0.03])         # measured: pid 0.056 m in x; paper 0.019 m in z
@@ -148,7 +149,8 @@ def test_hover_in_constant_wind(name, dt):
 
 
 def test_pid_settles_a_1m_step_in_wind():
-    res = simulate_rotorpy(_scenario("pid", 0.005, 6.0, 1.0), "pid", wind="constant:1,0,0")
+    res = quadsmc.simulate(_scenario("pid", 0.005, 6.0, 1.0), "pid",
+                           plant=RotorPy(wind="constant:1,0,0"))
     m = res.metrics().set_index(["channel", "metric"])["value"]
     assert res.success
     assert m["x", "settling_time"] < 3.0             # measured 2.50 s
@@ -161,7 +163,8 @@ def test_paper_cascade_step_saturates_and_does_not_settle():
     allocation keeps the pitch moment and gives up thrust, so the vehicle swings ±46° in pitch
     and never settles (docs/actuators.md). What holds: no divergence, heavy
     saturation, no settling within the 4 s."""
-    res = simulate_rotorpy(_scenario(PAPER, 0.002, 4.0, 1.0), PAPER, wind="constant:1,0,0")
+    res = quadsmc.simulate(_scenario(PAPER, 0.002, 4.0, 1.0), PAPER,
+                           plant=RotorPy(wind="constant:1,0,0"))
     assert res.success
     assert res.saturated.mean() > 0.05               # measured 0.42
     m = res.metrics().set_index(["channel", "metric"])["value"]
@@ -173,8 +176,8 @@ def test_paper_cascade_step_saturates_and_does_not_settle():
 
 
 def test_result_is_a_quadsmc_result(tmp_path):
-    res = simulate_rotorpy(_scenario("pid", 0.01, 0.3, 0.0), "pid", vehicle="crazyflie",
-                           wind="dryden:0.5,0,0,0.2,0.2,0.1", batch=2)
+    res = quadsmc.simulate(_scenario("pid", 0.01, 0.3, 0.0), "pid", batch=2, log_signals=True,
+                           plant=RotorPy("crazyflie", "dryden:0.5,0,0,0.2,0.2,0.1"))
     native = quadsmc.simulate(rotorpy_scenario(_scenario("pid", 0.01, 0.3, 0.0), "crazyflie"),
                               "pid", batch=2)
     assert res.x.shape == native.x.shape and res.u.shape == native.u.shape
@@ -237,16 +240,14 @@ def test_cli_bad_wind_exits_2(tmp_path):
 def test_scenario_rotorpy_table_sets_vehicle_and_wind(tmp_path):
     pytest.importorskip("rotorpy")
     from quadsmc import scenario_from_dict
-    from quadsmc.plants.rotorpy import simulate_rotorpy
-
     sc = scenario_from_dict({"name": "rp", "simulation": {"duration": 0.2, "dt": 0.01},
                              "initial": {"state": [0, 0, 1] + [0] * 9}, "reference": {"z": 1},
                              "rotorpy": {"vehicle": "crazyflie", "wind": "constant:2,0,0"}})
-    res = simulate_rotorpy(sc, "pid")
+    res = quadsmc.simulate(sc, "pid", plant=RotorPy(), log_signals=True)
     assert res.meta["plant"]["vehicle"] == "crazyflie"
     assert res.meta["plant"]["wind"] == "constant:2,0,0"
     assert np.allclose(res.signals["rotorpy.wind"][0, -1], [2, 0, 0])
-    still = simulate_rotorpy(sc, "pid", wind="none")
+    still = quadsmc.simulate(sc, "pid", plant=RotorPy(wind="none"), log_signals=True)
     assert np.allclose(still.signals["rotorpy.wind"][0, -1], 0)
     with pytest.raises(Exception, match="rotorpy.vehicle"):
         scenario_from_dict({"name": "rp", "simulation": {"duration": 0.2, "dt": 0.01},

@@ -12,14 +12,14 @@ from hypothesis import strategies as st
 pytestmark = pytest.mark.rotorpy
 pytest.importorskip("rotorpy")
 
-from quadsmc import load_scenario  # noqa: E402
+from quadsmc import load_scenario, simulate  # noqa: E402
 from quadsmc.plants.rotorpy import (  # noqa: E402
     ROTORPY_VEHICLES,
     _faulty_multirotor,
     _pack_state,
     _unpack_state,
     rotorpy_vehicle,
-    simulate_rotorpy,
+    RotorPy,
 )
 from quadsmc.plants.rotorpy_engine import pack_vehicles, step_batch  # noqa: E402
 from quadsmc.scenario.files import ScenarioError, scenario_from_dict  # noqa: E402
@@ -117,7 +117,7 @@ def test_inactive_members_are_untouched_and_bad_states_are_refused():
 def test_se3_step_flight_is_the_same_on_both_engines():
     sc = load_scenario("step-1m")
     sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 2.0})})
-    runs = {e: simulate_rotorpy(sc, "se3", vehicle="hummingbird", engine=e, log_signals=False)
+    runs = {e: simulate(sc, "se3", plant=RotorPy("hummingbird", engine=e), log_signals=False)
             for e in ("rotorpy", "compiled")}
     a, b = runs["rotorpy"], runs["compiled"]
     assert a.status == b.status == "finished"

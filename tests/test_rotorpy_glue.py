@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 from quadsmc.controllers.base import wrap_angle
 from quadsmc.plants import rotorpy as rp
 from quadsmc.scenario.wind import DrydenGust, MemberWinds, make_wind, wind_series
+from quadsmc.simulation.loop import simulate
 from quadsmc.studies.benchmark import load_task
 
 
@@ -217,7 +218,7 @@ def _flight(task, vehicle, engine, duration, old, monkeypatch):
 
             m.setattr(rp.RotorPyPlant, "__init__", old_init)
             m.setattr(rp.RotorPyPlant, "step", _old_step)
-        return rp.simulate_rotorpy(sc, "se3", batch=3)
+        return simulate(sc, "se3", batch=3, plant=rp.RotorPy(), log_signals=True)
 
 
 @pytest.mark.parametrize("task, vehicle, engine, duration", [

@@ -16,10 +16,11 @@ it to quadsmc in three pieces (see ``docs/rotorpy.md``):
   ``simulate()``.
 - **A quadsmc run on RotorPy's plant.** :class:`RotorPyPlant` is a
   :class:`~quadsmc.model.plant.Plant` (and, on the compiled engine, a compiled record the
-  compiled loop steps, :class:`RotorPyRecord`); :func:`simulate_rotorpy` builds it from a
-  scenario (a RotorPy vehicle per member, a RotorPy wind, the faults) and flies it in
-  :func:`quadsmc.simulation.loop.simulate` with the scenario's references, initial state,
-  grid, sensor noise and controller, returning a :class:`SimResult`.
+  compiled loop steps, :class:`RotorPyRecord`); :class:`RotorPy` describes it to
+  :func:`quadsmc.simulation.loop.simulate` (``plant="hummingbird"``, ``plant=RotorPy(...)``,
+  or a scenario whose ``[rotorpy] fly`` is set), which builds it from the scenario (a RotorPy
+  vehicle per member, a RotorPy wind, the faults) and flies it with the scenario's
+  references, initial state, grid, sensor noise and controller.
 
 The controller's nominal parameters come from the RotorPy vehicle
 (:func:`quad_params_from_rotorpy`). The scenario's additive disturbances δ are *not* applied:
@@ -43,12 +44,12 @@ from quadsmc.controllers.errors import wrap_row
 from quadsmc.model.allocation import Allocator, _allocate_row, allocate
 from quadsmc.model.plant import CompiledPlant, Plant, _c
 from quadsmc.model.vehicles import QuadParams
+from quadsmc.plants.base import PlantDescription
 from quadsmc.plants.rotorpy_engine import BAD_INPUT, step_members
 from quadsmc.scenario.files import Scenario, scenario_from_dict
 from quadsmc.scenario.wind import _DRAWS, MemberWinds, _dryden_step, _require_rotorpy, make_wind
-from quadsmc.simulation.results import SimResult
 
-__all__ = ["ENGINES", "ROTORPY_SIGNALS", "ROTORPY_VEHICLES", "RotorPyController", "RotorPyPlant", "RotorPyRecord", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "simulate_rotorpy", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
+__all__ = ["ENGINES", "ROTORPY_SIGNALS", "ROTORPY_VEHICLES", "RotorPy", "RotorPyController", "RotorPyPlant", "RotorPyRecord", "ScenarioTrajectory", "allocation_matrix", "body_rates_from_euler_rates", "ctbm_from_u", "euler_from_quat", "euler_rates_from_body_rates", "quad_params_from_rotorpy", "quat_from_euler", "rotorpy_allocation_matrices", "rotorpy_scenario", "rotorpy_state", "rotorpy_vehicle", "state_from_rotorpy", "states_from_rotorpy", "u_from_ctbm"]
 
 #: RotorPy vehicles by name (``rotorpy.vehicles.<name>_params``).
 ROTORPY_VEHICLES = ("hummingbird", "crazyflie")
@@ -127,17 +128,24 @@ def _scaled_vehicle(qp: dict, true: QuadParams, nominal: QuadParams, member: int
     return out
 
 
-def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird") -> Scenario:
+def rotorpy_scenario(scenario: Scenario, vehicle: str = "hummingbird", *,
+                     wind: str | None = None, engine: str | None = None) -> Scenario:
     """``scenario`` as flown on RotorPy: its vehicle replaced by the RotorPy ``vehicle``
     (:func:`quad_params_from_rotorpy`) and its additive disturbances removed (RotorPy's wind
     takes their place); its actuators become ``rotors`` with the vehicle's limits (so
-    anti-windup and ``auto`` gains default on). Everything else, uncertainty included, is kept.
+    anti-windup and ``auto`` gains default on); its ``[rotorpy]`` table names ``vehicle``
+    (and ``wind`` and ``engine`` where given; ``fly`` is kept, so that our plant may fly
+    RotorPy's vehicle too). Everything else, uncertainty included, is kept; applied twice it
+    gives the same scenario.
 
     Build controllers for RotorPy from this scenario, so that they know RotorPy's vehicle.
     """
     p = quad_params_from_rotorpy(rotorpy_vehicle(vehicle), vehicle)
     data = scenario.to_dict()
     data["include"] = []
+    data["rotorpy"] = {**data.get("rotorpy", {}), "vehicle": vehicle,
+                       **({"wind": wind} if wind is not None else {}),
+                       **({"engine": engine} if engine is not None else {})}
     data["vehicle"] = {"preset": None, **{k: float(getattr(p, k)) for k in (
         "m", "l", "Ix", "Iy", "Iz", "Jr", "Kp", "Cd", "Kx", "Ky", "Kz", "Kphi", "Ktheta", "Kpsi",
         "omega_min", "omega_max", "tau_m")}}
@@ -451,114 +459,88 @@ class RotorPyController:
 
 
 # -- simulation -------------------------------------------------------------------------------
-def simulate_rotorpy(scenario: Scenario, controller: VehicleController | str | None = None, *,
-                     vehicle: str | None = None, wind=None, batch: int = 1, x0=None,
-                     rng: np.random.Generator | None = None, progress=None,
-                     log_signals: bool | tuple = True, factors: dict | None = None,
-                     fault_seeds=None, engine: str | None = None,
-                     threads: int | None = None) -> SimResult:
-    """Run a scenario's references on RotorPy's plant; the result is a quadsmc :class:`SimResult`.
+class RotorPy(PlantDescription):
+    """RotorPy's multirotor as the plant of :func:`quadsmc.simulation.loop.simulate`
+    (``plant=RotorPy("crazyflie")``, or the name alone; :mod:`quadsmc.plants.base`).
 
-    It builds the RotorPy plant (:class:`RotorPyPlant`, one vehicle per member with the
-    scenario's uncertainty, winds and faults) and flies it in
-    :func:`quadsmc.simulation.loop.simulate`, the loop of SPEC §12 with RotorPy's
-    ``Multirotor.step`` (``cmd_motor_speeds`` abstraction, aerodynamics on, ground off, its
-    RK45 integrator) as the plant: at each control step the measured state is converted to
-    our 12-state (plus the scenario's sensor noise), the controller computes ``u``, and each
-    of the ``control_every`` plant steps sets the wind and advances RotorPy by ``dt`` holding
-    the command, as RotorPy's own ``simulate()`` does. Divergence follows SPEC §11 (a
-    diverged member is frozen); an exception inside RotorPy's integrator counts as
+    The scenario is flown as :func:`rotorpy_scenario` makes it: RotorPy's vehicle (the one
+    controllers are built for), RotorPy's wind in place of the additive disturbances, real
+    rotors. The plant (:class:`RotorPyPlant`) has one vehicle per member with the scenario's
+    uncertainty, a wind per member and the faults. The loop of SPEC §12 flies it as it flies
+    ours: at each control step the measured state is converted to our 12-state (plus the
+    scenario's sensor noise), the controller computes ``u``, and each of the
+    ``control_every`` plant steps sets the wind and advances RotorPy by ``dt`` holding the
+    command (``cmd_motor_speeds``, aerodynamics on, ground off, its RK45 integrator), as
+    RotorPy's own ``simulate()`` does. An exception inside RotorPy's integrator counts as
     non-finite. On the compiled engine a law with a compiled form flies in the compiled loop
     (:mod:`quadsmc.simulation.compiled`), with the Python loop's bits.
 
     Parameters
     ----------
-    scenario : Scenario
-        Grid, initial state, references, uncertainty, sensors and default controller. Its
-        vehicle and disturbances are replaced (:func:`rotorpy_scenario`).
-    controller : VehicleController or str, optional
-        An instance (built on :func:`rotorpy_scenario`'s nominal parameters), a name, or
-        ``None`` for the scenario's own, built on the RotorPy vehicle.
     vehicle : {"hummingbird", "crazyflie"}, optional
         Default: the scenario's ``[rotorpy].vehicle`` (hummingbird).
     wind : str or object, optional
         A :func:`make_wind` spec, or a RotorPy wind object (``batch = 1`` only). Default: the
         scenario's ``[rotorpy].wind`` (still air when it has none; ``"none"`` forces still air).
-    batch : int
-        Vehicles flown side by side (each its own RotorPy ``Multirotor``; they differ by the
-        scenario's uniform uncertainty draws and by Dryden gusts, each member seeded apart).
-    x0 : array_like, shape (12,) or (B, 12), optional
-    rng : numpy.random.Generator, optional
-        Uncertainty draws and sensor noise; default seeded from the scenario.
-    progress : callable, optional
-        ``progress(k, n)`` every few hundred control steps.
-    log_signals : bool or tuple of str
-    factors : dict, optional
-        True/nominal factor per uncertain parameter, ``(B,)`` arrays (a campaign's draws);
-        default the scenario's uncertainty drawn from ``rng``.
-    fault_seeds : sequence, optional
-        SeedSequence entropy per member for the ``[faults]`` draws (SPEC §14.6); default
-        ``(seed, b)`` for member b.
+        Member b's gusts are seeded from ``SeedSequence(seed).spawn(B)[b]``.
     engine : {"rotorpy", "compiled"}, optional
         :data:`ENGINES`; default the scenario's ``[rotorpy].engine`` (``rotorpy``).
-    threads : int, optional
-        As :func:`quadsmc.simulation.loop.simulate` (the compiled engine in the compiled loop).
 
-    Returns
-    -------
-    SimResult
-        ``x`` from RotorPy's state; ``u_cmd`` the commands; ``u`` the thrust and moments of
-        the rotors' actual (lagged, limited) speeds at the end of each step, in our inputs;
-        ``infeasible`` a negative rotor force was commanded; ``saturated`` a commanded rotor
-        speed was outside the limits; signals also ``rotorpy.wind`` (B, N, 3) and
-        ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle, wind and
-        engine.
+    Notes
+    -----
+    The result's ``x`` comes from RotorPy's state; ``u`` holds the thrust and moments of the
+    rotors' actual (lagged, limited) speeds at the end of each step, in our inputs;
+    ``infeasible``: a negative rotor force was commanded; ``saturated``: a commanded rotor
+    speed was outside the limits; signals also ``rotorpy.wind`` (B, N, 3) and
+    ``rotorpy.rotor_speeds`` (B, N, n). ``meta["plant"]`` records the vehicle, wind and engine.
+    A ``disturbance`` given to ``simulate`` is not applied: RotorPy's wind takes its place.
 
     Examples
     --------
-    >>> from quadsmc import load_scenario
+    >>> from quadsmc import load_scenario, simulate
     >>> sc = load_scenario("hover")
     >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
     ...     update={"duration": 0.05, "dt": 0.01})})
-    >>> simulate_rotorpy(sc, "pid", wind="constant:1,0,0").x.shape  # doctest: +SKIP
+    >>> simulate(sc, "pid", plant=RotorPy(wind="constant:1,0,0")).x.shape  # doctest: +SKIP
     (1, 6, 12)
     """
-    from quadsmc.simulation.loop import build_controller, simulate
 
-    if batch < 1:
-        raise ValueError(f"batch = {batch!r}: expected an integer >= 1")
-    _require_rotorpy()
-    vehicle = vehicle or scenario.rotorpy.vehicle
-    wind = scenario.rotorpy.wind if wind is None else wind
-    engine = engine or scenario.rotorpy.engine
-    qp = rotorpy_vehicle(vehicle)
-    sc = rotorpy_scenario(scenario, vehicle)
-    sim = sc.simulation
-    if rng is None:
-        rng = np.random.default_rng(sim.seed)
-    if factors is not None:
-        from quadsmc.model.vehicles import apply_uncertainty
-        true = apply_uncertainty(sc.nominal_params(), factors)
-    else:
-        true = sc.true_params(batch, rng)
-    if not isinstance(controller, VehicleController):
-        controller = build_controller(sc, controller)
-    if isinstance(wind, str) or wind is None:
-        seeds = np.random.SeedSequence(sim.seed).spawn(batch)
-        winds = [make_wind(wind, sim.dt, np.random.default_rng(s)) for s in seeds]
-    elif batch == 1:
-        winds = [wind]
-    else:
-        raise ValueError("wind: a wind object flies one vehicle; expected a spec string for batch > 1")
-    if fault_seeds is None:
-        fault_seeds = [(sim.seed, b) for b in range(batch)]
-    faults = sc.faults.faults(sc.nominal_params(), fault_seeds)
-    plant = RotorPyPlant(qp, vehicle, [_scaled_vehicle(qp, true, sc.nominal_params(), b)
-                                       for b in range(batch)], winds, sc.nominal_params().l,
-                         sim.dt, faults=faults, engine=engine)
-    plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
-    return simulate(sc, controller, batch=batch, params=true, x0=x0, rng=rng, progress=progress,
-                    log_signals=log_signals, plant=plant, faults=faults, threads=threads)
+    def __init__(self, vehicle: str | None = None, wind=None, engine: str | None = None):
+        if vehicle is not None and vehicle not in ROTORPY_VEHICLES:
+            raise ValueError(f"vehicle = {vehicle!r}: expected one of "
+                             f"{', '.join(repr(v) for v in ROTORPY_VEHICLES)}")
+        if engine is not None and engine not in ENGINES:
+            raise ValueError(f"engine = {engine!r}: expected one of "
+                             f"{', '.join(repr(e) for e in ENGINES)}")
+        self.vehicle, self.wind, self.engine = vehicle, wind, engine
+        self.name = vehicle or "rotorpy"
+
+    def scenario(self, scenario: Scenario) -> Scenario:
+        """:func:`rotorpy_scenario` with this description's vehicle, wind spec and engine."""
+        _require_rotorpy()
+        rp = scenario.rotorpy
+        return rotorpy_scenario(scenario, self.vehicle or rp.vehicle,
+                                wind=self.wind if isinstance(self.wind, str) else rp.wind,
+                                engine=self.engine or rp.engine)
+
+    def build(self, scenario, params, *, batch, disturbance, faults):
+        rp, sim = scenario.rotorpy, scenario.simulation
+        qp = rotorpy_vehicle(rp.vehicle)
+        wind = rp.wind if self.wind is None or isinstance(self.wind, str) else self.wind
+        if isinstance(wind, str) or wind is None:
+            seeds = np.random.SeedSequence(sim.seed).spawn(batch)
+            winds = [make_wind(wind, sim.dt, np.random.default_rng(s)) for s in seeds]
+        elif batch == 1:
+            winds = [wind]
+        else:
+            raise ValueError("wind: a wind object flies one vehicle; expected a spec string "
+                             "for batch > 1")
+        nominal = scenario.nominal_params()
+        plant = RotorPyPlant(qp, rp.vehicle, [_scaled_vehicle(qp, params, nominal, b)
+                                              for b in range(batch)], winds, nominal.l,
+                             sim.dt, faults=faults, engine=rp.engine)
+        plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
+        return plant
 
 
 def rotorpy_allocation_matrices(qp: dict, l: float):

@@ -300,15 +300,17 @@ class FaultsConfig(_Strict):
 class RotorPyConfig(_Strict):
     """``[rotorpy]``: the vehicle, wind and engine used when the scenario flies RotorPy's plant.
 
-    Only read with ``quadsmc simulate --plant rotorpy`` or
-    :func:`quadsmc.plants.rotorpy.simulate_rotorpy` (docs/rotorpy.md); command-line options
+    Read when the scenario flies RotorPy's plant: ``fly = true`` (then
+    :func:`quadsmc.simulate`, campaigns and the benchmark fly it there by default),
+    ``simulate(..., plant="hummingbird")`` or :class:`quadsmc.plants.rotorpy.RotorPy`, and
+    ``quadsmc simulate --plant rotorpy`` (docs/rotorpy.md); arguments and command-line options
     take precedence.
     """
 
     vehicle: Literal["hummingbird", "crazyflie"] = "hummingbird"
     wind: str | None = Field(None, description="make_wind spec, e.g. constant:1,0,0")
-    fly: bool = Field(False, description="campaigns (and the benchmark) fly this scenario on "
-                      "RotorPy's plant")
+    fly: bool = Field(False, description="simulate, campaigns and the benchmark fly this "
+                      "scenario on RotorPy's plant")
     engine: Literal["rotorpy", "compiled"] = Field(
         "rotorpy", description="how RotorPy's vehicle is stepped: rotorpy, each member through "
         "RotorPy's own Multirotor.step; compiled, all members through its compiled port "

@@ -33,6 +33,8 @@ def check_simulate(scenario, controller, *, batch=1, params=None, disturbance=No
     from quadsmc.model.faults import Faults
     from quadsmc.model.plant import Plant
     from quadsmc.model.vehicles import QuadParams
+    from quadsmc.plants.base import PlantDescription
+    from quadsmc.plants.choice import PLANT_NAMES
     from quadsmc.scenario.files import Scenario
 
     if not isinstance(scenario, Scenario):
@@ -83,5 +85,9 @@ def check_simulate(scenario, controller, *, batch=1, params=None, disturbance=No
             and all(isinstance(s, str) for s in log_signals))):
         raise ArgumentError(f"log_signals = {shown(log_signals)}: expected True, False, None "
                             "or a tuple of signal names")
-    instance("plant", plant, Plant, "a Plant")
+    if not (plant is None or isinstance(plant, (Plant, PlantDescription))
+            or (isinstance(plant, str) and plant in PLANT_NAMES)):
+        raise ArgumentError(f"plant = {shown(plant)}: expected one of {', '.join(PLANT_NAMES)}, "
+                            "a PlantDescription (quadsmc.plants.rotorpy.RotorPy), a Plant or "
+                            "None")
     instance("faults", faults, Faults, "a Faults")

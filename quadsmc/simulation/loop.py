@@ -23,9 +23,10 @@ from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.model.faults import DelayLine, Faults
 from quadsmc.integrity import check_interrupt
 from quadsmc.simulation.checks import check_simulate
-from quadsmc.model.integrators import METHODS
 from quadsmc.limits import check_simulation
-from quadsmc.model.plant import NativePlant, Plant
+from quadsmc.model.plant import Plant
+from quadsmc.plants.base import PlantDescription
+from quadsmc.plants.choice import describe
 from quadsmc.simulation.compiled import (compiled_enabled, divergence_code, run_chunk,
                                          threads_for)
 from quadsmc.simulation.results import METRIC_SIGNALS, SimResult, run_metadata
@@ -253,7 +254,8 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
              reference_written=None, rng: np.random.Generator | None = None, progress=None,
-             log_signals: bool | tuple[str, ...] | None = None, plant: Plant | None = None,
+             log_signals: bool | tuple[str, ...] | None = None,
+             plant: Plant | PlantDescription | str | None = None,
              faults: Faults | None = None, threads: int | None = None) -> SimResult:
     """Simulate a scenario for a batch of vehicles.
 
@@ -292,9 +294,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         With the signals come the estimator truths of SPEC §14.3 (``truth.F``, ``truth.g``,
         ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``, :mod:`quadsmc.model.truth`; NaN on a plant
         that is not the SPEC §2 model), logged when ``True`` or when the set names one of them.
-    plant : Plant, optional
-        What to fly; default the SPEC §2 model (:class:`~quadsmc.model.plant.NativePlant`) with the
-        scenario's actuators, ``params``, ``disturbance`` and ``faults``.
+    plant : str, PlantDescription or Plant, optional
+        What to fly (:func:`quadsmc.plants.base.describe`): ``"quadsmc"``, the SPEC §2 model
+        (:class:`~quadsmc.plants.base.OurModel`) with the scenario's actuators, ``params``,
+        ``disturbance`` and ``faults``; ``"hummingbird"`` or ``"crazyflie"``, RotorPy's
+        vehicle (:class:`~quadsmc.plants.rotorpy.RotorPy`, the scenario's ``[rotorpy]`` wind
+        and engine; the scenario is flown as :func:`~quadsmc.plants.rotorpy.rotorpy_scenario`
+        makes it); a description; or a plant built by hand. Default: the scenario's choice,
+        RotorPy's ``[rotorpy] vehicle`` when ``[rotorpy] fly`` is set, else ours.
     faults : Faults, optional
         Overrides the scenario's ``[faults]`` (SPEC §14.6; member b's random directions are
         drawn from ``SeedSequence([seed, b, FAULT_STREAM])``).
@@ -333,13 +340,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     check_simulate(scenario, controller, batch=batch, params=params, disturbance=disturbance,
                    x0=x0, reference=reference, reference_written=reference_written, rng=rng,
                    progress=progress, log_signals=log_signals, plant=plant, faults=faults)
+    flown = describe(plant, scenario)
+    scenario = flown.scenario(scenario)
     sim = scenario.simulation
     dt, n_sub = sim.dt, sim.control_every
     dt_c = dt * n_sub
     N = sim.n_steps
     per_member_ref = reference is not None and np.ndim(reference[0]) == 3
     check_simulation(N, batch, per_member_reference=per_member_ref)
-    tableau = METHODS[sim.method]
     if rng is None:
         rng = np.random.default_rng(sim.seed)
     if params is None:
@@ -352,13 +360,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         ctrl = build_controller(scenario, controller)
     if faults is None:
         faults = scenario.faults.faults(ctrl.params, [(sim.seed, b) for b in range(batch)])
-    if plant is None:
-        dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
-        if scenario.disturbance.wind:
-            from quadsmc.scenario.wind import WindDrag
-            dist = WindDrag(dist, scenario.disturbance.wind, params, dt, N * n_sub, sim.seed)
-        plant = NativePlant(params, scenario.actuators.actuators(), dist, dt, tableau,
-                            faults=faults)
+    plant = flown.build(scenario, params, batch=batch, disturbance=disturbance, faults=faults)
     noise_std = np.asarray(scenario.sensors.noise_std)
     noisy = bool(np.any(noise_std > 0))
 

@@ -129,15 +129,15 @@ def fly(scenario, controller: str, plant: str = "quadsmc", duration: float | Non
     sim = importlib.import_module("quadsmc.simulation.loop")
     wanted = ("att_ref", "tilt_limited", "rotor_saturated", "u_alloc")
     if plant == "quadsmc":
-        res = sim.simulate(sc, controller, log_signals=wanted)
+        res = sim.simulate(sc, controller, log_signals=wanted, plant="quadsmc")
         flown = sc
     else:
-        from quadsmc.plants.rotorpy import rotorpy_scenario, simulate_rotorpy
+        from quadsmc.plants.rotorpy import RotorPy
         if rotorpy_dt is not None:
             sc = _regrid(sc, rotorpy_dt)
-        res = simulate_rotorpy(sc, controller, vehicle=plant, log_signals=True,
-                               engine=rotorpy_engine)
-        flown = rotorpy_scenario(sc, plant)
+        rotorpy = RotorPy(plant, engine=rotorpy_engine)
+        res = sim.simulate(sc, controller, log_signals=True, plant=rotorpy)
+        flown = rotorpy.scenario(sc)
     limits = ""
     if flown.gain_mode() == "auto":
         bw = loop_bandwidths(flown.nominal_params(),
@@ -632,7 +632,7 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
     import importlib
 
     from quadsmc.model.autogains import loop_bandwidths
-    from quadsmc.plants.rotorpy import rotorpy_scenario, simulate_rotorpy
+    from quadsmc.plants.rotorpy import RotorPy, rotorpy_scenario
     from quadsmc.scenario.files import load_scenario, scenario_from_dict
     from quadsmc.simulation.loop import build_controller
 
@@ -676,9 +676,9 @@ def one_factor(name: str, rows, scenarios, vehicle: str | None = None, progress=
                     data[key] = {**data[key], **change[key]}
             fly_sc = scenario_from_dict(data, source=f"diagnosis of {name} on {scn}")
             if change.get("rotorpy"):
-                res = simulate_rotorpy(flown, ctrl, vehicle=vehicle, log_signals=False)
+                res = sim.simulate(flown, ctrl, log_signals=False, plant=RotorPy(vehicle))
             else:
-                res = sim.simulate(fly_sc, ctrl, log_signals=False)
+                res = sim.simulate(fly_sc, ctrl, log_signals=False, plant="quadsmc")
             plant = (vehicle if change.get("rotorpy") else
                      "quadsmc" if vehicle is None else f"quadsmc ({vehicle})")
             out.append((label, _cell(scn, who, plant, res)))

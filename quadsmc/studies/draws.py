@@ -202,10 +202,12 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     >>> list(t.columns), sorted(set(t["run"]))
     (['run', 'controller', 'channel', 'metric', 'value'], [4, 5])
     """
+    from quadsmc.plants.choice import describe
     from quadsmc.simulation.loop import simulate
 
     cfg = config if config is not None else montecarlo_config(scenario)
     d = sample_runs(scenario, runs, seed=seed, config=cfg)
+    scenario = describe(None, scenario).scenario(scenario)  # the vehicle its plant flies
     params = apply_uncertainty(scenario.nominal_params(), d.factors)
     dist = scenario.disturbance.disturbance()
     if cfg.disturbance.active:
@@ -218,17 +220,10 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
         report = lambda k, n: worker.log_event(  # noqa: E731
             progress_topic, {"key": key, "done": size * k / n, "runs": size})
     fault_seeds = [(seed, int(r)) for r in d.runs]  # the "faults" stream of each run
-    if scenario.rotorpy.fly:  # [rotorpy] fly: RotorPy's plant, the same draws
-        from quadsmc.plants.rotorpy import simulate_rotorpy
-        res = simulate_rotorpy(scenario, controller, batch=d.runs.size, factors=d.factors,
-                               x0=d.x0, rng=RunNoise(seed, d.runs),
-                               log_signals=METRIC_SIGNALS, fault_seeds=fault_seeds,
-                               progress=report)
-    else:
-        res = simulate(scenario, controller, batch=d.runs.size, params=params,
-                       disturbance=dist, x0=d.x0, rng=RunNoise(seed, d.runs),
-                       log_signals=METRIC_SIGNALS, progress=report,
-                       faults=scenario.faults.faults(scenario.nominal_params(), fault_seeds))
+    res = simulate(scenario, controller, batch=d.runs.size, params=params, disturbance=dist,
+                   x0=d.x0, rng=RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS,
+                   progress=report,
+                   faults=scenario.faults.faults(scenario.nominal_params(), fault_seeds))
     # One member at a time: numpy's summation order along a (B, N) axis depends on the array's
     # layout and B, so batched metrics would differ in the last bits between chunk sizes.
     tables = []

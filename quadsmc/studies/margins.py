@@ -12,7 +12,7 @@ Each evaluation flies the ``hover`` base (the benchmark vehicle hovering at 1 m,
 uniform parameter draw per seed) from a start offset of :data:`START_OFFSET` (10 cm on each
 axis and 0.1 rad of yaw off the reference), with one kind set to the intensity, all seeds as one batch,
 on our plant or on RotorPy's (a base with ``[rotorpy] fly``: the same kinds act there through
-its wind and the SPEC §14.6 faults; :func:`quadsmc.plants.rotorpy.simulate_rotorpy`). Per kind:
+its wind and the SPEC §14.6 faults; :class:`quadsmc.plants.rotorpy.RotorPy`). Per kind:
 
 ==============  ============================================  ==========  ===========
 kind            what the intensity sets                        unit        range
@@ -91,15 +91,10 @@ def limit_scenario(base: Scenario, kind: str, intensity: float, duration: float)
 def fails(scenario: Scenario, controller: str, seeds: int, bound: float) -> bool:
     """Whether more than half of ``seeds`` runs fail (diverge, or exceed ``bound`` on some axis
     after the first 2 s), flown as one batch (on RotorPy when ``[rotorpy] fly``)."""
+    from quadsmc.simulation.loop import simulate
+
     rng = np.random.default_rng(scenario.simulation.seed)
-    if scenario.rotorpy.fly:
-        from quadsmc.plants.rotorpy import simulate_rotorpy
-
-        res = simulate_rotorpy(scenario, controller, batch=seeds, log_signals=False, rng=rng)
-    else:
-        from quadsmc.simulation.loop import simulate
-
-        res = simulate(scenario, controller, batch=seeds, log_signals=False, rng=rng)
+    res = simulate(scenario, controller, batch=seeds, log_signals=False, rng=rng)
     late = res.t >= 2.0
     err = np.abs(res.x[:, late, :3] - res.ref.r[None, late, :3])
     peak = np.where(np.isfinite(err), err, np.inf).max(axis=(1, 2))
