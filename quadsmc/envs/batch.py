@@ -107,10 +107,10 @@ class Batch:
                                 f"estimates to observe; mode = {mode!r}")
         self.scenario, self.num, self.mode = scenario, int(num), mode
         self.campaign_seed = int(campaign_seed)
-        sim = scenario.simulation
-        self.n_sub, self.dt, self.N = sim.control_every, sim.dt, sim.n_steps
-        self.t = np.arange(self.N + 1) * sim.control_dt
-        bound = float(sim.divergence_bound)
+        plan = scenario.plan()
+        self.n_sub, self.dt, self.N = plan.control_every, plan.dt, plan.steps
+        self.t = plan.times()
+        bound = plan.divergence_bound
         if position_bound is not None:
             bound = min(bound, _positive("position_bound", position_bound))
         self.bound = bound

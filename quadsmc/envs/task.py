@@ -129,7 +129,7 @@ def members(scenario: Scenario, runs, campaign_seed: int, nominal=None,
     from quadsmc.studies.montecarlo_config import montecarlo_config
 
     runs = [int(r) for r in runs]
-    sim = scenario.simulation
+    plan = scenario.plan()
     cfg = montecarlo_config(scenario)
     d = sample_runs(scenario, runs, seed=campaign_seed, config=cfg)
     nominal = scenario.nominal_params() if nominal is None else nominal
@@ -143,11 +143,11 @@ def members(scenario: Scenario, runs, campaign_seed: int, nominal=None,
                                      shift=None if dist.shift is None else dist.shift[j:j + 1]),
                      scenario.disturbance.wind,
                      apply_uncertainty(nominal, {k: v[j:j + 1] for k, v in d.factors.items()}),
-                     sim.dt, sim.n_steps * sim.control_every, sim.seed, r)
+                     plan.dt, plan.plant_steps, plan.seed, r)
             for j, r in enumerate(runs)))
     faults = scenario.faults.faults(nominal, [(campaign_seed, r) for r in runs])
-    plant = NativePlant(params, scenario.actuators.actuators(), dist, sim.dt,
-                        METHODS[sim.method], faults=faults)
+    plant = NativePlant(params, scenario.actuators.actuators(), dist, plan.dt,
+                        METHODS[plan.method], faults=faults)
     x0 = np.ascontiguousarray(d.x0, dtype=float)
     plant.start(x0)
     return [Member(r, plant, j, x0[j], run_generator(campaign_seed, r, "sensors") if noise

@@ -63,14 +63,14 @@ class OurModel(PlantDescription):
     name = "quadsmc"
 
     def build(self, scenario, params, *, batch, disturbance, faults):
-        sim = scenario.simulation
+        plan = scenario.plan()
         dist = disturbance if disturbance is not None else scenario.disturbance.disturbance()
         if scenario.disturbance.wind:
             from quadsmc.scenario.wind import WindDrag
-            dist = WindDrag(dist, scenario.disturbance.wind, params, sim.dt,
-                            sim.n_steps * sim.control_every, sim.seed)
-        return NativePlant(params, scenario.actuators.actuators(), dist, sim.dt,
-                           METHODS[sim.method], faults=faults)
+            dist = WindDrag(dist, scenario.disturbance.wind, params, plan.dt, plan.plant_steps,
+                            plan.seed)
+        return NativePlant(params, scenario.actuators.actuators(), dist, plan.dt,
+                           METHODS[plan.method], faults=faults)
 
 
 class BuiltPlant(PlantDescription):

@@ -524,12 +524,12 @@ class RotorPy(PlantDescription):
                                 engine=self.engine or rp.engine)
 
     def build(self, scenario, params, *, batch, disturbance, faults):
-        rp, sim = scenario.rotorpy, scenario.simulation
+        rp, plan = scenario.rotorpy, scenario.plan()
         qp = rotorpy_vehicle(rp.vehicle)
         wind = rp.wind if self.wind is None or isinstance(self.wind, str) else self.wind
         if isinstance(wind, str) or wind is None:
-            seeds = np.random.SeedSequence(sim.seed).spawn(batch)
-            winds = [make_wind(wind, sim.dt, np.random.default_rng(s)) for s in seeds]
+            seeds = np.random.SeedSequence(plan.seed).spawn(batch)
+            winds = [make_wind(wind, plan.dt, np.random.default_rng(s)) for s in seeds]
         elif batch == 1:
             winds = [wind]
         else:
@@ -538,7 +538,7 @@ class RotorPy(PlantDescription):
         nominal = scenario.nominal_params()
         plant = RotorPyPlant(qp, rp.vehicle, [_scaled_vehicle(qp, params, nominal, b)
                                               for b in range(batch)], winds, nominal.l,
-                             sim.dt, faults=faults, engine=rp.engine)
+                             plan.dt, faults=faults, engine=rp.engine)
         plant.wind_spec = wind if isinstance(wind, str) or wind is None else type(wind).__name__
         return plant
 

@@ -28,6 +28,7 @@ from quadsmc.scenario.disturbances import Disturbance
 from quadsmc.scenario.expressions import ExpressionError
 from quadsmc.model.faults import FAULT_STREAM, Faults
 from quadsmc.model.plant import Actuators, DISTURBANCE_CHANNELS
+from quadsmc.scenario.plan import RunPlan
 from quadsmc.scenario.references import Reference
 from quadsmc.model.vehicles import UNCERTAIN_FIELDS, QuadParams, apply_uncertainty, preset, sample_uncertainty
 
@@ -382,6 +383,17 @@ class Scenario(_Strict):
             raise ValueError(f"controller.cascade.position_every = {every!r}: expected an "
                              "integer >= 1 (control steps per position step)")
         return self
+
+    def plan(self) -> RunPlan:
+        """The run plan: rates, step counts, time grid and delays
+        (:class:`~quadsmc.scenario.plan.RunPlan`)."""
+        sim = self.simulation
+        return RunPlan(dt=sim.dt, control_every=sim.control_every, control_dt=sim.control_dt,
+                       steps=sim.n_steps, plant_steps=sim.n_steps * sim.control_every,
+                       delay=self.delay_steps(),
+                       position_every=int(self.controller.cascade.get("position_every", 1)),
+                       method=sim.method, seed=sim.seed,
+                       divergence_bound=float(sim.divergence_bound))
 
     def delay_steps(self) -> int:
         """``[sensors] delay`` in plant steps (SPEC §14.6).

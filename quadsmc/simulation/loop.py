@@ -167,9 +167,9 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
     GIL; members are independent, so the bits do not depend on the split). Arrays are
     member-major. Returns the number of control steps flown (less than N when every member
     diverged)."""
-    sim = scenario.simulation
-    N, n_sub, batch = Ucmd.shape[1], sim.control_every, x.shape[0]
-    tau = scenario.delay_steps()
+    plan = scenario.plan()
+    N, n_sub, batch = Ucmd.shape[1], plan.control_every, x.shape[0]
+    tau = plan.delay
     r3 = [np.ascontiguousarray(a.reshape(N + 1, -1, 4).transpose(1, 0, 2), dtype=float)
           for a in ref]
     _, _, flog, blog, fcols, bcols, plant_f, plant_b = logs
@@ -184,7 +184,7 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
     n_pb = sum(max(w, 1) for _, b, w in plant.compiled_signals if b)
     plant_sig = bool(np.any(fcols >= plant_f) or np.any(bcols >= plant_b))
     std = np.ascontiguousarray(noise_std, dtype=float)
-    bound = float(sim.divergence_bound)
+    bound = plan.divergence_bound
     edges = np.linspace(0, batch, min(threads, batch) + 1).round().astype(int)
     parts = []
     for lo, hi in zip(edges[:-1], edges[1:]):
@@ -342,14 +342,12 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                    progress=progress, log_signals=log_signals, plant=plant, faults=faults)
     flown = describe(plant, scenario)
     scenario = flown.scenario(scenario)
-    sim = scenario.simulation
-    dt, n_sub = sim.dt, sim.control_every
-    dt_c = dt * n_sub
-    N = sim.n_steps
+    plan = scenario.plan()  # the scenario resolved once: rates, steps, grid, delays
+    dt, n_sub, dt_c, N = plan.dt, plan.control_every, plan.control_dt, plan.steps
     per_member_ref = reference is not None and np.ndim(reference[0]) == 3
     check_simulation(N, batch, per_member_reference=per_member_ref)
     if rng is None:
-        rng = np.random.default_rng(sim.seed)
+        rng = np.random.default_rng(plan.seed)
     if params is None:
         params = scenario.true_params(batch, rng)
     if isinstance(controller, VehicleController):
@@ -359,14 +357,14 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     else:
         ctrl = build_controller(scenario, controller)
     if faults is None:
-        faults = scenario.faults.faults(ctrl.params, [(sim.seed, b) for b in range(batch)])
+        faults = scenario.faults.faults(ctrl.params, [(plan.seed, b) for b in range(batch)])
     plant = flown.build(scenario, params, batch=batch, disturbance=disturbance, faults=faults)
     noise_std = np.asarray(scenario.sensors.noise_std)
     noisy = bool(np.any(noise_std > 0))
 
     x = np.empty((batch, 12))
     x[:] = scenario.initial.state if x0 is None else np.asarray(x0, dtype=float)
-    t = np.arange(N + 1) * dt_c
+    t = plan.times()
     if reference is None:
         model = scenario.reference_model()
         ref = model.sample(t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
@@ -430,7 +428,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                                               dtype=float if val.dtype != bool else bool)
             arr[k] = val
 
-    every = max(1, int(round(1.0 / dt_c)))  # progress once per simulated second
+    every = plan.progress_every
     status, message = "finished", "ran to the end"
     if form is None:
         X[0] = x
@@ -451,7 +449,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 a[:, done:] = np.nan
             logs[3][:, done:] = True  # as np.full(…, nan, bool) in the Python loop
     cstate = ctrl.init(batch) if form is None else None
-    delay = DelayLine(scenario.delay_steps(), x) if scenario.delay_steps() else None
+    delay = DelayLine(plan.delay, x) if plan.delay else None
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         for k in range(N) if form is None else ():
@@ -469,7 +467,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 infeasible[k] |= inf
                 saturated[k] |= sat
                 new_code = _divergence(x_new, u_app, ref.r[min(k + 1, N), ..., :3],
-                                       sim.divergence_bound)
+                                       plan.divergence_bound)
                 newly = None if new_code is None else (new_code > 0) & ~frozen
                 if newly is not None and newly.any():
                     code[newly] = new_code[newly]
@@ -508,7 +506,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]
-    meta = run_metadata(scenario, ctrl, params, seed=sim.seed, batch=batch)
+    meta = run_metadata(scenario, ctrl, params, seed=plan.seed, batch=batch)
     meta["plant"] = plant.metadata()
     meta["estimates"] = dict(ctrl.estimates())
     bm = (lambda a: np.moveaxis(a, 0, 1)) if form is None else (lambda a: a)  # noqa: E731
@@ -561,7 +559,7 @@ def simulate_scenarios(scenarios, controller: str | None = None, **kwargs) -> li
             if a != b:
                 raise ValueError(f"scenario {sc.name!r}: [{part}] differs from {first.name!r}; "
                                  "expected the same for every scenario of one batch")
-    t = np.arange(first.simulation.n_steps + 1) * first.simulation.control_dt
+    t = first.plan().times()
     models = [sc.reference_model() for sc in scenarios]
     tracks = [m.sample(t, start=np.asarray(sc.initial.state)[[0, 1, 2, 5]])
               for m, sc in zip(models, scenarios)]
