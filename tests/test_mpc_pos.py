@@ -207,3 +207,22 @@ def test_constant_force_is_estimated_and_leaves_no_offset():
     off = simulate(sc, make_controller("mpc-pos+indi", p, 1e-3, position_gains={"omega_d": 0.0}),
                    log_signals=False)
     assert np.abs(off.x[0, -1, :2] - off.ref.r[-1, :2]).max() > 0.05
+
+
+@pytest.mark.parametrize("compiled", ["1", "0"])
+def test_unconverged_solves_are_counted_in_the_runs_metadata(compiled, monkeypatch):
+    """A solve that stops at ``max_iter`` is flown, not hidden: each member's count in the
+    run's metadata equals the steps its ``mpc_converged`` signal marks False, on both loops."""
+    from quadsmc.simulation.compiled import ENV_COMPILED
+
+    monkeypatch.setenv(ENV_COMPILED, compiled)
+    d = load_scenario("step-1m").to_dict()
+    d["include"] = []
+    d["simulation"].update(duration=1.0)
+    sc = scenario_from_dict(d)
+    ctrl = make_controller("mpc-pos+indi", sc.nominal_params(), sc.simulation.control_dt,
+                           position_gains={"max_iter": 2})
+    res = simulate(sc, ctrl, batch=2, log_signals=True)
+    count = res.meta["controller"]["position"]["unconverged_solves"]
+    marked = (~res.signals["pos.mpc_converged"]).sum(axis=1).tolist()
+    assert count == marked and min(count) > 0, (count, marked)

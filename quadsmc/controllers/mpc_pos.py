@@ -56,8 +56,9 @@ stopped when max|a − z| and ρ max|z − z_prev| are both below ``tol``, or af
 iterations. Warm start: z and y of the previous control step (the problem one control step
 later is nearly the same; they are not shifted, since h spans many control steps). A solve
 that stops at ``max_iter`` is not a failure that holds the last command: z_0 is still a
-feasible command, and the signal ``mpc_converged`` records it (``mpc_iters`` the
-iterations), so a run's count of unconverged solves is ``(~signals["mpc_converged"]).sum()``.
+feasible command, the signal ``mpc_converged`` records it (``mpc_iters`` the iterations),
+and each member's count of such solves is ``unconverged_solves`` in the controller's record
+of the run's metadata.
 """
 
 from __future__ import annotations
@@ -340,6 +341,7 @@ class MPCState(NamedTuple):
     e: np.ndarray
     iters: np.ndarray
     converged: np.ndarray
+    unconverged: np.ndarray
     vhat: np.ndarray
     dhat: np.ndarray
     a_prev: np.ndarray
@@ -397,6 +399,8 @@ def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
                        s.Z[b], s.Y[b], s.d[b], s.p[b], sc[0], sc[1], sc[2])
         s.iters[b] = it
         s.converged[b] = ok
+        if not ok:
+            s.unconverged[b] += 1
         scale = m / u1[b]
         for i in range(2):
             a = s.Z[b, 0, i] - s.dhat[b, i]
@@ -488,13 +492,26 @@ class MPCPosition(PositionController):
         self.a_max = (float(gn.a_max) if gn.a_max is not None
                       else acceleration_bound(self.params, gn.tilt_max))
         self._P = np.ascontiguousarray(self.params.packed[:1])
+        self._last_unconverged = None
 
     def init(self, batch):
         """A cold start: zero slack and dual sequences."""
         N = self.gains.steps
-        return ControllerState(Z=np.zeros((batch, N, 2)), Y=np.zeros((batch, N, 2)),
-                               vhat=np.zeros((batch, 2)), dhat=np.zeros((batch, 2)),
-                               a_prev=np.zeros((batch, 2)), started=np.zeros(batch, np.bool_))
+        st = ControllerState(Z=np.zeros((batch, N, 2)), Y=np.zeros((batch, N, 2)),
+                             vhat=np.zeros((batch, 2)), dhat=np.zeros((batch, 2)),
+                             a_prev=np.zeros((batch, 2)), started=np.zeros(batch, np.bool_),
+                             unconverged=np.zeros(batch, np.int64))
+        self._last_unconverged = st.unconverged
+        return st
+
+    def config(self) -> dict:
+        """Name, kind, gains and ``unconverged_solves``: the solves of each member that
+        stopped at ``max_iter`` in the state :meth:`init` returned last (the run's, in a
+        run's metadata)."""
+        out = super().config()
+        if self._last_unconverged is not None:
+            out["unconverged_solves"] = self._last_unconverged.tolist()
+        return out
 
     def compiled_records(self, state, batch):
         """The records of the compiled loop over ``state``'s arrays."""
@@ -508,8 +525,8 @@ class MPCPosition(PositionController):
                                e((batch, N + 1, 4)), e((batch, N, 2)), e((batch, N, 2)),
                                e((batch, N + 1, 4)), e((batch, 3, 2)), e((batch, 12)),
                                e((batch, 2)), np.zeros(batch, np.int64),
-                               np.zeros(batch, np.bool_), state.vhat, state.dhat, state.a_prev,
-                               state.started)
+                               np.zeros(batch, np.bool_), state.unconverged, state.vhat,
+                               state.dhat, state.a_prev, state.started)
 
     def step(self, t, x, ref, u1, state):
         """``u_xy`` (B, 2) by :func:`_mpc_step` (compiled)."""
