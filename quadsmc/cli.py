@@ -605,12 +605,12 @@ def verify(folder):
 def actuators(out_dir, part, plants, duration, rotorpy_dt, rotorpy_engine, controllers, merge):
     """Every controller on real actuators: the acceptance table and the diagnosis ablations,
     written into OUT/actuators.md (docs/actuators.md says what each table shows)."""
+    from quadsmc.studies.actuator_diagnosis import (adrc_diagnosis, crazyflie_diagnosis,
+                                                    crazyflie_markdown, diagnosis,
+                                                    diagnosis_markdown, factor_markdown,
+                                                    l1_diagnosis, pair_diagnosis, pair_markdown)
     from quadsmc.studies.actuators import (CONTROLLERS, PLANTS, acceptance, acceptance_markdown,
-                                           adrc_diagnosis, check_controllers,
-                                           crazyflie_diagnosis, crazyflie_markdown, diagnosis,
-                                           diagnosis_markdown, factor_markdown, l1_diagnosis,
-                                           merged_acceptance, pair_diagnosis, pair_markdown,
-                                           write_doc)
+                                           check_controllers, merged_acceptance, write_doc)
 
     from quadsmc.integrity import check_writable
 

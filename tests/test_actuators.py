@@ -103,7 +103,7 @@ def test_bad_input_exits_2_naming_the_field(tmp_path, body, field):
 
 
 def test_paper_section_on_rotors(tmp_path):
-    from quadsmc.studies.actuators import paper_on_rotors
+    from quadsmc.studies.paper_rotors import paper_on_rotors
     sec = paper_on_rotors(tmp_path, ["nn-bftsmc+nn-fismc", "nn-bftsmc+fsmc"], duration=0.3)
     assert sec.variants == ("paper-rotors", "paper-rotors-tuned")
     assert "# On real actuators" in sec.markdown
@@ -152,7 +152,7 @@ def test_rise_flies_the_crazyflie_circle_under_the_rule():
     """Our plant with the crazyflie's parameters (72 ms lag): the rule's RISE mapping flies
     the circle unsaturated; the earlier mapping (α1 = ω, k_s + 1 = 2ω, α2 = ω/2) does not."""
     pytest.importorskip("rotorpy")
-    from quadsmc.studies.actuators import CRAZYFLIE_ROWS, _crazyflie_case
+    from quadsmc.studies.actuator_diagnosis import CRAZYFLIE_ROWS, _crazyflie_case
 
     sim = quadsmc.simulate
     rule = sim(_crazyflie_case("circle", CRAZYFLIE_ROWS[-1][1]), log_signals=False)
@@ -221,7 +221,7 @@ def test_adrc_step_saturation_was_the_observer_start():
     """Started at the nominal total disturbance (z3 = −g, the law's start) ADRC flies the 1 m
     step without saturating; started at z3 = 0 (its earlier start: no gravity known) the first
     ~0.25 s saturate the rotors."""
-    from quadsmc.studies.actuators import ADRC_ROWS, one_factor
+    from quadsmc.studies.actuator_diagnosis import ADRC_ROWS, one_factor
 
     rows = one_factor("adrc-pos+adrc", ADRC_ROWS[:2], ("step-1m",), duration=1.0)
     (_, built), (_, zero) = rows
@@ -250,7 +250,7 @@ def test_pair_crazyflie_prefiltered_tail_is_nn_fismc_integral_mode():
     overshoots the prefiltered step by ~4 % and settles late (measured 5.39 s, 3.96 %); with
     every integrating element off the linear loop does not overshoot (3.46 s); the rule's
     mapping now overshoots less and settles sooner (3.70 s, 2.36 %)."""
-    from quadsmc.studies.actuators import one_factor, pair_rows
+    from quadsmc.studies.actuator_diagnosis import one_factor, pair_rows
 
     rows, base = pair_rows()
     pick = [r for r in rows if r[0].startswith(("our plant", "all three", "NN-FISMC's mapping"))]

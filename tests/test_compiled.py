@@ -370,7 +370,7 @@ def test_per_member_gains_and_a_state_set_before_the_run_are_bit_identical(monke
     """Gain rows per member (se3, both ADRC halves) and the observer started by hand through
     an instance's ``init`` (the study's zero start) reach the compiled loop as they reach the
     Python one."""
-    from quadsmc.studies.actuators import zero_start
+    from quadsmc.studies.actuator_diagnosis import zero_start
 
     sc = MODES["rotors"]()
     p, dt = sc.nominal_params(), sc.simulation.dt

@@ -36,7 +36,7 @@ import pytest  # noqa: E402
 from quadsmc import make_controller, simulate  # noqa: E402
 from quadsmc.controllers import Track  # noqa: E402
 from quadsmc.controllers.errors import tracking_errors, wrap_angle  # noqa: E402
-from quadsmc.studies.actuators import zero_start  # noqa: E402
+from quadsmc.studies.actuator_diagnosis import zero_start  # noqa: E402
 from quadsmc.controllers.guards import floor, input_gain_floor, thrust_floor  # noqa: E402
 from quadsmc.model.plant import (Actuators, level_input_gains, rotor_spin,  # noqa: E402
                                  thrust_gain)

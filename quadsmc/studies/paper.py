@@ -142,7 +142,7 @@ class StudyResult:
     sim_times: dict = dataclasses.field(default_factory=dict)
     files: list = dataclasses.field(default_factory=list)
     provenance: dict = dataclasses.field(default_factory=dict)
-    #: The "on real actuators" section (:class:`quadsmc.studies.actuators.RotorsSection`), or None.
+    #: The "on real actuators" section (:class:`quadsmc.studies.paper_rotors.RotorsSection`), or None.
     rotors: object = None
     ablation: object = None
     theory: list = dataclasses.field(default_factory=list)
@@ -191,7 +191,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     rotors : bool
         Also re-run the comparisons on real actuators (``paper-rotors``, ``auto`` and
         benchmark-tuned gains;
-        :func:`quadsmc.studies.actuators.paper_on_rotors`), appended to ``claims.md`` and the
+        :func:`quadsmc.studies.paper_rotors.paper_on_rotors`), appended to ``claims.md`` and the
         report. The ideal-actuator study is the same either way.
     ablation : bool
         Also run the estimator ablation (:mod:`quadsmc.studies.ablation`) into the same folder;
@@ -369,7 +369,7 @@ def run_study(out_dir="paper-out", *, quick: bool = False, duration: float | Non
     header = _claims_header(study)
     text = claims_markdown(claims, study.variants, header=header)
     if rotors:
-        from quadsmc.studies.actuators import paper_on_rotors
+        from quadsmc.studies.paper_rotors import paper_on_rotors
         study.rotors = paper_on_rotors(out_dir, runnable, duration, rules, say)
         files.extend(study.rotors.files)
         text += study.rotors.markdown
