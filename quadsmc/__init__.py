@@ -40,7 +40,8 @@ from quadsmc.studies.paper import run_study
 from quadsmc.studies.tuning import tune
 from quadsmc.plants.rotorpy import simulate_rotorpy
 from quadsmc.model.allocation import allocate, plus_matrices
-from quadsmc.model.autogains import auto_gains, loop_bandwidths
+from quadsmc.controllers.gain_rule import auto_gains
+from quadsmc.model.autogains import loop_bandwidths
 from quadsmc.scenario.wind import WindDrag
 from quadsmc.limits import ResourceLimitError, memory_budget
 from quadsmc.integrity import IntegrityError, OutputFolder

@@ -10,7 +10,8 @@ import pytest
 
 import quadsmc
 from quadsmc.studies.actuators import MAX_GUST_RATIO, MAX_SATURATED, MAX_SETTLING, PAPER_PAIR, fly
-from quadsmc.model.autogains import AUTO_RULES, auto_gains, loop_bandwidths
+from quadsmc.controllers.gain_rule import AUTO_RULES, auto_gains
+from quadsmc.model.autogains import loop_bandwidths
 from quadsmc.controllers import registered
 from quadsmc.model.vehicles import preset
 

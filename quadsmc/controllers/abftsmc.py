@@ -32,6 +32,8 @@ from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.nn_bftsmc import _phi
+from quadsmc.model.autogains import _backstepping
+from quadsmc.controllers.facts import register
 
 __all__ = ["ABFTSMC", "ABFTSMCGains"]
 
@@ -169,6 +171,7 @@ class ABFTSMCGains(Gains):
             raise ValueError(f"gains p = {self.p!r}, q = {self.q!r}: expected 0 < p < q")
 
 
+@register("abftsmc", "position")
 class ABFTSMC(SaturationMemory, PositionController):
     """Adaptive backstepping fast-terminal sliding-mode position controller, SPEC §9 ([48]).
 
@@ -204,6 +207,10 @@ class ABFTSMC(SaturationMemory, PositionController):
 
     name = "abftsmc"
     summary = "ABFTSMC baseline [48]: backstepping fast-terminal SMC, adaptive bound estimate"
+    auto_rule = staticmethod(_backstepping)
+    tunable = ("c", "h", "K", "gamma_D")
+    display_name = "ABFTSMC"
+    color = "#ff7f0e"
     Gains = ABFTSMCGains
     member_gains = True
     anti_windup_scheme = "conditional"

@@ -89,6 +89,8 @@ from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import wrap_row as _wrap
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.model.plant import _rhs_row, level_input_gains, pack_params, thrust_gain_row
+from quadsmc.model.autogains import _adrc_attitude, _adrc_position
+from quadsmc.controllers.facts import register
 
 __all__ = ["ADRC", "ADRCGains", "ADRCPosition", "ADRCPositionGains", "eso_matrices"]
 
@@ -400,6 +402,7 @@ class ADRCGains(Gains):
         check_anti_windup(self.anti_windup, _AW, "adrc")
 
 
+@register("adrc", "attitude")
 class ADRC(_ADRCMixin, ChannelAttitudeController):
     """Linear ADRC on the fully-actuated subsystem ``[z, φ, θ, ψ]``, SPEC §14.4.
 
@@ -427,6 +430,8 @@ class ADRC(_ADRCMixin, ChannelAttitudeController):
 
     name = "adrc"
     summary = "linear ADRC (Gao 2003): extended state observer cancels the total disturbance"
+    auto_rule = staticmethod(_adrc_attitude)
+    tunable = ("omega_c", "omega_o")
     Gains = ADRCGains
     compiled = CompiledLaw(thrust=_adrc_thrust, moments=_adrc_moments, applied=_adrc_applied,
                            signals=tuple((n, False, 4) for n in _SIGNALS))
@@ -500,6 +505,7 @@ class ADRCPositionGains(Gains):
         check_anti_windup(self.anti_windup, _AW, "adrc-pos")
 
 
+@register("adrc-pos", "position")
 class ADRCPosition(_ADRCMixin, PositionController):
     """Linear ADRC on the horizontal position ``[x, y]``, SPEC §14.4, b0 = u1/m0.
 
@@ -522,6 +528,8 @@ class ADRCPosition(_ADRCMixin, PositionController):
 
     name = "adrc-pos"
     summary = "linear ADRC (Gao 2003) on x, y: extended state observer, b0 = u1/m0"
+    auto_rule = staticmethod(_adrc_position)
+    tunable = ("omega_c", "omega_o")
     Gains = ADRCPositionGains
     n_ch = 2
     compiled = CompiledLaw(step=_adrc_position_step, applied=_adrc_applied,

@@ -131,6 +131,16 @@ class _Base(ABC):
     summary: str = ""
     #: The gain record; subclasses override.
     Gains: type = Gains
+    # The controller's facts (quadsmc.controllers.facts), with the defaults a user's class gets.
+    #: ``gains = "auto"``: ``rule(bw) -> gains`` of :mod:`quadsmc.model.autogains`, written
+    #: ``staticmethod(rule)``; None: no vehicle-scaled gains.
+    auto_rule = None
+    #: Gains the tuners search (fields of ``Gains``); empty: not tunable.
+    tunable: tuple = ()
+    #: Name in the report's tables and figures; None: the registry name.
+    display_name: str | None = None
+    #: Line colour in the paper's figures; None: matplotlib's colour cycle.
+    color: str | None = None
 
     def __init__(self, params: QuadParams, dt: float, **gains):
         if not (np.isfinite(dt) and dt > 0):

@@ -37,6 +37,8 @@ from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
 from quadsmc.controllers.nn_fismc import DEFAULT_MEMORY
+from quadsmc.model.autogains import _fsmc
+from quadsmc.controllers.facts import register
 
 __all__ = ["FSMC", "FSMCGains", "sat"]
 
@@ -220,6 +222,7 @@ class FSMCGains(Gains):
             raise ValueError(f"gain caputo = {self.caputo!r}: expected true or false")
 
 
+@register("fsmc", "attitude")
 class FSMC(ChannelAttitudeController):
     """Fractional-order PD sliding-mode controller on the nominal model, SPEC §9 ([9]).
 
@@ -259,6 +262,10 @@ class FSMC(ChannelAttitudeController):
 
     name = "fsmc"
     summary = "FSMC baseline [9]: fractional PD sliding surface, nominal model, sat reaching law"
+    auto_rule = staticmethod(_fsmc)
+    tunable = ("lam", "Lam", "eta", "k")
+    display_name = "FSMC"
+    color = "#1f77b4"
     Gains = FSMCGains
     member_gains = True
     compiled = CompiledLaw(thrust=_fsmc_thrust, moments=_fsmc_moments,

@@ -60,6 +60,8 @@ from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.se3 import (_N_FLOAT, SE3, SE3Gains, _rate_matrix_row, _se3_law,
                                      _solve3_row)
+from quadsmc.model.autogains import _geo_a
+from quadsmc.controllers.facts import register
 
 __all__ = ["GeoA", "GeoAGains", "project_ball", "vehicle_bounds"]
 
@@ -265,6 +267,7 @@ def vehicle_bounds(p, tilt_max: float, kR) -> tuple[float, float]:
     return float(min(tilt, margin)), float(2 * first("l") * Kp * delta / first("Ix"))
 
 
+@register("geo-a", "vehicle")
 class GeoA(SE3):
     """se3 (Lee et al. 2010) with Goodarzi, Lee & Lee's (2015) adaptive disturbance
     estimates θ̂_x, θ̂_R and their projection bounds, whole vehicle.
@@ -288,6 +291,8 @@ class GeoA(SE3):
 
     name = "geo-a"
     summary = "adaptive geometric SE(3) (Goodarzi, Lee & Lee 2015): disturbance estimates, projection"
+    auto_rule = staticmethod(_geo_a)
+    tunable = ("kx", "kv", "kR", "kOmega", "gamma_x", "gamma_R")
     Gains = GeoAGains
     member_gains = False
     compiled = CompiledLaw(step=_geo_a_step, signals=(

@@ -67,6 +67,8 @@ from quadsmc.controllers.compiled import CompiledLaw, copy_into
 from quadsmc.controllers.errors import wrap_row as _wrap
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.model.plant import _rhs_row, level_input_gains, pack_params, thrust_gain_row
+from quadsmc.model.autogains import _channels
+from quadsmc.controllers.facts import register
 
 __all__ = ["INDI", "INDIGains", "lowpass_matrices"]
 
@@ -236,6 +238,7 @@ class INDIGains(Gains):
         check_anti_windup(self.anti_windup, ("off", "applied"), "indi")
 
 
+@register("indi", "attitude")
 class INDI(ChannelAttitudeController):
     """INDI attitude and altitude control, SPEC §14.5; the law is the kernel :func:`_indi_law`.
 
@@ -263,6 +266,8 @@ class INDI(ChannelAttitudeController):
 
     name = "indi"
     summary = "INDI (Smeur et al. 2016): increment on filtered acceleration and applied input"
+    auto_rule = staticmethod(_channels)
+    tunable = ("omega", "omega_f")
     Gains = INDIGains
     anti_windup_scheme = "applied"
     compiled = CompiledLaw(thrust=_indi_thrust, moments=_indi_moments, applied=_indi_applied,

@@ -47,6 +47,8 @@ from quadsmc.controllers.base import ControllerState, Track, channel_gain
 from quadsmc.controllers.l1_se3 import _l1_law, _nominal_acceleration, check_l1_gains
 from quadsmc.controllers.mpc import MPC, MPCGains
 from quadsmc.model.plant import level_input_gains
+from quadsmc.model.autogains import _fixed_weights
+from quadsmc.controllers.facts import register
 
 __all__ = ["L1MPC", "L1MPCGains"]
 
@@ -72,6 +74,7 @@ class L1MPCGains(MPCGains):
         check_l1_gains(self, "l1-mpc")
 
 
+@register("l1-mpc", "vehicle")
 class L1MPC(MPC):
     """The MPC (SPEC is silent; docs/baselines.md) with L1 adaptation (SPEC §14.7).
 
@@ -81,6 +84,8 @@ class L1MPC(MPC):
 
     name = "l1-mpc"
     summary = "mpc with L1-adaptive augmentation (Wu et al. 2023, L1Quad's matched split)"
+    auto_rule = staticmethod(_fixed_weights)
+    tunable = ("q_pos", "q_vel", "s_input", "omega_l1")
     Gains = L1MPCGains
     anti_windup_scheme = "applied"
     n_params = 3

@@ -72,6 +72,8 @@ from quadsmc.controllers.antiwindup import check_anti_windup
 from quadsmc.controllers.base import ControllerState, Track, channel_gain
 from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.se3 import _N_FLOAT, SE3, SE3Gains, _se3_law
+from quadsmc.model.autogains import _se3
+from quadsmc.controllers.facts import register
 
 __all__ = ["L1SE3", "L1SE3Gains", "check_l1_gains"]
 
@@ -224,6 +226,7 @@ def check_l1_gains(gains, law: str) -> None:
     check_anti_windup(gains.anti_windup, ("off", "applied"), law)
 
 
+@register("l1-se3", "vehicle")
 class L1SE3(SE3):
     """se3 (SPEC §9) augmented by L1 adaptation on all six channels (SPEC §14.7).
 
@@ -235,6 +238,8 @@ class L1SE3(SE3):
 
     name = "l1-se3"
     summary = "se3 with L1-adaptive augmentation (Wu et al. 2023): predictor, fast law, low-pass"
+    auto_rule = staticmethod(_se3)
+    tunable = ("kx", "kv", "kR", "kOmega", "omega_l1")
     Gains = L1SE3Gains
     member_gains = False
     anti_windup_scheme = "applied"

@@ -30,6 +30,8 @@ from numba import njit
 
 from quadsmc.controllers.base import ControllerState, VehicleController
 from quadsmc.controllers.compiled import CompiledLaw, law_applied, law_step, records_of
+from quadsmc.controllers.facts import register
+from quadsmc.controllers.pid import _pid_cascade
 
 __all__ = ["FEATURES", "FEATURE_SCALE", "Policy", "PolicyFileError", "LearnedResidual",
            "policy_features", "residual_scale_vector", "shipped_policy", "SHIPPED"]
@@ -328,3 +330,20 @@ class LearnedResidual(VehicleController):
                 "policy": {"hidden": self.policy.hidden,
                            "residual_scale": self.policy.residual_scale,
                            **self.policy.meta}}
+
+
+@register("learned-pid", "vehicle", "pid plus a small MLP residual trained by CMA-ES")
+def _learned_pid(params, dt, *, position=None, attitude=None, cascade=None, policy=None):
+    """``pid`` (gains as its) plus the residual of ``policy`` (a :class:`Policy` or a policy
+    file; default the shipped one, :data:`SHIPPED`)."""
+    base = _pid_cascade(params, dt, position=position, attitude=attitude, cascade=cascade)
+    if policy is None:
+        policy = shipped_policy("learned-pid")
+    elif not isinstance(policy, Policy):
+        policy = Policy.load(policy)
+    return LearnedResidual(base, policy, "learned-pid")
+
+
+_learned_pid.parts = _pid_cascade.parts
+_learned_pid.auto_rule = _pid_cascade.auto_rule  # the residual's base is pid, on pid's gains
+_learned_pid.tunable = ()  # the tuners do not search a learned policy's base

@@ -80,6 +80,8 @@ from quadsmc.controllers.actuator_model import actuator_tau, lag_factor
 from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController, channel_gain
 from quadsmc.controllers.se3 import SE3
 from quadsmc.model.plant import unmix
+from quadsmc.model.autogains import _fixed_weights
+from quadsmc.controllers.facts import register
 
 __all__ = ["MPC", "MPCGains", "RTISolver", "MissingExtraError", "require_mpc_extra"]
 
@@ -471,6 +473,7 @@ def _first(v) -> float:
     return float(np.ravel(np.asarray(v, float))[0])
 
 
+@register("mpc", "vehicle")
 class MPC(VehicleController):
     """Nonlinear MPC of the whole vehicle by real-time iteration (module docstring).
 
@@ -502,6 +505,8 @@ class MPC(VehicleController):
 
     name = "mpc"
     summary = "nonlinear MPC, rotor speeds² within limits, RTI SQP (CasADi + DAQP), 1 s horizon"
+    auto_rule = staticmethod(_fixed_weights)
+    tunable = ("q_pos", "q_vel", "s_input")
     Gains = MPCGains
     member_gains = False
 
@@ -551,7 +556,7 @@ class MPC(VehicleController):
                                 self.Wu, np.full(4, lo), np.full(4, hi), wrap=(5,),
                                 iterations=gn.sqp_iterations,
                                 max_qp_iterations=gn.max_qp_iterations, lag=self.tau)
-        from quadsmc.model.autogains import auto_gains
+        from quadsmc.controllers.gain_rule import auto_gains
         se3 = auto_gains("se3", p, self.dt, gn.tilt_max)["gains"]
         self.fallback = SE3(p, self.dt, **se3, tilt_max=gn.tilt_max)
         self._last_failures = None

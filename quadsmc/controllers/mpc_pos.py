@@ -72,6 +72,8 @@ from numba import njit
 from quadsmc.controllers.base import ControllerState, Gains, PositionController
 from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.pid import _nominal_drift
+from quadsmc.model.autogains import _mpc_position
+from quadsmc.controllers.facts import register
 
 __all__ = ["MPCPosition", "MPCPositionGains", "TinyCache", "tiny_cache", "admm_solve",
            "double_integrator", "acceleration_bound"]
@@ -460,6 +462,7 @@ class MPCPositionGains(Gains):
                              "unset (the vehicle's)")
 
 
+@register("mpc-pos", "position")
 class MPCPosition(PositionController):
     """Linear MPC on ``[x, y]`` (module docstring), TinyMPC's ADMM in a compiled kernel.
 
@@ -470,6 +473,8 @@ class MPCPosition(PositionController):
 
     name = "mpc-pos"
     summary = "linear MPC of x, y (double integrator, 1 s horizon), TinyMPC's ADMM, tilt cone"
+    auto_rule = staticmethod(_mpc_position)
+    tunable = ("q_pos", "q_vel")
     Gains = MPCPositionGains
     compiled = CompiledLaw(step=_mpc_step, signals=(
         ("e", False, 2), ("a_d", False, 2), ("d_hat", False, 2), ("mpc_iters", False, 0),

@@ -27,6 +27,8 @@ from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
+from quadsmc.model.autogains import _backstepping
+from quadsmc.controllers.facts import register
 
 __all__ = ["NNBFTSMC", "NNBFTSMCGains", "fast_terminal_phi"]
 
@@ -241,6 +243,7 @@ class NNBFTSMCGains(Gains):
             raise ValueError(f"gains p = {self.p!r}, q = {self.q!r}: expected 0 < p < q")
 
 
+@register("nn-bftsmc", "position")
 class NNBFTSMC(SaturationMemory, PositionController):
     """Backstepping fast-terminal SMC with an RBF disturbance estimator, SPEC §8 (paper §III-C).
 
@@ -283,6 +286,10 @@ class NNBFTSMC(SaturationMemory, PositionController):
 
     name = "nn-bftsmc"
     summary = "NN-BFTSMC (paper): backstepping fast-terminal SMC, RBF disturbance estimate"
+    auto_rule = staticmethod(_backstepping)
+    tunable = ("c", "h", "K", "xi3")
+    display_name = "NN-BFTSMC"
+    color = "#d62728"
     Gains = NNBFTSMCGains
     member_gains = True
     anti_windup_scheme = "conditional"

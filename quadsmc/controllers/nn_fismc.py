@@ -36,6 +36,8 @@ from quadsmc.controllers.errors import tracking_error_row, tracking_errors
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.rbf import PAPER_CENTERS, PAPER_WIDTH, RBFNetwork, rbf_activations_row, rbf_adapt_row, \
     rbf_output_row
+from quadsmc.model.autogains import _nn_fismc
+from quadsmc.controllers.facts import register
 
 __all__ = ["NNFISMC", "NNFISMCGains", "FEEDFORWARD_MODES", "DEFAULT_MEMORY",
            "PAPER_UNUSED_GAINS"]
@@ -326,6 +328,7 @@ class NNFISMCGains(Gains):
             raise ValueError(f"gain memory_options = {self.memory_options!r}: expected a table")
 
 
+@register("nn-fismc", "attitude")
 class NNFISMC(SaturationMemory, AttitudeController):
     """RBF-network fractional integral sliding-mode controller, SPEC §7 (paper §III-B).
 
@@ -376,6 +379,10 @@ class NNFISMC(SaturationMemory, AttitudeController):
 
     name = "nn-fismc"
     summary = "NN-FISMC (paper): RBF-estimated F and g, fractional integral sliding surface"
+    auto_rule = staticmethod(_nn_fismc)
+    tunable = ("lam", "Lam", "eta", "xi1", "xi2")
+    display_name = "NN-FISMC"
+    color = "#d62728"
     Gains = NNFISMCGains
     member_gains = True
     anti_windup_scheme = "conditional"

@@ -30,6 +30,8 @@ from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.base import ControllerState, Gains, PositionController, Track
 from quadsmc.controllers.rbf import (PAPER_CENTERS, PAPER_WIDTH, RBFNetwork,
                                      rbf_activations_row, rbf_adapt_row, rbf_output_row)
+from quadsmc.model.autogains import _surface
+from quadsmc.controllers.facts import register
 
 __all__ = ["NNPDSMC", "NNPDSMCGains"]
 
@@ -168,6 +170,7 @@ class NNPDSMCGains(Gains):
         check_anti_windup(self.anti_windup, ("off", "conditional"), "nn-pd-smc")
 
 
+@register("nn-pd-smc", "position")
 class NNPDSMC(SaturationMemory, PositionController):
     """PD sliding-mode position controller with an RBF disturbance estimator, SPEC §9 ([37]).
 
@@ -204,6 +207,10 @@ class NNPDSMC(SaturationMemory, PositionController):
 
     name = "nn-pd-smc"
     summary = "NN-PD-SMC baseline [37]: PD sliding surface, RBF disturbance estimate"
+    auto_rule = staticmethod(_surface)
+    tunable = ("c", "K", "xi")
+    display_name = "NN-PD-SMC"
+    color = "#9467bd"
     Gains = NNPDSMCGains
     member_gains = True
     anti_windup_scheme = "conditional"

@@ -23,6 +23,9 @@ from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.base import (ChannelAttitudeController, ControllerState, Gains, PositionController,
                    channel_gain)
+from quadsmc.controllers.cascade import Cascade
+from quadsmc.model.autogains import _channels, _pid, _pid_position
+from quadsmc.controllers.facts import register
 
 __all__ = ["PIDPosition", "PIDAttitude", "pid_gains"]
 
@@ -220,11 +223,14 @@ class PIDAttitudeGains(Gains):
         check_anti_windup(self.anti_windup, ANTI_WINDUP_MODES, "pid")
 
 
+@register("pid-pos", "position")
 class PIDPosition(SaturationMemory, PositionController):
     """PID on x, y with nominal drag compensation: ``u_xy = (m0/u1)(M̈_d − f2,0 + v)``."""
 
     name = "pid-pos"
     summary = "PID position loop, poles placed at -omega (triple), nominal drag compensated"
+    auto_rule = staticmethod(_pid_position)
+    tunable = ("omega",)
     Gains = PIDPositionGains
     anti_windup_scheme = "backcalc"
     compiled = CompiledLaw(step=_pid_position_step, applied=_pid_applied,
@@ -259,11 +265,14 @@ class PIDPosition(SaturationMemory, PositionController):
         return u_xy, state
 
 
+@register("pid-att", "attitude")
 class PIDAttitude(SaturationMemory, ChannelAttitudeController):
     """PID on ``[z, φ, θ, ψ]`` over the nominal model: ``u = (ÿ_d − F0 + v) / g0``."""
 
     name = "pid-att"
     summary = "PID altitude and attitude loops over the nominal model (gravity, Coriolis, drag)"
+    auto_rule = staticmethod(_channels)
+    tunable = ("omega",)
     Gains = PIDAttitudeGains
     anti_windup_scheme = "backcalc"
     compiled = CompiledLaw(thrust=_pid_thrust, moments=_pid_moments, applied=_pid_applied,
@@ -308,3 +317,20 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
                           self.kd, self.dt, self._aw, state.sat_dir, state.excess, sub.ie, u,
                           sig["e"])
         return u
+
+
+# A factory, not a class: it builds a plain Cascade named "pid", the object the compiled loop,
+# the results and the tuner know a pairing by; its facts are attributes of the function.
+@register("pid", "vehicle", "PID cascade (pid-pos over pid-att), poles placed per loop")
+def _pid_cascade(params, dt, *, position=None, attitude=None, cascade=None):
+    """Whole-vehicle PID: gains as ``{"position": {...}, "attitude": {...}}``."""
+    every = (cascade or {}).get("position_every", 1)
+    ctrl = Cascade(PIDPosition(params, dt * every, **(position or {})),
+                   PIDAttitude(params, dt, **(attitude or {})), **(cascade or {}))
+    ctrl.name = "pid"
+    return ctrl
+
+
+_pid_cascade.parts = {"position": PIDPosition, "attitude": PIDAttitude}
+_pid_cascade.auto_rule = _pid
+_pid_cascade.tunable = ("position.omega", "attitude.omega")

@@ -10,67 +10,20 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-from dataclasses import dataclass
 from typing import Callable
 
 from quadsmc.model.vehicles import QuadParams
 from quadsmc.controllers.base import AttitudeController, PositionController, VehicleController
 from quadsmc.controllers.cascade import Cascade
+# The registry itself lives in a module that imports nothing, so each law's module registers
+# itself; its names stay importable from here.
+from quadsmc.controllers.facts import _REGISTRY, _Entry, register, registered  # noqa: F401
 
 __all__ = ["register", "registered", "make_controller", "ControllerSpecError"]
 
 
 class ControllerSpecError(ValueError):
     """A controller name or gain that cannot be resolved; the message says which and why."""
-
-
-@dataclass(frozen=True)
-class _Entry:
-    name: str
-    kind: str
-    summary: str
-    factory: Callable
-
-
-_REGISTRY: dict[str, _Entry] = {}
-
-
-def register(name: str, kind: str, summary: str = ""):
-    """Class or factory decorator: make a controller available under ``name``.
-
-    Parameters
-    ----------
-    name : str
-        Registry name (what scenarios and the CLI use).
-    kind : {"vehicle", "position", "attitude"}
-        Which contract it implements (:mod:`quadsmc.controllers.base`).
-    summary : str
-        One line for ``quadsmc controllers`` (default: the class's ``summary``).
-
-    Examples
-    --------
-    >>> from quadsmc.controllers import PIDAttitude
-    >>> _ = register("my-att", "attitude")(PIDAttitude)
-    >>> ("my-att", "attitude") in [(n, k) for n, k, _ in registered()]
-    True
-    >>> del _REGISTRY["my-att"]
-
-    A factory is called as ``factory(params, dt, **gains)``.
-    """
-    if kind not in ("vehicle", "position", "attitude"):
-        raise ValueError(f"kind = {kind!r}: expected 'vehicle', 'position' or 'attitude'")
-
-    def deco(obj):
-        _REGISTRY[name] = _Entry(name, kind, summary or getattr(obj, "summary", ""), obj)
-        return obj
-
-    return deco
-
-
-def registered(kind: str | None = None) -> list[tuple[str, str, str]]:
-    """``(name, kind, summary)`` of the registered controllers, sorted by kind then name."""
-    return sorted(((e.name, e.kind, e.summary) for e in _REGISTRY.values()
-                   if kind is None or e.kind == kind), key=lambda r: (r[1], r[0]))
 
 
 def _kind_of(obj) -> str | None:

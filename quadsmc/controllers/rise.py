@@ -34,6 +34,8 @@ from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.guards import floor_row, input_gain_floor
 from quadsmc.controllers.base import ChannelAttitudeController, ControllerState, Gains, Track
+from quadsmc.model.autogains import _rise
+from quadsmc.controllers.facts import register
 
 __all__ = ["RISE", "RISEGains"]
 
@@ -185,6 +187,7 @@ class RISEGains(Gains):
         self.check_positive("beta", strict=False)
 
 
+@register("rise", "attitude")
 class RISE(SaturationMemory, ChannelAttitudeController):
     """Robust integral of the sign of the error on ``[z, φ, θ, ψ]`` (Xian et al. 2004), SPEC §9.
 
@@ -221,6 +224,10 @@ class RISE(SaturationMemory, ChannelAttitudeController):
 
     name = "rise"
     summary = "RISE baseline [37] (Xian et al. 2004): robust integral of the sign of the error"
+    auto_rule = staticmethod(_rise)
+    tunable = ("alpha1", "alpha2", "ks", "beta")
+    display_name = "RISE"
+    color = "#2ca02c"
     Gains = RISEGains
     member_gains = True
     anti_windup_scheme = "backcalc"

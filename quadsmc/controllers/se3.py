@@ -58,6 +58,8 @@ from quadsmc.controllers.cascade import _limit_tilt_row
 from quadsmc.controllers.compiled import CompiledLaw
 from quadsmc.controllers.errors import tracking_error_row
 from quadsmc.controllers.guards import floor_row, thrust_floor
+from quadsmc.model.autogains import _se3
+from quadsmc.controllers.facts import register
 
 __all__ = ["SE3", "SE3Gains", "euler_to_rotation", "rotation_to_euler", "euler_rate_matrix"]
 
@@ -477,6 +479,7 @@ class SE3Gains(Gains):
                              f"{', '.join(map(repr, FEEDFORWARD))}, true or false")
 
 
+@register("se3", "vehicle")
 class SE3(VehicleController):
     """Geometric SE(3) tracking controller (Lee, Leok, McClamroch 2010), whole vehicle.
 
@@ -517,6 +520,8 @@ class SE3(VehicleController):
 
     name = "se3"
     summary = "geometric SE(3) tracking (Lee, Leok, McClamroch 2010), Euler-rate mapping"
+    auto_rule = staticmethod(_se3)
+    tunable = ("kx", "kv", "kR", "kOmega")
     Gains = SE3Gains
     member_gains = True
     compiled = CompiledLaw(step=_se3_step, signals=(

@@ -56,8 +56,9 @@ Step 2 — the same placement for every law: each channel's error dynamics get a
   with the double pole at −ω, its disturbance observer at 4ω (ADRC's ratio); horizon and
   solver settings keep their defaults.
 
-Gains the rule does not name (robust/switching terms, adaptation rates, boundary layers) keep
-the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
+Each controller's class names its step-2 function (``auto_rule``, docs/controllers.md), and
+:func:`quadsmc.controllers.gain_rule.auto_gains` applies it by name. Gains the rule does not
+name (robust/switching terms, adaptation rates, boundary layers) keep the law's defaults. The rule needs rotor data: a vehicle without K_p, C_d or a finite ω_max
 raises ``ValueError`` naming the field.
 
 Examples
@@ -76,7 +77,7 @@ import numpy as np
 
 from quadsmc.model.vehicles import QuadParams
 
-__all__ = ["LoopBandwidths", "loop_bandwidths", "auto_gains", "AUTO_RULES", "GAIN_MODES"]
+__all__ = ["LoopBandwidths", "loop_bandwidths", "GAIN_MODES"]
 
 #: Values of ``[controller] gains`` when it is a word: ``auto`` (this rule) or ``paper``
 #: (the law's own defaults: the paper's for its pair, the shipped ones for the baselines).
@@ -232,64 +233,34 @@ def _adrc(w):
     return {k: v[0] if len(v) == 1 else v for k, v in out.items()}
 
 
-#: Step 2 of the rule per registered controller: ``name → (kind, rule(bw) → gains)``.
-AUTO_RULES = {
-    "pid-pos": ("position", lambda bw: {"omega": bw.pos}),
-    "pid-att": ("attitude", lambda bw: {"omega": bw.channels()}),
-    "nn-bftsmc": ("position", _backstepping),
-    "nn-pd-smc": ("position", _surface),
-    "abftsmc": ("position", _backstepping),
-    "nn-fismc": ("attitude", _nn_fismc),
-    "fsmc": ("attitude", _fsmc),
-    "rise": ("attitude", _rise),
-    "adrc": ("attitude", lambda bw: _adrc(bw.channels())),
-    "adrc-pos": ("position", lambda bw: _adrc(bw.pos)),
-    "se3": ("vehicle", _se3),
-    "indi": ("attitude", lambda bw: {"omega": bw.channels()}),
-    "l1-se3": ("vehicle", _se3),
-    "mpc": ("vehicle", lambda bw: {}),
-    "l1-mpc": ("vehicle", lambda bw: {}),
-    "geo-a": ("vehicle", _geo_a),
-    "mpc-pos": ("position", lambda bw: {"q_pos": bw.pos ** 4, "q_vel": 2 * bw.pos ** 2,
-                                        "omega_d": 4 * bw.pos}),
-    "pid": ("vehicle", lambda bw: {"position": {"omega": bw.pos},
-                                   "attitude": {"omega": bw.channels()}}),
-}
-AUTO_RULES["learned-pid"] = AUTO_RULES["pid"]  # the residual's base is pid, on pid's gains
+def _pid_position(bw):
+    """PID position half: ω_pos on x and y (triple pole, :func:`quadsmc.controllers.pid_gains`)."""
+    return {"omega": bw.pos}
 
 
-def auto_gains(name: str, p: QuadParams, dt_c: float, tilt_max: float = float(np.deg2rad(45.0)),
-               bandwidth: float | None = None) -> dict:
-    """``make_controller`` keyword arguments with the vehicle-scaled gains of controller ``name``.
+def _channels(bw):
+    """PID attitude half and INDI: ω of each channel of ``[z, φ, θ, ψ]``."""
+    return {"omega": bw.channels()}
 
-    Parameters
-    ----------
-    name : str
-        A registered vehicle controller or ``POSITION+ATTITUDE`` pairing.
-    p, dt_c, tilt_max, bandwidth
-        As :func:`loop_bandwidths`.
 
-    Returns
-    -------
-    dict
-        ``{"gains": …}`` or ``{"position_gains": …, "attitude_gains": …}``; a part with no
-        rule (a user's class) gets none.
+def _pid(bw):
+    """Whole-vehicle PID (and the base of learned-pid): each half's rule."""
+    return {"position": _pid_position(bw), "attitude": _channels(bw)}
 
-    Examples
-    --------
-    >>> from quadsmc.model.vehicles import preset
-    >>> g = auto_gains("nn-bftsmc+nn-fismc", preset("labbadi"), 1e-3)
-    >>> sorted(g), round(g["position_gains"]["c"], 2), round(g["position_gains"]["K"], 2)
-    (['attitude_gains', 'position_gains'], 1.21, 3.21)
-    """
-    bw = loop_bandwidths(p, dt_c, tilt_max, bandwidth)
-    if "+" in name:
-        pos, _, att = (s.strip() for s in name.partition("+"))
-        out = {"position_gains": {}, "attitude_gains": {}}
-        if pos in AUTO_RULES and AUTO_RULES[pos][0] == "position":
-            out["position_gains"] = AUTO_RULES[pos][1](bw)
-        if att in AUTO_RULES and AUTO_RULES[att][0] == "attitude":
-            out["attitude_gains"] = AUTO_RULES[att][1](bw)
-        return out
-    rule = AUTO_RULES.get(name.strip())
-    return {"gains": rule[1](bw) if rule and rule[0] == "vehicle" else {}}
+
+def _adrc_attitude(bw):
+    return _adrc(bw.channels())
+
+
+def _adrc_position(bw):
+    return _adrc(bw.pos)
+
+
+def _fixed_weights(bw):
+    """MPC, L1-MPC: SPEC §15.4's weights, fixed for comparability (no gain from ``bw``)."""
+    return {}
+
+
+def _mpc_position(bw):
+    """mpc-pos: the LQR weights of the double integrator's double pole at −ω, observer at 4ω."""
+    return {"q_pos": bw.pos ** 4, "q_vel": 2 * bw.pos ** 2, "omega_d": 4 * bw.pos}

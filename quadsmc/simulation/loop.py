@@ -71,7 +71,7 @@ def build_controller(scenario: Scenario, name: str | None = None) -> VehicleCont
                     position_gains=c.position if same else None,
                     attitude_gains=c.attitude if same else None)
     if scenario.gain_mode() == "auto":
-        from quadsmc.model.autogains import auto_gains
+        from quadsmc.controllers.gain_rule import auto_gains
         base = auto_gains(chosen, scenario.nominal_params(), dt_c, tilt, c.bandwidth)
         kwargs = {k: _merge_gains(base.get(k), v) for k, v in explicit.items()}
     else:

@@ -376,7 +376,7 @@ def _ablated(change: dict):
 def _ablation_controller(sc, name: str, change: dict):
     """The controller of an ablation row: the laws' own gains (or ``auto``), anti-windup off
     unless the row switches it on, a slower outer loop when the row asks."""
-    from quadsmc.model.autogains import auto_gains
+    from quadsmc.controllers.gain_rule import auto_gains
     from quadsmc.controllers import make_controller
 
     dt_c = sc.simulation.control_dt
@@ -738,7 +738,7 @@ def adrc_diagnosis(progress=None):
 def _nn_fismc_mapping(bw, earlier: bool, sigma: float = 0.2) -> dict:
     """NN-FISMC's ``auto`` gains at bandwidths ``bw``: the rule's (:mod:`quadsmc.model.autogains`)
     or, ``earlier``, the mapping before this diagnosis (λ = η = ω, Λ = 0.1 ω^(2−σ))."""
-    from quadsmc.model.autogains import AUTO_RULES
+    from quadsmc.controllers.gain_rule import AUTO_RULES
 
     if not earlier:
         return AUTO_RULES["nn-fismc"][1](bw)
