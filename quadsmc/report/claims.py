@@ -26,6 +26,8 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
+from quadsmc.controllers.facts import FactTable
+
 __all__ = ["VERDICTS", "CLAIMS", "ATTITUDE_PAIRINGS", "POSITION_PAIRINGS", "DISPLAY",
            "ClaimRules", "ClaimResult", "evaluate_claims", "claims_markdown", "summary_rows",
            "PROPOSED", "PAIRINGS", "pairing_parts", "label"]
@@ -49,9 +51,9 @@ ATTITUDE_PAIRINGS = {"nn-fismc": "nn-bftsmc+nn-fismc", "fsmc": "nn-bftsmc+fsmc",
 #: Position comparison (SPEC §10): position law → pairing, over the NN-FISMC inner loop.
 POSITION_PAIRINGS = {"nn-bftsmc": "nn-bftsmc+nn-fismc", "nn-pd-smc": "nn-pd-smc+nn-fismc",
                      "abftsmc": "abftsmc+nn-fismc"}
-#: Names as the paper writes them.
-DISPLAY = {"nn-fismc": "NN-FISMC", "fsmc": "FSMC", "rise": "RISE", "nn-bftsmc": "NN-BFTSMC",
-           "nn-pd-smc": "NN-PD-SMC", "abftsmc": "ABFTSMC"}
+#: Names as the paper writes them: each registered class's ``display_name`` (its registry
+#: name when it declares none), a read-only view of the registry.
+DISPLAY = FactTable(lambda f: f.display_name)
 
 _SYM = {"z": "z", "phi": "φ", "theta": "θ", "psi": "ψ", "x": "x", "y": "y"}
 

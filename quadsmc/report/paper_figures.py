@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsmc.controllers.facts import FactTable
 from quadsmc.report.claims import ATTITUDE_PAIRINGS, DISPLAY, POSITION_PAIRINGS, PROPOSED
 from quadsmc.report.figures import _pyplot, write_image
 
@@ -37,12 +38,15 @@ __all__ = ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "trajectory3d", "draw
 
 #: Formats every figure is written in.
 FORMATS = ("png", "svg")
-#: One colour per law, the proposed ones red; the same in every figure.
-COLORS = {"nn-fismc": "#d62728", "fsmc": "#1f77b4", "rise": "#2ca02c",
-          "nn-bftsmc": "#d62728", "nn-pd-smc": "#9467bd", "abftsmc": "#ff7f0e"}
-_PAIR_COLORS = {"nn-bftsmc+nn-fismc": "#d62728", "nn-bftsmc+fsmc": "#1f77b4",
-                "nn-bftsmc+rise": "#2ca02c", "nn-pd-smc+nn-fismc": "#9467bd",
-                "abftsmc+nn-fismc": "#ff7f0e"}
+#: One colour per law (each class's ``color``, the proposed ones red), the same in every
+#: figure: a read-only view of the registry.
+COLORS = FactTable(lambda f: f.color)
+#: A pairing of a comparison takes the colour of the law it compares (the paper's pair is red
+#: in both); any other pairing gets matplotlib's cycle.
+_PAIR_COLORS = {pairing: COLORS[law] for comparison in (ATTITUDE_PAIRINGS, POSITION_PAIRINGS)
+                for law, pairing in comparison.items()}
+#: The laws in the paper's order: the attitude comparison's, then the position comparison's.
+_LAW_ORDER = (*ATTITUDE_PAIRINGS, *POSITION_PAIRINGS)
 _MAX_POINTS = 2500
 
 
@@ -92,7 +96,7 @@ def _shared_legend(fig, axes, extra=()):
             seen.setdefault(lab, h)
     for h in extra:
         seen.setdefault(h.get_label(), h)
-    rank = {name: k for k, name in enumerate(DISPLAY.values())}
+    rank = {DISPLAY[law]: k for k, law in enumerate(_LAW_ORDER)}
     seen = dict(sorted(seen.items(), key=lambda kv: rank.get(kv[0], len(rank))))
     if seen:
         h = fig.get_figheight()

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsmc.controllers.facts import FactTable
+
 __all__ = ["SEARCH", "PARTNERS", "POPULATION", "BOX_DECADES", "TRACKED", "TuningProblem",
            "TuneResult", "BoxSearch", "box_search", "tuning_problem", "tracking_cost", "evaluate",
            "tune", "write_gains", "gains_file_text", "read_record"]
@@ -44,27 +46,10 @@ POPULATION = 12
 #: Half-width of every search box in decades: g ∈ [g0/10, 10·g0].
 BOX_DECADES = 1.0
 
-#: Gains tuned per controller: ``name -> (kind, gain names)``; ``pid`` names its halves' gains.
-SEARCH = {
-    "pid-att": ("attitude", ("omega",)),
-    "nn-fismc": ("attitude", ("lam", "Lam", "eta", "xi1", "xi2")),
-    "fsmc": ("attitude", ("lam", "Lam", "eta", "k")),
-    "rise": ("attitude", ("alpha1", "alpha2", "ks", "beta")),
-    "pid-pos": ("position", ("omega",)),
-    "nn-bftsmc": ("position", ("c", "h", "K", "xi3")),
-    "nn-pd-smc": ("position", ("c", "K", "xi")),
-    "abftsmc": ("position", ("c", "h", "K", "gamma_D")),
-    "se3": ("vehicle", ("kx", "kv", "kR", "kOmega")),
-    "pid": ("vehicle", ("position.omega", "attitude.omega")),
-    "adrc": ("attitude", ("omega_c", "omega_o")),
-    "adrc-pos": ("position", ("omega_c", "omega_o")),
-    "indi": ("attitude", ("omega", "omega_f")),
-    "l1-se3": ("vehicle", ("kx", "kv", "kR", "kOmega", "omega_l1")),
-    "mpc": ("vehicle", ("q_pos", "q_vel", "s_input")),
-    "l1-mpc": ("vehicle", ("q_pos", "q_vel", "s_input", "omega_l1")),
-    "geo-a": ("vehicle", ("kx", "kv", "kR", "kOmega", "gamma_x", "gamma_R")),
-    "mpc-pos": ("position", ("q_pos", "q_vel")),
-}
+#: Gains tuned per controller: ``name -> (kind, gain names)``, each registered class's
+#: ``tunable`` (``pid`` names its halves' gains, ``"position.omega"``); a read-only view of the
+#: registry, so a registered law with a ``tunable`` is tuned like the built-ins.
+SEARCH = FactTable(lambda f: (f.kind, tuple(f.tunable)) if f.tunable else None)
 
 #: The fixed loop a half is tuned with, at its default (the paper's) gains.
 PARTNERS = {"attitude": "nn-bftsmc", "position": "nn-fismc"}
@@ -209,11 +194,12 @@ def tracking_cost(res, kind: str) -> np.ndarray:
 
 def _build(problem: TuningProblem, scenario, gains: dict):
     from quadsmc.controllers import make_controller
+    from quadsmc.controllers.registry import vehicle_gain_names
 
     dt_c = scenario.simulation.control_dt
     tilt = float(np.deg2rad(scenario.actuators.tilt_max_deg))
     if problem.kind == "vehicle":
-        if problem.controller in ("se3", "l1-se3", "geo-a", "mpc", "l1-mpc"):  # the tilt limit is a gain
+        if "tilt_max" in vehicle_gain_names(problem.controller):  # the tilt limit is a gain
             return make_controller(problem.controller, scenario.nominal_params(), dt_c,
                                    gains={**gains, "tilt_max": tilt})
         return make_controller(problem.controller, scenario.nominal_params(), dt_c, gains=gains,
