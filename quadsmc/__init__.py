@@ -41,7 +41,8 @@ from quadsmc.studies.tuning import tune
 from quadsmc.plants.base import OurModel, PlantDescription
 from quadsmc.plants.rotorpy import RotorPy
 from quadsmc.model.allocation import allocate, plus_matrices
-from quadsmc.model.autogains import auto_gains, loop_bandwidths
+from quadsmc.controllers.gain_rule import auto_gains
+from quadsmc.model.autogains import loop_bandwidths
 from quadsmc.scenario.wind import WindDrag
 from quadsmc.limits import ResourceLimitError, memory_budget
 from quadsmc.integrity import IntegrityError, OutputFolder
