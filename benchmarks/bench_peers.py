@@ -3,7 +3,8 @@
 Ours: :func:`quadsmc.simulate` of ``paper-shaped`` (our plant at 1 kHz, ideal actuators) with
 the paper's cascade and with ``pid``, warm (kernels compiled), without signal logs, every
 core (``QUADSMC_THREADS`` unset). The peer, where it is importable: crazyflow's ``Sim`` (JAX
-on this CPU, its state controller, one drone per world, 1 kHz), warm (its step jitted). Each
+on this CPU, its Mellinger state controller, one drone per world, its first-principles
+dynamics by RK4 at 1 kHz as ours, both control loops at 1 kHz), warm (its ``step(n)``, a jitted scan of n steps). Each
 figure is B × steps / wall time of the fastest of three repeats; a ratio > 1 means we are
 ahead. Installs nothing: docs/speed.md says how to set up the peer's environment. A peer that
 is not importable is named in a ``#`` line and left out.
@@ -51,10 +52,15 @@ def crazyflow(batch: int) -> float | None:
         from crazyflow.sim import Sim
     except ImportError:
         return None
-    sim = Sim(n_worlds=batch, n_drones=1, control="state", freq=1000, device="cpu")
+    # as ours: RK4, the controllers at 1 kHz (crazyflow's defaults: Euler, state 100 Hz,
+    # attitude 500 Hz)
+    sim = Sim(n_worlds=batch, n_drones=1, control="state", integrator="rk4", freq=1000,
+              state_freq=1000, attitude_freq=1000, device="cpu")
     sim.reset()
-    cmd = np.zeros((batch, 1, 13))
+    # crazyflow 0.4's full state command: x, y, z, v, a, the xyzw quaternion (its yaw), rates
+    cmd = np.zeros((batch, 1, 16))
     cmd[..., 2] = 1.0
+    cmd[..., 12] = 1.0
     n = _steps(batch)
     sim.state_control(cmd)
     sim.step(n)  # jit
