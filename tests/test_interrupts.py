@@ -252,10 +252,23 @@ def test_ctrl_c_at_moments_spread_over_the_run(command, servers, tmp_path):
           f"{np.median(stops):.2f} s | {max(stops):.2f} s |")
 
 
-@pytest.mark.parametrize("moment", [0.15, 0.4, 0.7])
-def test_ctrl_c_during_the_imports(tmp_path, moment):
-    """A fresh ``python -m quadsmc.cli`` interrupted while the package imports (which takes
-    longer than 0.7 s: numba, pandas, pydantic, scipy)."""
+@pytest.fixture(scope="module")
+def import_time():
+    """Seconds a fresh interpreter takes to import the command line (numba, pandas, pydantic,
+    scipy): the least of two tries, on this machine as it is now."""
+    times = []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import quadsmc.cli"], check=True)
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+@pytest.mark.parametrize("fraction", [0.2, 0.5, 0.8])
+def test_ctrl_c_during_the_imports(tmp_path, fraction, import_time):
+    """A fresh ``python -m quadsmc.cli`` interrupted while the package imports, at a fraction
+    of the time the imports take here (a fixed moment may find a fast machine done)."""
+    moment = fraction * import_time
     proc = subprocess.Popen([sys.executable, "-m", "quadsmc.cli", "scenarios"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True,
