@@ -253,22 +253,29 @@ def test_ctrl_c_at_moments_spread_over_the_run(command, servers, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def import_time():
+def import_time(tmp_path_factory):
     """Seconds a fresh interpreter takes to import the command line (numba, pandas, pydantic,
-    scipy): the least of two tries, on this machine as it is now."""
+    scipy), the least of two tries on this machine as it is now, and the command's whole
+    output when it is not interrupted."""
     times = []
     for _ in range(2):
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import quadsmc.cli"], check=True)
         times.append(time.perf_counter() - t0)
-    return min(times)
+    full = subprocess.run([sys.executable, "-m", "quadsmc.cli", "scenarios"], check=True,
+                          capture_output=True, text=True,
+                          cwd=tmp_path_factory.mktemp("imports")).stdout
+    return min(times), full
 
 
 @pytest.mark.parametrize("fraction", [0.2, 0.5, 0.8])
 def test_ctrl_c_during_the_imports(tmp_path, fraction, import_time):
     """A fresh ``python -m quadsmc.cli`` interrupted while the package imports, at a fraction
-    of the time the imports take here (a fixed moment may find a fast machine done)."""
-    moment = fraction * import_time
+    of the time the imports take here (a fixed moment may find a fast machine done). On a
+    loaded machine the key may still come once the imports are over: then the command has
+    printed the start of its listing, never anything else."""
+    seconds, full = import_time
+    moment = fraction * seconds
     proc = subprocess.Popen([sys.executable, "-m", "quadsmc.cli", "scenarios"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True,
@@ -276,4 +283,4 @@ def test_ctrl_c_during_the_imports(tmp_path, fraction, import_time):
     time.sleep(moment)
     os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and err == "interrupted\n" and out == "", (err, out)
+    assert proc.returncode == 130 and err == "interrupted\n" and full.startswith(out), (err, out)
