@@ -10,6 +10,7 @@ gym = pytest.importorskip("gymnasium")
 import quadsmc  # noqa: E402
 import quadsmc.envs  # noqa: E402,F401
 from quadsmc.envs import ENV_IDS, EnvSetupError, QuadEnv, QuadVectorEnv  # noqa: E402
+import quadsmc.envs.batch as batch_module  # noqa: E402
 from quadsmc.envs.reward import RewardWeights, reward_rows  # noqa: E402
 from quadsmc.envs.task import load_env_scenario  # noqa: E402
 from quadsmc.model.vehicles import apply_uncertainty  # noqa: E402
@@ -80,14 +81,16 @@ def test_seeded_resets_are_reproducible():
     assert other["run"] != runs[0][0]
 
 
+@pytest.mark.parametrize("threads", [1, 3])
 @pytest.mark.parametrize("mode,seconds", [("rotors", 1.0), ("residual", 0.04)])
-def test_vector_env_equals_single_envs_to_the_bit(mode, seconds):
+def test_vector_env_equals_single_envs_to_the_bit(mode, seconds, threads, monkeypatch):
     """B members with autoreset (crashes under random rotor speeds; truncations in the short
-    residual task) against B single environments seeded seed + b, reset by hand as
-    Gymnasium's NEXT_STEP autoreset does."""
+    residual task), their step on one thread or split over three, against B single
+    environments seeded seed + b, reset by hand as Gymnasium's NEXT_STEP autoreset does."""
     sc = _short("noisy", seconds)
     B, steps, seed = 3, 120, 11
-    vec = QuadVectorEnv(B, scenario=sc, mode=mode)
+    vec = QuadVectorEnv(B, scenario=sc, mode=mode, threads=threads)
+    monkeypatch.setattr(batch_module, "_MEMBERS_PER_THREAD", 1)  # split even three members
     singles = [QuadEnv(scenario=sc, mode=mode) for _ in range(B)]
     rng = np.random.default_rng(1)
     acts = rng.uniform(-1, 1, (steps, B, 4)).astype(np.float32)

@@ -22,6 +22,7 @@ from quadsmc.envs.spaces import (OBS_BASE, RATE_GAIN, RATE_MAX, RESIDUAL_SCALE, 
                                  mode_code)
 from quadsmc.envs.task import EnvSetupError, members
 from quadsmc.scenario.disturbances import Disturbance
+from quadsmc.simulation.compiled import threads_for
 
 __all__ = ["Batch"]
 
@@ -63,6 +64,11 @@ def _copy_row(dst, src, b, j):
             d[b] = s[j]
 
 
+#: Fewest members a thread of a step is given: below it the threads' hand-off costs more than
+#: the step (rotors mode, 2 cores: B = 64 on two threads 2.3·10⁵ env-steps/s, on one 3.6·10⁵).
+_MEMBERS_PER_THREAD = 128
+
+
 class Batch:
     """``num`` members flying ``scenario`` (module docstring).
 
@@ -83,11 +89,15 @@ class Batch:
         Terminate beyond this position error (m) when it is below the task's divergence bound.
     campaign_seed : int
         The campaign whose runs the episodes are (0: the benchmark's evaluation runs).
+    threads : int, optional
+        Threads a step splits the members over, as :func:`quadsmc.simulate`'s ``threads``
+        (default ``QUADSMC_THREADS``, else every core; the same bits at any number).
     """
 
     def __init__(self, scenario, num, *, mode="rotors", controller=None,
                  residual_scale=RESIDUAL_SCALE, rate_gain=RATE_GAIN, rate_max=RATE_MAX,
-                 estimates=False, reward=None, position_bound=None, campaign_seed=0):
+                 estimates=False, reward=None, position_bound=None, campaign_seed=0,
+                 threads=None):
         from quadsmc.simulation.loop import build_controller
 
         if not (isinstance(num, (int, np.integer)) and num >= 1):
@@ -97,6 +107,11 @@ class Batch:
             self.weights = RewardWeights.of(reward)
         except ValueError as exc:
             raise EnvSetupError(str(exc)) from None
+        try:
+            threads_for(1, threads)
+        except ValueError as exc:
+            raise EnvSetupError(str(exc)) from None
+        self.threads, self._split, self._pool = threads, None, None
         if not (isinstance(campaign_seed, (int, np.integer)) and campaign_seed >= 0):
             raise EnvSetupError(f"campaign_seed = {campaign_seed!r}: expected an integer >= 0")
         if controller is not None and self.mode_code != RESIDUAL:
@@ -248,6 +263,41 @@ class Batch:
         active[bs] = True
         self._observe(active)
 
+    def _parts(self):
+        """The members split over :func:`~quadsmc.simulation.compiled.threads_for` threads
+        (at most one per :data:`_MEMBERS_PER_THREAD`), as :func:`quadsmc.simulate` splits a
+        batch: per slice, views of every per-member
+        array (and the plant's and controller's per-member rows), made once."""
+        n = max(1, min(threads_for(self.num, self.threads), self.num // _MEMBERS_PER_THREAD))
+        if self._split is not None and self._split[0] == n:
+            return self._split[1]
+        edges = np.linspace(0, self.num, n + 1).round().astype(int)
+        KC, G, M, lim, ideal, priority, A, bw, c, faults = self.plant
+        P, P_post, t_pay, eff, t_loss, acc, acc_post = faults
+        parts = []
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            r = slice(int(lo), int(hi))
+            plant = (KC[r], G[r], M[r], lim[r], ideal, priority, A, bw, c,
+                     (P[r], P_post[r], t_pay, eff, t_loss, acc[r], acc_post[r]))
+            gl = self.gl if n == 1 else self.gl[r]
+            sl = self.sl if n == 1 else self.sl[r]
+            parts.append((r, plant, gl, sl))
+        if n > 1 and self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+            self._pool = ThreadPoolExecutor(n)
+        self._split = (n, parts)
+        return parts
+
+    def _step_part(self, part, action, active):
+        r, plant, gl, sl = part
+        env_step(self.mode_code, action[r], active[r], self.k[r], self.t, self.n_sub, self.dt,
+                 self.x[r], self.xm[r], self.omega[r], plant, self.dbuf[r], self.d0[r],
+                 self.dzero, *self.ref, self.bound, gl, sl, self.fsig[r], self.bsig[r],
+                 self.scale, self.w_lo, self.w_hi, self.KC0, self.rate_gain, self.rate_max,
+                 self.inertia, self.delay_buf[r], self.delay_i[r], self.nbuf[r], self.n_ptr[r],
+                 self.noise_std, self.noisy, self.u_cmd[r], self.u_app[r], self.u_alloc[r],
+                 self.code[r])
+
     def _refill_disturbance(self, b, i0):
         self.d0[b] = i0
         m = self.members[b]
@@ -278,13 +328,11 @@ class Batch:
             for b in np.flatnonzero(active & ahead):
                 self._refill_disturbance(b, self.d0[b] + self.L)
         with compile_errors(self.ctrl.name if self.ctrl is not None else self.mode):
-            env_step(self.mode_code, action, active, self.k, self.t, self.n_sub, self.dt,
-                     self.x, self.xm, self.omega, self.plant, self.dbuf, self.d0, self.dzero,
-                     *self.ref, self.bound, self.gl, self.sl, self.fsig, self.bsig, self.scale,
-                     self.w_lo, self.w_hi, self.KC0, self.rate_gain, self.rate_max,
-                     self.inertia, self.delay_buf, self.delay_i, self.nbuf, self.n_ptr,
-                     self.noise_std, self.noisy, self.u_cmd, self.u_app, self.u_alloc,
-                     self.code)
+            parts = self._parts()
+            if len(parts) == 1:
+                self._step_part(parts[0], action, active)
+            else:  # members are independent: the same bits on any number of threads
+                list(self._pool.map(lambda p: self._step_part(p, action, active), parts))
         reward_rows(active, self.x, self.k, self.ref[0], self.ref[1], self.u_app, action,
                     self.prev, self.code, self.S, self.u_hover, self.weights.array(),
                     self.dt * self.n_sub, self.reward)
