@@ -80,6 +80,16 @@ def _img(path: Path, alt: str) -> str:
     return f'<img src="data:image/png;base64,{data}" alt="{_e(alt)}">'
 
 
+def _claims_table(claims) -> str:
+    """The claims table of one variant: claim, verdict, what was measured, why, the rule."""
+    rows = "".join(f"<tr><td>({_e(c.claim)})</td>{_verdict_cell(c.verdict)}"
+                   f"<td>{_e(c.numbers) or '—'}</td><td>{_e(c.reason)}</td>"
+                   f"<td>{_e(c.rule)}</td></tr>" for c in claims)
+    return ('<table class="claims"><thead><tr><th>claim</th><th>verdict</th>'
+            "<th>measured</th><th>why</th><th>rule</th></tr></thead>"
+            f"<tbody>{rows}</tbody></table>")
+
+
 def render_report(study) -> str:
     """The HTML text of the report of a :class:`~quadsmc.studies.paper.StudyResult`."""
     from quadsmc.scenario.files import load_scenario
@@ -133,12 +143,7 @@ def render_report(study) -> str:
         for title, header, rows in headline_tables(mv, study.unavailable):
             parts.append(f"<h4>{_e(title)}</h4>" + _table(header, rows))
         parts.append(f"<h3>Claims in {_e(v)}</h3>")
-        rows = "".join(f"<tr><td>({_e(c.claim)})</td>{_verdict_cell(c.verdict)}"
-                       f"<td>{_e(c.numbers) or '—'}</td><td>{_e(c.reason)}</td>"
-                       f"<td>{_e(c.rule)}</td></tr>" for c in study.claims if c.variant == v)
-        parts.append('<table class="claims"><thead><tr><th>claim</th><th>verdict</th>'
-                     "<th>measured</th><th>why</th><th>rule</th></tr></thead>"
-                     f"<tbody>{rows}</tbody></table>")
+        parts.append(_claims_table(c for c in study.claims if c.variant == v))
         parts.append("</section>")
     if getattr(study, "rotors", None) is not None:
         sec = study.rotors
@@ -148,12 +153,7 @@ def render_report(study) -> str:
                          f"({_e(v)}, {gains}, anti-windup on; docs/actuators.md)</h2>")
             for title, header, rows in headline_tables(sec.metrics[sec.metrics.variant == v]):
                 parts.append(f"<h4>{_e(title)}</h4>" + _table(header, rows))
-            rows = "".join(f"<tr><td>({_e(c.claim)})</td>{_verdict_cell(c.verdict)}"
-                           f"<td>{_e(c.numbers) or '—'}</td><td>{_e(c.reason)}</td>"
-                           f"<td>{_e(c.rule)}</td></tr>" for c in sec.claims if c.variant == v)
-            parts.append('<table class="claims"><thead><tr><th>claim</th><th>verdict</th>'
-                         "<th>measured</th><th>why</th><th>rule</th></tr></thead>"
-                         f"<tbody>{rows}</tbody></table></section>")
+            parts.append(_claims_table(c for c in sec.claims if c.variant == v) + "</section>")
     parts.append(f"<script>{_SCRIPT}</script></body></html>")
     return "\n".join(parts)
 
