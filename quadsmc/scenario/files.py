@@ -388,11 +388,8 @@ class Scenario(_Strict):
         """The run plan: rates, step counts, time grid and delays
         (:class:`~quadsmc.scenario.plan.RunPlan`)."""
         sim = self.simulation
-        return RunPlan(dt=sim.dt, control_every=sim.control_every, control_dt=sim.control_dt,
-                       steps=sim.n_steps, plant_steps=sim.n_steps * sim.control_every,
-                       delay=self.delay_steps(),
-                       position_every=int(self.controller.cascade.get("position_every", 1)),
-                       method=sim.method, seed=sim.seed,
+        return RunPlan(dt=sim.dt, control_every=sim.control_every, steps=sim.n_steps,
+                       delay=self.delay_steps(), method=sim.method, seed=sim.seed,
                        divergence_bound=float(sim.divergence_bound))
 
     def delay_steps(self) -> int:

@@ -2,9 +2,8 @@
 
 The loop (:func:`quadsmc.simulation.loop.simulate`) and the plants read these numbers from
 :meth:`Scenario.plan() <quadsmc.scenario.files.Scenario.plan>` instead of deriving them
-from the ``[simulation]``, ``[sensors]`` and ``[controller.cascade]`` tables each time
-(SPEC §12: the controller runs every ``control_every`` plant steps, the position half every
-``position_every`` control steps, and sees the state of ``delay`` plant steps ago).
+from the ``[simulation]`` and ``[sensors]`` tables each time (SPEC §12: the controller runs
+every ``control_every`` plant steps and sees the state of ``delay`` plant steps ago).
 
 Examples
 --------
@@ -33,16 +32,10 @@ class RunPlan:
         Plant step, s.
     control_every : int
         Plant steps per control step.
-    control_dt : float
-        Control step ``dt · control_every``, s.
     steps : int
         Control steps ``N`` of the run.
-    plant_steps : int
-        Plant steps ``N · control_every``.
     delay : int
         Measurement delay τ in plant steps (``[sensors] delay``, SPEC §14.6).
-    position_every : int
-        Control steps per position step of a cascade (``[controller.cascade]``).
     method : str
         Integrator (``rk4``, ``heun``, ``euler``).
     seed : int
@@ -53,14 +46,21 @@ class RunPlan:
 
     dt: float
     control_every: int
-    control_dt: float
     steps: int
-    plant_steps: int
     delay: int
-    position_every: int
     method: str
     seed: int
     divergence_bound: float
+
+    @property
+    def control_dt(self) -> float:
+        """Control step ``dt · control_every``, s."""
+        return self.dt * self.control_every
+
+    @property
+    def plant_steps(self) -> int:
+        """Plant steps of the run, ``N · control_every``."""
+        return self.steps * self.control_every
 
     def times(self) -> np.ndarray:
         """The control grid ``t_k = k · control_dt``, ``k = 0 … N`` (N + 1,), s."""
