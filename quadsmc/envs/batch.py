@@ -22,7 +22,7 @@ from quadsmc.envs.spaces import (OBS_BASE, RATE_GAIN, RATE_MAX, RESIDUAL_SCALE, 
                                  mode_code)
 from quadsmc.envs.task import EnvSetupError, members
 from quadsmc.scenario.disturbances import Disturbance
-from quadsmc.simulation.compiled import threads_for
+from quadsmc.simulation.compiled import member_slices, threads_for
 
 __all__ = ["Batch"]
 
@@ -271,12 +271,11 @@ class Batch:
         n = max(1, min(threads_for(self.num, self.threads), self.num // _MEMBERS_PER_THREAD))
         if self._split is not None and self._split[0] == n:
             return self._split[1]
-        edges = np.linspace(0, self.num, n + 1).round().astype(int)
         KC, G, M, lim, ideal, priority, A, bw, c, faults = self.plant
         P, P_post, t_pay, eff, t_loss, acc, acc_post = faults
         parts = []
-        for lo, hi in zip(edges[:-1], edges[1:]):
-            r = slice(int(lo), int(hi))
+        for lo, hi in member_slices(self.num, n):
+            r = slice(lo, hi)
             plant = (KC[r], G[r], M[r], lim[r], ideal, priority, A, bw, c,
                      (P[r], P_post[r], t_pay, eff, t_loss, acc[r], acc_post[r]))
             gl = self.gl if n == 1 else self.gl[r]
@@ -287,6 +286,12 @@ class Batch:
             self._pool = ThreadPoolExecutor(n)
         self._split = (n, parts)
         return parts
+
+    def close(self) -> None:
+        """Stop the threads of :meth:`_parts` (a later step starts them again)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+        self._pool, self._split = None, None
 
     def _step_part(self, part, action, active):
         r, plant, gl, sl = part

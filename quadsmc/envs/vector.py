@@ -97,6 +97,10 @@ class QuadVectorEnv(VectorEnv):
             self._needs_reset = done
         return (self.batch.obs.astype(np.float32), reward, term, trunc, info)
 
+    def close_extras(self, **kwargs):
+        """Stop the threads the members' steps are split over."""
+        self.batch.close()
+
     def _info(self):
         b = self.batch
         return {"run": b.runs.copy(), "_run": np.ones(self.num_envs, bool)}

@@ -26,7 +26,7 @@ from quadsmc.controllers.compiled import copy_into, law_applied, law_step
 from quadsmc.model.plant import _compiled_plant, plant_signals, plant_step
 from quadsmc.model.truth import _truth_rows
 
-__all__ = ["ENV_COMPILED", "ENV_THREADS", "compiled_enabled", "default_threads", "threads_for",
+__all__ = ["ENV_COMPILED", "ENV_THREADS", "compiled_enabled", "default_threads", "threads_for", "member_slices",
            "divergence_code", "run_chunk"]
 
 #: Environment switch: ``0`` (or ``false``, ``no``, ``off``) forces the Python loop.
@@ -75,6 +75,19 @@ def threads_for(batch: int, threads: int | None = None) -> int:
     if not (isinstance(n, (int, np.integer)) and n >= 1):
         raise ValueError(f"threads = {n!r}: expected an integer >= 1")
     return int(min(n, batch))
+
+
+def member_slices(batch: int, parts: int) -> list[tuple[int, int]]:
+    """The ``(lo, hi)`` member ranges of ``parts`` contiguous, nearly equal slices of a batch:
+    how the compiled loop (and the vector environment's step) hands members to threads.
+
+    Examples
+    --------
+    >>> member_slices(5, 2)
+    [(0, 2), (2, 5)]
+    """
+    edges = np.linspace(0, batch, parts + 1).round().astype(int)
+    return [(int(lo), int(hi)) for lo, hi in zip(edges[:-1], edges[1:])]
 
 
 @njit(cache=True, nogil=True)

@@ -27,8 +27,8 @@ from quadsmc.limits import check_simulation
 from quadsmc.model.plant import Plant
 from quadsmc.plants.base import PlantDescription
 from quadsmc.plants.choice import describe
-from quadsmc.simulation.compiled import (compiled_enabled, divergence_code, run_chunk,
-                                         threads_for)
+from quadsmc.simulation.compiled import (compiled_enabled, divergence_code, member_slices,
+                                         run_chunk, threads_for)
 from quadsmc.simulation.results import METRIC_SIGNALS, SimResult, run_metadata
 from quadsmc.scenario.files import Scenario
 from quadsmc.model.truth import TRUTH_CHANNELS, TRUTH_SIGNALS, TruthLog
@@ -158,7 +158,7 @@ def _rows(a, lo, hi, batch):
     return a[lo:hi] if batch > 1 and a.ndim and a.shape[0] == batch else a
 
 
-def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, saturated, code,
+def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated, code,
                   diverged_at, frozen, t, ref, rng, noise_std, logs, truth, packed, progress,
                   every, threads):
     """The control loop in chunks of :func:`quadsmc.simulation.compiled.run_chunk`, at most a
@@ -167,7 +167,6 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
     GIL; members are independent, so the bits do not depend on the split). Arrays are
     member-major. Returns the number of control steps flown (less than N when every member
     diverged)."""
-    plan = scenario.plan()
     N, n_sub, batch = Ucmd.shape[1], plan.control_every, x.shape[0]
     tau = plan.delay
     r3 = [np.ascontiguousarray(a.reshape(N + 1, -1, 4).transpose(1, 0, 2), dtype=float)
@@ -185,9 +184,9 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
     plant_sig = bool(np.any(fcols >= plant_f) or np.any(bcols >= plant_b))
     std = np.ascontiguousarray(noise_std, dtype=float)
     bound = plan.divergence_bound
-    edges = np.linspace(0, batch, min(threads, batch) + 1).round().astype(int)
+    slices = member_slices(batch, min(threads, batch))
     parts = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for lo, hi in slices:
         rw = lambda a, lo=lo, hi=hi: _rows(a, lo, hi, batch)  # noqa: E731
         parts.append(dict(
             lo=lo, hi=hi, x=x[lo:hi], first=-1, stopped=False,
@@ -201,7 +200,7 @@ def _run_compiled(name, form, plant, scenario, x, X, U, Ucmd, infeasible, satura
             sig=(np.full((hi - lo, form.n_float + n_pf), np.nan),
                  np.zeros((hi - lo, form.n_bool + n_pb), bool), fcols, bcols, flog[lo:hi],
                  blog[lo:hi], plant_f, plant_b, plant_sig,
-                 tuple(a[lo:hi] for a in tlog), has_truth, P0, len(edges) == 2)))
+                 tuple(a[lo:hi] for a in tlog), has_truth, P0, len(slices) == 1)))
     span = max(1, plant.block // n_sub)
 
     def fly(part, k, end, noise, d):
@@ -295,7 +294,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         ``truth.D``, ``truth.adrc``, ``truth.adrc_xy``, :mod:`quadsmc.model.truth`; NaN on a plant
         that is not the SPEC §2 model), logged when ``True`` or when the set names one of them.
     plant : str, PlantDescription or Plant, optional
-        What to fly (:func:`quadsmc.plants.base.describe`): ``"quadsmc"``, the SPEC §2 model
+        What to fly (:func:`quadsmc.plants.choice.describe`): ``"quadsmc"``, the SPEC §2 model
         (:class:`~quadsmc.plants.base.OurModel`) with the scenario's actuators, ``params``,
         ``disturbance`` and ``faults``; ``"hummingbird"`` or ``"crazyflie"``, RotorPy's
         vehicle (:class:`~quadsmc.plants.rotorpy.RotorPy`, the scenario's ``[rotorpy]`` wind
@@ -438,7 +437,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
         if log_signals:
             check_simulation(N, batch, per_member_reference=per_member_ref,
                              signal_bytes=truth_bytes + logs[0])
-        done = _run_compiled(ctrl.name, form, plant, scenario, x, X, U, Ucmd, infeasible,
+        done = _run_compiled(ctrl.name, form, plant, plan, x, X, U, Ucmd, infeasible,
                              saturated, code, diverged_at, frozen, t, ref,
                              rng if noisy else None, noise_std, logs, truth, ctrl.params.packed,
                              progress, every, threads_for(batch, threads))
