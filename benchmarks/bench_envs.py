@@ -14,11 +14,15 @@ actions. A peer that is not importable is named in a ``#`` line and left out.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
-import numpy as np
+# crazyflow refuses a SciPy imported without the array API on (as in bench_peers.py).
+os.environ.setdefault("SCIPY_ARRAY_API", "1")
 
-from targets import target_line
+import numpy as np  # noqa: E402
+
+from targets import target_line  # noqa: E402
 
 SIZES = (1, 64, 1024)
 #: Env-steps each measurement aims at (at least 200 steps per member, at most 5000).

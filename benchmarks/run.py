@@ -13,10 +13,14 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import io
+import os
 import re
 import sys
 import time
 from pathlib import Path
+
+# Before any benchmark imports SciPy: the peers (crazyflow) need its array API on.
+os.environ.setdefault("SCIPY_ARRAY_API", "1")
 
 HERE = Path(__file__).resolve().parent
 
