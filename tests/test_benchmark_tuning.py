@@ -275,3 +275,22 @@ def test_a_tiny_tuned_benchmark_writes_both_leaderboards(tuned):
     md = (out / "leaderboard.md").read_text()
     assert "## Auto and benchmark-tuned, side by side" in md and "Kendall's τ" in md
     assert "### quadsmc, held-out tasks" in md and "95% CI" in md
+
+
+@pytest.mark.parametrize("controller, plant", [("pid-pos+indi", "quadsmc"),
+                                               ("nn-bftsmc+nn-fismc", "quadsmc"),
+                                               ("geo-a", "crazyflie"),
+                                               ("mpc-pos+indi", "quadsmc")])
+def test_a_generation_flown_as_one_batch_costs_what_each_candidate_costs_alone(controller,
+                                                                                 plant):
+    sc = bm.load_task("random", plant, quick=True)
+    sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 2.5})})
+    p = bt.tuning_problem(controller, plant, [sc], seeds=2)
+    Z = np.random.default_rng(3).uniform(-1, 1, (3, len(p.names)))
+    Z[0] = 0.0
+    stacked = bt.task_runs(p, 0, Z)
+    alone = bt.task_runs(p, 0, Z, stack=False)
+    for a, b in zip(stacked, alone):
+        assert a.shape == (3, 2)
+        assert np.array_equal(a, b)
+    assert len(set(stacked[0][:, 0])) == 3  # the candidates differ: their gains were flown

@@ -40,7 +40,7 @@ def _fly_kernel(a0, sigma):
     v = np.zeros((1, 6))
     out_s, out_c = [], []
     for k in range(len(a0)):
-        _l1_law(v, vhat, a0_prev, v_prev, sig, A_S, OMEGA_C, T, k > 0, sig, c)
+        _l1_law(v, vhat, a0_prev, v_prev, sig, A_S[None], OMEGA_C[None], T, k > 0, sig, c)
         out_s.append(sig[0].copy())
         out_c.append(c[0].copy())
         a0_prev, v_prev = a0[k][None].copy(), v.copy()
@@ -91,7 +91,7 @@ def test_predictor_step_is_specs_continuous_predictor_with_v_linear_over_the_ste
     rng = np.random.default_rng(3)
     v_prev, v, vhat0, a0, sig0 = (rng.normal(size=(1, 6)) for _ in range(5))
     vhat, sig, c = vhat0.copy(), sig0.copy(), np.zeros((1, 6))
-    _l1_law(v, vhat, a0, v_prev, sig, A_S, OMEGA_C, T, True, sig, c)
+    _l1_law(v, vhat, a0, v_prev, sig, A_S[None], OMEGA_C[None], T, True, sig, c)
 
     def rhs(t, y):
         return a0[0] + sig0[0] + A_S * (y - (v_prev[0] + (v[0] - v_prev[0]) * t / T))

@@ -88,6 +88,29 @@ def test_divergence_freezes_only_the_bad_member():
     assert np.isfinite(rm[0]) and np.isnan(rm[1])
 
 
+@pytest.mark.parametrize("compiled", ["1", "0"])
+def test_a_diverged_members_logs_do_not_depend_on_its_batch(monkeypatch, compiled):
+    """After its divergence a member's inputs, signals and saturation read as they do when it
+    flies alone (where the loop stops): so a run's metrics never depend on its batch-mates."""
+    from quadsmc.simulation.compiled import ENV_COMPILED
+
+    monkeypatch.setenv(ENV_COMPILED, compiled)
+    sc = short(load_scenario("paper-rotors"), 1.0)
+    bad = np.array([[0, 0, 0, 5e4, 0, 0.0]])
+    both = simulate(sc, batch=2, log_signals=True, disturbance=Disturbance(
+        {"phi": "1"}, scale=np.vstack([np.zeros((1, 6)), bad])))
+    alone = simulate(sc, batch=1, log_signals=True,
+                     disturbance=Disturbance({"phi": "1"}, scale=bad))
+    assert both.diverged.tolist() == [False, True] and alone.status == "failed"
+    for name in ("u", "u_cmd", "infeasible", "saturated"):
+        a, b = getattr(alone, name)[0], getattr(both, name)[1]
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
+    for name, a in alone.signals.items():
+        assert np.array_equal(a[0], both.signals[name][1], equal_nan=a.dtype.kind == "f"), name
+    m1, m2 = alone.metrics(), both.member(1).metrics()
+    assert np.array_equal(m1["value"], m2["value"], equal_nan=True)
+
+
 def test_position_bound_divergence():
     sc = scenario_from_dict({"name": "p", "simulation": {"duration": 2.0, "dt": 0.001,
                                                          "divergence_bound": 0.5},

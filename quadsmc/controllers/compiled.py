@@ -39,6 +39,10 @@ in the order the Python path logs them) into ``fsig`` (B, ·) float and ``bsig``
 signal ``j`` at the column ``fc`` (or ``bc``) plus its own column
 (:attr:`CompiledLaw.layout`).
 
+A controller made of others supplies its form itself, by a method ``compiled_form(batch)``:
+:class:`~quadsmc.controllers.stack.ControllerStack` joins its members' records
+(:func:`stack_records`).
+
 A class whose Python step is overridden by a subclass that does not declare ``compiled``
 again runs on the Python loop (:func:`compiled_form` returns ``None``): the compiled form
 is the law's, not its subclass's.
@@ -64,7 +68,7 @@ from numba.extending import overload
 from quadsmc.controllers.base import AttitudeController, PositionController, VehicleController
 
 __all__ = ["CompiledLaw", "CompiledForm", "compiled_form", "law_step", "position_step",
-           "attitude_thrust", "attitude_moments", "law_applied", "copy_into", "slice_record",
+           "attitude_thrust", "attitude_moments", "law_applied", "copy_into", "slice_record", "stack_records",
            "CompiledFormError", "compile_errors", "KernelVehicleController", "KernelPositionController",
            "KernelAttitudeController"]
 
@@ -272,6 +276,9 @@ def compiled_form(ctrl, batch: int):
         When the declared form breaks the contract (wrong record fields or shapes, a kernel
         that is not a numba function): the message names the law and the field.
     """
+    own = getattr(ctrl, "compiled_form", None)
+    if callable(own):  # a controller made of others (a ControllerStack) composes theirs
+        return own(batch)
     if not _eligible(ctrl):
         return None
     recs = records_of(ctrl, ctrl.init(batch), batch)
@@ -325,6 +332,67 @@ def slice_record(rec, lo: int, hi: int, batch: int, state: bool):
         else:
             vals.append(v)
     return type(rec)(*vals)
+
+
+def stack_records(recs, sizes, state: bool):
+    """One record for consecutive blocks of members from records of one law, block ``i``
+    of ``sizes[i]`` members from ``recs[i]``: the inverse of :func:`slice_record`.
+
+    State arrays, and the ``per_member`` arrays of a gains record, are joined along their
+    leading axis (a shared row repeated over its block); one shared by every record stays
+    shared. Every other field must be the same in all records.
+
+    Raises
+    ------
+    CompiledFormError
+        A field that differs between the records but cannot carry one row per member
+        (names the record and the field).
+
+    Examples
+    --------
+    >>> from typing import NamedTuple
+    >>> class G(NamedTuple):
+    ...     k: np.ndarray
+    ...     dt: float
+    ...     per_member = ("k",)
+    >>> stack_records([G(np.array([[1.0]]), 0.1), G(np.array([[2.0]]), 0.1)], [2, 1],
+    ...               state=False).k.ravel().tolist()
+    [1.0, 1.0, 2.0]
+    """
+    first = recs[0]
+    members = () if state else getattr(type(first), "per_member", ())
+    vals = []
+    for j, field in enumerate(first._fields):
+        vs = [r[j] for r in recs]
+        v0 = vs[0]
+        if _is_record(v0):
+            vals.append(stack_records(vs, sizes, state))
+        elif isinstance(v0, np.ndarray) and v0.ndim and (state or field in members):
+            if not state and all(v.shape[0] == 1 and np.array_equal(v, v0) for v in vs):
+                vals.append(v0)
+                continue
+            rows = []
+            for v, n in zip(vs, sizes):
+                if v.shape[0] not in (1, n) or v.shape[1:] != v0.shape[1:]:
+                    raise CompiledFormError(f"{type(first).__name__}.{field}: shape {v.shape}; "
+                                            f"expected 1 or {n} rows of {v0.shape[1:]}")
+                rows.append(np.broadcast_to(v, (n, *v.shape[1:])))
+            vals.append(np.ascontiguousarray(np.concatenate(rows)))
+        elif all(_same(v, v0) for v in vs[1:]):
+            vals.append(v0)
+        else:
+            raise CompiledFormError(f"{type(first).__name__}.{field} differs between the "
+                                    "stacked controllers but is not one of its per_member "
+                                    "fields; expected the same value in all of them")
+    return type(first)(*vals)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        return (a.shape == b.shape and a.dtype == b.dtype
+                and np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+    return type(a) is type(b) and a == b
 
 
 # -- dispatch: the kernels of a law, found through its gains record's class ----------------

@@ -154,7 +154,7 @@ class GeoARecord(NamedTuple):
     c2: np.ndarray
     bound_x: float
     bound_R: float
-    per_member = ("G", "P", "g_in", "u1_min")
+    per_member = ("G", "P", "g_in", "u1_min", "gamma_x", "gamma_R")
 
 
 class GeoAState(NamedTuple):
@@ -202,10 +202,12 @@ def _geo_a_step(t, x, r, dr, ddr, g, s, u, fsig, bsig, fc, bc):
         for i in range(3):
             ex, ev = tracking_error_row(xb, i, r[rb, i], dr[drb, i])
             y[i] = ev + g.c1[i] * ex
-        s.proj_x[b] = _project_row(s.theta_x[b], y, g.gamma_x, g.bound_x, g.dt)
+        s.proj_x[b] = _project_row(s.theta_x[b], y, g.gamma_x[b if g.gamma_x.shape[0] > 1
+                                                             else 0], g.bound_x, g.dt)
         for i in range(3):
             y[i] = fsig[b, fc + 9 + i] + g.c2[i] * fsig[b, fc + 6 + i]  # e_Ω + c2 e_R
-        s.proj_R[b] = _project_row(s.theta_R[b], y, g.gamma_R, g.bound_R, g.dt)
+        s.proj_R[b] = _project_row(s.theta_R[b], y, g.gamma_R[b if g.gamma_R.shape[0] > 1
+                                                             else 0], g.bound_R, g.dt)
         bsig[b, bc + 1] = s.proj_x[b]
         bsig[b, bc + 2] = s.proj_R[b]
 
@@ -327,8 +329,8 @@ class GeoA(SE3):
         """The records of the compiled loop over ``state``'s arrays."""
         se3_gains, se3_state = super().compiled_records(state, batch)
         a = state.adapt
-        gains = GeoARecord(*se3_gains, self._gamma_x, self._gamma_R, self._c1, self._c2,
-                           self.bound_x, self.bound_R)
+        gains = GeoARecord(*se3_gains, self._gamma_x[None], self._gamma_R[None], self._c1,
+                           self._c2, self.bound_x, self.bound_R)
         return gains, GeoAState(*se3_state, a.theta_x, a.theta_R, a.proj_x, a.proj_R)
 
     def step(self, t, x, ref: Track, state: ControllerState):

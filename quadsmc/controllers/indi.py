@@ -108,7 +108,8 @@ def _indi_law(ch0, x, r, dr, ddr, P, g_level, q, kp, kd, Phi, Gam, lag, hr, hu, 
       (until :func:`_indi_applied` says what was applied).
 
     Shapes: ``x`` (B, 12); ``r, dr, ddr`` (B or 1, n); ``P`` (B or 1, 13) packed nominal
-    parameters; ``kp, kd`` (4,); ``hr, hu`` (B, 4, 2); ``ua, u_prev`` (B, 4); ``started``
+    parameters; ``kp, kd`` (B or 1, 4), ``Phi`` (B or 1, 2, 2), ``Gam`` (B or 1, 2), one row
+    per member or shared; ``hr, hu`` (B, 4, 2); ``ua, u_prev`` (B, 4); ``started``
     (B, 4) bool. Outputs: ``u`` (B, n) and the signals e = y − y_d, H[ÿ], H[u_applied], four
     columns each (channels ch0 … written) from column ``fc`` of ``fsig`` (B, ·).
     """
@@ -121,6 +122,8 @@ def _indi_law(ch0, x, r, dr, ddr, P, g_level, q, kp, kd, Phi, Gam, lag, hr, hu, 
         rb = b if r.shape[0] > 1 else 0
         drb = b if dr.shape[0] > 1 else 0
         ddrb = b if ddr.shape[0] > 1 else 0
+        gb = b if kp.shape[0] > 1 else 0
+        fb = b if Phi.shape[0] > 1 else 0
         fresh = False
         for col in range(n):
             fresh = fresh or not started[b, ch0 + col]
@@ -142,15 +145,16 @@ def _indi_law(ch0, x, r, dr, ddr, P, g_level, q, kp, kd, Phi, Gam, lag, hr, hu, 
             else:
                 ua[b, i] = u_prev[b, i] + (ua[b, i] - u_prev[b, i]) * lag
                 a0, a1 = hr[b, i, 0], hr[b, i, 1]
-                hr[b, i, 0] = Phi[0, 0] * a0 + Phi[0, 1] * a1 + Gam[0] * dyi
-                hr[b, i, 1] = Phi[1, 0] * a0 + Phi[1, 1] * a1 + Gam[1] * dyi
+                F, G = Phi[fb], Gam[fb]
+                hr[b, i, 0] = F[0, 0] * a0 + F[0, 1] * a1 + G[0] * dyi
+                hr[b, i, 1] = F[1, 0] * a0 + F[1, 1] * a1 + G[1] * dyi
                 c0, c1 = hu[b, i, 0], hu[b, i, 1]
-                hu[b, i, 0] = Phi[0, 0] * c0 + Phi[0, 1] * c1 + Gam[0] * ua[b, i]
-                hu[b, i, 1] = Phi[1, 0] * c0 + Phi[1, 1] * c1 + Gam[1] * ua[b, i]
+                hu[b, i, 0] = F[0, 0] * c0 + F[0, 1] * c1 + G[0] * ua[b, i]
+                hu[b, i, 1] = F[1, 0] * c0 + F[1, 1] * c1 + G[1] * ua[b, i]
             e = yi - r[rb, col]
             if i == 3:
                 e = _wrap(e)
-            nu = ddr[ddrb, col] - kd[i] * (dyi - dr[drb, col]) - kp[i] * e
+            nu = ddr[ddrb, col] - kd[gb, i] * (dyi - dr[drb, col]) - kp[gb, i] * e
             ui = hu[b, i, 0] + (nu - hr[b, i, 1]) / g0
             u[b, col] = ui
             u_prev[b, i] = ui
@@ -174,7 +178,7 @@ class INDIRecord(NamedTuple):
     Gam: np.ndarray
     lag: float
     anti_windup: bool
-    per_member = ("P",)
+    per_member = ("P", "kp", "kd", "Phi", "Gam")
 
 
 class INDIState(NamedTuple):
@@ -282,6 +286,8 @@ class INDI(ChannelAttitudeController):
         self.q = input_gain_floor(gn.q_factor, p)[0]
         self.lag = lag_factor(actuator_tau(p, gn.tau_act), self.dt)
         self._P = p.packed
+        self._k = tuple(np.ascontiguousarray(a[None]) for a in (self.kp, self.kd, self.Phi,
+                                                                 self.Gam))
 
     def init(self, batch: int) -> ControllerState:
         """Filters not started (they start at the first step, at equilibrium)."""
@@ -293,8 +299,8 @@ class INDI(ChannelAttitudeController):
 
     def compiled_records(self, state, batch):
         """The records of the compiled loop over ``state``'s arrays."""
-        gains = INDIRecord(self._P, self.g_level, float(self.q), self.kp, self.kd, self.Phi,
-                           self.Gam, float(self.lag), self.gains.anti_windup == "applied")
+        gains = INDIRecord(self._P, self.g_level, float(self.q), *self._k, float(self.lag),
+                           self.gains.anti_windup == "applied")
         return gains, INDIState(state.hr, state.hu, state.ua, state.u_prev, state.started)
 
     def applied(self, u_cmd, u_applied, state):
@@ -314,7 +320,7 @@ class INDI(ChannelAttitudeController):
         u = np.empty((batch, sl.stop - sl.start))
         f = np.ascontiguousarray
         _indi_law(sl.start, f(x, dtype=float), f(ref.r, dtype=float), f(ref.dr, dtype=float),
-                  f(ref.ddr, dtype=float), self._P, self.g_level, float(self.q), self.kp,
-                  self.kd, self.Phi, self.Gam, self.lag, state.hr, state.hu, state.ua,
+                  f(ref.ddr, dtype=float), self._P, self.g_level, float(self.q), *self._k,
+                  self.lag, state.hr, state.hu, state.ua,
                   state.u_prev, state.started, u, state.sig_buf, 0)
         return u

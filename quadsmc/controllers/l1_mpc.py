@@ -124,7 +124,7 @@ class L1MPC(MPC):
         x = np.ascontiguousarray(x, dtype=float)
         l1 = state.l1
         v = np.ascontiguousarray(x[:, 6:12])
-        _l1_law(v, l1.vhat, l1.a0, l1.v, l1.sigma, self.a_s, self.omega_c, self.dt,
+        _l1_law(v, l1.vhat, l1.a0, l1.v, l1.sigma, self.a_s[None], self.omega_c[None], self.dt,
                 bool(l1.started[0]), l1.sigma, l1.c)
         phi, theta, psi = x[:, 3], x[:, 4], x[:, 5]
         b3 = np.stack([np.cos(phi) * np.sin(theta) * np.cos(psi) + np.sin(phi) * np.sin(psi),

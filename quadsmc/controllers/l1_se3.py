@@ -88,19 +88,23 @@ def _l1_law(v, vhat, a0_prev, v_prev, sig_prev, a_s, omega_c, T, started, sigma,
     start it at the measured v. Then σ̂ = −(e/Φ)(v̂ − v) and
     ``c ← c + (1 − e^{−ω_c T}) (σ̂ − c)``.
 
-    Shapes: ``v, vhat, a0_prev, v_prev, sig_prev, sigma, c`` (B, 6); ``a_s, omega_c`` (6,).
+    Shapes: ``v, vhat, a0_prev, v_prev, sig_prev, sigma, c`` (B, 6); ``a_s, omega_c``
+    (1 or B, 6), one row per member or shared.
     """
     B, n = v.shape
+    rows = a_s.shape[0]
     for i in range(n):
-        ea = np.exp(a_s[i] * T)
-        phi = (ea - 1.0) / a_s[i]
-        gain = -ea / phi
-        ramp = 1.0 - phi / T
-        ec = 1.0 - np.exp(-omega_c[i] * T)
         for b in range(B):
+            gb = b if rows > 1 else 0
+            if b == 0 or rows > 1:  # the filter's constants, once per row
+                ea = np.exp(a_s[gb, i] * T)
+                phi = (ea - 1.0) / a_s[gb, i]
+                gain = -ea / phi
+                ramp = 1.0 - phi / T
+                ec = 1.0 - np.exp(-omega_c[gb, i] * T)
             if started:
                 vhat[b, i] = ea * vhat[b, i] + phi * (
-                    a0_prev[b, i] + sig_prev[b, i] - a_s[i] * v_prev[b, i]) + ramp * (
+                    a0_prev[b, i] + sig_prev[b, i] - a_s[gb, i] * v_prev[b, i]) + ramp * (
                     v[b, i] - v_prev[b, i])
             else:
                 vhat[b, i] = v[b, i]
@@ -122,7 +126,7 @@ class L1SE3Record(NamedTuple):
     omega_c: np.ndarray
     g_att: np.ndarray
     applied_input: bool
-    per_member = ("G", "P", "g_in", "u1_min")
+    per_member = ("G", "P", "g_in", "u1_min", "a_s", "omega_c")
 
 
 class L1SE3State(NamedTuple):
@@ -266,7 +270,7 @@ class L1SE3(SE3):
         """The records of the compiled loop over ``state``'s arrays."""
         se3_gains, se3_state = super().compiled_records(state, batch)
         l1 = state.l1
-        gains = L1SE3Record(*se3_gains, self.a_s, self.omega_c, self._g_att,
+        gains = L1SE3Record(*se3_gains, self.a_s[None], self.omega_c[None], self._g_att,
                             self.gains.anti_windup == "applied")
         return gains, L1SE3State(*se3_state, l1.vhat, l1.a0, l1.x, l1.v, l1.sigma, l1.c,
                                  l1.started)

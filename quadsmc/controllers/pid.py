@@ -84,17 +84,18 @@ def _pid_position_law(x, r, dr, ddr, u1, drift, m, kp, ki, kd, dt, aw, sat_dir, 
 
     ``r, dr, ddr`` (B or 1, ≥ 2) hold ``[x, y]`` first; ``drift`` (B, 12) is
     :func:`_nominal_drift` at ``x``, ``m`` the nominal mass; ``ie`` (B, 2) advances in
-    place, ``e_sig`` (B, 2) gets ρ.
+    place, ``e_sig`` (B, 2) gets ρ; ``kp, ki, kd`` (1 or B, 2), one row per member or shared.
     """
     for b in range(x.shape[0]):
         rb = b if r.shape[0] > 1 else 0
+        kb = b if kp.shape[0] > 1 else 0
         g = u1[b] / m
         scale = m / u1[b]
         xb = x[b]
         for i in range(2):
             rho, drho = tracking_error_row(xb, i, r[rb, i], dr[rb, i])
-            v, ie[b, i] = _pid_row(rho, drho, ie[b, i], kp[i], ki[i], kd[i], dt, aw,
-                                   sat_dir[b, i], excess[b, i], g)
+            v, ie[b, i] = _pid_row(rho, drho, ie[b, i], kp[kb, i], ki[kb, i], kd[kb, i], dt,
+                                   aw, sat_dir[b, i], excess[b, i], g)
             u_xy[b, i] = scale * (ddr[rb, i] - drift[b, 6 + i] + v)
             e_sig[b, i] = rho
 
@@ -109,18 +110,20 @@ def _pid_attitude_law(ch0, x, r, dr, ddr, drift, m, g_level, q, kp, ki, kd, dt, 
     (:func:`_nominal_drift` at ``x``) and g0 the nominal input gains of SPEC §3
     (g_z = cos φ cos θ / m for z, ``g_level`` = :func:`level_input_gains` otherwise), errors
     by :func:`quadsmc.controllers.errors.tracking_error_row`; ``ie`` (B, n) advances
-    in place; ``u`` (B, n) and the columns ``ch0 …`` of ``e_sig`` (B, 4) are written.
+    in place; ``u`` (B, n) and the columns ``ch0 …`` of ``e_sig`` (B, 4) are written;
+    ``kp, ki, kd`` (1 or B, 4), one row per member or shared.
     """
     n = u.shape[1]
     for b in range(x.shape[0]):
         rb = b if r.shape[0] > 1 else 0
+        kb = b if kp.shape[0] > 1 else 0
         xb = x[b]
         for col in range(n):
             i = ch0 + col
             e, de = tracking_error_row(xb, 2 + i, r[rb, col], dr[rb, col])  # ψ wrapped
             g = floor_row(thrust_gain_row(x[b, 3], x[b, 4], m), q) if i == 0 else g_level[i]
-            v, ie[b, col] = _pid_row(e, de, ie[b, col], kp[i], ki[i], kd[i], dt, aw,
-                                     sat_dir[b, i], excess[b, i], g)
+            v, ie[b, col] = _pid_row(e, de, ie[b, col], kp[kb, i], ki[kb, i], kd[kb, i], dt,
+                                     aw, sat_dir[b, i], excess[b, i], g)
             u[b, col] = (ddr[rb, col] - drift[b, 8 + i] + v) / g
             e_sig[b, i] = e
 
@@ -135,6 +138,8 @@ class PIDPositionRecord(NamedTuple):
     dt: float
     aw: int
 
+    per_member = ("kp", "ki", "kd")
+
 
 class PIDAttitudeRecord(NamedTuple):
     """:class:`PIDAttitude`'s gains record for the compiled loop."""
@@ -147,6 +152,8 @@ class PIDAttitudeRecord(NamedTuple):
     kd: np.ndarray
     dt: float
     aw: int
+
+    per_member = ("kp", "ki", "kd")
 
 
 class PIDState(NamedTuple):
@@ -238,6 +245,7 @@ class PIDPosition(SaturationMemory, PositionController):
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 2, "omega"))
+        self._k = tuple(np.ascontiguousarray(k[None]) for k in (self.kp, self.ki, self.kd))
         self._P = np.ascontiguousarray(self.params.packed[:1])
         self._aw = _AW_CODE[self.gains.anti_windup]
 
@@ -247,7 +255,7 @@ class PIDPosition(SaturationMemory, PositionController):
 
     def compiled_records(self, state, batch):
         """The records of the compiled loop over ``state``'s arrays."""
-        gains = PIDPositionRecord(self._P, self.kp, self.ki, self.kd, float(self.dt), self._aw)
+        gains = PIDPositionRecord(self._P, *self._k, float(self.dt), self._aw)
         return gains, PIDState(state.ie, np.zeros((batch, 0)), state.sat_dir, state.excess,
                                np.empty((batch, 12)), np.empty((batch, 2)))
 
@@ -259,7 +267,7 @@ class PIDPosition(SaturationMemory, PositionController):
         _nominal_drift(x, self._P, drift)
         _pid_position_law(x, f(ref.r, dtype=float), f(ref.dr, dtype=float),
                           f(ref.ddr, dtype=float), f(u1, dtype=float), drift, self._P[0, 0],
-                          self.kp, self.ki, self.kd, self.dt, self._aw, state.sat_dir,
+                          *self._k, self.dt, self._aw, state.sat_dir,
                           state.excess, state.ie, u_xy, rho)
         state.signals["e"] = rho
         return u_xy, state
@@ -280,6 +288,7 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
 
     def _setup(self):
         self.kp, self.ki, self.kd = pid_gains(channel_gain(self.gains.omega, 4, "omega"))
+        self._k = tuple(np.ascontiguousarray(k[None]) for k in (self.kp, self.ki, self.kd))
         self.q = input_gain_floor(self.gains.q_factor, self.params)[0]
         self._P = np.ascontiguousarray(self.params.packed[:1])
         self._g_level = np.ascontiguousarray(level_input_gains(self.params), dtype=float)
@@ -293,8 +302,8 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
 
     def compiled_records(self, state, batch):
         """The records of the compiled loop over ``state``'s arrays."""
-        gains = PIDAttitudeRecord(self._P, self._g_level, float(self.q), self.kp, self.ki,
-                                  self.kd, float(self.dt), self._aw)
+        gains = PIDAttitudeRecord(self._P, self._g_level, float(self.q), *self._k,
+                                  float(self.dt), self._aw)
         return gains, PIDState(state.z.ie, state.att.ie, state.sat_dir, state.excess,
                                np.empty((batch, 12)), np.full((batch, 4), np.nan))
 
@@ -313,8 +322,8 @@ class PIDAttitude(SaturationMemory, ChannelAttitudeController):
         u = np.empty((x.shape[0], sl.stop - sl.start))
         _pid_attitude_law(sl.start, f(x, dtype=float), f(ref.r, dtype=float),
                           f(ref.dr, dtype=float), f(ref.ddr, dtype=float), state.nominal,
-                          self._P[0, 0], self._g_level, float(self.q), self.kp, self.ki,
-                          self.kd, self.dt, self._aw, state.sat_dir, state.excess, sub.ie, u,
+                          self._P[0, 0], self._g_level, float(self.q), *self._k, self.dt,
+                          self._aw, state.sat_dir, state.excess, sub.ie, u,
                           sig["e"])
         return u
 

@@ -249,6 +249,21 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
     return N
 
 
+def _blank_after_divergence(frozen, diverged_at, t, n_sub, member_major, logs, flags):
+    """A diverged member's logs after its divergence as if it had flown alone (the loop stops
+    when every member has diverged): inputs and float signals NaN, bool signals True, the
+    infeasible and saturated flags False from the step after the one it diverged in. So a
+    run's numbers never depend on the members it shared a batch with."""
+    dt_c = t[1] - t[0]
+    for b in np.flatnonzero(frozen):
+        # diverged_at = t_k + j·dt with 1 ≤ j ≤ n_sub: in (t_k, t_k+1]
+        d = int(np.floor((diverged_at[b] - t[0]) / dt_c - 0.5 / n_sub)) + 1
+        for a in logs:
+            (a[b, d:] if member_major else a[d:, b])[...] = True if a.dtype == bool else np.nan
+        for a in flags:
+            (a[b, d:] if member_major else a[d:, b])[...] = False
+
+
 def simulate(scenario: Scenario, controller: VehicleController | str | None = None, *,
              batch: int = 1, params: QuadParams | None = None,
              disturbance: Disturbance | None = None, x0=None, reference: Track | None = None,
@@ -502,6 +517,9 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
     if truth is not None:
         tsig = truth.signals if form is None else truth
         signals.update({k: v for k, v in tsig.items() if wanted is None or k in wanted})
+    if any_frozen or frozen.any():
+        _blank_after_divergence(frozen, diverged_at, t, n_sub, form is not None,
+                                (U, Ucmd, *signals.values()), (infeasible, saturated))
     if frozen.any() and status != "failed":
         status, message = "partial", f"{int(frozen.sum())} of {batch} members diverged"
     reasons = [Divergence(c).message for c in code]

@@ -823,13 +823,16 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
 
 def _tune_all(client, problems, *, budget, out, root, resume, command, progress):
     """Tune every problem at once on the cluster: one optimizer per (controller, plant) in
-    its own thread, each generation's candidates mapped over the workers."""
-    from quadsmc.studies.benchmark_tuning import candidate_cost, tune_problem
+    its own thread, each generation one Dask task per training task (its candidates in one
+    batch, :func:`~quadsmc.studies.benchmark_tuning.task_runs`)."""
+    from quadsmc.studies.benchmark_tuning import generation_costs, task_runs, tune_problem
     from quadsmc.studies.campaign_store import slug
 
-    def evaluate(problem, Z):
-        futures = client.map(candidate_cost, [problem] * len(Z), list(Z), pure=False)
-        return np.asarray(client.gather(futures), dtype=float)
+    def evaluate(problem, Z):  # a generation: one batch of all its candidates per task
+        tasks = range(len(problem.scenarios))
+        futures = client.map(task_runs, [problem] * len(tasks), tasks, [Z] * len(tasks),
+                             pure=False)
+        return generation_costs(problem, Z, client.gather(futures))
 
     def one(problem):
         outcome = tune_problem(problem, evaluate, budget=budget, seed=0,

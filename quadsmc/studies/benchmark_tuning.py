@@ -16,7 +16,7 @@ leaderboard (docs/leaderboard.md):
 - **Optimizer**: the one of ``quadsmc tune``, :func:`quadsmc.studies.tuning.box_search`
   (SciPy's differential evolution, 12 candidates per generation, the first the ``auto``
   gains); the budget counts candidates, each flying every training task on every training
-  seed.
+  seed. A generation flies as one batch per task (:func:`task_runs`).
 - **Cost** (SPEC §15.2, :func:`task_scale`, :func:`run_cost`, :func:`tuning_cost`): a run
   costs its position RMSE over its task's scale ``s_τ`` (the RMS excursion of the reference as
   written about its mean, floored at :data:`SCALE_FLOOR`), a failed run (diverged, or a
@@ -65,11 +65,12 @@ __all__ = [
     "TuningOutcome",
     "TuningSetupError",
     "benchmark_gains",
-    "candidate_cost",
+    "generation_costs",
     "evaluation_runs",
     "gains_path",
     "run_cost",
     "split_tasks",
+    "task_runs",
     "task_scale",
     "training_runs",
     "tuning_cost",
@@ -362,8 +363,83 @@ def tuning_cost(run_costs, saturated) -> float:
     return float(np.mean(medians) + SATURATION_WEIGHT * (sat.mean() if sat.size else 0.0))
 
 
-def candidate_cost(problem: BenchmarkTuning, z) -> float:
-    """The cost of one candidate: every training task on every training run (a Dask task).
+def task_runs(problem: BenchmarkTuning, task: int, Z, *, stack: bool = True):
+    """The run costs and saturated fractions of the candidates ``Z`` on one training task
+    (a Dask task).
+
+    The candidates fly as one batch, candidate ``i`` on the members ``i·seeds …``
+    (:class:`~quadsmc.controllers.stack.ControllerStack`), each member its training run's
+    draws; a law whose differing gains its compiled form cannot hold per member (or
+    ``stack=False``) flies one batch per candidate. Both give the same bits
+    (tests/test_benchmark_tuning.py).
+
+    Parameters
+    ----------
+    problem : BenchmarkTuning
+    task : int
+        Index into ``problem.scenarios``.
+    Z : array_like, shape (S, n)
+        Log-multipliers of the candidates.
+    stack : bool
+        Fly the candidates as one batch when the law allows.
+
+    Returns
+    -------
+    costs, saturated : ndarray, shape (S, seeds)
+        :func:`run_cost` and the saturated fraction of each candidate's training runs.
+
+    Examples
+    --------
+    >>> from quadsmc.studies.benchmark import load_task
+    >>> sc = load_task("step", "quadsmc", quick=True)
+    >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
+    ...     update={"duration": 0.5})})
+    >>> p = tuning_problem("pid", "quadsmc", [sc], seeds=2)
+    >>> costs, sat = task_runs(p, 0, [[0.0, 0.0], [0.3, -0.2]])
+    >>> costs.shape, bool(np.isfinite(costs).all())
+    ((2, 2), True)
+    """
+    from quadsmc.controllers.compiled import CompiledFormError
+    from quadsmc.controllers.stack import ControllerStack
+    from quadsmc.plants.choice import describe
+    from quadsmc.simulation.loop import build_controller
+    from quadsmc.studies.benchmark_runs import per_run
+    from quadsmc.studies.draws import simulate_runs
+
+    Z = np.atleast_2d(np.asarray(Z, dtype=float))
+    sc = problem.scenarios[task]
+    runs = [r for _, r in training_runs(problem.seeds)]
+    n = len(runs)
+    gained = [problem.scenario(sc, z) for z in Z]
+    ctrls = [build_controller(describe(None, g).scenario(g), problem.controller) for g in gained]
+    groups = [list(range(len(Z)))] if stack else [[i] for i in range(len(Z))]
+    if stack:
+        try:
+            ControllerStack(ctrls, [n] * len(Z)).compiled_form(n * len(Z))
+        except CompiledFormError:
+            groups = [[i] for i in range(len(Z))]
+    tables = []
+    for group in groups:
+        ctrl = (ctrls[group[0]] if len(group) == 1
+                else ControllerStack([ctrls[i] for i in group], [n] * len(group)))
+        table = simulate_runs(gained[group[0]], ctrl, runs * len(group), seed=TRAIN_SEED)
+        rows = len(table) // (n * len(group))  # every member reports the same metrics
+        # Candidates by member block: per_run groups by (controller, run).
+        table["controller"] = np.repeat(np.asarray(group), n * rows)
+        tables.append(table)
+    table = pd.concat(tables, ignore_index=True)
+    per = per_run(table)
+    sat = table[(table["channel"] == "all") & (table["metric"] == "saturated_fraction")]
+    sat = sat.set_index(["controller", "run"])["value"].reindex(
+        pd.MultiIndex.from_frame(per[["controller", "run"]]))
+    shape = (len(Z), n)
+    return (run_cost(per, task_scale(sc)).reshape(shape), sat.to_numpy(float).reshape(shape))
+
+
+def generation_costs(problem: BenchmarkTuning, Z, parts=None) -> np.ndarray:
+    """SPEC §15.2's cost of every candidate of ``Z`` (shape ``(S, n)``), from its runs on
+    every training task (``parts``: :func:`task_runs` of each task, in order; default flown
+    here).
 
     Examples
     --------
@@ -372,22 +448,15 @@ def candidate_cost(problem: BenchmarkTuning, z) -> float:
     >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(
     ...     update={"duration": 0.5})})
     >>> p = tuning_problem("pid", "quadsmc", [sc], seeds=1)
-    >>> bool(np.isfinite(candidate_cost(p, [0.0, 0.0])))
+    >>> bool(np.isfinite(generation_costs(p, [[0.0, 0.0]])).all())
     True
     """
-    from quadsmc.studies.benchmark_runs import per_run
-    from quadsmc.studies.draws import simulate_runs
-
-    costs, saturated = [], []
-    runs = [r for _, r in training_runs(problem.seeds)]
-    for sc in problem.scenarios:
-        table = simulate_runs(problem.scenario(sc, z), problem.controller, runs,
-                              seed=TRAIN_SEED)
-        per = per_run(table).set_index("run")
-        sat = table[(table["channel"] == "all") & (table["metric"] == "saturated_fraction")]
-        costs.append(run_cost(per, task_scale(sc)))
-        saturated.extend(sat["value"].to_numpy(float))
-    return tuning_cost(costs, saturated)
+    Z = np.atleast_2d(np.asarray(Z, dtype=float))
+    if parts is None:
+        parts = [task_runs(problem, j, Z) for j in range(len(problem.scenarios))]
+    return np.array([tuning_cost([c[i] for c, _ in parts],
+                                 np.concatenate([s[i] for _, s in parts]))
+                     for i in range(len(Z))])
 
 
 @dataclasses.dataclass
@@ -487,7 +556,8 @@ def tune_problem(problem: BenchmarkTuning, evaluate, *, budget: int, seed: int, 
     problem : BenchmarkTuning
     evaluate : callable
         ``evaluate(problem, Z) -> costs``: the cost of each candidate row of ``Z``
-        (``(S, n)``); the benchmark maps :func:`candidate_cost` over its Dask cluster.
+        (``(S, n)``); the benchmark maps :func:`task_runs` over its Dask cluster
+        and combines them by :func:`generation_costs`.
     budget, seed : int
         Candidates (≥ :data:`MIN_BUDGET`) and the optimizer's seed.
     folder : path

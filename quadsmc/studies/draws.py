@@ -173,8 +173,11 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     ----------
     scenario : Scenario
         The campaign's scenario (grid, vehicle, references, disturbances, sensors).
-    controller : str
-        Controller name, built with the scenario's gains (:func:`~quadsmc.simulation.loop.build_controller`).
+    controller : str or VehicleController
+        Controller name, built with the scenario's gains
+        (:func:`~quadsmc.simulation.loop.build_controller`), or a controller built for the
+        vehicle the scenario's plant flies (e.g. a
+        :class:`~quadsmc.controllers.stack.ControllerStack` of several gain sets).
     runs : array_like of int
         Run indices; their draws come from :func:`sample_runs`, sensor noise from each run's
         ``sensors`` stream.
@@ -205,6 +208,7 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     from quadsmc.plants.choice import describe
     from quadsmc.simulation.loop import simulate
 
+    name = controller if isinstance(controller, str) else controller.name
     cfg = config if config is not None else montecarlo_config(scenario)
     d = sample_runs(scenario, runs, seed=seed, config=cfg)
     scenario = describe(None, scenario).scenario(scenario)  # the vehicle its plant flies
@@ -216,7 +220,7 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     if progress_topic is not None:
         from dask.distributed import get_worker
 
-        worker, key, size = get_worker(), f"{controller}:{int(d.runs[0])}", int(d.runs.size)
+        worker, key, size = get_worker(), f"{name}:{int(d.runs[0])}", int(d.runs.size)
         report = lambda k, n: worker.log_event(  # noqa: E731
             progress_topic, {"key": key, "done": size * k / n, "runs": size})
     fault_seeds = [(seed, int(r)) for r in d.runs]  # the "faults" stream of each run
@@ -232,5 +236,5 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
         t.insert(0, "run", run)
         tables.append(t)
     table = pd.concat(tables, ignore_index=True)
-    table["controller"] = controller
+    table["controller"] = name
     return table[list(KEYS)]
