@@ -29,6 +29,11 @@ needs no change. The cascade forwards it to both halves (:meth:`Cascade.applied`
 ``state.signals``, a dict of arrays of shape ``(B,)`` or ``(B, k)``, refreshed every step.
 A controller that estimates a quantity of the plant declares which signal holds it with
 ``estimates()`` (SPEC §14.3), and every run then scores it (``est_*`` metrics).
+
+Reference preview (SPEC §15.4): before a run the loop hands every controller the whole
+sampled reference, ``set_reference(times, track)``; the default does nothing, a law that
+plans over a horizon (the MPCs) keeps it (:mod:`quadsmc.controllers.preview`). The cascade
+forwards it to both halves.
 """
 
 from __future__ import annotations
@@ -177,6 +182,25 @@ class _Base(ABC):
         state : ControllerState
             Updated in place (e.g. the saturation direction the next step's integrators
             respect).
+        """
+
+    def set_reference(self, times, track: Track | None) -> None:
+        """The run's whole sampled reference, for a law that previews it (SPEC §15.4);
+        default: nothing.
+
+        :func:`quadsmc.simulation.loop.simulate` calls it once before the run and with
+        ``(None, None)`` after it; a law that keeps the track samples it over its horizon
+        (:mod:`quadsmc.controllers.preview`) and, without one, extrapolates what its step
+        receives.
+
+        Parameters
+        ----------
+        times : ndarray, shape (M,), or None
+            The control grid t_k, s.
+        track : Track or None
+            r, ṙ, r̈ on it, each ``(M, C)`` or per member ``(M, B, C)``, with the channels the
+            step sees (``[x, y, z, ψ]`` for a whole vehicle, ``[x, y]`` for a position half,
+            ``[z]`` for an attitude half).
         """
 
     def config(self) -> dict:

@@ -355,6 +355,14 @@ class Cascade(VehicleController):
             ratio = (u_applied[:, 0] / state.u1_div)[:, None]
             self.position.applied(state.u_xy_cmd, state.u_xy_lim * ratio, state.pos)
 
+    def set_reference(self, times, track):
+        """The run's reference to both halves (SPEC §15.4 preview), each the channels its
+        steps see: ``[x, y]`` to the position half, ``[z]`` to the attitude half (its roll
+        and pitch references are the cascade's own, made step by step)."""
+        whole = None if track is None else Track(*(np.asarray(a, dtype=float) for a in track))
+        for half, idx in ((self.position, slice(0, 2)), (self.attitude, slice(2, 3))):
+            half.set_reference(times, None if whole is None else whole.select(idx))
+
     def config(self) -> dict:
         return {"name": self.name, "kind": self.kind, "cascade": self.gains.as_dict(),
                 "position": self.position.config(), "attitude": self.attitude.config()}

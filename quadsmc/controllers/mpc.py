@@ -41,12 +41,17 @@ SPEC's cost exactly.
 The weights are SPEC's fixed conventions, the same on every vehicle: the vehicle enters
 through the input, normalised by its hover ω², and its rotor limits (``auto`` keeps them).
 
-**Preview.** The loop hands the controller the reference and its first two derivatives at
-the current time only, so the preview is their constant-acceleration extrapolation:
-p_ref(t+τ) = r + ṙ τ + ½ r̈ τ², ṗ_ref = ṙ + r̈ τ (the yaw alike), and the reference roll and
-pitch (logged as ``att_ref``, costed only with ``q_tilt``) those of the thrust direction that
-makes r̈ against gravity and the nominal drag (SPEC eq. (9) with ψ_ref, the tilt capped at
-``tilt_max``).
+**Preview (SPEC §15.4).** The reference over the horizon is the scenario's: before a run
+the loop hands the controller its whole sampled reference (:meth:`MPC.set_reference`), and
+each solve at t reads r, ṙ, r̈ at t and at the node ends t + k h
+(:mod:`quadsmc.controllers.preview`: grid samples, exact when h is a whole number of
+control steps, else linear between them; beyond the run's end the last sample held). The
+state references are those positions and velocities (the yaw alike), and the reference roll
+and pitch (logged as ``att_ref``, costed only with ``q_tilt``) those of the thrust direction
+that makes r̈ against gravity and the nominal drag (SPEC eq. (9) with ψ_ref, the tilt capped
+at ``tilt_max``). A controller stepped without :meth:`MPC.set_reference` (built by hand) has
+only r, ṙ, r̈ now and extrapolates them at constant acceleration:
+p_ref(t+τ) = r + ṙ τ + ½ r̈ τ², ṗ_ref = ṙ + r̈ τ.
 
 **Real-time iteration (Diehl et al. 2005).** Every 1/``rate`` s (default 100 Hz) one
 Gauss–Newton SQP iteration: the previous plan shifted by the solve period (linear
@@ -78,6 +83,7 @@ from numba import njit
 
 from quadsmc.controllers.actuator_model import actuator_tau, lag_factor
 from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController, channel_gain
+from quadsmc.controllers.preview import extrapolate, preview_track
 from quadsmc.controllers.se3 import SE3
 from quadsmc.model.plant import unmix
 from quadsmc.model.autogains import _fixed_weights
@@ -387,29 +393,29 @@ def _thrust_attitude(f, psi, tan_tilt, out):
 
 
 @njit(cache=True, nogil=True)
-def _preview(r, dr, ddr, d, ends, drag, g, tan_tilt, X, att):
-    """The constant-acceleration preview of :class:`MPC` (compiled): state references ``X``
-    (B, N, 12) at the node ends, ``att`` (B, 3) the reference [φ, θ, ψ] now; ``d`` (B, 3)
-    the model's extra acceleration."""
+def _preview(R, DR, DDR, d, drag, g, tan_tilt, X, att):
+    """The state references of :class:`MPC` (compiled) from the reference at the node times:
+    ``R, DR, DDR`` (B, N+1, 4) r, ṙ, r̈ of ``[x, y, z, ψ]`` now (node 0) and at the N node
+    ends; out ``X`` (B, N, nx) the references of x_1 … x_N (position, velocity, the roll and
+    pitch of the thrust direction, yaw and its rate), ``att`` (B, 3) the reference
+    [φ, θ, ψ] now; ``d`` (B, 3) the model's extra acceleration."""
     B, N = X.shape[0], X.shape[1]
     f = np.empty(3)
     ang = np.empty(2)
     for b in range(B):
-        for k in range(-1, N):
-            tau = 0.0 if k < 0 else ends[k]
-            psi = r[b, 3] + dr[b, 3] * tau + 0.5 * ddr[b, 3] * tau * tau
+        for k in range(N + 1):
+            psi = R[b, k, 3]
             for i in range(3):
-                v = dr[b, i] + ddr[b, i] * tau
-                f[i] = ddr[b, i] + drag[i] * v - d[b, i] + (g if i == 2 else 0.0)
-                if k >= 0:
-                    X[b, k, i] = r[b, i] + dr[b, i] * tau + 0.5 * ddr[b, i] * tau * tau
-                    X[b, k, 6 + i] = v
+                f[i] = DDR[b, k, i] + drag[i] * DR[b, k, i] - d[b, i] + (g if i == 2 else 0.0)
+                if k > 0:
+                    X[b, k - 1, i] = R[b, k, i]
+                    X[b, k - 1, 6 + i] = DR[b, k, i]
             _thrust_attitude(f, psi, tan_tilt, ang)
-            if k < 0:
+            if k == 0:
                 att[b, 0], att[b, 1], att[b, 2] = ang[0], ang[1], psi
             else:
-                X[b, k, 3], X[b, k, 4], X[b, k, 5] = ang[0], ang[1], psi
-                X[b, k, 11] = dr[b, 3] + ddr[b, 3] * tau
+                X[b, k - 1, 3], X[b, k - 1, 4], X[b, k - 1, 5] = ang[0], ang[1], psi
+                X[b, k - 1, 11] = DR[b, k, 3]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -540,7 +546,8 @@ class MPC(VehicleController):
                 f"{q['omega_max']!r} rad/s leave no hover inside the input bounds (hover needs "
                 f"{np.sqrt(self.w2_hover):.4g} rad/s): the constraints are infeasible at start")
         self.v_lower, self.v_upper = lo, hi
-        self._ends = np.cumsum(self.steps)
+        self._offsets = np.concatenate([[0.0], np.cumsum(self.steps)])  # now, the node ends
+        self._track = None
         self._drag = np.array([q["Kx"], q["Ky"], q["Kz"]]) / q["m"]
         self.tau = actuator_tau(p, gn.tau_act)
         self.lag = lag_factor(self.tau, self.dt)
@@ -612,21 +619,46 @@ class MPC(VehicleController):
                          q["Kp"] * (w2[:, 2] - w2[:, 0]),
                          q["Cd"] * (w2[:, 1] + w2[:, 3] - w2[:, 0] - w2[:, 2])], axis=1)
 
-    def preview(self, ref: Track, batch: int, d=None):
+    def set_reference(self, times, track):
+        """Keep the run's reference ``[x, y, z, ψ]`` for the preview (module docstring);
+        ``(None, None)`` drops it.
+
+        Raises
+        ------
+        ValueError
+            A grid that is not uniform or whose step does not divide the control step; a
+            track not on it (:func:`~quadsmc.controllers.preview.preview_track`).
+        """
+        self._track = preview_track(times, track, channels=4, step=self.dt, name=self.name)
+
+    def window(self, t, ref: Track, batch: int):
+        """r, ṙ, r̈ of ``[x, y, z, ψ]`` now and at the N node ends ahead of ``t``, each
+        ``(B, N+1, 4)``: the run's reference when :meth:`set_reference` gave one, else
+        ``ref`` (now) extrapolated at constant acceleration (module docstring)."""
+        if self._track is None:
+            return extrapolate(ref, self._offsets, batch)
+        self._track.check_batch(batch, self.name)
+        return self._track.window(t, self._offsets, batch)
+
+    def preview(self, ref: Track, batch: int, d=None, t: float | None = None):
         """The references of x_1 … x_N (B, N, 12) and of the inputs (B, N, 4): hover, 1 on every
         rotor (module docstring), and the reference attitude [φ, θ, ψ] now (B, 3).
 
         ``d`` (B, 3): translational accelerations the model adds (l1-mpc's unmatched part);
-        the reference thrust direction then makes r̈ − d.
+        the reference thrust direction then makes r̈ − d. ``t``: the time of the step, s
+        (needed with a reference from :meth:`set_reference`; without one ``ref`` is
+        extrapolated).
         """
         q = self._p
-        f = lambda a: np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), (batch, 4)))  # noqa: E731
+        if self._track is not None and t is None:
+            raise ValueError(f"controller {self.name!r}: preview with the run's reference "
+                             "needs the time t; expected preview(ref, batch, d, t)")
         N = self.steps.size
         X = np.zeros((batch, N, self.nx))
         att = np.empty((batch, 3))
-        _preview(f(ref.r), f(ref.dr), f(ref.ddr),
+        _preview(*self.window(t, ref, batch),
                  np.zeros((batch, 3)) if d is None else np.ascontiguousarray(d, dtype=float),
-                 self._ends, self._drag, q["g"], float(np.tan(self.gains.tilt_max)), X, att)
+                 self._drag, q["g"], float(np.tan(self.gains.tilt_max)), X, att)
         return X, np.ones((batch, N, 4)), att
 
     def init(self, batch: int) -> ControllerState:
@@ -661,7 +693,7 @@ class MPC(VehicleController):
         if state.k:  # the rotors' speeds after the last step's command, exact ZOH of the lag
             state.speed = state.speed_cmd + (state.speed - state.speed_cmd) * self.lag
         if state.k % self.every == 0:
-            Xref, Uref, state.att_ref = self.preview(ref, batch, d)
+            Xref, Uref, state.att_ref = self.preview(ref, batch, d, t)
             guess = shift_plan(state.plan, self.steps, self.period) if state.k else state.plan
             x0 = np.concatenate([x, state.speed ** 2], axis=1) if self.nx == 16 else x
             U, ok, n = self.solver.solve(x0, guess, Xref, Uref, self._params(x, ref, state))

@@ -15,13 +15,18 @@ Problem, solved at every control step from the measured ξ_0::
 Q = diag(q_pos, q_pos, q_vel, q_vel), R = r_acc I; P∞ the terminal weight of TinyMPC's cache
 (below). The applied a_0 is the first input of the slack (feasible) sequence.
 
-Preview. A position half receives r, ṙ, r̈ at the current time only (SPEC §4; the loop samples
-the reference, it does not hand the controller its future). The preview over the horizon is
-the reference extrapolated at constant acceleration: ξ̄_k = [ṙ τ + r̈ τ²/2, ṙ + r̈ τ] with
-τ = k h, ā_k = r̈. That preview is itself a trajectory of the model, so the unconstrained MPC is
-the finite-horizon LQR on the tracking error; what the MPC adds is the constraint over the
-horizon. A reference whose acceleration changes within the horizon is previewed wrong by
-about the jerk times τ²/2.
+Preview (SPEC §15.4). Before a run the loop hands the half the scenario's reference
+``[x, y]`` (:meth:`MPCPosition.set_reference`, forwarded by the cascade), and the preview
+at step time t is that reference at t + τ, τ = k h, k = 0 … N
+(:func:`quadsmc.controllers.preview.sample_window`, in the kernel: grid samples, exact when
+h is a whole number of control steps, else linear between them; beyond the run's end the
+last sample held): ξ̄_k = [r(t+τ) − r(t), ṙ(t+τ)], ā_k = r̈(t+τ). The track is in the gains
+record (``ref_r``, ``ref_dr``, ``ref_ddr``: one row shared or one per member). Without it (a
+half built by hand and stepped alone) the half has r, ṙ, r̈ now only and extrapolates them
+at constant acceleration, ξ̄_k = [ṙ τ + r̈ τ²/2, ṙ + r̈ τ], ā_k = r̈: itself a trajectory of
+the model, so the unconstrained MPC is then the finite-horizon LQR on the tracking error
+(what the MPC adds is the constraint over the horizon), and a reference whose acceleration
+changes within the horizon is previewed wrong by about the jerk times τ²/2.
 
 Disturbance (offset-free MPC, as in Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari
 2009). The double integrator has no integral action, so a constant force would leave an offset.
@@ -73,6 +78,7 @@ from numba import njit
 from quadsmc.controllers.base import ControllerState, Gains, PositionController
 from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.pid import _nominal_drift
+from quadsmc.controllers.preview import PreviewTrack, preview_track, sample_window
 from quadsmc.model.autogains import _mpc_position
 from quadsmc.controllers.facts import register
 
@@ -323,6 +329,15 @@ class MPCRecord(NamedTuple):
     l1: float
     l2: float
     dt: float
+    offsets: np.ndarray
+    ref_t0: float
+    ref_step: float
+    ref_r: np.ndarray
+    ref_dr: np.ndarray
+    ref_ddr: np.ndarray
+
+    #: The run's reference, shared (1 row) or one row per member; 0 grid times: none.
+    per_member = ("ref_r", "ref_dr", "ref_ddr")
 
 
 class MPCState(NamedTuple):
@@ -348,6 +363,7 @@ class MPCState(NamedTuple):
     dhat: np.ndarray
     a_prev: np.ndarray
     started: np.ndarray
+    window: np.ndarray
 
 
 @njit(cache=True, nogil=True)
@@ -368,7 +384,8 @@ def _observer(v, s, l1, l2, dt, b):
 @njit(cache=True, nogil=True)
 def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
     """One step of :class:`MPCPosition` for every member (module docstring): the observer,
-    the preview at constant reference acceleration, the ADMM from the warm start on the disc
+    the preview (the run's reference in ``g.ref_*``, else constant reference acceleration),
+    the ADMM from the warm start on the disc
     centred at d̂, a = z_0 − d̂ and u_xy = (m0/u1)(a − f2,0); signals ``e``, ``a_d`` (the
     command a), ``d_hat`` (2 each), ``mpc_iters``, then ``mpc_converged``."""
     _nominal_drift(x, g.P, s.drift)
@@ -388,13 +405,24 @@ def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
         if g.l2 > 0.0:
             _observer(v, s, g.l1, g.l2, g.dt, b)
         Xr, Ur = s.Xr[b], s.Ur[b]
-        for k in range(N + 1):
-            tau = k * g.h
-            for i in range(2):
-                Xr[k, i] = dr[drb, i] * tau + 0.5 * ddr[ddrb, i] * tau * tau
-                Xr[k, 2 + i] = dr[drb, i] + ddr[ddrb, i] * tau
-                if k < N:
-                    Ur[k, i] = ddr[ddrb, i]
+        if g.ref_r.shape[1] > 0:  # the run's reference at t + k h
+            w = s.window[b]
+            sample_window(g.ref_r, g.ref_dr, g.ref_ddr, b if g.ref_r.shape[0] > 1 else 0,
+                          g.ref_t0, g.ref_step, t, g.offsets, w[0], w[1], w[2])
+            for k in range(N + 1):
+                for i in range(2):
+                    Xr[k, i] = w[0, k, i] - r[rb, i]
+                    Xr[k, 2 + i] = w[1, k, i]
+                    if k < N:
+                        Ur[k, i] = w[2, k, i]
+        else:  # r, ṙ, r̈ now, extrapolated at constant acceleration
+            for k in range(N + 1):
+                tau = k * g.h
+                for i in range(2):
+                    Xr[k, i] = dr[drb, i] * tau + 0.5 * ddr[ddrb, i] * tau * tau
+                    Xr[k, 2 + i] = dr[drb, i] + ddr[ddrb, i] * tau
+                    if k < N:
+                        Ur[k, i] = ddr[ddrb, i]
         sc = s.scratch[b]
         it, ok = _admm(x0, Xr, Ur, g.A, g.B, g.Q, g.R, g.Kinf, g.Pinf, g.C1, g.C2, g.rho,
                        g.umin, g.umax, g.unorm, s.dhat[b], g.max_iter, g.tol, s.X[b], s.U[b],
@@ -497,15 +525,19 @@ class MPCPosition(PositionController):
         self.a_max = (float(gn.a_max) if gn.a_max is not None
                       else acceleration_bound(self.params, gn.tilt_max))
         self._P = np.ascontiguousarray(self.params.packed[:1])
+        self._offsets = np.arange(gn.steps + 1) * self.h
+        self._track = None
         self._last_unconverged = None
 
     def init(self, batch):
-        """A cold start: zero slack and dual sequences."""
+        """A cold start: zero slack and dual sequences; ``window`` (B, 3, N+1, 2) will hold
+        the last step's preview of the run's reference (r, ṙ, r̈ at t + k h)."""
         N = self.gains.steps
         st = ControllerState(Z=np.zeros((batch, N, 2)), Y=np.zeros((batch, N, 2)),
                              vhat=np.zeros((batch, 2)), dhat=np.zeros((batch, 2)),
                              a_prev=np.zeros((batch, 2)), started=np.zeros(batch, np.bool_),
-                             unconverged=np.zeros(batch, np.int64))
+                             unconverged=np.zeros(batch, np.int64),
+                             window=np.zeros((batch, 3, N + 1, 2)))
         self._last_unconverged = st.unconverged
         return st
 
@@ -521,17 +553,31 @@ class MPCPosition(PositionController):
     def compiled_records(self, state, batch):
         """The records of the compiled loop over ``state``'s arrays."""
         c, gn, N = self.cache, self.gains, self.gains.steps
+        track = self._track if self._track is not None else PreviewTrack.empty(2)
+        track.check_batch(batch, self.name)
         gains = MPCRecord(self._P, c.A, c.B, c.Q, c.R, c.Kinf, c.Pinf, c.C1, c.C2, c.rho,
                           np.full(2, -np.inf), np.full(2, np.inf), self.a_max, int(gn.max_iter),
                           float(gn.tol), float(self.h), 2.0 * gn.omega_d, gn.omega_d ** 2,
-                          float(self.dt))
+                          float(self.dt), self._offsets, *track)
         e = np.empty
         return gains, MPCState(state.Z, state.Y, e((batch, N + 1, 4)), e((batch, N, 2)),
                                e((batch, N + 1, 4)), e((batch, N, 2)), e((batch, N, 2)),
                                e((batch, N + 1, 4)), e((batch, 3, 2)), e((batch, 12)),
                                e((batch, 2)), np.zeros(batch, np.int64),
                                np.zeros(batch, np.bool_), state.unconverged, state.vhat,
-                               state.dhat, state.a_prev, state.started)
+                               state.dhat, state.a_prev, state.started, state.window)
+
+    def set_reference(self, times, track):
+        """Keep the run's reference ``[x, y]`` for the preview (module docstring);
+        ``(None, None)`` drops it.
+
+        Raises
+        ------
+        ValueError
+            A grid that is not uniform or whose step does not divide the control step; a
+            track not on it (:func:`~quadsmc.controllers.preview.preview_track`).
+        """
+        self._track = preview_track(times, track, channels=2, step=self.dt, name=self.name)
 
     def step(self, t, x, ref, u1, state):
         """``u_xy`` (B, 2) by :func:`_mpc_step` (compiled)."""

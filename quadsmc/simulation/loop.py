@@ -380,6 +380,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                              " (that of the reference)")
 
     plant.start(x)
+    ctrl.set_reference(t, ref)  # the whole reference, for a law that previews it (SPEC §15.4)
     form = None
     if compiled_enabled() and plant.compiled() is not None:
         form = compiled_form(ctrl, batch)
@@ -497,6 +498,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                 status, message = "failed", "every member diverged"
                 X[k + 2:] = X[k + 1]
                 break
+    ctrl.set_reference(None, None)  # the run's reference is the run's only
     if progress is not None:
         progress(N, N)
     if truth is not None:
