@@ -57,13 +57,14 @@ def _spy_position(ctrl, seen):
 
 
 def test_mpc_pos_is_handed_the_scenarios_reference_at_the_node_times():
-    sc = _sc("circle", 1.2)   # the horizon inside the run for t ≤ 0.2 s
+    """Also past the run's end: the scenario's reference is sampled a horizon beyond it."""
+    sc = _sc("circle", 1.2)
     ctrl = build_controller(sc, "mpc-pos+indi")
     seen = []
     _spy_position(ctrl, seen)
     simulate(sc, ctrl)
     assert len(seen) == 600   # every control step of 2 ms
-    for t, win in seen[:101:7]:
+    for t, win in seen[::23] + seen[-1:]:
         r, dr, ddr = _circle(t + H * np.arange(NODES + 1))
         np.testing.assert_allclose(win[0, 0], r, atol=1e-12)
         np.testing.assert_allclose(win[0, 1], dr, atol=1e-12)

@@ -184,12 +184,21 @@ class _Base(ABC):
             respect).
         """
 
+    @property
+    def preview_horizon(self) -> float:
+        """How far ahead of the current time the law reads the reference, s (0: it does
+        not). :func:`quadsmc.simulation.loop.simulate` samples the scenario's reference that
+        far past the run's end for :meth:`set_reference`."""
+        return 0.0
+
     def set_reference(self, times, track: Track | None) -> None:
         """The run's whole sampled reference, for a law that previews it (SPEC §15.4);
         default: nothing.
 
         :func:`quadsmc.simulation.loop.simulate` calls it once before the run and with
-        ``(None, None)`` after it; a law that keeps the track samples it over its horizon
+        ``(None, None)`` after it, the scenario's own reference sampled
+        :attr:`preview_horizon` past the run's end; a law that keeps the track samples it
+        over its horizon
         (:mod:`quadsmc.controllers.preview`) and, without one, extrapolates what its step
         receives.
 

@@ -355,6 +355,10 @@ class Cascade(VehicleController):
             ratio = (u_applied[:, 0] / state.u1_div)[:, None]
             self.position.applied(state.u_xy_cmd, state.u_xy_lim * ratio, state.pos)
 
+    @property
+    def preview_horizon(self) -> float:
+        return max(self.position.preview_horizon, self.attitude.preview_horizon)
+
     def set_reference(self, times, track):
         """The run's reference to both halves (SPEC §15.4 preview), each the channels its
         steps see: ``[x, y]`` to the position half, ``[z]`` to the attitude half (its roll

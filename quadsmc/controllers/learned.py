@@ -322,6 +322,10 @@ class LearnedResidual(VehicleController):
     def applied(self, u_cmd, u_applied, state):
         self.base.applied(u_cmd, u_applied, state.base)
 
+    @property
+    def preview_horizon(self) -> float:
+        return self.base.preview_horizon
+
     def set_reference(self, times, track):
         """The run's reference to the base (SPEC §15.4 preview)."""
         self.base.set_reference(times, track)

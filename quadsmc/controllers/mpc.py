@@ -619,6 +619,10 @@ class MPC(VehicleController):
                          q["Kp"] * (w2[:, 2] - w2[:, 0]),
                          q["Cd"] * (w2[:, 1] + w2[:, 3] - w2[:, 0] - w2[:, 2])], axis=1)
 
+    @property
+    def preview_horizon(self) -> float:
+        return float(self.gains.horizon)
+
     def set_reference(self, times, track):
         """Keep the run's reference ``[x, y, z, ψ]`` for the preview (module docstring);
         ``(None, None)`` drops it.

@@ -567,6 +567,10 @@ class MPCPosition(PositionController):
                                np.zeros(batch, np.bool_), state.unconverged, state.vhat,
                                state.dhat, state.a_prev, state.started, state.window)
 
+    @property
+    def preview_horizon(self) -> float:
+        return float(self.gains.horizon)
+
     def set_reference(self, times, track):
         """Keep the run's reference ``[x, y]`` for the preview (module docstring);
         ``(None, None)`` drops it.

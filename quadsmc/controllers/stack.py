@@ -91,6 +91,19 @@ class ControllerStack(VehicleController):
         for c, (lo, hi), part in zip(self.controllers, self.blocks, state.parts):
             c.applied(u_cmd[lo:hi], u_applied[lo:hi], part)
 
+    @property
+    def preview_horizon(self) -> float:
+        return max(c.preview_horizon for c in self.controllers)
+
+    def set_reference(self, times, track):
+        """The run's reference to every controller, each its members' rows of a per-member
+        track."""
+        for c, (lo, hi) in zip(self.controllers, self.blocks):
+            part = track
+            if track is not None and np.ndim(track[0]) == 3:
+                part = Track(*(np.asarray(a)[:, lo:hi] for a in track))
+            c.set_reference(times, part)
+
     def compiled_form(self, batch: int):
         """The members' compiled forms joined into one (``None``: the Python loop, when a
         member has none).

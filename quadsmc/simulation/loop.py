@@ -249,6 +249,20 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
     return N
 
 
+def _preview(scenario, ctrl, t, ref, own: bool):
+    """The grid and track :meth:`~VehicleController.set_reference` hands a law that previews
+    (SPEC §15.4): the scenario's own reference sampled its :attr:`preview_horizon` past the
+    run's end (a reference given as arrays ends with the run: the law holds its last
+    sample)."""
+    ahead = ctrl.preview_horizon
+    if not (own and ahead > 0):
+        return t, ref
+    dt_c = t[1] - t[0]
+    longer = np.arange(len(t) + int(np.ceil(ahead / dt_c - 1e-9))) * dt_c  # as plan.times()
+    model = scenario.reference_model()
+    return longer, model.sample(longer, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
+
+
 def _blank_after_divergence(frozen, diverged_at, t, n_sub, member_major, logs, flags):
     """A diverged member's logs after its divergence as if it had flown alone (the loop stops
     when every member has diverged): inputs and float signals NaN, bool signals True, the
@@ -395,7 +409,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                              " (that of the reference)")
 
     plant.start(x)
-    ctrl.set_reference(t, ref)  # the whole reference, for a law that previews it (SPEC §15.4)
+    ctrl.set_reference(*_preview(scenario, ctrl, t, ref, reference is None))
     form = None
     if compiled_enabled() and plant.compiled() is not None:
         form = compiled_form(ctrl, batch)
