@@ -45,7 +45,8 @@ through the input, normalised by its hover ω², and its rotor limits (``auto`` 
 the loop hands the controller its whole sampled reference (:meth:`MPC.set_reference`), and
 each solve at t reads r, ṙ, r̈ at t and at the node ends t + k h
 (:mod:`quadsmc.controllers.preview`: grid samples, exact when h is a whole number of
-control steps, else linear between them; beyond the run's end the last sample held). The
+control steps, else linear between them; the scenario's reference sampled one horizon past
+the run's end, a track that ends held at its last sample). The
 state references are those positions and velocities (the yaw alike), and the reference roll
 and pitch (logged as ``att_ref``, costed only with ``q_tilt``) those of the thrust direction
 that makes r̈ against gravity and the nominal drag (SPEC eq. (9) with ψ_ref, the tilt capped

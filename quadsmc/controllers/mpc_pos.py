@@ -19,8 +19,8 @@ Preview (SPEC §15.4). Before a run the loop hands the half the scenario's refer
 ``[x, y]`` (:meth:`MPCPosition.set_reference`, forwarded by the cascade), and the preview
 at step time t is that reference at t + τ, τ = k h, k = 0 … N
 (:func:`quadsmc.controllers.preview.sample_window`, in the kernel: grid samples, exact when
-h is a whole number of control steps, else linear between them; beyond the run's end the
-last sample held): ξ̄_k = [r(t+τ) − r(t), ṙ(t+τ)], ā_k = r̈(t+τ). The track is in the gains
+h is a whole number of control steps, else linear between them; the scenario's reference
+sampled one horizon past the run's end, a track that ends held at its last sample): ξ̄_k = [r(t+τ) − r(t), ṙ(t+τ)], ā_k = r̈(t+τ). The track is in the gains
 record (``ref_r``, ``ref_dr``, ``ref_ddr``: one row shared or one per member). Without it (a
 half built by hand and stepped alone) the half has r, ṙ, r̈ now only and extrapolates them
 at constant acceleration, ξ̄_k = [ṙ τ + r̈ τ²/2, ṙ + r̈ τ], ā_k = r̈: itself a trajectory of

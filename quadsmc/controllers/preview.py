@@ -11,8 +11,10 @@ every law calls the same kernel):
   0.05 s on a 0.01 s control grid) takes that sample exactly;
 - one between grid times interpolates r, ṙ and r̈ linearly between the two neighbours (the
   error is below step²·max|r⃛|/8 on r, under 10⁻⁵ m for step = 0.01 s and a 1 m/s³ jerk);
-- beyond the run's last sample the last sample (r, ṙ, r̈ as they are there) is held, and
-  before the first, the first.
+- beyond the track's last sample the last sample (r, ṙ, r̈ as they are there) is held, and
+  before the first, the first. ``simulate`` samples the scenario's own reference
+  ``preview_horizon`` past the run's end, so only a reference given as arrays ends with the
+  run.
 
 Without a track (a controller built by hand and stepped without ``set_reference``) a
 previewing law extrapolates what its step receives, r, ṙ, r̈ now, at constant acceleration,
