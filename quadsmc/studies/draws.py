@@ -30,6 +30,7 @@ from quadsmc.model.vehicles import UNCERTAIN_FIELDS, apply_uncertainty, sample_u
 from quadsmc.scenario.files import Scenario
 from quadsmc.simulation.results import METRIC_SIGNALS  # the signals the metrics read
 from quadsmc.studies.montecarlo_config import MonteCarloConfig, montecarlo_config
+from quadsmc.studies.streams import doubles as _doubles
 
 __all__ = ["KEYS", "STREAMS", "RunDraws", "RunNoise", "run_generator", "sample_runs",
            "simulate_runs"]
@@ -38,6 +39,8 @@ __all__ = ["KEYS", "STREAMS", "RunDraws", "RunNoise", "run_generator", "sample_r
 STREAMS = ("uncertainty", "disturbance", "initial", "sensors", "faults")
 #: Columns of the per-run metrics table of :func:`simulate_runs` (and of runs.csv).
 KEYS = ("run", "controller", "channel", "metric", "value")
+#: A generator nothing is drawn from (sample_uncertainty's validation of the deltas).
+_NO_DRAWS = np.random.default_rng(0)
 
 
 def run_generator(seed: int, run: int, stream: str) -> np.random.Generator:
@@ -117,20 +120,23 @@ def sample_runs(scenario: Scenario, runs, *, seed: int,
     h_lo, h_hi = cfg.disturbance.bounds("shift")
     base = np.asarray(scenario.initial.state, dtype=float)
     ini = cfg.initial
-    factors = {k: np.empty(runs.size) for k in UNCERTAIN_FIELDS}
-    scale, shift, x0 = np.empty((runs.size, 6)), np.empty((runs.size, 6)), np.empty((runs.size, 12))
-    for b, i in enumerate(runs):
-        for k, f in sample_uncertainty(delta, 1, run_generator(seed, i, "uncertainty")).items():
-            factors[k][b] = f[0]
-        u = run_generator(seed, i, "disturbance").random(12)
-        scale[b] = s_lo + (s_hi - s_lo) * u[:6]
-        shift[b] = h_lo + (h_hi - h_lo) * u[6:]
-        g = run_generator(seed, i, "initial")
-        if ini.std is not None:
-            x0[b] = base + np.asarray(ini.std) * g.standard_normal(12)
-        else:
-            hw = np.zeros(12) if ini.half_width is None else np.asarray(ini.half_width)
-            x0[b] = base + hw * (2.0 * g.random(12) - 1.0)
+    # Generator.uniform(lo, hi) is lo + (hi - lo) * random(): the streams' doubles, compiled
+    # for every run at once (quadsmc.studies.streams), in the same arithmetic.
+    sample_uncertainty(delta, 0, _NO_DRAWS)  # validates the deltas
+    lo = np.array([1 - delta[k] for k in UNCERTAIN_FIELDS], dtype=float)
+    hi = np.array([1 + delta[k] for k in UNCERTAIN_FIELDS], dtype=float)
+    f = lo + (hi - lo) * _doubles(seed, runs, STREAMS.index("uncertainty"), len(UNCERTAIN_FIELDS))
+    factors = {k: np.ascontiguousarray(f[:, j]) for j, k in enumerate(UNCERTAIN_FIELDS)}
+    u = _doubles(seed, runs, STREAMS.index("disturbance"), 12)
+    scale = s_lo + (s_hi - s_lo) * u[:, :6]
+    shift = h_lo + (h_hi - h_lo) * u[:, 6:]
+    if ini.std is not None:
+        x0 = np.empty((runs.size, 12))
+        for b, i in enumerate(runs):
+            x0[b] = base + np.asarray(ini.std) * run_generator(seed, i, "initial").standard_normal(12)
+    else:
+        hw = np.zeros(12) if ini.half_width is None else np.asarray(ini.half_width)
+        x0 = base + hw * (2.0 * _doubles(seed, runs, STREAMS.index("initial"), 12) - 1.0)
     return RunDraws(runs=runs, factors=factors,
                     scale=scale, shift=shift, x0=x0)
 
