@@ -216,26 +216,47 @@ class Batch:
         self.u_cmd, self.u_app, self.u_alloc = (np.zeros((B, 4)) for _ in range(3))
         self.runs = np.zeros(B, np.int64)
         self.members = [m0] * B
+        self._ahead = [None] * B  # each member's next run, set up ahead (prefetch)
+        self._stages = m0.plant  # its stage times serve every member's disturbance
         ref = scenario.reference_model().sample(
             self.t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
         self.ref = tuple(np.ascontiguousarray(a, dtype=float) for a in ref)
 
     # -- episodes ---------------------------------------------------------------------------
-    def reset_members(self, bs, runs) -> None:
-        """Members ``bs`` at the start of runs ``runs`` (their draws, plant, noise,
-        controller), all set up together."""
+    def prefetch(self, bs, runs) -> None:
+        """Set up runs ``runs`` ahead, all together (one :func:`~quadsmc.envs.task.members`
+        call), for members ``bs`` to start later: :meth:`reset_members` of member ``bs[i]``
+        to run ``runs[i]`` then only copies its rows. A member's earlier setup ahead is
+        replaced. The same bits as setting the run up at its reset."""
         bs = [int(b) for b in bs]
         if not bs:
             return
         group = members(self.scenario, runs, self.campaign_seed, self.nominal,
                         noise=self.noisy)
-        rec = group[0].plant.compiled()
-        KC, G, M, lim, f = rec.KC, rec.G, rec.M, rec.lim, rec.faults
+        for b, m in zip(bs, group):
+            self._ahead[b] = m
+
+    def ahead(self, b) -> int | None:
+        """The run member ``b`` has set up ahead (:meth:`prefetch`), or ``None``."""
+        m = self._ahead[int(b)]
+        return None if m is None else m.run
+
+    def reset_members(self, bs, runs) -> None:
+        """Members ``bs`` at the start of runs ``runs`` (their draws, plant, noise,
+        controller): the setups :meth:`prefetch` made ahead where they are these runs, the
+        others set up now, together."""
+        bs, runs = [int(b) for b in bs], [int(r) for r in runs]
+        if not bs:
+            return
+        missing = [i for i, (b, r) in enumerate(zip(bs, runs)) if self.ahead(b) != r]
+        if missing:
+            self.prefetch([bs[i] for i in missing], [runs[i] for i in missing])
         fresh = None
         if self.ctrl is not None:
             fresh = records_of(self.ctrl, self.ctrl.init(len(bs)), len(bs))[1]
-        omega = group[0].plant._act.omega
-        for b, m in zip(bs, group):
+        for i, b in enumerate(bs):
+            m, self._ahead[b] = self._ahead[b], None
+            KC, G, M, lim, f = m.record.KC, m.record.G, m.record.M, m.record.lim, m.record.faults
             j = m.row
             self.members[b], self.runs[b] = m, m.run
             for dst, src in zip(self._rows, (KC, G, M, lim)):
@@ -243,7 +264,7 @@ class Batch:
             for dst, src in zip(self._frows, (f[0], f[1], f[5], f[6])):
                 if dst.shape[0]:
                     dst[b] = src[j if src.shape[0] > 1 else 0]
-            self.omega[b] = omega[j]
+            self.omega[b] = m.omega0
             self.x[b] = m.x0
             self.delay_buf[b] = m.x0
             self.delay_i[b] = 0
@@ -255,7 +276,7 @@ class Batch:
             if self.noisy:
                 self._refill_noise(b)
             if fresh is not None:
-                _copy_row(self.form.state, fresh, b, j)
+                _copy_row(self.form.state, fresh, b, i)
                 self.fsig[b] = np.nan
             measure(b, self.x, self.xm, self.delay_buf, self.delay_i, self.nbuf, self.n_ptr,
                     self.noise_std, self.noisy)
@@ -305,9 +326,8 @@ class Batch:
 
     def _refill_disturbance(self, b, i0):
         self.d0[b] = i0
-        m = self.members[b]
-        d = m.plant.disturbance_steps(int(i0), self.L)
-        self.dbuf[b] = d[:, :, m.row if d.shape[2] > 1 else 0, :]
+        d = self._stages.stage_disturbances(self.members[b].disturbance, int(i0), self.L, 1)
+        self.dbuf[b] = d[:, :, 0, :]
 
     def _refill_noise(self, b):
         self.nbuf[b] = self.members[b].noise.standard_normal((_NOISE_BLOCK, 12))

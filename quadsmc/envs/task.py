@@ -108,14 +108,34 @@ class _RunWind(WindDrag):
 
 @dataclass
 class Member:
-    """One run, ready to fly: its plant (shared by the runs reset together, started at their
-    initial states; this run is row ``row``), initial state and noise stream."""
+    """One run, ready to fly: the plant of the runs set up together (started at their initial
+    states; this run is row ``row``) and its compiled record (:meth:`NativePlant.compiled`),
+    this run's initial state, initial rotor speeds, noise stream and disturbance (its own row
+    of the plant's, or ``None`` when the task has none)."""
 
     run: int
     plant: NativePlant
     row: int
     x0: np.ndarray
     noise: np.random.Generator | None
+    record: tuple = None
+    omega0: np.ndarray = None
+    disturbance: object = None
+
+
+def _row_disturbance(dist, j):
+    """Member ``j``'s own disturbance of the batch disturbance ``dist`` (the same numbers as
+    row ``j`` of ``dist``), or ``None`` when ``dist`` is empty."""
+    from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
+
+    if isinstance(dist, DisturbanceSet):
+        return dist.members[j]
+    if isinstance(dist, Disturbance) and not dist.exprs:
+        return None
+    if dist.scale is None and dist.shift is None:
+        return dist  # the same for every member
+    return dist.with_draws(scale=None if dist.scale is None else dist.scale[j:j + 1],
+                           shift=None if dist.shift is None else dist.shift[j:j + 1])
 
 
 def members(scenario: Scenario, runs, campaign_seed: int, nominal=None,
@@ -150,5 +170,8 @@ def members(scenario: Scenario, runs, campaign_seed: int, nominal=None,
                         METHODS[plan.method], faults=faults)
     x0 = np.ascontiguousarray(d.x0, dtype=float)
     plant.start(x0)
+    rec = plant.compiled()
+    omega = plant._act.omega
     return [Member(r, plant, j, x0[j], run_generator(campaign_seed, r, "sensors") if noise
-                   else None) for j, r in enumerate(runs)]
+                   else None, rec, omega[j], _row_disturbance(plant.disturbance, j))
+            for j, r in enumerate(runs)]

@@ -24,6 +24,10 @@ from quadsmc.envs.task import load_env_scenario
 
 __all__ = ["QuadVectorEnv"]
 
+#: Most members whose next runs are set up ahead together (at most a quarter of the members):
+#: one set-up costs about 0.3 ms plus a few µs per run (task.members).
+_AHEAD = 256
+
 
 class QuadVectorEnv(VectorEnv):
     """``num_envs`` members of :class:`~quadsmc.envs.single.QuadEnv` (module docstring);
@@ -53,7 +57,10 @@ class QuadVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
+        self._next = None  # each member's next run, drawn ahead from its generator
+        self._lacking = set()  # members whose next run is not set up ahead
         self._needs_reset = np.zeros(self.num_envs, bool)
+        self._batch_ahead = max(1, min(_AHEAD, self.num_envs // 4))
 
     def reset(self, *, seed=None, options=None):
         """Reset every member. ``seed``: an int (member ``b`` seeded ``seed + b``) or one per
@@ -64,6 +71,7 @@ class QuadVectorEnv(VectorEnv):
             if len(seeds) != B:
                 raise ValueError(f"seed: {len(seeds)} seeds; expected one per member ({B})")
             self._rngs = [gym.utils.seeding.np_random(int(s))[0] for s in seeds]
+            self._next = None
         runs = (options or {}).get("runs")
         if runs is not None:
             runs = np.asarray(runs)
@@ -71,10 +79,42 @@ class QuadVectorEnv(VectorEnv):
                     not np.all((runs >= 0) & (runs < RUN_LIMIT)):
                 raise ValueError(f"options['runs'] = {runs.tolist()!r}: expected {B} integers "
                                  f"in [0, {RUN_LIMIT})")
-        self.batch.reset_members(range(B), runs if runs is not None else
-                                 [self._draw(b) for b in range(B)])
+        if runs is None:
+            self._start(range(B))
+        else:
+            self._start(range(B), runs)
         self._needs_reset[:] = False
         return self.batch.obs.astype(np.float32), self._info()
+
+    def _start(self, bs, runs=None):
+        """Reset members ``bs`` to ``runs`` (default: each member's next run, drawn from its
+        generator), then set up the members' next runs ahead once enough of them lack one
+        (:meth:`Batch.prefetch`); a member to reset without its run set up ahead sets it up
+        with every other member lacking one."""
+        bs = [int(b) for b in bs]
+        if not bs:
+            return
+        if self._next is None:
+            self._next = np.array([self._draw(b) for b in range(self.num_envs)], np.int64)
+            self._lacking = set(range(self.num_envs))
+        if runs is None:
+            runs = self._next[bs].copy()
+            for b in bs:
+                self._next[b] = self._draw(b)
+        runs = [int(r) for r in runs]
+        batch = self.batch
+        missing = [i for i, (b, r) in enumerate(zip(bs, runs)) if batch.ahead(b) != r]
+        if missing:
+            others = sorted(self._lacking.difference(bs))
+            batch.prefetch([bs[i] for i in missing] + others,
+                           [runs[i] for i in missing] + self._next[others].tolist())
+            self._lacking.difference_update(others)
+        batch.reset_members(bs, runs)
+        self._lacking.update(bs)
+        if len(self._lacking) >= self._batch_ahead:
+            lacking = sorted(self._lacking)
+            batch.prefetch(lacking, self._next[lacking].tolist())
+            self._lacking.clear()
 
     def _draw(self, b):
         return int(self._rngs[b].integers(0, RUN_LIMIT))
@@ -83,16 +123,14 @@ class QuadVectorEnv(VectorEnv):
         a = check_action(actions, (self.num_envs, 4), "actions")
         active = ~self._needs_reset
         term, trunc = self.batch.step(a, active)
-        again = np.flatnonzero(self._needs_reset)
-        self.batch.reset_members(again, [self._draw(b) for b in again])
+        self._start(np.flatnonzero(self._needs_reset))
         reward = np.where(active, self.batch.reward, 0.0)
         done = term | trunc
         info = self._info()
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
             info["final_obs"] = self.batch.obs.astype(np.float32)
             info["_final_obs"] = done
-            ended = np.flatnonzero(done)
-            self.batch.reset_members(ended, [self._draw(b) for b in ended])
+            self._start(np.flatnonzero(done))
         else:
             self._needs_reset = done
         return (self.batch.obs.astype(np.float32), reward, term, trunc, info)

@@ -915,12 +915,18 @@ class NativePlant(Plant):
     def _disturbances(self, i):
         """Stage-time disturbances of plant step ``i``, ``(s, B or 1, 6)``."""
         if self._d is None or not self._d0 <= i < self._d0 + self._d.shape[0]:
-            steps = np.arange(i, i + self.block)
-            times = ((steps[:, None] + self._nodes[None, :]) * self.dt).ravel()
-            d = self.disturbance.evaluate(times, self.batch)
-            d = d.reshape(self.block, self._nodes.size, -1, 6)
-            self._d, self._d0 = np.ascontiguousarray(d[:, self._stage]), i
+            self._d = self.stage_disturbances(self.disturbance, i, self.block, self.batch)
+            self._d0 = i
         return self._d[i - self._d0]
+
+    def stage_disturbances(self, disturbance, i: int, n: int, batch: int):
+        """``disturbance`` (an object with ``evaluate``, as the plant's own) at this plant's
+        Runge–Kutta stage times of plant steps ``i … i + n − 1``: ``(n, s, batch or 1, 6)``."""
+        steps = np.arange(i, i + n)
+        times = ((steps[:, None] + self._nodes[None, :]) * self.dt).ravel()
+        d = disturbance.evaluate(times, batch)
+        d = d.reshape(n, self._nodes.size, -1, 6)
+        return np.ascontiguousarray(d[:, self._stage])
 
     def disturbance_steps(self, i: int, n: int):
         """Stage-time disturbances of plant steps ``i … i + n − 1``, ``(n, s, B or 1, 6)``,
