@@ -294,3 +294,82 @@ def test_estimates_are_the_controllers_logged_signals():
         want = np.concatenate([res.signals[n][:, k].reshape(2, -1) for n in names], axis=1)
         assert obs.shape[1] == 19 + want.shape[1]
         assert np.array_equal(obs[:, 19:], want.astype(np.float32))
+
+
+def _with_drawn_disturbances(seconds):
+    """paper-rotors (expression disturbances) with per-run amplitude and shift draws."""
+    from importlib import resources
+
+    sc = load_env_scenario(path=str(resources.files("quadsmc").joinpath("scenarios",
+                                                                         "paper-rotors.toml")))
+    mc = {**sc.montecarlo, "disturbance": {"scale": {"all": [0.5, 1.5]},
+                                           "shift": {"all": [0.0, 12.566]}}}
+    return sc.model_copy(update={"montecarlo": mc, "simulation": sc.simulation.model_copy(
+        update={"duration": seconds})})
+
+
+_PREFETCH_CASES = {
+    "drawn-disturbances": lambda: _with_drawn_disturbances(0.05),
+    "wind": lambda: _short("hover-gusts", 0.6),
+    "noise": lambda: _short("noisy", 0.6),
+}
+
+
+@pytest.mark.parametrize("ahead", [1, 3])
+@pytest.mark.parametrize("case", sorted(_PREFETCH_CASES))
+def test_runs_set_up_ahead_equal_single_envs(case, ahead):
+    """Members whose next runs were set up ahead (after every reset, ahead = 1, or once all
+    three lack one, so that a member can reset before and sets up the others with its own)
+    against single environments that set each run up at its reset: per-member disturbance
+    rows, winds and noise streams the same bits."""
+    sc = _PREFETCH_CASES[case]()
+    B, steps, seed = 3, 150, 5
+    vec = QuadVectorEnv(B, scenario=sc)
+    vec._batch_ahead = ahead
+    singles = [QuadEnv(scenario=sc) for _ in range(B)]
+    acts = np.random.default_rng(2).uniform(-1, 1, (steps, B, 4))
+    acts[..., :2] = np.abs(acts[..., :2])  # flips within a tenth of a second: many resets
+    acts[..., 2:] = -np.abs(acts[..., 2:])
+    obs, _ = vec.reset(seed=seed)
+    assert np.array_equal(obs, np.array([e.reset(seed=seed + b)[0] for b, e in enumerate(singles)]))
+    done, ends = [False] * B, 0
+    for a in acts:
+        obs, rew, term, trunc, info = vec.step(a)
+        for b, e in enumerate(singles):
+            if done[b]:
+                o, r, te, tr = e.reset()[0], 0.0, False, False
+            else:
+                o, r, te, tr, _ = e.step(a[b])
+            done[b] = te or tr
+            ends += done[b]
+            assert np.array_equal(o, obs[b]) and r == rew[b] and (te, tr) == (term[b], trunc[b])
+            assert info["run"][b] == e.batch.runs[0]
+            assert np.array_equal(vec.batch.dbuf[b], e.batch.dbuf[0])
+    assert ends >= 6
+
+
+def test_a_prefetched_reset_equals_the_reset_that_sets_the_run_up():
+    sc = _with_drawn_disturbances(0.2)
+    runs = [3, 17, 2**31 - 2]
+    a, b = batch_module.Batch(sc, 3), batch_module.Batch(sc, 3)
+    a.prefetch([2, 0, 1], [runs[2], runs[0], runs[1]])
+    assert [a.ahead(i) for i in range(3)] == runs and b.ahead(0) is None
+    a.reset_members(range(3), runs)
+    b.reset_members(range(3), runs)
+    assert a.ahead(0) is None  # used up
+    names = ("x", "xm", "omega", "obs", "dbuf", "nbuf", "delay_buf", "runs")
+    for name in names:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    for ra, rb in zip(a.plant[:4], b.plant[:4]):
+        assert np.array_equal(ra, rb)
+    act, on = np.full((3, 4), 0.1), np.ones(3, bool)
+    for _ in range(20):
+        a.step(act, on)
+        b.step(act, on)
+    for name in names + ("reward",):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    # a setup ahead for another run is not used
+    a.prefetch([0], [4])
+    a.reset_members([0], [5])
+    b.reset_members([0], [5])
+    assert np.array_equal(a.x, b.x) and a.runs[0] == 5

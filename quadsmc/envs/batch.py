@@ -16,8 +16,9 @@ from numba import typed
 
 from quadsmc.controllers.compiled import (CompiledLaw, compile_errors, compiled_form,
                                           records_of, slice_record)
-from quadsmc.envs.kernels import RATES, RESIDUAL, env_step, measure, no_step, observe_rows
-from quadsmc.envs.reward import RewardWeights, reward_rows
+from quadsmc.envs.kernels import (RATES, RESIDUAL, env_step, finish_rows, measure, no_step,
+                                  observe_rows)
+from quadsmc.envs.reward import RewardWeights
 from quadsmc.envs.spaces import (OBS_BASE, RATE_GAIN, RATE_MAX, RESIDUAL_SCALE, input_scale,
                                  mode_code)
 from quadsmc.envs.task import EnvSetupError, members
@@ -105,6 +106,7 @@ class Batch:
         try:
             self.mode_code = mode_code(mode)
             self.weights = RewardWeights.of(reward)
+            self._w = self.weights.array()
         except ValueError as exc:
             raise EnvSetupError(str(exc)) from None
         try:
@@ -304,7 +306,7 @@ class Batch:
             parts.append((r, plant, gl, sl))
         if n > 1 and self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
-            self._pool = ThreadPoolExecutor(n)
+            self._pool = ThreadPoolExecutor(n - 1)
         self._split = (n, parts)
         return parts
 
@@ -323,6 +325,10 @@ class Batch:
                  self.inertia, self.delay_buf[r], self.delay_i[r], self.nbuf[r], self.n_ptr[r],
                  self.noise_std, self.noisy, self.u_cmd[r], self.u_app[r], self.u_alloc[r],
                  self.code[r])
+        finish_rows(active[r], self.x[r], self.xm[r], self.k[r], *self.ref, self.u_app[r],
+                    action[r], self.prev[r], self.code[r], self.S, self.u_hover, self._w,
+                    self.dt * self.n_sub, self.reward[r], self.est, self.est_cols, self.fsig[r],
+                    self.obs[r])
 
     def _refill_disturbance(self, b, i0):
         self.d0[b] = i0
@@ -354,15 +360,12 @@ class Batch:
                 self._refill_disturbance(b, self.d0[b] + self.L)
         with compile_errors(self.ctrl.name if self.ctrl is not None else self.mode):
             parts = self._parts()
-            if len(parts) == 1:
-                self._step_part(parts[0], action, active)
-            else:  # members are independent: the same bits on any number of threads
-                list(self._pool.map(lambda p: self._step_part(p, action, active), parts))
-        reward_rows(active, self.x, self.k, self.ref[0], self.ref[1], self.u_app, action,
-                    self.prev, self.code, self.S, self.u_hover, self.weights.array(),
-                    self.dt * self.n_sub, self.reward)
-        self.prev[active] = action[active]
-        self._observe(active)
+            # members are independent: the same bits on any number of threads; this thread
+            # steps the first slice while the pool steps the others
+            pending = [self._pool.submit(self._step_part, p, action, active) for p in parts[1:]]
+            self._step_part(parts[0], action, active)
+            for f in pending:
+                f.result()
         terminated = active & (self.code > 0)
         truncated = active & ~terminated & (self.k >= self.N)
         return terminated, truncated

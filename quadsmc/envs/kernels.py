@@ -16,11 +16,12 @@ from numba import njit
 
 from quadsmc.controllers.compiled import copy_into, law_applied, law_step
 from quadsmc.controllers.learned import policy_features
+from quadsmc.envs.reward import reward_rows
 from quadsmc.model.plant import _mix, _native_step
 from quadsmc.simulation.compiled import divergence_code
 
-__all__ = ["ROTORS", "RATES", "RESIDUAL", "env_step", "measure", "observe", "observe_rows",
-           "no_step", "OBS_BOUND"]
+__all__ = ["ROTORS", "RATES", "RESIDUAL", "env_step", "finish_rows", "measure", "observe",
+           "observe_rows", "no_step", "OBS_BOUND"]
 
 #: Action modes (:mod:`quadsmc.envs.spaces`).
 ROTORS, RATES, RESIDUAL = 0, 1, 2
@@ -75,6 +76,21 @@ def observe_rows(active, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsi
     for b in range(xm.shape[0]):
         if active[b]:
             observe(b, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs)
+
+
+@njit(cache=True, nogil=True)
+def finish_rows(active, x, xm, k, ref_r, ref_dr, ref_ddr, u_app, action, prev, code, scale,
+                u_hover, w, dt, reward, est, est_cols, fsig, obs):
+    """What follows :func:`env_step` for the active members: their reward
+    (:func:`~quadsmc.envs.reward.reward_rows`, against the previous action), the action
+    kept as the previous one, then their observation (:func:`observe_rows`)."""
+    reward_rows(active, x, k, ref_r, ref_dr, u_app, action, prev, code, scale, u_hover, w, dt,
+                reward)
+    for b in range(x.shape[0]):
+        if active[b]:
+            for i in range(prev.shape[1]):
+                prev[b, i] = action[b, i]
+    observe_rows(active, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs)
 
 
 @njit(cache=True, nogil=True)
