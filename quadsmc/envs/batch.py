@@ -289,11 +289,11 @@ class Batch:
     def _parts(self):
         """The members split over :func:`~quadsmc.simulation.compiled.threads_for` threads
         (at most one per :data:`_MEMBERS_PER_THREAD`), as :func:`quadsmc.simulate` splits a
-        batch: per slice, views of every per-member
-        array (and the plant's and controller's per-member rows), made once."""
+        batch, chosen at the first step: per slice, the arguments of its compiled calls (views
+        of every per-member array, the plant's and controller's per-member rows), made once."""
+        if self._split is not None:
+            return self._split
         n = max(1, min(threads_for(self.num, self.threads), self.num // _MEMBERS_PER_THREAD))
-        if self._split is not None and self._split[0] == n:
-            return self._split[1]
         KC, G, M, lim, ideal, priority, A, bw, c, faults = self.plant
         P, P_post, t_pay, eff, t_loss, acc, acc_post = faults
         parts = []
@@ -303,11 +303,22 @@ class Batch:
                      (P[r], P_post[r], t_pay, eff, t_loss, acc[r], acc_post[r]))
             gl = self.gl if n == 1 else self.gl[r]
             sl = self.sl if n == 1 else self.sl[r]
-            parts.append((r, plant, gl, sl))
+            step = (self.k[r], self.t, self.n_sub, self.dt, self.x[r], self.xm[r],
+                    self.omega[r], plant, self.dbuf[r], self.d0[r], self.dzero, *self.ref,
+                    self.bound, gl, sl, self.fsig[r], self.bsig[r], self.scale, self.w_lo,
+                    self.w_hi, self.KC0, self.rate_gain, self.rate_max, self.inertia,
+                    self.delay_buf[r], self.delay_i[r], self.nbuf[r], self.n_ptr[r],
+                    self.noise_std, self.noisy, self.u_cmd[r], self.u_app[r], self.u_alloc[r],
+                    self.code[r])
+            head = (self.x[r], self.xm[r], self.k[r], *self.ref, self.u_app[r])
+            tail = (self.prev[r], self.code[r], self.S, self.u_hover, self._w,
+                    self.dt * self.n_sub, self.reward[r], self.est, self.est_cols, self.fsig[r],
+                    self.obs[r])
+            parts.append((r, step, head, tail))
         if n > 1 and self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
             self._pool = ThreadPoolExecutor(n - 1)
-        self._split = (n, parts)
+        self._split = parts
         return parts
 
     def close(self) -> None:
@@ -317,18 +328,10 @@ class Batch:
         self._pool, self._split = None, None
 
     def _step_part(self, part, action, active):
-        r, plant, gl, sl = part
-        env_step(self.mode_code, action[r], active[r], self.k[r], self.t, self.n_sub, self.dt,
-                 self.x[r], self.xm[r], self.omega[r], plant, self.dbuf[r], self.d0[r],
-                 self.dzero, *self.ref, self.bound, gl, sl, self.fsig[r], self.bsig[r],
-                 self.scale, self.w_lo, self.w_hi, self.KC0, self.rate_gain, self.rate_max,
-                 self.inertia, self.delay_buf[r], self.delay_i[r], self.nbuf[r], self.n_ptr[r],
-                 self.noise_std, self.noisy, self.u_cmd[r], self.u_app[r], self.u_alloc[r],
-                 self.code[r])
-        finish_rows(active[r], self.x[r], self.xm[r], self.k[r], *self.ref, self.u_app[r],
-                    action[r], self.prev[r], self.code[r], self.S, self.u_hover, self._w,
-                    self.dt * self.n_sub, self.reward[r], self.est, self.est_cols, self.fsig[r],
-                    self.obs[r])
+        r, step, head, tail = part
+        a, on = action[r], active[r]
+        env_step(self.mode_code, a, on, *step)
+        finish_rows(on, *head, a, *tail)
 
     def _refill_disturbance(self, b, i0):
         self.d0[b] = i0
@@ -358,8 +361,8 @@ class Batch:
             ahead = self.k * self.n_sub + self.n_sub > self.d0 + self.L
             for b in np.flatnonzero(active & ahead):
                 self._refill_disturbance(b, self.d0[b] + self.L)
+        parts = self._parts()
         with compile_errors(self.ctrl.name if self.ctrl is not None else self.mode):
-            parts = self._parts()
             # members are independent: the same bits on any number of threads; this thread
             # steps the first slice while the pool steps the others
             pending = [self._pool.submit(self._step_part, p, action, active) for p in parts[1:]]

@@ -36,12 +36,11 @@ def check_action(action, shape, what="action") -> np.ndarray:
         raise ValueError(f"{what} = {action!r}: expected numbers in [-1, 1], shape {shape}") from None
     if a.shape != shape:
         raise ValueError(f"{what}: shape {a.shape}; expected {shape} (the action space)")
-    bad = ~(np.abs(a) <= 1.0 + 1e-6)
-    if bad.any():
-        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+    if not np.abs(a).max(initial=0.0) <= 1.0 + 1e-6:  # also NaN
+        idx = tuple(int(i) for i in np.argwhere(~(np.abs(a) <= 1.0 + 1e-6))[0])
         raise ValueError(f"{what}{list(idx)} = {float(a[idx])!r}: outside the action space "
                          "Box(-1, 1); expected a finite number in [-1, 1]")
-    return np.ascontiguousarray(np.clip(a, -1.0, 1.0))
+    return np.clip(a, -1.0, 1.0, out=np.empty(a.shape))
 
 
 def _run_option(options):
