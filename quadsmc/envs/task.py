@@ -19,6 +19,7 @@ import numpy as np
 from quadsmc.model.integrators import METHODS
 from quadsmc.model.plant import NativePlant
 from quadsmc.model.vehicles import apply_uncertainty
+from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
 from quadsmc.scenario.files import Scenario, load_scenario
 from quadsmc.scenario.wind import MemberWinds, WindDrag, make_wind
 
@@ -126,8 +127,6 @@ class Member:
 def _row_disturbance(dist, j):
     """Member ``j``'s own disturbance of the batch disturbance ``dist`` (the same numbers as
     row ``j`` of ``dist``), or ``None`` when ``dist`` is empty."""
-    from quadsmc.scenario.disturbances import Disturbance, DisturbanceSet
-
     if isinstance(dist, DisturbanceSet):
         return dist.members[j]
     if isinstance(dist, Disturbance) and not dist.exprs:
@@ -144,7 +143,6 @@ def members(scenario: Scenario, runs, campaign_seed: int, nominal=None,
     :func:`quadsmc.studies.draws.simulate_runs` sets them up for :func:`quadsmc.simulate`
     (one plant for them all); ``nominal``: the scenario's nominal parameters, if at hand;
     ``noise``: give each its sensor-noise stream."""
-    from quadsmc.scenario.disturbances import DisturbanceSet
     from quadsmc.studies.draws import run_generator, sample_runs
     from quadsmc.studies.montecarlo_config import montecarlo_config
 
