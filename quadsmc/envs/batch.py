@@ -2,9 +2,11 @@
 
 :class:`Batch` holds every member's state, plant rows, delay line, noise and disturbance
 buffers and (residual mode) the controller's records, steps them all in one compiled call
-(:func:`quadsmc.envs.kernels.env_step`) and resets members one by one to a run of the
-task's campaign (:func:`quadsmc.envs.task.member`). The single environment is a batch of
-one; the vector environment a batch of ``num_envs``.
+(:func:`quadsmc.envs.kernels.env_step`, then :func:`~quadsmc.envs.kernels.finish_rows`, on
+each thread's slice of the members) and resets members one by one to a run of the task's
+campaign (:func:`quadsmc.envs.task.members`), set up at the reset or ahead of it, many runs
+together (:meth:`Batch.prefetch`; the same bits). The single environment is a batch of one;
+the vector environment a batch of ``num_envs``.
 """
 
 from __future__ import annotations

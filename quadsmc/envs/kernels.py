@@ -102,17 +102,18 @@ def no_step(t, x, r, dr, ddr, gains, state, u, fsig, bsig, fc, bc):
 @njit(cache=True, nogil=True)
 def _command(mode, b, xm, action, scale, w_lo, w_hi, KC0, rate_gain, rate_max, inertia, u):
     """The command ``u[b]`` of a rotor-speed or thrust-and-rates action (:mod:`quadsmc.envs.spaces`)."""
-    a = action[b]
     if mode == ROTORS:
-        w2 = np.empty(4)
-        for i in range(4):
-            w = w_lo + 0.5 * (a[i] + 1.0) * (w_hi - w_lo)
-            w2[i] = w * w
-        u[b, 0], u[b, 1], u[b, 2], u[b, 3] = _mix(w2[0], w2[1], w2[2], w2[3], KC0[0], KC0[1])
+        w0 = w_lo + 0.5 * (action[b, 0] + 1.0) * (w_hi - w_lo)
+        w1 = w_lo + 0.5 * (action[b, 1] + 1.0) * (w_hi - w_lo)
+        w2 = w_lo + 0.5 * (action[b, 2] + 1.0) * (w_hi - w_lo)
+        w3 = w_lo + 0.5 * (action[b, 3] + 1.0) * (w_hi - w_lo)
+        u[b, 0], u[b, 1], u[b, 2], u[b, 3] = _mix(w0 * w0, w1 * w1, w2 * w2, w3 * w3, KC0[0],
+                                                  KC0[1])
     else:
-        u[b, 0] = 0.5 * (a[0] + 1.0) * scale[0]
+        u[b, 0] = 0.5 * (action[b, 0] + 1.0) * scale[0]
         phi, theta = xm[b, 3], xm[b, 4]
-        e = euler_rates(phi, theta, a[1] * rate_max, a[2] * rate_max, a[3] * rate_max)
+        e = euler_rates(phi, theta, action[b, 1] * rate_max, action[b, 2] * rate_max,
+                        action[b, 3] * rate_max)
         for i in range(3):  # P loop on the rates, through the nominal input gains
             u[b, 1 + i] = inertia[i] * rate_gain * (e[i] - xm[b, 9 + i])
 
@@ -165,13 +166,14 @@ def env_step(mode, action, active, k, t, n_sub, dt, x, xm, omega, plant, dbuf, d
     d = np.empty((s, B if has_d else 1, 6))
     omega_r, inf, sat = np.empty(B), np.empty(B, np.bool_), np.empty(B, np.bool_)
     rsat = np.empty((B, 4), np.bool_)
+    switches = t_pay < np.inf or eff.shape[0] > 0
     for j in range(n_sub):
         # The fault switches read the clock: one batch call when every active member is on
         # the same side of them (always, without faults), else one call per member.
         t0 = t[k[first]] + j * dt
         same = True
         for b in range(B):
-            if active[b]:
+            if switches and active[b]:
                 tb = t[k[b]] + j * dt
                 same = same and ((tb >= t_pay) == (t0 >= t_pay))
                 if eff.shape[0] > 0:
@@ -210,9 +212,9 @@ def env_step(mode, action, active, k, t, n_sub, dt, x, xm, omega, plant, dbuf, d
                 continue
             if code[b] == 0:
                 code[b] = divergence_code(x_new, b, u_app, pos_ref, b, bound)
-            if code[b] > 0:  # frozen at its last state, as the simulation loop freezes it
-                copy_into(x_new[b], x[b])
-            copy_into(x[b], x_new[b])
+            if code[b] == 0:  # else frozen at its last state, as the simulation loop freezes it
+                for i in range(x.shape[1]):
+                    x[b, i] = x_new[b, i]
             if tau > 0:
                 delay_i[b] += 1
                 w = delay_i[b] % (tau + 1)

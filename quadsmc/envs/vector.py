@@ -8,6 +8,12 @@ nor truncated) while the others fly on. With ``autoreset_mode="SameStep"`` a mem
 ends is reset in the same step: it returns the new episode's first observation, and the
 last one of the ended episode in ``info["final_obs"]`` (rows where ``info["_final_obs"]``). Member ``b`` is the single :class:`QuadEnv` seeded
 ``seed + b``, to the bit: the same runs in the same order, the same arithmetic.
+
+Each member's next run is drawn from its generator one episode ahead, and the runs of the
+members that have started a new episode since are set up together once a quarter of the
+members (at most :data:`_AHEAD`) wait for one (:meth:`~quadsmc.envs.batch.Batch.prefetch`),
+so that a reset only copies its member's rows; a member that ends again before then sets up
+its run with all the waiting ones.
 """
 
 from __future__ import annotations
