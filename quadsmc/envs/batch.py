@@ -19,7 +19,7 @@ from numba import typed
 from quadsmc.controllers.compiled import (CompiledLaw, compile_errors, compiled_form,
                                           records_of, slice_record)
 from quadsmc.envs.kernels import (RATES, RESIDUAL, env_step, finish_rows, measure, no_step,
-                                  observe_rows)
+                                  observe_rows, start_member)
 from quadsmc.envs.reward import RewardWeights
 from quadsmc.envs.spaces import (OBS_BASE, RATE_GAIN, RATE_MAX, RESIDUAL_SCALE, input_scale,
                                  mode_code)
@@ -260,21 +260,12 @@ class Batch:
             fresh = records_of(self.ctrl, self.ctrl.init(len(bs)), len(bs))[1]
         for i, b in enumerate(bs):
             m, self._ahead[b] = self._ahead[b], None
-            KC, G, M, lim, f = m.record.KC, m.record.G, m.record.M, m.record.lim, m.record.faults
-            j = m.row
+            rec, (KC, G, M, lim), (P, P_post, acc, acc_post) = m.record, self._rows, self._frows
+            f = rec.faults
             self.members[b], self.runs[b] = m, m.run
-            for dst, src in zip(self._rows, (KC, G, M, lim)):
-                dst[b] = src[j if src.shape[0] > 1 else 0]
-            for dst, src in zip(self._frows, (f[0], f[1], f[5], f[6])):
-                if dst.shape[0]:
-                    dst[b] = src[j if src.shape[0] > 1 else 0]
-            self.omega[b] = m.omega0
-            self.x[b] = m.x0
-            self.delay_buf[b] = m.x0
-            self.delay_i[b] = 0
-            self.k[b] = 0
-            self.prev[b] = 0.0
-            self.code[b] = 0
+            start_member(b, m.row, KC, rec.KC, G, rec.G, M, rec.M, lim, rec.lim, P, f[0], P_post,
+                         f[1], acc, f[5], acc_post, f[6], self.omega, m.omega0, self.x, m.x0,
+                         self.delay_buf, self.delay_i, self.k, self.prev, self.code)
             if self.has_d:
                 self._refill_disturbance(b, 0)
             if self.noisy:

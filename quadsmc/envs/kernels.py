@@ -21,7 +21,7 @@ from quadsmc.model.plant import _mix, _native_step
 from quadsmc.simulation.compiled import divergence_code
 
 __all__ = ["ROTORS", "RATES", "RESIDUAL", "env_step", "finish_rows", "measure", "observe",
-           "observe_rows", "no_step", "OBS_BOUND"]
+           "observe_rows", "no_step", "start_member", "OBS_BOUND"]
 
 #: Action modes (:mod:`quadsmc.envs.spaces`).
 ROTORS, RATES, RESIDUAL = 0, 1, 2
@@ -91,6 +91,42 @@ def finish_rows(active, x, xm, k, ref_r, ref_dr, ref_ddr, u_app, action, prev, c
             for i in range(prev.shape[1]):
                 prev[b, i] = action[b, i]
     observe_rows(active, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs)
+
+
+@njit(cache=True, nogil=True)
+def _row_from(dst, b, src, j):
+    """``dst[b] = src[j]`` (``src[0]`` when ``src`` has one row, shared by all); nothing when
+    ``dst`` has no rows."""
+    if dst.shape[0] > 0:
+        copy_into(dst[b], src[j if src.shape[0] > 1 else 0])
+
+
+@njit(cache=True, nogil=True)
+def start_member(b, j, KC, KC_run, G, G_run, M, M_run, lim, lim_run, P, P_run, P_post,
+                 P_post_run, acc, acc_run, acc_post, acc_post_run, omega, omega0, x, x0,
+                 delay_buf, delay_i, k, prev, code):
+    """Member ``b`` at the start of the run that is row ``j`` of a set-up's plant record
+    (``*_run``): its plant rows, rotor speeds ``omega0``, state ``x0`` (the whole delay line
+    too), clock, previous action and divergence code."""
+    _row_from(KC, b, KC_run, j)
+    _row_from(G, b, G_run, j)
+    _row_from(M, b, M_run, j)
+    _row_from(lim, b, lim_run, j)
+    _row_from(P, b, P_run, j)
+    _row_from(P_post, b, P_post_run, j)
+    _row_from(acc, b, acc_run, j)
+    _row_from(acc_post, b, acc_post_run, j)
+    for i in range(omega.shape[1]):
+        omega[b, i] = omega0[i]
+    for i in range(x.shape[1]):
+        x[b, i] = x0[i]
+        for r in range(delay_buf.shape[1]):
+            delay_buf[b, r, i] = x0[i]
+    for i in range(prev.shape[1]):
+        prev[b, i] = 0.0
+    delay_i[b] = 0
+    k[b] = 0
+    code[b] = 0
 
 
 @njit(cache=True, nogil=True)
