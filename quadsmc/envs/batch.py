@@ -2,9 +2,11 @@
 
 :class:`Batch` holds every member's state, plant rows, delay line, noise and disturbance
 buffers and (residual mode) the controller's records, steps them all in one compiled call
-(:func:`quadsmc.envs.kernels.env_step`) and resets members one by one to a run of the
-task's campaign (:func:`quadsmc.envs.task.member`). The single environment is a batch of
-one; the vector environment a batch of ``num_envs``.
+(:func:`quadsmc.envs.kernels.env_step`, then :func:`~quadsmc.envs.kernels.finish_rows`, on
+each thread's slice of the members) and resets members one by one to a run of the task's
+campaign (:func:`quadsmc.envs.task.members`), set up at the reset or ahead of it, many runs
+together (:meth:`Batch.prefetch`; the same bits). The single environment is a batch of one;
+the vector environment a batch of ``num_envs``.
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from numba import typed
 
 from quadsmc.controllers.compiled import (CompiledLaw, compile_errors, compiled_form,
                                           records_of, slice_record)
-from quadsmc.envs.kernels import RATES, RESIDUAL, env_step, measure, no_step, observe_rows
-from quadsmc.envs.reward import RewardWeights, reward_rows
+from quadsmc.envs.kernels import (RATES, RESIDUAL, env_step, finish_rows, measure, no_step,
+                                  observe_rows, start_member)
+from quadsmc.envs.reward import RewardWeights
 from quadsmc.envs.spaces import (OBS_BASE, RATE_GAIN, RATE_MAX, RESIDUAL_SCALE, input_scale,
                                  mode_code)
 from quadsmc.envs.task import EnvSetupError, members
@@ -105,6 +108,7 @@ class Batch:
         try:
             self.mode_code = mode_code(mode)
             self.weights = RewardWeights.of(reward)
+            self._w = self.weights.array()
         except ValueError as exc:
             raise EnvSetupError(str(exc)) from None
         try:
@@ -216,46 +220,58 @@ class Batch:
         self.u_cmd, self.u_app, self.u_alloc = (np.zeros((B, 4)) for _ in range(3))
         self.runs = np.zeros(B, np.int64)
         self.members = [m0] * B
+        self._ahead = [None] * B  # each member's next run, set up ahead (prefetch)
+        self._stages = m0.plant  # its stage times serve every member's disturbance
         ref = scenario.reference_model().sample(
             self.t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
         self.ref = tuple(np.ascontiguousarray(a, dtype=float) for a in ref)
 
     # -- episodes ---------------------------------------------------------------------------
-    def reset_members(self, bs, runs) -> None:
-        """Members ``bs`` at the start of runs ``runs`` (their draws, plant, noise,
-        controller), all set up together."""
+    def prefetch(self, bs, runs) -> None:
+        """Set up runs ``runs`` ahead, all together (one :func:`~quadsmc.envs.task.members`
+        call), for members ``bs`` to start later: :meth:`reset_members` of member ``bs[i]``
+        to run ``runs[i]`` then only copies its rows. A member's earlier setup ahead is
+        replaced. The same bits as setting the run up at its reset."""
         bs = [int(b) for b in bs]
         if not bs:
             return
         group = members(self.scenario, runs, self.campaign_seed, self.nominal,
                         noise=self.noisy)
-        rec = group[0].plant.compiled()
-        KC, G, M, lim, f = rec.KC, rec.G, rec.M, rec.lim, rec.faults
+        for b, m in zip(bs, group):
+            self._ahead[b] = m
+
+    def ahead(self, b) -> int | None:
+        """The run member ``b`` has set up ahead (:meth:`prefetch`), or ``None``."""
+        m = self._ahead[int(b)]
+        return None if m is None else m.run
+
+    def reset_members(self, bs, runs) -> None:
+        """Members ``bs`` at the start of runs ``runs`` (their draws, plant, noise,
+        controller): the setups :meth:`prefetch` made ahead where they are these runs, the
+        others set up now, together."""
+        bs, runs = [int(b) for b in bs], [int(r) for r in runs]
+        if not bs:
+            return
+        missing = [i for i, (b, r) in enumerate(zip(bs, runs)) if self.ahead(b) != r]
+        if missing:
+            self.prefetch([bs[i] for i in missing], [runs[i] for i in missing])
         fresh = None
         if self.ctrl is not None:
             fresh = records_of(self.ctrl, self.ctrl.init(len(bs)), len(bs))[1]
-        omega = group[0].plant._act.omega
-        for b, m in zip(bs, group):
-            j = m.row
+        for i, b in enumerate(bs):
+            m, self._ahead[b] = self._ahead[b], None
+            rec, (KC, G, M, lim), (P, P_post, acc, acc_post) = m.record, self._rows, self._frows
+            f = rec.faults
             self.members[b], self.runs[b] = m, m.run
-            for dst, src in zip(self._rows, (KC, G, M, lim)):
-                dst[b] = src[j if src.shape[0] > 1 else 0]
-            for dst, src in zip(self._frows, (f[0], f[1], f[5], f[6])):
-                if dst.shape[0]:
-                    dst[b] = src[j if src.shape[0] > 1 else 0]
-            self.omega[b] = omega[j]
-            self.x[b] = m.x0
-            self.delay_buf[b] = m.x0
-            self.delay_i[b] = 0
-            self.k[b] = 0
-            self.prev[b] = 0.0
-            self.code[b] = 0
+            start_member(b, m.row, KC, rec.KC, G, rec.G, M, rec.M, lim, rec.lim, P, f[0], P_post,
+                         f[1], acc, f[5], acc_post, f[6], self.omega, m.omega0, self.x, m.x0,
+                         self.delay_buf, self.delay_i, self.k, self.prev, self.code)
             if self.has_d:
                 self._refill_disturbance(b, 0)
             if self.noisy:
                 self._refill_noise(b)
             if fresh is not None:
-                _copy_row(self.form.state, fresh, b, j)
+                _copy_row(self.form.state, fresh, b, i)
                 self.fsig[b] = np.nan
             measure(b, self.x, self.xm, self.delay_buf, self.delay_i, self.nbuf, self.n_ptr,
                     self.noise_std, self.noisy)
@@ -266,11 +282,11 @@ class Batch:
     def _parts(self):
         """The members split over :func:`~quadsmc.simulation.compiled.threads_for` threads
         (at most one per :data:`_MEMBERS_PER_THREAD`), as :func:`quadsmc.simulate` splits a
-        batch: per slice, views of every per-member
-        array (and the plant's and controller's per-member rows), made once."""
+        batch, chosen at the first step: per slice, the arguments of its compiled calls (views
+        of every per-member array, the plant's and controller's per-member rows), made once."""
+        if self._split is not None:
+            return self._split
         n = max(1, min(threads_for(self.num, self.threads), self.num // _MEMBERS_PER_THREAD))
-        if self._split is not None and self._split[0] == n:
-            return self._split[1]
         KC, G, M, lim, ideal, priority, A, bw, c, faults = self.plant
         P, P_post, t_pay, eff, t_loss, acc, acc_post = faults
         parts = []
@@ -280,11 +296,22 @@ class Batch:
                      (P[r], P_post[r], t_pay, eff, t_loss, acc[r], acc_post[r]))
             gl = self.gl if n == 1 else self.gl[r]
             sl = self.sl if n == 1 else self.sl[r]
-            parts.append((r, plant, gl, sl))
+            step = (self.k[r], self.t, self.n_sub, self.dt, self.x[r], self.xm[r],
+                    self.omega[r], plant, self.dbuf[r], self.d0[r], self.dzero, *self.ref,
+                    self.bound, gl, sl, self.fsig[r], self.bsig[r], self.scale, self.w_lo,
+                    self.w_hi, self.KC0, self.rate_gain, self.rate_max, self.inertia,
+                    self.delay_buf[r], self.delay_i[r], self.nbuf[r], self.n_ptr[r],
+                    self.noise_std, self.noisy, self.u_cmd[r], self.u_app[r], self.u_alloc[r],
+                    self.code[r])
+            head = (self.x[r], self.xm[r], self.k[r], *self.ref, self.u_app[r])
+            tail = (self.prev[r], self.code[r], self.S, self.u_hover, self._w,
+                    self.dt * self.n_sub, self.reward[r], self.est, self.est_cols, self.fsig[r],
+                    self.obs[r])
+            parts.append((r, step, head, tail))
         if n > 1 and self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
-            self._pool = ThreadPoolExecutor(n)
-        self._split = (n, parts)
+            self._pool = ThreadPoolExecutor(n - 1)
+        self._split = parts
         return parts
 
     def close(self) -> None:
@@ -294,20 +321,15 @@ class Batch:
         self._pool, self._split = None, None
 
     def _step_part(self, part, action, active):
-        r, plant, gl, sl = part
-        env_step(self.mode_code, action[r], active[r], self.k[r], self.t, self.n_sub, self.dt,
-                 self.x[r], self.xm[r], self.omega[r], plant, self.dbuf[r], self.d0[r],
-                 self.dzero, *self.ref, self.bound, gl, sl, self.fsig[r], self.bsig[r],
-                 self.scale, self.w_lo, self.w_hi, self.KC0, self.rate_gain, self.rate_max,
-                 self.inertia, self.delay_buf[r], self.delay_i[r], self.nbuf[r], self.n_ptr[r],
-                 self.noise_std, self.noisy, self.u_cmd[r], self.u_app[r], self.u_alloc[r],
-                 self.code[r])
+        r, step, head, tail = part
+        a, on = action[r], active[r]
+        env_step(self.mode_code, a, on, *step)
+        finish_rows(on, *head, a, *tail)
 
     def _refill_disturbance(self, b, i0):
         self.d0[b] = i0
-        m = self.members[b]
-        d = m.plant.disturbance_steps(int(i0), self.L)
-        self.dbuf[b] = d[:, :, m.row if d.shape[2] > 1 else 0, :]
+        d = self._stages.stage_disturbances(self.members[b].disturbance, int(i0), self.L, 1)
+        self.dbuf[b] = d[:, :, 0, :]
 
     def _refill_noise(self, b):
         self.nbuf[b] = self.members[b].noise.standard_normal((_NOISE_BLOCK, 12))
@@ -332,17 +354,14 @@ class Batch:
             ahead = self.k * self.n_sub + self.n_sub > self.d0 + self.L
             for b in np.flatnonzero(active & ahead):
                 self._refill_disturbance(b, self.d0[b] + self.L)
+        parts = self._parts()
         with compile_errors(self.ctrl.name if self.ctrl is not None else self.mode):
-            parts = self._parts()
-            if len(parts) == 1:
-                self._step_part(parts[0], action, active)
-            else:  # members are independent: the same bits on any number of threads
-                list(self._pool.map(lambda p: self._step_part(p, action, active), parts))
-        reward_rows(active, self.x, self.k, self.ref[0], self.ref[1], self.u_app, action,
-                    self.prev, self.code, self.S, self.u_hover, self.weights.array(),
-                    self.dt * self.n_sub, self.reward)
-        self.prev[active] = action[active]
-        self._observe(active)
+            # members are independent: the same bits on any number of threads; this thread
+            # steps the first slice while the pool steps the others
+            pending = [self._pool.submit(self._step_part, p, action, active) for p in parts[1:]]
+            self._step_part(parts[0], action, active)
+            for f in pending:
+                f.result()
         terminated = active & (self.code > 0)
         truncated = active & ~terminated & (self.k >= self.N)
         return terminated, truncated

@@ -16,11 +16,12 @@ from numba import njit
 
 from quadsmc.controllers.compiled import copy_into, law_applied, law_step
 from quadsmc.controllers.learned import policy_features
+from quadsmc.envs.reward import reward_rows
 from quadsmc.model.plant import _mix, _native_step
 from quadsmc.simulation.compiled import divergence_code
 
-__all__ = ["ROTORS", "RATES", "RESIDUAL", "env_step", "measure", "observe", "observe_rows",
-           "no_step", "OBS_BOUND"]
+__all__ = ["ROTORS", "RATES", "RESIDUAL", "env_step", "finish_rows", "measure", "observe",
+           "observe_rows", "no_step", "start_member", "OBS_BOUND"]
 
 #: Action modes (:mod:`quadsmc.envs.spaces`).
 ROTORS, RATES, RESIDUAL = 0, 1, 2
@@ -78,6 +79,57 @@ def observe_rows(active, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsi
 
 
 @njit(cache=True, nogil=True)
+def finish_rows(active, x, xm, k, ref_r, ref_dr, ref_ddr, u_app, action, prev, code, scale,
+                u_hover, w, dt, reward, est, est_cols, fsig, obs):
+    """What follows :func:`env_step` for the active members: their reward
+    (:func:`~quadsmc.envs.reward.reward_rows`, against the previous action), the action
+    kept as the previous one, then their observation (:func:`observe_rows`)."""
+    reward_rows(active, x, k, ref_r, ref_dr, u_app, action, prev, code, scale, u_hover, w, dt,
+                reward)
+    for b in range(x.shape[0]):
+        if active[b]:
+            for i in range(prev.shape[1]):
+                prev[b, i] = action[b, i]
+    observe_rows(active, xm, k, ref_r, ref_dr, ref_ddr, prev, est, est_cols, fsig, obs)
+
+
+@njit(cache=True, nogil=True)
+def _row_from(dst, b, src, j):
+    """``dst[b] = src[j]`` (``src[0]`` when ``src`` has one row, shared by all); nothing when
+    ``dst`` has no rows."""
+    if dst.shape[0] > 0:
+        copy_into(dst[b], src[j if src.shape[0] > 1 else 0])
+
+
+@njit(cache=True, nogil=True)
+def start_member(b, j, KC, KC_run, G, G_run, M, M_run, lim, lim_run, P, P_run, P_post,
+                 P_post_run, acc, acc_run, acc_post, acc_post_run, omega, omega0, x, x0,
+                 delay_buf, delay_i, k, prev, code):
+    """Member ``b`` at the start of the run that is row ``j`` of a set-up's plant record
+    (``*_run``): its plant rows, rotor speeds ``omega0``, state ``x0`` (the whole delay line
+    too), clock, previous action and divergence code."""
+    _row_from(KC, b, KC_run, j)
+    _row_from(G, b, G_run, j)
+    _row_from(M, b, M_run, j)
+    _row_from(lim, b, lim_run, j)
+    _row_from(P, b, P_run, j)
+    _row_from(P_post, b, P_post_run, j)
+    _row_from(acc, b, acc_run, j)
+    _row_from(acc_post, b, acc_post_run, j)
+    for i in range(omega.shape[1]):
+        omega[b, i] = omega0[i]
+    for i in range(x.shape[1]):
+        x[b, i] = x0[i]
+        for r in range(delay_buf.shape[1]):
+            delay_buf[b, r, i] = x0[i]
+    for i in range(prev.shape[1]):
+        prev[b, i] = 0.0
+    delay_i[b] = 0
+    k[b] = 0
+    code[b] = 0
+
+
+@njit(cache=True, nogil=True)
 def no_step(t, x, r, dr, ddr, gains, state, u, fsig, bsig, fc, bc):
     """The step of the absent controller of the ``rotors`` and ``rates`` modes (never
     called: they compute their command from the action)."""
@@ -86,17 +138,18 @@ def no_step(t, x, r, dr, ddr, gains, state, u, fsig, bsig, fc, bc):
 @njit(cache=True, nogil=True)
 def _command(mode, b, xm, action, scale, w_lo, w_hi, KC0, rate_gain, rate_max, inertia, u):
     """The command ``u[b]`` of a rotor-speed or thrust-and-rates action (:mod:`quadsmc.envs.spaces`)."""
-    a = action[b]
     if mode == ROTORS:
-        w2 = np.empty(4)
-        for i in range(4):
-            w = w_lo + 0.5 * (a[i] + 1.0) * (w_hi - w_lo)
-            w2[i] = w * w
-        u[b, 0], u[b, 1], u[b, 2], u[b, 3] = _mix(w2[0], w2[1], w2[2], w2[3], KC0[0], KC0[1])
+        w0 = w_lo + 0.5 * (action[b, 0] + 1.0) * (w_hi - w_lo)
+        w1 = w_lo + 0.5 * (action[b, 1] + 1.0) * (w_hi - w_lo)
+        w2 = w_lo + 0.5 * (action[b, 2] + 1.0) * (w_hi - w_lo)
+        w3 = w_lo + 0.5 * (action[b, 3] + 1.0) * (w_hi - w_lo)
+        u[b, 0], u[b, 1], u[b, 2], u[b, 3] = _mix(w0 * w0, w1 * w1, w2 * w2, w3 * w3, KC0[0],
+                                                  KC0[1])
     else:
-        u[b, 0] = 0.5 * (a[0] + 1.0) * scale[0]
+        u[b, 0] = 0.5 * (action[b, 0] + 1.0) * scale[0]
         phi, theta = xm[b, 3], xm[b, 4]
-        e = euler_rates(phi, theta, a[1] * rate_max, a[2] * rate_max, a[3] * rate_max)
+        e = euler_rates(phi, theta, action[b, 1] * rate_max, action[b, 2] * rate_max,
+                        action[b, 3] * rate_max)
         for i in range(3):  # P loop on the rates, through the nominal input gains
             u[b, 1 + i] = inertia[i] * rate_gain * (e[i] - xm[b, 9 + i])
 
@@ -149,13 +202,14 @@ def env_step(mode, action, active, k, t, n_sub, dt, x, xm, omega, plant, dbuf, d
     d = np.empty((s, B if has_d else 1, 6))
     omega_r, inf, sat = np.empty(B), np.empty(B, np.bool_), np.empty(B, np.bool_)
     rsat = np.empty((B, 4), np.bool_)
+    switches = t_pay < np.inf or eff.shape[0] > 0
     for j in range(n_sub):
         # The fault switches read the clock: one batch call when every active member is on
         # the same side of them (always, without faults), else one call per member.
         t0 = t[k[first]] + j * dt
         same = True
         for b in range(B):
-            if active[b]:
+            if switches and active[b]:
                 tb = t[k[b]] + j * dt
                 same = same and ((tb >= t_pay) == (t0 >= t_pay))
                 if eff.shape[0] > 0:
@@ -194,9 +248,9 @@ def env_step(mode, action, active, k, t, n_sub, dt, x, xm, omega, plant, dbuf, d
                 continue
             if code[b] == 0:
                 code[b] = divergence_code(x_new, b, u_app, pos_ref, b, bound)
-            if code[b] > 0:  # frozen at its last state, as the simulation loop freezes it
-                copy_into(x_new[b], x[b])
-            copy_into(x[b], x_new[b])
+            if code[b] == 0:  # else frozen at its last state, as the simulation loop freezes it
+                for i in range(x.shape[1]):
+                    x[b, i] = x_new[b, i]
             if tau > 0:
                 delay_i[b] += 1
                 w = delay_i[b] % (tau + 1)
