@@ -720,7 +720,8 @@ def _names(text, default):
                    "the evaluation seeds.")
 @click.option("--tuned-gains", "tuned_gains", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Folder of the benchmark-tuned gains files, written by --tune "
-                                 "and read by --gains benchmark-tuned (default OUT/gains).")
+                                 "and read by --gains benchmark-tuned (default OUT/gains; "
+                                 "'shipped': those shipped with quadsmc, tuned by --tune 96).")
 def benchmark(quick, tasks, controllers, plants, seeds, out_dir, scheduler, workers, resume,
               limits, gains, rotorpy_engine, tune, tune_tasks, held_out, tune_seeds, tuned_gains):
     """The robust-control benchmark: tasks x controllers x plants x seeds (docs/benchmark.md)."""

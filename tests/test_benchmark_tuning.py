@@ -206,6 +206,7 @@ def _cli(*args, env=None):
     (["--tune", "12", "--gains", "tuned"], r"--gains tuned with --tune"),
     (["--gains", "benchmark-tuned", "--tasks", "step"], r"pid.toml is missing"),
     (["--tune", "12", "--seeds", "1001"], r"--seeds 1001: expected at most 1000 with --tune"),
+    (["--tune", "12", "--tuned-gains", "shipped"], r"the shipped gains are read, never written"),
 ])
 def test_bad_tuning_input_exits_2_with_one_line(args, match, tmp_path):
     r = _cli("--quick", "--out", str(tmp_path / "o"), "--controllers", "pid", *args)
@@ -294,3 +295,19 @@ def test_a_generation_flown_as_one_batch_costs_what_each_candidate_costs_alone(c
         assert a.shape == (3, 2)
         assert np.array_equal(a, b)
     assert len(set(stacked[0][:, 0])) == 3  # the candidates differ: their gains were flown
+
+
+def test_the_shipped_gains_fly_every_default_controller_on_every_plant(tmp_path):
+    """``--tuned-gains shipped``: one file per default controller and plant, each read as
+    the benchmark reads it, with its tuning record."""
+    for plant in bm.PLANTS:
+        for c in bm.DEFAULT_CONTROLLERS:
+            tables = bt.benchmark_gains(bt.SHIPPED_GAINS, plant, c)
+            rec = read_record(bt.gains_path(bt.SHIPPED_GAINS, plant, c))
+            assert rec["controller"] == c and rec["plant"] == plant and rec["budget"] == 96
+            assert rec["cost"] <= rec["start_cost"]
+            assert set(tables) & {"gains", "position", "attitude"}
+    r = _cli("--quick", "--out", str(tmp_path / "o"), "--controllers", "pid", "--tasks", "step",
+             "--gains", "benchmark-tuned", "--tuned-gains", "shipped")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "o" / "leaderboard.md").exists()

@@ -722,7 +722,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         :data:`~quadsmc.studies.benchmark_tuning.TRAIN_SEEDS`).
     tuned_gains : path, optional
         Folder of the gains files: written by ``tune``, read by ``gains="benchmark-tuned"``;
-        default ``out/gains``.
+        default ``out/gains``; ``"shipped"``:
+        :data:`~quadsmc.studies.benchmark_tuning.SHIPPED_GAINS`.
     tune_progress : callable, optional
         ``tune_progress(outcome)`` per finished tuning
         (:class:`~quadsmc.studies.benchmark_tuning.TuningOutcome`).
@@ -737,7 +738,8 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
         ``tune``: a budget below the optimizer's minimum, a task both trained on and held
         out, a controller without tunable gains — all before anything is flown.
     """
-    from quadsmc.studies.benchmark_tuning import TRAIN_SEEDS, TuningSetupError, evaluation_runs
+    from quadsmc.studies.benchmark_tuning import (SHIPPED_GAINS, TRAIN_SEEDS, TuningSetupError,
+                                                  evaluation_runs)
     from quadsmc.studies.campaign_store import chunk_path
     from quadsmc.studies.cluster import compile_once, dask_client
 
@@ -746,6 +748,11 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     t0 = time.perf_counter()
     out = Path(out)
     tuned_gains = Path(tuned_gains) if tuned_gains is not None else out / "gains"
+    if str(tuned_gains) == "shipped":
+        if tune is not None:
+            raise BenchmarkError("--tuned-gains shipped with --tune: the shipped gains are "
+                                 "read, never written; expected another folder for --tune")
+        tuned_gains = SHIPPED_GAINS
     if tune is not None and gains != "auto":
         raise BenchmarkError(f"--gains {gains} with --tune: --tune flies auto and the gains it "
                              "finds side by side; expected --gains auto")

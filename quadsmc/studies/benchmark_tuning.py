@@ -57,6 +57,7 @@ __all__ = [
     "MIN_BUDGET",
     "SATURATION_WEIGHT",
     "SCALE_FLOOR",
+    "SHIPPED_GAINS",
     "TRAIN_RUN0",
     "TRAIN_SEED",
     "TRAIN_SEEDS",
@@ -102,6 +103,9 @@ FAILED_RUN_COST = 10.0
 SATURATION_WEIGHT = 0.5
 #: Floor of a task's scale, m: a hover's reference does not move.
 SCALE_FLOOR = 0.1
+#: The benchmark-tuned gains shipped with quadsmc (``quadsmc benchmark --tune 96``, every
+#: default controller on every plant), by plant: ``--tuned-gains shipped``.
+SHIPPED_GAINS = Path(__file__).resolve().parent.parent / "gains" / "benchmark"
 
 
 def training_runs(n: int) -> list[tuple[int, int]]:

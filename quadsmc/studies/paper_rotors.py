@@ -13,12 +13,13 @@ import dataclasses
 from pathlib import Path
 
 from quadsmc.studies.actuators import _shorten
+from quadsmc.studies.benchmark_tuning import SHIPPED_GAINS
 
 __all__ = ["BENCHMARK_GAINS", "ROTORS_VARIANTS", "RotorsSection", "paper_on_rotors"]
 
 #: The benchmark-tuned gains ``quadsmc paper`` flies on ``paper-rotors`` beside ``auto``
 #: (``<plant>/<pairing>.toml``, written by ``quadsmc benchmark --tune``; docs/paper.md).
-BENCHMARK_GAINS = Path(__file__).resolve().parent.parent / "gains" / "benchmark"
+BENCHMARK_GAINS = SHIPPED_GAINS
 #: The variants of the real-actuator section: ``auto`` gains, and the benchmark-tuned ones.
 ROTORS_VARIANTS = {"paper-rotors": "auto", "paper-rotors-tuned": "benchmark-tuned"}
 
