@@ -19,6 +19,10 @@ from quadsmc.integrity import quiet_startup_interrupts as _quiet_startup
 
 _quiet_startup()  # first: Ctrl-C while the `quadsmc` command imports exits 130, no traceback
 
+from quadsmc.kernel_cache import refresh as _refresh_kernel_cache  # noqa: E402
+
+_refresh_kernel_cache()  # before any kernel loads from the disk cache: sources edited since?
+
 from quadsmc._version import __version__ as __version__  # noqa: E402
 
 from quadsmc.model.vehicles import *  # noqa: F401,F403
