@@ -8,25 +8,17 @@ constant-acceleration extrapolation reproduces exactly.
 import numpy as np
 import pytest
 
-from quadsmc import load_scenario, scenario_from_dict, simulate, simulate_scenarios
+from quadsmc import load_scenario, simulate, simulate_scenarios
 from quadsmc.controllers import Track, make_controller
 from quadsmc.controllers.mpc_pos import MPCPosition
 from quadsmc.controllers.preview import preview_track
 from quadsmc.simulation.compiled import ENV_COMPILED
 from quadsmc.simulation.loop import build_controller
 
-from compiled_cases import _assert_identical
+from compiled_cases import _assert_identical, _sc
 
 H, NODES = 0.05, 20   # SPEC §15.4: 1 s in 20 intervals
 W = 2 * np.pi * 0.25  # the circle scenario: x = cos(ωt), y = sin(ωt), z = 1
-
-
-def _sc(name, duration, **parts):
-    d = load_scenario(name).to_dict()
-    d["simulation"]["duration"] = duration
-    for part, values in parts.items():
-        d.setdefault(part, {}).update(values)
-    return scenario_from_dict(d)
 
 
 def _circle(tau):

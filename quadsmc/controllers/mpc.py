@@ -84,7 +84,7 @@ from numba import njit
 
 from quadsmc.controllers.actuator_model import actuator_tau, lag_factor
 from quadsmc.controllers.base import ControllerState, Gains, Track, VehicleController, channel_gain
-from quadsmc.controllers.preview import extrapolate, preview_track
+from quadsmc.controllers.preview import Previewing, extrapolate
 from quadsmc.controllers.se3 import SE3
 from quadsmc.model.plant import unmix
 from quadsmc.model.autogains import _fixed_weights
@@ -481,7 +481,7 @@ def _first(v) -> float:
 
 
 @register("mpc", "vehicle")
-class MPC(VehicleController):
+class MPC(Previewing, VehicleController):
     """Nonlinear MPC of the whole vehicle by real-time iteration (module docstring).
 
     Parameters
@@ -619,22 +619,6 @@ class MPC(VehicleController):
         return np.stack([q["Kp"] * w2.sum(axis=1), q["Kp"] * (w2[:, 1] - w2[:, 3]),
                          q["Kp"] * (w2[:, 2] - w2[:, 0]),
                          q["Cd"] * (w2[:, 1] + w2[:, 3] - w2[:, 0] - w2[:, 2])], axis=1)
-
-    @property
-    def preview_horizon(self) -> float:
-        return float(self.gains.horizon)
-
-    def set_reference(self, times, track):
-        """Keep the run's reference ``[x, y, z, ψ]`` for the preview (module docstring);
-        ``(None, None)`` drops it.
-
-        Raises
-        ------
-        ValueError
-            A grid that is not uniform or whose step does not divide the control step; a
-            track not on it (:func:`~quadsmc.controllers.preview.preview_track`).
-        """
-        self._track = preview_track(times, track, channels=4, step=self.dt, name=self.name)
 
     def window(self, t, ref: Track, batch: int):
         """r, ṙ, r̈ of ``[x, y, z, ψ]`` now and at the N node ends ahead of ``t``, each

@@ -78,7 +78,7 @@ from numba import njit
 from quadsmc.controllers.base import ControllerState, Gains, PositionController
 from quadsmc.controllers.compiled import CompiledLaw, signal_blocks
 from quadsmc.controllers.pid import _nominal_drift
-from quadsmc.controllers.preview import PreviewTrack, preview_track, sample_window
+from quadsmc.controllers.preview import PreviewTrack, Previewing, sample_window
 from quadsmc.model.autogains import _mpc_position
 from quadsmc.controllers.facts import register
 
@@ -495,7 +495,7 @@ class MPCPositionGains(Gains):
 
 
 @register("mpc-pos", "position")
-class MPCPosition(PositionController):
+class MPCPosition(Previewing, PositionController):
     """Linear MPC on ``[x, y]`` (module docstring), TinyMPC's ADMM in a compiled kernel.
 
     Logged signals: ``e`` (B, 2) position error, ``a_d`` (B, 2) the commanded acceleration
@@ -504,6 +504,7 @@ class MPCPosition(PositionController):
     """
 
     name = "mpc-pos"
+    preview_channels = 2  # [x, y]
     summary = "linear MPC of x, y (double integrator, 1 s horizon), TinyMPC's ADMM, tilt cone"
     auto_rule = staticmethod(_mpc_position)
     tunable = ("q_pos", "q_vel")
@@ -566,22 +567,6 @@ class MPCPosition(PositionController):
                                e((batch, 2)), np.zeros(batch, np.int64),
                                np.zeros(batch, np.bool_), state.unconverged, state.vhat,
                                state.dhat, state.a_prev, state.started, state.window)
-
-    @property
-    def preview_horizon(self) -> float:
-        return float(self.gains.horizon)
-
-    def set_reference(self, times, track):
-        """Keep the run's reference ``[x, y]`` for the preview (module docstring);
-        ``(None, None)`` drops it.
-
-        Raises
-        ------
-        ValueError
-            A grid that is not uniform or whose step does not divide the control step; a
-            track not on it (:func:`~quadsmc.controllers.preview.preview_track`).
-        """
-        self._track = preview_track(times, track, channels=2, step=self.dt, name=self.name)
 
     def step(self, t, x, ref, u1, state):
         """``u_xy`` (B, 2) by :func:`_mpc_step` (compiled)."""

@@ -42,7 +42,8 @@ from numba import njit
 
 from quadsmc.scenario.references import Track
 
-__all__ = ["PreviewTrack", "preview_track", "sample_window", "extrapolate", "GRID_TOLERANCE"]
+__all__ = ["PreviewTrack", "Previewing", "preview_track", "sample_window", "extrapolate",
+           "GRID_TOLERANCE"]
 
 #: An offset within this many grid steps of a grid time takes that sample exactly.
 GRID_TOLERANCE = 1e-6
@@ -212,3 +213,29 @@ def extrapolate(ref: Track, offsets, batch: int):
     return (np.ascontiguousarray(r + dr * tau + 0.5 * ddr * tau * tau),
             np.ascontiguousarray(dr + ddr * tau),
             np.ascontiguousarray(np.broadcast_to(ddr, (batch, tau.shape[1], ddr.shape[2]))))
+
+
+class Previewing:
+    """What a law that previews the run's reference over ``gains.horizon`` shares (the MPCs):
+    its :attr:`preview_horizon` and a :meth:`set_reference` that keeps the track of its
+    :attr:`preview_channels` channels as ``self._track``."""
+
+    #: Channels of the reference the law's step sees (4 for a whole vehicle, 2 for ``[x, y]``).
+    preview_channels = 4
+
+    @property
+    def preview_horizon(self) -> float:
+        return float(self.gains.horizon)
+
+    def set_reference(self, times, track):
+        """Keep the run's reference for the preview (module docstring); ``(None, None)``
+        drops it.
+
+        Raises
+        ------
+        ValueError
+            A grid that is not uniform or whose step does not divide the control step; a
+            track not on it (:func:`preview_track`).
+        """
+        self._track = preview_track(times, track, channels=self.preview_channels,
+                                    step=self.dt, name=self.name)
