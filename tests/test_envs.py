@@ -81,6 +81,28 @@ def test_seeded_resets_are_reproducible():
     assert other["run"] != runs[0][0]
 
 
+def _fly_beside(vec, singles, acts, seed, check=None) -> int:
+    """Step the vector env and its single twins (seeded seed + b, reset by hand as
+    Gymnasium's NEXT_STEP autoreset does) on ``acts``, asserting every member's observation,
+    reward and ends equal its twin's (and ``check(b, env, info)``); returns the episode ends."""
+    obs, _ = vec.reset(seed=seed)
+    assert np.array_equal(obs, np.array([e.reset(seed=seed + b)[0] for b, e in enumerate(singles)]))
+    done, ends = [False] * len(singles), 0
+    for a in acts:
+        obs, rew, term, trunc, info = vec.step(a)
+        for b, e in enumerate(singles):
+            if done[b]:
+                o, r, te, tr = e.reset()[0], 0.0, False, False
+            else:
+                o, r, te, tr, _ = e.step(a[b])
+            done[b] = te or tr
+            ends += done[b]
+            assert np.array_equal(o, obs[b]) and r == rew[b] and (te, tr) == (term[b], trunc[b])
+            if check is not None:
+                check(b, e, info)
+    return ends
+
+
 @pytest.mark.parametrize("threads", [1, 3])
 @pytest.mark.parametrize("mode,seconds", [("rotors", 1.0), ("residual", 0.04)])
 def test_vector_env_equals_single_envs_to_the_bit(mode, seconds, threads, monkeypatch):
@@ -99,22 +121,7 @@ def test_vector_env_equals_single_envs_to_the_bit(mode, seconds, threads, monkey
     else:  # rotors 1 and 2 fast, 3 and 4 slow: the vehicle flips within a tenth of a second
         acts[..., :2] = np.abs(acts[..., :2])
         acts[..., 2:] = -np.abs(acts[..., 2:])
-    obs, _ = vec.reset(seed=seed)
-    s_obs = [e.reset(seed=seed + b)[0] for b, e in enumerate(singles)]
-    assert np.array_equal(obs, np.array(s_obs))
-    done = [False] * B
-    ends = 0
-    for a in acts:
-        obs, rew, term, trunc, _ = vec.step(a)
-        for b, e in enumerate(singles):
-            if done[b]:
-                o, r, te, tr = e.reset()[0], 0.0, False, False
-            else:
-                o, r, te, tr, _ = e.step(a[b])
-            done[b] = te or tr
-            ends += done[b]
-            assert np.array_equal(o, obs[b]) and r == rew[b] and te == term[b] and tr == trunc[b]
-    assert ends >= 2  # the autoreset was exercised
+    assert _fly_beside(vec, singles, acts, seed) >= 2  # the autoreset was exercised
 
 
 def test_same_step_autoreset_keeps_the_final_observation():
@@ -330,22 +337,11 @@ def test_runs_set_up_ahead_equal_single_envs(case, ahead):
     acts = np.random.default_rng(2).uniform(-1, 1, (steps, B, 4))
     acts[..., :2] = np.abs(acts[..., :2])  # flips within a tenth of a second: many resets
     acts[..., 2:] = -np.abs(acts[..., 2:])
-    obs, _ = vec.reset(seed=seed)
-    assert np.array_equal(obs, np.array([e.reset(seed=seed + b)[0] for b, e in enumerate(singles)]))
-    done, ends = [False] * B, 0
-    for a in acts:
-        obs, rew, term, trunc, info = vec.step(a)
-        for b, e in enumerate(singles):
-            if done[b]:
-                o, r, te, tr = e.reset()[0], 0.0, False, False
-            else:
-                o, r, te, tr, _ = e.step(a[b])
-            done[b] = te or tr
-            ends += done[b]
-            assert np.array_equal(o, obs[b]) and r == rew[b] and (te, tr) == (term[b], trunc[b])
-            assert info["run"][b] == e.batch.runs[0]
-            assert np.array_equal(vec.batch.dbuf[b], e.batch.dbuf[0])
-    assert ends >= 6
+    def same_run(b, e, info):
+        assert info["run"][b] == e.batch.runs[0]
+        assert np.array_equal(vec.batch.dbuf[b], e.batch.dbuf[0])
+
+    assert _fly_beside(vec, singles, acts, seed, same_run) >= 6
 
 
 def test_a_prefetched_reset_equals_the_reset_that_sets_the_run_up():

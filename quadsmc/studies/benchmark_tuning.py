@@ -416,16 +416,16 @@ def task_runs(problem: BenchmarkTuning, task: int, Z, *, stack: bool = True):
     n = len(runs)
     gained = [problem.scenario(sc, z) for z in Z]
     ctrls = [build_controller(describe(None, g).scenario(g), problem.controller) for g in gained]
-    groups = [list(range(len(Z)))] if stack else [[i] for i in range(len(Z))]
-    if stack:
+    flights = [([i], c) for i, c in enumerate(ctrls)]
+    if stack and len(Z) > 1:
+        together = ControllerStack(ctrls, [n] * len(Z))
         try:
-            ControllerStack(ctrls, [n] * len(Z)).compiled_form(n * len(Z))
+            together.compiled_form(n * len(Z))  # the law's records join
+            flights = [(list(range(len(Z))), together)]
         except CompiledFormError:
-            groups = [[i] for i in range(len(Z))]
+            pass
     tables = []
-    for group in groups:
-        ctrl = (ctrls[group[0]] if len(group) == 1
-                else ControllerStack([ctrls[i] for i in group], [n] * len(group)))
+    for group, ctrl in flights:
         table = simulate_runs(gained[group[0]], ctrl, runs * len(group), seed=TRAIN_SEED)
         rows = len(table) // (n * len(group))  # every member reports the same metrics
         # Candidates by member block: per_run groups by (controller, run).
