@@ -20,7 +20,7 @@ def _sc(name, duration, **parts):
 def _both(monkeypatch, sc, controller=None, fly=simulate, **kw):
     calls = []
     real = loop.run_chunk
-    monkeypatch.setattr(loop, "run_chunk", lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setattr(loop, "run_chunk", lambda *a, **k: calls.append(1) or real(*a, **k))
     progress = {"compiled": [], "python": []}
     out = {}
     for mode in ("compiled", "python"):

@@ -83,7 +83,7 @@ def test_a_wind_that_reads_positions_keeps_the_python_loop(monkeypatch):
 
     calls = []
     real = loop.run_chunk
-    monkeypatch.setattr(loop, "run_chunk", lambda *a: calls.append(1) or real(*a))
+    monkeypatch.setattr(loop, "run_chunk", lambda *a, **k: calls.append(1) or real(*a, **k))
     res = loop.simulate(ROTORPY_MODES["plain"](), "pid", plant=RotorPy(wind=Shear()),
                         log_signals=True)
     assert not calls and res.success

@@ -500,6 +500,34 @@ def test_the_embedded_clusters_workers_keep_no_profile_history():
 
 @pytest.mark.dask
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_the_embedded_clusters_workers_reuse_their_heap_for_the_loops_arrays():
+    """Dask trims a worker's heap at 64 KiB, so glibc maps every array above 128 KiB afresh
+    and the kernel faults in and zeroes its pages at each use. The embedded cluster's
+    workers, restarted ones too, reuse freed memory: a 4 MiB array made and dropped 20 times
+    costs page faults once, not 20 times (counted by the kernel, getrusage)."""
+    from quadsmc.studies.cluster import dask_client
+
+    def faults(dask_worker):
+        import resource
+
+        import numpy as np
+
+        np.ones(1 << 19)  # the first one may fault its pages in
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(20):
+            np.ones(1 << 19)  # 4 MiB, touched
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+    with dask_client(None, 1) as (client, _):
+        first = list(client.run(faults).values())[0]
+        client.restart()
+        again = list(client.run(faults).values())[0]
+    pages = 20 * (4 << 20) // 4096
+    assert first < pages / 10 and again < pages / 10, (first, again, pages)
+
+
+@pytest.mark.dask
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
 def test_every_worker_gone_is_reported_after_the_stated_wait(tmp_path, monkeypatch):
     """An external scheduler with no worker: the campaign stops after the stated wait."""
     from dask.distributed import LocalCluster

@@ -387,8 +387,10 @@ class _Converter:
         return result
 
 
+@functools.lru_cache(maxsize=512)
 def _to_sympy(text: str, field: str) -> sympy.Expr:
-    """Validate ``text`` and convert it to a SymPy expression in ``t``."""
+    """Validate ``text`` and convert it to a SymPy expression in ``t``; memoized (trees are
+    immutable), since a scenario's copies and unpickled twins parse the same texts again."""
     if len(text) > MAX_LENGTH:
         reason = f"the text is too long ({len(text)} characters; at most {MAX_LENGTH})"
         raise _error(field, text, reason)
@@ -426,6 +428,13 @@ def _lambdify(expr: sympy.Expr):
     """The NumPy function of a validated tree in ``t``; memoized, since every simulation of a
     scenario re-builds its references and disturbances and code generation is most of that."""
     return sympy.lambdify((_T,), expr, modules="numpy")
+
+
+@functools.lru_cache(maxsize=512)
+def _differentiated(expr: sympy.Expr, n: int) -> tuple[str, sympy.Expr]:
+    """The ``n``-th derivative in ``t`` and its text; memoized as :func:`_lambdify`."""
+    d = sympy.diff(expr, _T, n)
+    return _PRINTER.doprint(d), d
 
 
 class Expression:
@@ -590,8 +599,8 @@ class Expression:
             raise ValueError(f"n must be >= 0, got {n}")
         if n == 0:
             return self
-        expr = sympy.diff(self._expr, _T, int(n))
-        return type(self)(_PRINTER.doprint(expr), self._field + "'" * int(n), expr,
+        text, expr = _differentiated(self._expr, int(n))
+        return type(self)(text, self._field + "'" * int(n), expr,
                           self._source, self._source_field, self._order + int(n))
 
     def __reduce__(self):

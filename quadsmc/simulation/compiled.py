@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from numba import njit, typeof
+from numba import njit, typeof, types
 from numba.extending import overload
 
 from quadsmc.controllers.compiled import copy_into, law_applied, law_step
@@ -256,10 +256,23 @@ _run_cached = njit(cache=True, nogil=True)(_run_py)
 _run_fresh = njit(cache=False, nogil=True)(_run_py)
 
 
-def run_chunk(form, gains, state, *args):
+def _typeof_once(v, memo):
+    """``typeof(v)``, a record or tuple typed once per object held in ``memo`` (id →
+    (object, type)): a run's records are the same objects in every chunk, and typing their
+    arrays is most of a chunk's call overhead."""
+    if not isinstance(v, tuple):
+        return typeof(v)
+    hit = memo.get(id(v))
+    if hit is None or hit[0] is not v:
+        hit = memo[id(v)] = (v, typeof(v))
+    return hit[1]
+
+
+def run_chunk(form, gains, state, *args, memo=None):
     """:func:`_run_py` (the loop above) with the records ``gains``, ``state`` (``form``'s, or
     one slice of them) of the :class:`CompiledForm` ``form``; ``args`` as it lists them. The
     loop is cached on disk when both the law and the plant record are this package's.
+    ``memo``: a dict kept over a run's chunks, so its records are typed once.
 
     The specialisation is chosen by the arguments' full Numba types, the records' classes
     included: Numba's call-time type cache tells tuples apart by their elements only, so two
@@ -268,7 +281,9 @@ def run_chunk(form, gains, state, *args):
     plant = args[5]  # a plant record defined elsewhere is not cached either
     ours = (type(plant).__module__ or "").split(".")[0] == "quadsmc"
     run = _run_cached if form.cache and ours else _run_fresh
-    sig = (typeof(gains), typeof(state), typeof(args))
+    memo = {} if memo is None else memo
+    sig = (_typeof_once(gains, memo), _typeof_once(state, memo),
+           types.BaseTuple.from_types([_typeof_once(v, memo) for v in args], tuple))
     compiled = run.overloads.get(sig)
     if compiled is None:
         run.compile(sig)

@@ -189,7 +189,7 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
     for lo, hi in slices:
         rw = lambda a, lo=lo, hi=hi: _rows(a, lo, hi, batch)  # noqa: E731
         parts.append(dict(
-            lo=lo, hi=hi, x=x[lo:hi], first=-1, stopped=False,
+            lo=lo, hi=hi, x=x[lo:hi], first=-1, stopped=False, types={},
             gains=slice_record(form.gains, lo, hi, batch, state=False),
             state=slice_record(form.state, lo, hi, batch, state=True),
             plant=slice_record(kernel, lo, hi, batch, state=False),
@@ -212,7 +212,7 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
         args = (k, end, n_sub, plant.dt, t, part["plant"], dp, part["x"], *part["logs"],
                 noise[lo:hi], std, *part["delay"], *part["sig"])
         kn, part["x"], part["stopped"], first = run_chunk(form, part["gains"], part["state"],
-                                                          *args)
+                                                          *args, memo=part["types"])
         if part["first"] < 0:
             part["first"] = first
         return kn

@@ -66,6 +66,7 @@ __all__ = [
     "TuningOutcome",
     "TuningSetupError",
     "benchmark_gains",
+    "cost_metrics",
     "generation_costs",
     "evaluation_runs",
     "gains_path",
@@ -367,6 +368,39 @@ def tuning_cost(run_costs, saturated) -> float:
     return float(np.mean(medians) + SATURATION_WEIGHT * (sat.mean() if sat.size else 0.0))
 
 
+def cost_metrics(result) -> pd.DataFrame:
+    """The rows of :meth:`~quadsmc.simulation.results.SimResult.metrics` the cost reads, by
+    the same functions on the same arrays (so the same bits): ``rmse`` and ``peak_after_2s``
+    of x, y, z against the reference as written, ``diverged``, and ``saturated_fraction``
+    when the plant has rotors.
+
+    Examples
+    --------
+    >>> from quadsmc import load_scenario, simulate
+    >>> sc = load_scenario("hover")
+    >>> sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"duration": 3.0})})
+    >>> res = simulate(sc, "pid")
+    >>> full = res.metrics().set_index(["channel", "metric"])["value"]
+    >>> lean = cost_metrics(res).set_index(["channel", "metric"])["value"]
+    >>> bool((full[lean.index] == lean).all())
+    True
+    """
+    from quadsmc.simulation import metrics as m
+
+    bad = result.diverged
+    rows = []
+    for ch, e in result._errors("written"):
+        if ch not in ("x", "y", "z"):
+            break
+        em = m.error_metrics(result.t, np.ascontiguousarray(e))
+        rows += [(ch, k, np.where(bad, np.nan, em[k])) for k in ("rmse", "peak_after_2s")]
+    if result.signals.get("rotor_saturated") is not None:
+        rows.append(("all", "saturated_fraction", m.fraction(result.saturated)))
+    rows.append(("all", "diverged", bad.astype(float)))
+    return m.to_long([{"controller": result.controller, "channel": ch, "metric": k,
+                       "value": float(v[0])} for ch, k, v in rows])
+
+
 def task_runs(problem: BenchmarkTuning, task: int, Z, *, stack: bool = True):
     """The run costs and saturated fractions of the candidates ``Z`` on one training task
     (a Dask task).
@@ -426,7 +460,8 @@ def task_runs(problem: BenchmarkTuning, task: int, Z, *, stack: bool = True):
             pass
     tables = []
     for group, ctrl in flights:
-        table = simulate_runs(gained[group[0]], ctrl, runs * len(group), seed=TRAIN_SEED)
+        table = simulate_runs(gained[group[0]], ctrl, runs * len(group), seed=TRAIN_SEED,
+                              reduce=cost_metrics)
         rows = len(table) // (n * len(group))  # every member reports the same metrics
         # Candidates by member block: per_run groups by (controller, run).
         table["controller"] = np.repeat(np.asarray(group), n * rows)

@@ -52,13 +52,25 @@ def dask_client(scheduler: str | None, workers: int | None):
             raise
 
 
+#: glibc's heap settings of the embedded workers, set before they start. Dask's default trims
+#: the heap at 64 KiB, which also pins the mmap threshold at 128 KiB: then every array the
+#: loop allocates above it is fresh pages from the kernel, zeroed and faulted in (about 8 %
+#: of a tuning's time). Arrays up to 32 MiB are reused from the heap instead; free memory above
+#: 128 MiB at its top is still returned.
+WORKER_MALLOC = {"MALLOC_MMAP_THRESHOLD_": str(32 << 20), "MALLOC_TRIM_THRESHOLD_": str(128 << 20)}
+
+
 @contextlib.contextmanager
 def _embedded_cluster(n: int):
-    """A LocalCluster of ``n`` single-threaded worker processes that ignore Ctrl-C."""
+    """A LocalCluster of ``n`` single-threaded worker processes that ignore Ctrl-C, with the
+    heap settings :data:`WORKER_MALLOC` (a restarted worker too: the nanny keeps them)."""
+    import dask
     from dask.distributed import LocalCluster
 
     _quiet_resource_tracker()
-    with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_distributed_logs():
+    environ = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_MALLOC.items()}
+    with warnings.catch_warnings(), _workers_ignore_ctrl_c(), _quiet_distributed_logs(), \
+            dask.config.set(environ):
         # No dashboard; the scheduler's HTTP server still takes port 8787 or says it moved.
         warnings.filterwarnings("ignore", message="Port .* is already in use")
         # Workers ignore Ctrl-C from birth: the client stops them itself.

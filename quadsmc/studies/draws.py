@@ -169,7 +169,7 @@ class RunNoise:
 
 def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
                   config: MonteCarloConfig | None = None,
-                  progress_topic: str | None = None) -> pd.DataFrame:
+                  progress_topic: str | None = None, reduce=None) -> pd.DataFrame:
     """Simulate some runs of a campaign as one batch and reduce them to per-run metrics.
 
     This is the body of one campaign task. Only the signals the metrics read are logged
@@ -195,6 +195,11 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
         Inside a Dask worker: log ``{"key", "done", "runs"}`` events on this topic every
         simulated second (``done``: runs' worth of simulated time), which the campaign's
         client turns into progress that moves within a chunk.
+    reduce : callable, optional
+        ``reduce(result)`` of one member's :class:`~quadsmc.simulation.results.SimResult`:
+        its long table (columns ``controller, channel, metric, value``), default
+        :meth:`~quadsmc.simulation.results.SimResult.metrics`; a study that reads a few
+        metrics computes those only.
 
     Returns
     -------
@@ -238,7 +243,7 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
     # layout and B, so batched metrics would differ in the last bits between chunk sizes.
     tables = []
     for b, run in enumerate(d.runs):
-        t = res.member(b).metrics()
+        t = res.member(b).metrics() if reduce is None else reduce(res.member(b))
         t.insert(0, "run", run)
         tables.append(t)
     table = pd.concat(tables, ignore_index=True)
