@@ -849,9 +849,10 @@ def _tune_all(client, problems, *, budget, out, root, resume, command, progress)
             progress(outcome)
         return outcome
 
-    # Every optimizer waits on its own generation; enough of them in flight keep the
-    # workers busy between one's generations.
-    with ThreadPoolExecutor(max_workers=min(len(problems), 16)) as pool:
+    # Every optimizer waits on its own generation; all of them in flight keep the workers
+    # busy to the end (with fewer, the last tunings to start would run alone, a generation's
+    # slowest task idling the other workers).
+    with ThreadPoolExecutor(max_workers=max(1, len(problems))) as pool:
         return list(pool.map(one, problems))
 
 

@@ -397,8 +397,9 @@ def cost_metrics(result) -> pd.DataFrame:
     if result.signals.get("rotor_saturated") is not None:
         rows.append(("all", "saturated_fraction", m.fraction(result.saturated)))
     rows.append(("all", "diverged", bad.astype(float)))
-    return m.to_long([{"controller": result.controller, "channel": ch, "metric": k,
-                       "value": float(v[0])} for ch, k, v in rows])
+    return pd.DataFrame({"controller": result.controller, "channel": [r[0] for r in rows],
+                         "metric": [r[1] for r in rows],
+                         "value": np.array([r[2][0] for r in rows], dtype=float)})
 
 
 def task_runs(problem: BenchmarkTuning, task: int, Z, *, stack: bool = True):
