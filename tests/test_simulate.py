@@ -111,6 +111,52 @@ def test_a_diverged_members_logs_do_not_depend_on_its_batch(monkeypatch, compile
     assert np.array_equal(m1["value"], m2["value"], equal_nan=True)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_members_diverging_at_different_times_read_as_flown_alone(monkeypatch, threads):
+    """Members diverging in different chunks, amid members that fly on (the compiled loop
+    stops flying each after the chunk it diverged in), and a batch whose members all diverge
+    at different times: every member's state, inputs, signals and metrics are the bits it
+    gives alone and on the Python loop, and an all-diverged batch stops where the last did."""
+    from quadsmc.simulation.compiled import ENV_COMPILED
+
+    sc = short(load_scenario("paper-rotors"), 3.0)
+    # Roll kicks that tip members 1 and 3 over early, member 4 late; 0 and 2 fly through.
+    kick = np.zeros((5, 6))
+    kick[[1, 3, 4], 3] = [5e4, 2e4, 0.0]
+    dist = lambda scale: Disturbance({"phi": "step(t - 0.3)", "theta": "step(t - 2.2)"},  # noqa: E731
+                                     scale=scale)
+    kick[4, 4] = 5e4
+    runs = {}
+    for loop in ("1", "0"):
+        monkeypatch.setenv(ENV_COMPILED, loop)
+        runs[loop] = simulate(sc, batch=5, log_signals=True, disturbance=dist(kick),
+                              threads=threads)
+    res = runs["1"]
+    assert res.diverged.tolist() == [False, True, False, True, True]
+    assert res.diverged_at[1] < 1.0 and res.diverged_at[3] < 1.0 and res.diverged_at[4] > 2.0
+    monkeypatch.setenv(ENV_COMPILED, "1")
+    for b in range(5):
+        alone = simulate(sc, batch=1, log_signals=True, disturbance=dist(kick[b:b + 1]))
+        for other in (alone, runs["0"].member(b)):
+            me = res.member(b)
+            for name in ("x", "u", "u_cmd", "infeasible", "saturated"):
+                a, c = getattr(other, name), getattr(me, name)
+                assert np.array_equal(a, c, equal_nan=a.dtype.kind == "f"), (b, name)
+            for name, a in other.signals.items():
+                assert np.array_equal(a, me.signals[name], equal_nan=a.dtype.kind == "f"), \
+                    (b, name)
+            assert np.array_equal(other.metrics()["value"], me.metrics()["value"],
+                                  equal_nan=True), b
+    every = simulate(sc, batch=3, log_signals=True, disturbance=dist(kick[[1, 3, 4]]),
+                     threads=threads)
+    monkeypatch.setenv(ENV_COMPILED, "0")
+    python = simulate(sc, batch=3, log_signals=True, disturbance=dist(kick[[1, 3, 4]]))
+    assert every.status == python.status == "failed"
+    for name in ("x", "u", "u_cmd", "infeasible", "saturated"):
+        a, c = getattr(python, name), getattr(every, name)
+        assert np.array_equal(a, c, equal_nan=a.dtype.kind == "f"), name
+
+
 def test_position_bound_divergence():
     sc = scenario_from_dict({"name": "p", "simulation": {"duration": 2.0, "dt": 0.001,
                                                          "divergence_bound": 0.5},

@@ -185,29 +185,35 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
     std = np.ascontiguousarray(noise_std, dtype=float)
     bound = plan.divergence_bound
     slices = member_slices(batch, min(threads, batch))
-    parts = []
-    for lo, hi in slices:
-        rw = lambda a, lo=lo, hi=hi: _rows(a, lo, hi, batch)  # noqa: E731
-        parts.append(dict(
-            lo=lo, hi=hi, x=x[lo:hi], first=-1, stopped=False, types={},
+    # Per member, shared by the parts that fly it over the run: the delay line, the signals'
+    # step values (a law may write one only at its own rate).
+    dbuf = np.repeat(np.asarray(x, float)[:, None], tau + 1, axis=1)  # as DelayLine
+    fs = np.full((batch, form.n_float + n_pf), np.nan)
+    bs = np.zeros((batch, form.n_bool + n_pb), bool)
+
+    def part(lo, hi, xs, delay_i, alone):
+        rw = lambda a: _rows(a, lo, hi, batch)  # noqa: E731
+        return dict(
+            lo=lo, hi=hi, x=xs, first=-1, stopped=False, types={},
             gains=slice_record(form.gains, lo, hi, batch, state=False),
             state=slice_record(form.state, lo, hi, batch, state=True),
             plant=slice_record(kernel, lo, hi, batch, state=False),
             logs=(X[lo:hi], U[lo:hi], Ucmd[lo:hi], infeasible[lo:hi], saturated[lo:hi],
                   code[lo:hi], diverged_at[lo:hi], frozen[lo:hi], *(rw(a) for a in r3), bound),
-            delay=(np.repeat(np.asarray(x[lo:hi], float)[:, None], tau + 1, axis=1),
-                   np.zeros(1, np.int64)),  # as DelayLine
-            sig=(np.full((hi - lo, form.n_float + n_pf), np.nan),
-                 np.zeros((hi - lo, form.n_bool + n_pb), bool), fcols, bcols, flog[lo:hi],
-                 blog[lo:hi], plant_f, plant_b, plant_sig,
-                 tuple(a[lo:hi] for a in tlog), has_truth, P0, len(slices) == 1)))
+            delay=(dbuf[lo:hi], delay_i),
+            sig=(fs[lo:hi], bs[lo:hi], fcols, bcols, flog[lo:hi], blog[lo:hi], plant_f, plant_b,
+                 plant_sig, tuple(a[lo:hi] for a in tlog), has_truth, P0, alone))
+
+    parts = [part(lo, hi, x[lo:hi], np.zeros(1, np.int64), len(slices) == 1)
+             for lo, hi in slices]
+    firsts = []  # the step at whose end each part flown to its end had every member frozen
     span = max(1, plant.block // n_sub)
 
     def fly(part, k, end, noise, d):
         if part["stopped"]:
             return end
         lo, hi = part["lo"], part["hi"]
-        dp = np.ascontiguousarray(d[..., lo:hi, :]) if len(parts) > 1 and d.shape[-2] == batch \
+        dp = np.ascontiguousarray(d[..., lo:hi, :]) if hi - lo < batch and d.shape[-2] == batch \
             else d
         args = (k, end, n_sub, plant.dt, t, part["plant"], dp, part["x"], *part["logs"],
                 noise[lo:hi], std, *part["delay"], *part["sig"])
@@ -216,6 +222,25 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
         if part["first"] < 0:
             part["first"] = first
         return kn
+
+    def flying(parts, k):
+        """The parts that fly on from step ``k``: a diverged member is dropped (its state
+        held in ``X``, its later logs blanked by :func:`_blank_after_divergence`), so it
+        costs a batch nothing after the chunk it diverged in."""
+        out = []
+        for p in parts:
+            lo, hi = p["lo"], p["hi"]
+            gone = frozen[lo:hi]
+            if not gone.any():
+                out.append(p)
+                continue
+            if gone.all():
+                firsts.append(p["first"])
+            X[lo:hi][gone, k + 1:] = X[lo:hi][gone, k:k + 1]
+            edges = np.flatnonzero(np.diff(np.concatenate([[True], gone, [True]]).astype(np.int8)))
+            for a, b in zip(edges[::2], edges[1::2]):  # runs of members still flying
+                out.append(part(lo + a, lo + b, p["x"][a:b], p["delay"][1].copy(), False))
+        return out
 
     pool = ThreadPoolExecutor(len(parts)) if len(parts) > 1 else None
     try:
@@ -229,7 +254,7 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
             d = plant.disturbance_steps(k * n_sub, (end - k) * n_sub)
             with compile_errors(name):  # the first chunk compiles, before any step is flown
                 if pool is None:
-                    k = fly(parts[0], k, end, noise, d)
+                    k = max(fly(p, k, end, noise, d) for p in parts)
                 else:
                     k = max(pool.map(lambda p, k=k, e=end: fly(p, k, e, noise, d), parts))
             check_interrupt()  # Ctrl-C stops the run here, between chunks (quadsmc.integrity)
@@ -237,8 +262,10 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
                 progress(k - 1, N)
             if parts[0]["stopped"]:
                 return k
-            if pool is not None and all(p["first"] >= 0 for p in parts):
-                done = max(p["first"] for p in parts) + 1
+            if k < N:
+                parts = flying(parts, k)
+            if not parts:
+                done = max(firsts) + 1
                 X[:, done + 1:] = X[:, done:done + 1]
                 infeasible[:, done:] = False
                 saturated[:, done:] = False
