@@ -14,6 +14,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadsmc.controllers.stack import ControllerStack
+from quadsmc.plants.choice import describe
+from quadsmc.simulation.loop import build_controller
 from quadsmc.studies import benchmark as bm
 from quadsmc.studies import benchmark_tuning as bt
 from quadsmc.studies.draws import run_generator
@@ -99,8 +102,6 @@ def test_a_toy_law_is_tuned_to_its_known_optimum(tmp_path):
 def test_the_box_is_centred_on_the_benchmark_auto_gains():
     """g0 is what the benchmark flies (the auto rule on the plant), read here from the built
     controller, and z = ±1 scales every channel by ten with its ratios kept."""
-    from quadsmc.simulation.loop import build_controller
-
     sc = bm.load_task("step", "quadsmc", quick=True)
     p = bt.tuning_problem("pid-pos+indi", "quadsmc", [sc], seeds=1)
     built = build_controller(sc, "pid-pos+indi")
@@ -289,6 +290,9 @@ def test_a_generation_flown_as_one_batch_costs_what_each_candidate_costs_alone(c
     p = bt.tuning_problem(controller, plant, [sc], seeds=2)
     Z = np.random.default_rng(3).uniform(-1, 1, (3, len(p.names)))
     Z[0] = 0.0
+    ctrls = [build_controller(describe(None, g).scenario(g), controller)
+             for g in (p.scenario(sc, z) for z in Z)]
+    ControllerStack(ctrls, [2] * 3).compiled_form(6)  # joins: the generation flies as one batch
     stacked = bt.task_runs(p, 0, Z)
     alone = bt.task_runs(p, 0, Z, stack=False)
     for a, b in zip(stacked, alone):

@@ -41,7 +41,7 @@ def _member(res, lo, hi):
 
 
 @pytest.mark.parametrize("mode", ["1", "0"])
-@pytest.mark.parametrize("controller", [c for c in DEFAULT_CONTROLLERS if c != "mpc-pos+indi"])
+@pytest.mark.parametrize("controller", DEFAULT_CONTROLLERS)
 def test_a_stack_flies_each_block_as_its_controller_alone(monkeypatch, controller, mode):
     monkeypatch.setenv(ENV_COMPILED, mode)
     sc = _task()
@@ -68,6 +68,21 @@ def test_the_compiled_stack_joins_only_what_differs():
     assert G.shape[0] == 5 and np.array_equal(G[0], G[2]) and not np.array_equal(G[2], G[3])
     alone = ControllerStack(_candidates("se3", sc, (0.0, 0.0)), (3, 2)).compiled_form(5)
     assert alone.gains.G.shape[0] == 1  # equal gains stay one shared row
+
+
+def test_mpc_pos_candidates_stack_with_their_weights_cache_per_member():
+    """mpc-pos+indi's candidates differ in q_pos, q_vel, hence in the whole Riccati cache:
+    joined one row per member, the rest (model, R, ρ, bounds) shared."""
+    sc = _task()
+    ctrls = _candidates("mpc-pos+indi", sc, (0.0, 0.5, -0.4))
+    pos = ControllerStack(ctrls, (2, 1, 3)).compiled_form(6).gains.pos
+    alone = [c.position.cache for c in ctrls]
+    for field in ("Q", "Kinf", "Pinf", "C1", "C2"):
+        rows = getattr(pos, field)
+        assert rows.shape[0] == 6
+        for i, lo in enumerate((0, 2, 3)):
+            assert np.array_equal(rows[lo], getattr(alone[i], field))
+    assert pos.A.shape == alone[0].A.shape and pos.B.shape == alone[0].B.shape
 
 
 class _Rec(NamedTuple):

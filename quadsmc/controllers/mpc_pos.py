@@ -308,7 +308,10 @@ def acceleration_bound(p, tilt_max: float) -> float:
 
 
 class MPCRecord(NamedTuple):
-    """:class:`MPCPosition`'s gains record: the cache, the bounds and the solver settings."""
+    """:class:`MPCPosition`'s gains record: the cache, the bounds and the solver settings.
+
+    ``Q, Kinf, Pinf, C1, C2`` depend on the weights and carry a leading axis of members
+    (one row shared, or one per member); ``A, B, R`` and ρ do not."""
 
     P: np.ndarray
     A: np.ndarray
@@ -336,8 +339,9 @@ class MPCRecord(NamedTuple):
     ref_dr: np.ndarray
     ref_ddr: np.ndarray
 
-    #: The run's reference, shared (1 row) or one row per member; 0 grid times: none.
-    per_member = ("ref_r", "ref_dr", "ref_ddr")
+    #: The weights' cache and the run's reference, shared (1 row) or one row per member
+    #: (candidates of a tuning differ in q_pos, q_vel); 0 grid times: no reference.
+    per_member = ("Q", "Kinf", "Pinf", "C1", "C2", "ref_r", "ref_dr", "ref_ddr")
 
 
 class MPCState(NamedTuple):
@@ -424,9 +428,10 @@ def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
                     if k < N:
                         Ur[k, i] = ddr[ddrb, i]
         sc = s.scratch[b]
-        it, ok = _admm(x0, Xr, Ur, g.A, g.B, g.Q, g.R, g.Kinf, g.Pinf, g.C1, g.C2, g.rho,
-                       g.umin, g.umax, g.unorm, s.dhat[b], g.max_iter, g.tol, s.X[b], s.U[b],
-                       s.Z[b], s.Y[b], s.d[b], s.p[b], sc[0], sc[1], sc[2])
+        cb = b if g.Q.shape[0] > 1 else 0  # the member's weights
+        it, ok = _admm(x0, Xr, Ur, g.A, g.B, g.Q[cb], g.R, g.Kinf[cb], g.Pinf[cb], g.C1[cb],
+                       g.C2[cb], g.rho, g.umin, g.umax, g.unorm, s.dhat[b], g.max_iter, g.tol,
+                       s.X[b], s.U[b], s.Z[b], s.Y[b], s.d[b], s.p[b], sc[0], sc[1], sc[2])
         s.iters[b] = it
         s.converged[b] = ok
         if not ok:
@@ -556,7 +561,9 @@ class MPCPosition(Previewing, PositionController):
         c, gn, N = self.cache, self.gains, self.gains.steps
         track = self._track if self._track is not None else PreviewTrack.empty(2)
         track.check_batch(batch, self.name)
-        gains = MPCRecord(self._P, c.A, c.B, c.Q, c.R, c.Kinf, c.Pinf, c.C1, c.C2, c.rho,
+        one = lambda a: a[None]  # noqa: E731  (one controller: one row of the cache)
+        gains = MPCRecord(self._P, c.A, c.B, one(c.Q), c.R, one(c.Kinf), one(c.Pinf),
+                          one(c.C1), one(c.C2), c.rho,
                           np.full(2, -np.inf), np.full(2, np.inf), self.a_max, int(gn.max_iter),
                           float(gn.tol), float(self.h), 2.0 * gn.omega_d, gn.omega_d ** 2,
                           float(self.dt), self._offsets, *track)
