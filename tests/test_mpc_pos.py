@@ -9,7 +9,8 @@ from scipy.optimize import minimize
 
 from quadsmc import load_scenario, simulate
 from quadsmc.controllers import make_controller
-from quadsmc.controllers.mpc_pos import admm_solve, double_integrator, tiny_cache
+from quadsmc.controllers.mpc_pos import (admm_solve, admm_solve_axes, double_integrator,
+                                         tiny_cache)
 from quadsmc.model.vehicles import preset
 from quadsmc.scenario.files import scenario_from_dict
 
@@ -145,6 +146,65 @@ def test_active_disc_is_the_qp_solved_by_slsqp(seed):
     U, Z, X, it, ok = admm_solve(tiny_cache(A, B, Q, R, rho), x0, np.zeros((N + 1, 4)),
                                  np.zeros((N, 2)), unorm=amax, max_iter=50000, tol=1e-10)
     assert ok and np.allclose(Z, ref, atol=1e-5)
+
+
+def _caches(h, qp, qv, r, rho):
+    """The full 2-axis cache (4 states, 2 inputs) and one axis's (2 states, 1 input)."""
+    A2, B2 = double_integrator(h, 2)
+    A1, B1 = double_integrator(h, 1)
+    return (tiny_cache(A2, B2, np.diag([qp, qp, qv, qv]), r * np.eye(2), rho),
+            tiny_cache(A1, B1, np.diag([qp, qv]), [[r]], rho))
+
+
+@settings(max_examples=25, deadline=None)
+@given(problems, st.sampled_from(["disc", "box"]))
+def test_the_per_axis_kernel_is_the_generic_admm_on_both_axes(prob, bound):
+    """Random references and states, a bound that binds, and a run of warm-started solves
+    (each from the last one's slack and dual, as in flight): the per-axis kernel takes the
+    generic kernel's iterations and returns its U, Z, X up to rounding (its cache is one
+    axis's Riccati solution, not the 4×4 one's blocks)."""
+    h, N, qp, qv, r, rho, seed = prob
+    rng = np.random.default_rng(seed)
+    full, axis = _caches(h, qp, qv, r, rho)
+    x0 = np.r_[rng.normal(size=2) * 3.0, rng.normal(size=2)]
+    Xr, Ur = rng.normal(size=(N + 1, 4)), rng.normal(size=(N, 2))
+    free = admm_solve(full, x0, Xr, Ur, max_iter=20000, tol=1e-11)[1]
+    a_max = 0.5 * np.linalg.norm(free, axis=1).max()  # binds on the largest input
+    kw = ({"unorm": a_max} if bound == "disc" else
+          {"umin": [-a_max, -0.7 * a_max], "umax": [0.6 * a_max, a_max]})
+    Z1, Y1 = np.zeros((N, 2)), np.zeros((N, 2))
+    Z2, Y2 = Z1.copy(), Y1.copy()
+    for solve in range(4):
+        U1, _, X1, it1, ok1 = admm_solve(full, x0, Xr, Ur, max_iter=5000, tol=1e-9, Z=Z1, Y=Y1,
+                                         **kw)
+        U2, _, X2, it2, ok2 = admm_solve_axes(axis, x0, Xr, Ur, max_iter=5000, tol=1e-9,
+                                              Z=Z2, Y=Y2, **kw)
+        assert ok1 and (it2, ok2) == (it1, ok1)
+        scale = 1.0 + np.abs(U1).max() + np.abs(X1).max()
+        for a, b in ((U1, U2), (Z1, Z2), (Y1, Y2), (X1, X2)):
+            assert np.abs(a - b).max() <= 1e-9 * scale
+        if solve == 0 and bound == "disc":
+            assert np.isclose(np.linalg.norm(Z1, axis=1).max(), a_max, rtol=1e-6)
+        # the next control step: the state moved, the references shifted a little
+        x0 = x0 + 0.05 * rng.normal(size=4)
+        Xr, Ur = Xr + 0.02 * rng.normal(size=Xr.shape), Ur + 0.02 * rng.normal(size=Ur.shape)
+
+
+def test_the_cache_is_block_diagonal_per_axis():
+    """The decoupling the per-axis kernel relies on: the 4×4 cache's x and y blocks are one
+    axis's cache and the cross terms vanish."""
+    full, axis = _caches(0.05, 5.0625, 4.5, 1.0, 3.0)
+    for name in ("Q", "Kinf", "Pinf", "C1", "C2"):
+        M, m = getattr(full, name), getattr(axis, name)
+        rows = [0, 2] if M.shape[0] == 4 else [0]
+        cols = [0, 2] if M.shape[1] == 4 else [0]
+        for i in range(2):
+            blk = np.ix_([j + i for j in rows], [j + i for j in cols])
+            assert np.allclose(M[blk], m, rtol=1e-12, atol=1e-14), name
+            other = np.ix_([j + i for j in rows], [j + 1 - i for j in cols])
+            assert np.abs(M[other]).max() <= 1e-14, name
+    with pytest.raises(ValueError, match="expected one axis's cache"):
+        admm_solve_axes(full, np.zeros(4), np.zeros((4, 4)), np.zeros((3, 2)))
 
 
 def _step(size, duration=4.0):

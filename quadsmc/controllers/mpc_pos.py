@@ -50,7 +50,10 @@ hence its own ``tilt_max`` gain (45°, the cascade's and the scenarios' default)
 Solver: TinyMPC (Nguyen et al., "TinyMPC: Model-predictive control on resource-constrained
 microcontrollers", ICRA 2024), the ADMM of its ``admm.cpp`` with input constraints only.
 Cache, once: K∞, P∞ of the stationary Riccati equation with R + ρI (SciPy's
-``solve_discrete_are``), C1 = (R + ρI + BᵀP∞B)⁻¹, C2 = (A − BK∞)ᵀ. Per iteration::
+``solve_discrete_are``), C1 = (R + ρI + BᵀP∞B)⁻¹, C2 = (A − BK∞)ᵀ. A, B, Q and R, hence the
+cache, are block-diagonal over x and y with equal blocks: the kernel keeps one axis's cache
+(2 states, 1 input) and runs the passes below axis by axis, the slack's projection onto the
+disc alone joint over the axes. Per iteration::
 
     r_k = −R ā_k + ρ (y_k − z_k),  p_N = −P∞ ξ̄_N
     d_k = C1 (Bᵀ p_{k+1} + r_k),    p_k = −Q ξ̄_k + C2 p_{k+1} − K∞ᵀ r_k        (backward)
@@ -83,7 +86,7 @@ from quadsmc.model.autogains import _mpc_position
 from quadsmc.controllers.facts import register
 
 __all__ = ["MPCPosition", "MPCPositionGains", "TinyCache", "tiny_cache", "admm_solve",
-           "double_integrator", "acceleration_bound"]
+           "admm_solve_axes", "double_integrator", "acceleration_bound"]
 
 
 class TinyCache(NamedTuple):
@@ -212,6 +215,72 @@ def _admm(x0, Xr, Ur, A, B, Q, R, Kinf, Pinf, C1, C2, rho, umin, umax, unorm, ce
     return max_iter, False
 
 
+@njit(cache=True, nogil=True)
+def _admm_axes(x0, Xr, Ur, A, B, Q, R, Kinf, Pinf, C1, C2, rho, umin, umax, unorm, center,
+               max_iter, tol, X, U, Z, Y, d):
+    """:func:`_admm` for two identical decoupled axes (x, y), axis by axis.
+
+    The problem of :func:`_admm` with ξ = [p_x, p_y, v_x, v_y] (axis i: states i and 2 + i,
+    input i) and A, B, Q, R, hence K∞, P∞, C1, C2, block-diagonal with equal blocks per
+    axis: the arguments ``A … C2`` are one axis's (:func:`tiny_cache` on
+    ``double_integrator(h, 1)``: 2 states, 1 input). The Riccati passes of the module
+    docstring then run on scalars, the two axes side by side (independent chains), and only
+    the slack's projection Π (box, then the disc about ``center``, as :func:`_project`) is
+    joint. Shapes and workspace as :func:`_admm` (nx = 4, nu = 2; no ``p`` nor scratch);
+    returns ``(iterations, converged)``: those of :func:`_admm` on the full problem, up to
+    rounding.
+    """
+    N = U.shape[0]
+    a00, a01, a10, a11 = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
+    b0, b1 = B[0, 0], B[1, 0]
+    q00, q01, q10, q11 = Q[0, 0], Q[0, 1], Q[1, 0], Q[1, 1]
+    r, c1, k0, k1 = R[0, 0], C1[0, 0], Kinf[0, 0], Kinf[0, 1]
+    p00, p01, p10, p11 = Pinf[0, 0], Pinf[0, 1], Pinf[1, 0], Pinf[1, 1]
+    c00, c01, c10, c11 = C2[0, 0], C2[0, 1], C2[1, 0], C2[1, 1]
+    lox, loy, hix, hiy, cx, cy = umin[0], umin[1], umax[0], umax[1], center[0], center[1]
+    for it in range(max_iter):
+        # backward: p_N = −P∞ ξ̄_N, then d_k, p_k (x: p, v of axis 0; y: of axis 1)
+        ppx = -p00 * Xr[N, 0] - p01 * Xr[N, 2]
+        pvx = -p10 * Xr[N, 0] - p11 * Xr[N, 2]
+        ppy = -p00 * Xr[N, 1] - p01 * Xr[N, 3]
+        pvy = -p10 * Xr[N, 1] - p11 * Xr[N, 3]
+        for k in range(N - 1, -1, -1):
+            rx = rho * (Y[k, 0] - Z[k, 0]) - r * Ur[k, 0]
+            ry = rho * (Y[k, 1] - Z[k, 1]) - r * Ur[k, 1]
+            d[k, 0] = c1 * (rx + b0 * ppx + b1 * pvx)
+            d[k, 1] = c1 * (ry + b0 * ppy + b1 * pvy)
+            ppx, pvx = (c00 * ppx + c01 * pvx - q00 * Xr[k, 0] - q01 * Xr[k, 2] - k0 * rx,
+                        c10 * ppx + c11 * pvx - q10 * Xr[k, 0] - q11 * Xr[k, 2] - k1 * rx)
+            ppy, pvy = (c00 * ppy + c01 * pvy - q00 * Xr[k, 1] - q01 * Xr[k, 3] - k0 * ry,
+                        c10 * ppy + c11 * pvy - q10 * Xr[k, 1] - q11 * Xr[k, 3] - k1 * ry)
+        # forward: a_k, ξ_{k+1}; and with a_k the slack z_k = Π(a_k + y_k) and the dual
+        xp, yp, xv, yv = x0[0], x0[1], x0[2], x0[3]
+        X[0, 0], X[0, 1], X[0, 2], X[0, 3] = xp, yp, xv, yv
+        pri = 0.0
+        dua = 0.0
+        for k in range(N):
+            ux = -d[k, 0] - k0 * xp - k1 * xv
+            uy = -d[k, 1] - k0 * yp - k1 * yv
+            U[k, 0], U[k, 1] = ux, uy
+            xp, xv = a00 * xp + a01 * xv + b0 * ux, a10 * xp + a11 * xv + b1 * ux
+            yp, yv = a00 * yp + a01 * yv + b0 * uy, a10 * yp + a11 * yv + b1 * uy
+            X[k + 1, 0], X[k + 1, 1], X[k + 1, 2], X[k + 1, 3] = xp, yp, xv, yv
+            zx = min(max(ux + Y[k, 0], lox), hix) - cx
+            zy = min(max(uy + Y[k, 1], loy), hiy) - cy
+            n2 = zx * zx + zy * zy
+            sc = unorm / np.sqrt(n2) if n2 > unorm * unorm else 1.0
+            zx = cx + sc * zx
+            zy = cy + sc * zy
+            pri = max(pri, abs(ux - zx), abs(uy - zy))
+            dua = max(dua, rho * abs(zx - Z[k, 0]), rho * abs(zy - Z[k, 1]))
+            Y[k, 0] += ux - zx
+            Y[k, 1] += uy - zy
+            Z[k, 0], Z[k, 1] = zx, zy
+        if pri < tol and dua < tol:
+            return it + 1, True
+    return max_iter, False
+
+
 def _check_bounds(umin, umax, unorm):
     if np.isfinite(unorm) and (np.isfinite(umin).any() or np.isfinite(umax).any()):
         raise ValueError("bounds: a box and a norm bound at once; expected one of them "
@@ -280,6 +349,44 @@ def admm_solve(cache: TinyCache, x0, Xr, Ur, *, umin=None, umax=None, unorm=np.i
     return U, Z.copy(), X, int(it), bool(ok)
 
 
+def admm_solve_axes(cache: TinyCache, x0, Xr, Ur, *, umin=None, umax=None, unorm=np.inf,
+                    max_iter: int = 1000, tol: float = 1e-9, Z=None, Y=None):
+    """:func:`admm_solve` for two identical decoupled axes by the kernel :func:`_admm_axes`.
+
+    ``cache`` is one axis's (2 states, 1 input; :func:`tiny_cache` on
+    ``double_integrator(h, 1)``); ``x0`` (4,) is ξ = [p_x, p_y, v_x, v_y], ``Xr`` (N+1, 4),
+    ``Ur`` (N, 2); bounds, settings and returns as :func:`admm_solve`.
+
+    Examples
+    --------
+    >>> A, B = double_integrator(0.1, 1)
+    >>> c = tiny_cache(A, B, np.diag([4.0, 1.0]), np.eye(1), 1.0)
+    >>> U, Z, X, it, ok = admm_solve_axes(c, [3.0, -1.0, 0.0, 0.0], np.zeros((11, 4)),
+    ...                                   np.zeros((10, 2)), unorm=0.5)
+    >>> ok, round(float(np.hypot(*Z[0])), 12)
+    (True, 0.5)
+    """
+    f = np.ascontiguousarray
+    x0, Xr, Ur = f(x0, dtype=float), f(Xr, dtype=float), f(Ur, dtype=float)
+    N = Ur.shape[0]
+    if cache.A.shape != (2, 2) or cache.B.shape != (2, 1) or x0.shape != (4,) \
+            or Xr.shape != (N + 1, 4) or Ur.shape != (N, 2):
+        raise ValueError(f"admm_solve_axes: a cache of A {cache.A.shape}, B {cache.B.shape}, "
+                         f"x0 {x0.shape}, Xr {Xr.shape}, Ur {Ur.shape}; expected one axis's "
+                         f"cache (2, 2), (2, 1) and two axes: (4,), ({N + 1}, 4), ({N}, 2)")
+    umin = f(np.full(2, -np.inf) if umin is None else umin, dtype=float)
+    umax = f(np.full(2, np.inf) if umax is None else umax, dtype=float)
+    _check_bounds(umin, umax, float(unorm))
+    Z = np.zeros((N, 2)) if Z is None else Z
+    Y = np.zeros((N, 2)) if Y is None else Y
+    X, U, d = np.empty((N + 1, 4)), np.empty((N, 2)), np.empty((N, 2))
+    c = cache
+    it, ok = _admm_axes(x0, Xr, Ur, c.A, c.B, c.Q, c.R, c.Kinf, c.Pinf, c.C1, c.C2, c.rho,
+                        umin, umax, float(unorm), np.zeros(2), int(max_iter), float(tol), X,
+                        U, Z, Y, d)
+    return U, Z.copy(), X, int(it), bool(ok)
+
+
 def acceleration_bound(p, tilt_max: float) -> float:
     """a_max of the module docstring for the nominal vehicle ``p``, m/s².
 
@@ -308,7 +415,8 @@ def acceleration_bound(p, tilt_max: float) -> float:
 
 
 class MPCRecord(NamedTuple):
-    """:class:`MPCPosition`'s gains record: the cache, the bounds and the solver settings.
+    """:class:`MPCPosition`'s gains record: one axis's cache (:func:`_admm_axes`), the bounds
+    and the solver settings.
 
     ``Q, Kinf, Pinf, C1, C2`` depend on the weights and carry a leading axis of members
     (one row shared, or one per member); ``A, B, R`` and ρ do not."""
@@ -356,8 +464,6 @@ class MPCState(NamedTuple):
     X: np.ndarray
     U: np.ndarray
     d: np.ndarray
-    p: np.ndarray
-    scratch: np.ndarray
     drift: np.ndarray
     e: np.ndarray
     iters: np.ndarray
@@ -427,11 +533,10 @@ def _mpc_step(t, x, r, dr, ddr, u1, g, s, u_xy, fsig, bsig, fc, bc):
                     Xr[k, 2 + i] = dr[drb, i] + ddr[ddrb, i] * tau
                     if k < N:
                         Ur[k, i] = ddr[ddrb, i]
-        sc = s.scratch[b]
         cb = b if g.Q.shape[0] > 1 else 0  # the member's weights
-        it, ok = _admm(x0, Xr, Ur, g.A, g.B, g.Q[cb], g.R, g.Kinf[cb], g.Pinf[cb], g.C1[cb],
-                       g.C2[cb], g.rho, g.umin, g.umax, g.unorm, s.dhat[b], g.max_iter, g.tol,
-                       s.X[b], s.U[b], s.Z[b], s.Y[b], s.d[b], s.p[b], sc[0], sc[1], sc[2])
+        it, ok = _admm_axes(x0, Xr, Ur, g.A, g.B, g.Q[cb], g.R, g.Kinf[cb], g.Pinf[cb],
+                            g.C1[cb], g.C2[cb], g.rho, g.umin, g.umax, g.unorm, s.dhat[b],
+                            g.max_iter, g.tol, s.X[b], s.U[b], s.Z[b], s.Y[b], s.d[b])
         s.iters[b] = it
         s.converged[b] = ok
         if not ok:
@@ -525,9 +630,8 @@ class MPCPosition(Previewing, PositionController):
             raise ValueError(f"gain horizon = {gn.horizon!r} over steps = {gn.steps}: an MPC step "
                              f"h = {self.h:g} s below the control step {self.dt:g} s; expected "
                              "horizon/steps >= the control step")
-        A, B = double_integrator(self.h)
-        Q = np.diag([gn.q_pos, gn.q_pos, gn.q_vel, gn.q_vel])
-        self.cache = tiny_cache(A, B, Q, gn.r_acc * np.eye(2), gn.rho)
+        A, B = double_integrator(self.h, 1)  # one axis: x and y are the same and decoupled
+        self.cache = tiny_cache(A, B, np.diag([gn.q_pos, gn.q_vel]), [[gn.r_acc]], gn.rho)
         self.a_max = (float(gn.a_max) if gn.a_max is not None
                       else acceleration_bound(self.params, gn.tilt_max))
         self._P = np.ascontiguousarray(self.params.packed[:1])
@@ -570,7 +674,7 @@ class MPCPosition(Previewing, PositionController):
         e = np.empty
         return gains, MPCState(state.Z, state.Y, e((batch, N + 1, 4)), e((batch, N, 2)),
                                e((batch, N + 1, 4)), e((batch, N, 2)), e((batch, N, 2)),
-                               e((batch, N + 1, 4)), e((batch, 3, 2)), e((batch, 12)),
+                               e((batch, 12)),
                                e((batch, 2)), np.zeros(batch, np.int64),
                                np.zeros(batch, np.bool_), state.unconverged, state.vhat,
                                state.dhat, state.a_prev, state.started, state.window)
