@@ -8,6 +8,7 @@ import pytest
 
 from compiled_cases import _assert_identical
 from quadsmc import simulate
+from quadsmc.controllers import make_controller
 from quadsmc.controllers.compiled import CompiledFormError, stack_records
 from quadsmc.controllers.stack import ControllerStack
 from quadsmc.simulation.compiled import ENV_COMPILED
@@ -83,6 +84,23 @@ def test_mpc_pos_candidates_stack_with_their_weights_cache_per_member():
         for i, lo in enumerate((0, 2, 3)):
             assert np.array_equal(rows[lo], getattr(alone[i], field))
     assert pos.A.shape == alone[0].A.shape and pos.B.shape == alone[0].B.shape
+
+
+@pytest.mark.parametrize("mode", ["1", "0"])
+def test_a_stack_reports_each_controllers_unconverged_solves(monkeypatch, mode):
+    """What a controller's config reads from its state (mpc-pos's count of solves stopped at
+    max_iter) is its own block's after a stacked run, on both loops."""
+    monkeypatch.setenv(ENV_COMPILED, mode)
+    sc = _task(1.0)
+    p = sc.nominal_params()
+    mk = lambda q: make_controller("mpc-pos+indi", p, sc.simulation.control_dt,  # noqa: E731
+                                   position_gains={"max_iter": 2, "q_pos": q})
+    qs, sizes = (5.0, 40.0), (2, 1)
+    stacked = simulate(sc, ControllerStack([mk(q) for q in qs], sizes), batch=3, params=p)
+    got = [c["position"]["unconverged_solves"] for c in stacked.meta["controller"]["controllers"]]
+    want = [simulate(sc, mk(q), batch=n, params=p).meta["controller"]["position"]
+            ["unconverged_solves"] for q, n in zip(qs, sizes)]
+    assert got == want and min(min(w) for w in want) > 0
 
 
 class _Rec(NamedTuple):

@@ -64,6 +64,7 @@ class ControllerStack(VehicleController):
         ends = np.cumsum(sizes)
         self.blocks = [(int(e - n), int(e)) for e, n in zip(ends, sizes)]
         self.batch = int(ends[-1])
+        self._flown = None  # the last compiled form's joined state and the members' own
 
     def _check(self, batch):
         if batch != self.batch:
@@ -72,6 +73,7 @@ class ControllerStack(VehicleController):
 
     def init(self, batch: int) -> ControllerState:
         self._check(batch)
+        self._flown = None  # a run on the Python loop: the controllers keep their own states
         return ControllerState(parts=[c.init(n) for c, n in zip(self.controllers, self.sizes)])
 
     @staticmethod
@@ -121,17 +123,38 @@ class ControllerStack(VehicleController):
         if any(f is None for f in forms):
             return None
         f0 = forms[0]
+        state = stack_records([f.state for f in forms], self.sizes, state=True)
+        self._flown = (state, [f.state for f in forms])
         return CompiledForm(stack_records([f.gains for f in forms], self.sizes, state=False),
-                            stack_records([f.state for f in forms], self.sizes, state=True),
-                            f0.signals, f0.n_float, f0.n_bool,
+                            state, f0.signals, f0.n_float, f0.n_bool,
                             cache=all(f.cache for f in forms))
 
     def estimates(self) -> dict[str, str]:
         return self.controllers[0].estimates()
 
     def config(self) -> dict:
+        """Name, kind, sizes and each controller's config, after its members' state of the
+        compiled run is copied back into its own (what a config reports from its state, e.g.
+        mpc-pos's ``unconverged_solves``, is then its block's)."""
+        if self._flown is not None:
+            from quadsmc.controllers.compiled import slice_record
+
+            state, parts = self._flown
+            for part, (lo, hi) in zip(parts, self.blocks):
+                _copy_back(slice_record(state, lo, hi, self.batch, state=True), part)
         return {"name": self.name, "kind": self.kind, "sizes": list(self.sizes),
                 "controllers": [c.config() for c in self.controllers]}
+
+
+def _copy_back(src, dst):
+    """The arrays of state record ``src`` into those of ``dst`` (same fields), nested records
+    likewise; an array of another shape (a shared row) or read-only is left as it is."""
+    for a, b in zip(src, dst):
+        if isinstance(b, tuple) and hasattr(b, "_fields"):
+            _copy_back(a, b)
+        elif isinstance(b, np.ndarray) and a is not b and a.shape == b.shape \
+                and b.flags.writeable:
+            np.copyto(b, a)
 
 
 def _joined(signals, sizes) -> dict:
