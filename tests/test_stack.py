@@ -8,6 +8,7 @@ import pytest
 
 from compiled_cases import _assert_identical
 from quadsmc import simulate
+from quadsmc.controllers import make_controller
 from quadsmc.controllers.compiled import CompiledFormError, stack_records
 from quadsmc.controllers.stack import ControllerStack
 from quadsmc.simulation.compiled import ENV_COMPILED
@@ -41,7 +42,7 @@ def _member(res, lo, hi):
 
 
 @pytest.mark.parametrize("mode", ["1", "0"])
-@pytest.mark.parametrize("controller", [c for c in DEFAULT_CONTROLLERS if c != "mpc-pos+indi"])
+@pytest.mark.parametrize("controller", DEFAULT_CONTROLLERS)
 def test_a_stack_flies_each_block_as_its_controller_alone(monkeypatch, controller, mode):
     monkeypatch.setenv(ENV_COMPILED, mode)
     sc = _task()
@@ -68,6 +69,38 @@ def test_the_compiled_stack_joins_only_what_differs():
     assert G.shape[0] == 5 and np.array_equal(G[0], G[2]) and not np.array_equal(G[2], G[3])
     alone = ControllerStack(_candidates("se3", sc, (0.0, 0.0)), (3, 2)).compiled_form(5)
     assert alone.gains.G.shape[0] == 1  # equal gains stay one shared row
+
+
+def test_mpc_pos_candidates_stack_with_their_weights_cache_per_member():
+    """mpc-pos+indi's candidates differ in q_pos, q_vel, hence in the whole Riccati cache:
+    joined one row per member, the rest (model, R, ρ, bounds) shared."""
+    sc = _task()
+    ctrls = _candidates("mpc-pos+indi", sc, (0.0, 0.5, -0.4))
+    pos = ControllerStack(ctrls, (2, 1, 3)).compiled_form(6).gains.pos
+    alone = [c.position.cache for c in ctrls]
+    for field in ("Q", "Kinf", "Pinf", "C1", "C2"):
+        rows = getattr(pos, field)
+        assert rows.shape[0] == 6
+        for i, lo in enumerate((0, 2, 3)):
+            assert np.array_equal(rows[lo], getattr(alone[i], field))
+    assert pos.A.shape == alone[0].A.shape and pos.B.shape == alone[0].B.shape
+
+
+@pytest.mark.parametrize("mode", ["1", "0"])
+def test_a_stack_reports_each_controllers_unconverged_solves(monkeypatch, mode):
+    """What a controller's config reads from its state (mpc-pos's count of solves stopped at
+    max_iter) is its own block's after a stacked run, on both loops."""
+    monkeypatch.setenv(ENV_COMPILED, mode)
+    sc = _task(1.0)
+    p = sc.nominal_params()
+    mk = lambda q: make_controller("mpc-pos+indi", p, sc.simulation.control_dt,  # noqa: E731
+                                   position_gains={"max_iter": 2, "q_pos": q})
+    qs, sizes = (5.0, 40.0), (2, 1)
+    stacked = simulate(sc, ControllerStack([mk(q) for q in qs], sizes), batch=3, params=p)
+    got = [c["position"]["unconverged_solves"] for c in stacked.meta["controller"]["controllers"]]
+    want = [simulate(sc, mk(q), batch=n, params=p).meta["controller"]["position"]
+            ["unconverged_solves"] for q, n in zip(qs, sizes)]
+    assert got == want and min(min(w) for w in want) > 0
 
 
 class _Rec(NamedTuple):
