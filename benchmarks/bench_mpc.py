@@ -20,6 +20,11 @@ map and Numba's first call) left out:
 - ``<name>.failures``: failed solves over the run;
 - ``target.<name>.solve_p95``: the target of ≤ 2 ms per call at 100 Hz, on the CPU time.
 
+``mpc-pos`` (among the default ``--controllers``) times the linear MPC's ADMM instead (the kernel ``mpc-pos`` flies,
+per axis, and the generic one it is tested against), per solve on a warm-started chain of
+4000 problems at the law's defaults riding a 1 m/s² disc: ``mpc-pos.solve_axes``,
+``mpc-pos.solve_generic`` (CPU µs, best of 3), ``mpc-pos.iterations`` per solve.
+
 Figures are wall-clock measurements on the machine at hand, CPU shared or not: rerun them.
 """
 
@@ -82,13 +87,63 @@ def measure(name, duration):
     return parts, res
 
 
+def linear(solves=4000):
+    """CPU time per solve (s) of ``mpc-pos``'s per-axis ADMM kernel and the generic one, and
+    the iterations per solve, on one warm-started chain of problems (module docstring)."""
+    from quadsmc.controllers.mpc_pos import (MPCPositionGains, _admm, _admm_axes,
+                                             double_integrator, tiny_cache)
+
+    g = MPCPositionGains()
+    h, N = g.horizon / g.steps, g.steps
+    A2, B2 = double_integrator(h, 2)
+    A1, B1 = double_integrator(h, 1)
+    c2 = tiny_cache(A2, B2, np.diag([g.q_pos, g.q_pos, g.q_vel, g.q_vel]),
+                    g.r_acc * np.eye(2), g.rho)
+    c1 = tiny_cache(A1, B1, np.diag([g.q_pos, g.q_vel]), [[g.r_acc]], g.rho)
+    rng = np.random.default_rng(0)
+    x0s = np.cumsum(0.02 * rng.normal(size=(solves, 4)), axis=0) + [2.0, -1.0, 0.0, 0.0]
+    Xr, Ur, inf, center = np.zeros((N + 1, 4)), np.zeros((N, 2)), np.full(2, np.inf), np.zeros(2)
+    out = {}
+    for name in ("axes", "generic"):
+        Z, Y = np.zeros((N, 2)), np.zeros((N, 2))
+        X, U, d, p = np.empty((N + 1, 4)), np.empty((N, 2)), np.empty((N, 2)), np.empty((N + 1, 4))
+        scratch = np.empty(2), np.empty(2), np.empty(2)
+
+        def one(x0, name=name, Z=Z, Y=Y, X=X, U=U, d=d, p=p, scratch=scratch):
+            if name == "generic":
+                return _admm(x0, Xr, Ur, c2.A, c2.B, c2.Q, c2.R, c2.Kinf, c2.Pinf, c2.C1,
+                             c2.C2, g.rho, -inf, inf, 1.0, center, g.max_iter, g.tol, X, U, Z,
+                             Y, d, p, *scratch)[0]
+            return _admm_axes(x0, Xr, Ur, c1.A, c1.B, c1.Q, c1.R, c1.Kinf, c1.Pinf, c1.C1, c1.C2,
+                              g.rho, -inf, inf, 1.0, center, g.max_iter, g.tol, X, U, Z, Y, d)[0]
+
+        one(x0s[0])  # compiled
+        best = np.inf
+        for _ in range(3):
+            Z[:], Y[:] = 0.0, 0.0
+            t0 = time.thread_time()
+            its = sum(one(x0) for x0 in x0s)
+            best = min(best, time.thread_time() - t0)
+        out[name] = (best / solves, its / solves)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 s runs instead of 10 s")
-    ap.add_argument("--controllers", default="mpc,l1-mpc")
+    ap.add_argument("--controllers", default="mpc,l1-mpc,mpc-pos")
     args = ap.parse_args(argv)
     duration = 3.0 if args.quick else 10.0
     for name in args.controllers.split(","):
+        if name == "mpc-pos":
+            t = linear()
+            for kernel, (s, its) in t.items():
+                print(f"mpc-pos.solve_{kernel}: {1e6 * s:.2f} us")
+            print(f"mpc-pos.iterations: {t['axes'][1]:.1f} per solve")
+            print(f"mpc-pos.speedup: {t['generic'][0] / t['axes'][0]:.2f} x")
+            continue
+        if name not in ("mpc", "l1-mpc"):
+            raise SystemExit(f"--controllers {name!r}: expected mpc, l1-mpc or mpc-pos")
         parts, res = measure(name, duration)
         ms = {k: 1e3 * v for k, v in parts.items()}
         call = ms["call"]
