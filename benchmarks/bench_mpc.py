@@ -22,8 +22,9 @@ map and Numba's first call) left out:
 
 ``mpc-pos`` (among the default ``--controllers``) times the linear MPC's ADMM instead (the
 kernel ``mpc-pos`` flies, per axis, and the generic one it is tested against), per solve on
-a warm-started chain of 4000 problems at the law's defaults riding a 1 m/s² disc: ``mpc-pos.solve_axes``,
-``mpc-pos.solve_generic`` (CPU µs, best of 3), ``mpc-pos.iterations`` per solve.
+a warm-started chain of 4000 problems at the law's defaults riding a 1 m/s² disc:
+``mpc-pos.solve_axes``, ``mpc-pos.solve_generic`` (CPU µs, best of 3),
+``mpc-pos.iterations`` per solve.
 
 Figures are wall-clock measurements on the machine at hand, CPU shared or not: rerun them.
 """
