@@ -149,14 +149,17 @@ def test_same_step_autoreset_keeps_the_final_observation():
         QuadVectorEnv(1, scenario=sc, autoreset_mode="Later")
 
 
-@pytest.mark.parametrize("task", ["step", "noisy", "payload", "force"])
-def test_residual_with_zero_action_is_the_controller_to_the_bit(task):
-    """The benchmark's runs 0-2, flown by pid through quadsmc.simulate and by the residual
-    environment with a zero action: every state and applied input the same bits."""
+@pytest.mark.parametrize("task,controller", [("step", "pid"), ("noisy", "pid"),
+                                             ("payload", "pid"), ("force", "pid"),
+                                             ("circle-slow", "mpc-pos+indi")])
+def test_residual_with_zero_action_is_the_controller_to_the_bit(task, controller):
+    """The benchmark's runs 0-2, flown by the controller through quadsmc.simulate and by the
+    residual environment with a zero action: every state and applied input the same bits
+    (an MPC previewing the task's reference in both)."""
     sc = load_env_scenario(task, quick=True)
     runs = [0, 1, 2]
-    res = _campaign_runs(sc, "pid", runs)
-    env = QuadVectorEnv(3, scenario=sc, mode="residual", controller="pid")
+    res = _campaign_runs(sc, controller, runs)
+    env = QuadVectorEnv(3, scenario=sc, mode="residual", controller=controller)
     env.reset(options={"runs": runs})
     X, U = [env.batch.x.copy()], []
     for _ in range(sc.simulation.n_steps):

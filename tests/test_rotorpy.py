@@ -213,6 +213,32 @@ def test_adapter_flies_in_rotorpys_own_simulate():
     assert np.abs(out[1]["x"][-1] - traj.update(2.0)["x"]).max() < 0.05
 
 
+def test_the_adapter_hands_a_previewing_law_the_trajectory():
+    """mpc-pos+indi in RotorPy's loop, hovering 0.5 s before a 1 m step in x: given the run's
+    trajectory the MPC sees the step coming and commands +x now; stepped on the flat outputs
+    alone it extrapolates the hover and commands nothing."""
+    dt = 0.01
+    sc = quadsmc.scenario_from_dict({
+        "name": "preview", "simulation": {"duration": 2.0, "dt": dt},
+        "initial": {"state": [0, 0, 1] + [0] * 9}, "reference": {"x": "step(t - 1)", "z": 1.0}})
+    sc = rotorpy_scenario(sc, "hummingbird")
+    qp = rotorpy_vehicle("hummingbird")
+    t = np.arange(201) * dt
+    traj = ScenarioTrajectory(t, sc.reference_model().sample(t, start=[0, 0, 1, 0]))
+    x = rotorpy_state(sc.initial.state, np.full(4, float(sc.nominal_params().hover_omega())))
+    a_x = {}
+    for given in (True, False):
+        ctrl = quadsmc.make_controller("mpc-pos+indi", sc.nominal_params(), dt)
+        adapter = (RotorPyController(ctrl, qp, trajectory=traj, t_final=2.0) if given
+                   else RotorPyController(ctrl, qp))
+        adapter.update(0.5, x, traj.update(0.5))
+        a_x[given] = float(adapter.state.signals["pos.a_d"][0, 0])
+    assert a_x[True] > 0.1 and abs(a_x[False]) < 1e-9, a_x
+    with pytest.raises(ValueError, match="t_final"):
+        RotorPyController(quadsmc.make_controller("mpc-pos+indi", sc.nominal_params(), dt), qp,
+                          trajectory=traj)
+
+
 @pytest.mark.parametrize("spec", ["gale:1", "constant:1,2", "constant:a,b,c", "sinusoid:1,1,1,-1,1,1",
                                   "dryden:0,0,0,1,1,-1", "dryden:0,0,0,1,1,1,0", "constant:nan,0,0"])
 def test_bad_wind_specs_are_named(spec):

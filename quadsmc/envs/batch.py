@@ -101,7 +101,7 @@ class Batch:
                  residual_scale=RESIDUAL_SCALE, rate_gain=RATE_GAIN, rate_max=RATE_MAX,
                  estimates=False, reward=None, position_bound=None, campaign_seed=0,
                  threads=None):
-        from quadsmc.simulation.loop import build_controller
+        from quadsmc.simulation.loop import build_controller, preview_reference
 
         if not (isinstance(num, (int, np.integer)) and num >= 1):
             raise EnvSetupError(f"num_envs = {num!r}: expected an integer >= 1")
@@ -153,10 +153,15 @@ class Batch:
         # the controller of the residual mode, its records one member at a time
         self.ctrl, est_cols = None, []
         n_float, n_bool = 0, 0
+        ref = scenario.reference_model().sample(
+            self.t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
         if self.mode_code == RESIDUAL:
             name = controller or "pid"
             try:
                 self.ctrl = build_controller(scenario, name)
+                # A law that previews (SPEC §15.4) is handed the task's reference, as simulate does
+                self.ctrl.set_reference(*preview_reference(scenario, self.ctrl, self.t, ref,
+                                                           True))
                 form = compiled_form(self.ctrl, B)
             except (ValueError, TypeError) as exc:
                 raise EnvSetupError(f"controller = {name!r}: {exc}") from None
@@ -222,8 +227,6 @@ class Batch:
         self.members = [m0] * B
         self._ahead = [None] * B  # each member's next run, set up ahead (prefetch)
         self._stages = m0.plant  # its stage times serve every member's disturbance
-        ref = scenario.reference_model().sample(
-            self.t, start=np.asarray(scenario.initial.state)[[0, 1, 2, 5]])
         self.ref = tuple(np.ascontiguousarray(a, dtype=float) for a in ref)
 
     # -- episodes ---------------------------------------------------------------------------

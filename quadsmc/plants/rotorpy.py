@@ -430,6 +430,14 @@ class RotorPyController:
         Built on the RotorPy vehicle's nominal parameters (:func:`rotorpy_scenario`).
     quad_params : dict
         The RotorPy vehicle's parameters (:func:`rotorpy_vehicle`).
+    trajectory : RotorPy trajectory, optional
+        The run's trajectory (``update(t) -> flat outputs``), for a law that previews its
+        reference (SPEC §15.4, the MPCs): sampled on the controller's grid up to ``t_final``
+        plus its :attr:`~VehicleController.preview_horizon` and handed to its
+        ``set_reference``, as :func:`quadsmc.simulate` hands it the scenario's reference.
+        Without it such a law extrapolates the flat outputs of the step.
+    t_final : float, optional
+        The run's length, s (with ``trajectory``).
 
     Attributes
     ----------
@@ -437,8 +445,20 @@ class RotorPyController:
         The controller's state; ``state.signals`` holds the last step's signals.
     """
 
-    def __init__(self, controller: VehicleController, quad_params: dict):
+    def __init__(self, controller: VehicleController, quad_params: dict, *, trajectory=None,
+                 t_final: float | None = None):
         self.controller = controller
+        ahead = controller.preview_horizon
+        if trajectory is not None and ahead > 0:
+            if not (t_final is not None and np.isfinite(t_final) and t_final > 0):
+                raise ValueError(f"t_final = {t_final!r}: expected the run's length (s > 0) "
+                                 "with trajectory, which is sampled to t_final plus the "
+                                 "preview horizon")
+            times = np.arange(int(np.ceil((t_final + ahead) / controller.dt - 1e-9)) + 1) \
+                * controller.dt
+            rows = [track_from_flat(trajectory.update(t)) for t in times]
+            controller.set_reference(times, Track(*(np.concatenate([getattr(r, f) for r in rows])
+                                                    for f in Track._fields)))
         self.l = float(controller.params.l)
         self.k_eta = quad_params["k_eta"]
         self._G, self._M = rotorpy_allocation_matrices(quad_params, self.l)

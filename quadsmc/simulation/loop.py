@@ -276,7 +276,7 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
     return N
 
 
-def _preview(scenario, ctrl, t, ref, own: bool):
+def preview_reference(scenario, ctrl, t, ref, own: bool):
     """The grid and track :meth:`~VehicleController.set_reference` hands a law that previews
     (SPEC §15.4): the scenario's own reference sampled its :attr:`preview_horizon` past the
     run's end (a reference given as arrays ends with the run: the law holds its last
@@ -436,7 +436,7 @@ def simulate(scenario: Scenario, controller: VehicleController | str | None = No
                              " (that of the reference)")
 
     plant.start(x)
-    ctrl.set_reference(*_preview(scenario, ctrl, t, ref, reference is None))
+    ctrl.set_reference(*preview_reference(scenario, ctrl, t, ref, reference is None))
     form = None
     if compiled_enabled() and plant.compiled() is not None:
         form = compiled_form(ctrl, batch)

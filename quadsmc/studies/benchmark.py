@@ -36,9 +36,11 @@ import dataclasses
 import itertools
 import math
 import shutil
+import threading
 import time
 import tomllib
 import warnings
+from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
@@ -796,17 +798,29 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
                                                for sc in p.scenarios])
         # The campaigns share the cluster; run side by side so that it never idles between
         # them. The auto cells need no tuning: they fly while the optimizers wait on their
-        # generations, and the tuned cells follow the tuning.
+        # generations, and a plant's tuned cells as soon as its last tuning has ended.
         with ThreadPoolExecutor(max_workers=_CONCURRENT_CELLS) as pool:
             flying = [pool.submit(fly, *cp, address) for cp in plans]
             if problems:
+                tuned_flying = []
+
+                def plant_tuned(plant):
+                    cells_p = plan_cells(tasks, [plant], controllers, quick=quick,
+                                         gains="benchmark-tuned", rotorpy_engine=rotorpy_engine,
+                                         tuned_gains=tuned_gains)
+                    tuned_flying.extend((cp[0], pool.submit(fly, *cp, address))
+                                        for cp in _plan(cells_p, out, seeds, scheduler, resume))
+
                 outcomes = _tune_all(client, problems, budget=tune, out=out, root=tuned_gains,
-                                     resume=resume, command=command, progress=tune_progress)
+                                     resume=resume, command=command, progress=tune_progress,
+                                     plant_done=plant_tuned)
                 tuned_cells = plan_cells(tasks, plants, controllers, quick=quick,
                                          gains="benchmark-tuned", rotorpy_engine=rotorpy_engine,
                                          tuned_gains=tuned_gains)
-                tuned_plans = _plan(tuned_cells, out, seeds, scheduler, resume)
-                flying += [pool.submit(fly, *cp, address) for cp in tuned_plans]
+                order = {(c.task, c.plant): i for i, c in enumerate(tuned_cells)}
+                # in the order of the cells (stable within a cell), as if planned all at once
+                tuned_flying.sort(key=lambda cf: order[(cf[0].task, cf[0].plant)])
+                flying += [f for _, f in tuned_flying]
             tables = [f.result() for f in flying]
     result = _result(out, cells, tables[:len(plans)], gains=gains, plants=plants,
                      rotorpy_engine=rotorpy_engine, t0=t0)
@@ -828,10 +842,12 @@ def run_benchmark(out, *, tasks: Sequence[str] = TASKS, plants: Sequence[str] = 
     return result
 
 
-def _tune_all(client, problems, *, budget, out, root, resume, command, progress):
+def _tune_all(client, problems, *, budget, out, root, resume, command, progress,
+              plant_done=None):
     """Tune every problem at once on the cluster: one optimizer per (controller, plant) in
     its own thread, each generation one Dask task per training task (its candidates in one
-    batch, :func:`~quadsmc.studies.benchmark_tuning.task_runs`)."""
+    batch, :func:`~quadsmc.studies.benchmark_tuning.task_runs`). ``plant_done(plant)`` is
+    called once the last tuning of a plant has ended."""
     from quadsmc.studies.benchmark_tuning import generation_costs, task_runs, tune_problem
     from quadsmc.studies.campaign_store import slug
 
@@ -841,12 +857,20 @@ def _tune_all(client, problems, *, budget, out, root, resume, command, progress)
                              pure=False)
         return generation_costs(problem, Z, client.gather(futures))
 
+    left = Counter(p.plant for p in problems)
+    lock = threading.Lock()
+
     def one(problem):
         outcome = tune_problem(problem, evaluate, budget=budget, seed=0,
                                folder=out / "tuning" / problem.plant / slug(problem.controller),
                                gains_root=root, resume=resume, command=command)
         if progress is not None:
             progress(outcome)
+        with lock:
+            left[problem.plant] -= 1
+            last = left[problem.plant] == 0
+        if last and plant_done is not None:
+            plant_done(problem.plant)
         return outcome
 
     # Every optimizer waits on its own generation; all of them in flight keep the workers

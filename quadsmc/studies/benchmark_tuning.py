@@ -52,6 +52,7 @@ import pandas as pd
 from quadsmc.studies.tuning import BOX_DECADES, POPULATION, SEARCH, box_search
 
 __all__ = [
+    "COST_SIGNALS",
     "FAILED_RUN_COST",
     "HELD_OUT_TASKS",
     "MIN_BUDGET",
@@ -368,6 +369,11 @@ def tuning_cost(run_costs, saturated) -> float:
     return float(np.mean(medians) + SATURATION_WEIGHT * (sat.mean() if sat.size else 0.0))
 
 
+#: The signals :func:`cost_metrics` reads: whether the plant has rotors (the saturated flags
+#: themselves are the loop's).
+COST_SIGNALS = ("rotor_saturated",)
+
+
 def cost_metrics(result) -> pd.DataFrame:
     """The rows of :meth:`~quadsmc.simulation.results.SimResult.metrics` the cost reads, by
     the same functions on the same arrays (so the same bits): ``rmse`` and ``peak_after_2s``
@@ -462,7 +468,7 @@ def task_runs(problem: BenchmarkTuning, task: int, Z, *, stack: bool = True):
     tables = []
     for group, ctrl in flights:
         table = simulate_runs(gained[group[0]], ctrl, runs * len(group), seed=TRAIN_SEED,
-                              reduce=cost_metrics)
+                              reduce=cost_metrics, signals=COST_SIGNALS)
         rows = len(table) // (n * len(group))  # every member reports the same metrics
         # Candidates by member block: per_run groups by (controller, run).
         table["controller"] = np.repeat(np.asarray(group), n * rows)

@@ -169,7 +169,8 @@ class RunNoise:
 
 def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
                   config: MonteCarloConfig | None = None,
-                  progress_topic: str | None = None, reduce=None) -> pd.DataFrame:
+                  progress_topic: str | None = None, reduce=None,
+                  signals: tuple[str, ...] = METRIC_SIGNALS) -> pd.DataFrame:
     """Simulate some runs of a campaign as one batch and reduce them to per-run metrics.
 
     This is the body of one campaign task. Only the signals the metrics read are logged
@@ -200,6 +201,9 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
         its long table (columns ``controller, channel, metric, value``), default
         :meth:`~quadsmc.simulation.results.SimResult.metrics`; a study that reads a few
         metrics computes those only.
+    signals : tuple of str
+        The signals logged (default :data:`METRIC_SIGNALS`, what the metrics read; fewer
+        with a ``reduce`` that reads fewer).
 
     Returns
     -------
@@ -236,7 +240,7 @@ def simulate_runs(scenario: Scenario, controller: str, runs, *, seed: int,
             progress_topic, {"key": key, "done": size * k / n, "runs": size})
     fault_seeds = [(seed, int(r)) for r in d.runs]  # the "faults" stream of each run
     res = simulate(scenario, controller, batch=d.runs.size, params=params, disturbance=dist,
-                   x0=d.x0, rng=RunNoise(seed, d.runs), log_signals=METRIC_SIGNALS,
+                   x0=d.x0, rng=RunNoise(seed, d.runs), log_signals=signals,
                    progress=report,
                    faults=scenario.faults.faults(scenario.nominal_params(), fault_seeds))
     # One member at a time: numpy's summation order along a (B, N) axis depends on the array's
