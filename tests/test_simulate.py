@@ -147,14 +147,18 @@ def test_members_diverging_at_different_times_read_as_flown_alone(monkeypatch, t
                     (b, name)
             assert np.array_equal(other.metrics()["value"], me.metrics()["value"],
                                   equal_nan=True), b
-    every = simulate(sc, batch=3, log_signals=True, disturbance=dist(kick[[1, 3, 4]]),
-                     threads=threads)
-    monkeypatch.setenv(ENV_COMPILED, "0")
-    python = simulate(sc, batch=3, log_signals=True, disturbance=dist(kick[[1, 3, 4]]))
-    assert every.status == python.status == "failed"
-    for name in ("x", "u", "u_cmd", "infeasible", "saturated"):
-        a, c = getattr(python, name), getattr(every, name)
-        assert np.array_equal(a, c, equal_nan=a.dtype.kind == "f"), name
+    # every member diverged: mid-run, and (2.4 s) the last one in the run's last chunk
+    for length in (3.0, 2.4):
+        s2 = short(load_scenario("paper-rotors"), length)
+        monkeypatch.setenv(ENV_COMPILED, "1")
+        every = simulate(s2, batch=3, log_signals=True, disturbance=dist(kick[[1, 3, 4]]),
+                         threads=threads)
+        monkeypatch.setenv(ENV_COMPILED, "0")
+        python = simulate(s2, batch=3, log_signals=True, disturbance=dist(kick[[1, 3, 4]]))
+        assert every.status == python.status == "failed", (length, every.status)
+        for name in ("x", "u", "u_cmd", "infeasible", "saturated"):
+            a, c = getattr(python, name), getattr(every, name)
+            assert np.array_equal(a, c, equal_nan=a.dtype.kind == "f"), (length, name)
 
 
 def test_position_bound_divergence():

@@ -262,8 +262,7 @@ def _run_compiled(name, form, plant, plan, x, X, U, Ucmd, infeasible, saturated,
                 progress(k - 1, N)
             if parts[0]["stopped"]:
                 return k
-            if k < N:
-                parts = flying(parts, k)
+            parts = flying(parts, k)
             if not parts:
                 done = max(firsts) + 1
                 X[:, done + 1:] = X[:, done:done + 1]
